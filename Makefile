@@ -1,0 +1,38 @@
+# The two commands of the set-up contract: `make demo` and `make test`.
+# Both create .venv/ from the pinned versions in requirements.lock when it is missing.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.ppc-installed
+PKG_SOURCES := $(shell find ppc_controller_pkg ppc_sim_pkg -name '*.py' -o -name '*.urdf' -o -name 'package.xml' -o -name 'setup.cfg' 2>/dev/null)
+
+CASE ?= t1
+DURATION ?= 10
+OUT ?= runs/demo
+
+.PHONY: demo test venv bench lint clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.lock $(PKG_SOURCES)
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation ./ppc_controller_pkg ./ppc_sim_pkg
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/python scripts/demo.py --case $(CASE) --duration $(DURATION) --out $(OUT)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest tests
+
+bench: $(STAMP)
+	$(BIN)/python scripts/bench_core.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check ppc_controller_pkg ppc_sim_pkg tests scripts
+	$(BIN)/mypy --strict ppc_controller_pkg/ppc_controller_pkg/core ppc_sim_pkg/ppc_sim_pkg/core
+
+clean:
+	rm -rf $(VENV) build install log runs

@@ -1,0 +1,130 @@
+"""The layout of the funnel diagnostics array published on ``/ppc/funnel``.
+
+The diagnostics travel as ``std_msgs/Float64MultiArray`` (no custom message package is
+needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v1"``, ``size = stride = N``;
+``data`` holds the fields below in this order, for a task of dimension m (3 today):
+
+====================  ======  =====================================================
+field                 length  meaning [unit]
+====================  ======  =====================================================
+t                     1       stamp of the joint state this sample answers [s]
+t_goal                1       start of the funnel (arrival of the goal) [s]
+rho                   1       rho(t - t_goal) [m]
+error                 m       e_X = X - X_d in base_frame [m]
+lower                 m       lower bound of (4)/(5) [m]
+upper                 m       upper bound of (4)/(5) [m]
+epsilon               m       transformed error eps_X (eq. 6) [-]
+margin                1       smallest distance of any e_i to its bound [m] (<= 0: violated)
+violation_count       1       entries into violation since start, all axes [-]
+violated              m       1 where e_i/rho is at or beyond a bound, else 0
+clamped               1       1 when the bound policy clamped e/rho on some axis
+torque_limited        1       1 when the torque limit acted (funnel guarantee void)
+rate_limited          1       1 when the torque-rate limit acted (funnel guarantee void)
+feasible              1       sampled-data verdict at the state rate: 1, 0, or NaN unknown
+goal                  m       X_d in base_frame [m]
+====================  ======  =====================================================
+
+The same module encodes (controller node, offline runner) and decodes (analysis).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .control_law import LawOutput
+
+FloatArray = NDArray[np.float64]
+
+LAYOUT_LABEL = "ppc_funnel_v1"
+
+#: (name, length in units of m, or 0 for a scalar)
+FIELDS: tuple[tuple[str, int], ...] = (
+    ("t", 0), ("t_goal", 0), ("rho", 0), ("error", 1), ("lower", 1), ("upper", 1),
+    ("epsilon", 1), ("margin", 0), ("violation_count", 0), ("violated", 1), ("clamped", 0),
+    ("torque_limited", 0), ("rate_limited", 0), ("feasible", 0), ("goal", 1),
+)
+
+
+def field_slices(m: int = 3) -> dict[str, slice]:
+    """The slice of ``data`` that holds each field, for task dimension ``m``."""
+    out: dict[str, slice] = {}
+    i = 0
+    for name, per_axis in FIELDS:
+        n = m if per_axis else 1
+        out[name] = slice(i, i + n)
+        i += n
+    return out
+
+
+def size(m: int = 3) -> int:
+    """The length of the diagnostics array for task dimension ``m``."""
+    return sum(m if per_axis else 1 for _, per_axis in FIELDS)
+
+
+def encode(out: LawOutput, *, t_goal: float, goal: FloatArray, feasible: bool | None) -> list[float]:
+    """The diagnostics array of one law evaluation."""
+    m = out.error.size
+    data = np.empty(size(m))
+    s = field_slices(m)
+    data[s["t"]] = out.t
+    data[s["t_goal"]] = t_goal
+    data[s["rho"]] = out.rho
+    data[s["error"]] = out.error
+    data[s["lower"]] = out.lower
+    data[s["upper"]] = out.upper
+    data[s["epsilon"]] = out.epsilon
+    data[s["margin"]] = out.margin
+    data[s["violation_count"]] = out.violation_count
+    data[s["violated"]] = out.violated
+    data[s["clamped"]] = float(out.clamped)
+    data[s["torque_limited"]] = float(out.torque_limited)
+    data[s["rate_limited"]] = float(out.rate_limited)
+    data[s["feasible"]] = math.nan if feasible is None else float(feasible)
+    data[s["goal"]] = goal
+    return data.tolist()
+
+
+@dataclass(frozen=True)
+class FunnelSample:
+    """One decoded diagnostics array."""
+
+    t: float
+    t_goal: float
+    rho: float
+    error: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    epsilon: FloatArray
+    margin: float
+    violation_count: int
+    violated: NDArray[np.bool_]
+    clamped: bool
+    torque_limited: bool
+    rate_limited: bool
+    feasible: bool | None
+    goal: FloatArray
+
+
+def decode(data: "list[float] | FloatArray", m: int = 3) -> FunnelSample:
+    """Decode one diagnostics array (see the table above).
+
+    Raises:
+        ValueError: when the array does not have the length of this layout.
+    """
+    arr = np.asarray(data, dtype=float)
+    if arr.size != size(m):
+        raise ValueError(f"funnel diagnostics have {arr.size} entries, layout {LAYOUT_LABEL} has {size(m)}")
+    s = field_slices(m)
+    feasible = float(arr[s["feasible"]][0])
+    return FunnelSample(
+        t=float(arr[s["t"]][0]), t_goal=float(arr[s["t_goal"]][0]), rho=float(arr[s["rho"]][0]),
+        error=arr[s["error"]].copy(), lower=arr[s["lower"]].copy(), upper=arr[s["upper"]].copy(),
+        epsilon=arr[s["epsilon"]].copy(), margin=float(arr[s["margin"]][0]),
+        violation_count=int(arr[s["violation_count"]][0]), violated=arr[s["violated"]] > 0.5,
+        clamped=bool(arr[s["clamped"]][0] > 0.5), torque_limited=bool(arr[s["torque_limited"]][0] > 0.5),
+        rate_limited=bool(arr[s["rate_limited"]][0] > 0.5),
+        feasible=None if math.isnan(feasible) else feasible > 0.5, goal=arr[s["goal"]].copy())

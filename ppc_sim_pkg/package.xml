@@ -1,0 +1,34 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>ppc_sim_pkg</name>
+  <version>0.1.0</version>
+  <description>
+    The simulated 3-DOF arm of the paper (Pinocchio forward dynamics, fixed-step RK4) as a
+    ROS 2 node at 1 kHz, the offline runner ppc-simulate, the rosbag2 recorder and the
+    offline analysis of recorded runs.
+  </description>
+  <maintainer email="ppc@example.com">PPC founding engineers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>ppc_controller_pkg</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""The simulated robot package: plant integrator, sim node, offline runner, recorder, analysis."""

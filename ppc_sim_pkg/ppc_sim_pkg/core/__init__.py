@@ -1,0 +1,1 @@
+"""The pure core of the simulator: the plant integrator and the disturbance profiles (no ROS)."""

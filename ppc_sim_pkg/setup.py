@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "ppc_sim_pkg"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", glob("launch/*.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="PPC founding engineers",
+    maintainer_email="ppc@example.com",
+    description="Simulated 3-DOF arm node, offline runner, recorder and analysis of the PPC product.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "sim_node = ppc_sim_pkg.sim_node:main",
+            "ppc-simulate = ppc_sim_pkg.simulate:main",
+        ],
+    },
+)
