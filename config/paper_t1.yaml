@@ -1,4 +1,4 @@
-# paper_t10
+# The paper's T1 case exactly (Section IV). Holds its funnel in continuous time only: a 1 kHz loop leaves it at about 1.9 s (ppc-check says so beforehand).
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t1.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t1.yaml

@@ -1,4 +1,4 @@
-# paper_t1_1khz0
+# The paper's T1 case with rho_inf = 1e-2 m so that a 1 kHz sampled loop holds the funnel. These are the built-in defaults.
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t1_1khz.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t1_1khz.yaml

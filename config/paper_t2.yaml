@@ -1,4 +1,4 @@
-# paper_t20
+# The paper's T2 case exactly (Section IV). Holds its funnel in continuous time only: a 1 kHz loop leaves it at about 1.7 s.
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t2.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t2.yaml
