@@ -1,11 +1,12 @@
 # The two commands of the set-up contract: `make demo` and `make test`.
-# Both create .venv/ from the pinned versions in requirements.lock when it is missing.
+# Both create .venv/ from the pinned versions in requirements.lock when it is missing, and
+# install both packages into it in editable mode (console scripts in .venv/bin).
 
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.ppc-installed
-PKG_SOURCES := $(shell find ppc_controller_pkg ppc_sim_pkg -name '*.py' -o -name '*.urdf' -o -name 'package.xml' -o -name 'setup.cfg' 2>/dev/null)
+PKG_META := $(wildcard ppc_*/setup.py ppc_*/setup.cfg ppc_*/package.xml)
 
 CASE ?= t1
 DURATION ?= 10
@@ -15,10 +16,10 @@ OUT ?= runs/demo
 
 venv: $(STAMP)
 
-$(STAMP): requirements.lock $(PKG_SOURCES)
+$(STAMP): requirements.lock $(PKG_META)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation ./ppc_controller_pkg ./ppc_sim_pkg
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e ./ppc_controller_pkg -e ./ppc_sim_pkg
 	@touch $(STAMP)
 
 demo: $(STAMP)
