@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "controller_node = ppc_controller_pkg.controller_node:main",
+            "ppc-check = ppc_controller_pkg.check:main",
         ],
     },
 )

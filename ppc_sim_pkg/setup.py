@@ -23,6 +23,9 @@ setup(
         "console_scripts": [
             "sim_node = ppc_sim_pkg.sim_node:main",
             "ppc-simulate = ppc_sim_pkg.simulate:main",
+            "recorder = ppc_sim_pkg.recorder:main",
+            "ppc-record = ppc_sim_pkg.recorder:main",
+            "ppc-analyze = ppc_sim_pkg.analyze:main",
         ],
     },
 )
