@@ -86,6 +86,46 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
 
 PARAMETER_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
 
+NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec("base_frame", "base_link", "string",
+                  "Frame of the goal and of the task space; a goal in another frame is rejected.",
+                  read_only=True),
+    ParameterSpec("ee_frame", "ee_link", "string",
+                  "The URDF frame whose position is regulated.", read_only=True),
+    ParameterSpec("joint_names", ["joint_1", "joint_2", "joint_3"], "string_array",
+                  "Joints in command order; joint states are matched by these names, a state "
+                  "missing one is rejected.", read_only=True),
+    ParameterSpec("robot_description_file", "", "string",
+                  "URDF of the arm; empty = the one shipped in ppc_controller_pkg.", read_only=True),
+    ParameterSpec("state_timeout", 0.1, "double",
+                  "With no joint state for this long [s] the controller stops commanding and "
+                  "says so; it resumes when states return.", 1e-3, 60.0),
+    ParameterSpec("strict_feasibility", False, "bool",
+                  "Refuse a parameter set that the sampled-data check finds unable to hold its "
+                  "funnel at the state rate (default: accept it with a warning)."),
+)
+"""Parameters of the controller node that are not part of the control law's configuration."""
+
+NODE_PARAMETER_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in NODE_PARAMETERS}
+
+
+def split_parameters(section: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split a ``ppc_controller`` params section into (law parameters, node parameters).
+
+    Raises:
+        ParameterError: for a name that is neither.
+    """
+    law: dict[str, Any] = {}
+    node: dict[str, Any] = {}
+    for name, value in section.items():
+        if name in PARAMETER_SPECS:
+            law[name] = value
+        elif name in NODE_PARAMETER_SPECS or name == "use_sim_time":
+            node[name] = value
+        else:
+            raise ParameterError(f"unknown controller parameter {name!r}")
+    return law, node
+
 
 def _as_float(name: str, value: Any) -> float:
     """``value`` as a finite float; integers are accepted as doubles, NaN and inf refused."""

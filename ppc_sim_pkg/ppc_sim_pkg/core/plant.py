@@ -102,3 +102,45 @@ class Plant:
                 q = q + h * v
             t = t + h
         return PlantState(q=q, v=v, t=state.t + period)
+
+
+class SampledPlant:
+    """The sampled loop's plant side, shared by the sim node and ``ppc-simulate``.
+
+    Step k publishes the state at t_k = k * period_ns (integer nanoseconds, see
+    :mod:`ppc_controller_pkg.core.clock`), then :meth:`advance` integrates [t_k, t_k+1] with
+    the torque that answers that state held (zero-order hold). Using this one class on both
+    sides is what makes a lockstep run and an offline run bit-identical.
+    """
+
+    def __init__(self, plant: Plant, q0: FloatArray, v0: FloatArray, period_ns: int):
+        if period_ns <= 0:
+            raise ValueError(f"period_ns={period_ns} must be > 0")
+        self.plant = plant
+        self.period_ns = int(period_ns)
+        self._q0 = np.array(q0, dtype=float)
+        self._v0 = np.array(v0, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the initial state at t = 0."""
+        self.k = 0
+        self.q = self._q0.copy()
+        self.v = self._v0.copy()
+        self.applied = np.zeros_like(self.q)
+
+    @property
+    def t_ns(self) -> int:
+        """Simulated time of the current state [ns]."""
+        return self.k * self.period_ns
+
+    def advance(self, tau: FloatArray) -> None:
+        """Integrate one period with ``tau`` [N m] held; the state is then at step k + 1."""
+        from ppc_controller_pkg.core.clock import ns_to_seconds
+
+        tau = np.asarray(tau, dtype=float)
+        state = PlantState(self.q, self.v, ns_to_seconds(self.t_ns))
+        new = self.plant.advance(state, tau, self.period_ns * 1e-9)
+        self.applied = self.plant.applied_torque(tau)
+        self.q, self.v = new.q, new.v
+        self.k += 1
