@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +26,7 @@ DEFAULT_BASE_FRAME = "base_link"
 
 def default_urdf_path() -> Path:
     """The URDF shipped with the package (``ppc_controller_pkg/urdf/ppc_arm.urdf``)."""
-    return Path(str(resources.files("ppc_controller_pkg") / "urdf" / "ppc_arm.urdf"))
+    return Path(__file__).resolve().parent.parent / "urdf" / "ppc_arm.urdf"
 
 
 @dataclass(frozen=True)
