@@ -25,13 +25,15 @@ error re-enters the funnel the flag clears, and a later exit is a new event.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .controller_config import ControllerConfig
-from .errors import GoalRejected, ParameterError
+from .errors import GoalRejected, ParameterError, StateRejected
 from .funnel import PerformanceFunnel
 from .transformation import ErrorTransformation, branch_from_initial_error, interval, make_transformation
 
@@ -79,6 +81,55 @@ class _Goal:
     upper_n: FloatArray
 
 
+class _Axis(NamedTuple):
+    """The constants of one task axis for the current goal and parameter set (plain floats)."""
+
+    goal: float  # X_d,i [m]
+    ref: float  # X_ref,i [m], the position at the last goal change
+    branch: float  # +1 or -1, eq. (7)
+    m: float  # M on this axis
+    lower: float  # bounds of e_i / rho, eq. (7)
+    upper: float
+    lower_c: float  # the bounds moved clamp_margin of the width inside (bound policy)
+    upper_c: float
+    kp: float
+    kv: float
+    ki: float
+
+
+class _Terms(NamedTuple):
+    """Eq. (11) at one sample, before the torque limits, as plain floats."""
+
+    tau: FloatArray
+    rho: float
+    error: list[float]
+    lower: list[float]
+    upper: list[float]
+    epsilon: list[float]
+    violated: list[bool]
+    clamped: bool
+    margin: float
+
+
+def _axis_label(axis: int, size: int) -> str:
+    return "xyz"[axis] if size == 3 else str(axis)
+
+
+def _vector(name: str, value: ArrayLike, size: int) -> list[float]:
+    """``value`` as ``size`` finite floats.
+
+    Raises:
+        StateRejected: wrong shape, or a NaN or infinite entry.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (size,):
+        raise StateRejected(f"{name} has shape {arr.shape}, must be ({size},)")
+    out: list[float] = arr.tolist()
+    if not all(map(math.isfinite, out)):
+        raise StateRejected(f"{name}={out} must be finite")
+    return out
+
+
 @dataclass
 class PrescribedPerformanceLaw:
     """The law of eq. (11) with its integral state. Step it with explicit ``t`` and ``dt``.
@@ -96,12 +147,13 @@ class PrescribedPerformanceLaw:
     def __post_init__(self) -> None:
         self._apply_config(self.config)
         self._goal: _Goal | None = None
+        self._axes: tuple[_Axis, ...] = ()
         self._x_ref = np.zeros(0)
-        self.w = np.zeros(0)
-        self._violated = np.zeros(0, dtype=bool)
-        self._tau_prev: FloatArray | None = None
-        self._last_normalised: FloatArray | None = None
-        self._last_t: float | None = None
+        self.w: FloatArray = np.zeros(0)
+        self._violated: list[bool] = []
+        self._tau_prev: list[float] | None = None
+        self._last_e: list[float] = []
+        self._last_t = 0.0
 
     def _apply_config(self, config: ControllerConfig) -> None:
         self.config = config
@@ -111,6 +163,20 @@ class PrescribedPerformanceLaw:
         self._kv = np.asarray(config.kv, dtype=float)
         self._ki = np.asarray(config.ki, dtype=float)
         self._torque_limit = np.asarray(config.torque_limit, dtype=float)
+        self._limits: tuple[float, ...] | None = (
+            tuple(config.torque_limit) if any(v > 0.0 for v in config.torque_limit) else None)
+
+    def _make_axes(self, goal: _Goal) -> tuple[_Axis, ...]:
+        config = self.config
+        axes = []
+        for i in range(goal.x_goal.size):
+            lo, hi = float(goal.lower_n[i]), float(goal.upper_n[i])
+            delta = config.clamp_margin * (hi - lo)
+            axes.append(_Axis(goal=float(goal.x_goal[i]), ref=float(self._x_ref[i]),
+                              branch=float(goal.branch[i]), m=float(goal.m_axis[i]),
+                              lower=lo, upper=hi, lower_c=lo + delta, upper_c=hi - delta,
+                              kp=config.kp[i], kv=config.kv[i], ki=config.ki[i]))
+        return tuple(axes)
 
     # --- goal -----------------------------------------------------------------------------
     @property
@@ -138,7 +204,7 @@ class PrescribedPerformanceLaw:
             m_axis[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
         return m_axis
 
-    def set_goal(self, t: float, x_goal: FloatArray, x_now: FloatArray) -> None:
+    def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike) -> None:
         """Restart the funnel at ``t`` toward ``x_goal`` from the position ``x_now``.
 
         The branch of eq. (7) is picked per axis from e(0) = x_now - x_goal. With M = 0, an
@@ -147,166 +213,252 @@ class PrescribedPerformanceLaw:
         of the integral is kept.
 
         Raises:
-            GoalRejected: non-finite values, or |e_i(0)| >= rho_0 on some axis. Nothing changes.
+            GoalRejected: non-finite values, a wrong length, |e_i(0)| >= rho_0 on some axis,
+                or a start on a bound of (4)/(5) (M = 0 with zero_error_fraction = 0 and
+                e_i(0) = 0). Nothing changes then: the previous goal stays in use.
         """
-        x_goal = np.array(x_goal, dtype=float)
-        x_now = np.array(x_now, dtype=float)
-        if x_goal.shape != x_now.shape or not np.all(np.isfinite(x_goal)):
-            raise GoalRejected(f"goal {x_goal.tolist()} must be {x_now.size} finite numbers")
-        if not np.all(np.isfinite(x_now)):
-            raise GoalRejected(f"current position {x_now.tolist()} is not finite")
+        size = len(self.config.kp)
+        try:
+            x_goal = np.array(x_goal, dtype=float)
+            x_now = np.array(x_now, dtype=float)
+        except (TypeError, ValueError):
+            raise GoalRejected(f"goal {x_goal!r} and position {x_now!r} must be numbers") from None
+        if x_goal.shape != (size,) or not np.all(np.isfinite(x_goal)):
+            raise GoalRejected(f"goal {x_goal.tolist()} must be {size} finite numbers")
+        if x_now.shape != (size,) or not np.all(np.isfinite(x_now)):
+            raise GoalRejected(f"current position {x_now.tolist()} must be {size} finite numbers")
+        if not math.isfinite(t):
+            raise GoalRejected(f"goal time t={t} must be finite")
+        rho_0 = self.config.rho_0
         e0 = x_now - x_goal
-        too_far = np.abs(e0) >= self.config.rho_0
+        too_far = np.abs(e0) >= rho_0
         if np.any(too_far):
             axis = int(np.argmax(too_far))
             raise GoalRejected(
-                f"|e_{'xyz'[axis] if e0.size == 3 else axis}(0)|={abs(e0[axis]):.6g} m must be < "
-                f"rho_0={self.config.rho_0} m: the funnel cannot admit this goal from here")
-        integral_now = self.integral(x_now)
+                f"|e_{_axis_label(axis, size)}(0)|={abs(e0[axis]):.6g} m must be < "
+                f"rho_0={rho_0} m: the funnel cannot admit this goal from here")
         branch = branch_from_initial_error(e0)
         m_axis = self._axis_m(e0, self.config)
         lower_n, upper_n = interval(branch, m_axis)
+        start = e0 / rho_0
+        on_bound = ~((start > lower_n) & (start < upper_n))
+        if np.any(on_bound):
+            axis = int(np.argmax(on_bound))
+            raise GoalRejected(
+                f"e_{_axis_label(axis, size)}(0)={e0[axis]:.6g} m lies on a bound of the M=0 funnel "
+                f"(zero_error_fraction={self.config.zero_error_fraction}); set "
+                f"zero_error_fraction > 0 or M > 0")
+        integral_now = self.integral(x_now)
         self._goal = _Goal(x_goal=x_goal, t0=float(t), e0=e0, branch=branch, m_axis=m_axis,
                            lower_n=lower_n, upper_n=upper_n)
         self._x_ref = x_now.copy()
         self.w = integral_now
-        self._violated = np.zeros(x_goal.shape, dtype=bool)
-        self._last_normalised = e0 / self.config.rho_0
+        self._axes = self._make_axes(self._goal)
+        self._violated = [False] * size
+        self._last_e = e0.tolist()
+        self._last_t = float(t)
 
-    def integral(self, x: FloatArray) -> FloatArray:
+    def integral(self, x: ArrayLike) -> FloatArray:
         """I = integral_0^t y dt (eq. 11) at position ``x``: (x - X_ref) + w."""
         if self.w.size == 0:
             return np.zeros(np.shape(x))
-        return (np.asarray(x) - self._x_ref) + self.w
+        out: FloatArray = (np.asarray(x, dtype=float) - self._x_ref) + self.w
+        return out
 
     # --- reconfiguration ------------------------------------------------------------------
     def reconfigure(self, config: ControllerConfig) -> None:
         """Take a new validated parameter set at the next cycle.
 
+        The integral keeps its value; the goal, its start time and its branches are kept.
+
         Raises:
-            ParameterError: when, with a goal active, the current error would lie outside
-                the new funnel (that set would start in violation). Nothing changes then.
+            ParameterError: when, with a goal active, the error of the last sample (or the
+                start error, before the first step) would lie on or outside the new funnel
+                at that time (that set would start in violation). Nothing changes then.
         """
         goal = self._goal
-        if goal is not None and self._last_t is not None and self._last_normalised is not None:
-            tf = self._last_t - goal.t0
-            e = self._last_normalised * self.funnel.rho(tf)
-            m_axis = self._axis_m(goal.e0, config)
-            lower_n, upper_n = interval(goal.branch, m_axis)
-            rho_new = config.funnel.rho(tf)
-            xn = e / rho_new
-            inside = (xn > lower_n) & (xn < upper_n)
-            if not np.all(inside):
-                axis = int(np.argmin(inside))
-                raise ParameterError(
-                    f"with these parameters the current error e_{'xyz'[axis]}={e[axis]:.6g} m "
-                    f"is outside the funnel ({lower_n[axis] * rho_new:.6g}, "
-                    f"{upper_n[axis] * rho_new:.6g}) m; refused")
+        if goal is None:
             self._apply_config(config)
-            goal.m_axis, goal.lower_n, goal.upper_n = m_axis, lower_n, upper_n
-        else:
-            self._apply_config(config)
+            return
+        tf = self._last_t - goal.t0
+        e = np.array(self._last_e)
+        m_axis = self._axis_m(goal.e0, config)
+        lower_n, upper_n = interval(goal.branch, m_axis)
+        rho_new = config.funnel.rho(tf)
+        xn = e / rho_new
+        inside = (xn > lower_n) & (xn < upper_n)
+        if not np.all(inside):
+            axis = int(np.argmin(inside))
+            raise ParameterError(
+                f"with these parameters the current error e_{_axis_label(axis, e.size)}="
+                f"{e[axis]:.6g} m is outside the funnel ({lower_n[axis] * rho_new:.6g}, "
+                f"{upper_n[axis] * rho_new:.6g}) m at t={self._last_t:.6g} s; refused")
+        self._apply_config(config)
+        goal.m_axis, goal.lower_n, goal.upper_n = m_axis, lower_n, upper_n
+        self._axes = self._make_axes(goal)
 
     # --- the law --------------------------------------------------------------------------
     def k_gain(self, t: float) -> float:
         """k(t) = -rho_dot/rho + beta (eq. 14), t absolute."""
-        assert self._goal is not None
-        tf = t - self._goal.t0
-        return -self.funnel.rho_dot(tf) / self.funnel.rho(tf) + self.config.beta
+        if self._goal is None:
+            raise GoalRejected("no goal: call set_goal() first")
+        rho, rho_dot = self.funnel.rho_and_rate(t - self._goal.t0)
+        return -rho_dot / rho + self.config.beta
 
-    def integral_rate(self, t: float, x: FloatArray) -> FloatArray:
+    def integral_rate(self, t: float, x: ArrayLike) -> FloatArray:
         """dw/dt = k(t) e_X: the part of y (eq. 13) that is integrated numerically."""
-        assert self._goal is not None
-        return self.k_gain(t) * (np.asarray(x) - self._goal.x_goal)
+        if self._goal is None:
+            raise GoalRejected("no goal: call set_goal() first")
+        out: FloatArray = self.k_gain(t) * (np.asarray(x, dtype=float) - self._goal.x_goal)
+        return out
 
-    def evaluate(self, t: float, x: FloatArray, xdot: FloatArray, jacobian: FloatArray,
-                 w: FloatArray | None = None) -> LawOutput:
+    def _terms(self, t: float, rho: float, xs: list[float], vs: list[float], ws: list[float],
+               jacobian: ArrayLike) -> _Terms:
+        """Eq. (11) with the bound policy, axis by axis in plain floats (the hot path)."""
+        pair = self.transformation.value_and_derivative_scalar
+        k_eps = self.config.k_eps
+        error, lower, upper, epsilon, force = [], [], [], [], []
+        violated: list[bool] = []
+        clamped = False
+        margin = math.inf
+        for ax, xi, vi, wi in zip(self._axes, xs, vs, ws, strict=True):
+            e = xi - ax.goal
+            xn = e / rho
+            violated.append(not ax.lower < xn < ax.upper)
+            if xn < ax.lower_c:
+                xc, clamped = ax.lower_c, True
+            elif xn > ax.upper_c:
+                xc, clamped = ax.upper_c, True
+            else:
+                xc = xn
+            eps, slope = pair(xc, ax.branch, ax.m)
+            dtx = slope / rho  # eq. (12)
+            integral = (xi - ax.ref) + wi
+            force.append(-(ax.kp * e + ax.kv * vi + ax.ki * integral + k_eps * dtx * eps))
+            lo, hi = ax.lower * rho, ax.upper * rho
+            margin = min(margin, e - lo, hi - e)
+            error.append(e)
+            lower.append(lo)
+            upper.append(hi)
+            epsilon.append(eps)
+        jac = np.asarray(jacobian, dtype=float)
+        if jac.ndim != 2 or jac.shape[0] != len(force):
+            raise StateRejected(f"jacobian has shape {jac.shape}, must be ({len(force)}, n)")
+        tau: FloatArray = jac.T.dot(np.array(force))
+        if not all(map(math.isfinite, tau.tolist())):
+            raise StateRejected(f"torque {tau.tolist()} is not finite: the jacobian "
+                                f"{jac.tolist()} must be finite")
+        return _Terms(tau, rho, error, lower, upper, epsilon, violated, clamped, margin)
+
+    def _output(self, t: float, terms: _Terms, tau: FloatArray, *, torque_limited: bool,
+                rate_limited: bool) -> LawOutput:
+        return LawOutput(t=t, tau=tau, rho=terms.rho, error=np.array(terms.error),
+                         lower=np.array(terms.lower), upper=np.array(terms.upper),
+                         epsilon=np.array(terms.epsilon), margin=terms.margin,
+                         violated=np.array(terms.violated, dtype=bool), clamped=terms.clamped,
+                         torque_limited=torque_limited, rate_limited=rate_limited,
+                         violation_count=len(self.violation_events))
+
+    def evaluate(self, t: float, x: ArrayLike, xdot: ArrayLike, jacobian: ArrayLike,
+                 w: ArrayLike | None = None) -> LawOutput:
         """Eq. (11) at time ``t`` with integral state ``w`` (default: the law's own).
 
         Pure: changes no state. Torque limits are not applied here (see :meth:`step`).
+
+        Raises:
+            GoalRejected: no goal yet.
+            StateRejected: a non-finite or wrongly shaped x, xdot, w or jacobian.
         """
         goal = self._goal
         if goal is None:
             raise GoalRejected("no goal: call set_goal() first")
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(xdot))):
-            raise ValueError(f"non-finite state x={np.asarray(x).tolist()} xdot={np.asarray(xdot).tolist()}")
-        w_used = self.w if w is None else w
-        tf = t - goal.t0
-        funnel = self.funnel
-        rho = funnel.rho(tf)
-        e = x - goal.x_goal
-        xn = e / rho
-        lo, hi = goal.lower_n, goal.upper_n
-        violated = ~((xn > lo) & (xn < hi))
-        delta = self.config.clamp_margin * (hi - lo)
-        xc = np.minimum(np.maximum(xn, lo + delta), hi - delta)
-        clamped = bool(np.any(xc != xn))
-        tr = self.transformation
-        eps = tr.value(xc, goal.branch, goal.m_axis)
-        dtx = tr.derivative(xc, goal.branch, goal.m_axis) / rho
-        integral = (x - self._x_ref) + w_used
-        force = -(self._kp * e + self._kv * xdot + self._ki * integral
-                  + self.config.k_eps * dtx * eps)
-        tau = jacobian.T @ force
-        lower = lo * rho
-        upper = hi * rho
-        margin = float(np.min(np.minimum(e - lower, upper - e)))
-        return LawOutput(t=t, tau=tau, rho=rho, error=e, lower=lower, upper=upper, epsilon=eps,
-                         margin=margin, violated=violated, clamped=clamped, torque_limited=False,
-                         rate_limited=False, violation_count=len(self.violation_events))
+        if not math.isfinite(t):
+            raise StateRejected(f"t={t} must be finite")
+        size = len(self._axes)
+        xs, vs = _vector("x", x, size), _vector("xdot", xdot, size)
+        ws = self.w.tolist() if w is None else _vector("w", w, size)
+        terms = self._terms(t, self.funnel.rho(t - goal.t0), xs, vs, ws, jacobian)
+        return self._output(t, terms, terms.tau, torque_limited=False, rate_limited=False)
 
-    def step(self, t: float, dt: float, x: FloatArray, xdot: FloatArray,
-             jacobian: FloatArray) -> LawOutput:
+    def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
+             jacobian: ArrayLike) -> LawOutput:
         """One sampled cycle: advance the integral by ``dt`` [s] to ``t``, then eq. (11).
 
         ``dt`` is the time since the previous step (0 on the first one after a goal); the
         integral is advanced with the rectangle rule on the current sample,
         ``w += k(t) e(t) dt``. Then the torque and rate limits, if set, are applied, and
         violations are bookkept.
+
+        Raises:
+            GoalRejected: no goal yet.
+            StateRejected: non-finite t or dt, dt < 0, a non-finite or wrongly shaped state.
+                Nothing changes then.
+            ParameterError: a torque_limit whose length is not the joint count.
         """
-        if self._goal is None:
+        goal = self._goal
+        if goal is None:
             raise GoalRejected("no goal: call set_goal() first")
-        if dt < 0.0:
-            raise ValueError(f"dt={dt} must be >= 0")
-        x = np.asarray(x, dtype=float)
+        if not (math.isfinite(t) and math.isfinite(dt) and dt >= 0.0):
+            raise StateRejected(f"t={t} must be finite and dt={dt} finite and >= 0")
+        axes = self._axes
+        xs, vs = _vector("x", x, len(axes)), _vector("xdot", xdot, len(axes))
+        rho, rho_dot = self.funnel.rho_and_rate(t - goal.t0)
+        ws: list[float] = self.w.tolist()
         if dt > 0.0:
-            self.w = self.w + self.integral_rate(t, x) * dt
-        out = self.evaluate(t, x, np.asarray(xdot, dtype=float), np.asarray(jacobian, dtype=float))
-        tau = out.tau
+            k = -rho_dot / rho + self.config.beta  # eq. (14)
+            ws = [wi + k * (xi - ax.goal) * dt for wi, xi, ax in zip(ws, xs, axes, strict=True)]
+        terms = self._terms(t, rho, xs, vs, ws, jacobian)
+        tau = terms.tau
+        tau_list: list[float] = tau.tolist()
         torque_limited = rate_limited = False
-        lim = self._torque_limit
-        if lim.size == tau.size and np.any(lim > 0.0):
-            bound = np.where(lim > 0.0, lim, np.inf)
-            limited = np.clip(tau, -bound, bound)
-            torque_limited = bool(np.any(limited != tau))
-            tau = limited
+        limits = self._limits
+        if limits is not None:
+            if len(limits) != len(tau_list):
+                raise ParameterError(f"torque_limit has {len(limits)} entries, the arm has "
+                                     f"{len(tau_list)} joints")
+            for j, bound in enumerate(limits):
+                if bound > 0.0:
+                    if tau_list[j] > bound:
+                        tau_list[j], torque_limited = bound, True
+                    elif tau_list[j] < -bound:
+                        tau_list[j], torque_limited = -bound, True
         rate = self.config.torque_rate_limit
-        if rate > 0.0 and self._tau_prev is not None and dt > 0.0:
+        prev = self._tau_prev
+        if rate > 0.0 and prev is not None and dt > 0.0 and len(prev) == len(tau_list):
             step_max = rate * dt
-            limited = np.clip(tau, self._tau_prev - step_max, self._tau_prev + step_max)
-            rate_limited = bool(np.any(limited != tau))
-            tau = limited
-        self._tau_prev = tau
-        self.record(out)
-        self._last_t = t
-        return LawOutput(t=out.t, tau=tau, rho=out.rho, error=out.error, lower=out.lower,
-                         upper=out.upper, epsilon=out.epsilon, margin=out.margin,
-                         violated=out.violated, clamped=out.clamped,
-                         torque_limited=torque_limited, rate_limited=rate_limited,
-                         violation_count=len(self.violation_events))
+            for j, previous in enumerate(prev):
+                lo, hi = previous - step_max, previous + step_max
+                if tau_list[j] < lo:
+                    tau_list[j], rate_limited = lo, True
+                elif tau_list[j] > hi:
+                    tau_list[j], rate_limited = hi, True
+        if torque_limited or rate_limited:
+            tau = np.array(tau_list)
+        if dt > 0.0:  # the state changes only once every check has passed
+            self.w = np.array(ws)
+        self._tau_prev = tau_list
+        self._bookkeep(t, terms.violated, terms.error, terms.lower, terms.upper)
+        return self._output(t, terms, tau, torque_limited=torque_limited,
+                            rate_limited=rate_limited)
 
     def record(self, out: LawOutput) -> list[ViolationEvent]:
         """Bookkeep the violations of a sample: an event for each axis entering violation."""
-        assert self._goal is not None
-        new = out.violated & ~self._violated
-        events = []
-        for axis in np.flatnonzero(new):
-            bound = out.upper[axis] if out.error[axis] > 0.5 * (out.upper[axis] + out.lower[axis]) \
-                else out.lower[axis]
-            events.append(ViolationEvent(t=out.t, axis=int(axis), error=float(out.error[axis]),
-                                         bound=float(bound)))
-        self.violation_events.extend(events)
-        self._violated = out.violated.copy()
-        self._last_normalised = out.error / out.rho
-        self._last_t = out.t
+        if self._goal is None:
+            raise GoalRejected("no goal: call set_goal() first")
+        return self._bookkeep(out.t, out.violated.tolist(), out.error.tolist(),
+                              out.lower.tolist(), out.upper.tolist())
+
+    def _bookkeep(self, t: float, violated: list[bool], error: list[float], lower: list[float],
+                  upper: list[float]) -> list[ViolationEvent]:
+        events: list[ViolationEvent] = []
+        if True in violated:
+            for axis, (now, before) in enumerate(zip(violated, self._violated, strict=True)):
+                if now and not before:
+                    e, lo, hi = error[axis], lower[axis], upper[axis]
+                    bound = hi if e > 0.5 * (hi + lo) else lo
+                    events.append(ViolationEvent(t=t, axis=axis, error=e, bound=bound))
+            self.violation_events.extend(events)
+        self._violated = violated
+        self._last_e = error
+        self._last_t = t
         return events

@@ -13,8 +13,9 @@ rho_inf raised from 1e-4 m to 1e-2 m so that a 1 kHz sampled loop holds the funn
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any
 
 from .errors import ParameterError
 from .funnel import PerformanceFunnel
@@ -161,7 +162,7 @@ class ControllerConfig:
     beta: float = 0.0
     rho_0: float = 0.2
     rho_inf: float = 0.01
-    l: float = 2.0
+    l: float = 2.0  # noqa: E741 - the paper's name for the decay rate (eq. 8)
     m: float = 0.0
     zero_error_fraction: float = 0.05
     clamp_margin: float = 1e-3
@@ -181,9 +182,9 @@ class ControllerConfig:
 
     @classmethod
     def from_parameters(
-        cls, values: Mapping[str, Any], *, base: "ControllerConfig | None" = None,
+        cls, values: Mapping[str, Any], *, base: ControllerConfig | None = None,
         joint_count: int | None = None,
-    ) -> "ControllerConfig":
+    ) -> ControllerConfig:
         """Validate a mapping of ROS parameter names to values on top of ``base`` (or defaults).
 
         Unknown names are refused; integers are taken as doubles; NaN and inf are refused.
@@ -261,11 +262,12 @@ class ControllerConfig:
 
 def _check_range(spec: ParameterSpec, value: Any) -> None:
     items = value if isinstance(value, tuple) else (value,)
-    for v in items:
+    for i, v in enumerate(items):
+        label = f"{spec.name}[{i}]" if isinstance(value, tuple) else spec.name
         if spec.minimum is not None and v < spec.minimum:
-            raise ParameterError(f"{spec.name}={v} must be >= {spec.minimum}")
+            raise ParameterError(f"{label}={v} must be >= {spec.minimum}")
         if spec.maximum is not None and v > spec.maximum:
-            raise ParameterError(f"{spec.name}={v} must be <= {spec.maximum}")
+            raise ParameterError(f"{label}={v} must be <= {spec.maximum}")
 
 
 def config_field_names() -> tuple[str, ...]:

@@ -33,7 +33,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .control_law import LawOutput
 
@@ -65,27 +65,30 @@ def size(m: int = 3) -> int:
     return sum(m if per_axis else 1 for _, per_axis in FIELDS)
 
 
-def encode(out: LawOutput, *, t_goal: float, goal: FloatArray, feasible: bool | None) -> list[float]:
-    """The diagnostics array of one law evaluation."""
+def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None) -> list[float]:
+    """The diagnostics array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
+
+    Raises:
+        ValueError: when ``goal`` does not have one entry per task axis.
+    """
     m = out.error.size
-    data = np.empty(size(m))
-    s = field_slices(m)
-    data[s["t"]] = out.t
-    data[s["t_goal"]] = t_goal
-    data[s["rho"]] = out.rho
-    data[s["error"]] = out.error
-    data[s["lower"]] = out.lower
-    data[s["upper"]] = out.upper
-    data[s["epsilon"]] = out.epsilon
-    data[s["margin"]] = out.margin
-    data[s["violation_count"]] = out.violation_count
-    data[s["violated"]] = out.violated
-    data[s["clamped"]] = float(out.clamped)
-    data[s["torque_limited"]] = float(out.torque_limited)
-    data[s["rate_limited"]] = float(out.rate_limited)
-    data[s["feasible"]] = math.nan if feasible is None else float(feasible)
-    data[s["goal"]] = goal
-    return data.tolist()
+    goal_values = np.asarray(goal, dtype=float).ravel().tolist()
+    if len(goal_values) != m:
+        raise ValueError(f"goal has {len(goal_values)} entries, the task has {m} axes")
+    data: list[float] = [float(out.t), float(t_goal), float(out.rho)]
+    data += out.error.tolist()
+    data += out.lower.tolist()
+    data += out.upper.tolist()
+    data += out.epsilon.tolist()
+    data.append(float(out.margin))
+    data.append(float(out.violation_count))
+    data += [1.0 if v else 0.0 for v in out.violated.tolist()]
+    data.append(1.0 if out.clamped else 0.0)
+    data.append(1.0 if out.torque_limited else 0.0)
+    data.append(1.0 if out.rate_limited else 0.0)
+    data.append(math.nan if feasible is None else (1.0 if feasible else 0.0))
+    data += goal_values
+    return data
 
 
 @dataclass(frozen=True)
@@ -109,7 +112,7 @@ class FunnelSample:
     goal: FloatArray
 
 
-def decode(data: "list[float] | FloatArray", m: int = 3) -> FunnelSample:
+def decode(data: list[float] | FloatArray, m: int = 3) -> FunnelSample:
     """Decode one diagnostics array (see the table above).
 
     Raises:

@@ -19,3 +19,7 @@ class GoalRejected(PpcError, ValueError):
 
 class ModelError(PpcError):
     """The robot model cannot answer (URDF not found, unknown frame, IK without a solution)."""
+
+
+class StateRejected(PpcError, ValueError):
+    """A state, time or Jacobian handed to the law that it cannot use (non-finite, wrong shape)."""

@@ -29,7 +29,7 @@ class PerformanceFunnel:
 
     rho_0: float
     rho_inf: float
-    l: float
+    l: float  # noqa: E741 - the paper's name for the decay rate (eq. 8)
 
     def __post_init__(self) -> None:
         for name in ("rho_0", "rho_inf", "l"):
@@ -55,8 +55,25 @@ class PerformanceFunnel:
             return 0.0
         return -self.l * (self.rho_0 - self.rho_inf) * math.exp(-self.l * t)
 
+    def rho_and_rate(self, t: float) -> tuple[float, float]:
+        """(rho(t) [m], rho_dot(t) [m/s]) with one exponential: the law's per-cycle call.
+
+        Equal, bit for bit, to ``(rho(t), rho_dot(t))``.
+        """
+        if t <= 0.0:
+            return self.rho_0, (0.0 if t < 0.0 else -self.l * (self.rho_0 - self.rho_inf))
+        decay = math.exp(-self.l * t)
+        span = self.rho_0 - self.rho_inf
+        return span * decay + self.rho_inf, -self.l * span * decay
+
     def time_to_reach(self, rho: float) -> float:
-        """The time [s] at which rho(t) falls to ``rho``; 0 above rho_0, inf at or below rho_inf."""
+        """The time [s] at which rho(t) falls to ``rho``; 0 above rho_0, inf at or below rho_inf.
+
+        Raises:
+            ParameterError: when ``rho`` is NaN.
+        """
+        if math.isnan(rho):
+            raise ParameterError(f"rho={rho} must be a number to find the time rho(t) reaches it")
         if rho >= self.rho_0:
             return 0.0
         if rho <= self.rho_inf:

@@ -14,11 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from .errors import GoalRejected, ModelError
+from .errors import GoalRejected, ModelError, StateRejected
 
 FloatArray = NDArray[np.float64]
+
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 DEFAULT_EE_FRAME = "ee_link"
 DEFAULT_BASE_FRAME = "base_link"
@@ -65,53 +67,82 @@ class RobotModel:
         frame = self.model.frames[self._ee_id]
         self._l3 = float(np.linalg.norm(frame.placement.translation))
 
+    def _joints(self, name: str, value: ArrayLike) -> FloatArray:
+        """``value`` as one finite float per joint.
+
+        Raises:
+            StateRejected: a wrong length, a NaN or an infinite entry.
+        """
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (self.nv,):
+            raise StateRejected(f"{name} has shape {arr.shape}, must be ({self.nv},): one per joint")
+        if not all(map(math.isfinite, arr.tolist())):
+            raise StateRejected(f"{name}={arr.tolist()} must be finite")
+        return arr
+
     # --- dynamics (eq. 1): H(q) qdd + C(q, qd) qd + g(q) = u -------------------------------
-    def mass_matrix(self, q: FloatArray) -> FloatArray:
+    # Every method below checks its inputs (one finite entry per joint, else StateRejected)
+    # except forward_dynamics, the plant's inner call, which only Pinocchio checks.
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
         """H(q): the symmetric positive definite joint-space inertia [kg m^2]."""
-        h = pin.crba(self.model, self.data, q)
-        return np.triu(h) + np.triu(h, 1).T
+        h = pin.crba(self.model, self.data, self._joints("q", q))
+        full: FloatArray = np.triu(h) + np.triu(h, 1).T  # crba fills the upper triangle
+        return full
 
-    def coriolis_matrix(self, q: FloatArray, qdot: FloatArray) -> FloatArray:
+    def coriolis_matrix(self, q: ArrayLike, qdot: ArrayLike) -> FloatArray:
         """C(q, qdot) with Hdot - 2C skew-symmetric (Pinocchio's Christoffel form)."""
-        return np.array(pin.computeCoriolisMatrix(self.model, self.data, q, qdot))
+        return np.array(pin.computeCoriolisMatrix(
+            self.model, self.data, self._joints("q", q), self._joints("qdot", qdot)))
 
-    def gravity(self, q: FloatArray) -> FloatArray:
+    def gravity(self, q: ArrayLike) -> FloatArray:
         """g(q) = dU/dq [N m]."""
-        return np.array(pin.computeGeneralizedGravity(self.model, self.data, q))
+        return np.array(pin.computeGeneralizedGravity(self.model, self.data, self._joints("q", q)))
 
-    def potential_energy(self, q: FloatArray) -> float:
+    def potential_energy(self, q: ArrayLike) -> float:
         """U(q) [J] due to gravity."""
-        return float(pin.computePotentialEnergy(self.model, self.data, q))
+        return float(pin.computePotentialEnergy(self.model, self.data, self._joints("q", q)))
 
     def forward_dynamics(self, q: FloatArray, qdot: FloatArray, tau: FloatArray) -> FloatArray:
-        """qddot = H^-1 (tau - C qdot - g) by the articulated-body algorithm [rad/s^2]."""
-        return pin.aba(self.model, self.data, q, qdot, tau)
+        """qddot = H^-1 (tau - C qdot - g) by the articulated-body algorithm [rad/s^2].
+
+        The plant's hot path: Pinocchio refuses a wrong length (ValueError); a NaN input
+        gives a NaN result (the plant refuses NaN torques before calling this).
+        """
+        qddot: FloatArray = pin.aba(self.model, self.data, q, qdot, tau)
+        return qddot
 
     # --- kinematics ---------------------------------------------------------------------
-    def ee_position(self, q: FloatArray) -> FloatArray:
+    def ee_position(self, q: ArrayLike) -> FloatArray:
         """X = f(q): the position of ``ee_frame`` in base_link [m]."""
-        pin.framesForwardKinematics(self.model, self.data, q)
+        pin.framesForwardKinematics(self.model, self.data, self._joints("q", q))
         return np.array(self.data.oMf[self._ee_id].translation)
 
-    def ee_jacobian(self, q: FloatArray) -> FloatArray:
+    def ee_jacobian(self, q: ArrayLike) -> FloatArray:
         """J(q) = df/dq (3 x n): the translational rows of the LOCAL_WORLD_ALIGNED Jacobian."""
-        jac = pin.computeFrameJacobian(
-            self.model, self.data, q, self._ee_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        jac = pin.computeFrameJacobian(self.model, self.data, self._joints("q", q), self._ee_id,
+                                       _WORLD_ALIGNED)
         return np.array(jac[:3, :])
 
-    def kinematics(self, q: FloatArray, qdot: FloatArray) -> Kinematics:
-        """X, Xdot = J qdot and J in one pass (what the control law needs per cycle)."""
-        jac6 = pin.computeFrameJacobian(
-            self.model, self.data, q, self._ee_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        jac = jac6[:3, :]
-        x = self.data.oMf[self._ee_id].translation.copy()
-        return Kinematics(x=x, xdot=jac @ qdot, jacobian=jac)
+    def kinematics(self, q: ArrayLike, qdot: ArrayLike) -> Kinematics:
+        """X, Xdot = J qdot and J in one pass (what the control law needs per cycle).
 
-    def task_space_inertia(self, q: FloatArray) -> FloatArray:
+        One Pinocchio pass computes J and the frame placement; ``jacobian`` is a view of the
+        fresh array Pinocchio returns and ``x`` a copy, so no result aliases ``data``.
+        """
+        model, data, frame = self.model, self.data, self._ee_id
+        q, qdot = self._joints("q", q), self._joints("qdot", qdot)
+        jac: FloatArray = pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3, :]
+        # computeFrameJacobian has set oMf[frame]; updateFramePlacement recomputes that same
+        # product and is the cheaper way to reach it from Python.
+        x: FloatArray = np.array(pin.updateFramePlacement(model, data, frame).translation)
+        return Kinematics(x=x, xdot=jac.dot(qdot), jacobian=jac)
+
+    def task_space_inertia(self, q: ArrayLike) -> FloatArray:
         """H_X = (J H^-1 J^T)^-1 (Section III) [kg]."""
+        q = self._joints("q", q)
         jac = self.ee_jacobian(q)
         minv = np.array(pin.computeMinverse(self.model, self.data, q))
-        minv = np.triu(minv) + np.triu(minv, 1).T
+        minv = np.triu(minv) + np.triu(minv, 1).T  # computeMinverse fills the upper triangle
         return np.linalg.inv(jac @ minv @ jac.T)
 
     # --- inverse kinematics -------------------------------------------------------------

@@ -9,24 +9,29 @@ every function here is written once for the ``+`` branch and mirrored with ``s *
     T2_+(x) = ln((M + x) / (M (1 - x))) = T1_+(x) - ln M    (eq. 10)
     dT/dx   = (1 + M) / ((M + x)(1 - x))                    (both; eq. 12 is dT/dx / rho)
 
-All functions take and return numpy arrays of one entry per task axis; ``branch`` holds
-``+1.0`` or ``-1.0`` per axis and ``m`` the M used on each axis.
+The array functions take and return numpy arrays of one entry per task axis; ``branch``
+holds ``+1.0`` or ``-1.0`` per axis and ``m`` the M used on each axis.
+:meth:`ErrorTransformation.value_and_derivative_scalar` is the same pair for one axis in
+plain floats, the control law's per-cycle call (numpy costs more than the arithmetic on a
+3-vector); both forms evaluate the same expressions in the same order.
 """
 
 from __future__ import annotations
 
 import abc
 import math
+from typing import TypeVar
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .errors import ParameterError
 
 FloatArray = NDArray[np.float64]
+_F = TypeVar("_F", float, FloatArray)
 
 
-def branch_from_initial_error(e0: FloatArray) -> FloatArray:
+def branch_from_initial_error(e0: ArrayLike) -> FloatArray:
     """The branch of eq. (7) per axis: ``+1`` where ``e_i(0) >= 0``, ``-1`` where ``e_i(0) < 0``."""
     return np.where(np.asarray(e0, dtype=float) >= 0.0, 1.0, -1.0)
 
@@ -41,7 +46,8 @@ def interval(branch: FloatArray, m: FloatArray) -> tuple[FloatArray, FloatArray]
 class ErrorTransformation(abc.ABC):
     """A smooth, strictly increasing onto map of the normalised error interval to R (eq. 7).
 
-    Subclasses define the ``+`` branch; the ``-`` branch follows by odd symmetry.
+    Subclasses define the ``+`` branch (the argument of its logarithm and its inverse); the
+    ``-`` branch follows by odd symmetry.
     """
 
     #: The name used in parameters and diagnostics: ``"T1"`` or ``"T2"``.
@@ -53,12 +59,12 @@ class ErrorTransformation(abc.ABC):
             raise ParameterError(f"M={m} must be in [0, 1] (eq. 4-5)")
 
     @abc.abstractmethod
-    def _value_plus(self, x: FloatArray, m: FloatArray) -> FloatArray:
-        """T_+(x) on (-M, 1)."""
-
-    @abc.abstractmethod
     def _inverse_plus(self, eps: FloatArray, m: FloatArray) -> FloatArray:
         """T_+^-1(eps) in (-M, 1)."""
+
+    @abc.abstractmethod
+    def _log_argument(self, a: _F, b: _F, m: _F) -> _F:
+        """T_+(u) = ln(_log_argument(M + u, 1 - u, M)), for floats and for arrays alike."""
 
     @abc.abstractmethod
     def zero(self, branch: FloatArray, m: FloatArray) -> FloatArray:
@@ -66,15 +72,34 @@ class ErrorTransformation(abc.ABC):
 
     def value(self, x: FloatArray, branch: FloatArray, m: FloatArray) -> FloatArray:
         """epsilon = T(x), eq. (6); ``x`` must lie strictly inside :func:`interval`."""
-        return branch * self._value_plus(branch * x, m)
+        u = branch * x
+        return branch * np.log(self._log_argument(m + u, 1.0 - u, m))
 
     def derivative(self, x: FloatArray, branch: FloatArray, m: FloatArray) -> FloatArray:
         """dT/dx = (1 + M) / ((M + u)(1 - u)) with u = s x; strictly positive inside."""
         u = branch * x
         return (1.0 + m) / ((m + u) * (1.0 - u))
 
-    def inverse(self, eps: FloatArray, branch: FloatArray, m: FloatArray) -> FloatArray:
-        """x = T^-1(eps), strictly inside the interval for every finite eps."""
+    def value_and_derivative(self, x: FloatArray, branch: FloatArray,
+                             m: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(T(x), dT/dx) per axis, sharing u = s x, M + u and 1 - u."""
+        u = branch * x
+        a = m + u
+        b = 1.0 - u
+        return branch * np.log(self._log_argument(a, b, m)), (1.0 + m) / (a * b)
+
+    def value_and_derivative_scalar(self, x: float, branch: float, m: float) -> tuple[float, float]:
+        """(T(x), dT/dx) on one axis in plain floats; ``x`` strictly inside the interval."""
+        u = branch * x
+        a = m + u
+        b = 1.0 - u
+        return branch * math.log(self._log_argument(a, b, m)), (1.0 + m) / (a * b)
+
+    def inverse(self, eps: ArrayLike, branch: FloatArray, m: FloatArray) -> FloatArray:
+        """x = T^-1(eps): finite for every eps but NaN, in the closed interval.
+
+        Strictly inside for |eps| below about 36; beyond, the nearest float is the bound.
+        """
         return branch * self._inverse_plus(branch * np.asarray(eps, dtype=float), m)
 
 
@@ -87,8 +112,8 @@ class T1(ErrorTransformation):
 
     name = "T1"
 
-    def _value_plus(self, x: FloatArray, m: FloatArray) -> FloatArray:
-        return np.log((m + x) / (1.0 - x))
+    def _log_argument(self, a: _F, b: _F, m: _F) -> _F:
+        return a / b
 
     def _inverse_plus(self, eps: FloatArray, m: FloatArray) -> FloatArray:
         # x = (e^eps - M) / (1 + e^eps), written in e^-|eps| so that it never overflows.
@@ -112,8 +137,8 @@ class T2(ErrorTransformation):
         if not m > 0.0:
             raise ParameterError(f"M={m} must be > 0 with T2 (eq. 10 divides by M)")
 
-    def _value_plus(self, x: FloatArray, m: FloatArray) -> FloatArray:
-        return np.log((m + x) / (m * (1.0 - x)))
+    def _log_argument(self, a: _F, b: _F, m: _F) -> _F:
+        return a / (m * b)
 
     def _inverse_plus(self, eps: FloatArray, m: FloatArray) -> FloatArray:
         # x = M (e^eps - 1) / (1 + M e^eps), again in e^-|eps|.
@@ -128,10 +153,14 @@ TRANSFORMATIONS: dict[str, type[ErrorTransformation]] = {"T1": T1, "T2": T2}
 
 
 def make_transformation(name: str) -> ErrorTransformation:
-    """The transformation called ``name`` (``"T1"`` or ``"T2"``)."""
+    """The transformation called ``name`` (``"T1"`` or ``"T2"``).
+
+    Raises:
+        ParameterError: for any other name.
+    """
     try:
         return TRANSFORMATIONS[name]()
-    except KeyError:
+    except (KeyError, TypeError):
         raise ParameterError(
             f"transformation={name!r} must be one of {sorted(TRANSFORMATIONS)}"
         ) from None

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import numbers
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from ppc_controller_pkg.core.errors import ParameterError
 
 FloatArray = NDArray[np.float64]
 
@@ -24,20 +26,29 @@ class Disturbance:
     profile: str = "paper"
     scale: float = 1.0
     joint_count: int = 3
+    _gain: float = field(init=False, repr=False, compare=False, default=0.0)
 
     def __post_init__(self) -> None:
         if self.profile not in DISTURBANCE_PROFILES:
-            raise ValueError(f"disturbance={self.profile!r} must be one of {list(DISTURBANCE_PROFILES)}")
-        if not math.isfinite(self.scale):
-            raise ValueError(f"disturbance_scale={self.scale} must be finite")
+            raise ParameterError(
+                f"disturbance={self.profile!r} must be one of {list(DISTURBANCE_PROFILES)}")
+        if isinstance(self.scale, bool) or not isinstance(self.scale, (int, float)) \
+                or not math.isfinite(self.scale):
+            raise ParameterError(f"disturbance_scale={self.scale!r} must be a finite number")
+        if isinstance(self.joint_count, bool) or not isinstance(self.joint_count, numbers.Integral) \
+                or self.joint_count < 1:
+            raise ParameterError(f"joint_count={self.joint_count!r} must be an integer >= 1")
+        gain = {"off": 0.0, "paper": 1.0, "scaled": float(self.scale)}[self.profile]
+        object.__setattr__(self, "_gain", gain)  # frozen: set once, read at every plant stage
 
     @property
     def gain(self) -> float:
-        return {"off": 0.0, "paper": 1.0, "scaled": self.scale}[self.profile]
+        """The factor on the paper's pulse: 0 (off), 1 (paper) or ``scale`` (scaled)."""
+        return self._gain
 
     def value(self, t: float) -> float:
-        """The scalar pulse times the profile's gain [N m]."""
-        gain = self.gain
+        """The scalar pulse times the profile's gain [N m], the same on every joint."""
+        gain = self._gain
         if gain == 0.0:
             return 0.0
         return gain * (math.tanh(20.0 * (t - 2.0)) - math.tanh(20.0 * (t - 2.5)))

@@ -14,12 +14,13 @@ finite when a sampled loop has lost its funnel and the law asks for absurd torqu
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
-from numpy.typing import NDArray
-
+from numpy.typing import ArrayLike, NDArray
+from ppc_controller_pkg.core.clock import ns_to_seconds
+from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.robot_model import RobotModel
 
 from .disturbance import Disturbance
@@ -37,7 +38,7 @@ class PlantState:
     v: FloatArray
     t: float = 0.0
 
-    def copy(self) -> "PlantState":
+    def copy(self) -> PlantState:
         return PlantState(self.q.copy(), self.v.copy(), self.t)
 
 
@@ -60,48 +61,103 @@ class Plant:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.step) and self.step > 0.0):
-            raise ValueError(f"integrator_step={self.step} must be > 0")
+            raise ParameterError(f"integrator_step={self.step} must be finite and > 0")
         if self.integrator not in INTEGRATORS:
-            raise ValueError(f"integrator={self.integrator!r} must be one of {list(INTEGRATORS)}")
+            raise ParameterError(f"integrator={self.integrator!r} must be one of {list(INTEGRATORS)}")
+        self._limit: FloatArray = np.zeros(0)
+        self._neg_limit: FloatArray = np.zeros(0)
+        self._constants_key: tuple[float, int] = (math.nan, 0)
+        empty = np.zeros(0)
+        self._constants_value: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = (
+            empty, empty, empty, empty)
 
-    def applied_torque(self, tau: FloatArray) -> FloatArray:
-        """The torque the actuators deliver [N m]: ``tau`` saturated at the effort limits."""
+    def applied_torque(self, tau: ArrayLike) -> FloatArray:
+        """The torque the actuators deliver [N m]: ``tau`` saturated at the effort limits.
+
+        +-inf and 1e9 are clamped to the limit.
+
+        Raises:
+            ValueError: when ``tau`` does not have one entry per joint or holds a NaN.
+        """
         limit = self.model.effort_limit
-        return np.minimum(np.maximum(tau, -limit), limit)
+        if limit is not self._limit:  # the negated limit, recomputed if the model's changes
+            self._limit, self._neg_limit = limit, -limit
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != limit.shape:
+            raise ValueError(f"torque has shape {tau.shape}, must be {limit.shape} (one per joint)")
+        applied: FloatArray = np.minimum(np.maximum(tau, self._neg_limit), limit)
+        if not math.isfinite(applied @ applied):  # finite limits: only a NaN fails this
+            raise ValueError(f"torque {tau.tolist()} must not be NaN (+-inf is clamped to the "
+                             f"effort limit {limit.tolist()} N m)")
+        return applied
 
     def substeps(self, period: float) -> int:
         """The number of fixed steps for a period [s]."""
         return max(1, math.ceil(period / self.step - 1e-9))
 
+    def _loaded(self, tau: FloatArray, t: float) -> FloatArray:
+        """``tau`` plus D(t) [N m]; a :class:`Disturbance` is added as its scalar (no array)."""
+        disturbance = self.disturbance
+        if disturbance is None:
+            return tau
+        if isinstance(disturbance, Disturbance):
+            d = disturbance.value(t)
+            return tau if d == 0.0 else tau + d
+        loaded: FloatArray = tau + disturbance(t)
+        return loaded
+
     def acceleration(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float) -> FloatArray:
         """qdd [rad/s^2] under the applied torque plus D(t)."""
-        applied = tau if self.disturbance is None else tau + self.disturbance(t)
-        return self.model.forward_dynamics(q, v, applied)
+        return self.model.forward_dynamics(q, v, self._loaded(tau, t))
 
-    def advance(self, state: PlantState, tau: FloatArray, period: float) -> PlantState:
+    def advance(self, state: PlantState, tau: ArrayLike, period: float) -> PlantState:
         """The state one ``period`` [s] later with ``tau`` [N m] held (and saturated at the
-        effort limits); ``state`` is not changed."""
+        effort limits); ``state`` is not changed.
+
+        Raises:
+            ValueError: for a NaN or wrongly sized ``tau`` (see :meth:`applied_torque`).
+        """
+        q, v = self._integrate(state.q, state.v, state.t, self.applied_torque(tau), period)
+        return PlantState(q=q, v=v, t=state.t + period)
+
+    def _integrate(self, q: FloatArray, v: FloatArray, t: float, tau: FloatArray,
+                   period: float) -> tuple[FloatArray, FloatArray]:
+        """(q, v) after ``period`` [s] from (q, v) at ``t`` with the applied ``tau`` held."""
         n = self.substeps(period)
         h = period / n
-        tau = self.applied_torque(np.asarray(tau, dtype=float))
-        q, v, t = state.q, state.v, state.t
-        acc = self.acceleration
+        half = 0.5 * h
+        # The step's constants as vectors: an array times an array is cheaper than a Python
+        # float times an array, and gives the same products bit for bit.
+        c_half, c_h, c_sixth, c_two = self._constants(h, q.size)
+        forward_dynamics = self.model.forward_dynamics
+        loaded = self._loaded
+        rk4 = self.integrator == "rk4"
         for _ in range(n):
-            if self.integrator == "rk4":
-                a1 = acc(q, v, tau, t)
-                q2, v2 = q + 0.5 * h * v, v + 0.5 * h * a1
-                a2 = acc(q2, v2, tau, t + 0.5 * h)
-                q3, v3 = q + 0.5 * h * v2, v + 0.5 * h * a2
-                a3 = acc(q3, v3, tau, t + 0.5 * h)
-                q4, v4 = q + h * v3, v + h * a3
-                a4 = acc(q4, v4, tau, t + h)
-                q = q + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-                v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            if rk4:
+                # Classical RK4 on (q, v); D(t) at t + h/2 is computed once for two stages.
+                tau_mid = loaded(tau, t + half)
+                a1 = forward_dynamics(q, v, loaded(tau, t))
+                v2 = v + c_half * a1
+                a2 = forward_dynamics(q + c_half * v, v2, tau_mid)
+                v3 = v + c_half * a2
+                a3 = forward_dynamics(q + c_half * v2, v3, tau_mid)
+                v4 = v + c_h * a3
+                a4 = forward_dynamics(q + c_h * v3, v4, loaded(tau, t + h))
+                q = q + c_sixth * (v + c_two * v2 + c_two * v3 + v4)
+                v = v + c_sixth * (a1 + c_two * a2 + c_two * a3 + a4)
             else:
-                v = v + h * acc(q, v, tau, t)
-                q = q + h * v
+                v = v + c_h * forward_dynamics(q, v, loaded(tau, t))
+                q = q + c_h * v
             t = t + h
-        return PlantState(q=q, v=v, t=state.t + period)
+        return q, v
+
+    def _constants(self, h: float, n: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(h/2, h, h/6, 2) as n-vectors, kept while h and n stay the same."""
+        if self._constants_key != (h, n):
+            self._constants_key = (h, n)
+            self._constants_value = (np.full(n, 0.5 * h), np.full(n, h), np.full(n, h / 6.0),
+                                     np.full(n, 2.0))
+        return self._constants_value
 
 
 class SampledPlant:
@@ -134,13 +190,15 @@ class SampledPlant:
         """Simulated time of the current state [ns]."""
         return self.k * self.period_ns
 
-    def advance(self, tau: FloatArray) -> None:
-        """Integrate one period with ``tau`` [N m] held; the state is then at step k + 1."""
-        from ppc_controller_pkg.core.clock import ns_to_seconds
+    def advance(self, tau: ArrayLike) -> None:
+        """Integrate one period with ``tau`` [N m] held; the state is then at step k + 1.
 
-        tau = np.asarray(tau, dtype=float)
-        state = PlantState(self.q, self.v, ns_to_seconds(self.t_ns))
-        new = self.plant.advance(state, tau, self.period_ns * 1e-9)
-        self.applied = self.plant.applied_torque(tau)
-        self.q, self.v = new.q, new.v
+        Raises:
+            ValueError: for a NaN or wrongly sized ``tau``; the state does not change then.
+        """
+        plant = self.plant
+        applied = plant.applied_torque(tau)
+        self.q, self.v = plant._integrate(self.q, self.v, ns_to_seconds(self.t_ns), applied,
+                                          self.period_ns * 1e-9)
+        self.applied = applied
         self.k += 1

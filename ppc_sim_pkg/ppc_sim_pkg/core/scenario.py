@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
 from ppc_controller_pkg.core.controller_config import ControllerConfig, split_parameters
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.params_file import load_params_file
@@ -40,7 +39,7 @@ class Scenario:
     source: str = "built-in defaults"
 
     def with_overrides(self, *, rate_hz: float | None = None, duration: float | None = None,
-                       disturbance: str | None = None) -> "Scenario":
+                       disturbance: str | None = None) -> Scenario:
         """A copy with the rate, the duration or the disturbance profile replaced."""
         sim = self.sim
         if rate_hz is not None:

@@ -8,8 +8,9 @@ the sentence that says what goes wrong when the value is wrong; the node builds 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any, Mapping
+from typing import Any
 
 from ppc_controller_pkg.core.controller_config import ParameterSpec
 from ppc_controller_pkg.core.errors import ParameterError
@@ -100,7 +101,7 @@ class SimConfig:
         return round(1e9 / self.rate_hz)
 
     @classmethod
-    def from_parameters(cls, values: Mapping[str, Any], *, base: "SimConfig | None" = None) -> "SimConfig":
+    def from_parameters(cls, values: Mapping[str, Any], *, base: SimConfig | None = None) -> SimConfig:
         """Validate a mapping of parameter names to values on top of ``base`` (or defaults).
 
         Raises:

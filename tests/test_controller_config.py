@@ -1,0 +1,163 @@
+"""The controller parameter set: defaults, the paper's cross-parameter rules, the specs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+from ppc_controller_pkg.core.controller_config import (
+    NODE_PARAMETERS,
+    PARAMETER_SPECS,
+    PARAMETERS,
+    TASK_DIM,
+    ControllerConfig,
+    config_field_names,
+    split_parameters,
+)
+from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.params_file import load_params_file
+
+pytestmark = pytest.mark.core
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+KINDS = {"double": float, "double_array": list, "string": str, "string_array": list, "bool": bool}
+
+
+def _controller_section(name: str) -> dict[str, Any]:
+    return load_params_file(CONFIG_DIR / name)["ppc_controller"]
+
+
+def test_defaults_are_the_paper_t1_1khz_preset() -> None:
+    law, node = split_parameters(_controller_section("paper_t1_1khz.yaml"))
+    assert ControllerConfig.from_parameters(law) == ControllerConfig()
+    defaults = ControllerConfig().to_parameters()
+    for name, value in law.items():
+        expected = [float(v) for v in value] if isinstance(value, list) else value
+        assert defaults[name] == expected, name
+    assert node == {"base_frame": "base_link"}
+    assert {spec.name: spec.default for spec in PARAMETERS} == defaults
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in CONFIG_DIR.glob("*.yaml")))
+def test_every_shipped_preset_validates_and_round_trips(name: str) -> None:
+    law, _ = split_parameters(_controller_section(name))
+    config = ControllerConfig.from_parameters(law)
+    assert ControllerConfig.from_parameters(config.to_parameters()) == config
+
+
+@pytest.mark.parametrize(("values", "pattern"), [
+    ({"rho_inf": 0.3}, r"rho_inf=0\.3 must be < rho_0=0\.2 \(eq\. 8\)"),
+    ({"rho_inf": 0.2}, r"rho_inf=0\.2 must be < rho_0=0\.2"),
+    ({"rho_0": 0.005}, r"rho_inf=0\.01 must be < rho_0=0\.005"),
+    ({"rho_inf": 0.0}, r"rho_inf=0\.0 must be > 0"),
+    ({"l": 0.0}, r"l=0\.0 must be > 0 \(eq\. 8\)"),
+    ({"l": -2.0}, r"l=-2\.0 must be >= 0\.0"),
+    ({"M": 1.5}, r"M=1\.5 must be <= 1\.0"),
+    ({"M": -0.1}, r"M=-0\.1 must be >= 0\.0"),
+    ({"transformation": "T2", "beta": 0.1, "M": 0.0}, r"M=0\.0 must be > 0 with T2"),
+    ({"beta": 0.1}, r"beta=0\.1 must be 0 with T1 \(eq\. 14\)"),
+    ({"transformation": "T2", "M": 0.1}, r"beta=0\.0 must be > 0 with T2 \(eq\. 14\)"),
+    ({"Kp": [170.0, 0.0, 170.0]}, r"Kp\[1\]=0\.0 must be > 0 \(positive definite gain\)"),
+    ({"Kv": [120.0, 120.0, 0.0]}, r"Kv\[2\]=0\.0 must be > 0"),
+    ({"KI": [0.0, 10.0, 10.0]}, r"KI\[0\]=0\.0 must be > 0"),
+    ({"Kp": [170.0, -1.0, 170.0]}, r"Kp\[1\]=-1\.0 must be >= 0\.0"),
+    ({"k_eps": 0.0}, r"k_eps=0\.0 must be > 0"),
+    ({"Kp": [170.0, 170.0]}, r"Kp has 2 entries, must have 3 \(one per axis\)"),
+    ({"Kv": [1.0, 2.0, 3.0, 4.0]}, r"Kv has 4 entries, must have 3"),
+    ({"Kp": 170.0}, r"Kp=170\.0 must be a list of 3 numbers"),
+    ({"Kp": "170"}, r"Kp='170' must be a list of 3 numbers"),
+    ({"k_eps": math.nan}, r"k_eps=nan must be finite"),
+    ({"rho_0": math.inf}, r"rho_0=inf must be finite"),
+    ({"Kp": [math.nan, 1.0, 1.0]}, r"Kp\[0\]=nan must be finite"),
+    ({"k_eps": True}, r"k_eps=True must be a number"),
+    ({"Kp": [True, 1.0, 1.0]}, r"Kp\[0\]=True must be a number"),
+    ({"k_eps": "0.8"}, r"k_eps='0\.8' must be a number"),
+    ({"transformation": "T3"}, r"transformation='T3' must be one of \['T1', 'T2'\]"),
+    ({"transformation": 1}, r"transformation=1 must be a string"),
+    ({"zero_error_fraction": 0.6}, r"zero_error_fraction=0\.6 must be <= 0\.5"),
+    ({"clamp_margin": 0.0}, r"clamp_margin=0\.0 must be >= 1e-09"),
+    ({"torque_limit": [1.0, -1.0, 1.0]}, r"torque_limit\[1\]=-1\.0 must be >= 0\.0"),
+    ({"torque_rate_limit": -5.0}, r"torque_rate_limit=-5\.0 must be >= 0\.0"),
+    ({"Kd": [1.0, 1.0, 1.0]}, r"unknown controller parameter 'Kd'"),
+])
+def test_each_rule_is_enforced_with_a_message_naming_value_and_rule(values: dict[str, Any],
+                                                                    pattern: str) -> None:
+    with pytest.raises(ParameterError, match=pattern):
+        ControllerConfig.from_parameters(values)
+
+
+@pytest.mark.parametrize(("fields", "pattern"), [
+    ({"rho_inf": 0.5}, r"rho_inf=0\.5 must be < rho_0=0\.2"),
+    ({"kp": (1.0, 2.0)}, r"kp has 2 entries, must have 3"),
+    ({"kv": (1.0, math.inf, 1.0)}, r"Kv\[1\]=inf must be > 0"),
+    ({"k_eps": math.nan}, r"k_eps=nan must be > 0"),
+    ({"transformation": "T2", "m": 0.1, "beta": math.nan}, r"beta=nan must be > 0 with T2"),
+    ({"clamp_margin": 0.3}, r"clamp_margin=0\.3 must be in \(0, 0\.25\]"),
+    ({"torque_limit": (1.0, math.nan, 1.0)}, r"torque_limit\[1\]=nan must be >= 0"),
+])
+def test_direct_construction_validates_too(fields: dict[str, Any], pattern: str) -> None:
+    with pytest.raises(ParameterError, match=pattern):
+        ControllerConfig(**fields)
+
+
+def test_integers_are_accepted_as_doubles() -> None:
+    config = ControllerConfig.from_parameters({"k_eps": 1, "Kp": [100, 200, 300], "l": 3})
+    assert config.k_eps == 1.0 and isinstance(config.k_eps, float)
+    assert config.kp == (100.0, 200.0, 300.0) and all(isinstance(v, float) for v in config.kp)
+    assert config.l == 3.0 and isinstance(config.l, float)
+
+
+def test_from_parameters_changes_only_what_it_is_given() -> None:
+    base = ControllerConfig.from_parameters({"transformation": "T2", "M": 0.1, "beta": 0.1})
+    config = ControllerConfig.from_parameters({"k_eps": 0.5}, base=base)
+    assert config.transformation == "T2" and config.m == 0.1 and config.k_eps == 0.5
+    assert config.kp == base.kp
+    with pytest.raises(ParameterError, match="beta=0.0 must be > 0 with T2"):
+        ControllerConfig.from_parameters({"beta": 0.0}, base=base)  # the base is kept whole
+
+
+def test_torque_limit_takes_its_length_from_the_joint_count() -> None:
+    config = ControllerConfig.from_parameters({"torque_limit": [5, 5, 5, 5]}, joint_count=4)
+    assert config.torque_limit == (5.0, 5.0, 5.0, 5.0)
+    with pytest.raises(ParameterError, match="torque_limit has 4 entries, must have 3"):
+        ControllerConfig.from_parameters({"torque_limit": [5, 5, 5, 5]})
+
+
+def test_split_parameters() -> None:
+    law, node = split_parameters({"Kp": [1.0, 1.0, 1.0], "M": 0.0, "base_frame": "base_link",
+                                  "joint_names": ["a"], "use_sim_time": True,
+                                  "strict_feasibility": False})
+    assert law == {"Kp": [1.0, 1.0, 1.0], "M": 0.0}
+    assert node == {"base_frame": "base_link", "joint_names": ["a"], "use_sim_time": True,
+                    "strict_feasibility": False}
+    with pytest.raises(ParameterError, match="unknown controller parameter 'rate_hz'"):
+        split_parameters({"rate_hz": 1000.0})
+
+
+@pytest.mark.parametrize("spec", PARAMETERS + NODE_PARAMETERS, ids=lambda s: s.name)
+def test_every_spec_is_described_and_its_default_is_valid(spec: Any) -> None:
+    assert len(spec.description) >= 30, "say what goes wrong when the value is wrong"
+    assert spec.kind in KINDS
+    assert isinstance(spec.default, KINDS[spec.kind])
+    items = spec.default if isinstance(spec.default, list) else [spec.default]
+    if spec.kind in ("double", "double_array"):
+        for v in items:
+            assert spec.minimum is None or v >= spec.minimum
+            assert spec.maximum is None or v <= spec.maximum
+    if spec.choices:
+        assert spec.default in spec.choices
+    if spec.name in PARAMETER_SPECS:
+        config = ControllerConfig.from_parameters({spec.name: spec.default})
+        assert config.to_parameters()[spec.name] == spec.default
+
+
+def test_structure_parameters_are_read_only_and_names_are_unique() -> None:
+    names = [s.name for s in PARAMETERS + NODE_PARAMETERS]
+    assert len(names) == len(set(names))
+    for name in ("base_frame", "ee_frame", "joint_names", "robot_description_file"):
+        assert next(s for s in NODE_PARAMETERS if s.name == name).read_only
+    assert not any(s.read_only for s in PARAMETERS)  # the law's gains may change live
+    assert set(config_field_names()) == {ControllerConfig.field_name(s.name) for s in PARAMETERS}
+    assert all(len(s.default) == TASK_DIM for s in PARAMETERS if s.kind == "double_array")

@@ -1,0 +1,66 @@
+"""Reading ROS 2 params files without ROS: the shipped presets and malformed files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.params_file import load_params_file, node_section
+
+pytestmark = pytest.mark.core
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+PRESETS = sorted(p.name for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def test_the_four_presets_are_shipped() -> None:
+    assert PRESETS == ["paper_t1.yaml", "paper_t1_1khz.yaml", "paper_t2.yaml", "paper_t2_1khz.yaml"]
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_reads_the_shipped_presets(name: str) -> None:
+    sections = load_params_file(CONFIG_DIR / name)
+    assert set(sections) == {"ppc_sim", "ppc_controller", "ppc_scenario"}
+    assert sections["ppc_sim"]["rate_hz"] == 1000.0
+    assert sections["ppc_controller"]["rho_0"] == 0.2
+    assert sections["ppc_scenario"]["goal_position"] == [0.2, 0.25, 0.2]
+    assert node_section(CONFIG_DIR / name, "ppc_controller") == sections["ppc_controller"]
+    assert node_section(CONFIG_DIR / name, "someone_else") == {}
+    expected_inf = 1e-4 if "1khz" not in name else 0.01
+    assert sections["ppc_controller"]["rho_inf"] == expected_inf
+
+
+def test_leading_slash_and_wildcard_sections(tmp_path: Path) -> None:
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n"
+                    "/ppc_controller:\n  ros__parameters:\n    k_eps: 0.5\n"
+                    "ppc_sim:\n  ros__parameters:\n    use_sim_time: false\n"
+                    "empty:\n  ros__parameters:\n")
+    sections = load_params_file(path)
+    assert sections == {"ppc_controller": {"use_sim_time": True, "k_eps": 0.5},
+                        "ppc_sim": {"use_sim_time": False}, "empty": {"use_sim_time": True}}
+
+
+def test_a_missing_file_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match=r"params file .*missing\.yaml not found"):
+        load_params_file(tmp_path / "missing.yaml")
+    with pytest.raises(ParameterError, match="not found"):
+        load_params_file(tmp_path)  # a directory is not a file
+
+
+@pytest.mark.parametrize(("text", "pattern"), [
+    ("- a\n- b\n", r"must map node names to ros__parameters"),
+    ("just a string\n", r"must map node names to ros__parameters"),
+    ("", r"must map node names to ros__parameters"),
+    ("ppc_controller:\n  k_eps: 0.5\n", r"section 'ppc_controller' of .* has no ros__parameters"),
+    ("ppc_controller: 3\n", r"section 'ppc_controller' of .* has no ros__parameters"),
+    ("ppc_controller:\n  ros__parameters: [1, 2]\n",
+     r"ros__parameters of 'ppc_controller' in .* must be a mapping"),
+    ("ppc_controller: {ros__parameters: {k_eps: [}\n", r"is not valid YAML"),
+])
+def test_malformed_files_are_refused(tmp_path: Path, text: str, pattern: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=pattern):
+        load_params_file(path)

@@ -1,0 +1,201 @@
+"""The plant: RK4 on the arm's ABA, actuator saturation, D(t) of Section IV, the sampled clock."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from ppc_controller_pkg.core.clock import ns_to_seconds
+from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.core.disturbance import Disturbance
+from ppc_sim_pkg.core.plant import Plant, PlantState, SampledPlant
+
+pytestmark = pytest.mark.core
+
+X0 = np.array([0.3, 0.35, 0.3])
+PERIOD = 1e-3  # [s]
+
+
+@pytest.fixture(scope="module")
+def model() -> RobotModel:
+    return RobotModel()
+
+
+@pytest.fixture(scope="module")
+def q0(model: RobotModel) -> np.ndarray:
+    return model.inverse_kinematics(X0)
+
+
+def _run(plant: Plant, q: np.ndarray, tau: np.ndarray, periods: int) -> PlantState:
+    state = PlantState(q.copy(), np.zeros(3), 0.0)
+    for _ in range(periods):
+        state = plant.advance(state, tau, PERIOD)
+    return state
+
+
+def _energy(model: RobotModel, state: PlantState) -> float:
+    return float(0.5 * state.v @ model.mass_matrix(state.q) @ state.v
+                 + model.potential_energy(state.q))
+
+
+def test_halving_the_step_changes_a_1s_run_by_less_than_1e_6(model: RobotModel,
+                                                             q0: np.ndarray) -> None:
+    tau = 0.9 * model.gravity(q0)  # the arm sags about 1.2 rad, up to 14 rad/s, in 1 s
+    coarse = _run(Plant(model, step=1e-3, disturbance=None), q0, tau, 1000)
+    fine = _run(Plant(model, step=5e-4, disturbance=None), q0, tau, 1000)
+    assert float(np.max(np.abs(coarse.q - q0))) > 0.5  # the run goes somewhere
+    assert float(np.max(np.abs(coarse.q - fine.q))) < 1e-6
+    assert float(np.max(np.abs(coarse.v - fine.v))) < 1e-6
+    assert coarse.t == pytest.approx(1.0, abs=1e-12)
+    # The same check catches a first-order integrator.
+    euler = [_run(Plant(model, step=s, integrator="euler", disturbance=None), q0, tau, 1000)
+             for s in (1e-3, 5e-4)]
+    assert float(np.max(np.abs(euler[0].q - euler[1].q))) > 1e-4
+    assert float(np.max(np.abs(euler[0].v - euler[1].v))) > 1e-2
+
+
+def test_rk4_conserves_energy_without_torque(model: RobotModel, q0: np.ndarray) -> None:
+    plant = Plant(model, step=1e-3, disturbance=None)
+    state = PlantState(q0.copy(), np.zeros(3), 0.0)
+    e0 = _energy(model, state)
+    worst = 0.0
+    for _ in range(1000):
+        state = plant.advance(state, np.zeros(3), PERIOD)
+        worst = max(worst, abs(_energy(model, state) - e0))
+    assert float(np.max(np.abs(state.v))) > 1.0  # the arm falls: energy moves from U to T
+    # RK4 at h = 1 ms drifts by about 1.4e-6 J in this 1 s fall (6.4 J total): allow 1e-5 J.
+    assert worst < 1e-5
+
+
+def test_advance_does_not_change_its_input(model: RobotModel, q0: np.ndarray) -> None:
+    plant = Plant(model, disturbance=None)
+    state = PlantState(q0.copy(), np.array([0.1, 0.2, 0.3]), 1.5)
+    q, v = state.q.copy(), state.v.copy()
+    tau = np.array([1.0, 2.0, 3.0])
+    new = plant.advance(state, tau, PERIOD)
+    np.testing.assert_array_equal(state.q, q)
+    np.testing.assert_array_equal(state.v, v)
+    np.testing.assert_array_equal(tau, [1.0, 2.0, 3.0])
+    assert state.t == 1.5 and new.t == 1.5 + PERIOD
+
+
+def test_actuators_saturate_at_the_urdf_effort_limit(model: RobotModel, q0: np.ndarray) -> None:
+    plant = Plant(model, disturbance=None)
+    np.testing.assert_array_equal(plant.applied_torque(np.array([1e9, -1e9, 5.0])),
+                                  [100.0, -100.0, 5.0])
+    np.testing.assert_array_equal(plant.applied_torque(np.array([math.inf, -math.inf, -100.0])),
+                                  [100.0, -100.0, -100.0])
+    np.testing.assert_array_equal(plant.applied_torque([1, 2, 3]), [1.0, 2.0, 3.0])
+    state = PlantState(q0.copy(), np.zeros(3), 0.0)
+    huge = plant.advance(state, np.array([1e9, -1e9, 1e9]), PERIOD)
+    at_limit = plant.advance(state, np.array([100.0, -100.0, 100.0]), PERIOD)
+    np.testing.assert_array_equal(huge.q, at_limit.q)
+    np.testing.assert_array_equal(huge.v, at_limit.v)
+
+
+@pytest.mark.parametrize("tau", [[math.nan, 0.0, 0.0], [1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [5.0]],
+                         ids=["nan", "short", "long", "scalar-list"])
+def test_nan_or_wrongly_sized_torques_are_rejected(model: RobotModel, q0: np.ndarray,
+                                                   tau: list[float]) -> None:
+    plant = Plant(model, disturbance=None)
+    with pytest.raises(ValueError, match="torque"):
+        plant.advance(PlantState(q0.copy(), np.zeros(3)), np.array(tau), PERIOD)
+
+
+def test_disturbance_is_the_papers_pulse() -> None:
+    d = Disturbance("paper")
+    assert d.value(2.25) == pytest.approx(2.0 * math.tanh(5.0), rel=1e-15)
+    np.testing.assert_allclose(d(2.25), np.full(3, 2.0 * math.tanh(5.0)), rtol=1e-15)
+    assert abs(d.value(0.0)) < 1e-15 and abs(d.value(10.0)) < 1e-15
+    assert d.value(2.0) == pytest.approx(-math.tanh(-10.0), rel=1e-15)
+    assert Disturbance("scaled", 2.5).value(2.25) == 2.5 * d.value(2.25)
+    off = Disturbance("off", 7.0)
+    np.testing.assert_array_equal(off(2.25), np.zeros(3))
+    assert off.value(2.25) == 0.0
+    assert Disturbance("paper", joint_count=5)(2.25).shape == (5,)
+
+
+@pytest.mark.parametrize(("kwargs", "pattern"), [
+    ({"profile": "Paper"}, r"disturbance='Paper' must be one of \['off', 'paper', 'scaled'\]"),
+    ({"profile": "sine"}, r"disturbance='sine' must be one of"),
+    ({"profile": "scaled", "scale": math.nan}, r"disturbance_scale=nan must be a finite number"),
+    ({"profile": "scaled", "scale": math.inf}, r"disturbance_scale=inf must be a finite number"),
+    ({"joint_count": 0}, r"joint_count=0 must be an integer >= 1"),
+])
+def test_bad_disturbance_settings_are_refused(kwargs: dict[str, object], pattern: str) -> None:
+    with pytest.raises(ParameterError, match=pattern):
+        Disturbance(**kwargs)  # type: ignore[arg-type]
+
+
+def test_disturbance_acts_on_the_plant(model: RobotModel, q0: np.ndarray) -> None:
+    """The scalar fast path for a Disturbance equals a generic D(t) callable bit for bit."""
+    tau = model.gravity(q0)
+    pulse = Disturbance("paper")
+    fast = Plant(model, disturbance=pulse)
+    generic = Plant(model, disturbance=lambda t: np.full(3, pulse.value(t)))
+    quiet = Plant(model, disturbance=Disturbance("off"))
+    undisturbed = Plant(model, disturbance=None)
+    state = PlantState(q0.copy(), np.zeros(3), 2.2)
+    a, b = fast.advance(state, tau, PERIOD), generic.advance(state, tau, PERIOD)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.v, b.v)
+    c, d = quiet.advance(state, tau, PERIOD), undisturbed.advance(state, tau, PERIOD)
+    np.testing.assert_array_equal(c.v, d.v)
+    assert float(np.max(np.abs(a.v - d.v))) > 1e-4  # D(2.2) ~ 2 N m changes the motion
+    np.testing.assert_array_equal(fast.acceleration(q0, np.zeros(3), tau, 2.2),
+                                  model.forward_dynamics(q0, np.zeros(3), tau + pulse.value(2.2)))
+
+
+def test_bad_plant_settings_are_refused(model: RobotModel) -> None:
+    for step in (0.0, -1e-3, math.nan):
+        with pytest.raises(ParameterError, match=f"integrator_step={step} must be finite and > 0"):
+            Plant(model, step=step)
+    with pytest.raises(ParameterError, match=r"integrator='rk2' must be one of \['rk4', 'euler'\]"):
+        Plant(model, integrator="rk2")
+
+
+def test_a_period_is_split_into_equal_substeps(model: RobotModel) -> None:
+    assert Plant(model, step=1e-3).substeps(1e-3) == 1
+    assert Plant(model, step=4e-4).substeps(1e-3) == 3
+    assert Plant(model, step=1e-3).substeps(1e-4) == 1
+    assert Plant(model, step=1e-4).substeps(1e-3) == 10  # not 11 from rounding of 1e-3/1e-4
+
+
+def test_sampled_plant_matches_plant_and_counts_periods(model: RobotModel, q0: np.ndarray) -> None:
+    period_ns = 1_000_000
+    plant = Plant(model, step=1e-3, disturbance=Disturbance("paper"))
+    sampled = SampledPlant(plant, q0, np.zeros(3), period_ns)
+    state = PlantState(q0.copy(), np.zeros(3), 0.0)
+    rng = np.random.default_rng(3)
+    assert sampled.t_ns == 0
+    for k in range(1, 2501):  # through the pulse at 2 s
+        tau = rng.uniform(-5.0, 5.0, size=3) + model.gravity(state.q)
+        state = plant.advance(PlantState(state.q, state.v, ns_to_seconds(sampled.t_ns)), tau,
+                              period_ns * 1e-9)
+        sampled.advance(tau)
+        assert sampled.k == k and sampled.t_ns == k * period_ns
+        np.testing.assert_array_equal(sampled.q, state.q)
+        np.testing.assert_array_equal(sampled.v, state.v)
+        np.testing.assert_array_equal(sampled.applied, plant.applied_torque(tau))
+    sampled.reset()
+    assert sampled.t_ns == 0 and sampled.k == 0
+    np.testing.assert_array_equal(sampled.q, q0)
+    np.testing.assert_array_equal(sampled.v, np.zeros(3))
+    np.testing.assert_array_equal(sampled.applied, np.zeros(3))
+
+
+def test_sampled_plant_rejects_bad_input_without_moving(model: RobotModel, q0: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="period_ns=0 must be > 0"):
+        SampledPlant(Plant(model), q0, np.zeros(3), 0)
+    sampled = SampledPlant(Plant(model, disturbance=None), q0, np.zeros(3), 1_000_000)
+    with pytest.raises(ValueError, match="NaN"):
+        sampled.advance(np.array([math.nan, 0.0, 0.0]))
+    assert sampled.k == 0
+    np.testing.assert_array_equal(sampled.q, q0)
+    sampled.advance(np.array([1e9, 0.0, 0.0]))  # clamped, not refused
+    np.testing.assert_array_equal(sampled.applied, [100.0, 0.0, 0.0])
+    q_in = q0.copy()
+    SampledPlant(Plant(model), q_in, np.zeros(3), 1_000_000).advance(np.zeros(3))
+    np.testing.assert_array_equal(q_in, q0)  # the initial state handed in is copied
