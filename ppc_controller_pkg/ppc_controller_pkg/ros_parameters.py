@@ -1,0 +1,186 @@
+"""ROS parameters declared from the core :class:`ParameterSpec` tables, validated by the core.
+
+Both nodes use this module, so a parameter is declared once, in the core table
+(``core/controller_config.py`` for the controller, ``ppc_sim_pkg/core/sim_config.py`` for the
+sim), and this adapter only turns each spec into a ``ParameterDescriptor``:
+
+* ``description`` is the spec's sentence (what goes wrong when the value is wrong), plus the
+  allowed choices for strings;
+* a ``FloatingPointRange`` from the spec's ``minimum``/``maximum`` for scalar doubles (rclpy
+  applies it only to ``double``; arrays are range-checked by the core);
+* ``read_only`` for structure (joint names, frames, the sim's rate and mode).
+
+Integers for doubles. ``ros2 param set /ppc_controller k_eps 1`` sends an INTEGER. A
+pre-set callback turns an integer (or integer array) given for a double (or double array)
+parameter into that double before rclpy's type check, so the stored value is a double and
+the parameter keeps its static type. A params file with ``k_eps: 1`` is handled the same way
+at declaration. NaN and infinity are refused (by the range for scalars, by the core for all).
+
+Live changes. :class:`ParameterBridge` registers an on-set callback that hands the whole
+set of changes to a node-supplied ``apply(changes)`` function; that function validates
+through the core (e.g. ``ControllerConfig.from_parameters(changes, base=current)``) and
+raises :class:`~ppc_controller_pkg.core.errors.PpcError` (or ``ValueError``) to refuse. The
+callback then answers ``successful=False`` with the error's message as the reason and logs
+it; nothing is changed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from .core.controller_config import ParameterSpec
+
+_TYPES: dict[str, Parameter.Type] = {
+    "double": Parameter.Type.DOUBLE,
+    "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "string": Parameter.Type.STRING,
+    "string_array": Parameter.Type.STRING_ARRAY,
+    "bool": Parameter.Type.BOOL,
+}
+
+
+def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ``ParameterDescriptor`` of one spec (description, range, read_only, type)."""
+    description = spec.description
+    if spec.choices:
+        description += f" One of: {', '.join(spec.choices)}."
+    descriptor = ParameterDescriptor(
+        name=spec.name,
+        type=_TYPES[spec.kind].value,
+        description=description,
+        read_only=spec.read_only,
+    )
+    if spec.choices:
+        descriptor.additional_constraints = f"one of {list(spec.choices)}"
+    if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif spec.kind == "double_array" and (spec.minimum is not None or spec.maximum is not None):
+        descriptor.additional_constraints = (
+            f"each entry in [{spec.minimum}, {spec.maximum}] (checked by the core)")
+    return descriptor
+
+
+def _default_value(spec: ParameterSpec) -> Any:
+    value = spec.default
+    if spec.kind == "double":
+        return float(value)
+    if spec.kind == "double_array":
+        return [float(v) for v in value]
+    if spec.kind == "string_array":
+        return [str(v) for v in value]
+    return value
+
+
+def coerce_parameter(param: Parameter, spec: ParameterSpec | None) -> Parameter:
+    """``param`` with an integer (array) given for a double (array) turned into that double.
+
+    Any other parameter is returned unchanged (rclpy's type check then refuses a wrong type).
+    """
+    if spec is None:
+        return param
+    if spec.kind == "double" and param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    if spec.kind == "double_array" and param.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
+    return param
+
+
+def declare_from_specs(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node`` (overrides from ``--params-file``/``-p`` apply).
+
+    An integer override for a double parameter is taken as that double. An empty list in a
+    params file (``initial_joint_positions: []``) arrives as a typeless array and is taken
+    as an empty double array.
+
+    Returns:
+        The declared values by name, as plain Python values.
+    """
+    specs = list(specs)
+    overrides: dict[str, Parameter] = getattr(node, "_parameter_overrides", {})
+    for spec in specs:
+        override = overrides.get(spec.name)
+        if override is not None:
+            fixed = coerce_parameter(override, spec)
+            if spec.kind in ("double_array", "string_array") and (
+                    fixed.value is None
+                    or (isinstance(fixed.value, (list, tuple)) and len(fixed.value) == 0)):
+                fixed = Parameter(spec.name, _TYPES[spec.kind], [])
+            overrides[spec.name] = fixed
+    values: dict[str, Any] = {}
+    for spec in specs:
+        param = node.declare_parameter(spec.name, _default_value(spec), descriptor_for(spec))
+        values[spec.name] = plain_value(param)
+    return values
+
+
+def plain_value(param: Parameter) -> Any:
+    """The value of ``param`` as plain Python (lists for arrays)."""
+    value = param.value
+    if param.type_ in (Parameter.Type.DOUBLE_ARRAY, Parameter.Type.INTEGER_ARRAY,
+                       Parameter.Type.STRING_ARRAY, Parameter.Type.BOOL_ARRAY):
+        return list(value)
+    return value
+
+
+def changes_of(params: Iterable[Parameter]) -> dict[str, Any]:
+    """A parameter list as ``{name: plain value}``."""
+    return {p.name: plain_value(p) for p in params}
+
+
+def is_finite_number(value: Any) -> bool:
+    """True for a finite int/float (not bool)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(float(value)))
+
+
+class ParameterBridge:
+    """Connects a node's parameter services to the core validation.
+
+    Args:
+        node: the node whose parameters are declared from ``specs``.
+        specs: every declared spec by name (used to coerce integers to doubles).
+        apply: called with ``{name: value}`` of one set request (all names, one call); it
+            validates the whole new set through the core and takes it, or raises
+            ``ValueError`` (``ParameterError`` is one) whose message is the reason.
+    """
+
+    def __init__(self, node: Node, specs: Mapping[str, ParameterSpec],
+                 apply: Callable[[dict[str, Any]], None]):
+        self._node = node
+        self._specs = dict(specs)
+        self._apply = apply
+        node.add_pre_set_parameters_callback(self._pre_set)
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
+        return [coerce_parameter(p, self._specs.get(p.name)) for p in params]
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        changes = changes_of(params)
+        for name, value in changes.items():
+            spec = self._specs.get(name)
+            if spec is not None and spec.kind == "double" and not is_finite_number(value):
+                return self._refuse(f"{name}={value} must be a finite number")
+        try:
+            self._apply(changes)
+        except ValueError as exc:  # ParameterError, GoalRejected are ValueErrors
+            return self._refuse(str(exc))
+        self._node.get_logger().info(f"parameters changed: {changes}")
+        return SetParametersResult(successful=True)
+
+    def _refuse(self, reason: str) -> SetParametersResult:
+        self._node.get_logger().warning(f"parameter change refused: {reason}")
+        return SetParametersResult(successful=False, reason=reason)
+
+
+__all__ = [
+    "ParameterBridge", "ParameterType", "changes_of", "coerce_parameter", "declare_from_specs",
+    "descriptor_for", "plain_value",
+]

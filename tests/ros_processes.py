@@ -1,0 +1,362 @@
+"""Reusable process and DDS fixtures for tests that run the real nodes.
+
+* :func:`next_domain_id` hands out a ROS_DOMAIN_ID from this module's range (10-59), one
+  per test, so parallel tests never see each other's traffic; discovery is kept on the
+  host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+* :class:`NodeProcess` starts a console script of ``.venv/bin`` with
+  ``--ros-args --params-file ... -p name:=value``, captures its output in a file (searchable
+  with :meth:`NodeProcess.wait_for_output`), and stops it: SIGINT, then SIGKILL after a
+  timeout.
+* :class:`Probe` is a node in its own :class:`rclpy.context.Context` on the test's domain,
+  spun by an executor in a background thread: it records topics, publishes, and calls the
+  parameter services and other services exactly as the ros2 CLI would. Every wait has a
+  deadline.
+* The :func:`ros_env` fixture yields a :class:`RosEnv` (domain id, a probe, a process
+  starter) and stops everything in teardown.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import re
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+REPO = Path(__file__).resolve().parent.parent
+VENV_BIN = REPO / ".venv" / "bin"
+CONFIG = REPO / "config"
+DOMAIN_RANGE = range(10, 60)
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+"""Probe subscriptions: reliable, deep enough that a lagging probe loses nothing."""
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Goal publisher QoS: what ``ros2 topic pub`` picks for the controller's goal subscription."""
+
+_counter = itertools.count((os.getpid() * 7) % len(DOMAIN_RANGE))
+
+
+def next_domain_id() -> int:
+    """A domain id from 10-59, different for each call in this process (cycles after 50)."""
+    return DOMAIN_RANGE[next(_counter) % len(DOMAIN_RANGE)]
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str,
+               period: float = 0.005) -> None:
+    """Poll ``predicate`` until true; fail the test naming ``what`` after ``timeout`` [s]."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(period)
+
+
+class NodeProcess:
+    """One node process started from a ``.venv/bin`` console script."""
+
+    def __init__(self, executable: str | Path, *, domain_id: int, log_path: Path,
+                 params_file: str | Path | None = None, params: dict[str, Any] | None = None,
+                 extra_args: list[str] | None = None, env: dict[str, str] | None = None):
+        exe = Path(executable)
+        if not exe.is_absolute():
+            exe = VENV_BIN / exe
+        self.executable = exe
+        cmd = [str(exe), "--ros-args"]
+        if params_file is not None:
+            cmd += ["--params-file", str(params_file)]
+        for name, value in (params or {}).items():
+            cmd += ["-p", f"{name}:={_ros_arg(value)}"]
+        cmd += extra_args or []
+        self.cmd = cmd
+        self.log_path = log_path
+        full_env = dict(os.environ)
+        full_env.update({"ROS_DOMAIN_ID": str(domain_id),
+                         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                         "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"})
+        full_env.update(env or {})
+        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=full_env,
+                                     cwd=str(REPO))
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        """Everything the process printed so far."""
+        try:
+            return self.log_path.read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
+
+    def wait_for_output(self, pattern: str, timeout: float, *, start: int = 0) -> re.Match[str]:
+        """Wait until the output (from character ``start``) matches the regex ``pattern``."""
+        regex = re.compile(pattern)
+        found: list[re.Match[str]] = []
+
+        def check() -> bool:
+            m = regex.search(self.output(), start)
+            if m:
+                found.append(m)
+                return True
+            if not self.alive():
+                raise AssertionError(f"{self.executable.name} exited ({self.proc.returncode}) "
+                                     f"before printing {pattern!r}:\n{self.output()[-3000:]}")
+            return False
+
+        try:
+            wait_until(check, timeout, f"{pattern!r} in the output of {self.executable.name}",
+                       period=0.02)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n--- output ---\n{self.output()[-3000:]}") from None
+        return found[0]
+
+    def interrupt(self) -> None:
+        """SIGINT (what Ctrl-C in ``ros2 run`` sends)."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+
+    def kill(self) -> None:
+        """SIGKILL: the process dies without cleanup (a crash)."""
+        if self.alive():
+            self.proc.kill()
+        self.proc.wait(timeout=10)
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGINT, then SIGKILL after ``timeout`` [s]; returns the exit code."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
+        self._log.close()
+        return self.proc.returncode
+
+
+def _ros_arg(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_ros_arg(v) for v in value) + "]"
+    return str(value)
+
+
+@dataclass
+class Recorder:
+    """Messages of one subscription with their wall receive times (time.monotonic)."""
+
+    topic: str
+    messages: list[Any] = field(default_factory=list)
+    wall: list[float] = field(default_factory=list)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def callback(self, msg: Any) -> None:
+        now = time.monotonic()
+        with self.lock:
+            self.messages.append(msg)
+            self.wall.append(now)
+
+    def __len__(self) -> int:
+        return len(self.messages)
+
+    def snapshot(self) -> list[Any]:
+        with self.lock:
+            return list(self.messages)
+
+    def last(self) -> Any | None:
+        with self.lock:
+            return self.messages[-1] if self.messages else None
+
+    def clear(self) -> None:
+        with self.lock:
+            self.messages.clear()
+            self.wall.clear()
+
+    def wait_for(self, predicate: Callable[[Any], bool], timeout: float, what: str = "",
+                 *, start: int = 0) -> Any:
+        """The first message from index ``start`` on that satisfies ``predicate``."""
+        found: list[Any] = []
+        index = [start]
+
+        def check() -> bool:
+            with self.lock:
+                msgs = self.messages[index[0]:]
+            for msg in msgs:
+                index[0] += 1
+                if predicate(msg):
+                    found.append(msg)
+                    return True
+            return False
+
+        wait_until(check, timeout, what or f"a matching message on {self.topic}")
+        return found[0]
+
+    def wait_count(self, count: int, timeout: float) -> None:
+        wait_until(lambda: len(self) >= count, timeout, f"{count} messages on {self.topic}")
+
+
+class Probe:
+    """A test node in an isolated context on ``domain_id``, spun in a background thread."""
+
+    def __init__(self, domain_id: int, name: str = "ppc_test_probe"):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - context shut down under us at teardown
+                if not self._running:
+                    return
+                raise
+
+    def subscribe(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE) -> Recorder:
+        rec = Recorder(topic)
+        self.node.create_subscription(msg_type, topic, rec.callback, qos)
+        return rec
+
+    def publisher(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE) -> Any:
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def wait_for_subscribers(self, publisher: Any, count: int = 1, timeout: float = 20.0) -> None:
+        wait_until(lambda: publisher.get_subscription_count() >= count, timeout,
+                   f"{count} subscriber(s) on {publisher.topic_name}")
+
+    def wait_for_publishers(self, topic: str, count: int = 1, timeout: float = 20.0) -> None:
+        wait_until(lambda: self.node.count_publishers(topic) >= count, timeout,
+                   f"{count} publisher(s) on {topic}")
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 20.0) -> Any:
+        """Call a service; fail after ``timeout`` [s] (service discovery included)."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"service {name} not available after {timeout} s")
+            future = client.call_async(request)
+            done = threading.Event()
+            future.add_done_callback(lambda _f: done.set())
+            if not done.wait(timeout):
+                raise AssertionError(f"service {name} did not answer within {timeout} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_parameters(self, node: str, values: dict[str, Any],
+                       timeout: float = 20.0) -> list[SetParametersResult]:
+        """``ros2 param set`` for each value (one SetParameters request)."""
+        req = SetParameters.Request()
+        req.parameters = [parameter_msg(k, v) for k, v in values.items()]
+        return list(self.call(SetParameters, f"/{node}/set_parameters", req, timeout).results)
+
+    def set_parameters_atomically(self, node: str, values: dict[str, Any],
+                                  timeout: float = 20.0) -> SetParametersResult:
+        req = SetParametersAtomically.Request()
+        req.parameters = [parameter_msg(k, v) for k, v in values.items()]
+        return self.call(SetParametersAtomically, f"/{node}/set_parameters_atomically", req,
+                         timeout).result
+
+    def get_parameters(self, node: str, names: list[str], timeout: float = 20.0) -> dict[str, Any]:
+        """``ros2 param get``: name -> (type, value) as Python, e.g. ('double', 0.8)."""
+        req = GetParameters.Request()
+        req.names = list(names)
+        resp = self.call(GetParameters, f"/{node}/get_parameters", req, timeout)
+        return {n: parameter_value(v) for n, v in zip(names, resp.values, strict=True)}
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=5)
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
+
+
+def parameter_msg(name: str, value: Any) -> ParameterMsg:
+    """The message ``ros2 param set`` sends: int -> INTEGER, float -> DOUBLE, etc."""
+    return Parameter(name, value=value).to_parameter_msg()
+
+
+def parameter_value(value_msg: Any) -> tuple[str, Any]:
+    """(type name, Python value) of an ``rcl_interfaces/ParameterValue``."""
+    t = value_msg.type
+    table = {
+        ParameterType.PARAMETER_BOOL: ("bool", value_msg.bool_value),
+        ParameterType.PARAMETER_INTEGER: ("integer", value_msg.integer_value),
+        ParameterType.PARAMETER_DOUBLE: ("double", value_msg.double_value),
+        ParameterType.PARAMETER_STRING: ("string", value_msg.string_value),
+        ParameterType.PARAMETER_DOUBLE_ARRAY: ("double_array", list(value_msg.double_array_value)),
+        ParameterType.PARAMETER_STRING_ARRAY: ("string_array", list(value_msg.string_array_value)),
+        ParameterType.PARAMETER_INTEGER_ARRAY: ("integer_array", list(value_msg.integer_array_value)),
+    }
+    return table.get(t, ("not_set", None))
+
+
+@dataclass
+class RosEnv:
+    """One test's DDS domain: a probe and the node processes it started."""
+
+    domain_id: int
+    log_dir: Path
+    probe: Probe
+    processes: list[NodeProcess] = field(default_factory=list)
+
+    def start(self, executable: str, *, params_file: str | Path | None = None,
+              params: dict[str, Any] | None = None, name: str | None = None,
+              extra_args: list[str] | None = None, env: dict[str, str] | None = None) -> NodeProcess:
+        label = name or Path(executable).name
+        log = self.log_dir / f"{label}-{len(self.processes)}.log"
+        proc = NodeProcess(executable, domain_id=self.domain_id, log_path=log,
+                           params_file=params_file, params=params, extra_args=extra_args, env=env)
+        self.processes.append(proc)
+        return proc
+
+    def stop_all(self) -> None:
+        for proc in reversed(self.processes):
+            proc.stop()
+
+
+@pytest.fixture
+def ros_env(tmp_path: Path) -> Iterator[RosEnv]:
+    """A fresh domain with a probe; every process started through it is stopped at teardown."""
+    domain = next_domain_id()
+    probe = Probe(domain)
+    env = RosEnv(domain_id=domain, log_dir=tmp_path, probe=probe)
+    try:
+        yield env
+    finally:
+        env.stop_all()
+        probe.close()

@@ -1,0 +1,52 @@
+"""``colcon build`` of both packages into a temporary tree, then the installed sim node runs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+from ros_processes import CONFIG, REPO, VENV_BIN, NodeProcess, Probe, next_domain_id
+from sensor_msgs.msg import JointState
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+PACKAGES = ("ppc_controller_pkg", "ppc_sim_pkg")
+EXECUTABLES = {"ppc_sim_pkg": "sim_node", "ppc_controller_pkg": "controller_node"}
+
+
+def test_colcon_build_install_tree_and_run(tmp_path: Path) -> None:
+    build, install = tmp_path / "build", tmp_path / "install"
+    env = dict(os.environ)
+    env["PATH"] = f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}"
+    cmd = [str(VENV_BIN / "colcon"), "--log-base", str(tmp_path / "log"), "build",
+           "--base-paths", str(REPO), "--build-base", str(build), "--install-base", str(install),
+           "--packages-select", *PACKAGES, "--event-handlers", "console_direct-"]
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"colcon build failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    for pkg, exe in EXECUTABLES.items():
+        marker = install / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg
+        assert marker.is_file(), f"missing {marker}"
+        script = install / pkg / "lib" / pkg / exe
+        assert script.is_file() and os.access(script, os.X_OK), f"missing executable {script}"
+
+    site = sorted((install / "ppc_sim_pkg" / "lib").glob("python3*/site-packages"))
+    site += sorted((install / "ppc_controller_pkg" / "lib").glob("python3*/site-packages"))
+    assert site, "no site-packages in the install tree"
+    run_env = {"PYTHONPATH": os.pathsep.join(str(p) for p in site)}
+    domain = next_domain_id()
+    probe = Probe(domain)
+    states = probe.subscribe(JointState, "/joint_states")
+    script = install / "ppc_sim_pkg" / "lib" / "ppc_sim_pkg" / "sim_node"
+    node = NodeProcess(script, domain_id=domain,
+                       log_path=tmp_path / "installed_sim.log",
+                       params_file=CONFIG / "paper_t1_1khz.yaml", params={"mode": "lockstep"},
+                       env=run_env)
+    try:
+        states.wait_count(1, timeout=60)
+        assert list(states.last().name) == ["joint_1", "joint_2", "joint_3"]
+        out = node.output()
+        assert "ppc_sim: lockstep" in out
+    finally:
+        node.stop()
+        probe.close()

@@ -1,0 +1,275 @@
+"""The live loop: real sim and controller processes over DDS, checked against the offline runner.
+
+Lockstep runs must reproduce ``ppc_sim_pkg.simulate.run_sampled`` on the same YAML to
+1e-9 m (they share SampledPlant and the law, so they are in fact bit-identical); the paper's
+exact T1 preset must show the same funnel violation (time and axis) live as offline, and
+both nodes must keep running. A realtime run at 1 kHz must hold rate, funnel and accuracy.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import ros_processes
+from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.clock import ns_to_seconds
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from ros_processes import CONFIG, LATCHED, RosEnv, wait_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+MATCH_TOL_M = 1e-9  # live lockstep vs offline runner, end-effector position [m]
+SLICES = diagnostics_layout.field_slices()
+ros_env = ros_processes.ros_env
+
+
+def reference_sampled(scenario: Scenario, model: RobotModel) -> tuple[np.ndarray, np.ndarray, list]:
+    """The sampled loop as specified for ``run_sampled`` (t_ns, x, violation events), written
+    out here so the live run is checked against the specification itself as well."""
+    from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
+
+    plant = scenario.make_plant(model)
+    law = PrescribedPerformanceLaw(scenario.controller)
+    n = round(scenario.duration * scenario.sim.rate_hz)
+    law.set_goal(ns_to_seconds(plant.t_ns), np.array(scenario.goal_position),
+                 model.kinematics(plant.q, plant.v).x)
+    t_ns, xs, t_prev = [], [], 0.0
+    for k in range(n):
+        tk = ns_to_seconds(plant.t_ns)
+        kin = model.kinematics(plant.q, plant.v)
+        out = law.step(tk, 0.0 if k == 0 else tk - t_prev, kin.x, kin.xdot, kin.jacobian)
+        t_ns.append(plant.t_ns)
+        xs.append(kin.x)
+        plant.advance(out.tau)
+        t_prev = tk
+    return np.array(t_ns), np.array(xs), list(law.violation_events)
+
+
+def offline_runs(scenario: Scenario, model: RobotModel) -> dict[str, tuple]:
+    """The offline runner's (t_ns, x, events), plus the in-test reference loop."""
+    runs = {"reference": reference_sampled(scenario, model)}
+    try:
+        from ppc_sim_pkg.simulate import run_sampled
+    except ImportError as exc:  # the runner is developed in parallel
+        warnings.warn(f"ppc_sim_pkg.simulate.run_sampled not importable ({exc}); "
+                      f"compared with the in-test reference loop only", stacklevel=2)
+    else:
+        result = run_sampled(scenario, model=model)
+        runs["run_sampled"] = (result.t_ns, result.x, list(result.violation_events))
+    return runs
+
+
+def goal_msg(goal: tuple[float, float, float], frame: str = "base_link") -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def start_controller_with_goal(env: RosEnv, yaml: str, goal: tuple[float, float, float],
+                               params: dict | None = None):
+    """Controller up, goal published on the topic and accepted (pending) before any state."""
+    ctrl = env.start("controller_node", params_file=yaml, params=params)
+    pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
+    env.probe.wait_for_subscribers(pub, timeout=60)
+    pub.publish(goal_msg(goal))
+    ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
+    return ctrl, pub
+
+
+def record_lockstep(env: RosEnv, yaml: str, duration: float):
+    """Run the lockstep loop on ``yaml`` until ``duration`` [s] of simulated time."""
+    scenario = load_scenario(yaml)
+    states = env.probe.subscribe(JointState, "/joint_states")
+    funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+    ctrl, _ = start_controller_with_goal(env, yaml, scenario.goal_position)
+    sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep"})
+    period = scenario.sim.period
+    funnel.wait_for(lambda m: m.data[0] >= duration - 0.5 * period, timeout=180,
+                    what=f"funnel diagnostics up to t={duration} s")
+    states.wait_for(lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+                    >= duration - 0.5 * period, timeout=30)
+    return scenario, ctrl, sim, states, funnel
+
+
+def live_arrays(scenario: Scenario, states, funnel, duration: float, model: RobotModel):
+    n = round(duration * scenario.sim.rate_hz)
+    rows = np.array([m.data for m in funnel.snapshot()])
+    rows = rows[rows[:, 0] < duration - 0.5 * scenario.sim.period]
+    st = [m for m in states.snapshot()
+          if m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 < duration - 0.5 * scenario.sim.period]
+    # the lockstep sim republishes a waiting state with the same stamp: keep one per stamp
+    seen: dict[int, JointState] = {}
+    for m in st:
+        seen.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m)
+    stamps = sorted(seen)
+    x_states = np.array([model.kinematics(np.array(seen[s].position), np.array(seen[s].velocity)).x
+                         for s in stamps])
+    assert rows.shape[0] == n, f"{rows.shape[0]} funnel samples recorded, expected {n} (one per step)"
+    # The probe may discover the sim after the controller does and miss the first states; the
+    # funnel rows (one per answered state) are the complete record, the states a cross-check.
+    assert len(stamps) >= n // 2, f"only {len(stamps)} of {n} joint states recorded"
+    return rows, np.array(stamps), x_states
+
+
+@pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
+def test_lockstep_matches_offline_and_holds_funnel(ros_env: RosEnv, preset: str) -> None:
+    """Funnel held at every live sample; live = offline runner to 1e-9 m over 3 s."""
+    duration = 3.0
+    yaml = str(CONFIG / preset)
+    scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration)
+    model = RobotModel()
+    rows, stamps, x_states = live_arrays(scenario, states, funnel, duration, model)
+    runs = offline_runs(scenario.with_overrides(duration=duration), model)
+    err = rows[:, SLICES["error"]]
+    lower, upper = rows[:, SLICES["lower"]], rows[:, SLICES["upper"]]
+    assert np.all((err > lower) & (err < upper)), "a live sample left the funnel"
+    assert np.all(rows[:, SLICES["margin"]] > 0.0)
+    assert rows[-1, SLICES["violation_count"]][0] == 0
+    x_live = err + rows[:, SLICES["goal"]]
+    for name, (t_ns, x_off, _events) in runs.items():
+        np.testing.assert_array_equal(rows[:, 0], [ns_to_seconds(int(v)) for v in t_ns])
+        index = np.searchsorted(t_ns, stamps)
+        np.testing.assert_array_equal(t_ns[index], stamps)
+        dev_funnel = np.max(np.abs(x_live - x_off))
+        dev_states = np.max(np.abs(x_states - x_off[index]))
+        print(f"{preset}: live vs {name}: max |dx| funnel {dev_funnel:.3e} m, states {dev_states:.3e} m")
+        assert dev_funnel <= MATCH_TOL_M, f"live funnel x deviates {dev_funnel:.3e} m from {name}"
+        assert dev_states <= MATCH_TOL_M, f"live joint-state x deviates {dev_states:.3e} m from {name}"
+    assert sim.alive() and ctrl.alive()
+
+
+def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
+    """The exact paper T1 preset (rho_inf=1e-4) leaves the funnel at 1 kHz: live reports it at
+    the same time and axis as the offline runner, and both nodes keep running."""
+    duration = 2.5
+    yaml = str(CONFIG / "paper_t1.yaml")
+    scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration)
+    model = RobotModel()
+    rows, stamps, x_states = live_arrays(scenario, states, funnel, duration, model)
+    runs = offline_runs(scenario.with_overrides(duration=duration), model)
+    counts = rows[:, SLICES["violation_count"]][:, 0]
+    k = int(np.argmax(counts > 0))
+    assert counts[k] > 0, "the live loop reported no violation"
+    violated = rows[k, SLICES["violated"]] > 0.5
+    finite = np.delete(rows, SLICES["feasible"], axis=1)  # feasible is NaN = unknown
+    assert np.all(np.isfinite(finite)), "diagnostics must stay finite after the violation"
+    for name, (t_ns, x_off, events) in runs.items():
+        first = events[0]
+        assert 1.7 < first.t < 2.0, f"{name}: first violation at {first.t} s (expected ~1.88 s)"
+        assert rows[k, 0] == first.t, f"live first violation at {rows[k, 0]} s, {name} at {first.t} s"
+        assert violated[first.axis] and int(np.argmax(violated)) == first.axis
+        before = t_ns * 1e-9 < first.t
+        x_live = rows[:, SLICES["error"]] + rows[:, SLICES["goal"]]
+        assert np.max(np.abs(x_live[before] - x_off[before])) <= MATCH_TOL_M
+        print(f"paper_t1: first violation live t={rows[k, 0]} s axis {int(np.argmax(violated))}, "
+              f"{name} t={first.t} s axis {first.axis}")
+    ctrl.wait_for_output(r"FUNNEL VIOLATION at t=1\.8", timeout=10)
+
+    # both keep running and answer after the violation
+    n_before = len(states)
+    states.wait_count(n_before + 50, timeout=30)
+    params = ros_env.probe.get_parameters("ppc_controller", ["rho_inf", "transformation"])
+    assert params["rho_inf"] == ("double", 1e-4)
+    n_funnel = len(funnel)
+    funnel.wait_count(n_funnel + 50, timeout=30)
+    assert sim.alive() and ctrl.alive()
+
+
+def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv) -> None:
+    """Realtime at 1 kHz, 10 s, paper_t2_1khz: rate within 2 %, funnel held, < 1 % deadline
+    misses, end error < 1e-4 m."""
+    duration = 10.0
+    yaml = str(CONFIG / "paper_t2_1khz.yaml")
+    scenario = load_scenario(yaml)
+    probe = ros_env.probe
+    states = probe.subscribe(JointState, "/joint_states")
+    funnel = probe.subscribe(Float64MultiArray, "/ppc/funnel")
+    status = probe.subscribe(Float64MultiArray, "/ppc/sim_status")
+    ctrl, _ = start_controller_with_goal(ros_env, yaml, scenario.goal_position)
+    sim = ros_env.start("sim_node", params_file=yaml, params={"mode": "realtime"})
+    funnel.wait_for(lambda m: m.data[0] >= duration, timeout=120, what="10 s of realtime run")
+    status_now = status.wait_for(lambda m: m.data[0] >= duration, timeout=10)
+
+    with states.lock:
+        stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states.messages])
+        wall = np.array(states.wall)
+    window = (stamps >= 0.5) & (stamps <= duration)
+    n = int(np.count_nonzero(window))
+    rate = (n - 1) / (wall[window][-1] - wall[window][0])
+    assert abs(rate - 1000.0) <= 20.0, f"joint-state rate {rate:.1f} Hz is not within 2 % of 1000 Hz"
+
+    rows = np.array([m.data for m in funnel.snapshot()])
+    rows = rows[rows[:, 0] <= duration]
+    err = rows[:, SLICES["error"]]
+    inside = (err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])
+    assert np.all(inside), f"{np.count_nonzero(~inside.all(axis=1))} realtime samples left the funnel"
+    assert rows[-1, SLICES["violation_count"]][0] == 0
+    end_error = float(np.max(np.abs(err[-1])))
+    assert end_error < 1e-4, f"end error {end_error:.3e} m must be < 1e-4 m"
+
+    t_s, steps, misses = status_now.data[0], status_now.data[1], status_now.data[2]
+    assert steps >= 0.99 * duration * 1000
+    assert misses < 0.01 * steps, f"{misses:.0f} deadline misses in {steps:.0f} ticks (>= 1 %)"
+    assert status_now.data[3] == 0.0, "watchdog must not be active while the controller runs"
+    print(f"realtime: rate {rate:.2f} Hz, {misses:.0f} misses / {steps:.0f} ticks, "
+          f"end error {end_error:.3e} m at t={t_s:.3f} s")
+    assert sim.alive() and ctrl.alive()
+
+
+def test_killing_either_node_and_recovery(ros_env: RosEnv) -> None:
+    """Controller killed: the sim applies zero torque within command_timeout (effort shows it)
+    and resumes with a new controller. Sim killed: the controller stops commanding after
+    state_timeout, says so, and resumes when a new sim publishes."""
+    yaml = str(CONFIG / "paper_t2_1khz.yaml")
+    scenario = load_scenario(yaml)
+    timeout_s = scenario.sim.command_timeout
+    probe = ros_env.probe
+    states = probe.subscribe(JointState, "/joint_states")
+    cmds = probe.subscribe(Float64MultiArray, "/torque_command")
+    funnel = probe.subscribe(Float64MultiArray, "/ppc/funnel")
+    ctrl, goal_pub = start_controller_with_goal(ros_env, yaml, scenario.goal_position)
+    sim = ros_env.start("sim_node", params_file=yaml, params={"mode": "realtime"})
+
+    def t_of(m: JointState) -> float:
+        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+    states.wait_for(lambda m: t_of(m) > 0.5 and any(e != 0.0 for e in m.effort), timeout=60)
+    mark = len(states)
+    ctrl.kill()
+    zero = states.wait_for(lambda m: all(e == 0.0 for e in m.effort), timeout=10, start=mark)
+    # the stamp of the last state the controller answered (its last funnel sample)
+    wait_until(lambda: len(funnel) > 0, 5, "funnel samples")
+    t_last = funnel.last().data[0]
+    gap = t_of(zero) - t_last
+    # realtime: simulated time runs with the wall clock; one period plus 10 ms of slack
+    assert 0.0 < gap <= timeout_s + 0.011, (
+        f"zero torque {gap:.4f} s after the last answered state (command_timeout={timeout_s} s)")
+    print(f"zero torque {gap * 1e3:.1f} ms (sim time) after the last answered state")
+    sim.wait_for_output(r"no valid torque command .* applying zero torque", timeout=10)
+    assert sim.alive()
+
+    ctrl2 = ros_env.start("controller_node", params_file=yaml, name="controller_again")
+    mark = len(states)
+    states.wait_for(lambda m: any(e != 0.0 for e in m.effort), timeout=60, start=mark)
+    sim.wait_for_output(r"watchdog released", timeout=10)
+
+    sim.kill()
+    ctrl2.wait_for_output(r"no joint state for .* stopped commanding", timeout=10)
+    n_cmd = len(cmds)
+    # an observation window, not synchronisation: no command may follow while stale
+    with pytest.raises(AssertionError):
+        cmds.wait_count(n_cmd + 1, timeout=0.5)
+    assert ctrl2.alive()
+
+    sim2 = ros_env.start("sim_node", params_file=yaml, params={"mode": "realtime"}, name="sim_again")
+    ctrl2.wait_for_output(r"joint states are back: commanding again", timeout=60)
+    cmds.wait_count(n_cmd + 100, timeout=60)
+    assert sim2.alive() and ctrl2.alive()
