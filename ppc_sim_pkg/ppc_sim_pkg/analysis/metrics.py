@@ -1,0 +1,392 @@
+"""Performance metrics of a recorded PPC run (pure numpy; no ROS, no plotting).
+
+Per task axis i (x, y, z of e_X = X - X_d, paper Section II) and overall:
+
+* **funnel held**: every sample strictly inside the bounds of (4)/(5),
+  ``lower_i(t) < e_i(t) < upper_i(t)``, recomputed from the recorded e and bounds and OR-ed
+  with the controller's own violation flags and counter (a violation is never hidden);
+  the first violating sample's time and the number of samples outside are reported;
+* **smallest margin** ``min_t min(upper_i - e_i, e_i - lower_i)`` [m] (<= 0: violated);
+* **overshoot** [m]: ``max(0, max_t(-sign(e_i(0)) e_i(t)))``, the largest excursion past the
+  goal in the direction opposite to the initial error (eq. 4/5 allow at most M rho(t));
+* **settling time** [s since the funnel start t_goal]: the first sample from which
+  ``|e_i| <= tol`` holds to the end, for tol = 2 % of ``|e_i(0)|`` and for an absolute band
+  (default rho_inf of the run, fitted from the recorded rho(t) by eq. 8, else 1 mm);
+  ``None`` when the run ends outside the tolerance;
+* **steady-state error** [m]: the mean of e_i over the last second of the run;
+* **disturbance deviation** [m]: ``max |e_i(t) - e_i(t_a)|`` for ``t_a <= t <= t_b``, the
+  paper's pulse window (D(t) acts in 2 <= t <= 2.5 s; the window [2, 3] s includes the
+  recovery); ``None`` when the run ends before t_a;
+* per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .bag_reader import AXES, RunData, TorqueSeries
+
+FloatArray = NDArray[np.float64]
+
+#: Settling tolerance relative to |e_i(0)| [-].
+SETTLING_FRACTION = 0.02
+#: Band [m] used when rho_inf of the run cannot be recovered from the recorded rho(t).
+DEFAULT_BAND_M = 1e-3
+#: The paper's disturbance window [s] (pulse 2..2.5 s plus the recovery to 3 s).
+DISTURBANCE_WINDOW_S = (2.0, 3.0)
+#: Length [s] of the end of the run averaged for the steady-state error.
+STEADY_STATE_WINDOW_S = 1.0
+
+
+@dataclass(frozen=True)
+class FunnelCheck:
+    """Whether one error component stayed inside its bounds at every sample."""
+
+    held: bool
+    samples_outside: int
+    first_violation_t: float | None
+    min_margin: float
+    min_margin_t: float
+
+
+@dataclass(frozen=True)
+class FunnelFit:
+    """rho(t) = (rho_0 - rho_inf) exp(-l t) + rho_inf (eq. 8) recovered from recorded samples."""
+
+    rho_0: float  # [m]
+    rho_inf: float  # [m]
+    decay_l: float  # l of eq. 8 [1/s]
+    max_residual: float  # largest |fit - recorded rho| [m]
+
+
+@dataclass(frozen=True)
+class AxisMetrics:
+    """The metrics of one task-space error component (units [m], times [s])."""
+
+    axis: str
+    e0: float
+    funnel: FunnelCheck
+    overshoot: float
+    overshoot_pct: float | None
+    settling_2pct: float | None
+    settling_band: float | None
+    steady_state_error: float
+    disturbance_deviation: float | None
+    disturbance_deviation_t: float | None
+
+
+@dataclass(frozen=True)
+class JointMetrics:
+    """Peak and RMS torque [N m] of one joint."""
+
+    name: str
+    peak: float
+    peak_t: float
+    rms: float
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Everything ``ppc-analyze`` reports about one run."""
+
+    bag: str
+    complete: bool
+    note: str
+    samples: int
+    sample_gaps: int
+    t_start: float
+    t_end: float
+    t_goal: float
+    goal: tuple[float, ...]
+    funnel_fit: FunnelFit | None
+    band: float
+    band_source: str
+    disturbance_window: tuple[float, float]
+    axes: tuple[AxisMetrics, ...]
+    joints: tuple[JointMetrics, ...]
+    torque_source: str
+    funnel_held: bool
+    first_violation_t: float | None
+    min_margin: float
+    max_overshoot: float
+    settling_2pct: float | None
+    settling_band: float | None
+    steady_state_error_norm: float
+    disturbance_deviation: float | None
+    recorded_violation_count: int
+    clamped_samples: int
+    torque_limited_samples: int
+    rate_limited_samples: int
+    feasible: bool | None
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary (NaN and inf become ``None``)."""
+        return _clean(asdict(self))
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    return value
+
+
+# -- single-signal metrics --------------------------------------------------------------------
+def funnel_check(t: FloatArray, e: FloatArray, lower: FloatArray, upper: FloatArray,
+                 *, flagged: NDArray[np.bool_] | None = None) -> FunnelCheck:
+    """Check ``lower < e < upper`` (strict, eq. 4/5) at every sample.
+
+    Args:
+        t: sample times [s].
+        e: error component [m].
+        lower, upper: its bounds [m] at the same samples.
+        flagged: the recorder's own violation flags, OR-ed in (a violation is never hidden).
+    """
+    margin = np.minimum(upper - e, e - lower)
+    outside = ~(margin > 0.0)  # NaN counts as outside
+    if flagged is not None:
+        outside |= flagged
+    idx = np.flatnonzero(outside)
+    k = int(np.nanargmin(margin)) if np.any(np.isfinite(margin)) else 0
+    return FunnelCheck(held=idx.size == 0, samples_outside=int(idx.size),
+                       first_violation_t=float(t[idx[0]]) if idx.size else None,
+                       min_margin=float(margin[k]), min_margin_t=float(t[k]))
+
+
+def overshoot(e: FloatArray, e0: float) -> float:
+    """Largest excursion [m] of ``e`` past zero opposite to ``e0`` (``max |e|`` if ``e0 == 0``)."""
+    if e0 == 0.0:
+        return float(np.max(np.abs(e)))
+    return float(max(0.0, np.max(-math.copysign(1.0, e0) * e)))
+
+
+def settling_time(t: FloatArray, e: FloatArray, tol: float, *, t0: float = 0.0) -> float | None:
+    """Time [s] from ``t0`` to the first sample after which ``|e| <= tol`` holds to the end.
+
+    Returns ``None`` when the last sample is outside the tolerance, ``t[0] - t0`` when the
+    signal never leaves it.
+    """
+    outside = np.flatnonzero(~(np.abs(e) <= tol))
+    if outside.size == 0:
+        return float(t[0] - t0)
+    k = int(outside[-1]) + 1
+    if k >= t.size:
+        return None
+    return float(t[k] - t0)
+
+
+def steady_state_error(t: FloatArray, e: FloatArray,
+                       window: float = STEADY_STATE_WINDOW_S) -> float:
+    """Mean of ``e`` [m] over the last ``window`` seconds (the whole run if shorter)."""
+    sel = t >= t[-1] - window
+    return float(np.mean(e[sel]))
+
+
+def disturbance_deviation(t: FloatArray, e: FloatArray,
+                          window: tuple[float, float] = DISTURBANCE_WINDOW_S
+                          ) -> tuple[float | None, float | None]:
+    """``max |e(t) - e(t_a)|`` [m] over ``t_a <= t <= t_b`` and the time of the peak.
+
+    ``e(t_a)`` is the first sample at or after ``t_a``. ``(None, None)`` when the run ends
+    before ``t_a``.
+    """
+    t_a, t_b = window
+    sel = np.flatnonzero((t >= t_a) & (t <= t_b))
+    if sel.size == 0:
+        return None, None
+    dev = np.abs(e[sel] - e[sel[0]])
+    k = int(np.argmax(dev))
+    return float(dev[k]), float(t[sel[k]])
+
+
+def torque_stats(torque: TorqueSeries, *, t_from: float = -math.inf) -> tuple[JointMetrics, ...]:
+    """Peak |tau_j| and RMS tau_j [N m] per joint over samples at or after ``t_from``."""
+    sel = torque.t >= t_from
+    t = torque.t[sel]
+    tau = torque.tau[sel]
+    out = []
+    for j, name in enumerate(torque.names):
+        if t.size == 0:
+            out.append(JointMetrics(name, math.nan, math.nan, math.nan))
+            continue
+        k = int(np.argmax(np.abs(tau[:, j])))
+        out.append(JointMetrics(name, float(abs(tau[k, j])), float(t[k]),
+                                float(np.sqrt(np.mean(tau[:, j] ** 2)))))
+    return tuple(out)
+
+
+def fit_funnel(t_rel: FloatArray, rho: FloatArray) -> FunnelFit | None:
+    """Recover rho_0, rho_inf and l of eq. (8) from samples of rho at times ``t_rel`` >= 0.
+
+    With three samples a, b, c at equally spaced times, ``(r_b - rho_inf)^2 =
+    (r_a - rho_inf)(r_c - rho_inf)`` gives ``rho_inf = (r_a r_c - r_b^2) / (r_a + r_c - 2 r_b)``;
+    l follows from the first sample below the half-way point. The fit is accepted only when it
+    reproduces every sample to 1e-6 of rho_0; otherwise ``None``.
+    """
+    if t_rel.size < 5 or not np.all(np.isfinite(rho)):
+        return None
+    a = 0
+    span = t_rel[-1] - t_rel[a]
+    if span <= 0.0:
+        return None
+    k_b = (t_rel.size - 1) // 2
+    k_c = 2 * k_b
+    r_a = float(rho[a])
+    if abs((t_rel[k_c] - t_rel[k_b]) - (t_rel[k_b] - t_rel[a])) < 1e-9:
+        r_b, r_c = float(rho[k_b]), float(rho[k_c])  # uniform sampling: three exact samples
+    else:
+        r_b, r_c = float(np.interp(t_rel[a] + span / 2.0, t_rel, rho)), float(rho[-1])
+    den = r_a + r_c - 2.0 * r_b
+    if not abs(den) > 1e-15:
+        return None
+    rho_inf = (r_a * r_c - r_b * r_b) / den
+    height = r_a - rho_inf
+    if not (rho_inf > 0.0 and height > 0.0):
+        return None
+    ratio = (rho - rho_inf) / height
+    half = np.flatnonzero((ratio < 0.5) & (ratio > 0.0))
+    if half.size == 0:
+        return None
+    k = int(half[0])
+    if t_rel[k] <= t_rel[a]:
+        return None
+    decay = -math.log(float(ratio[k])) / float(t_rel[k] - t_rel[a])
+    rho_0 = rho_inf + height * math.exp(decay * float(t_rel[a]))
+    pred = (rho_0 - rho_inf) * np.exp(-decay * t_rel) + rho_inf
+    resid = float(np.max(np.abs(pred - rho)))
+    if resid > 1e-6 * rho_0:
+        return None
+    return FunnelFit(rho_0=rho_0, rho_inf=rho_inf, decay_l=decay, max_residual=resid)
+
+
+# -- the whole run ----------------------------------------------------------------------------
+def analyze_run(run: RunData, *, band: float | None = None,
+                disturbance_window: tuple[float, float] = DISTURBANCE_WINDOW_S,
+                steady_window: float = STEADY_STATE_WINDOW_S) -> RunMetrics:
+    """All metrics of one recorded run.
+
+    The run is the samples of the first goal (those with the first sample's ``t_goal``); times
+    of settling are measured from that ``t_goal``, the disturbance window is in sim time.
+
+    Args:
+        run: the decoded bag (:func:`~ppc_sim_pkg.analysis.bag_reader.load_run`).
+        band: absolute settling band [m] (> 0); default rho_inf of the run, else 1 mm.
+        disturbance_window: ``(t_a, t_b)`` [s] of the disturbance-deviation metric.
+        steady_window: length [s] of the end averaged for the steady-state error.
+
+    Raises:
+        ValueError: for a non-positive band or an empty window.
+    """
+    if band is not None and not band > 0.0:
+        raise ValueError(f"band={band} must be > 0")
+    if not disturbance_window[1] > disturbance_window[0]:
+        raise ValueError(f"disturbance window {disturbance_window} must have t_b > t_a")
+    f = run.funnel
+    warnings: list[str] = []
+    if run.note:
+        warnings.append(run.note)
+    t_goal = float(f.t_goal[0])
+    seg = np.flatnonzero(f.t_goal == t_goal)
+    if seg.size < len(f):
+        warnings.append(f"{len(f) - seg.size} samples of later goals (t_goal != {t_goal:g} s) "
+                        "not analysed")
+    t = f.t[seg]
+    gaps = 0
+    if t.size > 2:
+        dt = np.diff(t)
+        gaps = int(np.count_nonzero(dt > 1.5 * float(np.median(dt))))
+        if gaps:
+            warnings.append(f"{gaps} gap(s) in the funnel samples (intervals > 1.5x the median "
+                            f"{float(np.median(dt)) * 1e3:.3g} ms): missed or unrecorded cycles")
+        if t[0] - t_goal > 1.5 * float(np.median(dt)):
+            warnings.append(f"the first funnel sample is at {t[0]:.3f} s, the funnel started at "
+                            f"{t_goal:.3f} s: the start of the run is not in the bag")
+    fit = fit_funnel(t - t_goal, f.rho[seg])
+    if band is not None:
+        band_m, band_source = float(band), "given"
+    elif fit is not None:
+        band_m, band_source = fit.rho_inf, "rho_inf of the run (eq. 8 fit)"
+    else:
+        band_m, band_source = DEFAULT_BAND_M, "default 1 mm (rho_inf not recoverable)"
+
+    axes: list[AxisMetrics] = []
+    for i in range(f.m):
+        e = f.error[seg, i]
+        e0 = float(e[0])
+        check = funnel_check(t, e, f.lower[seg, i], f.upper[seg, i], flagged=f.violated[seg, i])
+        os_m = overshoot(e, e0)
+        dev, dev_t = disturbance_deviation(t, e, disturbance_window)
+        axes.append(AxisMetrics(
+            axis=AXES[i] if i < len(AXES) else f"e{i}", e0=e0, funnel=check, overshoot=os_m,
+            overshoot_pct=100.0 * os_m / abs(e0) if e0 != 0.0 else None,
+            settling_2pct=settling_time(t, e, SETTLING_FRACTION * abs(e0), t0=t_goal),
+            settling_band=settling_time(t, e, band_m, t0=t_goal),
+            steady_state_error=steady_state_error(t, e, steady_window),
+            disturbance_deviation=dev, disturbance_deviation_t=dev_t))
+    if t[-1] < disturbance_window[0]:
+        warnings.append(f"run ends at {t[-1]:.3f} s, before the disturbance window "
+                        f"[{disturbance_window[0]:g}, {disturbance_window[1]:g}] s")
+    elif t[-1] < disturbance_window[1]:
+        warnings.append(f"run ends at {t[-1]:.3f} s, inside the disturbance window")
+
+    joints: tuple[JointMetrics, ...] = ()
+    torque_source = "none"
+    if run.torque is not None:
+        joints = torque_stats(run.torque, t_from=float(t[0]))
+        torque_source = run.torque.source
+        t_dt = float(np.median(np.diff(t))) if t.size > 2 else 0.0
+        if run.torque.t.size and run.torque.t[0] > t[0] + 1.5 * t_dt:
+            warnings.append(f"torques ({torque_source}) start at {run.torque.t[0]:.3f} s, the funnel "
+                            f"samples at {t[0]:.3f} s: the start of the torque record is missing")
+    else:
+        warnings.append("no torque in the bag (/joint_states without effort, no /torque_command)")
+
+    counts = f.violation_count[seg]
+    # The controller's counter runs from its start: violations before the first recorded sample
+    # count too (a late recorder must not hide them).
+    recorded_violations = int(np.nanmax(counts)) if np.any(np.isfinite(counts)) else 0
+    if counts.size and counts[0] > 0 and not np.any(f.violated[seg[0]]):
+        warnings.append(f"the controller had counted {int(counts[0])} violation(s) before the "
+                        "first recorded sample")
+    feasible_known = f.feasible[seg][np.isfinite(f.feasible[seg])]
+    held = all(a.funnel.held for a in axes) and recorded_violations == 0
+    if recorded_violations and all(a.funnel.held for a in axes):
+        warnings.append(f"the controller counted {recorded_violations} violation(s) that the "
+                        "recorded samples do not show")
+    firsts = [a.funnel.first_violation_t for a in axes if a.funnel.first_violation_t is not None]
+    s2 = [a.settling_2pct for a in axes]
+    sb = [a.settling_band for a in axes]
+    devs = [a.disturbance_deviation for a in axes if a.disturbance_deviation is not None]
+    ss = np.array([a.steady_state_error for a in axes])
+    return RunMetrics(
+        bag=str(run.path), complete=run.complete, note=run.note, samples=int(seg.size),
+        sample_gaps=gaps,
+        t_start=float(t[0]), t_end=float(t[-1]), t_goal=t_goal,
+        goal=tuple(float(v) for v in f.goal[seg[0]]), funnel_fit=fit, band=band_m,
+        band_source=band_source, disturbance_window=(float(disturbance_window[0]),
+                                                     float(disturbance_window[1])),
+        axes=tuple(axes), joints=joints, torque_source=torque_source, funnel_held=held,
+        first_violation_t=min(firsts) if firsts else None,
+        min_margin=min(a.funnel.min_margin for a in axes),
+        max_overshoot=max(a.overshoot for a in axes),
+        settling_2pct=None if any(v is None for v in s2) else max(v for v in s2 if v is not None),
+        settling_band=None if any(v is None for v in sb) else max(v for v in sb if v is not None),
+        steady_state_error_norm=float(np.linalg.norm(ss)),
+        disturbance_deviation=max(devs) if devs else None,
+        recorded_violation_count=recorded_violations,
+        clamped_samples=int(np.count_nonzero(f.clamped[seg])),
+        torque_limited_samples=int(np.count_nonzero(f.torque_limited[seg])),
+        rate_limited_samples=int(np.count_nonzero(f.rate_limited[seg])),
+        feasible=None if feasible_known.size == 0 else bool(feasible_known[-1] > 0.5),
+        warnings=tuple(warnings))

@@ -1,0 +1,159 @@
+"""Figures of a recorded run in the style of the paper's Fig. 5-9 (PNG, matplotlib Agg).
+
+* ``errors.png`` (Fig. 5/6): each component e_i(t) [m] with its funnel bounds of (4)/(5), an
+  inset zooming on the disturbance window, violating samples marked.
+* ``path.png`` (Fig. 7): the end-effector path x(t) = X_d + e_X(t) [m] in 3-D, with an inset
+  zoom near X_d.
+* ``torques.png`` (Fig. 8/9): joint torques [N m], solid; a second run (``compare``, e.g.
+  the same run without the disturbance) dashed; an inset on the early transient.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.axes_grid1.inset_locator import inset_axes  # noqa: E402
+
+from .bag_reader import AXES, RunData  # noqa: E402
+from .metrics import DISTURBANCE_WINDOW_S  # noqa: E402
+
+#: Length [s] of the early transient shown in the torque insets.
+EARLY_TRANSIENT_S = 0.5
+
+
+def _segment(run: RunData) -> np.ndarray:
+    f = run.funnel
+    return np.flatnonzero(f.t_goal == f.t_goal[0])
+
+
+def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
+                window: tuple[float, float] = DISTURBANCE_WINDOW_S) -> Path:
+    """Error components with their funnel bounds and a zoom on ``window`` (Fig. 5/6)."""
+    f = run.funnel
+    seg = _segment(run)
+    t = f.t[seg]
+    fig, axs = plt.subplots(f.m, 1, figsize=(8, 2.6 * f.m), sharex=True)
+    axs = np.atleast_1d(axs)
+    for i, ax in enumerate(axs):
+        name = AXES[i] if i < len(AXES) else str(i)
+        e, lo, up = f.error[seg, i], f.lower[seg, i], f.upper[seg, i]
+        ax.plot(t, e, "b-", lw=1.2, label=f"$e_{{X_{name}}}$")
+        ax.plot(t, up, "k--", lw=0.9, label="bounds")
+        ax.plot(t, lo, "k--", lw=0.9)
+        if compare is not None:
+            cseg = _segment(compare)
+            ax.plot(compare.funnel.t[cseg], compare.funnel.error[cseg, i], "b:", lw=1.0,
+                    label="compare")
+        bad = ~(np.minimum(up - e, e - lo) > 0.0) | f.violated[seg, i]
+        if np.any(bad):
+            ax.plot(t[bad], e[bad], "rx", ms=4, label="outside the funnel")
+        ax.set_ylabel(f"$e_{{X_{name}}}$ [m]")
+        ax.grid(True, lw=0.3)
+        sel = (t >= window[0]) & (t <= window[1])
+        if np.count_nonzero(sel) > 1:
+            ins = inset_axes(ax, width="38%", height="45%", loc="upper right", borderpad=1.0)
+            ins.plot(t[sel], e[sel], "b-", lw=1.0)
+            ins.plot(t[sel], up[sel], "k--", lw=0.8)
+            ins.plot(t[sel], lo[sel], "k--", lw=0.8)
+            if np.any(bad & sel):
+                ins.plot(t[bad & sel], e[bad & sel], "rx", ms=3)
+            ins.set_xlim(window)
+            ins.tick_params(labelsize=6)
+            ins.grid(True, lw=0.3)
+            ins.set_title(f"{window[0]:g}-{window[1]:g} s", fontsize=6)
+        ax.legend(loc="lower left", fontsize=7)
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle("Position errors and performance bounds")
+    fig.subplots_adjust(left=0.12, right=0.97, top=0.93, bottom=0.08, hspace=0.15)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Path:
+    """End-effector path x = X_d + e_X in 3-D with a zoom near X_d (Fig. 7)."""
+    f = run.funnel
+    seg = _segment(run)
+    x = f.goal[seg] + f.error[seg]
+    goal = f.goal[seg[0]]
+    fig = plt.figure(figsize=(11, 6))
+    ax = fig.add_axes((0.0, 0.05, 0.6, 0.88), projection="3d")
+    ax.plot(x[:, 0], x[:, 1], x[:, 2], "b-", lw=1.3, label="end effector")
+    if compare is not None:
+        cseg = _segment(compare)
+        cx = compare.funnel.goal[cseg] + compare.funnel.error[cseg]
+        ax.plot(cx[:, 0], cx[:, 1], cx[:, 2], "g--", lw=1.0, label="compare")
+    ax.scatter(*x[0], color="k", marker="o", label="X(0)")
+    ax.scatter(*goal, color="r", marker="*", s=80, label="$X_d$")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(loc="upper left", fontsize=8)
+    # Zoom: the samples within 5 % of the initial distance of X_d (at least the last 10 %).
+    d = np.linalg.norm(x - goal, axis=1)
+    near = d <= max(0.05 * float(d[0]), float(np.quantile(d, 0.1)))
+    if np.count_nonzero(near) > 1:
+        ins = fig.add_axes((0.6, 0.2, 0.38, 0.6), projection="3d")
+        ins.plot(x[near, 0], x[near, 1], x[near, 2], "b-", lw=1.0)
+        ins.scatter(*goal, color="r", marker="*", s=40)
+        ins.tick_params(labelsize=5)
+        ins.set_title("zoom near $X_d$", fontsize=8)
+    fig.suptitle("Robot end-point path in task space")
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def plot_torques(run: RunData, out: Path, *, compare: RunData | None = None) -> Path | None:
+    """Joint torques, solid; ``compare`` dashed; inset on the early transient (Fig. 8/9).
+
+    Returns ``None`` (and draws nothing) when the run has no torque.
+    """
+    if run.torque is None:
+        return None
+    tq = run.torque
+    n = tq.tau.shape[1]
+    fig, axs = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True)
+    axs = np.atleast_1d(axs)
+    t0 = float(tq.t[0])
+    for j, ax in enumerate(axs):
+        ax.plot(tq.t, tq.tau[:, j], "b-", lw=1.1, label="run")
+        if compare is not None and compare.torque is not None and j < compare.torque.tau.shape[1]:
+            ax.plot(compare.torque.t, compare.torque.tau[:, j], "r--", lw=1.0, label="compare")
+        ax.set_ylabel(f"$u_{j + 1}$ [N m]")
+        ax.grid(True, lw=0.3)
+        sel = tq.t <= t0 + EARLY_TRANSIENT_S
+        if np.count_nonzero(sel) > 1:
+            ins = inset_axes(ax, width="35%", height="45%", loc="upper right", borderpad=1.0)
+            ins.plot(tq.t[sel], tq.tau[sel, j], "b-", lw=0.9)
+            if compare is not None and compare.torque is not None and j < compare.torque.tau.shape[1]:
+                csel = compare.torque.t <= t0 + EARLY_TRANSIENT_S
+                ins.plot(compare.torque.t[csel], compare.torque.tau[csel, j], "r--", lw=0.8)
+            ins.tick_params(labelsize=6)
+            ins.grid(True, lw=0.3)
+        ax.legend(loc="lower left", fontsize=7)
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle(f"Input torques ({tq.source})")
+    fig.subplots_adjust(left=0.12, right=0.97, top=0.93, bottom=0.08, hspace=0.15)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def write_plots(run: RunData, out_dir: str | Path, *, compare: RunData | None = None,
+                window: tuple[float, float] = DISTURBANCE_WINDOW_S) -> list[Path]:
+    """Write ``errors.png``, ``path.png`` and ``torques.png`` into ``out_dir``; their paths."""
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = [plot_errors(run, d / "errors.png", compare=compare, window=window),
+             plot_path(run, d / "path.png", compare=compare)]
+    tq = plot_torques(run, d / "torques.png", compare=compare)
+    if tq is not None:
+        paths.append(tq)
+    return paths

@@ -1,0 +1,147 @@
+"""``ppc-analyze BAG [--json] [--plots DIR] [--compare BAG2]``: the metrics of a recorded run.
+
+Reads a bag of the live system (``ppc-record``) or of the offline runner (``ppc-simulate``)
+with :mod:`ppc_sim_pkg.analysis`, prints a table (or JSON) and writes the paper-style figures.
+
+Exit codes: 0 the funnel held at every sample, 1 the funnel was violated (the table says
+where and when), 2 bad input (missing path, bag without ``/ppc/funnel``, truncated bag): a
+one-line error on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+from .analysis.bag_reader import BagError, RunData, load_run
+from .analysis.metrics import DISTURBANCE_WINDOW_S, RunMetrics, analyze_run
+
+EXIT_HELD = 0
+EXIT_VIOLATED = 1
+EXIT_BAD_INPUT = 2
+
+
+def _num(value: float | None, fmt: str = ".3g", unit: str = "") -> str:
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    return f"{value:{fmt}}{unit}"
+
+
+def _time(value: float | None) -> str:
+    return "not settled" if value is None else f"{value:.3f}"
+
+
+def format_table(m: RunMetrics, *, title: str = "run") -> str:
+    """The human-readable report of one run's metrics."""
+    lines: list[str] = []
+    state = "complete" if m.complete else f"INCOMPLETE ({m.note})"
+    lines.append(f"{title}: {m.bag} [{state}]")
+    goal = ", ".join(f"{v:.4g}" for v in m.goal)
+    lines.append(f"  {m.samples} funnel samples, t = {m.t_start:.3f} .. {m.t_end:.3f} s, "
+                 f"goal X_d = [{goal}] m from t_goal = {m.t_goal:.3f} s")
+    if m.funnel_fit is not None:
+        ff = m.funnel_fit
+        lines.append(f"  funnel (eq. 8 fit of the recorded rho): rho_0 = {ff.rho_0:.4g} m, "
+                     f"rho_inf = {ff.rho_inf:.4g} m, l = {ff.decay_l:.4g} 1/s")
+    else:
+        lines.append("  funnel: rho(t) does not fit eq. 8; rho_inf unknown")
+    lines.append(f"  band = {m.band:.4g} m ({m.band_source}); disturbance window "
+                 f"[{m.disturbance_window[0]:g}, {m.disturbance_window[1]:g}] s")
+    hdr = (f"  {'axis':<5}{'e(0) [m]':>11}{'funnel':>9}{'1st viol [s]':>14}{'min margin [m]':>16}"
+           f"{'overshoot [m]':>15}{'(%)':>8}{'t_2% [s]':>13}{'t_band [s]':>13}{'e_ss [m]':>12}"
+           f"{'dist. dev [m]':>15}")
+    lines.append(hdr)
+    for a in m.axes:
+        lines.append(
+            f"  {a.axis:<5}{a.e0:>11.4g}{'held' if a.funnel.held else 'VIOLATED':>9}"
+            f"{_num(a.funnel.first_violation_t, '.4f'):>14}{a.funnel.min_margin:>16.4g}"
+            f"{a.overshoot:>15.4g}{_num(a.overshoot_pct, '.2f'):>8}{_time(a.settling_2pct):>13}"
+            f"{_time(a.settling_band):>13}{a.steady_state_error:>12.4g}"
+            f"{_num(a.disturbance_deviation, '.4g'):>15}")
+    lines.append(
+        f"  {'all':<5}{'':>11}{'held' if m.funnel_held else 'VIOLATED':>9}"
+        f"{_num(m.first_violation_t, '.4f'):>14}{m.min_margin:>16.4g}{m.max_overshoot:>15.4g}"
+        f"{'':>8}{_time(m.settling_2pct):>13}{_time(m.settling_band):>13}"
+        f"{m.steady_state_error_norm:>12.4g}{_num(m.disturbance_deviation, '.4g'):>15}")
+    lines.append("  (e_ss: mean of the last second; 'all' row: its norm; times from t_goal)")
+    if m.joints:
+        lines.append(f"  {'joint':<10}{'peak |u| [N m]':>16}{'at t [s]':>10}{'RMS [N m]':>12}"
+                     f"   torque from {m.torque_source}")
+        for j in m.joints:
+            lines.append(f"  {j.name:<10}{j.peak:>16.4g}{j.peak_t:>10.3f}{j.rms:>12.4g}")
+    if m.funnel_held:
+        lines.append(f"  FUNNEL HELD on every axis at every sample ({m.samples} samples); "
+                     f"smallest margin {m.min_margin:.4g} m")
+    else:
+        bad = [f"{a.axis} from t = {_num(a.funnel.first_violation_t, '.4f')} s "
+               f"({a.funnel.samples_outside} samples outside)" for a in m.axes if not a.funnel.held]
+        detail = "; ".join(bad) if bad else "no recorded sample outside"
+        lines.append(f"  FUNNEL VIOLATED: {detail}; controller violation count "
+                     f"{m.recorded_violation_count}")
+    feas = {None: "unknown", True: "yes", False: "NO"}[m.feasible]
+    lines.append(f"  clamped {m.clamped_samples}, torque-limited {m.torque_limited_samples}, "
+                 f"rate-limited {m.rate_limited_samples} samples; sampled-data feasible: {feas}")
+    for w in m.warnings:
+        lines.append(f"  warning: {w}")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``ppc-analyze``."""
+    p = argparse.ArgumentParser(
+        prog="ppc-analyze",
+        description="Metrics and figures of a recorded PPC run. Exit 0: funnel held; "
+                    "1: funnel violated; 2: bad input.")
+    p.add_argument("bag", help="bag directory (or .mcap file) with /ppc/funnel")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write errors.png, path.png, torques.png here")
+    p.add_argument("--compare", metavar="BAG2",
+                   help="a second run drawn dashed (e.g. the same run without disturbance)")
+    p.add_argument("--band", type=float, default=None,
+                   help="settling band [m] (default: rho_inf of the run, else 1 mm)")
+    p.add_argument("--disturbance-window", type=float, nargs=2, metavar=("T_A", "T_B"),
+                   default=list(DISTURBANCE_WINDOW_S),
+                   help="window [s] of the disturbance deviation (default 2 3)")
+    return p
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """Parse, analyse, print, plot; the exit code (see the module docstring)."""
+    opts = build_parser().parse_args(argv)
+    window = (float(opts.disturbance_window[0]), float(opts.disturbance_window[1]))
+    try:
+        data = load_run(opts.bag)
+        compare: RunData | None = load_run(opts.compare) if opts.compare else None
+        metrics = analyze_run(data, band=opts.band, disturbance_window=window)
+        cmetrics = (analyze_run(compare, band=opts.band, disturbance_window=window)
+                    if compare is not None else None)
+    except (BagError, ValueError) as exc:
+        print(f"ppc-analyze: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if opts.json:
+        doc = {"run": metrics.to_dict()}
+        if cmetrics is not None:
+            doc["compare"] = cmetrics.to_dict()
+        print(json.dumps(doc, indent=2))
+    else:
+        print(format_table(metrics))
+        if cmetrics is not None:
+            print(format_table(cmetrics, title="compare"))
+    if opts.plots:
+        from .analysis.plots import write_plots
+
+        paths = write_plots(data, opts.plots, compare=compare, window=window)
+        print("figures: " + ", ".join(str(p) for p in paths), file=sys.stderr if opts.json else sys.stdout)
+    return EXIT_HELD if metrics.funnel_held else EXIT_VIOLATED
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Console entry point of ``ppc-analyze``."""
+    sys.exit(run(argv))
+
+
+if __name__ == "__main__":
+    main()

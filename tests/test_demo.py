@@ -1,0 +1,61 @@
+"""``scripts/demo.py`` end to end (shortened to 3 s of simulated time): sim, controller and
+recorder as processes over DDS (ROS_DOMAIN_ID 68), then the analysis of the recorded bag.
+
+It exits 0, prints the table with the funnel held on every axis, the recorded run starts at
+t = 0 (the goal was accepted before the sim stepped), and writes the three PNG figures.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO_TIMEOUT_S = 400.0  # [s] wall, generous: 2 shared cores
+
+
+def run_demo(*args: str) -> subprocess.CompletedProcess[str]:
+    """Run the demo; on a timeout SIGINT it (it then stops its own processes), SIGKILL last."""
+    proc = subprocess.Popen([sys.executable, str(REPO / "scripts" / "demo.py"), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    try:
+        out, err = proc.communicate(timeout=DEMO_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=90)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate(timeout=30)
+        pytest.fail(f"demo did not finish within {DEMO_TIMEOUT_S} s:\n{out}\n{err}")
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def test_demo_t1_three_seconds(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    res = run_demo("--case", "t1", "--duration", "3", "--out", str(out), "--domain-id", "68")
+    assert res.returncode == 0, res.stdout + res.stderr
+    text = res.stdout
+    assert "sim mode lockstep" in text or "sim mode realtime" in text
+    assert "FUNNEL HELD on every axis" in text
+    for axis in ("x", "y", "z"):
+        row = next((ln for ln in text.splitlines() if ln.split()[:1] == [axis]), None)
+        assert row is not None and row.split()[2] == "held", row
+    m = re.search(r"(\d+) funnel samples, t = ([\d.]+) \.\. ([\d.]+) s", text)
+    assert m is not None, text
+    assert float(m.group(2)) == 0.0  # the paper's scenario from t = 0
+    assert float(m.group(3)) >= 2.9  # about DURATION s of simulated time
+    assert int(m.group(1)) >= 2900  # 1 kHz
+    assert "[complete]" in text
+    for name in ("errors.png", "path.png", "torques.png"):
+        png = out / "figures" / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+        assert str(png) in text  # where they are is printed
+    assert (out / "bag" / "metadata.yaml").is_file()
