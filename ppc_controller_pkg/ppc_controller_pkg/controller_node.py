@@ -52,11 +52,60 @@ then ``law.reconfigure`` (refused when the current error would be outside the ne
 it takes effect at the next control cycle or is refused with ``successful=False`` and the
 reason. When the normalised error reaches a bound, the core clamps it (finite torque), the
 violation is counted in the diagnostics and logged (rate-limited) and the node keeps running.
+
+Sampled-data feasibility (``core.sampled_feasibility.assess``). The paper's guarantee is
+continuous-time; a loop sampled at the rate of the incoming states may leave the funnel
+(the paper's exact sets at 1 kHz do, at about 1.9 s). The controller tells its user:
+
+* Rate. The state rate is the median ``header.stamp`` difference of the first
+  :data:`RATE_WINDOW` new stamps (simulated time, so a lockstep sim counts at its nominal
+  rate; republished and dropped states do not bias the median). It is re-estimated over
+  each following window of :data:`RATE_WINDOW` stamps, and the check re-runs when it moved
+  by more than :data:`RATE_TOLERANCE` (5 %).
+* When. As soon as the rate is known, after every accepted parameter change and after every
+  admitted goal (and hold): ``x_goal`` is the goal, ``x_start`` the position the funnel
+  started from (the current position at admission), ``q_goal`` the IK of the goal on the
+  current elbow branch (the sign of q3).
+* Where. In a background thread with its own ``RobotModel`` (Pinocchio's data are not
+  shared); each state callback picks the finished verdict up. The commands are never
+  delayed by a check: each state is answered from that state, at its rate. A verdict for
+  a set, goal or rate that has since changed is dropped.
+* Verdict. ``feasible`` in ``ppc/funnel`` is 1 or 0 for the current set, goal and rate, NaN
+  while unknown (before the rate is known, and while a re-check runs). An infeasible set is
+  logged as a warning with ``report.message()`` (the onset time and the fix: the smallest
+  ``rho_inf``, the largest ``k_eps`` or the rate that would hold), a feasible one as an info
+  line with its margin.
+
+``strict_feasibility: true`` refuses such a set instead:
+
+* A live parameter change is checked synchronously in the on-set callback, at the known
+  state rate (a verdict takes ~30 ms, ~100 ms when it also searches the fixes; the loop
+  waits that long once). An infeasible set is refused: ``successful=False`` with reason
+  ``strict_feasibility: <report.message()>``, nothing changes. Before the rate is known the
+  change is taken and checked at start-up as below. Change several parameters together
+  (``ros2 param load``, ``set_parameters_atomically``) when a step in between would be
+  infeasible.
+* Start-up (e.g. ``config/paper_t1.yaml`` with states at 1 kHz), and any later verdict
+  (goal, rate change) that is infeasible: until the first verdict the controller commands
+  as usual (both sims advance only on commands, so the rate cannot be learnt otherwise;
+  this is the first ~20 states plus one check, ~0.1 s, while rho is still near rho_0, far
+  from where a sampled loop fails). Once the verdict says infeasible the controller logs an
+  error with the fix and publishes no torque command and no diagnostics (a realtime sim
+  then applies zero torque after its ``command_timeout``, a lockstep sim waits); the error
+  is repeated every :data:`REFUSAL_LOG_PERIOD_S`. It commands again after a parameter
+  change that the check accepts (``ros2 param set /ppc_controller rho_inf 0.01``), after a
+  goal whose verdict is feasible, or after ``strict_feasibility`` is set to false; the
+  current goal is then re-admitted at the next joint state (the funnel restarts there, the
+  integral is kept; a goal the funnel cannot admit from there is rejected and the
+  controller holds position).
 """
 
 from __future__ import annotations
 
+import statistics
+import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -81,6 +130,7 @@ from .core.controller_config import (
 )
 from .core.errors import GoalRejected, ParameterError, PpcError
 from .core.robot_model import RobotModel
+from .core.sampled_feasibility import FeasibilityReport, assess
 from .ros_parameters import ParameterBridge, declare_from_specs
 
 NODE_NAME = "ppc_controller"
@@ -95,6 +145,114 @@ GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STALE_CHECK_PERIOD_S = 0.01  # how often the stale-state watchdog looks [s, wall]
 LOG_THROTTLE_S = 1.0
+RATE_WINDOW = 20  # new stamps per estimate of the state rate [-]
+RATE_TOLERANCE = 0.05  # re-check when the state rate moves by more than this fraction [-]
+REFUSAL_LOG_PERIOD_S = 5.0  # strict refusal: repeat the error this often [s, wall]
+WORKER_JOIN_TIMEOUT_S = 2.0  # destroy_node waits this long for a running check [s, wall]
+
+
+class StampRateEstimator:
+    """The state rate [Hz] from ``header.stamp``: 1 / median difference of a window of stamps.
+
+    Equal stamps (republications) are skipped; a stamp that goes back (sim reset) restarts the
+    differencing without dropping the window. :meth:`add` returns the estimate of each
+    completed window of ``window`` differences, else None.
+    """
+
+    def __init__(self, window: int = RATE_WINDOW):
+        self.window = window
+        self._diffs: list[int] = []
+        self._last_ns: int | None = None
+
+    def add(self, stamp_ns: int) -> float | None:
+        last, self._last_ns = self._last_ns, stamp_ns
+        if last is None or stamp_ns <= last:
+            return None
+        self._diffs.append(stamp_ns - last)
+        if len(self._diffs) < self.window:
+            return None
+        median_ns = statistics.median(self._diffs)
+        self._diffs.clear()
+        return NS_PER_S / float(median_ns)
+
+
+@dataclass(frozen=True)
+class CheckRequest:
+    """One sampled-data check: the set, the rate [Hz], X_d and the funnel's start X(0) [m]."""
+
+    generation: int
+    config: ControllerConfig
+    rate_hz: float
+    x_goal: np.ndarray
+    x_start: np.ndarray
+    elbow: str  # "up" or "down": the branch of the current joint position
+    reason: str
+
+
+def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
+    """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
+
+    Raises:
+        PpcError: a goal the IK cannot reach on that branch, a rate out of range.
+    """
+    q_goal = model.inverse_kinematics(request.x_goal, elbow=request.elbow)
+    kwargs: dict[str, Any] = dict(rate_hz=request.rate_hz, x_goal=request.x_goal, q_goal=q_goal,
+                                  x_start=request.x_start)
+    report = assess(request.config, model, with_fixes=False, **kwargs)
+    if not report.feasible:
+        report = assess(request.config, model, with_fixes=True, **kwargs)
+    return report
+
+
+class FeasibilityWorker:
+    """Runs :func:`run_check` in a background thread; only the latest request is kept.
+
+    The worker owns its ``RobotModel`` (Pinocchio's data would race with the state callback's).
+    """
+
+    def __init__(self, model: RobotModel):
+        self._model = model
+        self._cond = threading.Condition()
+        self._request: CheckRequest | None = None
+        self._result: tuple[CheckRequest, FeasibilityReport | None, str] | None = None
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="ppc_feasibility", daemon=True)
+        self._thread.start()
+
+    def submit(self, request: CheckRequest) -> None:
+        with self._cond:
+            self._request = request
+            self._cond.notify()
+
+    def take(self) -> tuple[CheckRequest, FeasibilityReport | None, str] | None:
+        """The finished (request, report or None, error text), once; None when none is ready."""
+        if self._result is None:  # cheap test on the hot path; the lock makes the take safe
+            return None
+        with self._cond:
+            out, self._result = self._result, None
+        return out
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._stop or self._request is not None)
+                if self._stop:
+                    return
+                request, self._request = self._request, None
+            assert request is not None
+            try:
+                out: tuple[CheckRequest, FeasibilityReport | None, str] = (
+                    request, run_check(self._model, request), "")
+            except Exception as exc:  # noqa: BLE001 - reported by the node, the thread lives on
+                out = (request, None, f"{type(exc).__name__}: {exc}")
+            with self._cond:
+                self._result = out
+
+    def stop(self, timeout: float = WORKER_JOIN_TIMEOUT_S) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        self._thread.join(timeout)
 
 
 class ControllerNode(Node):
@@ -110,6 +268,9 @@ class ControllerNode(Node):
         self.strict_feasibility: bool = bool(node_values["strict_feasibility"])
         self.model = RobotModel(node_values["robot_description_file"] or None,
                                 ee_frame=node_values["ee_frame"])
+        # the feasibility worker's own copy: Pinocchio's data must not be shared across threads
+        self._worker = FeasibilityWorker(RobotModel(node_values["robot_description_file"] or None,
+                                                    ee_frame=node_values["ee_frame"]))
         if sorted(self.joint_names) != sorted(self.model.joint_names):
             raise ParameterError(
                 f"joint_names={self.joint_names} must name the joints of "
@@ -141,10 +302,26 @@ class ControllerNode(Node):
         self.stale = False
         self.rejected_states = 0
         self.rejected_goals = 0
+        # sampled-data feasibility
+        self._rate_estimator = StampRateEstimator()
+        self.rate_hz: float | None = None  # the state rate the verdict is for [Hz]
+        self.feasible: bool | None = None  # verdict for the current set, goal and rate
+        self.last_report: FeasibilityReport | None = None
+        self.refusing = False  # strict_feasibility: an infeasible verdict stopped the commands
+        self._readmit = False  # re-admit the goal at the next state (after a refusal)
+        self._refusal_log_wall = 0.0
+        self._check_generation = 0
+        self._last_q: np.ndarray | None = None
+        self._last_x: np.ndarray | None = None
+        self._funnel_start_x: np.ndarray | None = None  # X at the admission of law.goal [m]
         self.get_logger().info(
             f"ppc_controller: {self.config.transformation}, rho_0={self.config.rho_0} m, "
             f"rho_inf={self.config.rho_inf} m, l={self.config.l} 1/s, joints {self.joint_names}, "
-            f"goals in {self.base_frame!r}")
+            f"goals in {self.base_frame!r}, strict_feasibility={self.strict_feasibility}")
+
+    def destroy_node(self) -> None:
+        self._worker.stop()
+        super().destroy_node()
 
     # --- parameters -------------------------------------------------------------------
     def _apply_parameters(self, changes: dict[str, Any]) -> None:
@@ -160,12 +337,33 @@ class ControllerNode(Node):
             if not (spec.minimum <= timeout <= spec.maximum):  # type: ignore[operator]
                 raise ParameterError(
                     f"state_timeout={timeout} must be in [{spec.minimum}, {spec.maximum}]")
+        strict = bool(node_changes.get("strict_feasibility", self.strict_feasibility))
+        affects_verdict = bool(law_changes) or strict != self.strict_feasibility
+        report: FeasibilityReport | None = None
+        if strict and affects_verdict:
+            request = self._make_request(config, "parameter change (strict)")
+            if request is not None:
+                try:
+                    report = run_check(self.model, request)
+                except (PpcError, ValueError) as exc:  # an IK or linear-algebra failure
+                    self.get_logger().warning(f"sampled-data check of the new set failed: "
+                                              f"{exc}; taking it unchecked")
+                if report is not None and not report.feasible:
+                    raise ParameterError(f"strict_feasibility: {report.message()}")
         if law_changes:
             self.law.reconfigure(config)  # raises ParameterError: nothing changes
         self.config = config
         self.state_timeout = timeout
-        if "strict_feasibility" in node_changes:
-            self.strict_feasibility = bool(node_changes["strict_feasibility"])
+        self.strict_feasibility = strict
+        if not affects_verdict:
+            return
+        if not strict and self.refusing:
+            self._resume("strict_feasibility is now false: commanding with the infeasible set")
+        if report is not None:
+            self._check_generation += 1  # a check of the previous set still running is dropped
+            self._take_verdict(report, "parameter change")
+        elif law_changes:
+            self._request_check("parameter change")
 
     # --- goals ----------------------------------------------------------------------------
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -187,6 +385,8 @@ class ControllerNode(Node):
         self._pending_goal = goal
         self.get_logger().info(
             f"goal {goal.tolist()} m in {frame!r} accepted: the funnel starts at the next joint state")
+        if self.refusing:
+            self._request_check("new goal while refusing")
 
     # --- states ---------------------------------------------------------------------------
     def _state_arrays(self, msg: JointState) -> tuple[np.ndarray, np.ndarray] | None:
@@ -227,19 +427,41 @@ class ControllerNode(Node):
         if self.stale:
             self.stale = False
             self.get_logger().info("joint states are back: commanding again")
+        self._poll_check()
+        rate = self._rate_estimator.add(stamp_ns)
+        if self.refusing:
+            self._last_q = q
+            self._last_x = self.model.ee_position(q)
+            if rate is not None:
+                self._update_rate(rate)
+            now = time.monotonic()
+            if now - self._refusal_log_wall >= REFUSAL_LOG_PERIOD_S:
+                self._refusal_log_wall = now
+                self.get_logger().error(
+                    f"strict_feasibility: still refusing to command with this set (no torque "
+                    f"published): {self.last_report.message() if self.last_report else ''}")
+            return
         if self._last_stamp_ns is not None and stamp_ns == self._last_stamp_ns:
             return  # a republication of the state already answered
         t = stamp_to_seconds(stamp.sec, stamp.nanosec)
         kin = self.model.kinematics(q, v)
+        self._last_q = q
+        self._last_x = kin.x
         restarted = self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns
         if restarted:
             self.get_logger().warning(
                 f"joint-state stamp went back from {self._last_t:.6f} s to {t:.6f} s (sim "
                 f"restarted or reset): re-admitting the current goal at t={t:.6f} s")
+        elif self._readmit:
+            self.get_logger().info(f"re-admitting the current goal at t={t:.6f} s")
+        if restarted or self._readmit:
             if self._pending_goal is None and self.law.goal is not None:
                 self._pending_goal = self.law.goal
             self._last_t = None
+            restarted, self._readmit = True, False
         self._admit_goal(t, kin.x, restarted=restarted)
+        if rate is not None:
+            self._update_rate(rate)
         dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
         self._first_after_goal = False
         out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian)
@@ -255,7 +477,7 @@ class ControllerNode(Node):
         funnel.layout.dim = self._funnel_dim
         goal = self.law.goal
         funnel.data = diagnostics_layout.encode(out, t_goal=self.law.goal_time, goal=goal,
-                                                feasible=None)
+                                                feasible=self.feasible)
         self._funnel_pub.publish(funnel)
         if out.clamped:
             events = self.law.violation_events
@@ -282,15 +504,106 @@ class ControllerNode(Node):
                 self.get_logger().warning(f"goal {goal.tolist()} rejected at t={t:.6f} s: {exc}; {keep}")
             else:
                 self._first_after_goal = True
+                self._funnel_start_x = np.array(x, dtype=float)
                 self.get_logger().info(
                     f"goal {goal.tolist()} m admitted at t={t:.6f} s from x={np.round(x, 6).tolist()} m")
+                self._request_check("goal admitted")
                 return
         if not self.law.has_goal or restarted:
             self.law.set_goal(t, x, x)
             self._first_after_goal = True
+            self._funnel_start_x = np.array(x, dtype=float)
             self.get_logger().info(f"holding position x={np.round(x, 6).tolist()} m from t={t:.6f} s")
+            self._request_check("holding position")
+
+    # --- sampled-data feasibility ------------------------------------------------------
+    def _update_rate(self, rate: float) -> None:
+        """Take a new estimate of the state rate; re-check when it moved by > RATE_TOLERANCE."""
+        previous = self.rate_hz
+        if previous is not None and abs(rate / previous - 1.0) <= RATE_TOLERANCE:
+            return
+        self.rate_hz = rate
+        if previous is None:
+            self.get_logger().info(
+                f"state rate {rate:.6g} Hz (median stamp difference of {RATE_WINDOW} states): "
+                f"running the sampled-data check")
+        else:
+            self.get_logger().warning(
+                f"state rate changed from {previous:.6g} Hz to {rate:.6g} Hz (more than "
+                f"{RATE_TOLERANCE:.0%}): re-running the sampled-data check")
+        self._request_check("start-up" if previous is None else "state rate changed")
+
+    def _make_request(self, config: ControllerConfig, reason: str) -> CheckRequest | None:
+        """The check of ``config`` toward the pending goal (from the current position) or the
+        current goal (from where its funnel started); None before the rate is known."""
+        if self.rate_hz is None or self._last_q is None or self._last_x is None:
+            return None
+        if self._pending_goal is not None:
+            x_goal, x_start = self._pending_goal, self._last_x
+        elif self.refusing and self.law.has_goal:  # re-admitted from here when it resumes
+            x_goal, x_start = self.law.goal, self._last_x  # type: ignore[assignment]
+        elif self.law.has_goal and self._funnel_start_x is not None:
+            x_goal, x_start = self.law.goal, self._funnel_start_x  # type: ignore[assignment]
+        else:
+            return None
+        elbow = "up" if self._last_q[2] < 0.0 else "down"  # the URDF's axes: q3 < 0 is elbow up
+        return CheckRequest(generation=self._check_generation + 1, config=config,
+                            rate_hz=self.rate_hz, x_goal=np.array(x_goal, dtype=float),
+                            x_start=np.array(x_start, dtype=float), elbow=elbow, reason=reason)
+
+    def _request_check(self, reason: str) -> None:
+        """Start a background check of the current set; the verdict is unknown until it ends."""
+        request = self._make_request(self.config, reason)
+        if request is None:
+            return  # before the rate is known: the start-up check covers it
+        self._check_generation = request.generation
+        self.feasible = None
+        self._worker.submit(request)
+
+    def _poll_check(self) -> None:
+        """Take the verdict of a finished background check (dropped when outdated)."""
+        done = self._worker.take()
+        if done is None:
+            return
+        request, report, error = done
+        if request.generation != self._check_generation:
+            return  # the set, goal or rate changed since: a newer check is running
+        if report is None:
+            self.get_logger().warning(
+                f"sampled-data check ({request.reason}) failed: {error}; feasibility unknown")
+            return
+        self._take_verdict(report, request.reason)
+
+    def _take_verdict(self, report: FeasibilityReport, reason: str) -> None:
+        self.feasible = report.feasible
+        self.last_report = report
+        if report.feasible:
+            self.get_logger().info(f"sampled-data check ({reason}): {report.message()}")
+            if self.refusing:
+                self._resume("feasible set: commanding again")
+            return
+        if self.strict_feasibility:
+            self.get_logger().error(
+                f"strict_feasibility: refusing to command with this set ({reason}): "
+                f"{report.message()}. No torque is published until a feasible set is given "
+                f"(e.g. ros2 param set /{NODE_NAME} rho_inf <value>) or strict_feasibility "
+                f"is set to false")
+            self.refusing = True
+            self._refusal_log_wall = time.monotonic()
+        else:
+            if self.refusing:  # strict_feasibility was turned off with this change
+                self._resume("strict_feasibility is false: commanding with the infeasible set")
+            self.get_logger().warning(
+                f"sampled-data check ({reason}): {report.message()}. Running anyway "
+                f"(strict_feasibility=false): the funnel will not hold at this rate")
+
+    def _resume(self, why: str) -> None:
+        self.refusing = False
+        self._readmit = True
+        self.get_logger().info(f"{why}; the goal is re-admitted at the next joint state")
 
     def _check_stale(self) -> None:
+        self._poll_check()
         if self.stale or self._last_state_wall is None:
             return
         silent = time.monotonic() - self._last_state_wall

@@ -1,0 +1,257 @@
+"""The controller's sampled-data feasibility hook, as a real process; the probe plays the sim.
+
+The probe publishes joint states whose stamps are 1 ms apart (a 1 kHz state rate, whatever
+the wall clock does), each waiting a bounded time for its answer. What is shown:
+
+* ``strict_feasibility: false`` (default) runs the paper's exact set (``paper_t1.yaml``) with
+  a warning that names the fix, and the diagnostics ``feasible`` field is NaN before the
+  rate is known and 0 after;
+* the ``_1khz`` preset gives ``feasible = 1`` and an info line;
+* ``strict_feasibility: true`` refuses the paper's set at start-up (error with the fix, no
+  torque and no diagnostics published from then on, commands again after ``rho_inf`` is set
+  to a feasible value) and refuses a live ``rho_inf`` change from 0.01 to 1e-4 with
+  ``successful=False`` and the report's message as the reason (nothing changes);
+* the first command follows the first state by less than 1 s (measured, asserted
+  generously: the check never runs in the first state's path).
+
+Domains 100-113 (this file), discovery on the host only.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.core.scenario import load_scenario
+from ros_processes import CONFIG, LATCHED, RELIABLE, NodeProcess, Probe, RosEnv, wait_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.integration
+
+PAPER = str(CONFIG / "paper_t1.yaml")
+PRESET = str(CONFIG / "paper_t1_1khz.yaml")
+PERIOD_NS = 1_000_000  # 1 kHz stamps
+FIRST_COMMAND_MAX_S = 1.0  # generous bound on first state -> first command [s, wall]
+VERDICT_TIMEOUT_S = 60.0  # rate estimate + one check, on a loaded 2-core machine [s, wall]
+_domains = itertools.count(os.getpid() % 14)
+
+
+def _domain() -> int:
+    return 100 + next(_domains) % 14
+
+
+class StateStreamer:
+    """Plays the sim from a background thread: joint states at a fixed q, stamps 1 ms apart.
+
+    Each state waits up to ``answer_timeout`` [s, wall] for a new torque command (lockstep
+    while the controller answers, paced when it does not); the stamps never depend on the
+    wall clock, so the controller sees a 1 kHz state rate.
+    """
+
+    def __init__(self, env: RosEnv, q: np.ndarray, names: list[str]):
+        self.q = q
+        self.names = names
+        self.pub = env.probe.publisher(JointState, "/joint_states", RELIABLE)
+        self.cmds = env.probe.subscribe(Float64MultiArray, "/torque_command")
+        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+        self.answer_timeout = 0.05
+        self.published = 0
+        self.first_publish_wall: float | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _state(self, k: int) -> JointState:
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * PERIOD_NS, 10**9)
+        msg.name = list(self.names)
+        msg.position = [float(x) for x in self.q]
+        msg.velocity = [0.0] * len(self.names)
+        return msg
+
+    def _run(self) -> None:
+        k = 0
+        while not self._stop.is_set():
+            before = len(self.cmds)
+            msg = self._state(k)
+            if k == 0:
+                self.first_publish_wall = time.monotonic()
+            self.pub.publish(msg)
+            k += 1
+            self.published = k
+            deadline = time.monotonic() + self.answer_timeout
+            while (len(self.cmds) <= before and time.monotonic() < deadline
+                   and not self._stop.is_set()):
+                time.sleep(0.0005)
+
+    def wait_published(self, count: int, timeout: float = 60.0) -> None:
+        wait_until(lambda: self.published >= count, timeout, f"{count} states published")
+
+    def first_command_delay(self) -> float:
+        """Wall time from the first state's publication to the first command's receipt [s]."""
+        self.cmds.wait_count(1, timeout=30)
+        assert self.first_publish_wall is not None
+        return self.cmds.wall[0] - self.first_publish_wall
+
+    def samples(self) -> list[diagnostics_layout.FunnelSample]:
+        return [diagnostics_layout.decode(m.data) for m in self.funnel.snapshot()]
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+
+
+@pytest.fixture
+def feas_env(tmp_path: Path) -> Iterator[tuple[RosEnv, list[StateStreamer]]]:
+    """A domain of 100-113 with a probe; streamers and processes are stopped at teardown."""
+    domain = _domain()
+    probe = Probe(domain, name="ppc_feasibility_probe")
+    env = RosEnv(domain_id=domain, log_dir=tmp_path, probe=probe)
+    streamers: list[StateStreamer] = []
+    try:
+        yield env, streamers
+    finally:
+        for s in streamers:
+            s.stop()
+        env.stop_all()
+        probe.close()
+
+
+def _start(feas_env, yaml: str, *, strict: bool | None = None
+           ) -> tuple[RosEnv, NodeProcess, StateStreamer]:
+    """The controller on ``yaml``, the paper's goal published, states streaming at 1 kHz."""
+    env, streamers = feas_env
+    params = {} if strict is None else {"strict_feasibility": strict}
+    ctrl = env.start("controller_node", params_file=yaml, params=params)
+    scenario = load_scenario(yaml)
+    model = RobotModel()
+    sim = StateStreamer(env, scenario.initial_joint_positions(model), list(model.joint_names))
+    streamers.append(sim)
+    goal_pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
+    env.probe.wait_for_subscribers(goal_pub, timeout=60)
+    env.probe.wait_for_subscribers(sim.pub, timeout=60)
+    env.probe.wait_for_publishers("/torque_command", timeout=60)
+    env.probe.wait_for_publishers("/ppc/funnel", timeout=60)
+    goal = PoseStamped()
+    goal.header.frame_id = "base_link"
+    goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = (
+        float(v) for v in scenario.goal_position)
+    goal.pose.orientation.w = 1.0
+    goal_pub.publish(goal)
+    ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
+    sim.start()
+    return env, ctrl, sim
+
+
+def _assert_first_command_fast(sim: StateStreamer) -> float:
+    delay = sim.first_command_delay()
+    print(f"first state -> first command: {delay * 1e3:.1f} ms")
+    assert delay < FIRST_COMMAND_MAX_S, f"first command {delay:.3f} s after the first state"
+    return delay
+
+
+def test_default_runs_infeasible_set_with_warning(feas_env) -> None:
+    env, ctrl, sim = _start(feas_env, PAPER)
+    _assert_first_command_fast(sim)
+    ctrl.wait_for_output(r"state rate 1000 Hz", timeout=VERDICT_TIMEOUT_S)
+    m = ctrl.wait_for_output(
+        r"WARN.*sampled-data check \([^)]*\): T1 rho_inf=0\.0001 m, k_eps=0\.8 at 1000 Hz, "
+        r"delay 0: INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*Running anyway "
+        r"\(strict_feasibility=false\)", timeout=VERDICT_TIMEOUT_S)
+    print(m.group(0))
+    sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is False,
+                        timeout=VERDICT_TIMEOUT_S, what="a diagnostics sample with feasible = 0")
+    samples = sim.samples()
+    assert samples[0].feasible is None, "feasible must be NaN (unknown) before the rate is known"
+    # it keeps running with the set: commands keep coming
+    count = len(sim.cmds)
+    sim.cmds.wait_count(count + 50, timeout=60)
+    assert ctrl.alive()
+
+
+def test_1khz_preset_is_feasible(feas_env) -> None:
+    env, ctrl, sim = _start(feas_env, PRESET)
+    _assert_first_command_fast(sim)
+    ctrl.wait_for_output(
+        r"INFO.*sampled-data check \([^)]*\): T1 rho_inf=0\.01 m, k_eps=0\.8 at 1000 Hz, "
+        r"delay 0: feasible, holds down to rho=", timeout=VERDICT_TIMEOUT_S)
+    sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is True,
+                        timeout=VERDICT_TIMEOUT_S, what="a diagnostics sample with feasible = 1")
+    assert "INFEASIBLE" not in ctrl.output()
+
+
+def test_strict_refuses_paper_set_at_startup(feas_env) -> None:
+    env, ctrl, sim = _start(feas_env, PAPER, strict=True)
+    delay = _assert_first_command_fast(sim)  # until the first verdict it commands (see docs)
+    m = ctrl.wait_for_output(
+        r"ERROR.*strict_feasibility: refusing to command with this set \([^)]*\): T1 "
+        r"rho_inf=0\.0001 m.*INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*No torque is published",
+        timeout=VERDICT_TIMEOUT_S)
+    print(f"first command delay {delay * 1e3:.1f} ms; {m.group(0)}")
+    sim.answer_timeout = 0.002  # nothing answers now: keep the stamps coming at 1 kHz
+    mark = sim.published  # every state from here on was published after the refusal
+    sim.wait_published(mark + 300)
+    # everything answered before the refusal has arrived once commands and samples pair up
+    wait_until(lambda: len(sim.cmds) == len(sim.funnel), 30, "commands and samples to pair up")
+    answered = len(sim.cmds)
+    sim.wait_published(sim.published + 300)
+    wait_until(lambda: len(sim.cmds) == len(sim.funnel), 30, "commands and samples to pair up")
+    assert len(sim.cmds) == answered, "no torque may be published while refusing"
+    latest = max(s.t for s in sim.samples())
+    assert latest < mark * PERIOD_NS * 1e-9, (
+        f"a state published after the refusal (from t={mark * 1e-3:.3f} s) was answered "
+        f"(t={latest:.3f} s)")
+    assert ctrl.alive()
+    # a feasible set (ros2 param set /ppc_controller rho_inf 0.01) ends the refusal
+    mark_out = len(ctrl.output())
+    (res,) = env.probe.set_parameters("ppc_controller", {"rho_inf": 0.01})
+    assert res.successful, res.reason
+    ctrl.wait_for_output(r"commanding again", timeout=30, start=mark_out)
+    ctrl.wait_for_output(r"re-admitting the current goal", timeout=30, start=mark_out)
+    sim.answer_timeout = 0.05
+    sim.cmds.wait_count(answered + 20, timeout=60)
+    # the re-admitted goal is re-checked (NaN meanwhile), then the verdict is 1
+    msg = sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is True,
+                              timeout=VERDICT_TIMEOUT_S, what="feasible = 1 after the change",
+                              start=answered)
+    after = diagnostics_layout.decode(msg.data)
+    assert after.t_goal > latest, "the funnel restarts when the controller commands again"
+    assert math.isclose(after.rho, 0.01 + 0.19 * math.exp(-2.0 * (after.t - after.t_goal)),
+                        rel_tol=1e-9), "the new rho_inf = 0.01 is in use"
+
+
+def test_strict_refuses_live_rho_inf_change(feas_env) -> None:
+    env, ctrl, sim = _start(feas_env, PRESET, strict=True)
+    _assert_first_command_fast(sim)
+    ctrl.wait_for_output(r"sampled-data check \([^)]*\): T1 rho_inf=0\.01 m.*feasible",
+                         timeout=VERDICT_TIMEOUT_S)
+    sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is True,
+                        timeout=VERDICT_TIMEOUT_S, what="feasible = 1 before the change")
+    (res,) = env.probe.set_parameters("ppc_controller", {"rho_inf": 1e-4})
+    assert not res.successful
+    print(res.reason)
+    assert res.reason.startswith("strict_feasibility: T1 rho_inf=0.0001 m, k_eps=0.8 at 1000 Hz")
+    assert "INFEASIBLE" in res.reason and "fix: rho_inf >=" in res.reason, res.reason
+    assert env.probe.get_parameters("ppc_controller", ["rho_inf"])["rho_inf"] == ("double", 0.01)
+    # nothing changed: it keeps commanding with the feasible set
+    count = len(sim.cmds)
+    sim.cmds.wait_count(count + 50, timeout=60)
+    last = sim.samples()[-1]
+    assert last.feasible is True
+    assert math.isclose(last.rho, 0.01 + (0.2 - 0.01) * math.exp(-2.0 * (last.t - last.t_goal)),
+                        rel_tol=1e-9), "the funnel must still be the rho_inf = 0.01 one"
+    assert ctrl.alive()

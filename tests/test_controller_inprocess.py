@@ -1,0 +1,296 @@
+"""The controller node in-process (the middle tier): an isolated ``rclpy.context.Context``,
+``--params-file config/paper_t2_1khz.yaml``, driven by a publisher/subscriber node in the same
+context and a single-threaded executor spun with ``spin_once`` and deadlines.
+
+What is shown: the declared parameters equal the YAML with their static types (double,
+double arrays); every descriptor has a description, doubles carry their range; a torque
+answer equals the core law's torque for the same state to 1e-12 N m; ``torque_limit`` and
+``torque_rate_limit`` act (torque clipped, the diagnostics flags set) and the answer still
+equals the core law with the same limits. Domains 114-119, discovery on the host only.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.controller_node import RATE_WINDOW, ControllerNode, StampRateEstimator
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.controller_config import (
+    NODE_PARAMETERS,
+    PARAMETERS,
+    ControllerConfig,
+    split_parameters,
+)
+from ppc_controller_pkg.core.params_file import load_params_file
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.core.scenario import load_scenario
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from ros_processes import CONFIG, LATCHED, RELIABLE
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = pytest.mark.node
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+YAML = str(CONFIG / "paper_t2_1khz.yaml")
+TAU_TOL = 1e-12  # [N m]
+_domains = itertools.count(os.getpid() % 6)
+_TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
+          "string": Parameter.Type.STRING, "string_array": Parameter.Type.STRING_ARRAY,
+          "bool": Parameter.Type.BOOL}
+
+
+@dataclass
+class InProcess:
+    """The node under test, a driver node and the executor that spins both."""
+
+    context: Context
+    node: ControllerNode
+    driver: Any
+    executor: SingleThreadedExecutor
+    state_pub: Any
+    goal_pub: Any
+    cmds: list[list[float]] = field(default_factory=list)
+    funnel: list[list[float]] = field(default_factory=list)
+
+    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def exchange(self, t_ns: int, q: np.ndarray, v: np.ndarray
+                 ) -> tuple[np.ndarray, diagnostics_layout.FunnelSample]:
+        """Publish the state at ``t_ns`` and return the torque and the diagnostics answering it."""
+        n = len(self.cmds)
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
+        msg.name = list(self.node.model.joint_names)
+        msg.position = [float(x) for x in q]
+        msg.velocity = [float(x) for x in v]
+        self.state_pub.publish(msg)
+        self.spin_until(lambda: len(self.cmds) > n and len(self.funnel) > n, 20,
+                        f"the answer to the state at {t_ns} ns")
+        assert len(self.cmds) == n + 1, "one command per state"
+        return np.array(self.cmds[n]), diagnostics_layout.decode(self.funnel[n])
+
+
+@pytest.fixture
+def inproc() -> Iterator[InProcess]:
+    context = Context()
+    rclpy.init(context=context, domain_id=114 + next(_domains) % 6,
+               args=["--ros-args", "--params-file", YAML])
+    node = driver = executor = None
+    try:
+        node = ControllerNode(context=context)
+        driver = rclpy.create_node("ppc_inprocess_driver", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(driver)
+        env = InProcess(context, node, driver, executor,
+                        driver.create_publisher(JointState, "joint_states", RELIABLE),
+                        driver.create_publisher(PoseStamped, "goal_pose", LATCHED))
+        driver.create_subscription(Float64MultiArray, "torque_command",
+                                   lambda m: env.cmds.append(list(m.data)), RELIABLE)
+        driver.create_subscription(Float64MultiArray, "ppc/funnel",
+                                   lambda m: env.funnel.append(list(m.data)), RELIABLE)
+        env.spin_until(lambda: env.state_pub.get_subscription_count() >= 1
+                       and env.goal_pub.get_subscription_count() >= 1
+                       and driver.count_publishers("torque_command") >= 1
+                       and driver.count_publishers("ppc/funnel") >= 1, 30, "discovery")
+        yield env
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if driver is not None:
+            driver.destroy_node()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _goal_msg(goal: np.ndarray) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = "base_link"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def _send_goal(env: InProcess, goal: np.ndarray) -> None:
+    env.goal_pub.publish(_goal_msg(goal))
+    env.spin_until(lambda: env.node._pending_goal is not None, 20, "the goal to arrive")
+
+
+def _yaml_section() -> dict[str, Any]:
+    return load_params_file(YAML)["ppc_controller"]
+
+
+def test_declared_parameters_equal_yaml(inproc: InProcess) -> None:
+    section = _yaml_section()
+    for spec in (*PARAMETERS, *NODE_PARAMETERS):
+        param = inproc.node.get_parameter(spec.name)
+        assert param.type_ == _TYPES[spec.kind], f"{spec.name} is {param.type_}, not {spec.kind}"
+        value = list(param.value) if isinstance(param.value, (list, tuple)) or hasattr(
+            param.value, "tolist") else param.value
+        expected = section.get(spec.name, spec.default)
+        if spec.kind == "double":
+            assert isinstance(value, float) and value == float(expected), spec.name
+        elif spec.kind == "double_array":
+            assert all(isinstance(v, float) for v in value), spec.name
+            assert value == [float(v) for v in expected], spec.name
+        else:
+            assert value == expected, spec.name
+    law, _ = split_parameters(section)
+    assert inproc.node.config == ControllerConfig.from_parameters(law)
+    assert inproc.node.config.transformation == "T2" and inproc.node.config.rho_inf == 0.01
+
+
+def test_descriptors_carry_description_and_ranges(inproc: InProcess) -> None:
+    for spec in (*PARAMETERS, *NODE_PARAMETERS):
+        (desc,) = inproc.node.describe_parameters([spec.name])
+        assert desc.name == spec.name
+        assert desc.type == _TYPES[spec.kind].value
+        assert len(desc.description) > 20, f"{spec.name}: description {desc.description!r}"
+        assert desc.read_only == spec.read_only, spec.name
+        if spec.kind == "double" and spec.minimum is not None:
+            (rng,) = desc.floating_point_range
+            assert (rng.from_value, rng.to_value) == (spec.minimum, spec.maximum), spec.name
+        elif spec.kind == "double_array" and spec.minimum is not None:
+            assert f"[{spec.minimum}, {spec.maximum}]" in desc.additional_constraints, spec.name
+    # the range acts: rclpy refuses an out-of-range double before the core sees it
+    (res,) = inproc.node.set_parameters([Parameter("M", Parameter.Type.DOUBLE, 1.5)])
+    assert not res.successful
+    assert inproc.node.get_parameter("M").value == 0.1
+
+
+class _Reference:
+    """The core law fed the same sequence as the node."""
+
+    def __init__(self, config: ControllerConfig, model: RobotModel, goal: np.ndarray,
+                 q0: np.ndarray):
+        self.law = PrescribedPerformanceLaw(config)
+        self.model = model
+        self.law.set_goal(0.0, goal, model.ee_position(q0))
+
+    def step(self, t_ns: int, dt: float, q: np.ndarray, v: np.ndarray):
+        kin = self.model.kinematics(q, v)
+        return self.law.step(t_ns * 1e-9, dt, kin.x, kin.xdot, kin.jacobian)
+
+
+def _scenario() -> tuple[RobotModel, np.ndarray, np.ndarray]:
+    scenario = load_scenario(YAML)
+    model = RobotModel()
+    return model, scenario.initial_joint_positions(model), np.array(scenario.goal_position)
+
+
+def test_answer_equals_core_law(inproc: InProcess) -> None:
+    model, q0, goal = _scenario()
+    _send_goal(inproc, goal)
+    ref = _Reference(inproc.node.config, model, goal, q0)
+    rng = np.random.default_rng(5)
+    tau, sample = inproc.exchange(0, q0, np.zeros(3))
+    np.testing.assert_allclose(tau, ref.step(0, 0.0, q0, np.zeros(3)).tau, atol=TAU_TOL, rtol=0)
+    assert sample.feasible is None, "feasible is NaN before the state rate is known"
+    np.testing.assert_array_equal(sample.goal, goal)
+    q, t_ns = q0, 0
+    for _ in range(5):  # moving states with velocity: the integral and damping enter
+        q = q + rng.normal(scale=1e-3, size=3)
+        v = rng.normal(scale=0.05, size=3)
+        t_ns += 1_000_000
+        tau, sample = inproc.exchange(t_ns, q, v)
+        out = ref.step(t_ns, 1e-3, q, v)
+        np.testing.assert_allclose(tau, out.tau, atol=TAU_TOL, rtol=0)
+        np.testing.assert_allclose(sample.error, out.error, atol=1e-15, rtol=0)
+        assert not sample.torque_limited and not sample.rate_limited
+
+
+def test_torque_limit_clips_and_flags(inproc: InProcess) -> None:
+    model, q0, goal = _scenario()
+    free = _Reference(inproc.node.config, model, goal, q0).step(0, 0.0, q0, np.zeros(3)).tau
+    limit = 0.5 * float(np.max(np.abs(free)))  # [N m], acts on the largest joint torque
+    (res,) = inproc.node.set_parameters(
+        [Parameter("torque_limit", Parameter.Type.DOUBLE_ARRAY, [limit] * 3)])
+    assert res.successful, res.reason
+    _send_goal(inproc, goal)
+    ref = _Reference(inproc.node.config, model, goal, q0)
+    assert ref.law.config.torque_limit == (limit,) * 3
+    tau, sample = inproc.exchange(0, q0, np.zeros(3))
+    np.testing.assert_allclose(tau, ref.step(0, 0.0, q0, np.zeros(3)).tau, atol=TAU_TOL, rtol=0)
+    assert np.max(np.abs(tau)) <= limit + TAU_TOL
+    assert np.isclose(np.max(np.abs(tau)), limit, atol=TAU_TOL, rtol=0), "the largest is clipped"
+    np.testing.assert_allclose(tau, np.clip(free, -limit, limit), atol=TAU_TOL, rtol=0)
+    assert sample.torque_limited and not sample.rate_limited
+
+
+def test_torque_rate_limit_clips_and_flags(inproc: InProcess) -> None:
+    model, q0, goal = _scenario()
+    rate = 1.0  # [N m/s]: at most 1e-3 N m per 1 ms period
+    (res,) = inproc.node.set_parameters(
+        [Parameter("torque_rate_limit", Parameter.Type.DOUBLE, rate)])
+    assert res.successful, res.reason
+    _send_goal(inproc, goal)
+    ref = _Reference(inproc.node.config, model, goal, q0)
+    tau0, sample0 = inproc.exchange(0, q0, np.zeros(3))  # dt = 0: nothing to limit against
+    np.testing.assert_allclose(tau0, ref.step(0, 0.0, q0, np.zeros(3)).tau, atol=TAU_TOL, rtol=0)
+    assert not sample0.rate_limited
+    q1, v1 = q0 + np.array([0.02, -0.02, 0.02]), np.array([0.3, -0.3, 0.3])
+    unlimited = PrescribedPerformanceLaw(ControllerConfig.from_parameters(
+        {"torque_rate_limit": 0.0}, base=ref.law.config))
+    unlimited.set_goal(0.0, goal, model.ee_position(q0))
+    kin0 = model.kinematics(q0, np.zeros(3))
+    unlimited.step(0.0, 0.0, kin0.x, kin0.xdot, kin0.jacobian)
+    kin1 = model.kinematics(q1, v1)
+    tau_free = unlimited.step(1e-3, 1e-3, kin1.x, kin1.xdot, kin1.jacobian).tau
+    assert np.max(np.abs(tau_free - tau0)) > 10 * rate * 1e-3, "the step must exceed the limit"
+    tau1, sample1 = inproc.exchange(1_000_000, q1, v1)
+    np.testing.assert_allclose(tau1, ref.step(1_000_000, 1e-3, q1, v1).tau, atol=TAU_TOL, rtol=0)
+    assert np.max(np.abs(tau1 - tau0)) <= rate * 1e-3 + TAU_TOL
+    assert sample1.rate_limited and not sample1.torque_limited
+
+
+def test_stamp_rate_estimator_is_robust() -> None:
+    est = StampRateEstimator(window=20)
+    stamps = list(range(0, 21_000_000, 1_000_000))  # 21 stamps, 1 ms apart
+    stamps.insert(5, stamps[4])  # a republication (same stamp) is skipped
+    del stamps[10]  # a dropped state gives one 2 ms difference: the median ignores it
+    del stamps[15]
+    rates = [r for r in (est.add(s) for s in stamps + [21_000_000, 22_000_000]) if r is not None]
+    assert rates == [1000.0]
+
+
+def test_rate_is_estimated_and_change_rechecked(inproc: InProcess) -> None:
+    """21 states 1 ms apart give 1000 Hz and a verdict; 2 kHz stamps re-run the check."""
+    model, q0, goal = _scenario()
+    _send_goal(inproc, goal)
+    node = inproc.node
+    t_ns = 0
+    for _ in range(RATE_WINDOW + 1):
+        inproc.exchange(t_ns, q0, np.zeros(3))
+        t_ns += 1_000_000
+    assert node.rate_hz == 1000.0
+    inproc.spin_until(lambda: node.feasible is not None, 60, "the verdict at 1 kHz")
+    assert node.feasible is True and node.last_report is not None
+    assert node.last_report.rate_hz == 1000.0
+    _, sample = inproc.exchange(t_ns, q0, np.zeros(3))
+    assert sample.feasible is True
+    for _ in range(RATE_WINDOW):  # 2 kHz stamps: more than 5 % off, re-checked
+        t_ns += 500_000
+        inproc.exchange(t_ns, q0, np.zeros(3))
+    assert node.rate_hz == 2000.0
+    inproc.spin_until(lambda: node.feasible is not None and node.last_report is not None
+                      and node.last_report.rate_hz == 2000.0, 60, "the verdict at 2 kHz")
+    assert node.feasible is True
