@@ -52,7 +52,7 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Goal publisher QoS: what ``ros2 topic pub`` picks for the controller's goal subscription."""
+"""Goal publisher QoS: transient-local, which also matches the controller's volatile goal subscription."""
 
 _counter = itertools.count((os.getpid() * 7) % len(DOMAIN_RANGE))
 

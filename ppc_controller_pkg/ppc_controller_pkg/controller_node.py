@@ -20,9 +20,10 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
 
 QoS: ``joint_states`` (sub, keep-last 10), ``torque_command`` (keep-last 10) and
 ``ppc/funnel`` (keep-last 100, so a recorder lagging 100 ms at 1 kHz loses nothing) are
-reliable and volatile. ``goal_pose`` is reliable, transient-local, keep-last 1: a goal
-published (transient-local, as ``ros2 topic pub`` does for a matching subscriber) before the
-controller starts still reaches it.
+reliable and volatile. ``goal_pose`` is reliable, volatile, keep-last 1: volatile so that
+every publisher matches it (RViz's goal tool and default-QoS nodes publish volatile; a
+transient-local subscription would refuse them). A goal is therefore received only once the
+subscription is matched; publish after the controller is up (``ros2 topic pub`` does).
 
 One command per state. Each joint state is answered by one torque command computed from
 that state: ``t`` is ``header.stamp`` (``clock.stamp_to_seconds``), ``dt`` the time since the
@@ -142,7 +143,7 @@ FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                      durability=DurabilityPolicy.VOLATILE)
 STALE_CHECK_PERIOD_S = 0.01  # how often the stale-state watchdog looks [s, wall]
 LOG_THROTTLE_S = 1.0
 RATE_WINDOW = 20  # new stamps per estimate of the state rate [-]
