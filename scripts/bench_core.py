@@ -1,0 +1,179 @@
+#!/usr/bin/env python3
+"""Benchmark of the core hot path and of ``ppc-simulate`` (a script, not a test).
+
+    .venv/bin/python scripts/bench_core.py [--params config/paper_t1_1khz.yaml] [--calls 20000]
+                                           [--no-continuous] [--profile 15]
+
+Prints one table: median and p99 microseconds per control-law evaluation (``law.step`` on
+precomputed kinematics, and with ``model.kinematics`` included) and per plant RK4 step
+(``Plant.advance`` over one 1 ms period, 4 ABA calls), the real-time factor of the 10 s
+sampled run without and with writing the bag, and the wall time of the continuous run of
+the paper's T1 case. Then the functions that dominate the sampled run (cProfile, tottime).
+
+Targets (from the brief): law <= 20 us median, RK4 step <= 25 us, sampled >= 20x real time
+without the bag and >= 10x with it. Numbers depend on the machine and on its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.core.plant import PlantState
+from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from ppc_sim_pkg.simulate import run_continuous, run_sampled, write_bag
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _stats_us(samples_ns: list[int]) -> tuple[float, float]:
+    """(median, p99) [us] of per-call times in ns."""
+    arr = np.asarray(samples_ns, dtype=float) * 1e-3
+    return float(np.median(arr)), float(np.percentile(arr, 99))
+
+
+def _time_calls(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
+    """Time ``fn(i)`` for i = 0..calls-1 one by one, after a warm-up of 200 calls."""
+    for i in range(min(200, calls)):
+        fn(i)
+    clock = time.perf_counter_ns
+    out = []
+    for i in range(calls):
+        t0 = clock()
+        fn(i)
+        out.append(clock() - t0)
+    return _stats_us(out)
+
+
+def bench_law(scenario: Scenario, model: RobotModel, calls: int) -> dict[str, tuple[float, float]]:
+    """law.step on the states of a real sampled run, without and with the kinematics."""
+    ref = run_sampled(scenario.with_overrides(duration=max(calls, 2) / scenario.sim.rate_hz),
+                      model=model)
+    kins = [model.kinematics(ref.q[k], ref.v[k]) for k in range(ref.t.size)]
+    n = ref.t.size
+    goal = np.array(scenario.goal_position)
+
+    def fresh_law() -> PrescribedPerformanceLaw:
+        law = PrescribedPerformanceLaw(scenario.controller)
+        law.set_goal(0.0, goal, kins[0].x)
+        return law
+
+    law = fresh_law()
+    dt = float(ref.t[1] - ref.t[0])
+
+    def step_only(i: int) -> object:
+        k = i % n
+        kin = kins[k]
+        return law.step(float(ref.t[k]), dt if k else 0.0, kin.x, kin.xdot, kin.jacobian)
+
+    law2 = fresh_law()
+
+    def step_with_kinematics(i: int) -> object:
+        k = i % n
+        kin = model.kinematics(ref.q[k], ref.v[k])
+        return law2.step(float(ref.t[k]), dt if k else 0.0, kin.x, kin.xdot, kin.jacobian)
+
+    def kinematics_only(i: int) -> object:
+        k = i % n
+        return model.kinematics(ref.q[k], ref.v[k])
+
+    return {"law.step (kinematics given)": _time_calls(step_only, calls),
+            "law.step + model.kinematics": _time_calls(step_with_kinematics, calls),
+            "model.kinematics": _time_calls(kinematics_only, calls)}
+
+
+def bench_plant(scenario: Scenario, model: RobotModel, calls: int) -> dict[str, tuple[float, float]]:
+    """One 1 ms period of Plant.advance (RK4, 1 substep = 4 ABA calls), and one ABA call."""
+    sampled = scenario.make_plant(model)
+    plant = sampled.plant
+    period = sampled.period_ns * 1e-9
+    state = PlantState(sampled.q.copy(), sampled.v.copy(), 0.0)
+    tau = np.array([1.0, -2.0, 0.5])
+
+    def rk4(i: int) -> object:
+        return plant.advance(state, tau, period)
+
+    def aba(i: int) -> object:
+        return model.forward_dynamics(state.q, state.v, tau)
+
+    label = f"plant RK4 period ({plant.substeps(period)} substep, {plant.integrator})"
+    return {label: _time_calls(rk4, calls), "forward_dynamics (ABA)": _time_calls(aba, calls)}
+
+
+def bench_runs(scenario: Scenario, model: RobotModel, continuous_params: Path | None
+               ) -> list[tuple[str, float, str]]:
+    """Wall time and real-time factor of the sampled run (with/without bag) and the continuous run."""
+    rows: list[tuple[str, float, str]] = []
+    result = run_sampled(scenario, model=model)
+    rows.append((f"sampled {scenario.duration:g} s, no bag", result.wall_time,
+                 f"{scenario.duration / result.wall_time:.1f}x real time"))
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        result = run_sampled(scenario, model=model)
+        write_bag(result, scenario, Path(tmp) / "bag")
+        wall = time.perf_counter() - t0
+    rows.append((f"sampled {scenario.duration:g} s + bag", wall,
+                 f"{scenario.duration / wall:.1f}x real time (bag {wall - result.wall_time:.2f} s)"))
+    if continuous_params is not None:
+        cont = load_scenario(continuous_params)
+        res = run_continuous(cont, model=model)
+        rows.append((f"continuous {cont.duration:g} s ({continuous_params.name})", res.wall_time,
+                     f"{res.info['method']}, nfev={res.info['nfev']}, njev={res.info['njev']}, "
+                     f"nlu={res.info['nlu']}, held={res.funnel_held()}"))
+    return rows
+
+
+def profile_sampled(scenario: Scenario, model: RobotModel, top: int) -> str:
+    """cProfile of a 2 s sampled run plus its bag, sorted by tottime."""
+    short = scenario.with_overrides(duration=2.0)
+    prof = cProfile.Profile()
+    with tempfile.TemporaryDirectory() as tmp:
+        prof.enable()
+        result = run_sampled(short, model=model)
+        write_bag(result, short, Path(tmp) / "bag")
+        prof.disable()
+    stream = io.StringIO()
+    pstats.Stats(prof, stream=stream).sort_stats("tottime").print_stats(top)
+    return stream.getvalue()
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--params", type=Path, default=ROOT / "config" / "paper_t1_1khz.yaml")
+    p.add_argument("--calls", type=int, default=20000, help="timed calls per micro-benchmark")
+    p.add_argument("--no-continuous", action="store_true", help="skip the continuous run")
+    p.add_argument("--profile", type=int, default=15, help="cProfile rows (0: none)")
+    args = p.parse_args()
+    model = RobotModel()
+    scenario = load_scenario(args.params)
+
+    micro = {**bench_law(scenario, model, args.calls), **bench_plant(scenario, model, args.calls)}
+    targets = {"law.step (kinematics given)": 20.0, "law.step + model.kinematics": 20.0}
+    print(f"params: {args.params}   calls per row: {args.calls}")
+    print(f"{'per call':44s} {'median us':>10s} {'p99 us':>10s} {'target':>8s}")
+    for name, (med, p99) in micro.items():
+        target = targets.get(name, 25.0 if name.startswith("plant RK4") else None)
+        mark = "" if target is None else (f"<= {target:g}" + (" ok" if med <= target else " MISS"))
+        print(f"{name:44s} {med:10.1f} {p99:10.1f} {mark:>8s}")
+    print()
+    cont = None if args.no_continuous else ROOT / "config" / "paper_t1.yaml"
+    print(f"{'run':44s} {'wall s':>10s}  result")
+    for name, wall, note in bench_runs(scenario, model, cont):
+        print(f"{name:44s} {wall:10.2f}  {note}")
+    print("targets: sampled >= 20x real time without the bag, >= 10x with it")
+    if args.profile:
+        print()
+        print(profile_sampled(scenario, model, args.profile))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,254 @@
+"""``ppc-simulate`` sampled as the nodes run: the paper's presets lose the funnel at 1 kHz,
+the ``_1khz`` presets hold it; the bag reads back; the CLI's errors are one line, exit 2."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.bag_writer import PPC_TOPICS, jazzy_typestore
+from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from ppc_sim_pkg.core.sim_config import SimConfig
+from ppc_sim_pkg.simulate import RunResult, main, run_sampled, write_bag
+from rosbags.rosbag2 import Reader
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+AXES = "xyz"
+
+
+@pytest.fixture(scope="module")
+def model() -> RobotModel:
+    return RobotModel()
+
+
+@pytest.fixture(scope="module")
+def runs(model: RobotModel) -> dict[str, RunResult]:
+    """The four shipped presets, 10 s sampled at 1 kHz with the paper's disturbance."""
+    out = {}
+    for name in ("paper_t1", "paper_t2", "paper_t1_1khz", "paper_t2_1khz"):
+        scenario = load_scenario(CONFIG / f"{name}.yaml")
+        assert scenario.sim.disturbance == "paper" and scenario.sim.rate_hz == 1000.0
+        assert scenario.duration == 10.0
+        out[name] = run_sampled(scenario, model=model)
+    return out
+
+
+def _check_complete(result: RunResult) -> None:
+    """All N = 10000 samples at t_k = k ms, nothing non-finite, saturation as the plant's."""
+    assert result.mode == "sampled@1000Hz"
+    assert result.t.size == 10_000 and result.q.shape == (10_000, 3)
+    np.testing.assert_array_equal(result.t_ns, np.arange(10_000) * 1_000_000)
+    assert result.t[-1] == pytest.approx(9.999, abs=1e-12)
+    assert result.all_finite()
+    assert np.all(np.isfinite(result.tau_cmd)) and np.all(np.isfinite(result.funnel[:, :-4]))
+    np.testing.assert_array_equal(result.tau_applied, np.clip(result.tau_cmd, -100.0, 100.0))
+    sample = diagnostics_layout.decode(result.funnel[1234])
+    assert sample.t == result.t[1234] and sample.feasible is None
+
+
+@pytest.mark.parametrize("name, t_lo, t_hi", [("paper_t1", 1.0, 3.0), ("paper_t2", 1.0, 3.0)])
+def test_paper_presets_lose_the_funnel_at_1khz(runs: dict[str, RunResult], name: str,
+                                               t_lo: float, t_hi: float) -> None:
+    result = runs[name]
+    _check_complete(result)
+    first = result.first_violation()
+    assert first is not None, f"{name}: a 1 kHz loop with rho_inf=1e-4 must leave its funnel"
+    assert not result.funnel_held()
+    assert t_lo < first.t < t_hi, f"{name}: first violation at {first.t} s"
+    assert first.axis in (0, 1, 2)
+    # The event agrees with the diagnostics rows: inside strictly before, out at that sample.
+    k = int(np.searchsorted(result.t, first.t))
+    assert result.t[k] == first.t
+    e, lo, hi = result.error, result.lower, result.upper
+    assert np.all((e[:k] > lo[:k]) & (e[:k] < hi[:k]))
+    assert result.violated[k, first.axis]
+    assert not (lo[k, first.axis] < e[k, first.axis] < hi[k, first.axis])
+    assert diagnostics_layout.decode(result.funnel[-1]).violation_count == \
+        len(result.violation_events)
+    # The policy keeps the law finite; the actuator saturates at the URDF's 100 N m.
+    assert np.max(np.abs(result.tau_applied)) == 100.0
+    print(f"{name}: funnel lost at t={first.t:.4f} s on axis {AXES[first.axis]}, "
+          f"{len(result.violation_events)} violations")
+
+
+@pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz"])
+def test_1khz_presets_hold_the_funnel_with_the_disturbance(runs: dict[str, RunResult],
+                                                           name: str) -> None:
+    result = runs[name]
+    _check_complete(result)
+    assert result.funnel_held() and result.first_violation() is None
+    e = result.error
+    assert np.all((e > result.lower) & (e < result.upper))
+    assert not np.any(result.violated)
+    # Actuators never saturate in a run that holds its funnel (peak about 16 N m).
+    assert result.peak_torque() < 50.0
+
+
+def test_t2_1khz_converges(runs: dict[str, RunResult]) -> None:
+    final = runs["paper_t2_1khz"].final_error()
+    assert np.all(np.abs(final) < 1e-4), f"T2 final error {final} m, want every |e_i| < 1e-4 m"
+
+
+def test_t1_1khz_never_overshoots(runs: dict[str, RunResult]) -> None:
+    e = runs["paper_t1_1khz"].error
+    assert np.all(e > 0.0)  # M = 0: e_i(0) = 0.1 > 0 stays > 0
+
+
+def test_the_disturbance_is_applied(model: RobotModel) -> None:
+    scenario = load_scenario(CONFIG / "paper_t1_1khz.yaml").with_overrides(duration=3.0)
+    with_d = run_sampled(scenario, model=model)
+    without = run_sampled(scenario.with_overrides(disturbance="off"), model=model)
+    # D(t) < 2 exp(-20) N m before 1.5 s: the runs agree there to 1e-9 m.
+    before = with_d.t < 1.5
+    assert np.max(np.abs(with_d.x[before] - without.x[before])) < 1e-9
+    pulse = (with_d.t > 2.0) & (with_d.t < 2.6)
+    assert np.max(np.abs(with_d.tau_cmd[pulse] - without.tau_cmd[pulse])) > 0.1  # [N m]
+
+
+def test_a_run_is_deterministic(model: RobotModel) -> None:
+    scenario = load_scenario(CONFIG / "paper_t2_1khz.yaml").with_overrides(duration=0.5)
+    a, b = run_sampled(scenario, model=model), run_sampled(scenario, model=model)
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.funnel, b.funnel)
+
+
+@pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz", "paper_t1"])
+def test_halving_the_integrator_step_changes_little(model: RobotModel, name: str) -> None:
+    base = load_scenario(CONFIG / f"{name}.yaml").with_overrides(duration=1.0)
+    assert base.sim.integrator_step == 1e-3
+    fine = Scenario(sim=SimConfig.from_parameters({"integrator_step": 5e-4}, base=base.sim),
+                    controller=base.controller, goal_position=base.goal_position,
+                    duration=base.duration)
+    a, b = run_sampled(base, model=model), run_sampled(fine, model=model)
+    assert b.info["substeps"] == 2 * a.info["substeps"]
+    diff = float(np.max(np.abs(a.x - b.x)))
+    assert diff < 1e-6, f"{name}: halving integrator_step moved X by {diff:.3g} m (>= 1e-6 m)"
+
+
+# --- the bag ----------------------------------------------------------------------------
+def _read_bag(path: Path) -> dict[str, list[tuple[int, object]]]:
+    store = jazzy_typestore()
+    out: dict[str, list[tuple[int, object]]] = {}
+    with Reader(path) as reader:
+        for conn, t_ns, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t_ns, store.deserialize_cdr(raw, conn.msgtype)))
+    return out
+
+
+@pytest.mark.parametrize("name", ["paper_t1", "paper_t2_1khz"])
+def test_run_bag_reads_back(runs: dict[str, RunResult], tmp_path: Path, name: str) -> None:
+    result = runs[name]
+    scenario = load_scenario(CONFIG / f"{name}.yaml")
+    path = write_bag(result, scenario, tmp_path / "bag")
+    info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert (info["version"], info["storage_identifier"]) == (9, "mcap")
+    msgs = _read_bag(path)
+    n = result.t.size
+    assert {topic: len(items) for topic, items in msgs.items()} == {
+        "/joint_states": n, "/torque_command": n, "/goal_pose": 1, "/ppc/funnel": n, "/clock": n}
+    assert set(msgs) == set(PPC_TOPICS)
+    k = 4321
+    t_ns, js = msgs["/joint_states"][k]
+    assert t_ns == result.t_ns[k] == js.header.stamp.sec * 10**9 + js.header.stamp.nanosec
+    np.testing.assert_array_equal(js.position, result.q[k])
+    np.testing.assert_array_equal(js.effort, result.tau_applied[k - 1])  # held over [t_k-1, t_k]
+    np.testing.assert_array_equal(msgs["/joint_states"][0][1].effort, np.zeros(3))
+    np.testing.assert_array_equal(msgs["/torque_command"][k][1].data, result.tau_cmd[k])
+    np.testing.assert_array_equal(msgs["/ppc/funnel"][k][1].data, result.funnel[k])
+    decoded = diagnostics_layout.decode(msgs["/ppc/funnel"][-1][1].data)
+    assert decoded.violation_count == len(result.violation_events)
+    goal = msgs["/goal_pose"][0][1].pose.position
+    assert (goal.x, goal.y, goal.z) == tuple(result.goal)
+    # The mcap + mcap_ros2 packages decode it too.
+    (mcap_file,) = path.glob("*.mcap")
+    counts: dict[str, int] = {}
+    with mcap_file.open("rb") as f:
+        for _, channel, message, ros_msg in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/torque_command" and message.log_time == result.t_ns[k]:
+                np.testing.assert_array_equal(ros_msg.data, result.tau_cmd[k])
+    assert counts == {"/joint_states": n, "/torque_command": n, "/goal_pose": 1,
+                      "/ppc/funnel": n, "/clock": n}
+
+
+# --- the command line -------------------------------------------------------------------
+def test_cli_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code = main(["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--duration", "0.2",
+                 "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "mode: sampled@1000Hz, 0.2 s simulated, 200 samples" in text
+    assert "funnel: held at every sample" in text
+    assert f"bag: {out}" in text
+    msgs = _read_bag(out)
+    assert len(msgs["/joint_states"]) == 200 and len(msgs["/goal_pose"]) == 1
+
+
+def test_cli_reports_a_violation_with_exit_0(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["--params", str(CONFIG / "paper_t2.yaml"), "--duration", "2.5",
+                 "--out", str(tmp_path / "run")])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "funnel: LOST at t=1." in text and " on axis " in text
+
+
+def test_cli_rate_and_no_disturbance(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--duration", "0.1",
+                 "--rate", "500", "--no-disturbance", "--out", str(tmp_path / "run")])
+    assert code == 0
+    assert "mode: sampled@500Hz, 0.1 s simulated, 50 samples" in capsys.readouterr().out
+
+
+def test_cli_refuses_an_existing_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    args = ["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--duration", "0.05",
+            "--out", str(out)]
+    assert main(args) == 0
+    mtime = (out / "metadata.yaml").stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"bag {out} exists already" in err and "--overwrite" in err
+    assert (out / "metadata.yaml").stat().st_mtime_ns == mtime
+    assert main([*args, "--overwrite"]) == 0
+
+
+@pytest.mark.parametrize("params, message", [
+    ("missing.yaml", "not found"),
+    ("bad.yaml", "rho_inf=0.5 must be < rho_0=0.2"),
+])
+def test_cli_bad_params_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                           params: str, message: str) -> None:
+    text = (CONFIG / "paper_t1.yaml").read_text().replace("rho_inf: 1.0e-4", "rho_inf: 0.5")
+    (tmp_path / "bad.yaml").write_text(text)
+    code = main(["--params", str(tmp_path / params), "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert "\n" not in err and err.startswith("ppc-simulate: error: ") and message in err
+    assert not (tmp_path / "run").exists()
+
+
+def test_cli_bad_duration_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["--params", str(CONFIG / "paper_t1.yaml"), "--duration", "-1",
+                 "--out", str(tmp_path / "run")])
+    assert code == 2 and "--duration=-1.0 must be > 0" in capsys.readouterr().err
+
+
+def test_result_helpers(runs: dict[str, RunResult]) -> None:
+    result = runs["paper_t1_1khz"]
+    np.testing.assert_array_equal(result.final_error(), result.x[-1] - result.goal)
+    assert result.peak_torque() == float(np.max(np.abs(result.tau_cmd)))
+    assert result.duration == pytest.approx(10.0, abs=1e-9)
+    broken = replace(result, q=result.q.copy())
+    broken.q[5, 1] = np.nan
+    assert not broken.all_finite()
