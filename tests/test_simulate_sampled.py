@@ -40,8 +40,9 @@ def runs(model: RobotModel) -> dict[str, RunResult]:
     return out
 
 
-def _check_complete(result: RunResult) -> None:
-    """All N = 10000 samples at t_k = k ms, nothing non-finite, saturation as the plant's."""
+def _check_complete(result: RunResult, *, feasible: bool) -> None:
+    """All N = 10000 samples at t_k = k ms, nothing non-finite, saturation as the plant's,
+    and the sampled-data verdict (the one the controller node publishes) in every row."""
     assert result.mode == "sampled@1000Hz"
     assert result.t.size == 10_000 and result.q.shape == (10_000, 3)
     np.testing.assert_array_equal(result.t_ns, np.arange(10_000) * 1_000_000)
@@ -50,14 +51,14 @@ def _check_complete(result: RunResult) -> None:
     assert np.all(np.isfinite(result.tau_cmd)) and np.all(np.isfinite(result.funnel[:, :-4]))
     np.testing.assert_array_equal(result.tau_applied, np.clip(result.tau_cmd, -100.0, 100.0))
     sample = diagnostics_layout.decode(result.funnel[1234])
-    assert sample.t == result.t[1234] and sample.feasible is None
+    assert sample.t == result.t[1234] and sample.feasible is feasible
 
 
 @pytest.mark.parametrize("name, t_lo, t_hi", [("paper_t1", 1.0, 3.0), ("paper_t2", 1.0, 3.0)])
 def test_paper_presets_lose_the_funnel_at_1khz(runs: dict[str, RunResult], name: str,
                                                t_lo: float, t_hi: float) -> None:
     result = runs[name]
-    _check_complete(result)
+    _check_complete(result, feasible=False)
     first = result.first_violation()
     assert first is not None, f"{name}: a 1 kHz loop with rho_inf=1e-4 must leave its funnel"
     assert not result.funnel_held()
@@ -82,7 +83,7 @@ def test_paper_presets_lose_the_funnel_at_1khz(runs: dict[str, RunResult], name:
 def test_1khz_presets_hold_the_funnel_with_the_disturbance(runs: dict[str, RunResult],
                                                            name: str) -> None:
     result = runs[name]
-    _check_complete(result)
+    _check_complete(result, feasible=True)
     assert result.funnel_held() and result.first_violation() is None
     e = result.error
     assert np.all((e > result.lower) & (e < result.upper))

@@ -49,6 +49,7 @@ from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.control_law import LawOutput, PrescribedPerformanceLaw, ViolationEvent
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.sampled_feasibility import assess
 from scipy.integrate import solve_ivp
 
 from ppc_sim_pkg.bag_writer import (
@@ -225,9 +226,13 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunRe
     x = _empty(n, m)
     funnel = _empty(n, diagnostics_layout.size(m))
 
+    x0 = model.kinematics(plant.q, plant.v).x
+    # The verdict the controller node publishes: can this set hold its funnel at this rate?
+    feasible = assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
+                      x_start=x0, with_fixes=False).feasible
     wall0 = time.perf_counter()
     t0 = ns_to_seconds(plant.t_ns)
-    law.set_goal(t0, goal, model.kinematics(plant.q, plant.v).x)
+    law.set_goal(t0, goal, x0)
     t_goal = float(law.goal_time if law.goal_time is not None else t0)
     t_prev = t0
     for k in range(n):
@@ -238,7 +243,7 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunRe
         t[k], t_ns[k] = tk, plant.t_ns
         q[k], v[k], x[k] = plant.q, plant.v, kin.x
         tau_cmd[k] = out.tau
-        funnel[k] = diagnostics_layout.encode(out, t_goal=t_goal, goal=goal, feasible=None)
+        funnel[k] = diagnostics_layout.encode(out, t_goal=t_goal, goal=goal, feasible=feasible)
         plant.advance(out.tau)
         tau_applied[k] = plant.applied
         t_prev = tk
@@ -428,6 +433,12 @@ def summary(result: RunResult, bag: Path | None) -> str:
     """The printed summary of a run (mode, verdict, errors, torque, speed, bag)."""
     duration = result.duration
     lines = [f"mode: {result.mode}, {duration:g} s simulated, {result.t.size} samples"]
+    if result.t.size:
+        verdict = result.funnel[0, diagnostics_layout.field_slices(result.x.shape[1])["feasible"]][0]
+        if not math.isnan(verdict):
+            lines.append("sampled-data check: " + (
+                "can hold the funnel at this rate" if verdict > 0.5 else
+                "CANNOT hold the funnel at this rate (ppc-check --params FILE names the fix)"))
     first = result.first_violation()
     if first is None and result.funnel_held():
         lines.append("funnel: held at every sample")
