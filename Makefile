@@ -28,8 +28,12 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest tests
 
+# Benchmarks are scripts, not tests: numbers depend on the machine (run it on a quiet one).
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_core.py
+	$(BIN)/python scripts/bench_live.py
+	$(BIN)/python scripts/bench_recorder.py
+	@bash -c 'TIMEFORMAT="ppc-check, full run: %R s wall"; time $(BIN)/ppc-check --params config/paper_t1.yaml > /dev/null || true'
 
 lint: $(STAMP)
 	$(BIN)/ruff check ppc_controller_pkg ppc_sim_pkg tests scripts
