@@ -110,10 +110,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -132,6 +129,7 @@ from .core.controller_config import (
 from .core.errors import GoalRejected, ParameterError, PpcError
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport, assess
+from .node_runner import run_node
 from .ros_parameters import ParameterBridge, declare_from_specs
 
 NODE_NAME = "ppc_controller"
@@ -617,26 +615,7 @@ class ControllerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ppc_controller_pkg controller_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        # EventsExecutor.spin() does not return on SIGINT in this rclpy; spin_once does.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PpcError as exc:
-        if node is None:
-            rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {exc}")
-            raise SystemExit(2) from None
-        raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(ControllerNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":
