@@ -8,7 +8,10 @@ both nodes must keep running. A realtime run at 1 kHz must hold rate, funnel and
 
 from __future__ import annotations
 
+import os
+import threading
 import warnings
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,6 +21,7 @@ from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from ppc_sim_pkg.sim_node import RT_PRIORITY_IO, process_thread_ids, raise_process_priority
 from ros_processes import CONFIG, LATCHED, RosEnv, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -183,34 +187,129 @@ def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
     assert sim.alive() and ctrl.alive()
 
 
+def realtime_scheduling(pid: int) -> str:
+    """The scheduling policies of the threads of process ``pid`` (e.g. ``SCHED_FIFO 20``)."""
+    names = {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR", os.SCHED_OTHER: "SCHED_OTHER"}
+    got = set()
+    for tid in process_thread_ids(pid):
+        try:
+            policy = os.sched_getscheduler(tid)
+            got.add(f"{names.get(policy, policy)} {os.sched_getparam(tid).sched_priority}")
+        except OSError:
+            pass
+    return ", ".join(sorted(got))
+
+
+def ensure_realtime_priority(proc) -> str:
+    """Give a node process SCHED_FIFO (``RT_PRIORITY_IO``) unless it has it already.
+
+    A 1 kHz loop over DDS holds its deadlines on a loaded machine only when both ends run at
+    realtime priority (the sim raises its own threads; see sim_node). For a node that does
+    not, this does what a deployment's launch prefix ``chrt -f 20`` does. Returns a note.
+    """
+    before = realtime_scheduling(proc.pid)
+    if "SCHED_OTHER" not in before:
+        return f"already {before}"
+    after = raise_process_priority(proc.pid, RT_PRIORITY_IO)
+    return f"{before} -> {after} (raised by the test)"
+
+
+def stamp_ns(msg: JointState) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+class SourceTimes:
+    """Messages of one topic with their DDS source timestamps and publication sequence numbers.
+
+    The source timestamp is the publisher's wall clock (CLOCK_REALTIME) when it published the
+    message, written by DDS on the publisher's side: a rate measured with it does not depend
+    on when the probe got round to the message (a Python probe lagging under load receives
+    late, and may lose messages once the publisher's history has moved on)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.messages: list[Any] = []
+        self.rows: list[tuple[int, int]] = []  # (source timestamp [ns], sequence number)
+
+    def callback(self, msg: Any, info: dict) -> None:
+        row = (int(info["source_timestamp"]), int(info["publication_sequence_number"]))
+        with self.lock:
+            self.messages.append(msg)
+            self.rows.append(row)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def snapshot(self) -> tuple[list[Any], np.ndarray]:
+        with self.lock:
+            return list(self.messages), np.array(self.rows, dtype=np.int64).reshape(-1, 2)
+
+
+def tick_rate(stamps_ns: np.ndarray, source_ns: np.ndarray, period: float) -> tuple[float, float]:
+    """(ticks per wall second [Hz], wall span [s]) from the first to the last message: one
+    tick advances the stamp by one period; the wall clock is the publisher's (source time)."""
+    ticks = round((stamps_ns[-1] - stamps_ns[0]) * 1e-9 / period)
+    span = (source_ns[-1] - source_ns[0]) * 1e-9
+    return ticks / span, span
+
+
 def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv) -> None:
-    """Realtime at 1 kHz, 10 s, paper_t2_1khz: rate within 2 %, funnel held, < 1 % deadline
-    misses, end error < 1e-4 m."""
+    """Realtime at 1 kHz, 10 s, paper_t2_1khz: rate within 2 % of 1000 Hz against the wall
+    clock, < 1 % deadline misses, funnel held at every sample, end error < 1e-4 m.
+
+    Rates are stamps advanced (one period per tick) per second of the publisher's wall clock
+    (DDS source timestamps, :class:`SourceTimes`), so a probe that lags under load neither
+    lowers nor raises them. Over the whole window [0.5, 10] s the rate is measured on
+    ``ppc/funnel``: the controller publishes one row per joint state it answers, stamped with
+    that state's time, which the probe receives from the start (it found the controller
+    before the sim started). The joint states themselves are checked over the part of the
+    window the probe received (it may find the sim's publisher a second or two late)."""
     duration = 10.0
     yaml = str(CONFIG / "paper_t2_1khz.yaml")
     scenario = load_scenario(yaml)
+    period = scenario.sim.period
     probe = ros_env.probe
-    states = probe.subscribe(JointState, "/joint_states")
-    funnel = probe.subscribe(Float64MultiArray, "/ppc/funnel")
+    states, funnel = SourceTimes(), SourceTimes()
+    probe.node.create_subscription(JointState, "/joint_states", states.callback,
+                                   ros_processes.RELIABLE)
+    probe.node.create_subscription(Float64MultiArray, "/ppc/funnel", funnel.callback,
+                                   ros_processes.RELIABLE)
     status = probe.subscribe(Float64MultiArray, "/ppc/sim_status")
     ctrl, _ = start_controller_with_goal(ros_env, yaml, scenario.goal_position)
+    ctrl_scheduling = ensure_realtime_priority(ctrl)
     sim = ros_env.start("sim_node", params_file=yaml, params={"mode": "realtime"})
-    funnel.wait_for(lambda m: m.data[0] >= duration, timeout=120, what="10 s of realtime run")
+    sim_log = sim.wait_for_output(r"realtime clock started \(tick thread: ([^;]*);", timeout=60)
+    wait_until(lambda: len(funnel) > 0 and funnel.messages[-1].data[0] >= duration, 120,
+               "10 s of realtime run")
     status_now = status.wait_for(lambda m: m.data[0] >= duration, timeout=10)
+    wait_until(lambda: len(states) > 0 and stamp_ns(states.messages[-1]) >= duration * 1e9, 30,
+               "the joint states up to 10 s")
 
-    with states.lock:
-        stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in states.messages])
-        wall = np.array(states.wall)
-    window = (stamps >= 0.5) & (stamps <= duration)
-    n = int(np.count_nonzero(window))
-    rate = (n - 1) / (wall[window][-1] - wall[window][0])
-    assert abs(rate - 1000.0) <= 20.0, f"joint-state rate {rate:.1f} Hz is not within 2 % of 1000 Hz"
+    rows_msgs, rows_src = funnel.snapshot()
+    rows = np.array([m.data for m in rows_msgs])
+    in_window = (rows[:, 0] >= 0.5) & (rows[:, 0] <= duration)
+    rate, wall_span = tick_rate(np.round(rows[in_window, 0] * 1e9), rows_src[in_window, 0], period)
+    assert rows[in_window, 0][0] < 0.5 + 0.1, f"funnel rows from t={rows[in_window, 0][0]} s only"
+    assert abs(rate - 1000.0) <= 20.0, (
+        f"loop rate {rate:.1f} Hz over {wall_span:.3f} s is not within 2 % of 1000 Hz")
 
-    rows = np.array([m.data for m in funnel.snapshot()])
+    state_msgs, state_src = states.snapshot()
+    stamps = np.array([stamp_ns(m) for m in state_msgs])
+    seen = (stamps >= 0.5e9) & (stamps <= duration * 1e9)
+    state_rate, state_span = tick_rate(stamps[seen], state_src[seen, 0], period)
+    assert state_span > 0.5 * (duration - 0.5), (
+        f"joint states received over {state_span:.3f} s only, from t={stamps[seen][0] * 1e-9} s")
+    assert abs(state_rate - 1000.0) <= 20.0, (
+        f"joint-state rate {state_rate:.1f} Hz over {state_span:.3f} s is not within 2 % of 1000 Hz")
+    published = int(state_src[seen, 1][-1] - state_src[seen, 1][0])
+    ticks = round((stamps[seen][-1] - stamps[seen][0]) * 1e-9 / period)
+    assert published == ticks, f"{published} states published in {ticks} ticks (one each)"
+
     rows = rows[rows[:, 0] <= duration]
     err = rows[:, SLICES["error"]]
     inside = (err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])
     assert np.all(inside), f"{np.count_nonzero(~inside.all(axis=1))} realtime samples left the funnel"
+    # the controller counts every sample it computed, including any the probe did not receive
     assert rows[-1, SLICES["violation_count"]][0] == 0
     end_error = float(np.max(np.abs(err[-1])))
     assert end_error < 1e-4, f"end error {end_error:.3e} m must be < 1e-4 m"
@@ -219,8 +318,10 @@ def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv) -> None:
     assert steps >= 0.99 * duration * 1000
     assert misses < 0.01 * steps, f"{misses:.0f} deadline misses in {steps:.0f} ticks (>= 1 %)"
     assert status_now.data[3] == 0.0, "watchdog must not be active while the controller runs"
-    print(f"realtime: rate {rate:.2f} Hz, {misses:.0f} misses / {steps:.0f} ticks, "
-          f"end error {end_error:.3e} m at t={t_s:.3f} s")
+    print(f"realtime: loop rate {rate:.2f} Hz over {wall_span:.3f} s, joint-state rate "
+          f"{state_rate:.2f} Hz over {state_span:.3f} s, {misses:.0f} misses / {steps:.0f} "
+          f"ticks, end error {end_error:.3e} m at t={t_s:.3f} s; sim tick {sim_log.group(1)}, "
+          f"controller {ctrl_scheduling}; load average {os.getloadavg()[0]:.2f}")
     assert sim.alive() and ctrl.alive()
 
 
