@@ -42,12 +42,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from geometry_msgs.msg import PoseStamped  # noqa: E402
-from ppc_sim_pkg.core.scenario import load_scenario  # noqa: E402
-from ppc_sim_pkg.sim_node import (  # noqa: E402
+from ppc_controller_pkg.realtime_scheduling import (  # noqa: E402
     RT_PRIORITY_IO,
     process_thread_ids,
     raise_process_priority,
 )
+from ppc_sim_pkg.core.scenario import load_scenario  # noqa: E402
 from ros_processes import CONFIG, LATCHED, RELIABLE, NodeProcess, Probe, wait_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -120,7 +120,7 @@ def start_pair(probe: Probe, domain: int, yaml: str, mode: str, logs: Path,
     probe.wait_for_subscribers(pub, timeout=60)
     pub.publish(goal_msg(scenario.goal_position))
     ctrl.wait_for_output(r"accepted", timeout=30)
-    if controller_rt and "SCHED_OTHER" in scheduling(ctrl.pid):
+    if controller_rt and "SCHED_FIFO" not in scheduling(ctrl.pid):
         raise_process_priority(ctrl.pid, RT_PRIORITY_IO)
     sim = NodeProcess("sim_node", domain_id=domain, log_path=logs / f"sim_{mode}.log",
                       params_file=yaml, params={"mode": mode})

@@ -202,8 +202,10 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
         ctrl.wait_for(r"goal .* accepted", START_TIMEOUT_S)
         print("  [3/5] goal accepted by the controller before the first state: funnel from t = 0",
               flush=True)
+        # wait_for_subscribers:=2 (the controller and the recorder): the first state is published
+        # only once both are matched, so that the bag holds the run from t = 0.
         sim = Proc("sim", [str(BIN / "sim_node"), "--ros-args", "--params-file", str(params),
-                           "-p", f"mode:={mode}"], env, logs)
+                           "-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"], env, logs)
         procs.append(sim)
         t_wall0 = time.monotonic()
         last_print = 0.0

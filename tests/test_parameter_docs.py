@@ -11,7 +11,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_parameters_md_is_generated_from_the_specs() -> None:
-    spec = importlib.util.spec_from_file_location("gen_parameter_docs", ROOT / "scripts" / "gen_parameter_docs.py")
+    script = ROOT / "scripts" / "gen_parameter_docs.py"
+    spec = importlib.util.spec_from_file_location("gen_parameter_docs", script)
     assert spec and spec.loader
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)

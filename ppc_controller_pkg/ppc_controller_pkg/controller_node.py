@@ -103,7 +103,7 @@ continuous-time; a loop sampled at the rate of the incoming states may leave the
 
 from __future__ import annotations
 
-import statistics
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -130,6 +130,7 @@ from .core.errors import GoalRejected, ParameterError, PpcError
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport, assess
 from .node_runner import run_node
+from .realtime_scheduling import RT_PRIORITY_IO, lower_thread_priority, raise_process_priority
 from .ros_parameters import ParameterBridge, declare_from_specs
 
 NODE_NAME = "ppc_controller"
@@ -142,6 +143,7 @@ FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+GIL_SWITCH_INTERVAL_S = 0.0005  # a thread waiting for the GIL gets it this soon [s]
 STALE_CHECK_PERIOD_S = 0.01  # how often the stale-state watchdog looks [s, wall]
 LOG_THROTTLE_S = 1.0
 RATE_WINDOW = 20  # new stamps per estimate of the state rate [-]
@@ -151,7 +153,12 @@ WORKER_JOIN_TIMEOUT_S = 2.0  # destroy_node waits this long for a running check 
 
 
 class StampRateEstimator:
-    """The state rate [Hz] from ``header.stamp``: 1 / median difference of a window of stamps.
+    """The state rate [Hz] from ``header.stamp``: 1 / smallest difference in a window of stamps.
+
+    The smallest, not the median: a state the controller missed (an overloaded moment)
+    doubles one difference but never shortens one, so the minimum is the source's period as
+    long as two consecutive states of the window arrived. (The median followed the drops, and
+    the re-check it triggered, competing for the GIL, dropped more states.)
 
     Equal stamps (republications) are skipped; a stamp that goes back (sim reset) restarts the
     differencing without dropping the window. :meth:`add` returns the estimate of each
@@ -170,9 +177,9 @@ class StampRateEstimator:
         self._diffs.append(stamp_ns - last)
         if len(self._diffs) < self.window:
             return None
-        median_ns = statistics.median(self._diffs)
+        period_ns = min(self._diffs)
         self._diffs.clear()
-        return NS_PER_S / float(median_ns)
+        return NS_PER_S / float(period_ns)
 
 
 @dataclass(frozen=True)
@@ -217,6 +224,11 @@ class FeasibilityWorker:
         self._stop = False
         self._thread = threading.Thread(target=self._run, name="ppc_feasibility", daemon=True)
         self._thread.start()
+
+    @property
+    def native_id(self) -> int | None:
+        """The Linux thread id of the worker."""
+        return self._thread.native_id
 
     def submit(self, request: CheckRequest) -> None:
         with self._cond:
@@ -293,6 +305,12 @@ class ControllerNode(Node):
         self._funnel_dim = [MultiArrayDimension(label=diagnostics_layout.LAYOUT_LABEL, size=m,
                                                 stride=m)]
         self._index_cache: dict[tuple[str, ...], np.ndarray] = {}
+        # One answer per state at 1 kHz: the executor and DDS threads on SCHED_FIFO when the
+        # system permits it (as ros2_control_node does), the feasibility worker off it, and a
+        # short GIL switch interval so that the worker never holds the state callback up.
+        self.scheduling = raise_process_priority(None, RT_PRIORITY_IO)
+        lower_thread_priority(self._worker.native_id)
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self._pending_goal: np.ndarray | None = None
         self._last_stamp_ns: int | None = None
         self._last_t: float | None = None
@@ -316,7 +334,8 @@ class ControllerNode(Node):
         self.get_logger().info(
             f"ppc_controller: {self.config.transformation}, rho_0={self.config.rho_0} m, "
             f"rho_inf={self.config.rho_inf} m, l={self.config.l} 1/s, joints {self.joint_names}, "
-            f"goals in {self.base_frame!r}, strict_feasibility={self.strict_feasibility}")
+            f"goals in {self.base_frame!r}, strict_feasibility={self.strict_feasibility}, "
+            f"threads: {self.scheduling}")
 
     def destroy_node(self) -> None:
         self._worker.stop()

@@ -30,7 +30,13 @@ import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -39,6 +45,7 @@ from .core.controller_config import ParameterSpec
 _TYPES: dict[str, Parameter.Type] = {
     "double": Parameter.Type.DOUBLE,
     "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "integer": Parameter.Type.INTEGER,
     "string": Parameter.Type.STRING,
     "string_array": Parameter.Type.STRING_ARRAY,
     "bool": Parameter.Type.BOOL,
@@ -61,6 +68,9 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
     if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None:
         descriptor.floating_point_range = [
             FloatingPointRange(from_value=float(spec.minimum), to_value=float(spec.maximum), step=0.0)]
+    elif spec.kind == "integer" and spec.minimum is not None and spec.maximum is not None:
+        descriptor.integer_range = [
+            IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
     elif spec.kind == "double_array" and (spec.minimum is not None or spec.maximum is not None):
         descriptor.additional_constraints = (
             f"each entry in [{spec.minimum}, {spec.maximum}] (checked by the core)")

@@ -50,11 +50,14 @@ Modes (parameter ``mode``):
   publishes. The executor thread keeps the subscription, the services and the parameters.
   The tick thread asks for ``SCHED_FIFO`` priority ``RT_PRIORITY_TICK`` and the process's
   other threads (executor, DDS) for ``RT_PRIORITY_IO``; without the privilege it falls back
-  to ``nice`` and then to the default (logged once). A tick that wakes after the next
-  deadline has passed (the machine stalled the thread for more than a period) integrates one
-  period and skips the deadlines that passed, so simulated time falls behind the wall clock
-  by the periods skipped (logged, rate-limited) rather than integrating periods without an
-  answer (which acts like a delay and loses the funnel; measured).
+  to ``nice`` and then to the default (logged once). It also holds ``/dev/cpu_dma_latency``
+  at 0 while it runs, so that idle CPUs poll instead of halting (a halted vCPU woke the loop
+  late enough for 1.5 % deadline misses on the idle VM; see ``realtime_scheduling``). A
+  tick that wakes after the next deadline has passed (the machine stalled the thread for
+  more than a period) integrates one period and skips the deadlines that passed, so
+  simulated time falls behind the wall clock by the periods skipped (logged, rate-limited)
+  rather than integrating periods without an answer (which acts like a delay and loses the
+  funnel; measured).
 * ``lockstep``: each step waits for the command answering the last published state, then
   integrates at once (deterministic, as fast as the loop allows). While waiting, the last
   state is republished every 100 ms of wall time with the same stamp, so late joiners (or a
@@ -66,9 +69,7 @@ runner, which is why a lockstep run reproduces it bit for bit).
 
 from __future__ import annotations
 
-import ctypes
 import gc
-import os
 import sys
 import threading
 import time
@@ -79,6 +80,13 @@ import rclpy
 from ppc_controller_pkg.core.clock import ns_to_stamp
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.realtime_scheduling import (
+    RT_PRIORITY_IO,
+    hold_cpu_latency,
+    name_os_thread,
+    raise_process_priority,
+    raise_thread_priority,
+)
 from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -105,8 +113,6 @@ STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
 # 6 %). On the idle VM wake-ups are worse (p99 ~200 us, stalls of 4-14 ms: halted vCPUs).
 TICK_SPIN_NS = 50_000  # spin-wait this long before each deadline [ns, wall]
 RT_PRIORITY_TICK = 30  # SCHED_FIFO priority of the tick thread (1-99)
-RT_PRIORITY_IO = 20  # SCHED_FIFO priority of the executor and DDS threads in realtime mode
-NICE_FALLBACK = -10  # nice value tried when SCHED_FIFO is not permitted
 GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
 SKIP_LOG_THROTTLE_S = 1.0
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -115,47 +121,10 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+# Reliable: a reliable writer matches both reliable readers (ros2 bag, the recorder) and the
+# best-effort clock subscriptions of rclcpp/rclpy; a best-effort writer matches only the latter.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-
-
-def raise_thread_priority(tid: int, priority: int) -> str:
-    """Give thread ``tid`` (a Linux thread id) ``SCHED_FIFO`` at ``priority`` (1-99), else
-    ``nice NICE_FALLBACK``, else leave it; returns what it got (for the log)."""
-    try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-        return f"SCHED_FIFO {priority}"
-    except (AttributeError, OSError):
-        pass
-    try:
-        os.setpriority(os.PRIO_PROCESS, tid, NICE_FALLBACK)
-        return f"nice {NICE_FALLBACK}"
-    except (AttributeError, OSError):
-        return "default scheduling"
-
-
-def process_thread_ids(pid: int | None = None) -> list[int]:
-    """The Linux thread ids of process ``pid`` (default: this one, DDS threads included)."""
-    try:
-        return [int(tid) for tid in os.listdir(f"/proc/{pid or 'self'}/task")]
-    except OSError:
-        return [threading.get_native_id()] if pid is None else []
-
-
-def raise_process_priority(pid: int | None = None, priority: int = RT_PRIORITY_IO) -> str:
-    """:func:`raise_thread_priority` for every thread of ``pid`` (``chrt -a -f -p``); threads
-    it creates later inherit the policy. Returns what the threads got."""
-    got = {raise_thread_priority(tid, priority) for tid in process_thread_ids(pid)}
-    return ", ".join(sorted(got)) or "no threads found"
-
-
-def name_os_thread(name: str) -> None:
-    """Name the calling thread for ``top -H`` and /proc (Linux; a no-op elsewhere)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
-    except (OSError, AttributeError):
-        pass
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 def sleep_until(deadline_ns: int, *, spin_ns: int = TICK_SPIN_NS) -> int:
@@ -221,8 +190,14 @@ class SimNode(Node):
         self._t0_ns = 0
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(STATUS_PERIOD_S, self._publish_status)
-        with self._lock:
-            self._publish_state()
+        self._started = self.config.wait_for_subscribers == 0
+        if self._started:
+            with self._lock:
+                self._publish_state()
+        else:
+            self.get_logger().info(
+                f"waiting for {self.config.wait_for_subscribers} subscriber(s) of joint_states "
+                f"before publishing the first state (wait_for_subscribers)")
         self.get_logger().info(
             f"ppc_sim: {self.config.mode} at {self.config.rate_hz:g} Hz, joints {self.joint_names}, "
             f"q0={np.round(self.plant.q, 6).tolist()} rad, disturbance={self.config.disturbance}")
@@ -284,7 +259,7 @@ class SimNode(Node):
 
     def _start_ticks(self) -> None:
         """Realtime, at the first valid command: raise the threads' priority, start the tick."""
-        io = raise_process_priority(None, RT_PRIORITY_IO)
+        io = raise_process_priority(None, RT_PRIORITY_IO) + ", " + hold_cpu_latency(0)
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self._t0_ns = time.monotonic_ns()
         self._tick_thread = threading.Thread(target=self._tick_loop, name="ppc_sim_tick",
@@ -365,6 +340,15 @@ class SimNode(Node):
     def _republish(self) -> None:
         """The waiting state again, for late joiners (lockstep, and realtime before the first
         command)."""
+        if not self._started:
+            matched = self._state_pub.get_subscription_count()
+            if matched < self.config.wait_for_subscribers:
+                return
+            self._started = True
+            self.get_logger().info(f"{matched} subscriber(s) of joint_states matched: first state at t=0")
+            with self._lock:
+                self._publish_state()
+            return
         with self._lock:
             waiting = self.lockstep or self._tick_thread is None
             quiet_s = (time.monotonic_ns() - self._last_publish_ns) * 1e-9

@@ -31,7 +31,7 @@ class ParameterSpec:
 
     name: str
     default: Any
-    kind: str  # "double", "double_array", "string", "string_array", "bool"
+    kind: str  # "double", "double_array", "integer", "string", "string_array", "bool"
     description: str
     minimum: float | None = None
     maximum: float | None = None

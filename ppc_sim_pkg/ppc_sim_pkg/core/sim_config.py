@@ -50,6 +50,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   choices=DISTURBANCE_PROFILES),
     ParameterSpec("disturbance_scale", 1.0, "double",
                   "Gain of the scaled disturbance profile [-].", -1e3, 1e3),
+    ParameterSpec("wait_for_subscribers", 0, "integer",
+                  "Publish the first state only once joint_states has this many matched "
+                  "subscriptions (e.g. 2: the controller and a recorder), so that a recording "
+                  "starts at t = 0; 0 = at once.", 0, 100, read_only=True),
     ParameterSpec("command_timeout", 0.05, "double",
                   "Realtime watchdog [s]: with no valid command for this long the sim applies "
                   "zero torque until commands return.", 1e-3, 10.0),
@@ -71,6 +75,7 @@ class SimConfig:
     elbow: str = "up"
     disturbance: str = "paper"
     disturbance_scale: float = 1.0
+    wait_for_subscribers: int = 0
     command_timeout: float = 0.05
 
     def __post_init__(self) -> None:
@@ -79,7 +84,9 @@ class SimConfig:
             if spec.choices and value not in spec.choices:
                 raise ParameterError(f"{spec.name}={value!r} must be one of {list(spec.choices)}")
             items = value if isinstance(value, tuple) else (value,)
-            if spec.kind in ("double", "double_array"):
+            if spec.kind == "integer" and (isinstance(value, bool) or not isinstance(value, int)):
+                raise ParameterError(f"{spec.name}={value!r} must be an integer")
+            if spec.kind in ("double", "double_array", "integer"):
                 for v in items:
                     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                         raise ParameterError(f"{spec.name}={value!r} must be finite numbers")
