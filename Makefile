@@ -6,6 +6,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.ppc-installed
+PIP_VERSION := 26.3
 PKG_META := $(wildcard ppc_*/setup.py ppc_*/setup.cfg ppc_*/package.xml)
 
 CASE ?= t1
@@ -18,8 +19,13 @@ venv: $(STAMP)
 
 $(STAMP): requirements.lock $(PKG_META)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@# The pinned pip installs the editable packages by PEP 660, console scripts in .venv/bin;
+	@# the venv's own pip 23 runs `setup.py develop`, whose [develop] script_dir (the ament
+	@# layout for colcon) would put them in .venv/lib/<pkg>.
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check pip==$(PIP_VERSION)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e ./ppc_controller_pkg -e ./ppc_sim_pkg
+	@test -x $(BIN)/sim_node && test -x $(BIN)/controller_node || { echo "console scripts missing in $(BIN)"; exit 1; }
 	@touch $(STAMP)
 
 demo: $(STAMP)
