@@ -3,11 +3,12 @@
     ros2 launch ppc_sim_pkg ppc_demo.launch.py params_file:=config/paper_t1_1khz.yaml \
         bag:=runs/launch_bag mode:=lockstep
 
-Launch starts the three at once, so the sim steps before any goal (the controller holds the
-position it first sees); a goal published then is admitted at the next state and the funnel
-starts there, e.g.::
+Launch starts the three at once; the sim publishes its first state only when the controller
+and the recorder both subscribe (``wait_for_subscribers: 2``), so the bag starts at t = 0.
+Until a goal arrives the controller holds the position it first sees; a goal published then
+is admitted at the next state and the funnel starts there, e.g.::
 
-    ros2 topic pub --once --qos-durability transient_local /goal_pose geometry_msgs/msg/PoseStamped \
+    ros2 topic pub --once /goal_pose geometry_msgs/msg/PoseStamped \
         "{header: {frame_id: base_link}, pose: {position: {x: 0.2, y: 0.25, z: 0.2}}}"
 
 and analyse the bag with ``ppc-analyze BAG --plots DIR`` after stopping (Ctrl-C closes the bag).
@@ -36,5 +37,5 @@ def generate_launch_description() -> LaunchDescription:
         Node(package="ppc_controller_pkg", executable="controller_node", name="ppc_controller",
              output="screen", parameters=[params_file]),
         Node(package="ppc_sim_pkg", executable="sim_node", name="ppc_sim", output="screen",
-             parameters=[params_file, {"mode": mode}]),
+             parameters=[params_file, {"mode": mode, "wait_for_subscribers": 2}]),
     ])

@@ -69,17 +69,16 @@ runner, which is why a lockstep run reproduces it bit for bit).
 
 from __future__ import annotations
 
-import gc
 import sys
 import threading
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from ppc_controller_pkg.core.clock import ns_to_stamp
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.node_runner import run_node
 from ppc_controller_pkg.realtime_scheduling import (
     RT_PRIORITY_IO,
     hold_cpu_latency,
@@ -88,8 +87,6 @@ from ppc_controller_pkg.realtime_scheduling import (
     raise_thread_priority,
 )
 from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -381,30 +378,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run ppc_sim_pkg sim_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        # Everything built so far lives as long as the process: keep it out of the collector's
-        # scans so that a collection during the run stays short.
-        gc.collect()
-        gc.freeze()
-        # EventsExecutor.spin() does not return on SIGINT in this rclpy; spin_once does.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except PpcError as exc:
-        if node is None:
-            rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {exc}")
-            raise SystemExit(2) from None
-        raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":
