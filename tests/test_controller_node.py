@@ -17,6 +17,7 @@ from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import load_scenario
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_processes import CONFIG, LATCHED, RosEnv
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -203,3 +204,17 @@ def test_joint_state_missing_a_joint_rejected(controller) -> None:
     assert len(sim.cmds) == start + 1, "the rejected state must not be answered"
     np.testing.assert_allclose(tau, ref.step(1_000_000, 0.001), atol=TAU_TOL, rtol=0)
     assert ctrl.alive()
+
+
+def test_goal_from_a_volatile_publisher_is_received(controller) -> None:
+    """RViz's goal tool and default-QoS nodes publish volatile: the subscription matches them."""
+    env, ctrl, sim, goal_pub, ref, _ = controller
+    volatile = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+    pub = env.probe.publisher(PoseStamped, "/goal_pose", volatile)
+    env.probe.wait_for_subscribers(pub, timeout=60)
+    mark = len(ctrl.output())
+    pub.publish(goal_msg((0.21, 0.26, 0.21)))
+    ctrl.wait_for_output(r"goal \[0\.21, 0\.26, 0\.21\] m in 'base_link' accepted", timeout=30,
+                         start=mark)
+    assert "incompatible" not in ctrl.output()[mark:].lower()
