@@ -2,7 +2,8 @@
 recorder as processes over DDS (ROS_DOMAIN_ID 68), then the analysis of the recorded bag.
 
 It exits 0, prints the table with the funnel held on every axis, the recorded run starts at
-t = 0 (the goal was accepted before the sim stepped), and writes the three PNG figures.
+t = 0 (the goal was accepted before the sim stepped), and writes the three PNG figures. The
+bag recorded from the live nodes is decoded by an independent reader (mcap + mcap_ros2).
 """
 
 from __future__ import annotations
@@ -59,3 +60,21 @@ def test_demo_t1_three_seconds(tmp_path: Path) -> None:
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         assert str(png) in text  # where they are is printed
     assert (out / "bag" / "metadata.yaml").is_file()
+    # The bag of the live nodes, read by an independent reader (mcap + mcap_ros2, not
+    # rosbags): every topic decodes, and the counts match what the recorder reported.
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    counts: dict[str, int] = {}
+    (mcap_file,) = sorted((out / "bag").glob("*.mcap"))
+    with mcap_file.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _schema, channel, _message, msg in reader.iter_decoded_messages(log_time_order=False):
+            assert msg is not None
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert set(counts) == {"/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock"}
+    closed = re.search(r"closed .*: (\d+) messages \((.*)\)", text)
+    assert closed is not None, text
+    reported = {k: int(v) for k, v in (item.split("=") for item in closed.group(2).split(", "))}
+    assert counts == reported
+    assert counts["/joint_states"] >= 2900 and counts["/goal_pose"] == 1
