@@ -236,8 +236,8 @@ class SimNode(Node):
             return
         with self._lock:
             self._last_cmd_ns = time.monotonic_ns()
-            if not self.lockstep and self._tick_thread is None:
-                self._start_ticks()
+            if not self.lockstep and self._tick_thread is None and self._started:
+                self._start_ticks()  # a command before the first state starts nothing
             if self._awaiting:
                 self._answer = data
                 self._awaiting = False
