@@ -8,11 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.controller_config import ControllerConfig, split_parameters
 from ppc_controller_pkg.core.errors import GoalRejected, ParameterError
 from ppc_controller_pkg.core.gain_conditions import check_gain_conditions, neighbourhood_box
-from ppc_controller_pkg.core.params_file import load_params_file
 from ppc_controller_pkg.core.robot_model import RobotModel
+from presets import preset_config
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 GOAL = np.array([0.2, 0.25, 0.2])
@@ -25,19 +24,15 @@ def model() -> RobotModel:
     return RobotModel()
 
 
-def _config(name: str) -> ControllerConfig:
-    law, _ = split_parameters(load_params_file(CONFIG / f"{name}.yaml")["ppc_controller"])
-    return ControllerConfig.from_parameters(law)
-
 
 @pytest.mark.core
 def test_box_is_one_sided_with_m_zero_and_follows_the_sign() -> None:
-    cfg = _config("paper_t1")  # M = 0, rho_0 = 0.2, e(0) = +0.1 on every axis
+    cfg = preset_config("paper_t1")  # M = 0, rho_0 = 0.2, e(0) = +0.1 on every axis
     lo, hi = neighbourhood_box(cfg, GOAL, START)
     assert np.allclose(lo, GOAL) and np.allclose(hi, GOAL + 0.2)
     lo, hi = neighbourhood_box(cfg, GOAL, GOAL - np.array([0.1, 0.1, -0.1]))
     assert np.allclose(lo, GOAL - [0.2, 0.2, 0.0]) and np.allclose(hi, GOAL + [0.0, 0.0, 0.2])
-    cfg2 = _config("paper_t2")  # M = 0.1
+    cfg2 = preset_config("paper_t2")  # M = 0.1
     lo, hi = neighbourhood_box(cfg2, GOAL, START)
     assert np.allclose(lo, GOAL - 0.02) and np.allclose(hi, GOAL + 0.2)
     # M = 0 and a zero start error on an axis: the law uses M = 1 there (symmetric box).
@@ -48,13 +43,13 @@ def test_box_is_one_sided_with_m_zero_and_follows_the_sign() -> None:
 @pytest.mark.core
 def test_goal_outside_rho_0_rejected() -> None:
     with pytest.raises(GoalRejected):
-        neighbourhood_box(_config("paper_t1"), GOAL, GOAL + 0.3)
+        neighbourhood_box(preset_config("paper_t1"), GOAL, GOAL + 0.3)
 
 
 @pytest.mark.core
 @pytest.mark.parametrize("name", PRESETS)
 def test_shipped_sets_meet_25_28_29(model: RobotModel, name: str) -> None:
-    r = check_gain_conditions(_config(name), model, x_goal=GOAL, x_start=START)
+    r = check_gain_conditions(preset_config(name), model, x_goal=GOAL, x_start=START)
     assert r.reachable and r.sigma_min_j > 0.1
     for c in ("25", "28", "29"):
         assert r.condition(c).holds, r.condition(c)
@@ -66,7 +61,7 @@ def test_shipped_sets_meet_25_28_29(model: RobotModel, name: str) -> None:
 
 @pytest.mark.core
 def test_constants_are_consistent(model: RobotModel) -> None:
-    r = check_gain_conditions(_config("paper_t1"), model, x_goal=GOAL, x_start=START)
+    r = check_gain_conditions(preset_config("paper_t1"), model, x_goal=GOAL, x_start=START)
     assert 0.0 < r.lambda_x <= r.Lambda_x
     assert r.c_j >= 1.0 - 1e-12  # q* = q is among the samples, where the norm is 1
     assert r.c_g >= 0.0 and r.c_0 >= 0.0
@@ -76,7 +71,7 @@ def test_constants_are_consistent(model: RobotModel) -> None:
     # The chosen xi balances (28) and (29): both right sides equal.
     assert r.condition("28").rhs == pytest.approx(r.condition("29").rhs, rel=1e-9)
     # The xi-free part of (28) plus the xi term, recomputed.
-    cfg = _config("paper_t1")
+    cfg = preset_config("paper_t1")
     a = (cfg.l + cfg.beta) * r.Lambda_x + r.c_0 * (cfg.l * (cfg.rho_0 - cfg.rho_inf))
     assert r.condition("28").rhs == pytest.approx(a + cfg.l ** 2 * r.Lambda_x * r.xi / 8)
     assert r.condition("25").rhs == pytest.approx(2 * (cfg.l + cfg.beta) * r.Lambda_x)
@@ -86,7 +81,7 @@ def test_constants_are_consistent(model: RobotModel) -> None:
 def test_c_g_bounds_the_gravity_inequalities_at_random_points(model: RobotModel) -> None:
     """(2) and (3) with the estimated c_g hold at 200 random points of N_X (seed 11),
     up to 5 % slack on c_g (it is a sampled estimate, not a certified bound)."""
-    cfg = _config("paper_t2")
+    cfg = preset_config("paper_t2")
     r = check_gain_conditions(cfg, model, x_goal=GOAL, x_start=START)
     q_d = model.inverse_kinematics(GOAL)
     g_d, u_d = model.gravity(q_d), model.potential_energy(q_d)
@@ -102,7 +97,7 @@ def test_c_g_bounds_the_gravity_inequalities_at_random_points(model: RobotModel)
 
 @pytest.mark.core
 def test_higher_kv_kp_meet_more_conditions(model: RobotModel) -> None:
-    cfg = _config("paper_t2")
+    cfg = preset_config("paper_t2")
     base = check_gain_conditions(cfg, model, x_goal=GOAL, x_start=START)
     assert not base.condition("24").holds
     strong = dataclasses.replace(cfg, kp=(1000.0,) * 3)
@@ -116,7 +111,7 @@ def test_higher_kv_kp_meet_more_conditions(model: RobotModel) -> None:
 
 @pytest.mark.core
 def test_unreachable_box_fails_every_condition(model: RobotModel) -> None:
-    cfg = dataclasses.replace(_config("paper_t1_1khz"), rho_0=0.5)
+    cfg = dataclasses.replace(preset_config("paper_t1_1khz"), rho_0=0.5)
     goal = np.array([0.55, 0.55, 0.3])  # |X_d| = 0.83 m; the box reaches past 1.0 m
     r = check_gain_conditions(cfg, model, x_goal=goal, x_start=goal + 0.1, samples_per_axis=3,
                               coarse_per_axis=2)
@@ -127,8 +122,8 @@ def test_unreachable_box_fails_every_condition(model: RobotModel) -> None:
 @pytest.mark.core
 def test_bad_grid_rejected(model: RobotModel) -> None:
     with pytest.raises(ParameterError):
-        check_gain_conditions(_config("paper_t1"), model, x_goal=GOAL, x_start=START,
+        check_gain_conditions(preset_config("paper_t1"), model, x_goal=GOAL, x_start=START,
                               samples_per_axis=1)
     assert math.isfinite(check_gain_conditions(
-        _config("paper_t1"), model, x_goal=GOAL, x_start=START, samples_per_axis=2,
+        preset_config("paper_t1"), model, x_goal=GOAL, x_start=START, samples_per_axis=2,
         coarse_per_axis=2).Lambda_x)

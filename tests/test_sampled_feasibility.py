@@ -15,9 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig, split_parameters
+from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.params_file import load_params_file
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import (
     _Problem,
@@ -27,6 +26,7 @@ from ppc_controller_pkg.core.sampled_feasibility import (
     transformed_stiffness,
 )
 from ppc_controller_pkg.core.transformation import T1, T2
+from presets import preset_config
 from scipy.linalg import expm
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
@@ -38,10 +38,6 @@ START = np.array([0.3, 0.35, 0.3])
 def model() -> RobotModel:
     return RobotModel()
 
-
-def _config(name: str) -> ControllerConfig:
-    law, _ = split_parameters(load_params_file(CONFIG / f"{name}.yaml")["ppc_controller"])
-    return ControllerConfig.from_parameters(law)
 
 
 @pytest.mark.core
@@ -101,7 +97,7 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
     from ppc_sim_pkg.core.plant import Plant, PlantState
 
     rho, rate = 0.02, 1000.0
-    base = _config("paper_t1")
+    base = preset_config("paper_t1")
     cfg = dataclasses.replace(base, rho_0=rho * (1 + 1e-9), rho_inf=rho)
     q_goal = model.inverse_kinematics(GOAL)
     prob = _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
@@ -138,21 +134,21 @@ def test_shipped_presets_verdicts(model: RobotModel) -> None:
     (1.879 s T1, 1.749 s T2, within 0.5 s); the _1khz presets feasible."""
     measured = {"paper_t1": 1.879, "paper_t2": 1.749}
     for name, t_viol in measured.items():
-        r = assess(_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
+        r = assess(preset_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
         assert not r.feasible
         assert t_viol - 0.5 <= r.onset_time < t_viol, (name, r.onset_time)
         assert r.fixes.rho_inf_min is not None and r.fixes.rho_inf_min > 1e-4
         assert "INFEASIBLE" in r.message() and "rho_inf >=" in r.message()
     for name in ("paper_t1_1khz", "paper_t2_1khz"):
-        r = assess(_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
+        r = assess(preset_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
         assert r.feasible and math.isinf(r.onset_time)
-        assert r.rho_min_holdable < _config(name).rho_inf
+        assert r.rho_min_holdable < preset_config(name).rho_inf
         assert "feasible" in r.message()
 
 
 @pytest.mark.core
 def test_monotone_in_rate_and_delay(model: RobotModel) -> None:
-    cfg = _config("paper_t1")
+    cfg = preset_config("paper_t1")
     rhos = [assess(cfg, model, rate_hz=f, x_goal=GOAL, with_fixes=False).rho_min_holdable
             for f in (500.0, 1000.0, 2000.0, 4000.0)]
     assert all(a > b for a, b in zip(rhos, rhos[1:], strict=False))
@@ -163,7 +159,7 @@ def test_monotone_in_rate_and_delay(model: RobotModel) -> None:
 @pytest.mark.core
 def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     """Each suggested fix (with the 25 % safety of the message) makes the check pass."""
-    cfg = _config("paper_t1")
+    cfg = preset_config("paper_t1")
     r = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
     assert r.fixes.rho_inf_min and r.fixes.k_eps_max and r.fixes.rate_hz_min
     fixed = [
@@ -175,7 +171,7 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     for c, f in fixed[:2]:
         assert assess(c, model, rate_hz=f, x_goal=GOAL, x_start=START).feasible
     # The rate fix on a set where it is in range: the T2 preset at 500 Hz.
-    c2 = _config("paper_t2_1khz")
+    c2 = preset_config("paper_t2_1khz")
     r2 = assess(c2, model, rate_hz=500.0, x_goal=GOAL, x_start=START)
     assert not r2.feasible and r2.fixes.rate_hz_min is not None
     assert assess(c2, model, rate_hz=r2.fixes.rate_hz_min * 1.25, x_goal=GOAL,
@@ -195,13 +191,13 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
 def test_absurd_inputs_rejected(model: RobotModel, kwargs: dict) -> None:
     args = {"x_goal": GOAL, **kwargs}
     with pytest.raises(ParameterError):
-        assess(_config("paper_t1"), model, **args)
+        assess(preset_config("paper_t1"), model, **args)
 
 
 @pytest.mark.core
 def test_assess_is_fast(model: RobotModel) -> None:
     """Generous bound: the node calls assess() before its first command (budget 1 s)."""
-    cfg = _config("paper_t2")
+    cfg = preset_config("paper_t2")
     assess(cfg, model, rate_hz=1000.0, x_goal=GOAL)
     t0 = time.perf_counter()
     assess(cfg, model, rate_hz=1000.0, x_goal=GOAL)
@@ -230,7 +226,7 @@ AGREEMENT = [("paper_t1", 500.0), ("paper_t1", 1000.0), ("paper_t1", 2000.0),
 def test_simulation_leaves_funnel_after_predicted_onset(model: RobotModel, name: str,
                                                         rate: float) -> None:
     """onset <= first violation <= onset + 0.5 s (the brief's window)."""
-    r = assess(_config(name), model, rate_hz=rate, x_goal=GOAL, x_start=START, with_fixes=False)
+    r = assess(preset_config(name), model, rate_hz=rate, x_goal=GOAL, x_start=START, with_fixes=False)
     assert not r.feasible and 0.0 < r.onset_time < 5.0
     res = _run(name, rate, r.onset_time + 1.0, model)
     first = res.first_violation()
@@ -245,7 +241,7 @@ def test_t2_at_500hz_unstable_from_the_start(model: RobotModel) -> None:
     but only at ~1.41 s: the unstable mode is a Nyquist chatter of the base joint whose
     position amplitude is small until rho(t) is ~1 cm. The 0.5 s window of the brief does
     NOT hold for this case; the bound asserted is 1.5 s."""
-    r = assess(_config("paper_t2"), model, rate_hz=500.0, x_goal=GOAL, x_start=START,
+    r = assess(preset_config("paper_t2"), model, rate_hz=500.0, x_goal=GOAL, x_start=START,
                with_fixes=False)
     assert not r.feasible and r.onset_time == 0.0 and math.isinf(r.rho_min_holdable)
     res = _run("paper_t2", 500.0, 2.5, model)
@@ -262,7 +258,7 @@ def test_t2_at_500hz_unstable_from_the_start(model: RobotModel) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz"])
 def test_feasible_with_margin_holds_ten_seconds(model: RobotModel, name: str) -> None:
-    r = assess(_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START,
+    r = assess(preset_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START,
                with_fixes=False)
     assert r.feasible and r.margin > 1.1
     res = _run(name, 1000.0, 10.0, model)
@@ -272,7 +268,7 @@ def test_feasible_with_margin_holds_ten_seconds(model: RobotModel, name: str) ->
 @pytest.mark.slow
 def test_rho_inf_fix_holds_in_simulation(model: RobotModel) -> None:
     """The paper's T1 set with the suggested rho_inf (boundary x 1.25) holds 10 s at 1 kHz."""
-    cfg = _config("paper_t1")
+    cfg = preset_config("paper_t1")
     r = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
     assert r.fixes.rho_inf_min is not None
     fixed = dataclasses.replace(cfg, rho_inf=r.fixes.rho_inf_min * 1.25)
