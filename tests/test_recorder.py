@@ -167,8 +167,9 @@ def read_independently(mcap_file: Path) -> dict[str, list[object]]:
     return out
 
 
-def test_records_every_message_at_1khz(tmp_path: Path, started: list[object]) -> None:
-    domain = 61
+def start_recording(tmp_path: Path, started: list[object],
+                    domain: int) -> tuple[RecorderProcess, Path, Streams]:
+    """A recorder writing ``tmp_path/bag`` on ``domain``, and the test's publishers, matched."""
     bag = tmp_path / "bag"
     rec = RecorderProcess(["-o", str(bag)], domain_id=domain, log=tmp_path / "rec.log")
     started.append(rec)
@@ -177,6 +178,12 @@ def test_records_every_message_at_1khz(tmp_path: Path, started: list[object]) ->
     started.append(probe)
     streams = Streams(probe)
     streams.wait_matched()
+    return rec, bag, streams
+
+
+def test_records_every_message_at_1khz(tmp_path: Path, started: list[object]) -> None:
+    domain = 61
+    rec, bag, streams = start_recording(tmp_path, started, domain)
     streams.publish_goal()
     streams.run(3.0)
     # Bounded wait for the last messages in flight, then a clean stop.
@@ -210,14 +217,7 @@ def test_records_every_message_at_1khz(tmp_path: Path, started: list[object]) ->
 
 def test_sigterm_closes_the_bag(tmp_path: Path, started: list[object]) -> None:
     domain = 62
-    bag = tmp_path / "bag"
-    rec = RecorderProcess(["-o", str(bag)], domain_id=domain, log=tmp_path / "rec.log")
-    started.append(rec)
-    rec.wait_ready()
-    probe = Probe(domain, "recorder_test_pub")
-    started.append(probe)
-    streams = Streams(probe)
-    streams.wait_matched()
+    rec, bag, streams = start_recording(tmp_path, started, domain)
     streams.run(1.0)
     time.sleep(1.0)
     assert rec.signal_and_wait(signal.SIGTERM) == 0, rec.output()
@@ -229,14 +229,7 @@ def test_sigterm_closes_the_bag(tmp_path: Path, started: list[object]) -> None:
 
 def test_sigkill_leaves_a_bag_the_analysis_reads(tmp_path: Path, started: list[object]) -> None:
     domain = 63
-    bag = tmp_path / "bag"
-    rec = RecorderProcess(["-o", str(bag)], domain_id=domain, log=tmp_path / "rec.log")
-    started.append(rec)
-    rec.wait_ready()
-    probe = Probe(domain, "recorder_test_pub")
-    started.append(probe)
-    streams = Streams(probe)
-    streams.wait_matched()
+    rec, bag, streams = start_recording(tmp_path, started, domain)
     killed_at: list[int] = []
 
     def kill_at_3s(i: int) -> None:
