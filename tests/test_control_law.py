@@ -372,6 +372,23 @@ def test_torque_limit_clips_and_sets_the_flag() -> None:
     assert not small.torque_limited
 
 
+def test_limit_torque_of_an_evaluation_clips_as_step_does() -> None:
+    """The continuous runner limits law.evaluate() with law.limit_torque(): the same clip."""
+    config = replace(T1_CFG, torque_limit=(1.0, 0.0, 2.0))
+    law = PrescribedPerformanceLaw(config)
+    law.set_goal(0.0, GOAL, X0)
+    x, xdot, jac = X0, np.array([0.5, -0.5, 0.5]), np.diag([1.0, 1.0, -1.0])
+    raw = law.evaluate(0.0, x, xdot, jac)
+    limited = law.limit_torque(raw)
+    assert not raw.torque_limited and limited.torque_limited
+    np.testing.assert_array_equal(limited.tau, law.step(0.0, 0.0, x, xdot, jac).tau)
+    np.testing.assert_array_equal(limited.tau, [-1.0, raw.tau[1], 2.0])
+    free = PrescribedPerformanceLaw(T1_CFG)
+    free.set_goal(0.0, GOAL, X0)
+    out = free.evaluate(0.0, x, xdot, jac)
+    assert free.limit_torque(out) is out  # limits off: unchanged
+
+
 def test_torque_limit_of_the_wrong_length_is_refused_at_the_first_step() -> None:
     config = ControllerConfig.from_parameters({"torque_limit": [1.0, 1.0]}, joint_count=2)
     law = PrescribedPerformanceLaw(config)

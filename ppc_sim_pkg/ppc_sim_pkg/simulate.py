@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.clock import ns_to_seconds
-from ppc_controller_pkg.core.control_law import LawOutput, PrescribedPerformanceLaw, ViolationEvent
+from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw, ViolationEvent
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import assess
@@ -257,16 +257,6 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunRe
                            "substeps": plant.plant.substeps(plant.period_ns * 1e-9)})
 
 
-def _limit_torque(law: PrescribedPerformanceLaw, out: LawOutput) -> LawOutput:
-    """Apply the law's configured ``torque_limit`` (0 = off) as :meth:`step` does."""
-    lim = np.asarray(law.config.torque_limit, dtype=float)
-    if lim.size != out.tau.size or not np.any(lim > 0.0):
-        return out
-    bound = np.where(lim > 0.0, lim, np.inf)
-    tau = np.clip(out.tau, -bound, bound)
-    return replace(out, tau=tau, torque_limited=bool(np.any(tau != out.tau)))
-
-
 def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
                    sample_rate_hz: float = 1000.0, method: str = CONTINUOUS_METHOD,
                    rtol: float = CONTINUOUS_RTOL, atol: float = CONTINUOUS_ATOL,
@@ -339,7 +329,7 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
         counter["rhs"] += 1
         qy, vy, wy = y[:nj], y[nj:2 * nj], y[2 * nj:]
         kin = model.kinematics(qy, vy)
-        out = _limit_torque(law, law.evaluate(t, kin.x, kin.xdot, kin.jacobian, wy))
+        out = law.limit_torque(law.evaluate(t, kin.x, kin.xdot, kin.jacobian, wy))
         acc = plant.acceleration(qy, vy, plant.applied_torque(out.tau), t)
         return np.concatenate([vy, acc, law.integral_rate(t, kin.x)])
 
@@ -357,8 +347,8 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     funnel = _empty(n, diagnostics_layout.size(m))
     for k in range(n):
         kin = model.kinematics(q[k], v[k])
-        out = _limit_torque(law, law.evaluate(float(t[k]), kin.x, kin.xdot, kin.jacobian,
-                                              ys[k, 2 * nj:]))
+        out = law.limit_torque(law.evaluate(float(t[k]), kin.x, kin.xdot, kin.jacobian,
+                                            ys[k, 2 * nj:]))
         law.record(out)
         out = replace(out, violation_count=len(law.violation_events))
         x[k], tau_cmd[k] = kin.x, out.tau

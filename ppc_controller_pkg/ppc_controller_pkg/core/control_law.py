@@ -26,7 +26,7 @@ error re-enters the funnel the flag clears, and a later exit is a new event.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -410,18 +410,8 @@ class PrescribedPerformanceLaw:
         terms = self._terms(t, rho, xs, vs, ws, jacobian)
         tau = terms.tau
         tau_list: list[float] = tau.tolist()
-        torque_limited = rate_limited = False
-        limits = self._limits
-        if limits is not None:
-            if len(limits) != len(tau_list):
-                raise ParameterError(f"torque_limit has {len(limits)} entries, the arm has "
-                                     f"{len(tau_list)} joints")
-            for j, bound in enumerate(limits):
-                if bound > 0.0:
-                    if tau_list[j] > bound:
-                        tau_list[j], torque_limited = bound, True
-                    elif tau_list[j] < -bound:
-                        tau_list[j], torque_limited = -bound, True
+        rate_limited = False
+        torque_limited = self._clip_to_limits(tau_list)
         rate = self.config.torque_rate_limit
         prev = self._tau_prev
         if rate > 0.0 and prev is not None and dt > 0.0 and len(prev) == len(tau_list):
@@ -440,6 +430,41 @@ class PrescribedPerformanceLaw:
         self._bookkeep(t, terms.violated, terms.error, terms.lower, terms.upper)
         return self._output(t, terms, tau, torque_limited=torque_limited,
                             rate_limited=rate_limited)
+
+    def _clip_to_limits(self, tau_list: list[float]) -> bool:
+        """Clip ``tau_list`` in place to the configured ``torque_limit`` (0 = off on a joint);
+        True when it acted.
+
+        Raises:
+            ParameterError: a torque_limit whose length is not the joint count.
+        """
+        limits = self._limits
+        if limits is None:
+            return False
+        if len(limits) != len(tau_list):
+            raise ParameterError(f"torque_limit has {len(limits)} entries, the arm has "
+                                 f"{len(tau_list)} joints")
+        acted = False
+        for j, bound in enumerate(limits):
+            if bound > 0.0:
+                if tau_list[j] > bound:
+                    tau_list[j], acted = bound, True
+                elif tau_list[j] < -bound:
+                    tau_list[j], acted = -bound, True
+        return acted
+
+    def limit_torque(self, out: LawOutput) -> LawOutput:
+        """``out`` with the ``torque_limit`` applied as :meth:`step` applies it (the rate
+        limit needs the sampled history and is not applied): for :meth:`evaluate` inside an
+        ODE. Pure: changes no state.
+
+        Raises:
+            ParameterError: a torque_limit whose length is not the joint count.
+        """
+        tau_list: list[float] = out.tau.tolist()
+        if not self._clip_to_limits(tau_list):
+            return out
+        return replace(out, tau=np.array(tau_list), torque_limited=True)
 
     def record(self, out: LawOutput) -> list[ViolationEvent]:
         """Bookkeep the violations of a sample: an event for each axis entering violation."""
