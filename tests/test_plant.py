@@ -199,3 +199,94 @@ def test_sampled_plant_rejects_bad_input_without_moving(model: RobotModel, q0: n
     q_in = q0.copy()
     SampledPlant(Plant(model), q_in, np.zeros(3), 1_000_000).advance(np.zeros(3))
     np.testing.assert_array_equal(q_in, q0)  # the initial state handed in is copied
+
+
+def test_one_segment_is_advance_bit_for_bit(model: RobotModel, q0: np.ndarray) -> None:
+    period_ns = 1_000_000
+    plant = Plant(model, step=1e-3, disturbance=Disturbance("paper"))
+    whole = SampledPlant(plant, q0, np.zeros(3), period_ns)
+    segmented = SampledPlant(plant, q0, np.zeros(3), period_ns)
+    rng = np.random.default_rng(5)
+    for _ in range(2100):  # into the pulse at 2 s
+        tau = rng.uniform(-5.0, 5.0, size=3) + model.gravity(whole.q)
+        whole.advance(tau)
+        segmented.advance_segments([(0, tau)])
+        assert segmented.k == whole.k
+        np.testing.assert_array_equal(segmented.q, whole.q)
+        np.testing.assert_array_equal(segmented.v, whole.v)
+        np.testing.assert_array_equal(segmented.applied, whole.applied)
+
+
+def test_two_segments_are_the_two_pieces_integrated_by_hand(model: RobotModel,
+                                                            q0: np.ndarray) -> None:
+    period_ns, split_ns = 1_000_000, 300_000
+    plant = Plant(model, step=2e-4, disturbance=Disturbance("paper"))
+    sampled = SampledPlant(plant, q0, np.zeros(3), period_ns)
+    sampled.k = 2000  # start at t = 2 s, inside the pulse, so D(t) must be timed right
+    state = PlantState(q0.copy(), np.zeros(3), 2.0)
+    rng = np.random.default_rng(7)
+    for k in range(2000, 2050):
+        first = rng.uniform(-5.0, 5.0, size=3) + model.gravity(state.q)
+        second = np.array([150.0, -3.0, 1.0])  # saturated at 100 N m in the first joint
+        state = plant.advance(PlantState(state.q, state.v, ns_to_seconds(k * period_ns)),
+                              first, split_ns * 1e-9)
+        state = plant.advance(
+            PlantState(state.q, state.v, ns_to_seconds(k * period_ns + split_ns)), second,
+            (period_ns - split_ns) * 1e-9)
+        sampled.advance_segments([(0, first), (split_ns, second)])
+        assert sampled.k == k + 1
+        np.testing.assert_array_equal(sampled.q, state.q)
+        np.testing.assert_array_equal(sampled.v, state.v)
+        expected = (0.3 * plant.applied_torque(first) + 0.7 * plant.applied_torque(second))
+        np.testing.assert_allclose(sampled.applied, expected, rtol=1e-12, atol=1e-12)
+    assert sampled.applied[0] > 50.0  # the saturated 100 N m enters the mean, not 150
+    assert sampled.applied[0] < 100.0
+
+
+def test_the_same_torque_twice_is_one_segment_up_to_the_rk4_steps(model: RobotModel,
+                                                                  q0: np.ndarray) -> None:
+    period_ns = 1_000_000
+    plant = Plant(model, step=1e-3, disturbance=Disturbance("paper"))
+    whole = SampledPlant(plant, q0, np.zeros(3), period_ns)
+    halves = SampledPlant(plant, q0, np.zeros(3), period_ns)
+    tau = 0.9 * model.gravity(q0)  # the arm sags about 1.2 rad in 1 s
+    for _ in range(1000):
+        whole.advance(tau)
+        halves.advance_segments([(0, tau), (period_ns // 2, tau)])
+    assert float(np.max(np.abs(whole.q - q0))) > 0.5
+    # One 1 ms RK4 step against two 0.5 ms steps: the difference is the step's error (the
+    # halving test above bounds it by 1e-6), not zero, and not a lost or doubled piece.
+    assert float(np.max(np.abs(whole.q - halves.q))) < 1e-6
+    assert float(np.max(np.abs(whole.v - halves.v))) < 1e-6
+    np.testing.assert_allclose(halves.applied, whole.applied, rtol=1e-12)
+    assert halves.k == whole.k == 1000
+
+
+@pytest.mark.parametrize(("segments", "pattern"), [
+    ([], r"segments=\[\] must hold at least one"),
+    ([(1, np.zeros(3))], r"segments\[0\] offset=1 must be 0"),
+    ([(0, np.zeros(3)), (500_000, np.zeros(3)), (500_000, np.zeros(3))],
+     r"segments\[2\] offset=500000 must be > the previous offset 500000"),
+    ([(0, np.zeros(3)), (400_000, np.zeros(3)), (300_000, np.zeros(3))],
+     r"segments\[2\] offset=300000 must be > the previous offset 400000"),
+    ([(0, np.zeros(3)), (1_000_000, np.zeros(3))],
+     r"segments\[1\] offset=1000000 must be in \[0, period_ns=1000000\)"),
+    ([(0, np.zeros(3)), (-5, np.zeros(3))], r"segments\[1\] offset=-5 must be > the previous"),
+    ([(0, np.zeros(3)), (0.5, np.zeros(3))], r"segments\[1\] offset=0.5 must be an int"),
+    ([(True, np.zeros(3))], r"segments\[0\] offset=True must be an int"),
+    ([(0, np.zeros(3)), (500_000, np.array([0.0, math.nan, 0.0]))], r"segments\[1\]: .*NaN"),
+    ([(0, np.zeros(2))], r"segments\[0\]: torque has shape \(2,\), must be \(3,\)"),
+    ([(0,)], r"segments\[0\]=\(0,\) must be an \(offset_ns, torque\) pair"),
+])
+def test_bad_segment_lists_are_rejected_without_moving(model: RobotModel, q0: np.ndarray,
+                                                       segments: list[tuple[int, object]],
+                                                       pattern: str) -> None:
+    sampled = SampledPlant(Plant(model, disturbance=None), q0, np.zeros(3), 1_000_000)
+    sampled.advance(model.gravity(q0) + 1.0)
+    q, v, applied = sampled.q.copy(), sampled.v.copy(), sampled.applied.copy()
+    with pytest.raises(ValueError, match=pattern):
+        sampled.advance_segments(segments)  # type: ignore[arg-type]
+    assert sampled.k == 1
+    np.testing.assert_array_equal(sampled.q, q)
+    np.testing.assert_array_equal(sampled.v, v)
+    np.testing.assert_array_equal(sampled.applied, applied)

@@ -14,7 +14,7 @@ finite when a sampled loop has lost its funnel and the law asks for absurd torqu
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,6 +167,10 @@ class SampledPlant:
     :mod:`ppc_controller_pkg.core.clock`), then :meth:`advance` integrates [t_k, t_k+1] with
     the torque that answers that state held (zero-order hold). Using this one class on both
     sides is what makes a lockstep run and an offline run bit-identical.
+
+    :meth:`advance_segments` integrates a period whose torque changes inside it, as when a
+    command applies from the moment it arrives (actuation delay): the part of the period
+    before its arrival runs on the previous command.
     """
 
     def __init__(self, plant: Plant, q0: FloatArray, v0: FloatArray, period_ns: int):
@@ -201,4 +205,64 @@ class SampledPlant:
         self.q, self.v = plant._integrate(self.q, self.v, ns_to_seconds(self.t_ns), applied,
                                           self.period_ns * 1e-9)
         self.applied = applied
+        self.k += 1
+
+
+    def advance_segments(self, segments: Sequence[tuple[int, ArrayLike]]) -> None:
+        """Integrate one period with a piecewise-constant torque; the state is then at k + 1.
+
+        Piece i holds ``tau_i`` (saturated, see :meth:`Plant.applied_torque`) on
+        [t_k + o_i, t_k + o_{i+1}), the last piece up to t_k + period_ns. ``applied`` is
+        then the time-weighted mean of the applied torques over the period,
+        sum_i sat(tau_i) (o_{i+1} - o_i) / period_ns. A single segment ``[(0, tau)]`` is
+        exactly :meth:`advance` (bit-identical).
+
+        Args:
+            segments: (offset within the period [ns, int], torque [N m]) pairs; the first
+                offset is 0, offsets strictly increase and stay < ``period_ns``.
+
+        Raises:
+            ValueError: for an empty list, an offset that is not an int, not 0 first, not
+                strictly increasing or not in [0, period_ns), or a NaN or wrongly sized
+                torque; the state does not change then.
+        """
+        plant = self.plant
+        period_ns = self.period_ns
+        if len(segments) == 0:
+            raise ValueError("segments=[] must hold at least one (offset_ns, torque) pair")
+        offsets: list[int] = []
+        applied: list[FloatArray] = []
+        for i, segment in enumerate(segments):
+            if not isinstance(segment, (tuple, list)) or len(segment) != 2:
+                raise ValueError(f"segments[{i}]={segment!r} must be an (offset_ns, torque) pair")
+            offset, tau = segment
+            if isinstance(offset, bool) or not isinstance(offset, (int, np.integer)):
+                raise ValueError(f"segments[{i}] offset={offset!r} must be an int [ns]")
+            offset = int(offset)
+            if i == 0 and offset != 0:
+                raise ValueError(f"segments[0] offset={offset} must be 0")
+            if i > 0 and offset <= offsets[-1]:
+                raise ValueError(f"segments[{i}] offset={offset} must be > the previous "
+                                 f"offset {offsets[-1]} (strictly increasing)")
+            if offset >= period_ns:
+                raise ValueError(f"segments[{i}] offset={offset} must be in [0, "
+                                 f"period_ns={period_ns})")
+            try:
+                applied.append(plant.applied_torque(tau))
+            except ValueError as error:
+                raise ValueError(f"segments[{i}]: {error}") from None
+            offsets.append(offset)
+        if len(segments) == 1:
+            self.advance(segments[0][1])
+            return
+        ends = offsets[1:] + [period_ns]
+        q, v = self.q, self.v
+        t_ns = self.t_ns
+        mean = np.zeros_like(applied[0])
+        for start, end, tau_applied in zip(offsets, ends, applied, strict=True):
+            q, v = plant._integrate(q, v, ns_to_seconds(t_ns + start), tau_applied,
+                                    (end - start) * 1e-9)
+            mean = mean + tau_applied * (end - start)
+        self.q, self.v = q, v
+        self.applied = mean / period_ns
         self.k += 1
