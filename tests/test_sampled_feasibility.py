@@ -19,6 +19,7 @@ from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import (
+    MAX_RATE_HZ,
     _Problem,
     assess,
     balance_point,
@@ -165,10 +166,10 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     fixed = [
         (dataclasses.replace(cfg, rho_inf=r.fixes.rho_inf_min * 1.25), 1000.0),
         (dataclasses.replace(cfg, k_eps=r.fixes.k_eps_max / 1.25), 1000.0),
-        (cfg, min(r.fixes.rate_hz_min * 1.25, 1e6)),
+        (cfg, r.fixes.rate_hz_min * 1.25),
     ]
-    assert r.fixes.rate_hz_min * 1.25 > 1e6  # the paper's set needs ~5e6 Hz: out of range
-    for c, f in fixed[:2]:
+    assert r.fixes.rate_hz_min * 1.25 > 1e6  # the paper's set needs MHz rates
+    for c, f in fixed:
         assert assess(c, model, rate_hz=f, x_goal=GOAL, x_start=START).feasible
     # The rate fix on a set where it is in range: the T2 preset at 500 Hz.
     c2 = preset_config("paper_t2_1khz")
@@ -184,7 +185,10 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
 @pytest.mark.core
 @pytest.mark.parametrize("kwargs", [
     {"rate_hz": 0.0}, {"rate_hz": math.nan}, {"rate_hz": 1e9}, {"rate_hz": 1000.0, "delay_samples": -1},
-    {"rate_hz": 1000.0, "delay_samples": 1.5}, {"rate_hz": 1000.0, "x_goal": np.array([0.2, 0.25])},
+    {"rate_hz": 1000.0, "delay_samples": -0.25}, {"rate_hz": 1000.0, "delay_samples": 10.5},
+    {"rate_hz": 1000.0, "delay_samples": math.nan}, {"rate_hz": 1000.0, "delay_samples": math.inf},
+    {"rate_hz": 1000.0, "delay_samples": True}, {"rate_hz": 1000.0, "delay_samples": "1"},
+    {"rate_hz": 1000.0, "x_goal": np.array([0.2, 0.25])},
     {"rate_hz": 1000.0, "x_goal": np.array([np.nan, 0.25, 0.2])},
     {"rate_hz": 1000.0, "q_goal": np.zeros(3)},
 ])
@@ -192,6 +196,123 @@ def test_absurd_inputs_rejected(model: RobotModel, kwargs: dict) -> None:
     args = {"x_goal": GOAL, **kwargs}
     with pytest.raises(ParameterError):
         assess(preset_config("paper_t1"), model, **args)
+
+
+def _recommended_rate(message: str) -> float:
+    """The X of "rate >= X Hz" in a report's message."""
+    return float(message.split("rate >= ")[1].split(" Hz")[0])
+
+
+@pytest.mark.core
+@pytest.mark.parametrize("name", ["paper_t1", "paper_t2"])
+@pytest.mark.parametrize("delay", [0, 1])
+def test_the_recommended_rate_is_accepted_and_feasible(model: RobotModel, name: str,
+                                                       delay: int) -> None:
+    """Every rate the message can recommend is in the range assess accepts (one bound)."""
+    cfg = preset_config(name)
+    r = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=delay)
+    assert not r.feasible and r.fixes.rate_hz_min is not None
+    rate = _recommended_rate(r.message())
+    assert 1e6 < rate <= MAX_RATE_HZ  # above the old 1e6 bound of assess
+    assert assess(cfg, model, rate_hz=rate, x_goal=GOAL, x_start=START, delay_samples=delay,
+                  with_fixes=False).feasible
+    # The suggestion is capped at the bound: a boundary near it still gives an accepted rate.
+    near = dataclasses.replace(r, fixes=dataclasses.replace(r.fixes, rate_hz_min=0.9 * MAX_RATE_HZ))
+    assert _recommended_rate(near.message()) == MAX_RATE_HZ
+
+
+def _fractional_problem(model: RobotModel, delay: float) -> tuple[_Problem, ControllerConfig]:
+    cfg = preset_config("paper_t1")
+    return _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=model.inverse_kinematics(GOAL),
+                    branch=np.ones(3), m_axis=np.zeros(3), delay=delay), cfg
+
+
+@pytest.mark.core
+@pytest.mark.parametrize("d", [0, 1, 2])
+def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d: int) -> None:
+    """The d + f map (modified z-transform) tends to the integer map of d (with an unused
+    slot) as f -> 0 and to the integer map of d + 1 as f -> 1, to 1e-12: the integer path
+    and the fractional one are the same model. In between it is neither."""
+    rho = 0.01  # where the delay decides: radius 1 (neutral) at d = 0, > 1 from 0.5 on
+    prob, cfg = _fractional_problem(model, float(d))
+    kwargs = {"rate_hz": 1000.0, "k_eps": cfg.k_eps, "rho_inf": 0.01}
+
+    def phi(delay: float) -> np.ndarray:
+        prob.delay = delay
+        return prob.one_period_map(rho, **kwargs)
+
+    phi_d, phi_d1 = phi(float(d)), phi(float(d + 1))
+    # f = 1e-15 away from each end: the map moves by about f T |H^-1| |law gains| ~ 1e-13
+    # (the law rows are the same numbers; the plant rows are O(1)).
+    near_0, near_1, half = phi(d + 1e-15), phi(d + 1.0 - 1e-15), phi(d + 0.5)
+    assert 0.0 < prob.delay - d < 1.0 and near_0.shape == half.shape == phi_d1.shape
+    np.testing.assert_allclose(near_1, phi_d1, rtol=0, atol=1e-12)
+    dim = phi_d.shape[0]
+    np.testing.assert_allclose(near_0[:dim, :dim], phi_d, rtol=0, atol=1e-12)
+    assert np.max(np.abs(near_0[:dim, dim:])) < 1e-12  # u_{k-d-1} acts for 1e-18 s only
+    # The check can fail: half a period late is far from both ends.
+    for end in (phi_d1, near_0):
+        assert not np.allclose(half, end, rtol=1e-3, atol=1e-14)
+    radii = [float(np.max(np.abs(np.linalg.eigvals(p)))) for p in (phi_d, half, phi_d1)]
+    assert radii[0] < radii[1] < radii[2]
+
+
+@pytest.mark.core
+@pytest.mark.parametrize("delay", [0.5, 1.25])
+def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotModel,
+                                                                 delay: float) -> None:
+    """Phi of delay d + f applied to a perturbation = one real period: the plant holds the
+    buffered u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T) (RK4, 1e-5 s steps), the law answers
+    the perturbed state. Perturbations 1e-6; tolerance 2 % of the response."""
+    pytest.importorskip("ppc_sim_pkg.core.plant")
+    from ppc_sim_pkg.core.plant import Plant, PlantState
+
+    rho, rate = 0.02, 1000.0
+    cfg = dataclasses.replace(preset_config("paper_t1"), rho_0=rho * (1 + 1e-9), rho_inf=rho)
+    q_goal = model.inverse_kinematics(GOAL)
+    prob = _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
+                    m_axis=np.zeros(3), delay=delay)
+    phi = prob.one_period_map(rho, rate_hz=rate, k_eps=cfg.k_eps, rho_inf=cfg.rho_inf)
+    d, frac = int(math.floor(delay)), delay - math.floor(delay)
+    xs, q_star = prob.operating_point(rho, cfg.k_eps, np.asarray(cfg.kp))
+    law = PrescribedPerformanceLaw(cfg)
+    law.set_goal(0.0, GOAL, GOAL + rho * xs)
+    jac = model.ee_jacobian(q_star)
+    law.w = -np.linalg.solve(jac.T, model.gravity(q_star)) / np.asarray(cfg.ki)
+    tau_eq = model.gravity(q_star)
+    plant = Plant(model, step=1e-5, disturbance=None)
+    period = 1.0 / rate
+    rng = np.random.default_rng(11)
+    dz = rng.normal(size=6) * 1e-6
+    slots = rng.normal(size=(d + 1, 3)) * 1e-3  # du_{k-1} .. du_{k-d-1} [N m]
+
+    def one_period(z: np.ndarray, buffered: np.ndarray) -> np.ndarray:
+        q, v = q_star + z[:3], z[3:]
+        kin = model.kinematics(q, v)
+        u_now = law.evaluate(0.0, kin.x, kin.xdot, kin.jacobian).tau if d == 0 else (
+            tau_eq + buffered[d - 1])
+        state = plant.advance(PlantState(q, v, 0.0), tau_eq + buffered[d], frac * period)
+        state = plant.advance(state, u_now, (1.0 - frac) * period)
+        return np.concatenate([state.q - q_star, state.v])
+
+    base_next = one_period(np.zeros(6), np.zeros((d + 1, 3)))
+    assert np.max(np.abs(base_next)) < 1e-7
+    real = one_period(dz, slots) - base_next
+    lin = (phi @ np.concatenate([dz, np.zeros(3), slots.ravel()]))[:6]
+    assert np.max(np.abs(lin)) > 1e-7
+    assert np.max(np.abs(real - lin)) <= 0.02 * np.max(np.abs(lin))
+
+
+@pytest.mark.core
+def test_rho_min_grows_with_the_fractional_delay(model: RobotModel) -> None:
+    cfg = preset_config("paper_t1")
+    rhos = [assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=dl,
+                   with_fixes=False).rho_min_holdable for dl in (0, 0.25, 0.5, 1, 1.5)]
+    assert all(a < b for a, b in zip(rhos, rhos[1:], strict=False)), rhos
+    r = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, delay_samples=0.5, with_fixes=False)
+    assert r.delay_samples == 0.5 and "delay 0.5:" in r.message()
+    assert isinstance(assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, delay_samples=1,
+                             with_fixes=False).delay_samples, float)
 
 
 @pytest.mark.core

@@ -25,13 +25,21 @@ Method (what is computed, and what is assumed):
   the same point: ``dtau = J^T dF + G_J dq`` with ``G_J = d(J^T F0)/dq`` and
   ``J^T F0 = g(q*)``, ``dF = -(K_p + K_eps) dX - K_v dXdot - K_I (dX + dw)``.
 * Sampling. The continuous plant is discretised exactly for a held torque (ZOH) with the
-  matrix exponential of the augmented matrix ``[[A, B], [0, 0]] T``. The integral is the
-  law's own rectangle rule ``w_k = w_{k-1} + k(t) e_k T`` (:meth:`PrescribedPerformanceLaw.step`),
-  and ``delay_samples = d`` buffers the command: the torque answering state k is applied
-  over period k + d (0: lockstep, and the realtime tick when the command arrives within
-  its period; 1: a loop that answers a period late).
-* Verdict. The spectral radius r of the one-period map (state: dq, dq_dot, w and d held
-  torques). rho is holdable when r <= 1 + 1e-9 (with beta = 0, k = 0 at rho = rho_inf and
+  matrix exponential of the augmented matrix ``[[A, B], [0, 0]] s``, whose top blocks are
+  e^{A s} and Gamma(s) = int_0^s e^{A sigma} d sigma B. The integral is the law's own
+  rectangle rule ``w_k = w_{k-1} + k(t) e_k T`` (:meth:`PrescribedPerformanceLaw.step`).
+* Delay. ``delay_samples = d + f`` periods (d integer, 0 <= f < 1, up to 10): the command
+  u_j answering state j takes effect at t_j + (d + f) T, as a command applied on arrival.
+  Over period k the drive holds u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T); exactly
+  (modified z-transform)::
+
+      z_{k+1} = Ad z_k + B_late u_{k-d-1} + B_now u_{k-d},
+      B_now = Gamma((1 - f) T),  B_late = e^{A (1 - f) T} Gamma(f T),
+
+  with a buffer of d past commands when f = 0 (B_late = 0: u_{k-d} all period; 0 is
+  lockstep) and d + 1 when f > 0. 1 is a loop that answers a full period late.
+* Verdict. The spectral radius r of the one-period map (state: dq, dq_dot, w and the
+  buffered torques). rho is holdable when r <= 1 + 1e-9 (with beta = 0, k = 0 at rho = rho_inf and
   the integral has an exact eigenvalue 1, a neutral mode, not an instability). The set is
   feasible when every rho of [rho_inf, rho_0] is holdable. The scan is a log grid of
   :data:`GRID_POINTS` values from rho_0 down to ``rho_inf * FLOOR_FACTOR``, refined by
@@ -71,12 +79,13 @@ RHO_RTOL = 1e-3
 RADIUS_TOL = 1e-9
 """A spectral radius up to 1 + RADIUS_TOL counts as holdable (neutral integral mode)."""
 
-MAX_RATE_HZ = 1e6
-"""The highest rate accepted by :func:`assess` [Hz]."""
+MAX_RATE_HZ = 1e8
+"""The highest rate accepted by :func:`assess` and searched for the rate fix [Hz] (beyond
+it: no rate fix); a suggested rate is capped at it, so every suggestion is accepted."""
 MIN_RATE_HZ = 1.0
 """The lowest rate accepted by :func:`assess` and searched for the rate fix [Hz]."""
-MAX_FIX_RATE_HZ = 1e8
-"""The highest rate searched for the rate fix [Hz] (beyond it: no rate fix)."""
+MAX_DELAY_SAMPLES = 10.0
+"""The longest command delay accepted by :func:`assess` [periods]."""
 _FD_STEP = 1e-6  # [rad], central differences of g(q) and J(q)^T F0
 
 
@@ -106,7 +115,7 @@ class FeasibilityReport:
     Attributes:
         feasible: every rho in [rho_inf, rho_0] is holdable at this rate and delay.
         rate_hz: the sample rate assessed [Hz].
-        delay_samples: the command delay assessed [samples].
+        delay_samples: the command delay assessed [periods, fractions allowed].
         rho_min_holdable: the smallest rho [m] such that every rho in [it, rho_0] is
             holdable; ``FLOOR_FACTOR * rho_inf`` or below means "at least that small",
             ``inf`` means not even rho_0 is holdable.
@@ -121,7 +130,7 @@ class FeasibilityReport:
 
     feasible: bool
     rate_hz: float
-    delay_samples: int
+    delay_samples: float
     rho_min_holdable: float
     onset_time: float
     fixes: Fixes
@@ -146,7 +155,7 @@ class FeasibilityReport:
             safety: the factor applied to each boundary in the suggested values (> 1).
         """
         head = (f"{self.transformation} rho_inf={self.rho_inf:.3g} m, k_eps={self.k_eps:.3g} at "
-                f"{self.rate_hz:g} Hz, delay {self.delay_samples}")
+                f"{self.rate_hz:g} Hz, delay {self.delay_samples:g}")
         if self.feasible:
             return (f"{head}: feasible, holds down to rho={self.rho_min_holdable:.3g} m "
                     f"(margin x{self.margin:.3g})")
@@ -156,7 +165,8 @@ class FeasibilityReport:
         if self.fixes.k_eps_max is not None:
             fixes.append(f"k_eps <= {self.fixes.k_eps_max / safety:.3g}")
         if self.fixes.rate_hz_min is not None:
-            fixes.append(f"rate >= {self.fixes.rate_hz_min * safety:.4g} Hz")
+            rate = min(self.fixes.rate_hz_min * safety, MAX_RATE_HZ)  # what assess accepts
+            fixes.append(f"rate >= {rate:.4g} Hz")
         fix = " or ".join(fixes) if fixes else "no single-parameter fix found"
         if math.isinf(self.rho_min_holdable):
             return (f"{head}: INFEASIBLE, unstable near the goal for every rho (the sampled "
@@ -236,7 +246,7 @@ class _Problem:
     q_goal: FloatArray
     branch: FloatArray
     m_axis: FloatArray
-    delay: int
+    delay: float
 
     def __post_init__(self) -> None:
         self.tr = make_transformation(self.config.transformation)
@@ -284,7 +294,11 @@ class _Problem:
 
     def one_period_map(self, rho: float, *, rate_hz: float, k_eps: float, rho_inf: float
                        ) -> FloatArray:
-        """The one-period map of (dq, dq_dot, w_{k-1}, u_{k-1}, ..., u_{k-d})."""
+        """The one-period map of (dq, dq_dot, w_{k-1}, u_{k-1}, ..., u_{k-D}).
+
+        D = d buffered commands for an integer delay d, d + 1 for d + f with f > 0 (see
+        the module docstring for B_now and B_late).
+        """
         cfg = self.config
         h, jac, g_mat, gj_mat, k_t = self.plant_terms(rho, k_eps)
         n = h.shape[0]
@@ -319,7 +333,10 @@ class _Problem:
         # u_k = (Kz + Kw Wz) z_k + Kw w_{k-1}
         uz = kz + kw @ wz
         uw = kw
-        d = self.delay
+        d = math.floor(self.delay)
+        frac = self.delay - d
+        if frac > 0.0:
+            return self._fractional_map(a, b, period, uz, uw, wz, d, frac)
         dim = 2 * n + mdim + d * n
         phi = np.zeros((dim, dim))
         zs, ws = slice(0, 2 * n), slice(2 * n, 2 * n + mdim)
@@ -338,6 +355,54 @@ class _Problem:
             phi[base:base + n, ws] = uw
             for s in range(1, d):
                 phi[base + s * n: base + (s + 1) * n, base + (s - 1) * n: base + s * n] = np.eye(n)
+        return phi
+
+    @staticmethod
+    def _fractional_map(a: FloatArray, b: FloatArray, period: float, uz: FloatArray,
+                        uw: FloatArray, wz: FloatArray, d: int, frac: float) -> FloatArray:
+        """The one-period map for the delay d + frac, 0 < frac < 1 (d + 1 buffered commands).
+
+        z_{k+1} = Ad z_k + B_late u_{k-d-1} + B_now u_{k-d}; u_k = uz z_k + uw w_{k-1}.
+        """
+        nz, n = b.shape
+        mdim = wz.shape[0]
+
+        def zoh(s: float) -> tuple[FloatArray, FloatArray]:
+            """(e^{A s}, Gamma(s)) from the augmented-matrix exponential."""
+            aug = np.zeros((nz + n, nz + n))
+            aug[:nz, :nz] = a * s
+            aug[:nz, nz:] = b * s
+            e = expm_small(aug)
+            return e[:nz, :nz], e[:nz, nz:]
+
+        ad = zoh(period)[0]
+        e_now, b_now = zoh((1.0 - frac) * period)
+        b_late = e_now @ zoh(frac * period)[1]
+        slots = d + 1  # slot s holds u_{k-1-s}
+        base = nz + mdim
+        dim = base + slots * n
+        phi = np.zeros((dim, dim))
+        zs, ws = slice(0, nz), slice(nz, base)
+
+        def slot(s: int) -> slice:
+            return slice(base + s * n, base + (s + 1) * n)
+
+        phi[ws, zs] = wz
+        phi[ws, ws] = np.eye(mdim)
+        phi[zs, zs] = ad
+        # u_{k-d-1}: the last slot, over [0, frac T).
+        phi[zs, slot(d)] += b_late
+        # u_{k-d}: the fresh command when d = 0, else slot d - 1, over [frac T, T).
+        if d == 0:
+            phi[zs, zs] += b_now @ uz
+            phi[zs, ws] += b_now @ uw
+        else:
+            phi[zs, slot(d - 1)] += b_now
+        # The buffer: u_k enters slot 0, the others shift by one.
+        phi[slot(0), zs] = uz
+        phi[slot(0), ws] = uw
+        for s in range(1, slots):
+            phi[slot(s), slot(s - 1)] = np.eye(n)
         return phi
 
     def radius(self, rho: float, *, rate_hz: float, k_eps: float, rho_inf: float) -> float:
@@ -408,7 +473,7 @@ def _default_q_goal(model: RobotModel, x_goal: FloatArray) -> FloatArray:
 
 
 def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goal: FloatArray,
-           q_goal: FloatArray | None = None, delay_samples: int = 0,
+           q_goal: FloatArray | None = None, delay_samples: float = 0,
            x_start: FloatArray | None = None, with_fixes: bool = True) -> FeasibilityReport:
     """Whether a ZOH loop at ``rate_hz`` holds the funnel of ``config`` toward ``x_goal``.
 
@@ -422,11 +487,13 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
     Args:
         config: the validated parameter set.
         model: the robot model (Pinocchio).
-        rate_hz: the sample rate [Hz], in [1, 1e6].
+        rate_hz: the sample rate [Hz], in [1, 1e8] (:data:`MAX_RATE_HZ`).
         x_goal: X_d [m] in the base frame.
         q_goal: joint angles with f(q_goal) = x_goal on the branch in use; default: IK on
             the "up" elbow branch.
-        delay_samples: command delay in samples, 0 (lockstep, realtime tick) to 10.
+        delay_samples: command delay [periods, fractions allowed], 0 (lockstep: the
+            command applies from the start of the period) to 10; 1 = a full period late.
+            A realtime loop that applies each command on arrival sees about 0.5-1.
         x_start: the start position; when given, the per-axis branch of (7) and the M the
             law uses on each axis (M = 1 on near-zero axes when M = 0) are taken from it.
             Default: branch +1 and the set's M on every axis (the stiffest choice for T1).
@@ -437,9 +504,10 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
     """
     if not (math.isfinite(rate_hz) and MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ):
         raise ParameterError(f"rate_hz={rate_hz} must be in [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}]")
-    if isinstance(delay_samples, bool) or not isinstance(delay_samples, int) or not (
-            0 <= delay_samples <= 10):
-        raise ParameterError(f"delay_samples={delay_samples!r} must be an integer in [0, 10]")
+    if isinstance(delay_samples, bool) or not isinstance(delay_samples, (int, float)) or not (
+            math.isfinite(delay_samples) and 0 <= delay_samples <= MAX_DELAY_SAMPLES):
+        raise ParameterError(f"delay_samples={delay_samples!r} must be a number of periods in "
+                             f"[0, {MAX_DELAY_SAMPLES:g}]")
     x_goal = np.array(x_goal, dtype=float)
     if x_goal.shape != (3,) or not np.all(np.isfinite(x_goal)):
         raise ParameterError(f"x_goal={x_goal.tolist()} must be 3 finite numbers")
@@ -459,7 +527,7 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
         if config.m == 0.0:
             m_axis[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
     problem = _Problem(config=config, model=model, x_goal=x_goal, q_goal=q, branch=branch,
-                       m_axis=m_axis, delay=delay_samples)
+                       m_axis=m_axis, delay=float(delay_samples))
     k_eps, rho_inf, rho_0 = config.k_eps, config.rho_inf, config.rho_0
     rho_min = _scan(problem, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf, rho_0=rho_0)
     feasible = rho_min <= rho_inf
@@ -470,7 +538,7 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
     fixes = _fixes(problem, rate_hz=rate_hz, rho_min=rho_min) if with_fixes else Fixes(
         None, None, None)
     return FeasibilityReport(
-        feasible=feasible, rate_hz=float(rate_hz), delay_samples=delay_samples,
+        feasible=feasible, rate_hz=float(rate_hz), delay_samples=float(delay_samples),
         rho_min_holdable=rho_min, onset_time=onset, fixes=fixes,
         spectral_radius_at_rho_inf=radius, growth_rate_at_rho_inf=math.log(radius) * rate_hz,
         transformation=config.transformation, rho_inf=rho_inf, k_eps=k_eps)
@@ -481,7 +549,7 @@ def _fixes(problem: _Problem, *, rate_hz: float, rho_min: float) -> Fixes:
 
     rho_inf: smallest r in [FLOOR_FACTOR rho_inf, rho_0) with rho = r holdable when
     rho_inf = r. k_eps: largest k in [1e-12 k_eps, 1e9] holding rho = rho_inf. rate: lowest f
-    in [1, 1e6] Hz holding rho = rho_inf. The last two check the smallest rho only: the
+    in [MIN_RATE_HZ, MAX_RATE_HZ] holding rho = rho_inf. The last two check the smallest rho only: the
     stiffness grows like 1/rho^2, so rho_inf is the hardest point of the funnel.
     """
     cfg = problem.config
@@ -509,6 +577,6 @@ def _fixes(problem: _Problem, *, rate_hz: float, rho_min: float) -> Fixes:
     def rate_ok(f: float) -> bool:
         return problem.holds(rho_inf, rate_hz=f, k_eps=k_eps, rho_inf=rho_inf)
 
-    br = _bracket(rate_ok, rate_hz, ok_high=True, lo=MIN_RATE_HZ, hi=MAX_FIX_RATE_HZ)
+    br = _bracket(rate_ok, rate_hz, ok_high=True, lo=MIN_RATE_HZ, hi=MAX_RATE_HZ)
     rate_fix = _bisect_log(rate_ok, br[0], br[1]) if br is not None else None
     return Fixes(rho_inf_min=rho_fix, k_eps_max=k_fix, rate_hz_min=rate_fix)
