@@ -54,6 +54,35 @@ def test_rate_and_delay_options(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.core
+def test_fractional_delay_is_printed_and_bad_delays_exit_2(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(CONFIG / "paper_t1.yaml")
+    assert main(["--params", path, "--delay", "0.5"]) == 1
+    out = capsys.readouterr().out
+    assert "delay 0.5 period(s)" in out and "delay 0.5:" in out
+    assert main(["--params", path, "--delay", "0.5", "--json"]) == 1
+    assert json.loads(capsys.readouterr().out)["sampled"]["delay_samples"] == 0.5
+    for bad in ("10.5", "-0.5", "nan"):
+        assert main(["--params", path, "--delay", bad]) == 2, bad
+        err = capsys.readouterr().err
+        assert "delay_samples=" in err and "[0, 10]" in err, (bad, err)
+    with pytest.raises(SystemExit) as exc:
+        main(["--params", path, "--delay", "one"])
+    assert exc.value.code == 2
+    assert "invalid float value: 'one'" in capsys.readouterr().err
+
+
+@pytest.mark.core
+def test_delay_help_says_what_the_delay_is(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "command delay [periods, fractions allowed]" in text
+    assert "0 = the command applies from the start of the period (lockstep)" in text
+    assert "1 = one period late" in text and "about 0.5-1" in text
+
+
+@pytest.mark.core
 def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     cases = {
         "missing.yaml": None,

@@ -1,6 +1,6 @@
 """``ppc-check``: know before a run whether a parameter set can hold its funnel.
 
-    ppc-check --params FILE [--rate HZ] [--delay N] [--json]
+    ppc-check --params FILE [--rate HZ] [--delay PERIODS] [--json]
 
 Reads the ``ppc_controller`` section (the law's parameters), the ``ppc_sim`` section
 (``initial_position``, ``elbow``, ``rate_hz``) and ``ppc_scenario.goal_position`` of a
@@ -8,8 +8,8 @@ params YAML, and prints two reports:
 
 1. the paper's sufficient gain conditions (24), (25), (28), (29), (30) over N_X / N_q
    (:mod:`ppc_controller_pkg.core.gain_conditions`), continuous time;
-2. the sampled-data verdict at the rate and command delay
-   (:mod:`ppc_controller_pkg.core.sampled_feasibility`), with the fixes.
+2. the sampled-data verdict at the rate and command delay (in periods, fractions
+   allowed; :mod:`ppc_controller_pkg.core.sampled_feasibility`), with the fixes.
 
 Exit status: 0 when the set is feasible at the rate, 1 when it is not, 2 for a bad file
 (one line on stderr naming the problem). The default rate is the YAML's
@@ -103,7 +103,7 @@ def format_table(path: str, gains: GainConditionsReport, feas: FeasibilityReport
                      f"{'yes' if c.holds else 'NO ':<5}  {c.text}")
     lines.append(f"  ({gains.note})")
     lines += ["", f"Sampled-data feasibility at {feas.rate_hz:g} Hz, delay "
-              f"{feas.delay_samples} sample(s) (ZOH, frozen-rho linearisation)",
+              f"{feas.delay_samples:g} period(s) (ZOH, frozen-rho linearisation)",
               f"  verdict              {'FEASIBLE' if feas.feasible else 'INFEASIBLE'}",
               f"  rho_inf              {feas.rho_inf:.4g} m",
               f"  rho_min_holdable     {feas.rho_min_holdable:.4g} m  (margin x{feas.margin:.3g})",
@@ -147,8 +147,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--params", required=True, help="params YAML (config/*.yaml)")
     p.add_argument("--rate", type=float, default=None,
                    help="control rate [Hz] (default: ppc_sim.rate_hz, else 1000)")
-    p.add_argument("--delay", type=int, default=0,
-                   help="command delay [samples]: 0 lockstep/realtime tick, 1 a period late")
+    p.add_argument("--delay", type=float, default=0.0,
+                   help="command delay [periods, fractions allowed]: 0 = the command applies "
+                        "from the start of the period (lockstep), 1 = one period late; a "
+                        "realtime loop on this machine needs about 0.5-1")
     p.add_argument("--json", action="store_true", help="print JSON instead of the tables")
     return p
 
