@@ -253,3 +253,93 @@ def test_result_helpers(runs: dict[str, RunResult]) -> None:
     broken = replace(result, q=result.q.copy())
     broken.q[5, 1] = np.nan
     assert not broken.all_finite()
+
+
+# --- the command delay ------------------------------------------------------------------
+def test_delay_0_is_the_lockstep_run_bit_for_bit(model: RobotModel) -> None:
+    scenario = load_scenario(CONFIG / "paper_t1_1khz.yaml").with_overrides(duration=0.3)
+    base = run_sampled(scenario, model=model)
+    for zero in (0, 0.0):
+        again = run_sampled(scenario, model=model, delay=zero)
+        assert again.mode == base.mode == "sampled@1000Hz"
+        for name in ("q", "v", "tau_cmd", "tau_applied", "funnel"):
+            np.testing.assert_array_equal(getattr(again, name), getattr(base, name))
+    assert base.info["delay_periods"] == 0.0
+
+
+@pytest.mark.parametrize("delay, d, offset_ns", [(1.0, 1, 0), (0.5, 0, 500_000),
+                                                 (1.25, 1, 250_000), (2.0, 2, 0)])
+def test_a_delayed_run_is_its_commands_replayed_late(model: RobotModel, delay: float, d: int,
+                                                     offset_ns: int) -> None:
+    """Replaying the recorded commands on a fresh plant, u_j from t_j + delay T and zero
+    before the first, gives the run's states bit for bit; tau_applied is the plant's
+    time-weighted mean of the saturated torques."""
+    from ppc_sim_pkg.core.runners import delay_segments
+
+    scenario = load_scenario(CONFIG / "paper_t2_1khz.yaml").with_overrides(duration=0.2)
+    result = run_sampled(scenario, model=model, delay=delay)
+    assert delay_segments(delay, 1_000_000) == (d, offset_ns)
+    assert result.mode == f"sampled@1000Hz,delay={delay:g}"
+    assert (result.info["delay_periods"], result.info["delay_whole_periods"],
+            result.info["delay_offset_ns"]) == (delay, d, offset_ns)
+    plant = scenario.make_plant(model)
+    zero = np.zeros(3)
+    cmd = result.tau_cmd
+    f = offset_ns / 1e6
+    for k in range(result.t.size):
+        np.testing.assert_array_equal(plant.q, result.q[k])
+        np.testing.assert_array_equal(plant.v, result.v[k])
+        now = cmd[k - d] if k >= d else zero
+        late = cmd[k - d - 1] if k >= d + 1 else zero
+        if offset_ns:
+            plant.advance_segments([(0, late), (offset_ns, now)])
+        else:
+            plant.advance(now)
+        expected = (f * np.clip(late, -100.0, 100.0) if offset_ns else 0.0) + \
+            (1.0 - f) * np.clip(now, -100.0, 100.0)
+        np.testing.assert_allclose(result.tau_applied[k], expected, rtol=1e-12, atol=1e-12)
+    # Before the first command takes effect the drive applies zero torque.
+    if d >= 1:
+        np.testing.assert_array_equal(result.tau_applied[:d], np.zeros((d, 3)))
+    assert np.any(result.tau_applied[d + 1] != 0.0)
+    # The check can fail: the lockstep run differs from the delayed one.
+    assert not np.array_equal(run_sampled(scenario, model=model).q[-1], result.q[-1])
+
+
+@pytest.mark.parametrize("delay", [-0.5, 10.5, float("nan"), True])
+def test_bad_delays_are_refused(model: RobotModel, delay: float) -> None:
+    from ppc_controller_pkg.core.errors import ParameterError
+
+    scenario = load_scenario(CONFIG / "paper_t1_1khz.yaml").with_overrides(duration=0.05)
+    with pytest.raises(ParameterError, match=r"delay=.* must be a number of periods in \[0, 10\]"):
+        run_sampled(scenario, model=model, delay=delay)
+
+
+def test_cli_delay_in_the_summary_and_the_bag(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    code = main(["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--duration", "0.2",
+                 "--delay", "0.5", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    assert "mode: sampled@1000Hz,delay=0.5, 0.2 s simulated, 200 samples" in text
+    assert "command delay: 0.5 period(s)" in text
+    msgs = _read_bag(out)
+    assert len(msgs["/joint_states"]) == 200 and len(msgs["/torque_command"]) == 200
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert "delay=0.5" in str(meta.get("custom_data", {}))
+
+
+def test_cli_delay_is_refused_in_continuous_mode(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--duration", "0.1",
+                 "--continuous", "--delay", "1", "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err
+    assert "--delay=1 is for the sampled mode only" in err
+    assert not (tmp_path / "run").exists()
+    code = main(["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--duration", "0.1",
+                 "--delay", "11", "--out", str(tmp_path / "run")])
+    assert code == 2 and "delay=11.0 must be a number of periods in [0, 10]" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

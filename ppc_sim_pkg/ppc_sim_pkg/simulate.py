@@ -1,7 +1,7 @@
 """``ppc-simulate``: run a scenario offline, sampled as the nodes run it or in continuous time.
 
-    ppc-simulate --params FILE [--duration S] [--rate HZ | --continuous] [--no-disturbance]
-                 --out DIR [--overwrite]
+    ppc-simulate --params FILE [--duration S] [--rate HZ | --continuous] [--delay PERIODS]
+                 [--no-disturbance] --out DIR [--overwrite]
 
 Two modes, one closed loop (the arm of Section IV under the law of eq. 11-14), run by the
 pure runners of :mod:`ppc_sim_pkg.core.runners` (re-exported here):
@@ -10,6 +10,8 @@ pure runners of :mod:`ppc_sim_pkg.core.runners` (re-exported here):
   lockstep. At step k the state is at t_k = k * period_ns (integer ns); the law answers it
   with ``law.step(t_k, dt_k, ...)`` and the plant integrates one period with that torque
   held (zero-order hold). A lockstep bag and this run agree sample for sample.
+  ``--delay D`` (periods, fractions allowed) applies the answer to state j from
+  t_j + D T instead, as a drive that applies each command when it arrives.
 * **continuous** (:func:`run_continuous`): the paper's setting. The law sits inside the ODE
   with state (q, v, w), w = integral of k(t) e_X dt (eq. 13-14), solved by an implicit
   SciPy solver and recorded at a fixed sample rate. The funnel guarantee of the paper holds
@@ -122,6 +124,10 @@ def _parser() -> argparse.ArgumentParser:
     rate.add_argument("--rate", type=float, default=None, help="control rate [Hz] (sampled)")
     rate.add_argument("--continuous", action="store_true",
                       help="the law inside an implicit ODE solver (the paper's setting)")
+    p.add_argument("--delay", type=float, default=0.0,
+                   help="sampled mode: command delay [periods, fractions allowed]; the "
+                        "command answering state k applies from t_k + DELAY * period (0: "
+                        "lockstep, 1: one period late; a realtime loop here sees about 0.5-1)")
     p.add_argument("--no-disturbance", action="store_true", help="D(t) = 0")
     p.add_argument("--out", required=True, help="bag directory to create")
     p.add_argument("--overwrite", action="store_true", help="replace an existing bag")
@@ -132,6 +138,10 @@ def summary(result: RunResult, bag: Path | None) -> str:
     """The printed summary of a run (mode, verdict, errors, torque, speed, bag)."""
     duration = result.duration
     lines = [f"mode: {result.mode}, {duration:g} s simulated, {result.t.size} samples"]
+    delay = float(result.info.get("delay_periods", 0.0))
+    if delay > 0.0:
+        lines.append(f"command delay: {delay:g} period(s), the answer to state k applies from "
+                     f"t_k + {delay:g} T (zero torque before the first)")
     if result.t.size:
         verdict = result.funnel[0, diagnostics_layout.field_slices(result.x.shape[1])["feasible"]][0]
         if not math.isnan(verdict):
@@ -175,9 +185,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if out.exists() and not args.overwrite:
             raise BagWriteError(f"bag {out} exists already; pass --overwrite to replace it")
         if args.continuous:
+            if args.delay != 0.0:
+                raise ParameterError(f"--delay={args.delay:g} is for the sampled mode only "
+                                     "(--continuous has no command period); must be 0 there")
             result = run_continuous(scenario, sample_rate_hz=scenario.sim.rate_hz)
         else:
-            result = run_sampled(scenario)
+            result = run_sampled(scenario, delay=args.delay)
         bag = write_bag(result, scenario, out, overwrite=args.overwrite)
     except (PpcError, ValueError, OSError) as exc:
         print(f"ppc-simulate: error: {' '.join(str(exc).split())}", file=sys.stderr)

@@ -5,7 +5,9 @@ Two modes, one closed loop (the arm of Section IV under the law of eq. 11-14):
 * **sampled** (:func:`run_sampled`): exactly what the sim node and the controller node do in
   lockstep. At step k the state is at t_k = k * period_ns (integer ns); the law answers it
   with ``law.step(t_k, dt_k, ...)`` and the plant integrates one period with that torque
-  held (zero-order hold). A lockstep bag and this run agree sample for sample.
+  held (zero-order hold). A lockstep bag and this run agree sample for sample. With a
+  command delay (``delay`` periods, fractions allowed) the answer to state j takes effect
+  at t_j + delay T, as a drive that applies each command when it arrives.
 * **continuous** (:func:`run_continuous`): the paper's setting. The law sits inside the ODE
   with state (q, v, w), w = integral of k(t) e_X dt (eq. 13-14), solved by an implicit
   SciPy solver and recorded at a fixed sample rate. The funnel guarantee of the paper holds
@@ -30,7 +32,7 @@ from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw, ViolationEvent
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.sampled_feasibility import assess
+from ppc_controller_pkg.core.sampled_feasibility import MAX_DELAY_SAMPLES, assess
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
 from .scenario import Scenario
@@ -49,11 +51,14 @@ class RunResult:
     """One closed-loop run, N samples. Row k answers the state at ``t[k]``.
 
     Attributes:
-        mode: ``"sampled@1000Hz"`` or ``"continuous"``.
+        mode: ``"sampled@1000Hz"``, ``"sampled@1000Hz,delay=1"`` (a command delay in
+            periods) or ``"continuous"``.
         t: sample times [s], (N,); ``t_ns`` the same in integer ns.
         q, v: joint positions [rad] and velocities [rad/s] at t[k], (N, n).
         tau_cmd: the torque the law answered sample k with [N m], (N, n).
-        tau_applied: that torque after the actuator saturation (no disturbance) [N m], (N, n).
+        tau_applied: the torque the actuators delivered over the period that starts at t[k]
+            (saturated, no disturbance; its time-weighted mean when the torque changes inside
+            the period) [N m], (N, n). Without a delay: tau_cmd[k] saturated.
         x: end-effector position in base_link [m], (N, 3).
         funnel: the ``/ppc/funnel`` diagnostics row of each sample, (N, size), decodable
             with :func:`diagnostics_layout.decode`.
@@ -169,7 +174,27 @@ def _empty(n: int, width: int) -> FloatArray:
     return np.empty((n, width), dtype=float)
 
 
-def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunResult:
+def delay_segments(delay: float, period_ns: int) -> tuple[int, int]:
+    """(d, offset_ns) of a command delay of ``delay`` periods: d = floor(delay) whole
+    periods, then the command takes effect ``offset_ns`` = round(f * period_ns) into the
+    period (f = delay - d; an offset that rounds to a full period counts as d + 1, 0).
+
+    Raises:
+        ParameterError: for a delay that is not a finite number in [0, 10] (bool refused).
+    """
+    if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not (
+            math.isfinite(delay) and 0.0 <= delay <= MAX_DELAY_SAMPLES):
+        raise ParameterError(f"delay={delay!r} must be a number of periods in "
+                             f"[0, {MAX_DELAY_SAMPLES:g}]")
+    d = math.floor(delay)
+    offset = round((delay - d) * period_ns)
+    if offset >= period_ns:
+        d, offset = d + 1, 0
+    return int(d), int(offset)
+
+
+def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
+                delay: float = 0.0) -> RunResult:
     """The sampled loop exactly as the sim and controller nodes run it in lockstep.
 
     The goal is admitted at the first state (t = 0): ``law.set_goal(t0, X_d, X(0))``. Then
@@ -178,16 +203,32 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunRe
     integral by the rectangle rule) with dt_0 = 0, dt_k = t_k - t_{k-1}; the plant then
     integrates [t_k, t_k+1] with out.tau held (RK4 substeps, actuator saturation, D(t)).
 
+    With a command delay the command u_j computed from state j takes effect at
+    t_j + delay T (T the period), as a drive that applies each command when it arrives:
+    with delay = d + f (d whole periods, 0 <= f < 1) period k holds u_{k-d-1} on [0, fT)
+    and u_{k-d} on [fT, T) (f = 0: u_{k-d} the whole period), through
+    :meth:`SampledPlant.advance_segments`, fT rounded to integer ns. Before the first
+    command takes effect the drive applies zero torque (u_j = 0 for j < 0), as the sim
+    node does before its first command. The sampled-data verdict in the diagnostics is
+    :func:`assess` at the same delay.
+
     Args:
         scenario: the loaded scenario (its ``sim.rate_hz`` is the control rate [Hz]).
         model: the robot model; default the shipped URDF.
+        delay: the command delay [periods, fractions allowed], in [0, 10]; 0 (default) is
+            lockstep, bit-identical to the nodes in lockstep.
 
     Returns:
         The :class:`RunResult`; the run always completes all N samples (bound policy).
+
+    Raises:
+        ParameterError: for a delay out of range.
     """
     model = model if model is not None else RobotModel()
     n = sample_count(scenario)
     plant = scenario.make_plant(model)
+    d, offset_ns = delay_segments(delay, plant.period_ns)
+    delayed = d > 0 or offset_ns > 0
     law = PrescribedPerformanceLaw(scenario.controller)
     goal = _goal_array(scenario)
     nj, m = model.nv, goal.size
@@ -196,11 +237,13 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunRe
     q, v, tau_cmd, tau_applied = (_empty(n, nj) for _ in range(4))
     x = _empty(n, m)
     funnel = _empty(n, diagnostics_layout.size(m))
+    zero = np.zeros(nj)
 
     x0 = model.kinematics(plant.q, plant.v).x
     # The verdict the controller node publishes: can this set hold its funnel at this rate?
     feasible = assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
-                      x_start=x0, with_fixes=False).feasible
+                      x_start=x0, delay_samples=float(delay) if delayed else 0,
+                      with_fixes=False).feasible
     wall0 = time.perf_counter()
     t0 = ns_to_seconds(plant.t_ns)
     law.set_goal(t0, goal, x0)
@@ -215,17 +258,27 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None) -> RunRe
         q[k], v[k], x[k] = plant.q, plant.v, kin.x
         tau_cmd[k] = out.tau
         funnel[k] = diagnostics_layout.encode(out, t_goal=t_goal, goal=goal, feasible=feasible)
-        plant.advance(out.tau)
+        if not delayed:
+            plant.advance(out.tau)
+        else:
+            now = tau_cmd[k - d] if k >= d else zero
+            if offset_ns == 0:
+                plant.advance(now)
+            else:
+                late = tau_cmd[k - d - 1] if k >= d + 1 else zero
+                plant.advance_segments([(0, late), (offset_ns, now)])
         tau_applied[k] = plant.applied
         t_prev = tk
     wall = time.perf_counter() - wall0
     rate = scenario.sim.rate_hz
-    mode = f"sampled@{rate:g}Hz"
+    mode = f"sampled@{rate:g}Hz" if not delayed else f"sampled@{rate:g}Hz,delay={delay:g}"
     return RunResult(mode=mode, t=t, t_ns=t_ns, q=q, v=v, tau_cmd=tau_cmd, tau_applied=tau_applied,
                      x=x, funnel=funnel, violation_events=list(law.violation_events), goal=goal,
                      t_goal=t_goal, joint_names=model.joint_names, wall_time=wall,
                      info={"samples": n, "period_ns": plant.period_ns,
-                           "substeps": plant.plant.substeps(plant.period_ns * 1e-9)})
+                           "substeps": plant.plant.substeps(plant.period_ns * 1e-9),
+                           "delay_periods": float(delay), "delay_whole_periods": d,
+                           "delay_offset_ns": offset_ns})
 
 
 def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
