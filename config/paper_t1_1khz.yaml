@@ -1,4 +1,9 @@
-# The paper's T1 case with rho_inf = 1e-2 m so that a 1 kHz sampled loop holds the funnel. These are the built-in defaults.
+# The paper's T1 case with rho_inf = 1e-2 m and k_eps = 0.14 so that a 1 kHz loop holds the funnel with a
+# command delay of up to about 1.5 periods (ppc-check --delay 1: holds down to 0.68 rho_inf). These are the built-in defaults.
+# Why these two: rho_inf 1e-4 -> 1e-2 m makes the funnel's end holdable at 1 kHz at all; k_eps 0.8 -> 0.14 buys the
+# delay margin (the transformed-error stiffness 16 k_eps/rho^2 is what a delayed sampled loop cannot follow). With M = 0
+# T1 settles at e = rho_inf/2 whatever k_eps is, so this costs neither accuracy nor speed (final |e| 4.9 mm, as with
+# k_eps = 0.8); raising rho_inf instead (to 0.025 m) would double the final error. Kp, Kv, KI, M, beta, rho_0, l: the paper's.
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t1_1khz.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t1_1khz.yaml
@@ -23,7 +28,7 @@ ppc_controller:
     Kp: [170.0, 170.0, 170.0]
     Kv: [120.0, 120.0, 120.0]
     KI: [10.0, 10.0, 10.0]
-    k_eps: 0.8
+    k_eps: 0.14
     rho_0: 0.2
     rho_inf: 0.01
     l: 2.0

@@ -1,4 +1,11 @@
-# The paper's T2 case with rho_inf = 1e-2 m so that a 1 kHz sampled loop holds the funnel.
+# The paper's T2 case with rho_inf = 1e-2 m, Kp/Kv/KI scaled by 0.75 and k_eps = 0.015 so that a 1 kHz loop holds
+# the funnel with a command delay of up to about 1.35 periods (ppc-check --delay 1: holds down to 0.65 rho_inf).
+# Why: with one period of delay at 1 kHz the paper's Kv = 200 N s/m is unstable near the goal for every rho (the
+# limit is about 192), so all three gains are scaled by 0.75 (the paper's ratios Kp:Kv:KI = 10:20:1 kept; at 0.9
+# k_eps would have to be about half as large again). T2's stiffness k_eps ((1+M)/M)^2 / rho^2 = 121 k_eps/rho^2 then
+# limits the delay: k_eps 0.25 -> 0.015 keeps the funnel's end at 1 cm (raising rho_inf instead would need about
+# 0.038 m). The cost: a softer spring at the goal, final |e| 1.6e-4 m instead of 1e-5 m at 10 s. M, beta, rho_0, l:
+# the paper's.
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t2_1khz.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t2_1khz.yaml
@@ -20,10 +27,10 @@ ppc_controller:
     transformation: T2
     M: 0.1
     beta: 0.1
-    Kp: [100.0, 100.0, 100.0]
-    Kv: [200.0, 200.0, 200.0]
-    KI: [10.0, 10.0, 10.0]
-    k_eps: 0.25
+    Kp: [75.0, 75.0, 75.0]
+    Kv: [150.0, 150.0, 150.0]
+    KI: [7.5, 7.5, 7.5]
+    k_eps: 0.015
     rho_0: 0.2
     rho_inf: 0.01
     l: 2.0

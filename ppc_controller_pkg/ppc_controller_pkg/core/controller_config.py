@@ -52,7 +52,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("KI", [10.0, 10.0, 10.0], "double_array",
                   "Diagonal integral gain K_I [N/(m s)] on y = Xdot + k(t) e (eq. 13), each > 0; "
                   "it learns the gravity load.", 0.0, 1e9),
-    ParameterSpec("k_eps", 0.8, "double",
+    ParameterSpec("k_eps", 0.14, "double",
                   "Gain k_eps [N] of the transformed-error term, > 0. Its stiffness ~16 k_eps/rho^2 "
                   "is what a sampled loop cannot follow when too high.", 0.0, 1e9),
     ParameterSpec("beta", 0.0, "double",
@@ -158,7 +158,7 @@ class ControllerConfig:
     kp: tuple[float, ...] = (170.0, 170.0, 170.0)
     kv: tuple[float, ...] = (120.0, 120.0, 120.0)
     ki: tuple[float, ...] = (10.0, 10.0, 10.0)
-    k_eps: float = 0.8
+    k_eps: float = 0.14
     beta: float = 0.0
     rho_0: float = 0.2
     rho_inf: float = 0.01
