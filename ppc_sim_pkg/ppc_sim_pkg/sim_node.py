@@ -20,12 +20,15 @@ ppc/sim_status (pub)   std_msgs/Float64MultiArray      -           see SIM_STATU
 ~/reset (srv)          std_srvs/Trigger                -           back to the initial state, t=0
 =====================  ==============================  ==========  ==============================
 
-``ppc/sim_status`` (``layout.dim[0].label = "ppc_sim_status_v1"``) holds, in order:
+``ppc/sim_status`` (``layout.dim[0].label = "ppc_sim_status_v2"``) holds, in order:
 ``t`` simulated time [s], ``steps`` periods integrated since start (a reset does not clear
-it), ``deadline_misses`` (realtime: ticks whose answering command had not arrived while
-commands were flowing), ``watchdog_active`` (1 while zero torque is applied for lack of
-commands), ``rejected_commands`` (wrong length or non-finite), ``saturated`` (periods in
-which the URDF effort limit clipped the commanded torque).
+it), ``deadline_misses`` (realtime: periods in which no command arrived while commands were
+flowing), ``watchdog_active`` (1 while zero torque is applied for lack of commands),
+``rejected_commands`` (wrong length or non-finite), ``saturated`` (periods in which a
+commanded torque exceeded the URDF effort limit), ``latency_p50``, ``latency_p99``,
+``latency_max`` (realtime: state publication to the first command after it, over the last
+second [s]; NaN without commands), ``max_consecutive_misses`` (the longest run of missed
+periods since start: 1 means no command was ever more than one period late).
 
 QoS: ``joint_states``, ``torque_command`` and ``ppc/sim_status`` are reliable, volatile,
 keep-last (100 for the states so that a recorder lagging by up to 100 ms at 1 kHz loses
@@ -35,29 +38,30 @@ nothing, 10 for commands, which the sim consumes at once); ``clock`` is best-eff
 Modes (parameter ``mode``):
 
 * ``realtime``: a wall-clock tick at ``rate_hz``. At each tick the period that just ended is
-  integrated with the command that answers the state published at that period's start (the
-  first valid command received after that publication), then the new state is published. A
-  command not arrived by the tick is a deadline miss: the previous command is held and the
-  miss is counted. Watchdog: with no valid command for ``command_timeout`` the sim applies
-  zero torque (logged once) until commands return. The realtime clock starts at the first
-  valid command: until then the initial state is republished every 100 ms of wall time (so
-  the arm does not fall while the controller is still being discovered). Ticks under the
-  watchdog are not counted as deadline misses.
+  integrated, then the new state is published. How the commands act within the period is
+  the parameter ``actuation`` (``core.actuation``): ``on_arrival`` (default) applies each
+  valid command from the moment it arrives, as a drive does, so the loop runs with its real
+  latency and a late command acts late; ``start_of_period`` applies the first command after
+  a state's publication over that state's whole period (zero latency, for comparison). A
+  period in which no command arrived is a deadline miss (the held command ran through it).
+  ``ppc/sim_status`` carries the measured latency (state publication to the first command
+  after it: p50, p99 and max over the last second) and the longest run of consecutive
+  misses. Watchdog: with no valid command for ``command_timeout`` the sim applies zero
+  torque (logged once) until commands return; those periods are not misses. The realtime
+  clock starts at the first valid command, the answer to the state at t = 0: until then
+  that state is republished every 100 ms of wall time.
 
-  The tick runs in its own thread on absolute deadlines ``t0 + k * period`` (t0 = the first
-  valid command; no drift): it sleeps until ``TICK_SPIN_NS`` before the deadline, spins the
-  rest, takes the answer the executor thread handed over (under a lock), integrates and
-  publishes. The executor thread keeps the subscription, the services and the parameters.
-  The tick thread asks for ``SCHED_FIFO`` priority ``RT_PRIORITY_TICK`` and the process's
-  other threads (executor, DDS) for ``RT_PRIORITY_IO``; without the privilege it falls back
-  to ``nice`` and then to the default (logged once). It also holds ``/dev/cpu_dma_latency``
-  at 0 while it runs, so that idle CPUs poll instead of halting (a halted vCPU woke the loop
-  late enough for 1.5 % deadline misses on the idle VM; see ``realtime_scheduling``). A
-  tick that wakes after the next deadline has passed (the machine stalled the thread for
-  more than a period) integrates one period and skips the deadlines that passed, so
-  simulated time falls behind the wall clock by the periods skipped (logged, rate-limited)
-  rather than integrating periods without an answer (which acts like a delay and loses the
-  funnel; measured).
+  The tick runs in its own thread on absolute deadlines ``t0 + k * period`` (no drift): it
+  sleeps until ``TICK_SPIN_NS`` before the deadline, spins the rest, integrates and
+  publishes under ``_lock``; the executor thread keeps the subscription (it stamps each
+  arrival), the services and the parameters. Scheduling: the default scheduler unless
+  ``realtime_priority`` > 0, which asks ``SCHED_FIFO`` for the tick thread alone (for a
+  PREEMPT_RT machine; DDS and executor threads stay on the default scheduler so that the
+  commands are never starved). The process holds ``/dev/cpu_dma_latency`` at 0 where
+  permitted, so that idle CPUs poll instead of halting (``realtime_scheduling``). A tick
+  that wakes after the next deadline has passed integrates one period and skips the
+  deadlines that passed: simulated time falls behind the wall clock by the periods skipped
+  (summarised in the log at most every 5 s with a count).
 * ``lockstep``: each step waits for the command answering the last published state, then
   integrates at once (deterministic, as fast as the loop allows). While waiting, the last
   state is republished every 100 ms of wall time with the same stamp, so late joiners (or a
@@ -69,7 +73,6 @@ runner, which is why a lockstep run reproduces it bit for bit).
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from typing import Any
@@ -77,13 +80,12 @@ from typing import Any
 import numpy as np
 from ppc_controller_pkg.core.clock import ns_to_stamp
 from ppc_controller_pkg.core.errors import PpcError
+from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.node_runner import run_node
 from ppc_controller_pkg.realtime_scheduling import (
-    RT_PRIORITY_IO,
     hold_cpu_latency,
     name_os_thread,
-    raise_process_priority,
     raise_thread_priority,
 )
 from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
@@ -94,24 +96,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
+from .core.actuation import CommandTimeline
 from .core.disturbance import Disturbance
 from .core.scenario import Scenario
 from .core.sim_config import PARAMETER_SPECS, PARAMETERS, SimConfig
 
 NODE_NAME = "ppc_sim"
-SIM_STATUS_LABEL = "ppc_sim_status_v1"
+SIM_STATUS_LABEL = "ppc_sim_status_v2"
 SIM_STATUS_FIELDS = ("t", "steps", "deadline_misses", "watchdog_active", "rejected_commands",
-                     "saturated")
+                     "saturated", "latency_p50", "latency_p99", "latency_max",
+                     "max_consecutive_misses")
 REPUBLISH_PERIOD_S = 0.1  # lockstep: republish the waiting state this often [s, wall]
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
-# Realtime tick. Measured on the 2-vCPU VM under a load average of ~3: SCHED_FIFO wakes a
-# sleeping thread 40 us (p50) / 70 us (p99) late, CFS 90 us / 3.8 ms with 3 % of the ticks a
-# whole period late. Spinning the last 50 us takes the p50 to 0 for ~1 % of a core (100 us:
-# 6 %). On the idle VM wake-ups are worse (p99 ~200 us, stalls of 4-14 ms: halted vCPUs).
-TICK_SPIN_NS = 50_000  # spin-wait this long before each deadline [ns, wall]
-RT_PRIORITY_TICK = 30  # SCHED_FIFO priority of the tick thread (1-99)
-GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
-SKIP_LOG_THROTTLE_S = 1.0
+TICK_SPIN_NS = 50_000  # realtime: spin-wait this long before each deadline [ns, wall]
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -169,9 +166,11 @@ class SimNode(Node):
         self.saturated = 0
         self.skipped_ticks = 0  # realtime: deadlines skipped because the tick woke too late
         self.watchdog_active = False
-        self._held = np.zeros(self.n)  # the torque applied over the last period [N m]
-        self._answer: np.ndarray | None = None  # first valid command after the last publish
-        self._awaiting = False
+        # realtime: the commands of the period being integrated (lockstep: unused)
+        actuation = "start_of_period" if self.config.mode == "lockstep" else self.config.actuation
+        self._timeline = CommandTimeline(self.n, self.config.period_ns, actuation)
+        self._late_ticks = EventSummary()
+        self._awaiting = False  # a published state has not been answered yet
         self._last_cmd_ns: int | None = None  # time.monotonic_ns() of the last valid command
         self._last_publish_ns = 0
         self._status_dim = [MultiArrayDimension(label=SIM_STATUS_LABEL, size=len(SIM_STATUS_FIELDS),
@@ -182,6 +181,7 @@ class SimNode(Node):
         self._clock_wanted = False  # clock has a subscriber (updated at STATUS_PERIOD_S)
 
         self.lockstep = self.config.mode == "lockstep"
+        self._cpu_latency = "" if self.lockstep else hold_cpu_latency(0)
         self._tick_thread: threading.Thread | None = None  # realtime: from the first command
         self._stop_ticks = threading.Event()
         self._t0_ns = 0
@@ -224,6 +224,7 @@ class SimNode(Node):
 
     # --- commands -----------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
+        arrival_ns = time.monotonic_ns()
         data = np.asarray(msg.data, dtype=float)
         if data.size != self.n or not np.all(np.isfinite(data)):
             with self._lock:
@@ -235,41 +236,48 @@ class SimNode(Node):
                 f"({self.rejected_commands} rejected so far)", throttle_duration_sec=1.0)
             return
         with self._lock:
-            self._last_cmd_ns = time.monotonic_ns()
-            if not self.lockstep and self._tick_thread is None and self._started:
-                self._start_ticks()  # a command before the first state starts nothing
-            if self._awaiting:
-                self._answer = data
-                self._awaiting = False
-                if self.lockstep:
+            self._last_cmd_ns = arrival_ns
+            if self.lockstep:
+                if self._awaiting:
+                    self._awaiting = False
                     self._step(data)
+                return
+            if self._tick_thread is None:
+                if self._started and self._awaiting:
+                    self._awaiting = False
+                    self._start_ticks(arrival_ns, data)  # a command before the first state
+                return                                   # starts nothing
+            self._timeline.command(arrival_ns, data)
 
     # --- stepping -------------------------------------------------------------------------
     def _step(self, tau: np.ndarray) -> None:
-        """Integrate one period with ``tau`` held, then publish the new state (lock held)."""
+        """Lockstep: integrate one period with ``tau`` held, then publish (lock held)."""
         self.plant.advance(tau)
-        self._held = tau
-        if np.any(self.plant.applied != tau):
+        if np.any(np.abs(tau) > self.model.effort_limit):
             self.saturated += 1
         self.steps += 1
         self._publish_state()
 
-    def _start_ticks(self) -> None:
-        """Realtime, at the first valid command: raise the threads' priority, start the tick."""
-        io = raise_process_priority(None, RT_PRIORITY_IO) + ", " + hold_cpu_latency(0)
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        self._t0_ns = time.monotonic_ns()
+    def _start_ticks(self, t0_ns: int, tau: np.ndarray) -> None:
+        """Realtime, at the first valid command (lock held): the clock starts at its arrival
+        (the state at t = 0 is the one it answers), then the tick thread runs."""
+        self._t0_ns = t0_ns
+        self._timeline.start_period(t0_ns, t0_ns)
+        self._timeline.command(t0_ns, tau)
         self._tick_thread = threading.Thread(target=self._tick_loop, name="ppc_sim_tick",
-                                             args=(io,), daemon=True)
+                                             daemon=True)
         self._tick_thread.start()
 
-    def _tick_loop(self, io_scheduling: str) -> None:
+    def _tick_loop(self) -> None:
         """Realtime tick thread: absolute deadlines t0 + k * period [ns, monotonic]."""
         name_os_thread("ppc_sim_tick")
-        scheduling = raise_thread_priority(threading.get_native_id(), RT_PRIORITY_TICK)
+        scheduling = "default scheduling"
+        if self.config.realtime_priority > 0:
+            scheduling = raise_thread_priority(threading.get_native_id(),
+                                               self.config.realtime_priority)
         self.get_logger().info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
-            f"executor and DDS threads: {io_scheduling})")
+            f"actuation: {self.config.actuation}; {self._cpu_latency})")
         period_ns = self.config.period_ns
         t0_ns = self._t0_ns
         k = 0
@@ -281,22 +289,31 @@ class SimNode(Node):
             late = (now_ns - deadline_ns) // period_ns
             if late > 0:  # later deadlines have passed too: skip them, integrate one period
                 k += late
-                self.skipped_ticks += late
-                self.get_logger().warning(
-                    f"realtime tick woke {(now_ns - deadline_ns) * 1e-6:.3f} ms late: skipped "
-                    f"{late} period(s), simulated time is {self.skipped_ticks} period(s) behind "
-                    f"the wall clock", throttle_duration_sec=SKIP_LOG_THROTTLE_S)
+                with self._lock:
+                    self.skipped_ticks += late
+                self._late_ticks.record(
+                    now_ns, f"realtime tick woke {(now_ns - deadline_ns) * 1e-6:.3f} ms late "
+                            f"(skipped {late} period(s))", float(now_ns - deadline_ns))
             with self._lock:
                 if stop.is_set() or not self.context.ok():
                     return
                 try:
-                    self._tick_once(now_ns)
+                    self._tick_once(t0_ns + k * period_ns)
                 except Exception:
                     if not self.context.ok():  # shut down (SIGINT) during the publication
                         return
                     raise
+            line = self._late_ticks.line(now_ns) if self._late_ticks.count else None
+            if line is not None:
+                self.get_logger().warning(
+                    f"{line}; simulated time is {self.skipped_ticks} period(s) behind the "
+                    f"wall clock")
 
-    def _tick_once(self, now_ns: int) -> None:
+    def _tick_once(self, start_ns: int) -> None:
+        """Integrate the period that ended, publish the state of the next one (lock held).
+
+        ``start_ns`` is the nominal wall time of the new period's start."""
+        now_ns = time.monotonic_ns()
         timed_out = (self._last_cmd_ns is None
                      or (now_ns - self._last_cmd_ns) * 1e-9 > self.config.command_timeout)
         if timed_out:
@@ -305,17 +322,23 @@ class SimNode(Node):
                 self.get_logger().warning(
                     f"no valid torque command for {self.config.command_timeout} s "
                     f"(command_timeout): applying zero torque until commands return")
-            tau = np.zeros(self.n)
+            self._timeline.hold(np.zeros(self.n))
+        elif self.watchdog_active:
+            self.watchdog_active = False
+            self.get_logger().info("torque commands received: watchdog released")
+        torque = self._timeline.end_period(count_miss=not timed_out)
+        segments = torque.segments
+        if len(segments) == 1:
+            self.plant.advance(segments[0][1])
         else:
-            if self.watchdog_active:
-                self.watchdog_active = False
-                self.get_logger().info("torque commands received: watchdog released")
-            if self._answer is not None:
-                tau = self._answer
-            else:
-                self.deadline_misses += 1
-                tau = self._held
-        self._step(tau)
+            self.plant.advance_segments(segments)
+        limit = self.model.effort_limit
+        if any(np.any(np.abs(tau) > limit) for _, tau in segments):
+            self.saturated += 1
+        self.steps += 1
+        self.deadline_misses = self._timeline.misses
+        self._publish_state()
+        self._timeline.start_period(start_ns, self._last_publish_ns)
 
     def _publish_state(self) -> None:
         """Publish the current state and wait for its answer (lock held)."""
@@ -326,7 +349,6 @@ class SimNode(Node):
         msg.position = self.plant.q.tolist()
         msg.velocity = self.plant.v.tolist()
         msg.effort = self.plant.applied.tolist()
-        self._answer = None
         self._awaiting = True
         self._last_publish_ns = time.monotonic_ns()
         self._state_pub.publish(msg)
@@ -360,15 +382,17 @@ class SimNode(Node):
         msg = Float64MultiArray()
         msg.layout.dim = self._status_dim
         with self._lock:
+            latency = self._timeline.latency_stats(time.monotonic_ns())
             msg.data = [self.plant.t_ns * 1e-9, float(self.steps), float(self.deadline_misses),
                         float(self.watchdog_active), float(self.rejected_commands),
-                        float(self.saturated)]
+                        float(self.saturated), *latency,
+                        float(self._timeline.max_consecutive_misses)]
         self._status_pub.publish(msg)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:
             self.plant.reset()
-            self._held = np.zeros(self.n)
+            self._timeline.hold(np.zeros(self.n))
             self._publish_state()
             response.message = f"reset to q0={np.round(self.plant.q, 6).tolist()} rad at t=0"
         response.success = True

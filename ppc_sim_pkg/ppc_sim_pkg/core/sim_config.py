@@ -15,6 +15,7 @@ from typing import Any
 from ppc_controller_pkg.core.controller_config import ParameterSpec
 from ppc_controller_pkg.core.errors import ParameterError
 
+from .actuation import ACTUATION_MODELS
 from .disturbance import DISTURBANCE_PROFILES
 from .plant import INTEGRATORS
 
@@ -57,6 +58,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("command_timeout", 0.05, "double",
                   "Realtime watchdog [s]: with no valid command for this long the sim applies "
                   "zero torque until commands return.", 1e-3, 10.0),
+    ParameterSpec("actuation", "on_arrival", "string",
+                  "Realtime: on_arrival applies each command from the moment it arrives, as a "
+                  "drive does (the loop runs with its real latency); start_of_period applies "
+                  "the answer to a state from that state's time (zero latency, as lockstep, "
+                  "which always uses it). A preset that only holds with start_of_period has "
+                  "no timing margin.", read_only=True, choices=ACTUATION_MODELS),
+    ParameterSpec("realtime_priority", 0, "integer",
+                  "Realtime: 0 runs the tick on the default scheduler (right for an ordinary "
+                  "Linux machine); 1-98 asks SCHED_FIFO at that priority for the tick thread "
+                  "only (a PREEMPT_RT machine with rtprio permission). Too high starves the "
+                  "DDS threads that carry the commands.", 0, 98, read_only=True),
 )
 
 PARAMETER_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
@@ -77,6 +89,8 @@ class SimConfig:
     disturbance_scale: float = 1.0
     wait_for_subscribers: int = 0
     command_timeout: float = 0.05
+    actuation: str = "on_arrival"
+    realtime_priority: int = 0
 
     def __post_init__(self) -> None:
         for spec in PARAMETERS:
