@@ -22,7 +22,8 @@ from ppc_controller_pkg.core.params_file import load_params_file
 pytestmark = pytest.mark.core
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
-KINDS = {"double": float, "double_array": list, "string": str, "string_array": list, "bool": bool}
+KINDS = {"double": float, "double_array": list, "string": str, "string_array": list, "bool": bool,
+         "integer": int}
 
 
 def _controller_section(name: str) -> dict[str, Any]:
@@ -142,7 +143,7 @@ def test_every_spec_is_described_and_its_default_is_valid(spec: Any) -> None:
     assert spec.kind in KINDS
     assert isinstance(spec.default, KINDS[spec.kind])
     items = spec.default if isinstance(spec.default, list) else [spec.default]
-    if spec.kind in ("double", "double_array"):
+    if spec.kind in ("double", "double_array", "integer"):
         for v in items:
             assert spec.minimum is None or v >= spec.minimum
             assert spec.maximum is None or v <= spec.maximum

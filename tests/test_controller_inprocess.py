@@ -49,6 +49,7 @@ TAU_TOL = 1e-12  # [N m]
 _domains = itertools.count(os.getpid() % 6)
 _TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
           "string": Parameter.Type.STRING, "string_array": Parameter.Type.STRING_ARRAY,
+          "integer": Parameter.Type.INTEGER,
           "bool": Parameter.Type.BOOL}
 
 

@@ -50,63 +50,62 @@ integral is kept); if the funnel cannot admit it from there, the controller hold
 Parameters are declared from ``core.controller_config`` (law and node specs). A live change
 is validated as a whole set: ``ControllerConfig.from_parameters(changes, base=current)``,
 then ``law.reconfigure`` (refused when the current error would be outside the new funnel);
-it takes effect at the next control cycle or is refused with ``successful=False`` and the
-reason. When the normalised error reaches a bound, the core clamps it (finite torque), the
-violation is counted in the diagnostics and logged (rate-limited) and the node keeps running.
+it is refused with ``successful=False`` and the reason, or taken between two states (a
+period boundary). A value equal to the current one is no change (nothing is checked or
+logged). One ``~/set_parameters`` request is one set (``ros_parameters.BatchParameterService``):
+``ros2 param load /ppc_controller config/paper_t2_1khz.yaml`` switches a T1 controller to
+T2, which one parameter at a time cannot (``beta`` > 0 is refused under T1). When the
+normalised error reaches a bound, the core clamps it (finite torque), the violation is
+counted in the diagnostics and logged (rate-limited) and the node keeps running.
 
 Sampled-data feasibility (``core.sampled_feasibility.assess``). The paper's guarantee is
-continuous-time; a loop sampled at the rate of the incoming states may leave the funnel
-(the paper's exact sets at 1 kHz do, at about 1.9 s). The controller tells its user:
+continuous-time; a loop sampled at the rate of the incoming states, whose commands act one
+round trip late, may leave the funnel. The controller tells its user:
 
-* Rate. The state rate is the median ``header.stamp`` difference of the first
-  :data:`RATE_WINDOW` new stamps (simulated time, so a lockstep sim counts at its nominal
-  rate; republished and dropped states do not bias the median). It is re-estimated over
-  each following window of :data:`RATE_WINDOW` stamps, and the check re-runs when it moved
-  by more than :data:`RATE_TOLERANCE` (5 %).
-* When. As soon as the rate is known, after every accepted parameter change and after every
-  admitted goal (and hold): ``x_goal`` is the goal, ``x_start`` the position the funnel
-  started from (the current position at admission), ``q_goal`` the IK of the goal on the
-  current elbow branch (the sign of q3).
-* Where. In a background thread with its own ``RobotModel`` (Pinocchio's data are not
-  shared); each state callback picks the finished verdict up. The commands are never
-  delayed by a check: each state is answered from that state, at its rate. A verdict for
-  a set, goal or rate that has since changed is dropped.
-* Verdict. ``feasible`` in ``ppc/funnel`` is 1 or 0 for the current set, goal and rate, NaN
-  while unknown (before the rate is known, and while a re-check runs). An infeasible set is
-  logged as a warning with ``report.message()`` (the onset time and the fix: the smallest
-  ``rho_inf``, the largest ``k_eps`` or the rate that would hold), a feasible one as an info
-  line with its margin.
+* Rate: 1 / the smallest ``header.stamp`` difference of :data:`RATE_WINDOW` new stamps
+  (:class:`StampRateEstimator`), re-estimated every window; a change of more than
+  :data:`RATE_TOLERANCE` re-runs the check.
+* Delay: the larger of ``check_delay`` (default 1 period: what a drive that applies each
+  command on arrival sees) and the controller's own answer time, p99 over the last second
+  (state arrival to command publication). The check re-runs when the answer time outgrows
+  the delay of the verdict by :data:`DELAY_RECHECK_PERIODS` (at most every
+  :data:`DELAY_RECHECK_MIN_S`).
+* When: once the rate is known, after every accepted parameter change and every admitted
+  goal (and hold), toward that goal from where its funnel started, on the current elbow
+  branch.
+* Where: in a child process (``check_worker``), so a check never holds a period; the 100 Hz
+  timer picks the verdict up; a verdict for a set, goal or rate that has since changed is
+  dropped.
+* Verdict: ``feasible`` in ``ppc/funnel`` is 1 or 0 for the current set, goal, rate and delay,
+  NaN while unknown. Infeasible: a warning with ``report.message()`` (the onset and the
+  fixes); feasible: an info line with its margin.
 
 ``strict_feasibility: true`` refuses such a set instead:
 
-* A live parameter change is checked synchronously in the on-set callback, at the known
-  state rate (a verdict takes ~30 ms, ~100 ms when it also searches the fixes; the loop
-  waits that long once). An infeasible set is refused: ``successful=False`` with reason
-  ``strict_feasibility: <report.message()>``, nothing changes. Before the rate is known the
-  change is taken and checked at start-up as below. Change several parameters together
-  (``ros2 param load``, ``set_parameters_atomically``) when a step in between would be
-  infeasible.
-* Start-up (e.g. ``config/paper_t1.yaml`` with states at 1 kHz), and any later verdict
-  (goal, rate change) that is infeasible: until the first verdict the controller commands
-  as usual (both sims advance only on commands, so the rate cannot be learnt otherwise;
-  this is the first ~20 states plus one check, ~0.1 s, while rho is still near rho_0, far
-  from where a sampled loop fails). Once the verdict says infeasible the controller logs an
-  error with the fix and publishes no torque command and no diagnostics (a realtime sim
-  then applies zero torque after its ``command_timeout``, a lockstep sim waits); the error
-  is repeated every :data:`REFUSAL_LOG_PERIOD_S`. It commands again after a parameter
-  change that the check accepts (``ros2 param set /ppc_controller rho_inf 0.01``), after a
-  goal whose verdict is feasible, or after ``strict_feasibility`` is set to false; the
-  current goal is then re-admitted at the next joint state (the funnel restarts there, the
-  integral is kept; a goal the funnel cannot admit from there is rejected and the
-  controller holds position).
+* A live change is checked before it is taken. The on-set callback waits for the check
+  process's verdict (30-100 ms) and answers the joint states that arrive meanwhile itself,
+  with the current set, so no period is lost. An infeasible set is refused
+  (``successful=False``, reason ``strict_feasibility: <report.message()>``). Before the rate
+  is known the change is taken and checked at start-up.
+* Start-up, and any later verdict (goal, rate, delay) that is infeasible: until the first
+  verdict the controller commands as usual (about 0.1 s, while rho is near rho_0). Then it
+  logs an error with the fix and publishes no torque command and no diagnostics (a realtime
+  sim applies zero torque after its ``command_timeout``, a lockstep sim waits), repeated every
+  :data:`REFUSAL_LOG_PERIOD_S`. It commands again after a change the check accepts, a goal
+  whose verdict is feasible, or ``strict_feasibility`` set to false; the current goal is
+  then re-admitted at the next joint state (the funnel restarts, the integral is kept).
+
+Threads: one. The executor thread answers the states, serves the parameters and goals,
+and runs the 100 Hz timer; it stays on the default scheduler unless ``realtime_priority``
+asks for SCHED_FIFO (for a PREEMPT_RT machine). DDS threads are never raised.
 """
 
 from __future__ import annotations
 
-import sys
+import array
 import threading
 import time
-from dataclasses import dataclass
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -116,6 +115,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from .check_worker import CheckRequest, CheckWorker
 from .core import diagnostics_layout
 from .core.clock import NS_PER_S, stamp_to_seconds
 from .core.control_law import PrescribedPerformanceLaw
@@ -126,15 +126,16 @@ from .core.controller_config import (
     PARAMETERS,
     ControllerConfig,
 )
-from .core.errors import GoalRejected, ParameterError, PpcError
+from .core.errors import GoalRejected, ParameterError
 from .core.robot_model import RobotModel
-from .core.sampled_feasibility import FeasibilityReport, assess
+from .core.sampled_feasibility import FeasibilityReport
 from .node_runner import run_node
-from .realtime_scheduling import RT_PRIORITY_IO, lower_thread_priority, raise_process_priority
-from .ros_parameters import ParameterBridge, declare_from_specs
+from .realtime_scheduling import raise_thread_priority
+from .ros_parameters import BatchParameterService, ParameterBridge, declare_from_specs
 
 NODE_NAME = "ppc_controller"
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+# Keep-last 1: after a stall the controller answers the freshest state, not a backlog.
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -143,13 +144,17 @@ FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-GIL_SWITCH_INTERVAL_S = 0.0005  # a thread waiting for the GIL gets it this soon [s]
-STALE_CHECK_PERIOD_S = 0.01  # how often the stale-state watchdog looks [s, wall]
+STALE_CHECK_PERIOD_S = 0.01  # how often the stale-state watchdog and the check look [s, wall]
 LOG_THROTTLE_S = 1.0
 RATE_WINDOW = 20  # new stamps per estimate of the state rate [-]
 RATE_TOLERANCE = 0.05  # re-check when the state rate moves by more than this fraction [-]
 REFUSAL_LOG_PERIOD_S = 5.0  # strict refusal: repeat the error this often [s, wall]
-WORKER_JOIN_TIMEOUT_S = 2.0  # destroy_node waits this long for a running check [s, wall]
+STRICT_CHECK_TIMEOUT_S = 10.0  # strict: a live change waits this long for its verdict [s]
+ANSWER_WINDOW_NS = 1_000_000_000  # the answer-time statistics cover the last second [ns]
+ANSWER_MIN_SAMPLES = 500  # ... once they hold this many answers [-]
+MAX_CHECK_DELAY = float(NODE_PARAMETER_SPECS["check_delay"].maximum or 10.0)  # [periods]
+DELAY_RECHECK_PERIODS = 0.25  # re-check when the measured delay outgrows the checked one by this
+DELAY_RECHECK_MIN_S = 5.0  # ... at most this often [s, wall]
 
 
 class StampRateEstimator:
@@ -182,106 +187,20 @@ class StampRateEstimator:
         return NS_PER_S / float(period_ns)
 
 
-@dataclass(frozen=True)
-class CheckRequest:
-    """One sampled-data check: the set, the rate [Hz], X_d and the funnel's start X(0) [m]."""
-
-    generation: int
-    config: ControllerConfig
-    rate_hz: float
-    x_goal: np.ndarray
-    x_start: np.ndarray
-    elbow: str  # "up" or "down": the branch of the current joint position
-    reason: str
-
-
-def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
-    """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
-
-    Raises:
-        PpcError: a goal the IK cannot reach on that branch, a rate out of range.
-    """
-    q_goal = model.inverse_kinematics(request.x_goal, elbow=request.elbow)
-    kwargs: dict[str, Any] = dict(rate_hz=request.rate_hz, x_goal=request.x_goal, q_goal=q_goal,
-                                  x_start=request.x_start)
-    report = assess(request.config, model, with_fixes=False, **kwargs)
-    if not report.feasible:
-        report = assess(request.config, model, with_fixes=True, **kwargs)
-    return report
-
-
-class FeasibilityWorker:
-    """Runs :func:`run_check` in a background thread; only the latest request is kept.
-
-    The worker owns its ``RobotModel`` (Pinocchio's data would race with the state callback's).
-    """
-
-    def __init__(self, model: RobotModel):
-        self._model = model
-        self._cond = threading.Condition()
-        self._request: CheckRequest | None = None
-        self._result: tuple[CheckRequest, FeasibilityReport | None, str] | None = None
-        self._stop = False
-        self._thread = threading.Thread(target=self._run, name="ppc_feasibility", daemon=True)
-        self._thread.start()
-
-    @property
-    def native_id(self) -> int | None:
-        """The Linux thread id of the worker."""
-        return self._thread.native_id
-
-    def submit(self, request: CheckRequest) -> None:
-        with self._cond:
-            self._request = request
-            self._cond.notify()
-
-    def take(self) -> tuple[CheckRequest, FeasibilityReport | None, str] | None:
-        """The finished (request, report or None, error text), once; None when none is ready."""
-        if self._result is None:  # cheap test on the hot path; the lock makes the take safe
-            return None
-        with self._cond:
-            out, self._result = self._result, None
-        return out
-
-    def _run(self) -> None:
-        while True:
-            with self._cond:
-                self._cond.wait_for(lambda: self._stop or self._request is not None)
-                if self._stop:
-                    return
-                request, self._request = self._request, None
-            assert request is not None
-            try:
-                out: tuple[CheckRequest, FeasibilityReport | None, str] = (
-                    request, run_check(self._model, request), "")
-            except Exception as exc:  # noqa: BLE001 - reported by the node, the thread lives on
-                out = (request, None, f"{type(exc).__name__}: {exc}")
-            with self._cond:
-                self._result = out
-
-    def stop(self, timeout: float = WORKER_JOIN_TIMEOUT_S) -> None:
-        with self._cond:
-            self._stop = True
-            self._cond.notify()
-        self._thread.join(timeout)
-
-
 class ControllerNode(Node):
     """Answers each joint state with the torque of eq. (11) and publishes the funnel."""
 
     def __init__(self, **kwargs: Any):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         law_values = declare_from_specs(self, PARAMETERS)
         node_values = declare_from_specs(self, NODE_PARAMETERS)
         self.base_frame: str = node_values["base_frame"]
         self.joint_names: list[str] = list(node_values["joint_names"])
         self.state_timeout: float = float(node_values["state_timeout"])
         self.strict_feasibility: bool = bool(node_values["strict_feasibility"])
+        self.check_delay: float = float(node_values["check_delay"])
         self.model = RobotModel(node_values["robot_description_file"] or None,
                                 ee_frame=node_values["ee_frame"])
-        # the feasibility worker's own copy: Pinocchio's data must not be shared across threads
-        self._worker = FeasibilityWorker(RobotModel(node_values["robot_description_file"] or None,
-                                                    ee_frame=node_values["ee_frame"]))
         if sorted(self.joint_names) != sorted(self.model.joint_names):
             raise ParameterError(
                 f"joint_names={self.joint_names} must name the joints of "
@@ -293,10 +212,15 @@ class ControllerNode(Node):
         self.law = PrescribedPerformanceLaw(self.config)
         specs = {**PARAMETER_SPECS, **NODE_PARAMETER_SPECS}
         self._bridge = ParameterBridge(self, specs, self._apply_parameters)
+        self._parameter_service = BatchParameterService(self)
+        # the checks run in a child process with its own model (check_worker)
+        self._worker = CheckWorker(node_values["robot_description_file"] or None,
+                                   node_values["ee_frame"])
 
         self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_QOS)
         self._funnel_pub = self.create_publisher(Float64MultiArray, "ppc/funnel", FUNNEL_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, STATE_QOS)
+        self._state_sub = self.create_subscription(JointState, "joint_states", self._on_state,
+                                                   STATE_QOS)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
         self.create_timer(STALE_CHECK_PERIOD_S, self._check_stale)
 
@@ -305,12 +229,22 @@ class ControllerNode(Node):
         self._funnel_dim = [MultiArrayDimension(label=diagnostics_layout.LAYOUT_LABEL, size=m,
                                                 stride=m)]
         self._index_cache: dict[tuple[str, ...], np.ndarray] = {}
-        # One answer per state at 1 kHz: the executor and DDS threads on SCHED_FIFO when the
-        # system permits it (as ros2_control_node does), the feasibility worker off it, and a
-        # short GIL switch interval so that the worker never holds the state callback up.
-        self.scheduling = raise_process_priority(None, RT_PRIORITY_IO)
-        lower_thread_priority(self._worker.native_id)
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        self._cmd_msg = Float64MultiArray()  # reused: publish() serialises at once
+        self._cmd_msg.layout.dim = self._cmd_dim
+        self._funnel_msg = Float64MultiArray()
+        self._funnel_msg.layout.dim = self._funnel_dim
+        # The thread that answers the states (this one: the executor spins here) on the
+        # default scheduler, or on SCHED_FIFO alone when realtime_priority asks for it; the
+        # DDS threads are never raised (a DDS thread at realtime priority doing discovery
+        # for a joining process stalled the loop).
+        priority = int(node_values["realtime_priority"])
+        self.scheduling = (raise_thread_priority(threading.get_native_id(), priority)
+                           if priority > 0 else "default scheduling")
+        self._answer_times: deque[tuple[int, int]] = deque()  # (arrival, answer time) [ns]
+        self._checked_delay: float | None = None  # the delay of the running verdict [periods]
+        self._delay_check_wall = 0.0
+        self._strict_wait = False  # a strict live change is waiting for its verdict
+        self._deferred_check: str | None = None  # a check asked for during that wait
         self._pending_goal: np.ndarray | None = None
         self._last_stamp_ns: int | None = None
         self._last_t: float | None = None
@@ -341,6 +275,29 @@ class ControllerNode(Node):
         self._worker.stop()
         super().destroy_node()
 
+    # --- timing -------------------------------------------------------------------------
+    def measured_delay(self) -> float | None:
+        """The p99 of the controller's answer time over the last second [periods]: from the
+        arrival of a state to the publication of its command; None before the rate is known.
+        The transport legs before and after are not visible here (``check_delay`` covers
+        them; the drive's side, ``ppc/sim_status``, measures the whole round trip)."""
+        if self.rate_hz is None or not self._answer_times:
+            return None
+        window = self._answer_times
+        now = time.monotonic_ns()
+        while window and now - window[0][0] > ANSWER_WINDOW_NS:
+            window.popleft()
+        if len(window) < ANSWER_MIN_SAMPLES:  # start-up and goal admission are one-offs
+            return None
+        p99 = float(np.percentile(np.fromiter((a for _, a in window), dtype=float), 99.0))
+        return min(p99 * 1e-9 * self.rate_hz, MAX_CHECK_DELAY)
+
+    def check_delay_periods(self) -> float:
+        """The delay the sampled-data check assumes [periods]: the larger of
+        ``check_delay`` and the measured answer time."""
+        measured = self.measured_delay()
+        return max(self.check_delay, measured if measured is not None else 0.0)
+
     # --- parameters -------------------------------------------------------------------
     def _apply_parameters(self, changes: dict[str, Any]) -> None:
         """Validate the whole set of changes through the core, then take it (or raise)."""
@@ -348,40 +305,74 @@ class ControllerNode(Node):
         node_changes = {k: v for k, v in changes.items() if k in NODE_PARAMETER_SPECS}
         config = ControllerConfig.from_parameters(law_changes, base=self.config,
                                                   joint_count=self.n)
-        timeout = self.state_timeout
-        if "state_timeout" in node_changes:
-            spec = NODE_PARAMETER_SPECS["state_timeout"]
-            timeout = float(node_changes["state_timeout"])
-            if not (spec.minimum <= timeout <= spec.maximum):  # type: ignore[operator]
-                raise ParameterError(
-                    f"state_timeout={timeout} must be in [{spec.minimum}, {spec.maximum}]")
+        for name, value in node_changes.items():  # the node's numbers: their spec's range
+            spec = NODE_PARAMETER_SPECS[name]
+            if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None \
+                    and not (spec.minimum <= float(value) <= spec.maximum):
+                raise ParameterError(f"{name}={value} must be in [{spec.minimum}, {spec.maximum}]")
+        timeout = float(node_changes.get("state_timeout", self.state_timeout))
+        check_delay = float(node_changes.get("check_delay", self.check_delay))
         strict = bool(node_changes.get("strict_feasibility", self.strict_feasibility))
-        affects_verdict = bool(law_changes) or strict != self.strict_feasibility
+        affects_verdict = (bool(law_changes) or strict != self.strict_feasibility
+                           or check_delay != self.check_delay)
         report: FeasibilityReport | None = None
         if strict and affects_verdict:
-            request = self._make_request(config, "parameter change (strict)")
-            if request is not None:
-                try:
-                    report = run_check(self.model, request)
-                except (PpcError, ValueError) as exc:  # an IK or linear-algebra failure
-                    self.get_logger().warning(f"sampled-data check of the new set failed: "
-                                              f"{exc}; taking it unchecked")
-                if report is not None and not report.feasible:
-                    raise ParameterError(f"strict_feasibility: {report.message()}")
+            report = self._strict_check(config, check_delay)
+            if report is not None and not report.feasible:
+                raise ParameterError(f"strict_feasibility: {report.message()}")
         if law_changes:
             self.law.reconfigure(config)  # raises ParameterError: nothing changes
         self.config = config
         self.state_timeout = timeout
+        self.check_delay = check_delay
         self.strict_feasibility = strict
         if not affects_verdict:
             return
         if not strict and self.refusing:
             self._resume("strict_feasibility is now false: commanding with the infeasible set")
         if report is not None:
-            self._check_generation += 1  # a check of the previous set still running is dropped
+            self._checked_delay = report.delay_samples
             self._take_verdict(report, "parameter change")
-        elif law_changes:
+        else:
             self._request_check("parameter change")
+        if self._deferred_check is not None:  # asked for while the strict check ran
+            self._deferred_check = None
+            if report is None or law_changes:
+                self._request_check("goal admitted during a parameter check")
+
+    def _strict_check(self, config: ControllerConfig, check_delay: float
+                      ) -> FeasibilityReport | None:
+        """The verdict on ``config`` before it is taken (strict_feasibility), from the check
+        process; the joint states are answered meanwhile with the current set (taken from
+        the subscription by hand), so the wait costs the loop no period. None before the
+        rate is known, or when the check failed (the set is then taken unchecked)."""
+        delay = max(check_delay, self.measured_delay() or 0.0)
+        request = self._make_request(config, "parameter change (strict)", delay=delay)
+        if request is None:
+            return None
+        self._check_generation = request.generation
+        self._strict_wait = True
+        try:
+            self._worker.submit(request)
+            result = self._worker.wait(request.generation, STRICT_CHECK_TIMEOUT_S,
+                                       self._answer_pending_states)
+        finally:
+            self._strict_wait = False
+        if result is None or result[1] is None:
+            why = result[2] if result is not None else "no verdict (check process)"
+            self.get_logger().warning(f"sampled-data check of the new set failed: {why}; "
+                                      f"taking it unchecked")
+            return None
+        return result[1]
+
+    def _answer_pending_states(self) -> None:
+        """Answer the joint states waiting in the subscription (during a strict check)."""
+        sub = self._state_sub
+        while True:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            self._on_state(taken[0])
 
     # --- goals ----------------------------------------------------------------------------
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -435,17 +426,17 @@ class ControllerNode(Node):
                                   throttle_duration_sec=LOG_THROTTLE_S)
 
     def _on_state(self, msg: JointState) -> None:
+        arrival_ns = time.monotonic_ns()
         arrays = self._state_arrays(msg)
         if arrays is None:
             return
         q, v = arrays
         stamp = msg.header.stamp
         stamp_ns = stamp.sec * NS_PER_S + stamp.nanosec
-        self._last_state_wall = time.monotonic()
+        self._last_state_wall = arrival_ns * 1e-9
         if self.stale:
             self.stale = False
             self.get_logger().info("joint states are back: commanding again")
-        self._poll_check()
         rate = self._rate_estimator.add(stamp_ns)
         if self.refusing:
             self._last_q = q
@@ -486,15 +477,13 @@ class ControllerNode(Node):
         self._last_stamp_ns = stamp_ns
         self._last_t = t
 
-        cmd = Float64MultiArray()
-        cmd.layout.dim = self._cmd_dim
-        cmd.data = out.tau[self._to_command].tolist()
+        cmd = self._cmd_msg
+        cmd.data = array.array("d", out.tau[self._to_command].tobytes())
         self._cmd_pub.publish(cmd)
+        self._answer_times.append((arrival_ns, time.monotonic_ns() - arrival_ns))
 
-        funnel = Float64MultiArray()
-        funnel.layout.dim = self._funnel_dim
-        goal = self.law.goal
-        funnel.data = diagnostics_layout.encode(out, t_goal=self.law.goal_time, goal=goal,
+        funnel = self._funnel_msg
+        funnel.data = diagnostics_layout.encode(out, t_goal=self.law.goal_time, goal=self.law.goal,
                                                 feasible=self.feasible)
         self._funnel_pub.publish(funnel)
         if out.clamped:
@@ -543,7 +532,7 @@ class ControllerNode(Node):
         self.rate_hz = rate
         if previous is None:
             self.get_logger().info(
-                f"state rate {rate:.6g} Hz (median stamp difference of {RATE_WINDOW} states): "
+                f"state rate {rate:.6g} Hz (smallest stamp difference of {RATE_WINDOW} states): "
                 f"running the sampled-data check")
         else:
             self.get_logger().warning(
@@ -551,9 +540,11 @@ class ControllerNode(Node):
                 f"{RATE_TOLERANCE:.0%}): re-running the sampled-data check")
         self._request_check("start-up" if previous is None else "state rate changed")
 
-    def _make_request(self, config: ControllerConfig, reason: str) -> CheckRequest | None:
+    def _make_request(self, config: ControllerConfig, reason: str, *,
+                      delay: float | None = None) -> CheckRequest | None:
         """The check of ``config`` toward the pending goal (from the current position) or the
-        current goal (from where its funnel started); None before the rate is known."""
+        current goal (from where its funnel started), at ``delay`` [periods] (default
+        :meth:`check_delay_periods`); None before the rate is known."""
         if self.rate_hz is None or self._last_q is None or self._last_x is None:
             return None
         if self._pending_goal is not None:
@@ -566,15 +557,21 @@ class ControllerNode(Node):
             return None
         elbow = "up" if self._last_q[2] < 0.0 else "down"  # the URDF's axes: q3 < 0 is elbow up
         return CheckRequest(generation=self._check_generation + 1, config=config,
-                            rate_hz=self.rate_hz, x_goal=np.array(x_goal, dtype=float),
+                            rate_hz=self.rate_hz,
+                            delay=self.check_delay_periods() if delay is None else delay,
+                            x_goal=np.array(x_goal, dtype=float),
                             x_start=np.array(x_start, dtype=float), elbow=elbow, reason=reason)
 
     def _request_check(self, reason: str) -> None:
         """Start a background check of the current set; the verdict is unknown until it ends."""
+        if self._strict_wait:  # a strict check is running: ask again once it has ended
+            self._deferred_check = reason
+            return
         request = self._make_request(self.config, reason)
         if request is None:
             return  # before the rate is known: the start-up check covers it
         self._check_generation = request.generation
+        self._checked_delay = request.delay
         self.feasible = None
         self._worker.submit(request)
 
@@ -615,6 +612,21 @@ class ControllerNode(Node):
                 f"sampled-data check ({reason}): {report.message()}. Running anyway "
                 f"(strict_feasibility=false): the funnel will not hold at this rate")
 
+    def _recheck_if_slower(self) -> None:
+        """Re-check when the measured answer time outgrew the delay of the last verdict by
+        more than DELAY_RECHECK_PERIODS (at most every DELAY_RECHECK_MIN_S)."""
+        checked = self._checked_delay
+        now = time.monotonic()
+        if checked is None or now - self._delay_check_wall < DELAY_RECHECK_MIN_S:
+            return
+        self._delay_check_wall = now
+        delay = self.check_delay_periods()
+        if delay > checked + DELAY_RECHECK_PERIODS:
+            self.get_logger().warning(
+                f"the controller's answer time (p99 over 1 s) is {delay:.2f} periods, more than "
+                f"the {checked:g} the verdict assumed: re-running the sampled-data check")
+            self._request_check("answer time grew")
+
     def _resume(self, why: str) -> None:
         self.refusing = False
         self._readmit = True
@@ -622,6 +634,7 @@ class ControllerNode(Node):
 
     def _check_stale(self) -> None:
         self._poll_check()
+        self._recheck_if_slower()
         if self.stale or self._last_state_wall is None:
             return
         silent = time.monotonic() - self._last_state_wall

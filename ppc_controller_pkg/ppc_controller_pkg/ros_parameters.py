@@ -16,6 +16,14 @@ parameter into that double before rclpy's type check, so the stored value is a d
 the parameter keeps its static type. A params file with ``k_eps: 1`` is handled the same way
 at declaration. NaN and infinity are refused (by the range for scalars, by the core for all).
 
+One request, one set. rclpy's ``~/set_parameters`` service (what ``ros2 param set`` and
+``ros2 param load`` call) applies the parameters of a request one at a time, each validated
+against the others' current values, so a file that switches T1 to T2 (``transformation``,
+``M`` and ``beta`` together) is refused at its first line. :class:`BatchParameterService`
+answers that service by trying the whole request as one atomic set first; only when that
+set is refused does it fall back to rclpy's one-at-a-time semantics (each parameter taken or
+refused with its own reason), so a request with one bad value still sets the good ones.
+
 Live changes. :class:`ParameterBridge` registers an on-set callback that hands the whole
 set of changes to a node-supplied ``apply(changes)`` function; that function validates
 through the core (e.g. ``ControllerConfig.from_parameters(changes, base=current)``) and
@@ -37,8 +45,10 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_service import ParameterService
 
 from .core.controller_config import ParameterSpec
 
@@ -150,6 +160,26 @@ def is_finite_number(value: Any) -> bool:
             and math.isfinite(float(value)))
 
 
+class BatchParameterService(ParameterService):
+    """The node's parameter services, with ``~/set_parameters`` taking a request as one set.
+
+    Create the node with ``start_parameter_services=False`` and then this service on it.
+    """
+
+    def _set_parameters_callback(self, request: Any, response: Any) -> Any:
+        node = self._get_node()
+        params = [Parameter.from_parameter_msg(p) for p in request.parameters]
+        if len(params) > 1:
+            try:
+                result = node.set_parameters_atomically(params)
+            except ParameterNotDeclaredException:
+                result = SetParametersResult(successful=False)
+            if result.successful:
+                response.results = [SetParametersResult(successful=True) for _ in params]
+                return response
+        return super()._set_parameters_callback(request, response)
+
+
 class ParameterBridge:
     """Connects a node's parameter services to the core validation.
 
@@ -173,7 +203,11 @@ class ParameterBridge:
         return [coerce_parameter(p, self._specs.get(p.name)) for p in params]
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
-        changes = changes_of(params)
+        changes = {name: value for name, value in changes_of(params).items()
+                   if not self._node.has_parameter(name)
+                   or plain_value(self._node.get_parameter(name)) != value}
+        if not changes:  # every value equals the current one: nothing to check or log
+            return SetParametersResult(successful=True)
         for name, value in changes.items():
             spec = self._specs.get(name)
             if spec is not None and spec.kind == "double" and not is_finite_number(value):
@@ -191,6 +225,6 @@ class ParameterBridge:
 
 
 __all__ = [
-    "ParameterBridge", "ParameterType", "changes_of", "coerce_parameter", "declare_from_specs",
-    "descriptor_for", "plain_value",
+    "BatchParameterService", "ParameterBridge", "ParameterType", "changes_of",
+    "coerce_parameter", "declare_from_specs", "descriptor_for", "plain_value",
 ]

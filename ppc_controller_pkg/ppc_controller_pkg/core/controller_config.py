@@ -104,6 +104,17 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("strict_feasibility", False, "bool",
                   "Refuse a parameter set that the sampled-data check finds unable to hold its "
                   "funnel at the state rate (default: accept it with a warning)."),
+    ParameterSpec("check_delay", 1.0, "double",
+                  "Command delay [periods] the sampled-data check assumes at least: 1 is what a "
+                  "drive that applies each command on arrival sees after one round trip. The "
+                  "check uses the larger of this and the answer time the controller measures; "
+                  "0 is right only for lockstep, and too small a value hides a funnel that "
+                  "the live loop cannot hold.", 0.0, 10.0),
+    ParameterSpec("realtime_priority", 0, "integer",
+                  "0 keeps the node on the default scheduler (right for an ordinary Linux "
+                  "machine); 1-98 asks SCHED_FIFO at that priority for the thread that answers "
+                  "the joint states (a PREEMPT_RT machine with rtprio permission). Too high "
+                  "starves the DDS threads that deliver the states.", 0, 98, read_only=True),
 )
 """Parameters of the controller node that are not part of the control law's configuration."""
 

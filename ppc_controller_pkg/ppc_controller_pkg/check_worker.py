@@ -1,0 +1,184 @@
+"""The sampled-data check in a separate process, so that it never holds the control loop.
+
+A check (:func:`run_check`) takes 30-100 ms of numpy and Pinocchio. Run in a thread of the
+controller it competes with the state callback for the GIL and delays control periods; run
+here, in a child process started with ``spawn`` (a fresh interpreter: nothing of the parent's
+DDS threads is inherited) and at a lower CPU priority (``nice`` +10), it costs the loop only
+the pickling of a request and a poll.
+
+Protocol: :meth:`CheckWorker.submit` sends a :class:`CheckRequest`; the child answers each
+with ``(generation, report or None, error text)``; :meth:`CheckWorker.take` returns the
+answer without blocking. The child works through requests in order, so a caller that
+submits while a check runs gets both verdicts and drops the outdated one by its
+generation. A child that died is started again at the next request (and said so once).
+Nothing here imports ROS.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .core.controller_config import ControllerConfig
+from .core.robot_model import RobotModel
+from .core.sampled_feasibility import FeasibilityReport, assess
+
+WORKER_NICE = 10  # the child's nice increment: it yields the CPU to the control loop
+STOP_TIMEOUT_S = 2.0  # stop() waits this long for the child, then terminates it [s]
+
+CheckResult = tuple["CheckRequest", FeasibilityReport | None, str]
+
+
+@dataclass(frozen=True)
+class CheckRequest:
+    """One sampled-data check: the set, the rate [Hz], the delay [periods], X_d and the
+    funnel's start X(0) [m], the elbow branch of the current joint position."""
+
+    generation: int
+    config: ControllerConfig
+    rate_hz: float
+    delay: float
+    x_goal: np.ndarray
+    x_start: np.ndarray
+    elbow: str  # "up" or "down"
+    reason: str
+
+
+def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
+    """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
+
+    Raises:
+        PpcError: a goal the IK cannot reach on that branch, a rate or delay out of range.
+    """
+    q_goal = model.inverse_kinematics(request.x_goal, elbow=request.elbow)
+    kwargs: dict[str, Any] = dict(rate_hz=request.rate_hz, x_goal=request.x_goal, q_goal=q_goal,
+                                  x_start=request.x_start, delay_samples=request.delay)
+    report = assess(request.config, model, with_fixes=False, **kwargs)
+    if not report.feasible:
+        report = assess(request.config, model, with_fixes=True, **kwargs)
+    return report
+
+
+def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
+    """The child's loop: one answer per request until None or the pipe closes."""
+    try:
+        os.nice(WORKER_NICE)
+    except OSError:
+        pass
+    model = RobotModel(urdf_path, ee_frame=ee_frame)
+    while True:
+        try:
+            request = conn.recv()
+        except (EOFError, OSError, KeyboardInterrupt):
+            return
+        if request is None:
+            return
+        try:
+            result: CheckResult = (request, run_check(model, request), "")
+        except Exception as exc:  # noqa: BLE001 - reported by the node, the child lives on
+            result = (request, None, f"{type(exc).__name__}: {exc}")
+        try:
+            conn.send(result)
+        except (OSError, ValueError):
+            return
+
+
+class CheckWorker:
+    """The child process that runs the checks, with its own ``RobotModel``.
+
+    Args:
+        urdf_path: the URDF of the arm (None: the shipped one).
+        ee_frame: the end-effector frame.
+    """
+
+    def __init__(self, urdf_path: str | Path | None, ee_frame: str):
+        self._args = (str(urdf_path) if urdf_path else None, ee_frame)
+        self._ctx = multiprocessing.get_context("spawn")
+        self._conn: Connection | None = None
+        self._process: Any = None
+        self._stash: deque[CheckResult] = deque()  # answers that arrived during wait()
+        self.restarts = 0
+        self._start()
+
+    def _start(self) -> None:
+        parent, child = self._ctx.Pipe()
+        process = self._ctx.Process(target=_serve, args=(child, *self._args),
+                                    name="ppc_feasibility", daemon=True)
+        process.start()
+        child.close()
+        self._conn, self._process = parent, process
+
+    @property
+    def alive(self) -> bool:
+        """The child runs."""
+        return self._process is not None and self._process.is_alive()
+
+    def submit(self, request: CheckRequest) -> None:
+        """Queue ``request``; a dead child is started again first."""
+        if not self.alive:
+            self.restarts += 1
+            self._start()
+        assert self._conn is not None
+        self._conn.send(request)
+
+    def take(self) -> CheckResult | None:
+        """The next finished answer, or None at once when there is none."""
+        if self._stash:
+            return self._stash.popleft()
+        conn = self._conn
+        if conn is None:
+            return None
+        try:
+            if not conn.poll():
+                return None
+            result: CheckResult = conn.recv()
+        except (EOFError, OSError):
+            return None
+        return result
+
+    def wait(self, generation: int, timeout: float, idle: Callable[[], None]) -> CheckResult | None:
+        """Block until the answer of ``generation`` arrives, calling ``idle()`` about every
+        0.5 ms meanwhile; other answers are kept for :meth:`take`. None after ``timeout``
+        [s] or if the child died."""
+        deadline = time.monotonic() + timeout
+        conn = self._conn
+        while conn is not None and time.monotonic() < deadline:
+            try:
+                ready = conn.poll(0.0005)
+                if ready:
+                    result: CheckResult = conn.recv()
+                    if result[0].generation == generation:
+                        return result
+                    self._stash.append(result)
+                    continue
+            except (EOFError, OSError):
+                return None
+            if not self.alive:
+                return None
+            idle()
+        return None
+
+    def stop(self, timeout: float = STOP_TIMEOUT_S) -> None:
+        """Ask the child to end, wait for it, terminate it if it does not."""
+        conn, process = self._conn, self._process
+        self._conn = None
+        if conn is not None:
+            try:
+                conn.send(None)
+            except (OSError, ValueError):
+                pass
+            conn.close()
+        if process is not None:
+            process.join(timeout)
+            if process.is_alive():
+                process.terminate()
+                process.join(timeout)
