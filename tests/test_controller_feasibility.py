@@ -170,7 +170,7 @@ def test_default_runs_infeasible_set_with_warning(feas_env) -> None:
     ctrl.wait_for_output(r"state rate 1000 Hz", timeout=VERDICT_TIMEOUT_S)
     m = ctrl.wait_for_output(
         r"WARN.*sampled-data check \([^)]*\): T1 rho_inf=0\.0001 m, k_eps=0\.8 at 1000 Hz, "
-        r"delay 0: INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*Running anyway "
+        r"delay 1: INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*Running anyway "
         r"\(strict_feasibility=false\)", timeout=VERDICT_TIMEOUT_S)
     print(m.group(0))
     sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is False,
@@ -187,8 +187,8 @@ def test_1khz_preset_is_feasible(feas_env) -> None:
     env, ctrl, sim = _start(feas_env, PRESET)
     _assert_first_command_fast(sim)
     ctrl.wait_for_output(
-        r"INFO.*sampled-data check \([^)]*\): T1 rho_inf=0\.01 m, k_eps=0\.8 at 1000 Hz, "
-        r"delay 0: feasible, holds down to rho=", timeout=VERDICT_TIMEOUT_S)
+        r"INFO.*sampled-data check \([^)]*\): T1 rho_inf=0\.01 m, k_eps=0\.14 at 1000 Hz, "
+        r"delay 1: feasible, holds down to rho=", timeout=VERDICT_TIMEOUT_S)
     sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is True,
                         timeout=VERDICT_TIMEOUT_S, what="a diagnostics sample with feasible = 1")
     assert "INFEASIBLE" not in ctrl.output()
@@ -216,9 +216,10 @@ def test_strict_refuses_paper_set_at_startup(feas_env) -> None:
         f"a state published after the refusal (from t={mark * 1e-3:.3f} s) was answered "
         f"(t={latest:.3f} s)")
     assert ctrl.alive()
-    # a feasible set (ros2 param set /ppc_controller rho_inf 0.01) ends the refusal
+    # a feasible set ends the refusal (ros2 param set /ppc_controller rho_inf 0.03: one period
+    # late, the check's fix is rho_inf >= 0.0202 m)
     mark_out = len(ctrl.output())
-    (res,) = env.probe.set_parameters("ppc_controller", {"rho_inf": 0.01})
+    (res,) = env.probe.set_parameters("ppc_controller", {"rho_inf": 0.03})
     assert res.successful, res.reason
     ctrl.wait_for_output(r"commanding again", timeout=30, start=mark_out)
     ctrl.wait_for_output(r"re-admitting the current goal", timeout=30, start=mark_out)
@@ -230,8 +231,8 @@ def test_strict_refuses_paper_set_at_startup(feas_env) -> None:
                               start=answered)
     after = diagnostics_layout.decode(msg.data)
     assert after.t_goal > latest, "the funnel restarts when the controller commands again"
-    assert math.isclose(after.rho, 0.01 + 0.19 * math.exp(-2.0 * (after.t - after.t_goal)),
-                        rel_tol=1e-9), "the new rho_inf = 0.01 is in use"
+    assert math.isclose(after.rho, 0.03 + 0.17 * math.exp(-2.0 * (after.t - after.t_goal)),
+                        rel_tol=1e-9), "the new rho_inf = 0.03 is in use"
 
 
 def test_strict_refuses_live_rho_inf_change(feas_env) -> None:
@@ -244,7 +245,7 @@ def test_strict_refuses_live_rho_inf_change(feas_env) -> None:
     (res,) = env.probe.set_parameters("ppc_controller", {"rho_inf": 1e-4})
     assert not res.successful
     print(res.reason)
-    assert res.reason.startswith("strict_feasibility: T1 rho_inf=0.0001 m, k_eps=0.8 at 1000 Hz")
+    assert res.reason.startswith("strict_feasibility: T1 rho_inf=0.0001 m, k_eps=0.14 at 1000 Hz")
     assert "INFEASIBLE" in res.reason and "fix: rho_inf >=" in res.reason, res.reason
     assert env.probe.get_parameters("ppc_controller", ["rho_inf"])["rho_inf"] == ("double", 0.01)
     # nothing changed: it keeps commanding with the feasible set
