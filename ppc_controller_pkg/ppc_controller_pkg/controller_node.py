@@ -134,8 +134,7 @@ from .realtime_scheduling import raise_thread_priority
 from .ros_parameters import BatchParameterService, ParameterBridge, declare_from_specs
 
 NODE_NAME = "ppc_controller"
-# Keep-last 1: after a stall the controller answers the freshest state, not a backlog.
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

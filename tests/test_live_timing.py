@@ -1,0 +1,200 @@
+"""The realtime loop when timing is not perfect: real node processes over DDS, 1 kHz.
+
+The sim applies each command on arrival (the default ``actuation``), so every run here has
+the loop's real latency. What is shown, for the shipped ``_1khz`` presets:
+
+* each preset holds its funnel at every sample for 10 s after the paper's goal;
+* five short-lived subscriber processes joining and leaving ``/joint_states`` one after
+  another (what ``ros2 topic echo --once`` does) stall neither node: the funnel holds and no
+  command is more than one period late (``max_consecutive_misses`` <= 1 in
+  ``ppc/sim_status``);
+* 20 live ``k_eps`` changes between two feasible values keep the funnel;
+* one ``set_parameters`` request with a whole T2 section (what ``ros2 param load`` sends)
+  switches a running T1 controller to T2, and the funnel holds.
+
+Assertions are on behaviour (funnel, answers); waits are bounded and generous.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+import ros_processes
+from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.params_file import load_params_file
+from ppc_sim_pkg.core.scenario import load_scenario
+from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS
+from ros_processes import CONFIG, LATCHED, RosEnv
+from std_msgs.msg import Float64MultiArray
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+ros_env = ros_processes.ros_env
+SLICES = diagnostics_layout.field_slices()
+STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}
+PRESETS = ("paper_t1_1khz.yaml", "paper_t2_1khz.yaml")
+# What `ros2 topic echo --once /joint_states` does, as a separate process.
+ECHO_ONCE = """
+import sys, rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+rclpy.init()
+node = rclpy.create_node("echo_once")
+got = []
+node.create_subscription(JointState, "/joint_states", got.append,
+                         QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+while rclpy.ok() and not got:
+    rclpy.spin_once(node, timeout_sec=0.1)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def goal_msg(goal: tuple[float, ...]) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = "base_link"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+class Run:
+    """A realtime run of one preset: controller with the goal pending, then the sim."""
+
+    def __init__(self, env: RosEnv, preset: str):
+        self.yaml = str(CONFIG / preset)
+        self.scenario = load_scenario(self.yaml)
+        self.env = env
+        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+        self.status = env.probe.subscribe(Float64MultiArray, "/ppc/sim_status")
+        self.ctrl = env.start("controller_node", params_file=self.yaml)
+        pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
+        env.probe.wait_for_subscribers(pub, timeout=60)
+        pub.publish(goal_msg(self.scenario.goal_position))
+        self.ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
+        self.sim = env.start("sim_node", params_file=self.yaml,
+                             params={"mode": "realtime", "wait_for_subscribers": 1})
+        self.sim.wait_for_output(r"realtime clock started", timeout=60)
+
+    def until(self, t: float, timeout: float = 120.0) -> None:
+        """Wait for the controller's diagnostics to reach simulated time ``t`` [s]."""
+        self.funnel.wait_for(lambda m: m.data[0] >= t, timeout=timeout,
+                             what=f"funnel diagnostics up to t={t} s")
+
+    def rows(self) -> np.ndarray:
+        return np.array([m.data for m in self.funnel.snapshot()])
+
+    def assert_funnel_held(self, what: str) -> np.ndarray:
+        rows = self.rows()
+        err = rows[:, SLICES["error"]]
+        inside = (err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])
+        bad = ~inside.all(axis=1)
+        assert not bad.any(), (
+            f"{what}: {np.count_nonzero(bad)} samples left the funnel, the first at "
+            f"t={rows[bad, 0][0]:.3f} s")
+        # the controller counts every sample it computed, also any the probe did not receive
+        assert rows[-1, SLICES["violation_count"]][0] == 0, f"{what}: violations counted"
+        return rows
+
+    def last_status(self) -> dict[str, float]:
+        msg = self.status.wait_for(lambda m: True, timeout=10)
+        msg = self.status.last() or msg
+        return {name: msg.data[i] for name, i in STATUS.items()}
+
+    def summary(self) -> str:
+        s = self.last_status()
+        return (f"sim t={s['t']:.2f} s, misses {s['deadline_misses']:.0f}/{s['steps']:.0f}, "
+                f"longest run of misses {s['max_consecutive_misses']:.0f}, latency p50/p99/max "
+                f"{s['latency_p50'] * 1e3:.3f}/{s['latency_p99'] * 1e3:.3f}/"
+                f"{s['latency_max'] * 1e3:.3f} ms")
+
+    def assert_alive(self) -> None:
+        assert self.sim.alive() and self.ctrl.alive()
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_preset_holds_its_funnel_on_arrival_for_10_s(ros_env: RosEnv, preset: str) -> None:
+    """The paper's goal and disturbance, realtime, commands applied on arrival: every sample
+    of the 10 s inside the funnel."""
+    run = Run(ros_env, preset)
+    run.until(10.0)
+    rows = run.assert_funnel_held(preset)
+    assert rows[0, 0] < 0.5, f"diagnostics from t={rows[0, 0]} s only"
+    print(f"{preset}: end |e| {np.max(np.abs(rows[-1, SLICES['error']])):.3e} m; {run.summary()}")
+    run.assert_alive()
+
+
+def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None:
+    """Five `ros2 topic echo --once`-like processes, one after another, during a run: the
+    funnel holds and no command is more than one period late."""
+    run = Run(ros_env, "paper_t2_1khz.yaml")
+    run.until(1.0)
+    env_vars = dict(os.environ, ROS_DOMAIN_ID=str(ros_env.domain_id),
+                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    for k in range(5):
+        client = subprocess.Popen([sys.executable, "-c", ECHO_ONCE], env=env_vars,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            _, err = client.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            client.kill()
+            client.communicate()
+            raise AssertionError(f"client {k} got no joint state within 60 s") from None
+        assert client.returncode == 0, err.decode()[-2000:]
+        time.sleep(0.5)
+    t_end = run.rows()[-1, 0] + 1.0
+    run.until(t_end)
+    run.assert_funnel_held("five clients")
+    status = run.last_status()
+    print(f"five clients: {run.summary()}")
+    assert status["max_consecutive_misses"] <= 1, (
+        f"a command arrived {status['max_consecutive_misses']:.0f} periods late ({run.summary()})")
+    run.assert_alive()
+
+
+def test_twenty_live_k_eps_changes_keep_the_funnel(ros_env: RosEnv) -> None:
+    """`ros2 param set /ppc_controller k_eps` 20 times between 0.14 and 0.1 (both feasible one
+    period late) during a run: every change taken, the funnel held."""
+    run = Run(ros_env, "paper_t1_1khz.yaml")
+    run.until(0.5)
+    for k in range(20):
+        value = 0.1 if k % 2 == 0 else 0.14
+        (res,) = ros_env.probe.set_parameters("ppc_controller", {"k_eps": value})
+        assert res.successful, res.reason
+        time.sleep(0.1)
+    got = ros_env.probe.get_parameters("ppc_controller", ["k_eps"])
+    assert got["k_eps"] == ("double", 0.14)
+    run.until(run.rows()[-1, 0] + 1.0)
+    run.assert_funnel_held("20 k_eps changes")
+    print(f"k_eps changes: {run.summary()}")
+    run.assert_alive()
+
+
+def _section(preset: str) -> dict[str, Any]:
+    return dict(load_params_file(CONFIG / preset)["ppc_controller"])
+
+
+def test_one_request_switches_t1_to_t2(ros_env: RosEnv) -> None:
+    """`ros2 param load /ppc_controller config/paper_t2_1khz.yaml` on a T1 run: one
+    set_parameters request with every parameter of the file; one at a time it cannot be
+    taken (beta > 0 is refused under T1), as one set it is."""
+    run = Run(ros_env, "paper_t1_1khz.yaml")
+    run.until(1.0)
+    section = _section("paper_t2_1khz.yaml")
+    results = ros_env.probe.set_parameters("ppc_controller", section)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    got = ros_env.probe.get_parameters("ppc_controller", list(section))
+    assert got["transformation"] == ("string", "T2")
+    assert got["beta"][1] == pytest.approx(float(section["beta"]))
+    run.ctrl.wait_for_output(r"parameters changed: .*'transformation': 'T2'", timeout=30)
+    run.until(run.rows()[-1, 0] + 2.0)
+    run.assert_funnel_held("T1 -> T2")
+    print(f"T1 -> T2: {run.summary()}")
+    run.assert_alive()
