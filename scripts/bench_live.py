@@ -1,245 +1,545 @@
 #!/usr/bin/env python3
-"""Benchmark of the live loop (a script, not a test): real node processes over DDS.
+"""Benchmark of the live loop (a script, not a test): the node processes beside a bare rclpy echo.
 
-Realtime at 1 kHz (config/paper_t2_1khz.yaml, 10 s): state-to-command round trip
-(p50/p99/max, seen by a probe that receives both topics, so it includes the probe's own
-delivery delay), joint-state period jitter (p1/p99 of the probe's receive intervals), the
-joint-state rate against the wall clock (stamps advanced per wall second), CPU share of each
-node process (/proc/<pid>/stat utime+stime over the run), deadline misses (ppc/sim_status),
-the scheduling each node runs with. Then lockstep on the same 10 s scenario: real-time factor
-and whether any step was missed (every 1 ms stamp answered exactly once). Prints a table with
-the targets and the load average (1 min) before and after each phase: the machine may be
-shared, and the targets are for a quiet one.
+Each ``--tree`` (a checkout of this repository, default the one holding this script; repeat
+it for before/after) runs its own sources: ``python -m ppc_controller_pkg.controller_node``
+and ``python -m ppc_sim_pkg.sim_node`` with ``<tree>/ppc_controller_pkg:<tree>/ppc_sim_pkg``
+first on PYTHONPATH and the tree's ``--params`` file; the module files they resolve to are
+checked to lie in the tree and printed. Then, in the same run, the bare echo of
+``scripts/bench_echo.py``: a drive and an echo, two rclpy processes with the nodes' QoS,
+the floor of Python + rclpy + DDS on this machine. Each system goes through:
 
-Round trip and period are given twice: "nodes"/"sim" from the DDS source timestamps (the
-publisher's wall clock at each publication: the loop itself), "probe" from the probe's
-receive times (what a subscriber on the machine sees; on a loaded machine the probe, a
-Python process at normal priority, adds its own delays). The rate is the ticks the stamps
-advanced per second of source time.
+1. Realtime, quiet (``--duration`` s after ``--settle`` s): CPU of each process [% of one
+   core] (/proc/<pid>/stat utime + stime); round trip p50/p99/max (a command's DDS source
+   timestamp minus that of the last state published before it); the longest answer wait
+   (a state to the first command after it); state period p99/max (source timestamps);
+   deadline misses (``ppc/sim_status``: layout by ``layout.dim[0].label``, fields by
+   name); whether the funnel held (``violation_count`` of ``ppc/funnel``, nodes only).
+2. Realtime, right after, ``--clients`` clients join, one every ``--client-period`` s,
+   each doing what ``ros2 topic echo --once /joint_states`` does: the longest state gap
+   and answer wait in a window around each client's start (start to its first message +
+   0.5 s) and exit (that message to exit + 0.5 s); the deadline misses of the phase. A
+   stall is anything more than one period late (a gap or a wait over two periods).
+3. Lockstep (fresh processes, ``--lockstep-duration`` s simulated): the real-time factor
+   from the source timestamps of the first and the last step's states; every stamp
+   answered by exactly one command.
 
-The sim raises its own threads to SCHED_FIFO in realtime mode. By default the bench does
-the same (SCHED_FIFO 20) for a controller that runs SCHED_OTHER, as ``chrt -f 20`` in a
-launch prefix would; ``--controller-rt off`` measures the controller as started. The probe
-stays at normal priority: three Python processes at SCHED_FIFO exceed the kernel's realtime
-budget (95 % of each CPU) and get throttled for ~50 ms (measured: "RT throttling
-activated" in dmesg, a 50 ms stall of the sim's tick).
+This process is the probe: it takes the messages raw with their source timestamps and
+sequence numbers, so its own delays do not enter the numbers and the messages it lost are
+counted. The 1-minute load average is printed before and after each phase (the targets are
+for a quiet machine). One ROS_DOMAIN_ID per run (``--domain``), discovery on the host.
 
-    .venv/bin/python scripts/bench_live.py [--duration 10] [--domain 58]
-                                           [--controller-rt auto|off]
+    git worktree add /tmp/before <commit>
+    .venv/bin/python scripts/bench_live.py --tree /tmp/before --tree . [--duration 20]
+                                           [--domain 80] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import json
 import os
+import re
+import signal
+import struct
+import subprocess
 import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import bench_echo
 import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.realtime_scheduling import process_thread_ids
+from ppc_sim_pkg.core.scenario import load_scenario
+from rclpy.context import Context
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from ppc_controller_pkg.realtime_scheduling import (  # noqa: E402
-    RT_PRIORITY_IO,
-    process_thread_ids,
-    raise_process_priority,
-)
-from ppc_sim_pkg.core.scenario import load_scenario  # noqa: E402
-from ros_processes import CONFIG, LATCHED, RELIABLE, NodeProcess, Probe, wait_until  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-
+SCRIPTS = Path(__file__).resolve().parent
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,  # 20 s at 1 kHz
+                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+V1 = ("t", "steps", "deadline_misses", "watchdog_active", "rejected_commands", "saturated")
+LAYOUTS = {  # label -> field names; a tree's own sim_node.py and diagnostics_layout.py are added
+    "ppc_sim_status_v1": V1,
+    "ppc_sim_status_v2": (*V1, "latency_p50", "latency_p99", "latency_max", "max_consecutive_misses"),
+    bench_echo.STATUS_LABEL: bench_echo.STATUS_FIELDS,
+}
+WINDOW_TAIL_NS = 500_000_000  # a client's windows reach this far past its message / exit [ns]
 
 
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+def literal_constants(path: Path, *names: str) -> list[Any] | None:
+    """Module-level literal constants of a source file (read, not imported); None if absent."""
+    try:
+        body = ast.parse(path.read_text()).body
+    except (OSError, SyntaxError):
+        return None
+    found = {t.id: n.value for n in body if isinstance(n, ast.Assign | ast.AnnAssign) and n.value
+             for t in (n.targets if isinstance(n, ast.Assign) else [n.target]) if isinstance(t, ast.Name)}
+    try:
+        return [ast.literal_eval(found[name]) for name in names]
+    except (KeyError, ValueError):
+        return None
 
 
-POLICY_NAMES = {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR", os.SCHED_OTHER: "SCHED_OTHER"}
+def funnel_names(fields: tuple[tuple[str, int], ...], m: int = 3) -> tuple[str, ...]:
+    return tuple(n for name, axes in fields for n in ([f"{name}{i}" for i in range(m)] if axes else [name]))
 
 
-def scheduling(pid: int) -> str:
-    """The policies of the threads of ``pid``, e.g. ``SCHED_FIFO 20, SCHED_FIFO 30``."""
-    got = set()
-    for tid in process_thread_ids(pid):
-        try:
-            got.add(f"{POLICY_NAMES.get(os.sched_getscheduler(tid), '?')} "
-                    f"{os.sched_getparam(tid).sched_priority}")
-        except OSError:
-            pass
-    return ", ".join(sorted(got))
+def tree_layouts(tree: Path) -> dict[str, tuple[str, ...]]:
+    """Status and funnel layouts by label: the known ones, then the tree's own."""
+    layouts = {**LAYOUTS, diagnostics_layout.LAYOUT_LABEL: funnel_names(diagnostics_layout.FIELDS)}
+    sim = literal_constants(tree / "ppc_sim_pkg/ppc_sim_pkg/sim_node.py",
+                            "SIM_STATUS_LABEL", "SIM_STATUS_FIELDS")
+    funnel = literal_constants(tree / "ppc_controller_pkg/ppc_controller_pkg/core/diagnostics_layout.py",
+                               "LAYOUT_LABEL", "FIELDS")
+    layouts.update([(sim[0], tuple(sim[1]))] if sim else [])
+    layouts.update([(funnel[0], funnel_names(funnel[1]))] if funnel else [])
+    return layouts
 
 
-class SourceTimes:
-    """Per message of one topic: the DDS source timestamp [ns] (the publisher's wall clock at
-    publication), the header stamp [ns] (0 without a header) and the probe's receive time
-    [ns, time.monotonic_ns]."""
+def decode(raw: bytes, layouts: dict[str, tuple[str, ...]]) -> dict[str, float] | None:
+    """A serialized Float64MultiArray as {field: value} by its label; None if unknown."""
+    msg = deserialize_message(raw, Float64MultiArray)
+    fields = layouts.get(msg.layout.dim[0].label if msg.layout.dim else "", ())
+    return dict(zip(fields, msg.data, strict=True)) if fields and len(fields) == len(msg.data) else None
 
-    def __init__(self) -> None:
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.02)
+
+
+class Probe:
+    """A node in its own context whose thread takes the messages raw (no executor): per message
+    the DDS source timestamp [ns], the header stamp [ns] (states) and the writer's sequence
+    number; the serialized status and funnel messages."""
+
+    TOPICS = {"states": ("/joint_states", JointState), "commands": ("/torque_command", Float64MultiArray),
+              "status": ("/ppc/sim_status", Float64MultiArray), "funnel": ("/ppc/funnel", Float64MultiArray)}
+
+    def __init__(self, domain: int):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("bench_probe", context=self.context)
         self.lock = threading.Lock()
-        self.rows: list[tuple[int, int, int]] = []
+        self.rows: dict[str, list[tuple[int, int, int]]] = {key: [] for key in self.TOPICS}
+        self.raw: dict[str, list[bytes]] = {"status": [], "funnel": []}
+        self.subs = {key: self.node.create_subscription(t, topic, lambda _m: None, PROBE_QOS)
+                     for key, (topic, t) in self.TOPICS.items()}
+        self._running = True
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+        self._thread.start()
 
-    def callback(self, msg, info: dict) -> None:
-        now = time.monotonic_ns()
-        header = getattr(msg, "header", None)
-        stamp = header.stamp.sec * 10**9 + header.stamp.nanosec if header is not None else 0
+    def _poll(self) -> None:
+        while self._running:
+            for key, sub in self.subs.items():
+                while (got := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    raw, info = got
+                    stamp = 0
+                    if key == "states":  # CDR: 4 bytes of encapsulation, then stamp sec, nanosec
+                        sec, nsec = struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4)
+                        stamp = sec * 1_000_000_000 + nsec
+                    with self.lock:
+                        self.rows[key].append((info["source_timestamp"], stamp,
+                                               info["publication_sequence_number"]))
+                        if key in self.raw:
+                            self.raw[key].append(raw)
+            time.sleep(0.005)
+
+    def newest(self, key: str) -> tuple[int, int]:
+        """(source timestamp, stamp) of the last message of ``key``; (-1, -1) before any."""
+        rows = self.rows[key]
+        return rows[-1][:2] if rows else (-1, -1)
+
+    def array(self, key: str) -> np.ndarray:
         with self.lock:
-            self.rows.append((int(info["source_timestamp"]), stamp, now))
+            return np.array(self.rows[key], dtype=np.int64).reshape(-1, 3)
 
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def array(self, start: int = 0) -> np.ndarray:
+    def at(self, key: str, t_ns: int, layouts: dict[str, tuple[str, ...]]) -> dict[str, float] | None:
+        """The last status or funnel message published at or before ``t_ns``, by field."""
         with self.lock:
-            return np.array(self.rows[start:], dtype=np.int64).reshape(-1, 3)
+            i = int(np.searchsorted([r[0] for r in self.rows[key]], t_ns, side="right")) - 1
+            return decode(self.raw[key][i], layouts) if i >= 0 else None
+
+    def goal(self, position: tuple[float, ...], frame: str = "base_link") -> None:
+        pub = self.node.create_publisher(PoseStamped, "/goal_pose", LATCHED)
+        wait_until(lambda: pub.get_subscription_count() > 0, 30, "the goal subscription")
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
+        msg.pose.orientation.w = 1.0
+        pub.publish(msg)
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=5)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
 
-def load1() -> str:
-    return f"{os.getloadavg()[0]:.2f}"
+class Proc:
+    """A process with its output in a log file; stop() sends SIGINT, then SIGKILL after 10 s."""
+
+    def __init__(self, name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path):
+        self.name, self.log = name, log
+        with open(log, "wb") as out:
+            self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd)
+
+    def check(self) -> None:
+        if self.proc.poll() is not None:
+            raise RuntimeError(f"{self.name} exited ({self.proc.returncode}), see {self.log}")
+
+    def wait_for_output(self, pattern: str, timeout: float) -> None:
+        wait_until(lambda: self.check() or bool(re.search(pattern, self.log.read_text(errors="replace"))),
+                   timeout, f"{pattern!r} from {self.name} ({self.log})")
+
+    def cpu_s(self) -> float:
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+
+    def scheduling(self) -> str:
+        """The policies of the process's threads, e.g. ``FIFO 20+OTHER 0``."""
+        names, got = {os.SCHED_FIFO: "FIFO", os.SCHED_RR: "RR", os.SCHED_OTHER: "OTHER"}, set()
+        for tid in process_thread_ids(self.proc.pid):
+            try:
+                policy = names.get(os.sched_getscheduler(tid), "?")
+                got.add(f"{policy} {os.sched_getparam(tid).sched_priority}")
+            except OSError:
+                pass
+        return "+".join(sorted(got))
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
 
 
-def goal_msg(goal) -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.frame_id = "base_link"
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
-    msg.pose.orientation.w = 1.0
-    return msg
+class System:
+    """How to start one system (``tree`` None: the bare echo): its state publisher and answerer."""
+
+    def __init__(self, tree: Path | None, params: str, env: dict[str, str], logs: Path):
+        self.tree, self.env, self.logs = tree, dict(env), logs
+        self.yaml = Path(params) if Path(params).is_absolute() else (tree or SCRIPTS.parent) / params
+        self.scenario = load_scenario(str(self.yaml))
+        self.period_ns = self.scenario.sim.period_ns
+        if tree is None:
+            self.label, self.layouts, self.cwd, self.roles = "bare echo", LAYOUTS, SCRIPTS, ("drive", "echo")
+            self.origins = [str(SCRIPTS / "bench_echo.py")]
+            return
+        described = subprocess.run(["git", "-C", str(tree), "describe", "--always", "--dirty"],
+                                   capture_output=True, text=True, timeout=30).stdout.strip()
+        self.label, self.layouts, self.cwd = f"{tree.name} {described}", tree_layouts(tree), tree
+        self.roles = ("sim", "controller")
+        self.env["PYTHONPATH"] = ":".join([f"{tree}/ppc_controller_pkg", f"{tree}/ppc_sim_pkg"]
+                                          + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        code = ("import importlib.util as u\nfor m in ('ppc_controller_pkg.controller_node', "
+                "'ppc_sim_pkg.sim_node'): print(u.find_spec(m).origin)")
+        self.origins = subprocess.run([sys.executable, "-c", code], env=self.env, cwd=tree,
+                                      capture_output=True, text=True, timeout=60).stdout.split()
+        if len(self.origins) != 2 or not all(Path(o).resolve().is_relative_to(tree) for o in self.origins):
+            raise RuntimeError(f"{tree}: python -m would run {self.origins}, not the tree's nodes")
+
+    def start(self, mode: str, probe: Probe) -> list[Proc]:
+        """The answerer (nodes: once it accepted the goal), then the state publisher."""
+        procs: list[Proc] = []
+
+        def run(name: str, args: list[str]) -> Proc:
+            log = self.logs / f"{self.label.replace(' ', '_')}_{mode}_{name}.log"
+            procs.append(Proc(name, [sys.executable, *args], self.env, self.cwd, log))
+            return procs[-1]
+        try:
+            if self.tree is None:
+                run("echo", [str(SCRIPTS / "bench_echo.py"), "echo"]).wait_for_output("spinning", 30)
+                run("drive", [str(SCRIPTS / "bench_echo.py"), "drive", "--mode", mode,
+                              "--rate", f"{1e9 / self.period_ns:g}", "--wait-for-subscribers", "2"])
+            else:
+                ros = ["--ros-args", "--params-file", str(self.yaml)]
+                ctrl = run("controller", ["-m", "ppc_controller_pkg.controller_node", *ros])
+                probe.goal(self.scenario.goal_position)
+                ctrl.wait_for_output("accepted", 60)
+                run("sim", ["-m", "ppc_sim_pkg.sim_node", *ros, "-p", f"mode:={mode}",
+                            "-p", "wait_for_subscribers:=2"])  # the controller and the probe
+        except BaseException:
+            stop_all(procs)
+            raise
+        return procs
 
 
-def start_pair(probe: Probe, domain: int, yaml: str, mode: str, logs: Path,
-               controller_rt: bool = False):
-    scenario = load_scenario(yaml)
-    ctrl = NodeProcess("controller_node", domain_id=domain, log_path=logs / f"ctrl_{mode}.log",
-                       params_file=yaml)
-    pub = probe.publisher(PoseStamped, "/goal_pose", LATCHED)
-    probe.wait_for_subscribers(pub, timeout=60)
-    pub.publish(goal_msg(scenario.goal_position))
-    ctrl.wait_for_output(r"accepted", timeout=30)
-    if controller_rt and "SCHED_FIFO" not in scheduling(ctrl.pid):
-        raise_process_priority(ctrl.pid, RT_PRIORITY_IO)
-    sim = NodeProcess("sim_node", domain_id=domain, log_path=logs / f"sim_{mode}.log",
-                      params_file=yaml, params={"mode": mode})
-    return ctrl, sim
+def stop_all(procs: list[Proc]) -> None:
+    for proc in reversed(procs):
+        proc.stop()
 
 
-def pct(a: np.ndarray, q: float) -> float:
-    return float(np.percentile(a, q)) if a.size else float("nan")
+def load1() -> float:
+    return round(os.getloadavg()[0], 2)
+
+
+def sleep_alive(seconds: float, procs: list[Proc]) -> None:
+    """Sleep, failing as soon as one of ``procs`` has exited."""
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        for p in procs:
+            p.check()
+        time.sleep(min(left, 0.1))
+
+
+def first_per_stamp(states: np.ndarray) -> np.ndarray:
+    """The states without republications (the first publication of each stamp)."""
+    _, index = np.unique(states[:, 1], return_index=True)
+    return states[np.sort(index)]
+
+
+def lost(rows: np.ndarray, t0: int, t1: int) -> int:
+    """Messages published in [t0, t1) that the probe did not get (sequence number gaps)."""
+    w = rows[(rows[:, 0] >= t0) & (rows[:, 0] < t1)]
+    return int(w[-1, 2] - w[0, 2] + 1 - np.unique(w[:, 2]).size) if len(w) else 0
+
+
+def loop_metrics(probe: Probe, t0: int, t1: int) -> dict[str, float]:
+    """Round trip, answer wait and state period [ms] of what was published in [t0, t1) [ns]."""
+    raw, cmds = probe.array("states"), probe.array("commands")
+    states = first_per_stamp(raw)
+    src, seq, csrc = states[:, 0], states[:, 2], cmds[:, 0]
+    lo, hi = max(int(np.searchsorted(src, t0)) - 1, 0), int(np.searchsorted(src, t1))
+    period = np.diff(src[lo:hi])[np.diff(seq[lo:hi]) == 1] * 1e-6  # not across a lost state
+    cwin = csrc[(csrc >= t0) & (csrc < t1)]
+    before = np.searchsorted(src, cwin, side="right") - 1
+    rtt = (cwin - src[before])[before >= 0] * 1e-6
+    win = src[int(np.searchsorted(src, t0)):hi]
+    after = np.searchsorted(csrc, win, side="right")  # the first command after each state
+    end = max(src[-1], csrc[-1]) if csrc.size else src[-1]  # unanswered: waited at least until here
+    wait = (np.where(after < csrc.size, csrc[np.minimum(after, csrc.size - 1)], end) - win) * 1e-6
+    q = lambda a, p: float(np.percentile(a, p)) if a.size else float("nan")  # noqa: E731
+    return {"rtt_p50": q(rtt, 50), "rtt_p99": q(rtt, 99), "rtt_max": q(rtt, 100),
+            "wait_max": q(wait, 100), "period_p99": q(period, 99), "period_max": q(period, 100),
+            "states": int(win.size), "commands": int(cwin.size),
+            "lost": lost(raw, t0, t1) + lost(cmds, t0, t1)}
+
+
+def settle_probe(probe: Probe, t_ns: int) -> None:
+    """Wait (at most 30 s) until the probe holds what was published up to ``t_ns``."""
+    try:
+        wait_until(lambda: min(probe.newest(k)[0] for k in ("states", "commands", "status")) >= t_ns,
+                   30, "the probe to catch up")
+    except TimeoutError as exc:
+        print(f"  warning: {exc}", flush=True)
+
+
+def counted(system: System, probe: Probe, t0: int, t1: int) -> dict[str, float | None]:
+    """Deadline misses and steps between the statuses published at t0 and t1 [ns]."""
+    st0, st1 = probe.at("status", t0, system.layouts), probe.at("status", t1, system.layouts)
+    if st0 is None or st1 is None:
+        return {"misses": None, "steps": None, "max_consecutive_misses": None}
+    return {"misses": st1["deadline_misses"] - st0["deadline_misses"], "steps": st1["steps"] - st0["steps"],
+            "max_consecutive_misses": st1.get("max_consecutive_misses")}
+
+
+def quiet_phase(probe: Probe, system: System, procs: list[Proc], seconds: float) -> dict[str, Any]:
+    load0, w0, cpu0, m0 = load1(), time.time_ns(), [p.cpu_s() for p in procs], time.monotonic()
+    sleep_alive(seconds, procs)
+    cpu1, m1, w1 = [p.cpu_s() for p in procs], time.monotonic(), time.time_ns()
+    settle_probe(probe, w1)
+    funnel = probe.at("funnel", w1, system.layouts)
+    return {**loop_metrics(probe, w0, w1), **counted(system, probe, w0, w1), "load": [load0, load1()],
+            "funnel_violations": None if funnel is None else funnel.get("violation_count"),
+            "cpu": {p.name: (c1 - c0) / (m1 - m0) * 100 for p, c0, c1 in zip(procs, cpu0, cpu1, strict=True)},
+            "scheduling": {p.name: p.scheduling() for p in procs}}
+
+
+def run_client(index: int, env: dict[str, str]) -> dict[str, Any]:
+    """One ``bench_echo.py client``: its start, first message (None: none) and exit [ns]."""
+    start = time.time_ns()
+    cmd = [sys.executable, str(SCRIPTS / "bench_echo.py"), "client", "--index", str(index)]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
+    try:
+        out, _ = child.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        out, _ = child.communicate(timeout=10)
+    times = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
+    return {"start": start, "got": times.get("got"), "exit": time.time_ns()}
+
+
+def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
+                  period: float) -> dict[str, Any]:
+    load0, w0, clients = load1(), time.time_ns(), []
+    for i in range(count):
+        spawn = time.monotonic()
+        clients.append(run_client(i, system.env))
+        sleep_alive(max(0.0, spawn + period - time.monotonic()), procs)
+    sleep_alive(WINDOW_TAIL_NS * 1e-9, procs)
+    w1 = time.time_ns()
+    settle_probe(probe, w1)
+    for c in clients:
+        middle = c["got"] or c["exit"]
+        c["join"] = loop_metrics(probe, c["start"], middle + WINDOW_TAIL_NS)
+        c["leave"] = loop_metrics(probe, middle, c["exit"] + WINDOW_TAIL_NS)
+        c["first_message_s"] = None if c["got"] is None else (c["got"] - c["start"]) * 1e-9
+    worst = lambda key: max(c[w][key] for c in clients for w in ("join", "leave"))  # noqa: E731
+    return {**counted(system, probe, w0, w1), "load": [load0, load1()], "clients": clients,
+            "gap_max": worst("period_max"), "wait_max": worst("wait_max"),
+            "answered": sum(c["got"] is not None for c in clients),
+            "slowest_first_message_s": max(c["first_message_s"] or float("inf") for c in clients),
+            "lost": loop_metrics(probe, w0, w1)["lost"]}
+
+
+def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
+    probe, procs = Probe(domain), []
+    try:
+        procs = system.start("realtime", probe)
+        wait_until(lambda: min(len(probe.rows[k]) for k in ("states", "commands", "status")) > 0
+                   and len(probe.rows["commands"]) > 100, 60, f"{system.label}: states, commands, a status")
+        sleep_alive(args.settle, procs)
+        quiet = quiet_phase(probe, system, procs, args.duration)
+        joins = clients_phase(probe, system, procs, args.clients, args.client_period)
+        return {"quiet": quiet, "joins": joins}
+    finally:
+        stop_all(procs)
+        probe.close()
+
+
+def lockstep(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
+    probe, procs, load0 = Probe(domain), [], load1()
+    period, end = system.period_ns, round(args.lockstep_duration * 1e9)
+    try:
+        procs = system.start("lockstep", probe)
+        wait_until(lambda: probe.newest("states")[1] >= end, args.lockstep_duration * 20 + 60,
+                   f"{system.label}: lockstep to t={args.lockstep_duration} s")
+        time.sleep(0.3)  # the last answers reach the probe
+    finally:
+        stop_all(procs)
+        probe.close()
+    raw, cmds = probe.array("states"), probe.array("commands")
+    states = first_per_stamp(raw)
+    states = states[states[:, 1] <= end]
+    answers = np.diff(np.searchsorted(cmds[:, 0], states[:, 0]))  # commands between two states
+    first = states[states[:, 1] == period, 0]
+    wall = (states[-1, 0] - first[0]) * 1e-9 if first.size else float("nan")
+    span = (states[0, 0], states[-1, 0] + 1)
+    return {"load": [load0, load1()], "rtf": (end - period) * 1e-9 / wall, "wall_s": wall,
+            "complete": bool(np.array_equal(states[:, 1], np.arange(0, end + 1, period))),
+            "steps": end // period, "answered_once": int(np.sum(answers == 1)),
+            "lost": lost(raw, *span) + lost(cmds, *span)}
+
+
+def f(value: float | None, fmt: str = ".3f") -> str:
+    return "n/a" if value is None or value != value else format(value, fmt)
+
+
+def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | None]]:
+    """(metric, value, target, verdict or None) of one system."""
+    q, j, ls = r["realtime"]["quiet"], r["realtime"]["joins"], r["lockstep"]
+    cpu_pub, cpu_ans = (q["cpu"][name] for name in system.roles)
+    two, stall = 2 * system.period_ns * 1e-6, max(j["gap_max"], j["wait_max"])
+
+    def misses(d: dict[str, Any]) -> str:
+        return f"{d['misses']:.0f}/{d['steps']:.0f} ({d['misses'] / d['steps']:.2%})" if d["steps"] else "n/a"
+
+    def check(value: float | None, ok: Callable[[float], bool]) -> bool | None:
+        return None if value is None or value != value else ok(value)
+
+    return [
+        ("processes", " + ".join(system.roles), "", None),
+        ("scheduling (threads)", " | ".join(q["scheduling"][name] for name in system.roles), "", None),
+        ("CPU, state publisher [% core]", f(cpu_pub, ".1f"), "<= 30", cpu_pub <= 30),
+        ("CPU, answerer [% core]", f(cpu_ans, ".1f"), "<= 30", cpu_ans <= 30),
+        ("commands / states", f"{q['commands']}/{q['states']}", "", None),
+        ("round trip p50 [ms]", f(q["rtt_p50"]), "", None),
+        ("round trip p99 [ms]", f(q["rtt_p99"]), "", None),
+        ("round trip max [ms]", f(q["rtt_max"]), "", None),
+        ("answer wait max [ms]", f(q["wait_max"]), "", None),
+        ("state period p99 [ms]", f(q["period_p99"]), "", None),
+        ("state period max [ms]", f(q["period_max"]), "", None),
+        ("deadline misses", misses(q), "< 0.5 %", check(q["steps"], lambda n: q["misses"] < 0.005 * n)),
+        ("funnel violations", f(q["funnel_violations"], ".0f"), "0 (held)",
+         check(q["funnel_violations"], lambda v: v == 0)),
+        ("load avg before/after quiet", "{} / {}".format(*q["load"]), "", None),
+        ("joins: longest state gap [ms]", f(j["gap_max"]), "", None),
+        ("joins: longest answer wait [ms]", f(j["wait_max"]), "", None),
+        ("joins: longest stall [ms]", f(stall), f"<= {two:g}", check(stall, lambda v: v <= two)),
+        ("joins: deadline misses", misses(j), "", None),
+        ("max consecutive misses (status)", f(j["max_consecutive_misses"], ".0f"), "<= 1",
+         check(j["max_consecutive_misses"], lambda v: v <= 1)),
+        ("joins: clients answered", f"{j['answered']}/{len(j['clients'])}", "", None),
+        ("joins: slowest first message [s]", f(j["slowest_first_message_s"], ".2f"), "", None),
+        ("load avg before/after joins", "{} / {}".format(*j["load"]), "", None),
+        ("lockstep real-time factor", f(ls["rtf"], ".2f") + "x", ">= 2x", check(ls["rtf"], lambda v: v >= 2)),
+        ("lockstep steps answered once", f"{ls['answered_once']}/{ls['steps']}", "all",
+         ls["complete"] and ls["answered_once"] == ls["steps"]),
+        ("load avg before/after lockstep", "{} / {}".format(*ls["load"]), "", None),
+        ("probe lost (quiet/joins/lockstep)", f"{q['lost']}/{j['lost']}/{ls['lost']}", "0", None),
+    ]
+
+
+def print_table(results: list[tuple[System, dict[str, Any]]]) -> None:
+    table = [rows(r, s) for s, r in results]
+    cells = [[v + ("" if ok is None else " ok" if ok else " MISS") for _, v, _, ok in t] for t in table]
+    widths = [max(len(s.label), *map(len, col)) for (s, _), col in zip(results, cells, strict=True)]
+    line = lambda name, values, target: print(  # noqa: E731
+        f"{name:34s} " + " ".join(f"{v:>{w}s}" for v, w in zip(values, widths, strict=True)) + f"  {target}")
+    line("metric", [s.label for s, _ in results], "target")
+    for i, (name, _, target, _) in enumerate(table[0]):
+        line(name, [col[i] for col in cells], target)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--duration", type=float, default=10.0)
-    parser.add_argument("--domain", type=int, default=58)
-    parser.add_argument("--controller-rt", choices=("auto", "off"), default="auto",
-                        help="auto: raise a SCHED_OTHER controller to SCHED_FIFO 20 (realtime)")
+    parser.add_argument("--tree", action="append", type=Path,
+                        help="a checkout to measure (repeat for before/after; default: this one)")
+    parser.add_argument("--params", default="config/paper_t2_1khz.yaml", help="relative to each tree")
+    parser.add_argument("--duration", type=float, default=20.0, help="quiet realtime window [s]")
+    parser.add_argument("--settle", type=float, default=1.0, help="realtime, before measuring [s]")
+    parser.add_argument("--clients", type=int, default=5)
+    parser.add_argument("--client-period", type=float, default=2.0, help="[s] between client starts")
+    parser.add_argument("--lockstep-duration", type=float, default=10.0, help="simulated [s]")
+    parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20, help="ROS_DOMAIN_ID")
+    parser.add_argument("--json", type=Path, help="write every number here")
     args = parser.parse_args()
-    yaml = str(CONFIG / "paper_t2_1khz.yaml")
     logs = Path(tempfile.mkdtemp(prefix="bench_live_"))
-    rows: list[tuple[str, str, str, bool | None]] = []
-
-    # --- realtime -------------------------------------------------------------------------
-    load_rt = [load1()]
-    probe = Probe(args.domain, "bench_probe")
-    status = probe.subscribe(Float64MultiArray, "/ppc/sim_status")
-    states, cmds = SourceTimes(), SourceTimes()
-    probe.node.create_subscription(JointState, "/joint_states", states.callback, RELIABLE)
-    probe.node.create_subscription(Float64MultiArray, "/torque_command", cmds.callback, RELIABLE)
-    ctrl, sim = start_pair(probe, args.domain, yaml, "realtime", logs,
-                           controller_rt=args.controller_rt == "auto")
-    try:
-        wait_until(lambda: len(states) > 0, 60, "joint states")
-        wait_until(lambda: len(cmds) > 100, 30, "commands")
-        sched_ctrl, sched_sim = scheduling(ctrl.pid), scheduling(sim.pid)
-        c0, s0, w0 = cpu_seconds(ctrl.pid), cpu_seconds(sim.pid), time.monotonic()
-        i_state, i_cmd = len(states), len(cmds)
-        st = status.wait_for(lambda m: m.data[0] >= args.duration, timeout=args.duration * 3 + 30)
-        c1, s1, w1 = cpu_seconds(ctrl.pid), cpu_seconds(sim.pid), time.monotonic()
-        ssrc, csrc = states.array(i_state), cmds.array(i_cmd)
-    finally:
-        sim.stop()
-        ctrl.stop()
-    load_rt.append(load1())
-    # at the probe: receive times (include the probe's own delays)
-    sw, cw = ssrc[:, 2] * 1e-9, csrc[:, 2] * 1e-9
-    idx = np.searchsorted(sw, cw) - 1
-    ok = idx >= 0
-    rtt = (cw[ok] - sw[idx[ok]]) * 1e3
-    period = np.diff(sw) * 1e3
-    # at the nodes: DDS source timestamps (the publishers' wall clock at publication)
-    idx = np.searchsorted(ssrc[:, 0], csrc[:, 0]) - 1
-    ok = idx >= 0
-    rtt_src = (csrc[ok, 0] - ssrc[idx[ok], 0]) * 1e-6
-    period_src = np.diff(ssrc[:, 0]) * 1e-6
-    ticks = round((ssrc[-1, 1] - ssrc[0, 1]) / 1e6)
-    rate = ticks / ((ssrc[-1, 0] - ssrc[0, 0]) * 1e-9)
-    cpu_ctrl = (c1 - c0) / (w1 - w0) * 100
-    cpu_sim = (s1 - s0) / (w1 - w0) * 100
-    misses, steps = st.data[2], st.data[1]
-    rows += [
-        ("round trip p50 [ms], nodes", f"{pct(rtt_src, 50):.3f}", "-", None),
-        ("round trip p99 [ms], nodes", f"{pct(rtt_src, 99):.3f}", "<= 0.8", pct(rtt_src, 99) <= 0.8),
-        ("round trip max [ms], nodes", f"{rtt_src.max():.3f}", "-", None),
-        ("round trip p50 [ms], probe", f"{pct(rtt, 50):.3f}", "-", None),
-        ("round trip p99 [ms], probe", f"{pct(rtt, 99):.3f}", "<= 0.8", pct(rtt, 99) <= 0.8),
-        ("state period p1 [ms], sim", f"{pct(period_src, 1):.3f}", "-", None),
-        ("state period p99 [ms], sim", f"{pct(period_src, 99):.3f}", "<= 1.1",
-         pct(period_src, 99) <= 1.1),
-        ("state period max [ms], sim", f"{period_src.max():.3f}", "-", None),
-        ("state period p1 [ms], probe", f"{pct(period, 1):.3f}", "-", None),
-        ("state period p99 [ms], probe", f"{pct(period, 99):.3f}", "<= 1.1", pct(period, 99) <= 1.1),
-        ("joint-state rate [Hz]", f"{rate:.2f}", "1000 +- 2 %", abs(rate - 1000.0) <= 20.0),
-        ("controller CPU [% core]", f"{cpu_ctrl:.1f}", "< 35", cpu_ctrl < 35),
-        ("sim CPU [% core]", f"{cpu_sim:.1f}", "< 35", cpu_sim < 35),
-        ("deadline misses", f"{misses:.0f} / {steps:.0f} ({misses / steps * 100:.2f} %)", "< 1 %",
-         misses < 0.01 * steps),
-        ("sim scheduling", sched_sim, "-", None),
-        ("controller scheduling", sched_ctrl, "-", None),
-        ("load avg before / after", " / ".join(load_rt), "-", None),
-    ]
-    probe.close()
-
-    # --- lockstep -------------------------------------------------------------------------
-    load_ls = [load1()]
-    domain = args.domain + 1
-    probe = Probe(domain, "bench_probe_lockstep")
-    funnel = probe.subscribe(Float64MultiArray, "/ppc/funnel")
-    ctrl, sim = start_pair(probe, domain, yaml, "lockstep", logs)
-    try:
-        first = funnel.wait_for(lambda m: True, timeout=60)
-        t_start = time.monotonic()
-        del first
-        funnel.wait_for(lambda m: m.data[0] >= args.duration - 0.0005, timeout=args.duration * 10 + 60)
-        wall = time.monotonic() - t_start
-    finally:
-        sim.stop()
-        ctrl.stop()
-    load_ls.append(load1())
-    t = np.array([m.data[0] for m in funnel.snapshot()])
-    t = t[t < args.duration - 0.0005]
-    expected = round(args.duration * 1000)
-    stamps_ns = np.round(t * 1e9).astype(np.int64)
-    complete = len(np.unique(stamps_ns)) == expected and np.all(np.diff(stamps_ns) == 1_000_000)
-    rtf = args.duration / wall
-    rows += [
-        ("lockstep real-time factor", f"{rtf:.2f}x", ">= 3x", rtf >= 3.0),
-        ("lockstep steps answered", f"{len(t)} / {expected}", "all, once", bool(complete)),
-        ("load avg before / after", " / ".join(load_ls), "-", None),
-    ]
-    probe.close()
-
-    load = os.getloadavg()[0]
-    print(f"\nlive loop benchmark ({os.cpu_count()} cores, load avg {load:.2f}); logs in {logs}")
-    print(f"{'metric':28s} {'value':>30s} {'target':>12s}  verdict")
-    for name, value, target, verdict in rows:
-        v = "-" if verdict is None else ("PASS" if verdict else "MISS")
-        print(f"{name:28s} {value:>30s} {target:>12s}  {v}")
-    return 0
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), PYTHONUNBUFFERED="1",
+               RCUTILS_LOGGING_BUFFERED_STREAM="0")
+    systems = [System(t.resolve(), args.params, env, logs) for t in (args.tree or [SCRIPTS.parent])]
+    systems.append(System(None, args.params, env, logs))
+    print(f"domain {args.domain}, logs in {logs}, load avg {os.getloadavg()}")
+    for s in systems:
+        print(f"  {s.label}: {', '.join(s.origins)}, {s.yaml}")
+    results = []
+    for s in systems:
+        print(f"measuring {s.label} ...", flush=True)
+        try:
+            results.append((s, {"realtime": realtime(s, args.domain, args),
+                                "lockstep": lockstep(s, args.domain, args)}))
+        except (RuntimeError, TimeoutError) as exc:
+            print(f"  {s.label} FAILED: {exc}", flush=True)
+    print(f"\nlive loop benchmark, {os.cpu_count()} cores, load avg {os.getloadavg()} at the end; "
+          f"the targets are for a quiet machine")
+    if results:
+        print_table(results)
+    if args.json:
+        args.json.write_text(json.dumps({s.label: r for s, r in results}, indent=1, default=str))
+    return 0 if len(results) == len(systems) else 1
 
 
 if __name__ == "__main__":
