@@ -295,3 +295,47 @@ def test_rate_is_estimated_and_change_rechecked(inproc: InProcess) -> None:
     inproc.spin_until(lambda: node.feasible is not None and node.last_report is not None
                       and node.last_report.rate_hz == 2000.0, 60, "the verdict at 2 kHz")
     assert node.feasible is True
+
+
+def _set_request(values: dict[str, Any]) -> Any:
+    from rcl_interfaces.srv import SetParameters
+
+    req = SetParameters.Request()
+    req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+    return req, SetParameters.Response()
+
+
+def _t1_1khz_section() -> dict[str, Any]:
+    return dict(load_params_file(CONFIG / "paper_t1_1khz.yaml")["ppc_controller"])
+
+
+def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
+    """What `ros2 param load` sends: the whole T1 file in one SetParameters request switches
+    the T2 node to T1 (one at a time, M = 0 is refused under T2); the read-only base_frame
+    in the file is answered as rclpy answers it; a request with one bad value still sets the
+    good ones and refuses the bad one with its reason."""
+    node = inproc.node
+    section = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
+               for k, v in _t1_1khz_section().items()}
+    req, resp = _set_request(section)
+    results = node._parameter_service._set_parameters_callback(req, resp).results
+    by_name = dict(zip(section, results, strict=True))
+    assert not by_name["base_frame"].successful and "read-only" in by_name["base_frame"].reason
+    assert all(r.successful for name, r in by_name.items() if name != "base_frame"), [
+        (n, r.reason) for n, r in by_name.items() if not r.successful]
+    assert node.config.transformation == "T1" and node.config.m == 0.0
+    assert node.get_parameter("beta").value == 0.0
+
+    req, resp = _set_request({"k_eps": 0.1, "rho_inf": -1.0})
+    ok, bad = node._parameter_service._set_parameters_callback(req, resp).results
+    assert ok.successful and not bad.successful and "rho_inf" in bad.reason
+    assert node.config.k_eps == 0.1 and node.config.rho_inf == section["rho_inf"]
+
+
+def test_an_unchanged_value_is_no_change(inproc: InProcess) -> None:
+    """Setting a parameter to its current value checks nothing and logs nothing."""
+    node = inproc.node
+    generation = node._check_generation
+    result = node.set_parameters_atomically([Parameter("k_eps", value=node.config.k_eps)])
+    assert result.successful
+    assert node._check_generation == generation

@@ -105,7 +105,6 @@ from __future__ import annotations
 import array
 import threading
 import time
-from collections import deque
 from typing import Any
 
 import numpy as np
@@ -127,8 +126,11 @@ from .core.controller_config import (
     ControllerConfig,
 )
 from .core.errors import GoalRejected, ParameterError
+from .core.event_summary import EventSummary
+from .core.latency_window import LatencyWindow
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport
+from .node_log import NodeLog
 from .node_runner import run_node
 from .realtime_scheduling import raise_thread_priority
 from .ros_parameters import BatchParameterService, ParameterBridge, declare_from_specs
@@ -144,12 +146,11 @@ GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 STALE_CHECK_PERIOD_S = 0.01  # how often the stale-state watchdog and the check look [s, wall]
-LOG_THROTTLE_S = 1.0
+VIOLATION_LOG_NS = 5_000_000_000  # clamped samples are summarised this often [ns]
 RATE_WINDOW = 20  # new stamps per estimate of the state rate [-]
 RATE_TOLERANCE = 0.05  # re-check when the state rate moves by more than this fraction [-]
 REFUSAL_LOG_PERIOD_S = 5.0  # strict refusal: repeat the error this often [s, wall]
 STRICT_CHECK_TIMEOUT_S = 10.0  # strict: a live change waits this long for its verdict [s]
-ANSWER_WINDOW_NS = 1_000_000_000  # the answer-time statistics cover the last second [ns]
 ANSWER_MIN_SAMPLES = 500  # ... once they hold this many answers [-]
 MAX_CHECK_DELAY = float(NODE_PARAMETER_SPECS["check_delay"].maximum or 10.0)  # [periods]
 DELAY_RECHECK_PERIODS = 0.25  # re-check when the measured delay outgrows the checked one by this
@@ -191,6 +192,7 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
+        self.log = NodeLog(self)
         law_values = declare_from_specs(self, PARAMETERS)
         node_values = declare_from_specs(self, NODE_PARAMETERS)
         self.base_frame: str = node_values["base_frame"]
@@ -239,9 +241,12 @@ class ControllerNode(Node):
         priority = int(node_values["realtime_priority"])
         self.scheduling = (raise_thread_priority(threading.get_native_id(), priority)
                            if priority > 0 else "default scheduling")
-        self._answer_times: deque[tuple[int, int]] = deque()  # (arrival, answer time) [ns]
+        self._answer_times = LatencyWindow()  # state arrival to command publication [ns]
         self._checked_delay: float | None = None  # the delay of the running verdict [periods]
         self._delay_check_wall = 0.0
+        self._rejected_log = EventSummary()
+        self._violation_log = EventSummary(VIOLATION_LOG_NS)
+        self._violation_log_ns = 0
         self._strict_wait = False  # a strict live change is waiting for its verdict
         self._deferred_check: str | None = None  # a check asked for during that wait
         self._pending_goal: np.ndarray | None = None
@@ -264,7 +269,7 @@ class ControllerNode(Node):
         self._last_q: np.ndarray | None = None
         self._last_x: np.ndarray | None = None
         self._funnel_start_x: np.ndarray | None = None  # X at the admission of law.goal [m]
-        self.get_logger().info(
+        self.log.info(
             f"ppc_controller: {self.config.transformation}, rho_0={self.config.rho_0} m, "
             f"rho_inf={self.config.rho_inf} m, l={self.config.l} 1/s, joints {self.joint_names}, "
             f"goals in {self.base_frame!r}, strict_feasibility={self.strict_feasibility}, "
@@ -277,19 +282,17 @@ class ControllerNode(Node):
     # --- timing -------------------------------------------------------------------------
     def measured_delay(self) -> float | None:
         """The p99 of the controller's answer time over the last second [periods]: from the
-        arrival of a state to the publication of its command; None before the rate is known.
-        The transport legs before and after are not visible here (``check_delay`` covers
-        them; the drive's side, ``ppc/sim_status``, measures the whole round trip)."""
-        if self.rate_hz is None or not self._answer_times:
+        arrival of a state to the publication of its command; None before the rate is known
+        or with fewer than ANSWER_MIN_SAMPLES answers in that second (start-up and goal
+        admission are one-offs). The transport legs before and after are not visible here
+        (``check_delay`` covers them; the drive's side, ``ppc/sim_status``, measures the
+        whole round trip)."""
+        if self.rate_hz is None:
             return None
-        window = self._answer_times
-        now = time.monotonic_ns()
-        while window and now - window[0][0] > ANSWER_WINDOW_NS:
-            window.popleft()
-        if len(window) < ANSWER_MIN_SAMPLES:  # start-up and goal admission are one-offs
+        _, p99, _, count = self._answer_times.stats(time.monotonic_ns())
+        if count < ANSWER_MIN_SAMPLES:
             return None
-        p99 = float(np.percentile(np.fromiter((a for _, a in window), dtype=float), 99.0))
-        return min(p99 * 1e-9 * self.rate_hz, MAX_CHECK_DELAY)
+        return min(p99 * self.rate_hz, MAX_CHECK_DELAY)
 
     def check_delay_periods(self) -> float:
         """The delay the sampled-data check assumes [periods]: the larger of
@@ -359,7 +362,7 @@ class ControllerNode(Node):
             self._strict_wait = False
         if result is None or result[1] is None:
             why = result[2] if result is not None else "no verdict (check process)"
-            self.get_logger().warning(f"sampled-data check of the new set failed: {why}; "
+            self.log.warning(f"sampled-data check of the new set failed: {why}; "
                                       f"taking it unchecked")
             return None
         return result[1]
@@ -388,10 +391,10 @@ class ControllerNode(Node):
             self.model.inverse_kinematics(goal)
         except GoalRejected as exc:
             self.rejected_goals += 1
-            self.get_logger().warning(f"goal {goal.tolist()} rejected: {exc}; the previous goal stays")
+            self.log.warning(f"goal {goal.tolist()} rejected: {exc}; the previous goal stays")
             return
         self._pending_goal = goal
-        self.get_logger().info(
+        self.log.info(
             f"goal {goal.tolist()} m in {frame!r} accepted: the funnel starts at the next joint state")
         if self.refusing:
             self._request_check("new goal while refusing")
@@ -421,8 +424,11 @@ class ControllerNode(Node):
 
     def _reject_state(self, reason: str) -> None:
         self.rejected_states += 1
-        self.get_logger().warning(f"{reason}: state rejected, no command sent",
-                                  throttle_duration_sec=LOG_THROTTLE_S)
+        now_ns = time.monotonic_ns()
+        self._rejected_log.record(now_ns, reason)
+        line = self._rejected_log.line(now_ns)
+        if line is not None:
+            self.log.warning(f"joint state rejected, no command sent: {line}")
 
     def _on_state(self, msg: JointState) -> None:
         arrival_ns = time.monotonic_ns()
@@ -435,7 +441,7 @@ class ControllerNode(Node):
         self._last_state_wall = arrival_ns * 1e-9
         if self.stale:
             self.stale = False
-            self.get_logger().info("joint states are back: commanding again")
+            self.log.info("joint states are back: commanding again")
         rate = self._rate_estimator.add(stamp_ns)
         if self.refusing:
             self._last_q = q
@@ -445,7 +451,7 @@ class ControllerNode(Node):
             now = time.monotonic()
             if now - self._refusal_log_wall >= REFUSAL_LOG_PERIOD_S:
                 self._refusal_log_wall = now
-                self.get_logger().error(
+                self.log.error(
                     f"strict_feasibility: still refusing to command with this set (no torque "
                     f"published): {self.last_report.message() if self.last_report else ''}")
             return
@@ -457,11 +463,11 @@ class ControllerNode(Node):
         self._last_x = kin.x
         restarted = self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns
         if restarted:
-            self.get_logger().warning(
+            self.log.warning(
                 f"joint-state stamp went back from {self._last_t:.6f} s to {t:.6f} s (sim "
                 f"restarted or reset): re-admitting the current goal at t={t:.6f} s")
         elif self._readmit:
-            self.get_logger().info(f"re-admitting the current goal at t={t:.6f} s")
+            self.log.info(f"re-admitting the current goal at t={t:.6f} s")
         if restarted or self._readmit:
             if self._pending_goal is None and self.law.goal is not None:
                 self._pending_goal = self.law.goal
@@ -479,21 +485,33 @@ class ControllerNode(Node):
         cmd = self._cmd_msg
         cmd.data = array.array("d", out.tau[self._to_command].tobytes())
         self._cmd_pub.publish(cmd)
-        self._answer_times.append((arrival_ns, time.monotonic_ns() - arrival_ns))
+        self._answer_times.add(arrival_ns, time.monotonic_ns() - arrival_ns)
 
         funnel = self._funnel_msg
         funnel.data = diagnostics_layout.encode(out, t_goal=self.law.goal_time, goal=self.law.goal,
                                                 feasible=self.feasible)
         self._funnel_pub.publish(funnel)
         if out.clamped:
-            events = self.law.violation_events
-            last = events[-1] if events else None
-            detail = (f"first exit of this episode on axis {'xyz'[last.axis]} at t={last.t:.6f} s "
-                      f"(e={last.error:.3e} m, bound {last.bound:.3e} m); " if last else "")
-            self.get_logger().error(
-                f"FUNNEL VIOLATION at t={t:.6f} s: e={out.error.tolist()} m, rho={out.rho:.3e} m; "
-                f"{detail}{out.violation_count} violation(s) so far; the normalised error is "
-                f"clamped, the torque stays finite", throttle_duration_sec=LOG_THROTTLE_S)
+            self._log_violation(t, out)
+
+    def _log_violation(self, t: float, out: Any) -> None:
+        """A clamped sample: counted at once, logged at most every few seconds."""
+        now_ns = time.monotonic_ns()
+        self._violation_log.record(now_ns, f"t={t:.6f} s, e={out.error.tolist()} m, "
+                                           f"rho={out.rho:.3e} m", float(np.max(np.abs(out.error))))
+        if self._violation_log.count > 1 and now_ns - self._violation_log_ns < VIOLATION_LOG_NS:
+            return  # the summary is not due: skip the formatting below
+        line = self._violation_log.line(now_ns)
+        if line is None:
+            return
+        self._violation_log_ns = now_ns
+        events = self.law.violation_events
+        last = events[-1] if events else None
+        detail = (f"; first exit of this episode on axis {'xyz'[last.axis]} at t={last.t:.6f} s "
+                  f"(e={last.error:.3e} m, bound {last.bound:.3e} m)" if last else "")
+        self.log.error(
+            f"FUNNEL VIOLATION (clamped samples): {line}{detail}; {out.violation_count} "
+            f"violation(s) so far; the normalised error is clamped, the torque stays finite")
 
     def _admit_goal(self, t: float, x: np.ndarray, *, restarted: bool) -> None:
         """Start the funnel of the pending goal at ``t``; hold ``x`` when there is no goal
@@ -507,11 +525,11 @@ class ControllerNode(Node):
                 self.rejected_goals += 1
                 keep = "holding position" if restarted or not self.law.has_goal \
                     else "the previous goal stays"
-                self.get_logger().warning(f"goal {goal.tolist()} rejected at t={t:.6f} s: {exc}; {keep}")
+                self.log.warning(f"goal {goal.tolist()} rejected at t={t:.6f} s: {exc}; {keep}")
             else:
                 self._first_after_goal = True
                 self._funnel_start_x = np.array(x, dtype=float)
-                self.get_logger().info(
+                self.log.info(
                     f"goal {goal.tolist()} m admitted at t={t:.6f} s from x={np.round(x, 6).tolist()} m")
                 self._request_check("goal admitted")
                 return
@@ -519,7 +537,7 @@ class ControllerNode(Node):
             self.law.set_goal(t, x, x)
             self._first_after_goal = True
             self._funnel_start_x = np.array(x, dtype=float)
-            self.get_logger().info(f"holding position x={np.round(x, 6).tolist()} m from t={t:.6f} s")
+            self.log.info(f"holding position x={np.round(x, 6).tolist()} m from t={t:.6f} s")
             self._request_check("holding position")
 
     # --- sampled-data feasibility ------------------------------------------------------
@@ -530,11 +548,11 @@ class ControllerNode(Node):
             return
         self.rate_hz = rate
         if previous is None:
-            self.get_logger().info(
+            self.log.info(
                 f"state rate {rate:.6g} Hz (smallest stamp difference of {RATE_WINDOW} states): "
                 f"running the sampled-data check")
         else:
-            self.get_logger().warning(
+            self.log.warning(
                 f"state rate changed from {previous:.6g} Hz to {rate:.6g} Hz (more than "
                 f"{RATE_TOLERANCE:.0%}): re-running the sampled-data check")
         self._request_check("start-up" if previous is None else "state rate changed")
@@ -583,7 +601,7 @@ class ControllerNode(Node):
         if request.generation != self._check_generation:
             return  # the set, goal or rate changed since: a newer check is running
         if report is None:
-            self.get_logger().warning(
+            self.log.warning(
                 f"sampled-data check ({request.reason}) failed: {error}; feasibility unknown")
             return
         self._take_verdict(report, request.reason)
@@ -592,12 +610,12 @@ class ControllerNode(Node):
         self.feasible = report.feasible
         self.last_report = report
         if report.feasible:
-            self.get_logger().info(f"sampled-data check ({reason}): {report.message()}")
+            self.log.info(f"sampled-data check ({reason}): {report.message()}")
             if self.refusing:
                 self._resume("feasible set: commanding again")
             return
         if self.strict_feasibility:
-            self.get_logger().error(
+            self.log.error(
                 f"strict_feasibility: refusing to command with this set ({reason}): "
                 f"{report.message()}. No torque is published until a feasible set is given "
                 f"(e.g. ros2 param set /{NODE_NAME} rho_inf <value>) or strict_feasibility "
@@ -607,7 +625,7 @@ class ControllerNode(Node):
         else:
             if self.refusing:  # strict_feasibility was turned off with this change
                 self._resume("strict_feasibility is false: commanding with the infeasible set")
-            self.get_logger().warning(
+            self.log.warning(
                 f"sampled-data check ({reason}): {report.message()}. Running anyway "
                 f"(strict_feasibility=false): the funnel will not hold at this rate")
 
@@ -621,7 +639,7 @@ class ControllerNode(Node):
         self._delay_check_wall = now
         delay = self.check_delay_periods()
         if delay > checked + DELAY_RECHECK_PERIODS:
-            self.get_logger().warning(
+            self.log.warning(
                 f"the controller's answer time (p99 over 1 s) is {delay:.2f} periods, more than "
                 f"the {checked:g} the verdict assumed: re-running the sampled-data check")
             self._request_check("answer time grew")
@@ -629,7 +647,7 @@ class ControllerNode(Node):
     def _resume(self, why: str) -> None:
         self.refusing = False
         self._readmit = True
-        self.get_logger().info(f"{why}; the goal is re-admitted at the next joint state")
+        self.log.info(f"{why}; the goal is re-admitted at the next joint state")
 
     def _check_stale(self) -> None:
         self._poll_check()
@@ -639,7 +657,7 @@ class ControllerNode(Node):
         silent = time.monotonic() - self._last_state_wall
         if silent > self.state_timeout:
             self.stale = True
-            self.get_logger().warning(
+            self.log.warning(
                 f"no joint state for {silent:.3f} s (state_timeout={self.state_timeout} s): "
                 f"stopped commanding until states return")
 

@@ -51,6 +51,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
 
 from .core.controller_config import ParameterSpec
+from .node_log import NodeLog
 
 _TYPES: dict[str, Parameter.Type] = {
     "double": Parameter.Type.DOUBLE,
@@ -169,15 +170,28 @@ class BatchParameterService(ParameterService):
     def _set_parameters_callback(self, request: Any, response: Any) -> Any:
         node = self._get_node()
         params = [Parameter.from_parameter_msg(p) for p in request.parameters]
-        if len(params) > 1:
+        # Read-only parameters (a whole file carries base_frame, joint_names...) are answered
+        # as rclpy answers them, one by one; the others are tried as one set.
+        writable = [i for i, p in enumerate(params) if not _is_read_only(node, p.name)]
+        if len(writable) > 1:
             try:
-                result = node.set_parameters_atomically(params)
+                result = node.set_parameters_atomically([params[i] for i in writable])
             except ParameterNotDeclaredException:
                 result = SetParametersResult(successful=False)
             if result.successful:
-                response.results = [SetParametersResult(successful=True) for _ in params]
+                results = []
+                for i, param in enumerate(params):
+                    if i in writable:
+                        results.append(SetParametersResult(successful=True))
+                    else:
+                        results.append(node.set_parameters_atomically([param]))
+                response.results = results
                 return response
         return super()._set_parameters_callback(request, response)
+
+
+def _is_read_only(node: Node, name: str) -> bool:
+    return bool(node.has_parameter(name) and node.describe_parameter(name).read_only)
 
 
 class ParameterBridge:
@@ -194,6 +208,7 @@ class ParameterBridge:
     def __init__(self, node: Node, specs: Mapping[str, ParameterSpec],
                  apply: Callable[[dict[str, Any]], None]):
         self._node = node
+        self._log = NodeLog(node)
         self._specs = dict(specs)
         self._apply = apply
         node.add_pre_set_parameters_callback(self._pre_set)
@@ -216,11 +231,11 @@ class ParameterBridge:
             self._apply(changes)
         except ValueError as exc:  # ParameterError, GoalRejected are ValueErrors
             return self._refuse(str(exc))
-        self._node.get_logger().info(f"parameters changed: {changes}")
+        self._log.info(f"parameters changed: {changes}")
         return SetParametersResult(successful=True)
 
     def _refuse(self, reason: str) -> SetParametersResult:
-        self._node.get_logger().warning(f"parameter change refused: {reason}")
+        self._log.warning(f"parameter change refused: {reason}")
         return SetParametersResult(successful=False, reason=reason)
 
 

@@ -82,6 +82,7 @@ from ppc_controller_pkg.core.clock import ns_to_stamp
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.node_log import NodeLog
 from ppc_controller_pkg.node_runner import run_node
 from ppc_controller_pkg.realtime_scheduling import (
     hold_cpu_latency,
@@ -145,6 +146,7 @@ class SimNode(Node):
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
+        self.log = NodeLog(self)
         values = declare_from_specs(self, PARAMETERS)
         self.config = SimConfig.from_parameters(values)
         self.model = RobotModel()
@@ -170,6 +172,7 @@ class SimNode(Node):
         actuation = "start_of_period" if self.config.mode == "lockstep" else self.config.actuation
         self._timeline = CommandTimeline(self.n, self.config.period_ns, actuation)
         self._late_ticks = EventSummary()
+        self._rejected_log = EventSummary()
         self._awaiting = False  # a published state has not been answered yet
         self._last_cmd_ns: int | None = None  # time.monotonic_ns() of the last valid command
         self._last_publish_ns = 0
@@ -192,10 +195,10 @@ class SimNode(Node):
             with self._lock:
                 self._publish_state()
         else:
-            self.get_logger().info(
+            self.log.info(
                 f"waiting for {self.config.wait_for_subscribers} subscriber(s) of joint_states "
                 f"before publishing the first state (wait_for_subscribers)")
-        self.get_logger().info(
+        self.log.info(
             f"ppc_sim: {self.config.mode} at {self.config.rate_hz:g} Hz, joints {self.joint_names}, "
             f"q0={np.round(self.plant.q, 6).tolist()} rad, disturbance={self.config.disturbance}")
 
@@ -231,9 +234,11 @@ class SimNode(Node):
                 self.rejected_commands += 1
             rule = (f"must have {self.n} entries (one per joint {self.joint_names})"
                     if data.size != self.n else "every entry must be finite")
-            self.get_logger().warning(
-                f"torque command {data.tolist()} rejected: {rule}; keeping the last valid one "
-                f"({self.rejected_commands} rejected so far)", throttle_duration_sec=1.0)
+            self._rejected_log.record(arrival_ns, f"{data.tolist()}: {rule}")
+            line = self._rejected_log.line(arrival_ns)
+            if line is not None:
+                self.log.warning(f"torque command rejected, keeping the last valid one: {line} "
+                                 f"({self.rejected_commands} rejected so far)")
             return
         with self._lock:
             self._last_cmd_ns = arrival_ns
@@ -275,7 +280,7 @@ class SimNode(Node):
         if self.config.realtime_priority > 0:
             scheduling = raise_thread_priority(threading.get_native_id(),
                                                self.config.realtime_priority)
-        self.get_logger().info(
+        self.log.info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
             f"actuation: {self.config.actuation}; {self._cpu_latency})")
         period_ns = self.config.period_ns
@@ -305,7 +310,7 @@ class SimNode(Node):
                     raise
             line = self._late_ticks.line(now_ns) if self._late_ticks.count else None
             if line is not None:
-                self.get_logger().warning(
+                self.log.warning(
                     f"{line}; simulated time is {self.skipped_ticks} period(s) behind the "
                     f"wall clock")
 
@@ -319,13 +324,13 @@ class SimNode(Node):
         if timed_out:
             if not self.watchdog_active:
                 self.watchdog_active = True
-                self.get_logger().warning(
+                self.log.warning(
                     f"no valid torque command for {self.config.command_timeout} s "
                     f"(command_timeout): applying zero torque until commands return")
             self._timeline.hold(np.zeros(self.n))
         elif self.watchdog_active:
             self.watchdog_active = False
-            self.get_logger().info("torque commands received: watchdog released")
+            self.log.info("torque commands received: watchdog released")
         torque = self._timeline.end_period(count_miss=not timed_out)
         segments = torque.segments
         if len(segments) == 1:
@@ -364,7 +369,7 @@ class SimNode(Node):
             if matched < self.config.wait_for_subscribers:
                 return
             self._started = True
-            self.get_logger().info(f"{matched} subscriber(s) of joint_states matched: first state at t=0")
+            self.log.info(f"{matched} subscriber(s) of joint_states matched: first state at t=0")
             with self._lock:
                 self._publish_state()
             return
@@ -396,7 +401,7 @@ class SimNode(Node):
             self._publish_state()
             response.message = f"reset to q0={np.round(self.plant.q, 6).tolist()} rad at t=0"
         response.success = True
-        self.get_logger().info(response.message)
+        self.log.info(response.message)
         return response
 
 

@@ -28,16 +28,15 @@ command later than that many periods.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from ppc_controller_pkg.core.latency_window import LatencyWindow
 
 FloatArray = NDArray[np.float64]
 
 ACTUATION_MODELS = ("on_arrival", "start_of_period")
-LATENCY_WINDOW_NS = 1_000_000_000  # latency statistics cover the last second [ns, wall]
 
 
 @dataclass(frozen=True)
@@ -73,7 +72,7 @@ class CommandTimeline:
         self.misses = 0
         self.consecutive_misses = 0
         self.max_consecutive_misses = 0
-        self._latencies: deque[tuple[int, int]] = deque()  # (arrival, latency) [ns]
+        self._latencies = LatencyWindow()  # publication to the first command [ns]
 
     def start_period(self, start_ns: int, published_ns: int) -> None:
         """A new period starts at nominal wall time ``start_ns``; its start state was
@@ -86,7 +85,7 @@ class CommandTimeline:
         """A valid command arrived at ``arrival_ns``."""
         if not self._answered and self._published_ns is not None:
             self._answered = True
-            self._latencies.append((arrival_ns, max(arrival_ns - self._published_ns, 0)))
+            self._latencies.add(arrival_ns, max(arrival_ns - self._published_ns, 0))
             if self.model == "start_of_period":
                 self._arrivals.append((self._start_ns, tau))
                 return
@@ -135,11 +134,5 @@ class CommandTimeline:
     def latency_stats(self, now_ns: int) -> tuple[float, float, float]:
         """(p50, p99, max) of the answers' latency over the last second [s]; NaN without
         answers in that second."""
-        window = self._latencies
-        while window and now_ns - window[0][0] > LATENCY_WINDOW_NS:
-            window.popleft()
-        if not window:
-            return (float("nan"),) * 3
-        values = np.fromiter((lat for _, lat in window), dtype=float, count=len(window)) * 1e-9
-        p50, p99 = np.percentile(values, [50.0, 99.0])
-        return float(p50), float(p99), float(values.max())
+        p50, p99, worst, _ = self._latencies.stats(now_ns)
+        return p50, p99, worst
