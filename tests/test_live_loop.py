@@ -175,7 +175,7 @@ def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
         assert np.max(np.abs(x_live[before] - x_off[before])) <= MATCH_TOL_M
         print(f"paper_t1: first violation live t={rows[k, 0]} s axis {int(np.argmax(violated))}, "
               f"{name} t={first.t} s axis {first.axis}")
-    ctrl.wait_for_output(r"FUNNEL VIOLATION at t=1\.8", timeout=10)
+    ctrl.wait_for_output(r"FUNNEL VIOLATION \(clamped samples\): t=1\.8", timeout=10)
 
     # both keep running and answer after the violation
     n_before = len(states)

@@ -1,5 +1,6 @@
 """The Jazzy entry point shared by the nodes: init, spin on the EventsExecutor, clean shutdown.
 
+The DDS transport is chosen first (``dds_transport``: UDP, no shared memory). Then
 ``rclpy.init(args=args)``; spin inside ``try/except (KeyboardInterrupt,
 ExternalShutdownException)``; ``finally: node.destroy_node(); rclpy.try_shutdown()``. A node
 whose constructor refuses its parameters (a :class:`PpcError`) logs one fatal line and exits
@@ -17,14 +18,17 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from .core.errors import PpcError
+from .dds_transport import configure_transport
 
 
 def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """Create the node with ``make_node`` and spin it until shutdown (Ctrl-C, SIGTERM)."""
+    transport = configure_transport()  # before rclpy.init creates the DDS participant
     rclpy.init(args=args)
     node = None
     try:
         node = make_node()
+        node.get_logger().info(transport)
         executor = EventsExecutor()
         executor.add_node(node)
         # Everything built so far lives as long as the process: keep it out of the collector's

@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from ppc_controller_pkg.dds_transport import configure_transport
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -346,6 +347,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"ppc-record: {exc}", file=sys.stderr)
         return 2
 
+    configure_transport()  # UDP without shared memory, as the nodes (dds_transport)
     rclpy.init(args=["ppc-record", *ros_args])
     node = Node("ppc_recorder")
     writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
