@@ -1,9 +1,12 @@
-# The paper's T1 case with rho_inf = 1e-2 m and k_eps = 0.14 so that a 1 kHz loop holds the funnel with a
-# command delay of up to about 1.5 periods (ppc-check --delay 1: holds down to 0.68 rho_inf). These are the built-in defaults.
-# Why these two: rho_inf 1e-4 -> 1e-2 m makes the funnel's end holdable at 1 kHz at all; k_eps 0.8 -> 0.14 buys the
-# delay margin (the transformed-error stiffness 16 k_eps/rho^2 is what a delayed sampled loop cannot follow). With M = 0
-# T1 settles at e = rho_inf/2 whatever k_eps is, so this costs neither accuracy nor speed (final |e| 4.9 mm, as with
-# k_eps = 0.8); raising rho_inf instead (to 0.025 m) would double the final error. Kp, Kv, KI, M, beta, rho_0, l: the paper's.
+# The paper's T1 case retuned for the live loop at 1 kHz: rho_inf = 1e-2 m, Kv = 60 N s/m and k_eps = 0.05, so that the
+# funnel holds with commands applied up to 3 periods late (ppc-check --delay 2: holds down to 0.70 rho_inf; ppc-simulate
+# --delay 1, 2 and 3: held 10 s). These are the built-in defaults.
+# Why: rho_inf 1e-4 -> 1e-2 m makes the funnel's end holdable at 1 kHz at all. A live loop on an ordinary machine answers
+# 0.3-0.6 ms after a state, and a few percent of its commands arrive a period or more late (measured: 3-6 % of the
+# periods on the 2-vCPU VM), so the set must hold well beyond one period: k_eps 0.8 -> 0.05 (the transformed-error
+# stiffness 16 k_eps/rho^2 is what a delayed sampled loop cannot follow) and Kv 120 -> 60 (damping a delayed loop cannot
+# apply in time destabilises it: Kv 120 is lost at 2 periods). With M = 0 T1 settles at e = rho_inf/2 whatever k_eps is,
+# so the final error stays 4.8 mm. Kp, KI, M, beta, rho_0, l: the paper's.
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t1_1khz.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t1_1khz.yaml
@@ -26,9 +29,9 @@ ppc_controller:
     M: 0.0
     beta: 0.0
     Kp: [170.0, 170.0, 170.0]
-    Kv: [120.0, 120.0, 120.0]
+    Kv: [60.0, 60.0, 60.0]
     KI: [10.0, 10.0, 10.0]
-    k_eps: 0.14
+    k_eps: 0.05
     rho_0: 0.2
     rho_inf: 0.01
     l: 2.0

@@ -1,11 +1,11 @@
-# The paper's T2 case with rho_inf = 1e-2 m, Kp/Kv/KI scaled by 0.75 and k_eps = 0.015 so that a 1 kHz loop holds
-# the funnel with a command delay of up to about 1.35 periods (ppc-check --delay 1: holds down to 0.65 rho_inf).
-# Why: with one period of delay at 1 kHz the paper's Kv = 200 N s/m is unstable near the goal for every rho (the
-# limit is about 192), so all three gains are scaled by 0.75 (the paper's ratios Kp:Kv:KI = 10:20:1 kept; at 0.9
-# k_eps would have to be about half as large again). T2's stiffness k_eps ((1+M)/M)^2 / rho^2 = 121 k_eps/rho^2 then
-# limits the delay: k_eps 0.25 -> 0.015 keeps the funnel's end at 1 cm (raising rho_inf instead would need about
-# 0.038 m). The cost: a softer spring at the goal, final |e| 1.6e-4 m instead of 1e-5 m at 10 s. M, beta, rho_0, l:
-# the paper's.
+# The paper's T2 case retuned for the live loop at 1 kHz: rho_inf = 1e-2 m, Kp/KI scaled by 0.75, Kv = 100 N s/m and
+# k_eps = 0.005, so that the funnel holds with commands applied up to 2 periods late (ppc-check --delay 2: holds down to
+# 0.70 rho_inf; ppc-simulate --delay 1 and 2: held 10 s; at 3 periods it is lost).
+# Why: a live loop on an ordinary machine answers 0.3-0.6 ms after a state and a few percent of its commands arrive a
+# period or more late, so the set must hold well beyond one period. One period late the paper's Kv = 200 N s/m is
+# unstable near the goal for every rho (the limit is about 192); at two periods even 150 is. T2's stiffness
+# k_eps ((1+M)/M)^2 / rho^2 = 121 k_eps/rho^2 then limits the delay: k_eps 0.25 -> 0.005 keeps the funnel's end at 1 cm.
+# The cost: a softer spring at the goal, final |e| 3.3e-4 m instead of 1e-5 m at 10 s. M, beta, rho_0, l: the paper's.
 # One file configures both nodes; give the same file to both:
 #   ros2 run ppc_sim_pkg sim_node --ros-args --params-file config/paper_t2_1khz.yaml
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/paper_t2_1khz.yaml
@@ -28,9 +28,9 @@ ppc_controller:
     M: 0.1
     beta: 0.1
     Kp: [75.0, 75.0, 75.0]
-    Kv: [150.0, 150.0, 150.0]
+    Kv: [100.0, 100.0, 100.0]
     KI: [7.5, 7.5, 7.5]
-    k_eps: 0.015
+    k_eps: 0.005
     rho_0: 0.2
     rho_inf: 0.01
     l: 2.0

@@ -46,11 +46,11 @@ def test_json_output(capsys: pytest.CaptureFixture[str]) -> None:
 @pytest.mark.core
 def test_rate_and_delay_options(capsys: pytest.CaptureFixture[str]) -> None:
     path = str(CONFIG / "paper_t1_1khz.yaml")
-    assert main(["--params", path, "--rate", "250"]) == 1  # 250 Hz cannot hold 1 cm
-    assert "250 Hz" in capsys.readouterr().out
-    assert main(["--params", path, "--delay", "1"]) == 0  # a period late: held (the margin)
-    assert main(["--params", path, "--delay", "2"]) == 1  # two periods late: not
-    assert main(["--params", path, "--rate", "2000", "--delay", "2"]) == 0
+    assert main(["--params", path, "--rate", "100"]) == 1  # 100 Hz cannot hold 1 cm
+    assert "100 Hz" in capsys.readouterr().out
+    assert main(["--params", path, "--delay", "2"]) == 0  # two periods late: held (the margin)
+    assert main(["--params", path, "--delay", "4"]) == 1  # four periods late: not
+    assert main(["--params", path, "--rate", "2000", "--delay", "4"]) == 0
     capsys.readouterr()
 
 

@@ -314,7 +314,7 @@ def test_xdot_of_1e9_gives_a_finite_torque() -> None:
     law.set_goal(0.0, GOAL, X0)
     out = law.step(0.0, 0.0, X0, np.full(3, 1e9), np.eye(3))
     assert np.all(np.isfinite(out.tau))
-    np.testing.assert_allclose(out.tau, -120.0 * 1e9, rtol=1e-6)
+    np.testing.assert_allclose(out.tau, -T1_CFG.kv[0] * 1e9, rtol=1e-6)  # -K_v Xdot dominates
 
 
 @pytest.mark.parametrize(("args", "pattern"), [

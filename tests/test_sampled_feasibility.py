@@ -150,13 +150,15 @@ def test_shipped_presets_verdicts(model: RobotModel) -> None:
 @pytest.mark.core
 @pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz"])
 def test_1khz_presets_hold_a_period_of_delay_with_margin(model: RobotModel, name: str) -> None:
-    """A command applied one period late (a drive with a round trip): still feasible, down to
-    at most 0.7 rho_inf; two periods late: not (the margin is finite, and the check says so)."""
+    """A command applied one period late (a drive with a round trip): feasible down to at most
+    0.5 rho_inf; two periods late (a live loop's late commands): down to at most 0.72 rho_inf;
+    four periods late: not (the margin is finite, and the check says so)."""
     cfg = preset_config(name)
-    late = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=1,
-                  with_fixes=False)
-    assert late.feasible and late.rho_min_holdable <= 0.7 * cfg.rho_inf, late.message()
-    assert not assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=2,
+    for delay, bound in ((1, 0.5), (2, 0.72)):
+        late = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START,
+                      delay_samples=delay, with_fixes=False)
+        assert late.feasible and late.rho_min_holdable <= bound * cfg.rho_inf, late.message()
+    assert not assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=4,
                       with_fixes=False).feasible
 
 
@@ -184,9 +186,9 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     assert r.fixes.rate_hz_min * 1.25 > 1e6  # the paper's set needs MHz rates
     for c, f in fixed:
         assert assess(c, model, rate_hz=f, x_goal=GOAL, x_start=START).feasible
-    # The rate fix on a set where it is in range: the T2 preset at 300 Hz.
+    # The rate fix on a set where it is in range: the T2 preset at 150 Hz.
     c2 = preset_config("paper_t2_1khz")
-    r2 = assess(c2, model, rate_hz=300.0, x_goal=GOAL, x_start=START)
+    r2 = assess(c2, model, rate_hz=150.0, x_goal=GOAL, x_start=START)
     assert not r2.feasible and r2.fixes.rate_hz_min is not None
     assert assess(c2, model, rate_hz=r2.fixes.rate_hz_min * 1.25, x_goal=GOAL,
                   x_start=START).feasible

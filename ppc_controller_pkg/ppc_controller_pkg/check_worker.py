@@ -70,6 +70,10 @@ def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
 
 def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
     """The child's loop: one answer per request until None or the pipe closes."""
+    try:  # never the parent's realtime priority (spawn inherits the policy), then nice
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
     try:
         os.nice(WORKER_NICE)
     except OSError:

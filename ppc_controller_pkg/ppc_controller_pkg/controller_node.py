@@ -234,13 +234,14 @@ class ControllerNode(Node):
         self._cmd_msg.layout.dim = self._cmd_dim
         self._funnel_msg = Float64MultiArray()
         self._funnel_msg.layout.dim = self._funnel_dim
-        # The thread that answers the states (this one: the executor spins here) on the
-        # default scheduler, or on SCHED_FIFO alone when realtime_priority asks for it; the
-        # DDS threads are never raised (a DDS thread at realtime priority doing discovery
-        # for a joining process stalled the loop).
+        # The thread that answers the states (this one: the executor spins here) on
+        # SCHED_FIFO when permitted (realtime_priority); the DDS threads are never raised
+        # (at realtime priority without time slicing, a DDS thread busy with discovery kept
+        # the executor thread, and the GIL it held, off the CPU).
         priority = int(node_values["realtime_priority"])
-        self.scheduling = (raise_thread_priority(threading.get_native_id(), priority)
-                           if priority > 0 else "default scheduling")
+        self.scheduling = (raise_thread_priority(threading.get_native_id(), priority,
+                                                 rt_only=True)
+                           if priority > 0 else "default scheduling (realtime_priority 0)")
         self._answer_times = LatencyWindow()  # state arrival to command publication [ns]
         self._checked_delay: float | None = None  # the delay of the running verdict [periods]
         self._delay_check_wall = 0.0

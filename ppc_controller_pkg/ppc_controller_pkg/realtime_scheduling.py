@@ -18,14 +18,18 @@ NICE_FALLBACK = -10  # nice value tried when SCHED_FIFO is not permitted
 RT_PRIORITY_IO = 20  # SCHED_FIFO priority of the executor and DDS threads
 
 
-def raise_thread_priority(tid: int, priority: int) -> str:
+def raise_thread_priority(tid: int, priority: int, *, rt_only: bool = False) -> str:
     """Give thread ``tid`` (a Linux thread id) ``SCHED_FIFO`` at ``priority`` (1-99), else
-    ``nice NICE_FALLBACK``, else leave it; returns what it got (for the log)."""
+    ``nice NICE_FALLBACK`` (unless ``rt_only``), else leave it; returns what it got (for the
+    log, with how to get SCHED_FIFO when it was refused)."""
     try:
         os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         return f"SCHED_FIFO {priority}"
     except (AttributeError, OSError):
         pass
+    if rt_only:
+        return (f"default scheduling (SCHED_FIFO {priority} not permitted: give the user an "
+                f"rtprio limit, e.g. '@realtime - rtprio 98' in /etc/security/limits.conf)")
     try:
         os.setpriority(os.PRIO_PROCESS, tid, NICE_FALLBACK)
         return f"nice {NICE_FALLBACK}"
@@ -65,6 +69,16 @@ def lower_thread_priority(tid: int | None) -> None:
     try:
         os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
     except (AttributeError, OSError):
+        pass
+
+
+def set_timer_slack(nanoseconds: int) -> None:
+    """The calling thread's timer slack (``PR_SET_TIMERSLACK``): how late the kernel may wake
+    a sleep to batch wake-ups (default 50 us for normal threads; 0 for SCHED_FIFO)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(29, int(nanoseconds), 0, 0, 0)  # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
         pass
 
 

@@ -73,6 +73,7 @@ runner, which is why a lockstep run reproduces it bit for bit).
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from typing import Any
@@ -88,6 +89,7 @@ from ppc_controller_pkg.realtime_scheduling import (
     hold_cpu_latency,
     name_os_thread,
     raise_thread_priority,
+    set_timer_slack,
 )
 from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
 from rclpy.node import Node
@@ -109,7 +111,8 @@ SIM_STATUS_FIELDS = ("t", "steps", "deadline_misses", "watchdog_active", "reject
                      "max_consecutive_misses")
 REPUBLISH_PERIOD_S = 0.1  # lockstep: republish the waiting state this often [s, wall]
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
-TICK_SPIN_NS = 50_000  # realtime: spin-wait this long before each deadline [ns, wall]
+TICK_SPIN_NS = 50_000  # realtime, default scheduler: spin this long before a deadline [ns]
+GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -123,8 +126,8 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 
 
 def sleep_until(deadline_ns: int, *, spin_ns: int = TICK_SPIN_NS) -> int:
-    """Sleep until ``spin_ns`` before ``deadline_ns`` (``time.monotonic_ns``), spin the rest;
-    returns the wake-up time [ns] (>= the deadline)."""
+    """Sleep until ``spin_ns`` before ``deadline_ns`` (``time.monotonic_ns``), spin the rest
+    (``spin_ns`` = 0: no spin); returns the wake-up time [ns] (>= the deadline)."""
     while True:
         remaining_ns = deadline_ns - spin_ns - time.monotonic_ns()
         if remaining_ns <= 0:
@@ -266,6 +269,7 @@ class SimNode(Node):
     def _start_ticks(self, t0_ns: int, tau: np.ndarray) -> None:
         """Realtime, at the first valid command (lock held): the clock starts at its arrival
         (the state at t = 0 is the one it answers), then the tick thread runs."""
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self._t0_ns = t0_ns
         self._timeline.start_period(t0_ns, t0_ns)
         self._timeline.command(t0_ns, tau)
@@ -276,10 +280,16 @@ class SimNode(Node):
     def _tick_loop(self) -> None:
         """Realtime tick thread: absolute deadlines t0 + k * period [ns, monotonic]."""
         name_os_thread("ppc_sim_tick")
-        scheduling = "default scheduling"
-        if self.config.realtime_priority > 0:
-            scheduling = raise_thread_priority(threading.get_native_id(),
-                                               self.config.realtime_priority)
+        scheduling = "default scheduling (realtime_priority 0)"
+        priority = self.config.realtime_priority
+        if priority > 0:
+            scheduling = raise_thread_priority(threading.get_native_id(), priority, rt_only=True)
+        fifo = scheduling.startswith("SCHED_FIFO")
+        # SCHED_FIFO wakes on time and needs no spin (nor may it spin: RT throttling); the
+        # default scheduler gets a 1 us timer slack and the last TICK_SPIN_NS spun.
+        spin_ns = 0 if fifo else TICK_SPIN_NS
+        if not fifo:
+            set_timer_slack(1_000)
         self.log.info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
             f"actuation: {self.config.actuation}; {self._cpu_latency})")
@@ -290,7 +300,7 @@ class SimNode(Node):
         while not stop.is_set():
             k += 1
             deadline_ns = t0_ns + k * period_ns
-            now_ns = sleep_until(deadline_ns)
+            now_ns = sleep_until(deadline_ns, spin_ns=spin_ns)
             late = (now_ns - deadline_ns) // period_ns
             if late > 0:  # later deadlines have passed too: skip them, integrate one period
                 k += late

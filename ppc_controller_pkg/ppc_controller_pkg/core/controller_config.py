@@ -7,7 +7,8 @@ offline runner and ``ppc-check`` build a :class:`ControllerConfig` from the same
 :meth:`ControllerConfig.from_parameters`, so all of them share the validation.
 
 The built-in defaults are the ``config/paper_t1_1khz.yaml`` preset: the paper's T1 case with
-rho_inf raised from 1e-4 m to 1e-2 m so that a 1 kHz sampled loop holds the funnel.
+rho_inf raised from 1e-4 m to 1e-2 m, k_eps lowered from 0.8 to 0.05 and Kv from 120 to 60
+N s/m, so that a 1 kHz loop whose commands act up to a few periods late holds the funnel.
 """
 
 from __future__ import annotations
@@ -46,13 +47,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("Kp", [170.0, 170.0, 170.0], "double_array",
                   "Diagonal task-space stiffness K_p [N/m], one per axis x,y,z, each > 0. Too low "
                   "breaks conditions (24)/(30) (gravity is no longer dominated).", 0.0, 1e9),
-    ParameterSpec("Kv", [120.0, 120.0, 120.0], "double_array",
+    ParameterSpec("Kv", [60.0, 60.0, 60.0], "double_array",
                   "Diagonal task-space damping K_v [N s/m], each > 0. Too low breaks (25),(28),(29).",
                   0.0, 1e9),
     ParameterSpec("KI", [10.0, 10.0, 10.0], "double_array",
                   "Diagonal integral gain K_I [N/(m s)] on y = Xdot + k(t) e (eq. 13), each > 0; "
                   "it learns the gravity load.", 0.0, 1e9),
-    ParameterSpec("k_eps", 0.14, "double",
+    ParameterSpec("k_eps", 0.05, "double",
                   "Gain k_eps [N] of the transformed-error term, > 0. Its stiffness ~16 k_eps/rho^2 "
                   "is what a sampled loop cannot follow when too high.", 0.0, 1e9),
     ParameterSpec("beta", 0.0, "double",
@@ -111,10 +112,11 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "0 is right only for lockstep, and too small a value hides a funnel that "
                   "the live loop cannot hold.", 0.0, 10.0),
     ParameterSpec("realtime_priority", 0, "integer",
-                  "0 keeps the node on the default scheduler (right for an ordinary Linux "
-                  "machine); 1-98 asks SCHED_FIFO at that priority for the thread that answers "
-                  "the joint states (a PREEMPT_RT machine with rtprio permission). Too high "
-                  "starves the DDS threads that deliver the states.", 0, 98, read_only=True),
+                  "0 keeps the node on the default scheduler (what an ordinary Linux machine "
+                  "gives a user); 1-98 asks SCHED_FIFO at that priority for the thread that "
+                  "answers the joint states (a PREEMPT_RT machine with an rtprio limit; "
+                  "refused, the node says so). DDS threads are never raised.", 0, 98,
+                  read_only=True),
 )
 """Parameters of the controller node that are not part of the control law's configuration."""
 
@@ -167,9 +169,9 @@ class ControllerConfig:
 
     transformation: str = "T1"
     kp: tuple[float, ...] = (170.0, 170.0, 170.0)
-    kv: tuple[float, ...] = (120.0, 120.0, 120.0)
+    kv: tuple[float, ...] = (60.0, 60.0, 60.0)
     ki: tuple[float, ...] = (10.0, 10.0, 10.0)
-    k_eps: float = 0.14
+    k_eps: float = 0.05
     beta: float = 0.0
     rho_0: float = 0.2
     rho_inf: float = 0.01

@@ -65,10 +65,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "which always uses it). A preset that only holds with start_of_period has "
                   "no timing margin.", read_only=True, choices=ACTUATION_MODELS),
     ParameterSpec("realtime_priority", 0, "integer",
-                  "Realtime: 0 runs the tick on the default scheduler (right for an ordinary "
-                  "Linux machine); 1-98 asks SCHED_FIFO at that priority for the tick thread "
-                  "only (a PREEMPT_RT machine with rtprio permission). Too high starves the "
-                  "DDS threads that carry the commands.", 0, 98, read_only=True),
+                  "Realtime: 0 runs the tick on the default scheduler (what an ordinary Linux "
+                  "machine gives a user); 1-98 asks SCHED_FIFO at that priority for the tick "
+                  "thread alone (a PREEMPT_RT machine with an rtprio limit; refused, the sim says "
+                  "so and runs on the default scheduler). DDS threads are never raised.",
+                  0, 98, read_only=True),
 )
 
 PARAMETER_SPECS: dict[str, ParameterSpec] = {spec.name: spec for spec in PARAMETERS}
