@@ -6,7 +6,9 @@ here, in a child process started with ``spawn`` (a fresh interpreter: nothing of
 DDS threads is inherited) and at a lower CPU priority (``nice`` +10), it costs the loop only
 the pickling of a request and a poll.
 
-Protocol: :meth:`CheckWorker.submit` sends a :class:`CheckRequest`; the child answers each
+Protocol: the child says :data:`READY` once it has imported and built its model (the
+constructor waits for it, so the imports never overlap the first control periods);
+:meth:`CheckWorker.submit` sends a :class:`CheckRequest`; the child answers each
 with ``(generation, report or None, error text)``; :meth:`CheckWorker.take` returns the
 answer without blocking. The child works through requests in order, so a caller that
 submits while a check runs gets both verdicts and drops the outdated one by its
@@ -34,6 +36,8 @@ from .core.sampled_feasibility import FeasibilityReport, assess
 
 WORKER_NICE = 10  # the child's nice increment: it yields the CPU to the control loop
 STOP_TIMEOUT_S = 2.0  # stop() waits this long for the child, then terminates it [s]
+READY_TIMEOUT_S = 60.0  # the constructor waits this long for the child's imports [s]
+READY = "ready"  # the child's first message, once its imports and model are done
 
 CheckResult = tuple["CheckRequest", FeasibilityReport | None, str]
 
@@ -79,6 +83,10 @@ def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
     except OSError:
         pass
     model = RobotModel(urdf_path, ee_frame=ee_frame)
+    try:
+        conn.send(READY)
+    except (OSError, ValueError):
+        return
     while True:
         try:
             request = conn.recv()
@@ -112,6 +120,9 @@ class CheckWorker:
         self._stash: deque[CheckResult] = deque()  # answers that arrived during wait()
         self.restarts = 0
         self._start()
+        # The child's imports (numpy, Pinocchio: 1-3 s of CPU) are done before the node
+        # serves any state, so that they never compete with the first control periods.
+        self.ready = self._wait_ready(READY_TIMEOUT_S)
 
     def _start(self) -> None:
         parent, child = self._ctx.Pipe()
@@ -120,6 +131,13 @@ class CheckWorker:
         process.start()
         child.close()
         self._conn, self._process = parent, process
+
+    def _wait_ready(self, timeout: float) -> bool:
+        conn = self._conn
+        try:
+            return conn is not None and conn.poll(timeout) and conn.recv() == READY
+        except (EOFError, OSError):
+            return False
 
     @property
     def alive(self) -> bool:
@@ -131,6 +149,7 @@ class CheckWorker:
         if not self.alive:
             self.restarts += 1
             self._start()
+            self.ready = self._wait_ready(READY_TIMEOUT_S)
         assert self._conn is not None
         self._conn.send(request)
 

@@ -217,6 +217,9 @@ class ControllerNode(Node):
         # the checks run in a child process with its own model (check_worker)
         self._worker = CheckWorker(node_values["robot_description_file"] or None,
                                    node_values["ee_frame"])
+        if not self._worker.ready:
+            self.log.warning("the sampled-data check process did not start: feasibility "
+                             "stays unknown until it does")
 
         self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_QOS)
         self._funnel_pub = self.create_publisher(Float64MultiArray, "ppc/funnel", FUNNEL_QOS)

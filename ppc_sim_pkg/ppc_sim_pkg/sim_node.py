@@ -28,7 +28,10 @@ flowing), ``watchdog_active`` (1 while zero torque is applied for lack of comman
 commanded torque exceeded the URDF effort limit), ``latency_p50``, ``latency_p99``,
 ``latency_max`` (realtime: state publication to the first command after it, over the last
 second [s]; NaN without commands), ``max_consecutive_misses`` (the longest run of missed
-periods since start: 1 means no command was ever more than one period late).
+periods since start: 1 means no command was ever more than one period late),
+``skipped_periods`` (deadlines skipped because the tick woke after the next one: simulated
+time is that many periods behind the wall clock) and ``max_skip`` (the most skipped at once:
+the sim's longest freeze in periods).
 
 QoS: ``joint_states``, ``torque_command`` and ``ppc/sim_status`` are reliable, volatile,
 keep-last (100 for the states so that a recorder lagging by up to 100 ms at 1 kHz loses
@@ -108,7 +111,7 @@ NODE_NAME = "ppc_sim"
 SIM_STATUS_LABEL = "ppc_sim_status_v2"
 SIM_STATUS_FIELDS = ("t", "steps", "deadline_misses", "watchdog_active", "rejected_commands",
                      "saturated", "latency_p50", "latency_p99", "latency_max",
-                     "max_consecutive_misses")
+                     "max_consecutive_misses", "skipped_periods", "max_skip")
 REPUBLISH_PERIOD_S = 0.1  # lockstep: republish the waiting state this often [s, wall]
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
 TICK_SPIN_NS = 50_000  # realtime, default scheduler: spin this long before a deadline [ns]
@@ -170,6 +173,7 @@ class SimNode(Node):
         self.rejected_commands = 0
         self.saturated = 0
         self.skipped_ticks = 0  # realtime: deadlines skipped because the tick woke too late
+        self.max_skip = 0  # realtime: the most deadlines skipped at once
         self.watchdog_active = False
         # realtime: the commands of the period being integrated (lockstep: unused)
         actuation = "start_of_period" if self.config.mode == "lockstep" else self.config.actuation
@@ -306,6 +310,7 @@ class SimNode(Node):
                 k += late
                 with self._lock:
                     self.skipped_ticks += late
+                    self.max_skip = max(self.max_skip, late)
                 self._late_ticks.record(
                     now_ns, f"realtime tick woke {(now_ns - deadline_ns) * 1e-6:.3f} ms late "
                             f"(skipped {late} period(s))", float(now_ns - deadline_ns))
@@ -401,7 +406,8 @@ class SimNode(Node):
             msg.data = [self.plant.t_ns * 1e-9, float(self.steps), float(self.deadline_misses),
                         float(self.watchdog_active), float(self.rejected_commands),
                         float(self.saturated), *latency,
-                        float(self._timeline.max_consecutive_misses)]
+                        float(self._timeline.max_consecutive_misses),
+                        float(self.skipped_ticks), float(self.max_skip)]
         self._status_pub.publish(msg)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
