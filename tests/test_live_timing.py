@@ -3,7 +3,7 @@
 The sim applies each command on arrival (the default ``actuation``), so every run here has
 the loop's real latency. What is shown, for the shipped ``_1khz`` presets:
 
-* each preset holds its funnel at every sample for 10 s after the paper's goal;
+* (each preset holding its funnel for 10 s on arrival: ``test_live_loop``);
 * five short-lived subscriber processes joining and leaving ``/joint_states`` one after
   another (what ``ros2 topic echo --once`` does) stall neither node: the funnel holds, the
   watchdog never acts, and neither node freezes for more than FREEZE_MAX_PERIODS (the
@@ -39,7 +39,6 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ros_env = ros_processes.ros_env
 SLICES = diagnostics_layout.field_slices()
 STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}
-PRESETS = ("paper_t1_1khz.yaml", "paper_t2_1khz.yaml")
 FREEZE_MAX_PERIODS = 30  # a node frozen longer than this while clients join is a failure [-]
 # What `ros2 topic echo --once /joint_states` does, as a separate process.
 ECHO_ONCE = """
@@ -118,18 +117,6 @@ class Run:
 
     def assert_alive(self) -> None:
         assert self.sim.alive() and self.ctrl.alive()
-
-
-@pytest.mark.parametrize("preset", PRESETS)
-def test_preset_holds_its_funnel_on_arrival_for_10_s(ros_env: RosEnv, preset: str) -> None:
-    """The paper's goal and disturbance, realtime, commands applied on arrival: every sample
-    of the 10 s inside the funnel."""
-    run = Run(ros_env, preset)
-    run.until(10.0)
-    rows = run.assert_funnel_held(preset)
-    assert rows[0, 0] < 0.5, f"diagnostics from t={rows[0, 0]} s only"
-    print(f"{preset}: end |e| {np.max(np.abs(rows[-1, SLICES['error']])):.3e} m; {run.summary()}")
-    run.assert_alive()
 
 
 def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None:
