@@ -187,7 +187,7 @@ def test_1khz_preset_is_feasible(feas_env) -> None:
     env, ctrl, sim = _start(feas_env, PRESET)
     _assert_first_command_fast(sim)
     ctrl.wait_for_output(
-        r"INFO.*sampled-data check \([^)]*\): T1 rho_inf=0\.01 m, k_eps=0\.14 at 1000 Hz, "
+        r"INFO.*sampled-data check \([^)]*\): T1 rho_inf=0\.01 m, k_eps=0\.05 at 1000 Hz, "
         r"delay 1: feasible, holds down to rho=", timeout=VERDICT_TIMEOUT_S)
     sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is True,
                         timeout=VERDICT_TIMEOUT_S, what="a diagnostics sample with feasible = 1")
@@ -245,7 +245,7 @@ def test_strict_refuses_live_rho_inf_change(feas_env) -> None:
     (res,) = env.probe.set_parameters("ppc_controller", {"rho_inf": 1e-4})
     assert not res.successful
     print(res.reason)
-    assert res.reason.startswith("strict_feasibility: T1 rho_inf=0.0001 m, k_eps=0.14 at 1000 Hz")
+    assert res.reason.startswith("strict_feasibility: T1 rho_inf=0.0001 m, k_eps=0.05 at 1000 Hz")
     assert "INFEASIBLE" in res.reason and "fix: rho_inf >=" in res.reason, res.reason
     assert env.probe.get_parameters("ppc_controller", ["rho_inf"])["rho_inf"] == ("double", 0.01)
     # nothing changed: it keeps commanding with the feasible set

@@ -197,7 +197,8 @@ def test_joint_state_missing_a_joint_rejected(controller) -> None:
     start = len(sim.cmds)
     mark = len(ctrl.output())
     sim.pub.publish(sim.state(1_000_000, names=["joint_1", "joint_2"]))
-    ctrl.wait_for_output(r"lacks joint\(s\) \['joint_3'\]: state rejected", timeout=10, start=mark)
+    ctrl.wait_for_output(r"state rejected, no command sent: .* lacks joint\(s\) \['joint_3'\]",
+                         timeout=10, start=mark)
     # the next full state (names in another order: matched by name) is answered as usual
     q = sim.q
     tau = sim.exchange(1_000_000, names=["joint_3", "joint_1", "joint_2"], q=[q[2], q[0], q[1]])

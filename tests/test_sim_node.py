@@ -78,7 +78,7 @@ def test_bad_command_rejected_state_unchanged(lockstep_sim, bad: list[float]) ->
     keeps running, does not step, and the next valid command steps from the same state."""
     env, sim, states, status, cmd_pub = lockstep_sim
     cmd_pub.publish(command(bad))
-    log = sim.wait_for_output(r"torque command .* rejected: ", timeout=10)
+    log = sim.wait_for_output(r"torque command rejected, keeping the last valid one: ", timeout=10)
     assert "must have 3 entries" in log.string[log.start():] or "must be finite" in log.string[log.start():]
     st = status.wait_for(lambda m: m.data[4] >= 1.0, timeout=10, what="rejected_commands >= 1")
     assert st.data[1] == 0.0, "a rejected command must not step the sim"

@@ -93,10 +93,10 @@ def test_1khz_presets_hold_the_funnel_with_the_disturbance(runs: dict[str, RunRe
 
 
 def test_t2_1khz_converges(runs: dict[str, RunResult]) -> None:
-    """T2 drives e toward 0 (measured 1.6e-4 m at 10 s with k_eps = 0.015: the soft spring at
-    the goal; 1e-5 m with the former k_eps = 0.25), T1 with M = 0 sits at rho_inf/2."""
+    """T2 drives e toward 0 (measured 3.3e-4 m at 10 s with k_eps = 0.005: the soft spring at
+    the goal; 1e-5 m with the paper-like k_eps = 0.25), T1 with M = 0 sits at rho_inf/2."""
     final = runs["paper_t2_1khz"].final_error()
-    assert np.all(np.abs(final) < 2.5e-4), f"T2 final error {final} m, want every |e_i| < 2.5e-4 m"
+    assert np.all(np.abs(final) < 5e-4), f"T2 final error {final} m, want every |e_i| < 5e-4 m"
     assert np.all(np.abs(runs["paper_t1_1khz"].final_error()) > 4e-3)
 
 
