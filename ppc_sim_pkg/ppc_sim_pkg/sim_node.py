@@ -28,7 +28,8 @@ flowing), ``watchdog_active`` (1 while zero torque is applied for lack of comman
 commanded torque exceeded the URDF effort limit), ``latency_p50``, ``latency_p99``,
 ``latency_max`` (realtime: state publication to the first command after it, over the last
 second [s]; NaN without commands), ``max_consecutive_misses`` (the longest run of missed
-periods since start: 1 means no command was ever more than one period late),
+periods since start: n means some command arrived n to n + 1 periods after the start of the
+period it answers; 0: every command within its own period),
 ``skipped_periods`` (deadlines skipped because the tick woke after the next one: simulated
 time is that many periods behind the wall clock) and ``max_skip`` (the most skipped at once:
 the sim's longest freeze in periods).
