@@ -8,11 +8,12 @@ the pickling of a request and a poll.
 
 Protocol: the child says :data:`READY` once it has imported and built its model (the
 constructor waits for it, so the imports never overlap the first control periods);
-:meth:`CheckWorker.submit` sends a :class:`CheckRequest`; the child answers each
-with ``(generation, report or None, error text)``; :meth:`CheckWorker.take` returns the
-answer without blocking. The child works through requests in order, so a caller that
-submits while a check runs gets both verdicts and drops the outdated one by its
-generation. A child that died is started again at the next request (and said so once).
+:meth:`CheckWorker.submit` hands a :class:`CheckRequest` over; the child answers each with
+``(request, report or None, error text)``; :meth:`CheckWorker.take` returns an answer
+without blocking. One request is with the child at a time and the latest one waits behind
+it (a burst of 200 parameter changes filled the pipe and blocked the control thread on it);
+the caller drops outdated verdicts by their generation. A child that died is started again
+at the next request.
 Nothing here imports ROS.
 """
 
@@ -118,6 +119,8 @@ class CheckWorker:
         self._conn: Connection | None = None
         self._process: Any = None
         self._stash: deque[CheckResult] = deque()  # answers that arrived during wait()
+        self._in_flight = False  # a request is with the child
+        self._queued: CheckRequest | None = None  # the latest request waiting behind it
         self.restarts = 0
         self._start()
         # The child's imports (numpy, Pinocchio: 1-3 s of CPU) are done before the node
@@ -145,46 +148,62 @@ class CheckWorker:
         return self._process is not None and self._process.is_alive()
 
     def submit(self, request: CheckRequest) -> None:
-        """Queue ``request``; a dead child is started again first."""
+        """Ask for ``request``'s verdict without ever blocking: one request is with the child
+        at a time, and a request submitted meanwhile replaces the one waiting behind it (a
+        burst of changes or goals is checked once, for its last state). A dead child is
+        started again first."""
         if not self.alive:
             self.restarts += 1
+            self._in_flight = False
             self._start()
             self.ready = self._wait_ready(READY_TIMEOUT_S)
+        if self._in_flight:
+            self._queued = request
+            return
+        self._send(request)
+
+    def _send(self, request: CheckRequest) -> None:
         assert self._conn is not None
-        self._conn.send(request)
+        self._conn.send(request)  # one small request into an empty pipe: never blocks
+        self._in_flight = True
+
+    def _receive(self, timeout: float) -> CheckResult | None:
+        """One answer from the child within ``timeout`` [s] (0: a poll), then the waiting
+        request goes out; None when there is none or the pipe broke."""
+        conn = self._conn
+        if conn is None:
+            return None
+        try:
+            if not conn.poll(timeout):
+                return None
+            result: CheckResult = conn.recv()
+        except (EOFError, OSError):
+            self._in_flight = False
+            return None
+        self._in_flight = False
+        queued, self._queued = self._queued, None
+        if queued is not None:
+            self._send(queued)
+        return result
 
     def take(self) -> CheckResult | None:
         """The next finished answer, or None at once when there is none."""
         if self._stash:
             return self._stash.popleft()
-        conn = self._conn
-        if conn is None:
-            return None
-        try:
-            if not conn.poll():
-                return None
-            result: CheckResult = conn.recv()
-        except (EOFError, OSError):
-            return None
-        return result
+        return self._receive(0.0)
 
     def wait(self, generation: int, timeout: float, idle: Callable[[], None]) -> CheckResult | None:
         """Block until the answer of ``generation`` arrives, calling ``idle()`` about every
         0.5 ms meanwhile; other answers are kept for :meth:`take`. None after ``timeout``
         [s] or if the child died."""
         deadline = time.monotonic() + timeout
-        conn = self._conn
-        while conn is not None and time.monotonic() < deadline:
-            try:
-                ready = conn.poll(0.0005)
-                if ready:
-                    result: CheckResult = conn.recv()
-                    if result[0].generation == generation:
-                        return result
-                    self._stash.append(result)
-                    continue
-            except (EOFError, OSError):
-                return None
+        while self._conn is not None and time.monotonic() < deadline:
+            result = self._receive(0.0005)
+            if result is not None:
+                if result[0].generation == generation:
+                    return result
+                self._stash.append(result)
+                continue
             if not self.alive:
                 return None
             idle()

@@ -1,0 +1,68 @@
+"""The check process (check_worker): verdicts without blocking the caller, bursts coalesced."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from ppc_controller_pkg.check_worker import CheckRequest, CheckWorker
+from ppc_controller_pkg.core.controller_config import ControllerConfig
+
+pytestmark = pytest.mark.core
+
+GOAL = np.array([0.2, 0.25, 0.2])
+START = np.array([0.3, 0.35, 0.3])
+
+
+def request(generation: int, k_eps: float = 0.05) -> CheckRequest:
+    cfg = ControllerConfig.from_parameters({"k_eps": k_eps})
+    return CheckRequest(generation=generation, config=cfg, rate_hz=1000.0, delay=1.0,
+                        x_goal=GOAL, x_start=START, elbow="up", reason="test")
+
+
+def answers(worker: CheckWorker, last: int, timeout: float = 120.0) -> list[int]:
+    got: list[int] = []
+    deadline = time.monotonic() + timeout
+    while (not got or got[-1] != last) and time.monotonic() < deadline:
+        done = worker.take()
+        if done is None:
+            time.sleep(0.01)
+            continue
+        assert done[1] is not None, done[2]
+        got.append(done[0].generation)
+    return got
+
+
+def test_a_burst_is_checked_for_its_first_and_last_request() -> None:
+    """200 requests in a row (a burst of parameter changes): the caller never waits on the
+    pipe, the child checks the one it had and then only the latest."""
+    worker = CheckWorker(None, "ee_link")
+    try:
+        assert worker.ready
+        for g in range(1, 201):
+            worker.submit(request(g))
+        got = answers(worker, 200)
+        assert got == [1, 200], got
+    finally:
+        worker.stop()
+
+
+def test_wait_keeps_other_answers_for_take_and_a_bad_request_is_reported() -> None:
+    worker = CheckWorker(None, "ee_link")
+    try:
+        worker.submit(request(1))
+        worker.submit(request(2, k_eps=5.0))  # queued behind 1
+        result = worker.wait(2, 120.0, idle=lambda: None)
+        assert result is not None and result[0].generation == 2 and result[1] is not None
+        assert not result[1].feasible  # k_eps 5 cannot hold 1 cm at 1 kHz, a period late
+        stashed = worker.take()
+        assert stashed is not None and stashed[0].generation == 1
+        far = CheckRequest(generation=3, config=ControllerConfig(), rate_hz=1000.0, delay=1.0,
+                           x_goal=np.array([5.0, 5.0, 5.0]), x_start=START, elbow="up",
+                           reason="unreachable")
+        worker.submit(far)
+        result = worker.wait(3, 120.0, idle=lambda: None)
+        assert result is not None and result[1] is None and "reach" in result[2].lower()
+    finally:
+        worker.stop()
