@@ -202,12 +202,10 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
         ctrl.wait_for(r"goal .* accepted", START_TIMEOUT_S)
         print("  [3/5] goal accepted by the controller before the first state: funnel from t = 0",
               flush=True)
-        # The recorder subscribes to a topic once it has seen its publisher (to take its
-        # offered QoS): wait until it has subscribed to the controller's topics, so that the
-        # bag holds them from the first state too.
-        wait_until(lambda: all(watcher.node.count_subscribers(topic) >= 1
-                               for topic in ("/torque_command", "/ppc/funnel")),
-                   START_TIMEOUT_S, "the recorder's subscriptions to the controller's topics")
+        # The recorder's subscriptions to the controller's topics must have matched its
+        # publishers before the first state (it says so), or the bag misses their start.
+        for topic in ("/torque_command", "/ppc/funnel"):
+            rec.wait_for(rf"ppc-record: matched {topic}\b", START_TIMEOUT_S)
         # wait_for_subscribers:=2 (the controller and the recorder): the first state is published
         # only once both are matched, so that the bag holds the run from t = 0.
         sim = Proc("sim", [str(BIN / "sim_node"), "--ros-args", "--params-file", str(params),

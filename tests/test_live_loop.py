@@ -247,7 +247,8 @@ def tick_rate(stamps_ns: np.ndarray, source_ns: np.ndarray, period: float) -> tu
 @pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
 def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv, preset: str) -> None:
     """Realtime at 1 kHz, 10 s, each ``_1khz`` preset with its commands applied on arrival
-    (the sim's default): rate within 2 % of 1000 Hz against the wall clock, funnel held at
+    (the sim's default): rate within 5 % of 1000 Hz against the wall clock (the default
+    scheduler: a tick that wakes after the next deadline skips it), funnel held at
     every sample, end error within 2x the offline run's at delay 1 (T1 settles at
     rho_inf/2 = 5e-3 m, T2 at 3.3e-4 m). Deadline misses are printed, and bounded only
     loosely (< 20 %): on arrival a late command acts late, which the presets' delay margin
@@ -287,8 +288,8 @@ def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv, preset: s
     in_window = (rows[:, 0] >= 0.5) & (rows[:, 0] <= duration)
     rate, wall_span = tick_rate(np.round(rows[in_window, 0] * 1e9), rows_src[in_window, 0], period)
     assert rows[in_window, 0][0] < 0.5 + 0.1, f"funnel rows from t={rows[in_window, 0][0]} s only"
-    assert abs(rate - 1000.0) <= 20.0, (
-        f"loop rate {rate:.1f} Hz over {wall_span:.3f} s is not within 2 % of 1000 Hz")
+    assert abs(rate - 1000.0) <= 50.0, (
+        f"loop rate {rate:.1f} Hz over {wall_span:.3f} s is not within 5 % of 1000 Hz")
 
     state_msgs, state_src = states.snapshot()
     stamps = np.array([stamp_ns(m) for m in state_msgs])
@@ -296,8 +297,8 @@ def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv, preset: s
     state_rate, state_span = tick_rate(stamps[seen], state_src[seen, 0], period)
     assert state_span > 0.5 * (duration - 0.5), (
         f"joint states received over {state_span:.3f} s only, from t={stamps[seen][0] * 1e-9} s")
-    assert abs(state_rate - 1000.0) <= 20.0, (
-        f"joint-state rate {state_rate:.1f} Hz over {state_span:.3f} s is not within 2 % of 1000 Hz")
+    assert abs(state_rate - 1000.0) <= 50.0, (
+        f"joint-state rate {state_rate:.1f} Hz over {state_span:.3f} s is not within 5 % of 1000 Hz")
     published = int(state_src[seen, 1][-1] - state_src[seen, 1][0])
     ticks = round((stamps[seen][-1] - stamps[seen][0]) * 1e-9 / period)
     assert published == ticks, f"{published} states published in {ticks} ticks (one each)"

@@ -203,6 +203,7 @@ class BagRecorder:
         self.wanted: dict[str, str | None] = dict(topics or {})
         self.sinks: dict[str, _TopicSink] = {}
         self.subscriptions: dict[str, Any] = {}
+        self.matched: set[str] = set()  # topics whose subscription has matched a publisher
         self.best_effort: set[str] = set()
         self.skipped: dict[str, str] = {}
         use_sim_time = bool(node.get_parameter("use_sim_time").value)
@@ -262,6 +263,9 @@ class BagRecorder:
                 msgtype = self.wanted[topic] = types[topic][0]
             if topic not in self.subscriptions:
                 self._subscribe(topic, msgtype, best_effort=False)
+            if topic not in self.matched and self.subscriptions[topic].get_publisher_count() > 0:
+                self.matched.add(topic)  # said once, so that a launcher can wait for it
+                print(f"ppc-record: matched {topic}", flush=True)
             sink = self.sinks.get(topic)
             if sink is None or (sink.connection is not None and topic in self.best_effort):
                 continue
