@@ -317,11 +317,14 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
     node = inproc.node
     section = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
                for k, v in _t1_1khz_section().items()}
+    section["goal_position"] = [0.2, 0.25, 0.2]  # ros2 param load sends other sections too
     req, resp = _set_request(section)
     results = node._parameter_service._set_parameters_callback(req, resp).results
     by_name = dict(zip(section, results, strict=True))
     assert not by_name["base_frame"].successful and "read-only" in by_name["base_frame"].reason
-    assert all(r.successful for name, r in by_name.items() if name != "base_frame"), [
+    assert not by_name["goal_position"].successful  # undeclared: refused, as rclpy does
+    assert all(r.successful for name, r in by_name.items()
+               if name not in ("base_frame", "goal_position")), [
         (n, r.reason) for n, r in by_name.items() if not r.successful]
     assert node.config.transformation == "T1" and node.config.m == 0.0
     assert node.get_parameter("beta").value == 0.0

@@ -170,9 +170,10 @@ class BatchParameterService(ParameterService):
     def _set_parameters_callback(self, request: Any, response: Any) -> Any:
         node = self._get_node()
         params = [Parameter.from_parameter_msg(p) for p in request.parameters]
-        # Read-only parameters (a whole file carries base_frame, joint_names...) are answered
-        # as rclpy answers them, one by one; the others are tried as one set.
-        writable = [i for i, p in enumerate(params) if not _is_read_only(node, p.name)]
+        # Read-only and undeclared parameters (a whole file carries base_frame, and
+        # `ros2 param load` also sends the file's other sections) are answered as rclpy
+        # answers them, one by one; the others are tried as one set.
+        writable = [i for i, p in enumerate(params) if _is_writable(node, p.name)]
         if len(writable) > 1:
             try:
                 result = node.set_parameters_atomically([params[i] for i in writable])
@@ -183,15 +184,18 @@ class BatchParameterService(ParameterService):
                 for i, param in enumerate(params):
                     if i in writable:
                         results.append(SetParametersResult(successful=True))
-                    else:
+                        continue
+                    try:
                         results.append(node.set_parameters_atomically([param]))
+                    except ParameterNotDeclaredException as exc:
+                        results.append(SetParametersResult(successful=False, reason=str(exc)))
                 response.results = results
                 return response
         return super()._set_parameters_callback(request, response)
 
 
-def _is_read_only(node: Node, name: str) -> bool:
-    return bool(node.has_parameter(name) and node.describe_parameter(name).read_only)
+def _is_writable(node: Node, name: str) -> bool:
+    return bool(node.has_parameter(name) and not node.describe_parameter(name).read_only)
 
 
 class ParameterBridge:
