@@ -1,10 +1,11 @@
-"""Real-time scheduling of the node processes (Linux), shared by the sim and the controller.
+"""Real-time scheduling of the nodes' loop threads (Linux), shared by the sim and the controller.
 
-A 1 kHz loop in Python on a shared machine misses deadlines under the default scheduler
-(measured on the 2-vCPU VM: a sleeping thread wakes 90 us p50 / 3.8 ms p99 late under CFS,
-40 us / 70 us under SCHED_FIFO). Like ``ros2_control_node``, which asks for SCHED_FIFO for its
-control thread and carries on when refused, the nodes ask for SCHED_FIFO and fall back to
-``nice`` and then to the default, and say in their log what they got. Nothing here imports ROS.
+The nodes run on the default scheduler unless their ``realtime_priority`` parameter asks
+for SCHED_FIFO; then only the one thread that runs the loop is raised (the sim's tick, the
+controller's executor thread), never the DDS threads: at realtime priority, without time
+slicing, a DDS thread busy with discovery for a joining process kept the loop off the CPU.
+Where SCHED_FIFO is not permitted the node says so, with how to get it. The sim also asks
+the kernel's PM QoS for a zero CPU wake-up latency where permitted. Nothing here imports ROS.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import struct
 import threading
 
 NICE_FALLBACK = -10  # nice value tried when SCHED_FIFO is not permitted
-RT_PRIORITY_IO = 20  # SCHED_FIFO priority of the executor and DDS threads
 
 
 def raise_thread_priority(tid: int, priority: int, *, rt_only: bool = False) -> str:
@@ -45,30 +45,12 @@ def process_thread_ids(pid: int | None = None) -> list[int]:
         return [threading.get_native_id()] if pid is None else []
 
 
-def raise_process_priority(pid: int | None = None, priority: int = RT_PRIORITY_IO) -> str:
-    """:func:`raise_thread_priority` for every thread of ``pid`` (``chrt -a -f -p``); threads
-    it creates later inherit the policy. Returns what the threads got."""
-    got = {raise_thread_priority(tid, priority) for tid in process_thread_ids(pid)}
-    return ", ".join(sorted(got)) or "no threads found"
-
-
 def name_os_thread(name: str) -> None:
     """Name the calling thread for ``top -H`` and /proc (Linux; a no-op elsewhere)."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(15, name.encode()[:15], 0, 0, 0)  # PR_SET_NAME
     except (OSError, AttributeError):
-        pass
-
-
-def lower_thread_priority(tid: int | None) -> None:
-    """Put thread ``tid`` back on the default scheduler (for background work such as the
-    feasibility check, which must not compete with the control thread at SCHED_FIFO)."""
-    if tid is None:
-        return
-    try:
-        os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-    except (AttributeError, OSError):
         pass
 
 
