@@ -250,7 +250,6 @@ class ControllerNode(Node):
         self._delay_check_wall = 0.0
         self._rejected_log = EventSummary()
         self._violation_log = EventSummary(VIOLATION_LOG_NS)
-        self._violation_log_ns = 0
         self._strict_wait = False  # a strict live change is waiting for its verdict
         self._deferred_check: str | None = None  # a check asked for during that wait
         self._pending_goal: np.ndarray | None = None
@@ -298,11 +297,12 @@ class ControllerNode(Node):
             return None
         return min(p99 * self.rate_hz, MAX_CHECK_DELAY)
 
-    def check_delay_periods(self) -> float:
-        """The delay the sampled-data check assumes [periods]: the larger of
-        ``check_delay`` and the measured answer time."""
+    def check_delay_periods(self, check_delay: float | None = None) -> float:
+        """The delay the sampled-data check assumes [periods]: the larger of ``check_delay``
+        (default: the parameter's current value) and the measured answer time."""
+        floor = self.check_delay if check_delay is None else check_delay
         measured = self.measured_delay()
-        return max(self.check_delay, measured if measured is not None else 0.0)
+        return max(floor, measured if measured is not None else 0.0)
 
     # --- parameters -------------------------------------------------------------------
     def _apply_parameters(self, changes: dict[str, Any]) -> None:
@@ -342,9 +342,9 @@ class ControllerNode(Node):
         else:
             self._request_check("parameter change")
         if self._deferred_check is not None:  # asked for while the strict check ran
-            self._deferred_check = None
-            if report is None or law_changes:
-                self._request_check("goal admitted during a parameter check")
+            reason, self._deferred_check = self._deferred_check, None
+            if report is not None:  # (without a verdict the set was just re-checked above)
+                self._request_check(reason)
 
     def _strict_check(self, config: ControllerConfig, check_delay: float
                       ) -> FeasibilityReport | None:
@@ -352,8 +352,8 @@ class ControllerNode(Node):
         process; the joint states are answered meanwhile with the current set (taken from
         the subscription by hand), so the wait costs the loop no period. None before the
         rate is known, or when the check failed (the set is then taken unchecked)."""
-        delay = max(check_delay, self.measured_delay() or 0.0)
-        request = self._make_request(config, "parameter change (strict)", delay=delay)
+        request = self._make_request(config, "parameter change (strict)",
+                                     delay=self.check_delay_periods(check_delay))
         if request is None:
             return None
         self._check_generation = request.generation
@@ -366,8 +366,8 @@ class ControllerNode(Node):
             self._strict_wait = False
         if result is None or result[1] is None:
             why = result[2] if result is not None else "no verdict (check process)"
-            self.log.warning(f"sampled-data check of the new set failed: {why}; "
-                                      f"taking it unchecked")
+            self.log.warning(f"sampled-data check of the new set failed: {why}; taking it "
+                             f"unchecked")
             return None
         return result[1]
 
@@ -503,12 +503,9 @@ class ControllerNode(Node):
         now_ns = time.monotonic_ns()
         self._violation_log.record(now_ns, f"t={t:.6f} s, e={out.error.tolist()} m, "
                                            f"rho={out.rho:.3e} m", float(np.max(np.abs(out.error))))
-        if self._violation_log.count > 1 and now_ns - self._violation_log_ns < VIOLATION_LOG_NS:
-            return  # the summary is not due: skip the formatting below
         line = self._violation_log.line(now_ns)
-        if line is None:
+        if line is None:  # the summary is not due
             return
-        self._violation_log_ns = now_ns
         events = self.law.violation_events
         last = events[-1] if events else None
         detail = (f"; first exit of this episode on axis {'xyz'[last.axis]} at t={last.t:.6f} s "

@@ -253,7 +253,7 @@ class SimNode(Node):
             if self.lockstep:
                 if self._awaiting:
                     self._awaiting = False
-                    self._step(data)
+                    self._step([(0, data)])
                 return
             if self._tick_thread is None:
                 if self._started and self._awaiting:
@@ -263,10 +263,15 @@ class SimNode(Node):
             self._timeline.command(arrival_ns, data)
 
     # --- stepping -------------------------------------------------------------------------
-    def _step(self, tau: np.ndarray) -> None:
-        """Lockstep: integrate one period with ``tau`` held, then publish (lock held)."""
-        self.plant.advance(tau)
-        if np.any(np.abs(tau) > self.model.effort_limit):
+    def _step(self, segments: list[tuple[int, np.ndarray]]) -> None:
+        """Integrate one period with the torque pieces ``segments`` (offset [ns], torque
+        [N m]; lockstep: one piece), count saturation, then publish (lock held)."""
+        if len(segments) == 1:
+            self.plant.advance(segments[0][1])
+        else:
+            self.plant.advance_segments(segments)
+        limit = self.model.effort_limit
+        if any(np.any(np.abs(tau) > limit) for _, tau in segments):
             self.saturated += 1
         self.steps += 1
         self._publish_state()
@@ -324,7 +329,7 @@ class SimNode(Node):
                     if not self.context.ok():  # shut down (SIGINT) during the publication
                         return
                     raise
-            line = self._late_ticks.line(now_ns) if self._late_ticks.count else None
+            line = self._late_ticks.line(now_ns)
             if line is not None:
                 self.log.warning(
                     f"{line}; simulated time is {self.skipped_ticks} period(s) behind the "
@@ -347,18 +352,8 @@ class SimNode(Node):
         elif self.watchdog_active:
             self.watchdog_active = False
             self.log.info("torque commands received: watchdog released")
-        torque = self._timeline.end_period(count_miss=not timed_out)
-        segments = torque.segments
-        if len(segments) == 1:
-            self.plant.advance(segments[0][1])
-        else:
-            self.plant.advance_segments(segments)
-        limit = self.model.effort_limit
-        if any(np.any(np.abs(tau) > limit) for _, tau in segments):
-            self.saturated += 1
-        self.steps += 1
+        self._step(self._timeline.end_period(count_miss=not timed_out).segments)
         self.deadline_misses = self._timeline.misses
-        self._publish_state()
         self._timeline.start_period(start_ns, self._last_publish_ns)
 
     def _publish_state(self) -> None:
