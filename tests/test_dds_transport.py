@@ -44,3 +44,19 @@ def test_profiles_use_udp_only(name: str) -> None:
     kinds = [t.text for t in root.iterfind(".//d:transport_descriptor/d:type", ns)]
     assert kinds == ["UDPv4"]
     assert root.find(".//d:useBuiltinTransports", ns).text == "false"  # type: ignore[union-attr]
+
+
+def _nack_suppression_ns(name: str) -> int:
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(PROFILE_DIR / name).getroot()
+    writer = root.find(".//d:data_writer[@is_default_profile='true']", ns)
+    assert writer is not None, f"{name} has no default data_writer profile"
+    duration = writer.find("d:times/d:nackSupressionDuration", ns)
+    assert duration is not None
+    return int(duration.findtext("d:sec", "0", ns)) * 10**9 + int(duration.findtext("d:nanosec", "0", ns))
+
+
+@pytest.mark.parametrize("name", ["udp.xml", "udp_loopback.xml"])
+def test_writers_wake_the_event_thread_at_most_every_10_ms(name: str) -> None:
+    assert _nack_suppression_ns(name) == 10_000_000
+

@@ -19,5 +19,19 @@
         <useBuiltinTransports>false</useBuiltinTransports>
       </rtps>
     </participant>
+    <!-- Every writer of the process (rmw_fastrtps takes the default profile): a reliable
+         writer restarts its NACK-suppression timer for each reader at each sample; at the
+         default duration (0) the timer has always expired, so every sample woke Fast DDS's
+         event thread once per reader (a futex wake and a context switch at 1 kHz per
+         reader). At 10 ms the timer is still running for the next samples and the thread
+         wakes at most every 10 ms: measured 6-8 points less CPU in the sim. The cost: a NACK
+         that asks again for a sample sent less than 10 ms ago is ignored (the reader asks
+         again after the next heartbeat, as it does for any lost sample), so a repair may
+         come one heartbeat later; nothing else changes. -->
+    <data_writer profile_name="ppc_writer" is_default_profile="true">
+      <times>
+        <nackSupressionDuration><sec>0</sec><nanosec>10000000</nanosec></nackSupressionDuration>
+      </times>
+    </data_writer>
   </profiles>
 </dds>
