@@ -36,7 +36,7 @@ import threading
 import time
 
 import rclpy
-from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority
+from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority, sleep_until
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -58,16 +58,6 @@ STATUS_FIELDS = ("t", "steps", "deadline_misses", "max_consecutive_misses")
 SPIN_NS = 50_000  # spin-wait this long before each deadline [ns]
 REPUBLISH_PERIOD_S = 0.1  # the waiting state again this often [s, wall]
 JOINTS = ("joint1", "joint2", "joint3")
-
-
-def sleep_until(deadline_ns: int) -> int:
-    """Sleep until SPIN_NS before ``deadline_ns`` (time.monotonic_ns), spin the rest."""
-    while (remaining_ns := deadline_ns - SPIN_NS - time.monotonic_ns()) > 0:
-        time.sleep(remaining_ns * 1e-9)
-    now = time.monotonic_ns()
-    while now < deadline_ns:
-        now = time.monotonic_ns()
-    return now
 
 
 class Drive(Node):
@@ -124,7 +114,7 @@ class Drive(Node):
         while not self._stop.is_set():
             k += 1
             deadline_ns = t0_ns + k * self.period_ns
-            now_ns = sleep_until(deadline_ns)
+            now_ns = sleep_until(deadline_ns, spin_ns=SPIN_NS)
             k += max(0, (now_ns - deadline_ns) // self.period_ns)  # skip the deadlines passed
             with self._lock:
                 if self._stop.is_set() or not self.context.ok():

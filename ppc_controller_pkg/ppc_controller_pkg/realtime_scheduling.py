@@ -5,7 +5,9 @@ for SCHED_FIFO; then only the one thread that runs the loop is raised (the sim's
 controller's executor thread), never the DDS threads: at realtime priority, without time
 slicing, a DDS thread busy with discovery for a joining process kept the loop off the CPU.
 Where SCHED_FIFO is not permitted the node says so, with how to get it. The sim also asks
-the kernel's PM QoS for a zero CPU wake-up latency where permitted. Nothing here imports ROS.
+the kernel's PM QoS for a zero CPU wake-up latency where permitted, and sleeps to its
+deadlines with :func:`sleep_until` (sleep, then spin the last microseconds). Nothing here
+imports ROS.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import ctypes
 import os
 import struct
 import threading
+import time
 
 NICE_FALLBACK = -10  # nice value tried when SCHED_FIFO is not permitted
 
@@ -84,3 +87,17 @@ def hold_cpu_latency(microseconds: int = 0) -> str:
         return f"cpu_dma_latency not held ({exc.strerror})"
     _cpu_latency_fd = fd
     return f"cpu_dma_latency held at {microseconds} us"
+
+
+def sleep_until(deadline_ns: int, *, spin_ns: int) -> int:
+    """Sleep until ``spin_ns`` before ``deadline_ns`` (``time.monotonic_ns``), spin the rest
+    (``spin_ns`` = 0: no spin); returns the wake-up time [ns] (>= the deadline)."""
+    while True:
+        remaining_ns = deadline_ns - spin_ns - time.monotonic_ns()
+        if remaining_ns <= 0:
+            break
+        time.sleep(remaining_ns * 1e-9)
+    now = time.monotonic_ns()
+    while now < deadline_ns:
+        now = time.monotonic_ns()
+    return now

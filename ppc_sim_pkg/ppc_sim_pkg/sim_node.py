@@ -1,75 +1,32 @@
 """The simulated 3-DOF arm of the paper as a ROS 2 node (``ppc_sim``).
 
-Topics (names relative, so they remap the ROS way):
-
-=====================  ==============================  ==========  ==============================
-name                   type                            frame       units / content
-=====================  ==============================  ==========  ==============================
-joint_states (pub)     sensor_msgs/JointState          joints      position [rad], velocity
-                                                                   [rad/s], effort = torque the
-                                                                   actuators applied over the
-                                                                   period that ended [N m];
-                                                                   header.stamp = simulated time
-torque_command (sub)   std_msgs/Float64MultiArray      joints      one torque per joint in the
-                                                                   URDF's joint order [N m]
-clock (pub)            rosgraph_msgs/Clock             -           simulated time of each state
-                                                                   (sent while it has a
-                                                                   subscriber, looked up at
-                                                                   10 Hz)
-ppc/sim_status (pub)   std_msgs/Float64MultiArray      -           see SIM_STATUS_FIELDS, 10 Hz
-~/reset (srv)          std_srvs/Trigger                -           back to the initial state, t=0
-=====================  ==============================  ==========  ==============================
-
-``ppc/sim_status`` (``layout.dim[0].label = "ppc_sim_status_v2"``) holds, in order:
-``t`` simulated time [s], ``steps`` periods integrated since start (a reset does not clear
-it), ``deadline_misses`` (realtime: periods in which no command arrived while commands were
-flowing), ``watchdog_active`` (1 while zero torque is applied for lack of commands),
-``rejected_commands`` (wrong length or non-finite), ``saturated`` (periods in which a
-commanded torque exceeded the URDF effort limit), ``latency_p50``, ``latency_p99``,
-``latency_max`` (realtime: state publication to the first command after it, over the last
-second [s]; NaN without commands), ``max_consecutive_misses`` (the longest run of missed
-periods since start: n means some command arrived n to n + 1 periods after the start of the
-period it answers; 0: every command within its own period),
-``skipped_periods`` (deadlines skipped because the tick woke after the next one: simulated
-time is that many periods behind the wall clock) and ``max_skip`` (the most skipped at once:
-the sim's longest freeze in periods).
-
-QoS: ``joint_states``, ``torque_command`` and ``ppc/sim_status`` are reliable, volatile,
-keep-last (100 for the states so that a recorder lagging by up to 100 ms at 1 kHz loses
-nothing, 10 for commands, which the sim consumes at once); ``clock`` is best-effort keep-last
-1 as the clock convention wants.
+Topics (names relative, so they remap the ROS way; the contract with units, layouts and QoS is
+``ppc_msgs_notes/topics.md``): ``joint_states`` (pub, sensor_msgs/JointState: q [rad], qdot
+[rad/s], effort = the torque applied over the period that ended [N m], header.stamp =
+simulated time), ``torque_command`` (sub, std_msgs/Float64MultiArray: one torque per joint in
+the URDF's order [N m]), ``clock`` (pub while it has a subscriber), ``ppc/sim_status`` (pub,
+10 Hz, layout :data:`SIM_STATUS_LABEL`, fields :data:`SIM_STATUS_FIELDS`) and the service
+``~/reset`` (std_srvs/Trigger: back to the initial state at t = 0).
 
 Modes (parameter ``mode``):
 
-* ``realtime``: a wall-clock tick at ``rate_hz``. At each tick the period that just ended is
-  integrated, then the new state is published. How the commands act within the period is
-  the parameter ``actuation`` (``core.actuation``): ``on_arrival`` (default) applies each
-  valid command from the moment it arrives, as a drive does, so the loop runs with its real
-  latency and a late command acts late; ``start_of_period`` applies the first command after
-  a state's publication over that state's whole period (zero latency, for comparison). A
-  period in which no command arrived is a deadline miss (the held command ran through it).
-  ``ppc/sim_status`` carries the measured latency (state publication to the first command
-  after it: p50, p99 and max over the last second) and the longest run of consecutive
-  misses. Watchdog: with no valid command for ``command_timeout`` the sim applies zero
-  torque (logged once) until commands return; those periods are not misses. The realtime
-  clock starts at the first valid command, the answer to the state at t = 0: until then
-  that state is republished every 100 ms of wall time.
-
-  The tick runs in its own thread on absolute deadlines ``t0 + k * period`` (no drift): it
-  sleeps until ``TICK_SPIN_NS`` before the deadline, spins the rest, integrates and
-  publishes under ``_lock``; the executor thread keeps the subscription (it stamps each
-  arrival), the services and the parameters. Scheduling: the default scheduler unless
-  ``realtime_priority`` > 0, which asks ``SCHED_FIFO`` for the tick thread alone (for a
-  PREEMPT_RT machine; DDS and executor threads stay on the default scheduler so that the
-  commands are never starved). The process holds ``/dev/cpu_dma_latency`` at 0 where
-  permitted, so that idle CPUs poll instead of halting (``realtime_scheduling``). A tick
-  that wakes after the next deadline has passed integrates one period and skips the
-  deadlines that passed: simulated time falls behind the wall clock by the periods skipped
-  (summarised in the log at most every 5 s with a count).
+* ``realtime``: a tick thread on absolute wall-clock deadlines (``core.realtime_ticker``)
+  integrates the period that just ended and publishes the new state. Commands act as the
+  parameter ``actuation`` says (``core.actuation``): ``on_arrival`` (default) from the moment
+  each arrives, as a drive does; ``start_of_period`` over the whole period of the state they
+  answer (zero latency, for comparison). A period without a command is a deadline miss; the
+  latency (state publication to the first command after it) is reported in ``ppc/sim_status``.
+  Watchdog: with no valid command for ``command_timeout`` the sim applies zero torque (logged
+  once) until commands return. The clock starts at the first valid command; until then the
+  state at t = 0 is republished every 100 ms. A tick that wakes after the next deadline skips
+  the deadlines that passed (counted, and summarised in the log at most every 5 s). The tick
+  thread sleeps until ``TICK_SPIN_NS`` before a deadline and spins the rest on the default
+  scheduler; ``realtime_priority`` > 0 asks SCHED_FIFO for it alone (a PREEMPT_RT machine;
+  no spin then); the executor thread keeps the subscription (it stamps each arrival), the
+  services and the parameters. ``_lock`` guards what the two threads share.
 * ``lockstep``: each step waits for the command answering the last published state, then
-  integrates at once (deterministic, as fast as the loop allows). While waiting, the last
-  state is republished every 100 ms of wall time with the same stamp, so late joiners (or a
-  restarted controller) get it; the controller answers each stamp once.
+  integrates at once (deterministic, as fast as the loop allows); the waiting state is
+  republished every 100 ms with the same stamp for late joiners.
 
 All dynamics live in :class:`~ppc_sim_pkg.core.plant.SampledPlant` (shared with the offline
 runner, which is why a lockstep run reproduces it bit for bit).
@@ -94,6 +51,7 @@ from ppc_controller_pkg.realtime_scheduling import (
     name_os_thread,
     raise_thread_priority,
     set_timer_slack,
+    sleep_until,
 )
 from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
 from rclpy.node import Node
@@ -105,6 +63,7 @@ from std_srvs.srv import Trigger
 
 from .core.actuation import CommandTimeline
 from .core.disturbance import Disturbance
+from .core.realtime_ticker import CommandWatchdog, DeadlineTicker
 from .core.scenario import Scenario
 from .core.sim_config import PARAMETER_SPECS, PARAMETERS, SimConfig
 
@@ -127,20 +86,6 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 # best-effort clock subscriptions of rclcpp/rclpy; a best-effort writer matches only the latter.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-def sleep_until(deadline_ns: int, *, spin_ns: int = TICK_SPIN_NS) -> int:
-    """Sleep until ``spin_ns`` before ``deadline_ns`` (``time.monotonic_ns``), spin the rest
-    (``spin_ns`` = 0: no spin); returns the wake-up time [ns] (>= the deadline)."""
-    while True:
-        remaining_ns = deadline_ns - spin_ns - time.monotonic_ns()
-        if remaining_ns <= 0:
-            break
-        time.sleep(remaining_ns * 1e-9)
-    now = time.monotonic_ns()
-    while now < deadline_ns:
-        now = time.monotonic_ns()
-    return now
 
 
 class SimNode(Node):
@@ -175,7 +120,7 @@ class SimNode(Node):
         self.saturated = 0
         self.skipped_ticks = 0  # realtime: deadlines skipped because the tick woke too late
         self.max_skip = 0  # realtime: the most deadlines skipped at once
-        self.watchdog_active = False
+        self._watchdog = CommandWatchdog(self.config.command_timeout)
         # realtime: the commands of the period being integrated (lockstep: unused)
         actuation = "start_of_period" if self.config.mode == "lockstep" else self.config.actuation
         self._timeline = CommandTimeline(self.n, self.config.period_ns, actuation)
@@ -232,6 +177,7 @@ class SimNode(Node):
         with self._lock:
             self.plant.plant.disturbance = disturbance
             self.config = config
+            self._watchdog.timeout_s = config.command_timeout
 
     # --- commands -----------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
@@ -303,28 +249,21 @@ class SimNode(Node):
         self.log.info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
             f"actuation: {self.config.actuation}; {self._cpu_latency})")
-        period_ns = self.config.period_ns
-        t0_ns = self._t0_ns
-        k = 0
+        ticker = DeadlineTicker(self._t0_ns, self.config.period_ns)
         stop = self._stop_ticks
         while not stop.is_set():
-            k += 1
-            deadline_ns = t0_ns + k * period_ns
-            now_ns = sleep_until(deadline_ns, spin_ns=spin_ns)
-            late = (now_ns - deadline_ns) // period_ns
-            if late > 0:  # later deadlines have passed too: skip them, integrate one period
-                k += late
-                with self._lock:
-                    self.skipped_ticks += late
-                    self.max_skip = max(self.max_skip, late)
+            now_ns = sleep_until(ticker.next_deadline(), spin_ns=spin_ns)
+            tick = ticker.woke(now_ns)
+            if tick.skipped:
                 self._late_ticks.record(
-                    now_ns, f"realtime tick woke {(now_ns - deadline_ns) * 1e-6:.3f} ms late "
-                            f"(skipped {late} period(s))", float(now_ns - deadline_ns))
+                    now_ns, f"realtime tick woke {tick.late_ns * 1e-6:.3f} ms late "
+                            f"(skipped {tick.skipped} period(s))", float(tick.late_ns))
             with self._lock:
                 if stop.is_set() or not self.context.ok():
                     return
+                self.skipped_ticks, self.max_skip = ticker.skipped, ticker.max_skip
                 try:
-                    self._tick_once(t0_ns + k * period_ns)
+                    self._tick_once(tick.start_ns)
                 except Exception:
                     if not self.context.ok():  # shut down (SIGINT) during the publication
                         return
@@ -332,27 +271,23 @@ class SimNode(Node):
             line = self._late_ticks.line(now_ns)
             if line is not None:
                 self.log.warning(
-                    f"{line}; simulated time is {self.skipped_ticks} period(s) behind the "
+                    f"{line}; simulated time is {ticker.skipped} period(s) behind the "
                     f"wall clock")
 
     def _tick_once(self, start_ns: int) -> None:
         """Integrate the period that ended, publish the state of the next one (lock held).
 
         ``start_ns`` is the nominal wall time of the new period's start."""
-        now_ns = time.monotonic_ns()
-        timed_out = (self._last_cmd_ns is None
-                     or (now_ns - self._last_cmd_ns) * 1e-9 > self.config.command_timeout)
-        if timed_out:
-            if not self.watchdog_active:
-                self.watchdog_active = True
-                self.log.warning(
-                    f"no valid torque command for {self.config.command_timeout} s "
-                    f"(command_timeout): applying zero torque until commands return")
-            self._timeline.hold(np.zeros(self.n))
-        elif self.watchdog_active:
-            self.watchdog_active = False
+        change = self._watchdog.update(time.monotonic_ns(), self._last_cmd_ns)
+        if change == "engaged":
+            self.log.warning(
+                f"no valid torque command for {self._watchdog.timeout_s} s "
+                f"(command_timeout): applying zero torque until commands return")
+        elif change == "released":
             self.log.info("torque commands received: watchdog released")
-        self._step(self._timeline.end_period(count_miss=not timed_out).segments)
+        if self._watchdog.active:
+            self._timeline.hold(np.zeros(self.n))
+        self._step(self._timeline.end_period(count_miss=not self._watchdog.active).segments)
         self.deadline_misses = self._timeline.misses
         self._timeline.start_period(start_ns, self._last_publish_ns)
 
@@ -400,7 +335,7 @@ class SimNode(Node):
         with self._lock:
             latency = self._timeline.latency_stats(time.monotonic_ns())
             msg.data = [self.plant.t_ns * 1e-9, float(self.steps), float(self.deadline_misses),
-                        float(self.watchdog_active), float(self.rejected_commands),
+                        float(self._watchdog.active), float(self.rejected_commands),
                         float(self.saturated), *latency,
                         float(self._timeline.max_consecutive_misses),
                         float(self.skipped_ticks), float(self.max_skip)]

@@ -1,0 +1,81 @@
+"""The realtime sim's clock and watchdog, without ROS or threads: deadlines, skips, timeouts.
+
+:class:`DeadlineTicker` holds the absolute deadlines ``t0 + k * period`` of the realtime
+tick (no drift). A tick that wakes after the next deadline has already passed integrates
+one period and skips the deadlines that passed: simulated time then falls behind the wall
+clock by the periods skipped, which are counted (``skipped``, ``max_skip``).
+
+:class:`CommandWatchdog` says when the drive must apply zero torque: no valid command for
+``timeout_s``. It reports each change (engaged, released) once, for the log.
+
+Times are integer nanoseconds of one monotonic wall clock, passed in; nothing here reads a
+clock or sleeps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tick:
+    """One wake-up of the tick: the nominal start of the new period and how late it woke."""
+
+    start_ns: int  # nominal wall time of the new period's start [ns]
+    late_ns: int  # wake-up minus its deadline [ns], >= 0
+    skipped: int  # deadlines skipped because they had passed too [-]
+
+
+class DeadlineTicker:
+    """Absolute deadlines ``t0_ns + k * period_ns`` (k = 1, 2, ...).
+
+    Args:
+        t0_ns: the start of the first period [ns] (the realtime clock's zero).
+        period_ns: the period [ns], > 0.
+    """
+
+    def __init__(self, t0_ns: int, period_ns: int):
+        if period_ns <= 0:
+            raise ValueError(f"period_ns={period_ns} must be > 0")
+        self.t0_ns = int(t0_ns)
+        self.period_ns = int(period_ns)
+        self.k = 0
+        self.skipped = 0  # deadlines skipped since start [-]
+        self.max_skip = 0  # the most skipped at once [-]
+
+    def next_deadline(self) -> int:
+        """The deadline to sleep until [ns]."""
+        return self.t0_ns + (self.k + 1) * self.period_ns
+
+    def woke(self, now_ns: int) -> Tick:
+        """The tick woke at ``now_ns`` (>= :meth:`next_deadline`): the period that starts."""
+        deadline = self.next_deadline()
+        late = max(now_ns - deadline, 0)
+        skipped = late // self.period_ns
+        self.k += 1 + skipped
+        if skipped:
+            self.skipped += skipped
+            self.max_skip = max(self.max_skip, skipped)
+        return Tick(start_ns=self.t0_ns + self.k * self.period_ns, late_ns=late, skipped=skipped)
+
+
+class CommandWatchdog:
+    """Zero torque after ``timeout_s`` without a valid command, until commands return.
+
+    Args:
+        timeout_s: the longest time without a command [s], > 0.
+    """
+
+    def __init__(self, timeout_s: float):
+        self.timeout_s = float(timeout_s)
+        self.active = False
+
+    def update(self, now_ns: int, last_command_ns: int | None) -> str | None:
+        """Whether zero torque applies now (:attr:`active`); returns ``"engaged"`` or
+        ``"released"`` when that changed, else None."""
+        timed_out = (last_command_ns is None
+                     or (now_ns - last_command_ns) * 1e-9 > self.timeout_s)
+        if timed_out == self.active:
+            return None
+        self.active = timed_out
+        return "engaged" if timed_out else "released"
