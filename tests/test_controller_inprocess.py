@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from ppc_controller_pkg.controller_node import RATE_WINDOW, ControllerNode, StampRateEstimator
+from ppc_controller_pkg.controller_node import ControllerNode
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.controller_config import (
@@ -33,6 +33,7 @@ from ppc_controller_pkg.core.controller_config import (
 )
 from ppc_controller_pkg.core.params_file import load_params_file
 from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.stamp_rate import RATE_WINDOW, StampRateEstimator
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -133,7 +134,7 @@ def _goal_msg(goal: np.ndarray) -> PoseStamped:
 
 def _send_goal(env: InProcess, goal: np.ndarray) -> None:
     env.goal_pub.publish(_goal_msg(goal))
-    env.spin_until(lambda: env.node._pending_goal is not None, 20, "the goal to arrive")
+    env.spin_until(lambda: env.node.supervisor._pending_goal is not None, 20, "the goal to arrive")
 
 
 def _yaml_section() -> dict[str, Any]:
@@ -156,8 +157,9 @@ def test_declared_parameters_equal_yaml(inproc: InProcess) -> None:
         else:
             assert value == expected, spec.name
     law, _ = split_parameters(section)
-    assert inproc.node.config == ControllerConfig.from_parameters(law)
-    assert inproc.node.config.transformation == "T2" and inproc.node.config.rho_inf == 0.01
+    assert inproc.node.supervisor.config == ControllerConfig.from_parameters(law)
+    config = inproc.node.supervisor.config
+    assert config.transformation == "T2" and config.rho_inf == 0.01
 
 
 def test_descriptors_carry_description_and_ranges(inproc: InProcess) -> None:
@@ -201,7 +203,7 @@ def _scenario() -> tuple[RobotModel, np.ndarray, np.ndarray]:
 def test_answer_equals_core_law(inproc: InProcess) -> None:
     model, q0, goal = _scenario()
     _send_goal(inproc, goal)
-    ref = _Reference(inproc.node.config, model, goal, q0)
+    ref = _Reference(inproc.node.supervisor.config, model, goal, q0)
     rng = np.random.default_rng(5)
     tau, sample = inproc.exchange(0, q0, np.zeros(3))
     np.testing.assert_allclose(tau, ref.step(0, 0.0, q0, np.zeros(3)).tau, atol=TAU_TOL, rtol=0)
@@ -221,13 +223,13 @@ def test_answer_equals_core_law(inproc: InProcess) -> None:
 
 def test_torque_limit_clips_and_flags(inproc: InProcess) -> None:
     model, q0, goal = _scenario()
-    free = _Reference(inproc.node.config, model, goal, q0).step(0, 0.0, q0, np.zeros(3)).tau
+    free = _Reference(inproc.node.supervisor.config, model, goal, q0).step(0, 0.0, q0, np.zeros(3)).tau
     limit = 0.5 * float(np.max(np.abs(free)))  # [N m], acts on the largest joint torque
     (res,) = inproc.node.set_parameters(
         [Parameter("torque_limit", Parameter.Type.DOUBLE_ARRAY, [limit] * 3)])
     assert res.successful, res.reason
     _send_goal(inproc, goal)
-    ref = _Reference(inproc.node.config, model, goal, q0)
+    ref = _Reference(inproc.node.supervisor.config, model, goal, q0)
     assert ref.law.config.torque_limit == (limit,) * 3
     tau, sample = inproc.exchange(0, q0, np.zeros(3))
     np.testing.assert_allclose(tau, ref.step(0, 0.0, q0, np.zeros(3)).tau, atol=TAU_TOL, rtol=0)
@@ -244,7 +246,7 @@ def test_torque_rate_limit_clips_and_flags(inproc: InProcess) -> None:
         [Parameter("torque_rate_limit", Parameter.Type.DOUBLE, rate)])
     assert res.successful, res.reason
     _send_goal(inproc, goal)
-    ref = _Reference(inproc.node.config, model, goal, q0)
+    ref = _Reference(inproc.node.supervisor.config, model, goal, q0)
     tau0, sample0 = inproc.exchange(0, q0, np.zeros(3))  # dt = 0: nothing to limit against
     np.testing.assert_allclose(tau0, ref.step(0, 0.0, q0, np.zeros(3)).tau, atol=TAU_TOL, rtol=0)
     assert not sample0.rate_limited
@@ -282,19 +284,20 @@ def test_rate_is_estimated_and_change_rechecked(inproc: InProcess) -> None:
     for _ in range(RATE_WINDOW + 1):
         inproc.exchange(t_ns, q0, np.zeros(3))
         t_ns += 1_000_000
-    assert node.rate_hz == 1000.0
-    inproc.spin_until(lambda: node.feasible is not None, 60, "the verdict at 1 kHz")
-    assert node.feasible is True and node.last_report is not None
-    assert node.last_report.rate_hz == 1000.0
+    assert node.supervisor.rate_hz == 1000.0
+    inproc.spin_until(lambda: node.supervisor.feasible is not None, 60, "the verdict at 1 kHz")
+    assert node.supervisor.feasible is True and node.supervisor.last_report is not None
+    assert node.supervisor.last_report.rate_hz == 1000.0
     _, sample = inproc.exchange(t_ns, q0, np.zeros(3))
     assert sample.feasible is True
     for _ in range(RATE_WINDOW):  # 2 kHz stamps: more than 5 % off, re-checked
         t_ns += 500_000
         inproc.exchange(t_ns, q0, np.zeros(3))
-    assert node.rate_hz == 2000.0
-    inproc.spin_until(lambda: node.feasible is not None and node.last_report is not None
-                      and node.last_report.rate_hz == 2000.0, 60, "the verdict at 2 kHz")
-    assert node.feasible is True
+    assert node.supervisor.rate_hz == 2000.0
+    sup = node.supervisor
+    inproc.spin_until(lambda: sup.feasible is not None and sup.last_report is not None
+                      and sup.last_report.rate_hz == 2000.0, 60, "the verdict at 2 kHz")
+    assert node.supervisor.feasible is True
 
 
 def _set_request(values: dict[str, Any]) -> Any:
@@ -326,19 +329,19 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
     assert all(r.successful for name, r in by_name.items()
                if name not in ("base_frame", "goal_position")), [
         (n, r.reason) for n, r in by_name.items() if not r.successful]
-    assert node.config.transformation == "T1" and node.config.m == 0.0
+    assert node.supervisor.config.transformation == "T1" and node.supervisor.config.m == 0.0
     assert node.get_parameter("beta").value == 0.0
 
     req, resp = _set_request({"k_eps": 0.1, "rho_inf": -1.0})
     ok, bad = node._parameter_service._set_parameters_callback(req, resp).results
     assert ok.successful and not bad.successful and "rho_inf" in bad.reason
-    assert node.config.k_eps == 0.1 and node.config.rho_inf == section["rho_inf"]
+    assert node.supervisor.config.k_eps == 0.1 and node.supervisor.config.rho_inf == section["rho_inf"]
 
 
 def test_an_unchanged_value_is_no_change(inproc: InProcess) -> None:
     """Setting a parameter to its current value checks nothing and logs nothing."""
     node = inproc.node
-    generation = node._check_generation
-    result = node.set_parameters_atomically([Parameter("k_eps", value=node.config.k_eps)])
+    generation = node.supervisor._check_generation
+    result = node.set_parameters_atomically([Parameter("k_eps", value=node.supervisor.config.k_eps)])
     assert result.successful
-    assert node._check_generation == generation
+    assert node.supervisor._check_generation == generation

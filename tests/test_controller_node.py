@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.robot_model import RobotModel
@@ -175,21 +176,26 @@ def test_rejected_goal_keeps_previous(controller, index: int) -> None:
     ctrl.wait_for_output(pattern, timeout=10, start=mark)
     tau = sim.exchange(1_000_000)
     np.testing.assert_allclose(tau, ref.step(1_000_000, 0.001), atol=TAU_TOL, rtol=0)
-    goal = np.array(sim.funnel.last().data[-3:])
+    goal = diagnostics_layout.decode(sim.funnel.last().data).goal
     np.testing.assert_array_equal(goal, ref.law.goal)
     assert ctrl.alive()
 
 
-def test_goal_outside_funnel_rejected_at_admission(controller) -> None:
-    """A reachable goal with |e_i(0)| >= rho_0 is rejected when the next state arrives."""
+def test_goal_outside_funnel_rejected_at_admission_when_strict(controller) -> None:
+    """goal_admission strict: a reachable goal with |e_i(0)| >= rho_0 is rejected when the next
+    state arrives (the default, widen, admits it with a wider rho_0: test_supervisor)."""
     env, ctrl, sim, goal_pub, ref, _ = controller
-    mark = len(ctrl.output())
-    goal_pub.publish(goal_msg((0.3, 0.0, 0.3)))  # e_y(0) = 0.35 m > rho_0 = 0.2 m
-    ctrl.wait_for_output(r"accepted", timeout=10, start=mark)
-    tau = sim.exchange(1_000_000)
-    ctrl.wait_for_output(r"rejected at t=0\.001000 s: \|e_y\(0\)\|=0\.35 m must be < rho_0", timeout=10,
-                         start=mark)
-    np.testing.assert_allclose(tau, ref.step(1_000_000, 0.001), atol=TAU_TOL, rtol=0)
+    assert env.probe.set_parameters("ppc_controller", {"goal_admission": "strict"})[0].successful
+    try:
+        mark = len(ctrl.output())
+        goal_pub.publish(goal_msg((0.3, 0.0, 0.3)))  # e_y(0) = 0.35 m > rho_0 = 0.2 m
+        ctrl.wait_for_output(r"accepted", timeout=10, start=mark)
+        tau = sim.exchange(1_000_000)
+        ctrl.wait_for_output(r"rejected at t=0\.001000 s: \|e_y\(0\)\|=0\.35 m must be < rho_0",
+                             timeout=10, start=mark)
+        np.testing.assert_allclose(tau, ref.step(1_000_000, 0.001), atol=TAU_TOL, rtol=0)
+    finally:
+        assert env.probe.set_parameters("ppc_controller", {"goal_admission": "widen"})[0].successful
 
 
 def test_joint_state_missing_a_joint_rejected(controller) -> None:

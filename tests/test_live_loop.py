@@ -152,7 +152,8 @@ def test_lockstep_matches_offline_and_holds_funnel(ros_env: RosEnv, preset: str)
 
 def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
     """The exact paper T1 preset (rho_inf=1e-4) leaves the funnel at 1 kHz: live reports it at
-    the same time and axis as the offline runner, and both nodes keep running."""
+    the same time and axis as the offline runner, holds the arm from that sample on, and both
+    nodes keep running."""
     duration = 2.5
     yaml = str(CONFIG / "paper_t1.yaml")
     scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration)
@@ -175,7 +176,12 @@ def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
         assert np.max(np.abs(x_live[before] - x_off[before])) <= MATCH_TOL_M
         print(f"paper_t1: first violation live t={rows[k, 0]} s axis {int(np.argmax(violated))}, "
               f"{name} t={first.t} s axis {first.axis}")
-    ctrl.wait_for_output(r"FUNNEL VIOLATION \(clamped samples\): t=1\.8", timeout=10)
+    # the default reaction (on_violation: hold): said once, and the safe hold from that sample on
+    ctrl.wait_for_output(r"FUNNEL LOST at t=1\.8", timeout=10)
+    assert ctrl.output().count("FUNNEL LOST") == 1
+    mode = rows[:, SLICES["mode"]][:, 0]
+    assert np.all(mode[:k] == diagnostics_layout.MODE_LAW)
+    assert np.all(mode[k:] == diagnostics_layout.MODE_HOLD)
 
     # both keep running and answer after the violation
     n_before = len(states)

@@ -24,53 +24,20 @@ import os
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .core.controller_config import ControllerConfig
+from .core.feasibility_request import CheckRequest, run_check
 from .core.robot_model import RobotModel
-from .core.sampled_feasibility import FeasibilityReport, assess
+from .core.sampled_feasibility import FeasibilityReport
 
 WORKER_NICE = 10  # the child's nice increment: it yields the CPU to the control loop
 STOP_TIMEOUT_S = 2.0  # stop() waits this long for the child, then terminates it [s]
 READY_TIMEOUT_S = 60.0  # the constructor waits this long for the child's imports [s]
 READY = "ready"  # the child's first message, once its imports and model are done
 
-CheckResult = tuple["CheckRequest", FeasibilityReport | None, str]
-
-
-@dataclass(frozen=True)
-class CheckRequest:
-    """One sampled-data check: the set, the rate [Hz], the delay [periods], X_d and the
-    funnel's start X(0) [m], the elbow branch of the current joint position."""
-
-    generation: int
-    config: ControllerConfig
-    rate_hz: float
-    delay: float
-    x_goal: np.ndarray
-    x_start: np.ndarray
-    elbow: str  # "up" or "down"
-    reason: str
-
-
-def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
-    """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
-
-    Raises:
-        PpcError: a goal the IK cannot reach on that branch, a rate or delay out of range.
-    """
-    q_goal = model.inverse_kinematics(request.x_goal, elbow=request.elbow)
-    kwargs: dict[str, Any] = dict(rate_hz=request.rate_hz, x_goal=request.x_goal, q_goal=q_goal,
-                                  x_start=request.x_start, delay_samples=request.delay)
-    report = assess(request.config, model, with_fixes=False, **kwargs)
-    if not report.feasible:
-        report = assess(request.config, model, with_fixes=True, **kwargs)
-    return report
+CheckResult = tuple[CheckRequest, FeasibilityReport | None, str]
 
 
 def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:

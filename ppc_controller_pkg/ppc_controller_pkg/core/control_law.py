@@ -204,19 +204,30 @@ class PrescribedPerformanceLaw:
             m_axis[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
         return m_axis
 
-    def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike) -> None:
+    def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike, *,
+                 config: ControllerConfig | None = None) -> None:
         """Restart the funnel at ``t`` toward ``x_goal`` from the position ``x_now``.
 
         The branch of eq. (7) is picked per axis from e(0) = x_now - x_goal. With M = 0, an
         axis with |e_i(0)| < zero_error_fraction * rho_0 gets the symmetric funnel (M = 1 on
         that axis), since a zero start error lies on a bound of (4)/(5) when M = 0. The value
-        of the integral is kept.
+        of the integral is kept. ``config``, when given, is taken with the goal (the new
+        funnel's parameter set, e.g. a wider rho_0 that admits this start error).
 
         Raises:
             GoalRejected: non-finite values, a wrong length, |e_i(0)| >= rho_0 on some axis,
                 or a start on a bound of (4)/(5) (M = 0 with zero_error_fraction = 0 and
-                e_i(0) = 0). Nothing changes then: the previous goal stays in use.
+                e_i(0) = 0). Nothing changes then: the previous goal and set stay in use.
         """
+        if config is not None:
+            previous = self.config
+            self._apply_config(config)
+            try:
+                self.set_goal(t, x_goal, x_now)
+            except GoalRejected:
+                self._apply_config(previous)
+                raise
+            return
         size = len(self.config.kp)
         try:
             x_goal = np.array(x_goal, dtype=float)
@@ -257,6 +268,39 @@ class PrescribedPerformanceLaw:
         self._violated = [False] * size
         self._last_e = e0.tolist()
         self._last_t = float(t)
+
+    def retarget(self, x_goal: ArrayLike, *, margin: float) -> None:
+        """Move the running funnel's goal to ``x_goal`` without restarting it.
+
+        The funnel's start time, branches and bounds are kept; the integral keeps its value
+        (I = (X - X_ref) + w does not depend on the goal). Allowed only while the error of the
+        last sample toward the new goal lies inside the current funnel with ``margin`` of
+        each axis's interval width to spare (a goal stream: each new goal close to the last).
+
+        Raises:
+            GoalRejected: no goal yet, a non-finite or wrongly sized goal, or a new error
+                outside that margin. Nothing changes then.
+        """
+        goal = self._goal
+        if goal is None:
+            raise GoalRejected("no goal to retarget: call set_goal() first")
+        new = np.array(x_goal, dtype=float)
+        if new.shape != goal.x_goal.shape or not np.all(np.isfinite(new)):
+            raise GoalRejected(f"goal {new.tolist()} must be {goal.x_goal.size} finite numbers")
+        rho = self.funnel.rho(self._last_t - goal.t0)
+        e_new = np.array(self._last_e) + (goal.x_goal - new)
+        xn = e_new / rho
+        width = goal.upper_n - goal.lower_n
+        inside = (xn > goal.lower_n + margin * width) & (xn < goal.upper_n - margin * width)
+        if not np.all(inside):
+            axis = int(np.argmin(inside))
+            raise GoalRejected(
+                f"e_{_axis_label(axis, new.size)}={e_new[axis]:.6g} m toward the new goal is "
+                f"not inside the current funnel ({goal.lower_n[axis] * rho:.6g}, "
+                f"{goal.upper_n[axis] * rho:.6g}) m with {margin:.0%} to spare")
+        goal.x_goal = new
+        self._axes = self._make_axes(goal)
+        self._last_e = e_new.tolist()
 
     def integral(self, x: ArrayLike) -> FloatArray:
         """I = integral_0^t y dt (eq. 11) at position ``x``: (x - X_ref) + w."""

@@ -111,6 +111,24 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
                   "check uses the larger of this and the answer time the controller measures; "
                   "0 is right only for lockstep, and too small a value hides a funnel that "
                   "the live loop cannot hold.", 0.0, 10.0),
+    ParameterSpec("on_violation", "hold", "string",
+                  "What a lost funnel does (the first sample whose error reaches a bound): hold "
+                  "(stop the law, command gravity compensation and a joint-space spring and "
+                  "damper toward where the arm is, until a new goal), zero (stop commanding: "
+                  "the drive's watchdog applies zero torque) or continue (keep the law with its "
+                  "clamp; research only).", choices=("hold", "continue", "zero")),
+    ParameterSpec("goal_admission", "widen", "string",
+                  "A goal whose start error is not inside the funnel: widen (restart the funnel "
+                  "at rho_0 = max(rho_0, 1.25 max|e_i(0)|), so one goal always recovers) or "
+                  "strict (refuse it: the paper's |e_i(0)| < rho_0).", choices=("widen", "strict")),
+    ParameterSpec("hold_stiffness", 1600.0, "double",
+                  "The hold's joint stiffness k [1/s^2] (scaled by the inertia: every joint "
+                  "gets e'' + d e' + k e = 0); 0 = gravity compensation and damping only.",
+                  0.0, 1e5),
+    ParameterSpec("hold_damping", 120.0, "double",
+                  "The hold's joint damping d [1/s], > 0 (120 with k = 1600: 40 rad/s, damping "
+                  "ratio 1.5; the damping is what stops an arm that left its funnel fast).",
+                  1e-3, 1e4),
     ParameterSpec("realtime_priority", 0, "integer",
                   "0 keeps the node on the default scheduler (what an ordinary Linux machine "
                   "gives a user); 1-98 asks SCHED_FIFO at that priority for the thread that "

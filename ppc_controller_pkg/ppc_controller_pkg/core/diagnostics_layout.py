@@ -1,7 +1,7 @@
 """The layout of the funnel diagnostics array published on ``/ppc/funnel``.
 
 The diagnostics travel as ``std_msgs/Float64MultiArray`` (no custom message package is
-needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v1"``, ``size = stride = N``;
+needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v2"``, ``size = stride = N``;
 ``data`` holds the fields below in this order, for a task of dimension m (3 today):
 
 ====================  ======  =====================================================
@@ -22,7 +22,12 @@ torque_limited        1       1 when the torque limit acted (funnel guarantee vo
 rate_limited          1       1 when the torque-rate limit acted (funnel guarantee void)
 feasible              1       sampled-data verdict at the state rate: 1, 0, or NaN unknown
 goal                  m       X_d in base_frame [m]
+mode                  1       who commands: 0 the law, 1 the safe hold after a lost
+                              funnel, 2 nobody (on_violation zero: no torque published)
 ====================  ======  =====================================================
+
+``ppc_funnel_v1`` (bags recorded before the fault reaction) is the same without ``mode``;
+:func:`decode` reads both (mode 0 for v1).
 
 The same module encodes (controller node, offline runner) and decodes (analysis).
 """
@@ -39,14 +44,16 @@ from .control_law import LawOutput
 
 FloatArray = NDArray[np.float64]
 
-LAYOUT_LABEL = "ppc_funnel_v1"
+LAYOUT_LABEL = "ppc_funnel_v2"
+LABELS = ("ppc_funnel_v2", "ppc_funnel_v1")  #: the labels decode() reads, newest first
 
 #: (name, length in units of m, or 0 for a scalar)
 FIELDS: tuple[tuple[str, int], ...] = (
     ("t", 0), ("t_goal", 0), ("rho", 0), ("error", 1), ("lower", 1), ("upper", 1),
     ("epsilon", 1), ("margin", 0), ("violation_count", 0), ("violated", 1), ("clamped", 0),
-    ("torque_limited", 0), ("rate_limited", 0), ("feasible", 0), ("goal", 1),
+    ("torque_limited", 0), ("rate_limited", 0), ("feasible", 0), ("goal", 1), ("mode", 0),
 )
+MODE_LAW, MODE_HOLD, MODE_ZERO = 0, 1, 2  #: the values of ``mode``
 
 
 def field_slices(m: int = 3) -> dict[str, slice]:
@@ -65,7 +72,8 @@ def size(m: int = 3) -> int:
     return sum(m if per_axis else 1 for _, per_axis in FIELDS)
 
 
-def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None) -> list[float]:
+def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None,
+           mode: int = MODE_LAW) -> list[float]:
     """The diagnostics array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
 
     Raises:
@@ -88,6 +96,7 @@ def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | N
     data.append(1.0 if out.rate_limited else 0.0)
     data.append(math.nan if feasible is None else (1.0 if feasible else 0.0))
     data += goal_values
+    data.append(float(mode))
     return data
 
 
@@ -110,15 +119,18 @@ class FunnelSample:
     rate_limited: bool
     feasible: bool | None
     goal: FloatArray
+    mode: int = MODE_LAW
 
 
 def decode(data: list[float] | FloatArray, m: int = 3) -> FunnelSample:
     """Decode one diagnostics array (see the table above).
 
     Raises:
-        ValueError: when the array does not have the length of this layout.
+        ValueError: when the array has neither the length of this layout nor that of v1.
     """
     arr = np.asarray(data, dtype=float)
+    if arr.size == size(m) - 1:  # ppc_funnel_v1: no mode
+        arr = np.append(arr, float(MODE_LAW))
     if arr.size != size(m):
         raise ValueError(f"funnel diagnostics have {arr.size} entries, layout {LAYOUT_LABEL} has {size(m)}")
     s = field_slices(m)
@@ -130,4 +142,5 @@ def decode(data: list[float] | FloatArray, m: int = 3) -> FunnelSample:
         violation_count=int(arr[s["violation_count"]][0]), violated=arr[s["violated"]] > 0.5,
         clamped=bool(arr[s["clamped"]][0] > 0.5), torque_limited=bool(arr[s["torque_limited"]][0] > 0.5),
         rate_limited=bool(arr[s["rate_limited"]][0] > 0.5),
-        feasible=None if math.isnan(feasible) else feasible > 0.5, goal=arr[s["goal"]].copy())
+        feasible=None if math.isnan(feasible) else feasible > 0.5, goal=arr[s["goal"]].copy(),
+        mode=int(arr[s["mode"]][0]))

@@ -111,6 +111,13 @@ class RobotModel:
         qddot: FloatArray = pin.aba(self.model, self.data, q, qdot, tau)
         return qddot
 
+    def inverse_dynamics(self, q: ArrayLike, qdot: ArrayLike, qddot: ArrayLike) -> FloatArray:
+        """tau = H(q) qddot + C(q, qdot) qdot + g(q) by the recursive Newton-Euler algorithm [N m]."""
+        tau: FloatArray = np.array(pin.rnea(self.model, self.data, self._joints("q", q),
+                                            self._joints("qdot", qdot),
+                                            self._joints("qddot", qddot)))
+        return tau
+
     # --- kinematics ---------------------------------------------------------------------
     def ee_position(self, q: ArrayLike) -> FloatArray:
         """X = f(q): the position of ``ee_frame`` in base_link [m]."""

@@ -300,8 +300,10 @@ def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
         if label is None and decoded.layout.dim:
             label = decoded.layout.dim[0].label
         rows.append(np.asarray(decoded.data, dtype=float))
-    if label is not None and label != layout.LAYOUT_LABEL:
-        raise BagError(f"{FUNNEL_TOPIC} layout label is {label!r}, expected {layout.LAYOUT_LABEL!r}")
+    if label is not None and label not in layout.LABELS:
+        raise BagError(f"{FUNNEL_TOPIC} layout label is {label!r}, expected one of {list(layout.LABELS)}")
+    if label is not None and label != layout.LAYOUT_LABEL:  # ppc_funnel_v1: no mode (the law's)
+        rows = [np.append(r, float(layout.MODE_LAW)) for r in rows]
     n = rows[0].size
     if any(r.size != n for r in rows):
         raise BagError(f"{FUNNEL_TOPIC} arrays change length within the bag")

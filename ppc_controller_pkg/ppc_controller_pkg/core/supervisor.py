@@ -1,0 +1,561 @@
+"""What the controller does with each event, without ROS: the controller node's state machine.
+
+The node translates messages and parameters and calls one method per event; everything
+else is decided here, so a unit test drives it with plain numbers:
+
+=========================  ===============================================================
+event (node calls)         what the supervisor does
+=========================  ===============================================================
+:meth:`on_state`           answers a joint state: the torque to publish (or none) and the
+                           ``ppc/funnel`` diagnostics row (or none)
+:meth:`answered`           the state's command is out: its answer time is measured
+:meth:`on_goal`            checks a goal (frame, finite, reachable); it is admitted at
+                           the next state
+:meth:`change_parameters`  validates and takes a whole parameter set, or raises
+:meth:`on_verdict`         takes the sampled-data check's answer
+:meth:`on_tick`            100 Hz: stale states, delayed checks, answer-time re-checks
+=========================  ===============================================================
+
+Out: the return values, the check requests (``submit_check``) and log lines (``log``,
+``(level, text)``); times are arguments (``*_ns``, one monotonic wall clock).
+
+One command per state. A state's ``t`` is its stamp in seconds (``clock.ns_to_seconds``),
+``dt`` the time since the previous answered stamp (0 on the first state and on the first
+after a goal). A state with the last answered stamp (a lockstep republication) is not
+answered again; a stamp that goes back (the sim was reset) re-admits the current goal at
+the new stamp (the funnel restarts). Before the first goal the controller holds the
+position it first sees: ``set_goal(t, x, x)``.
+
+Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state.
+Close to the running goal (the error toward it inside the current funnel, with
+``RETARGET_MARGIN`` to spare; not while holding the start position) it only moves the
+funnel's goal: a goal stream neither
+restarts the funnel nor floods the log. Otherwise the funnel restarts, at rho_0 or, when the
+start error needs it (``goal_admission: widen``, the default), at
+``WIDEN_FACTOR * max_i |e_i(0)|``; ``goal_admission: strict`` refuses such a goal instead. A
+goal's check runs once goals have settled for ``GOAL_CHECK_SETTLE_NS``; goal lines are logged
+one by one up to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
+
+A lost funnel is a fault (``on_violation``). At the first sample whose error reaches a bound
+of (4)/(5): ``hold`` (default) stops the law and commands :class:`~.safe_hold.SafeHold`
+toward the joint position of that sample; ``zero`` stops commanding (the drive's watchdog
+applies zero torque); ``continue`` keeps the law with its clamp (research). The fault is
+logged once and shown in the diagnostics (``mode``); it lasts until a goal is admitted
+(any goal: the funnel restarts from where the arm is, widened as needed, with the
+integral reset) or the sim is reset. Parameter changes during a fault are taken with that
+goal.
+
+Sampled-data feasibility. The state rate comes from the stamps (:mod:`.stamp_rate`); the
+delay is the larger of ``check_delay`` and the answer time measured here (p99 over 1 s); a
+check runs for the current set, toward the current goal from where its funnel started, after
+start-up, each accepted change, each settled goal, a rate change, and when the answer time
+outgrows the verdict's delay. ``strict_feasibility`` refuses an infeasible set: a live
+change is checked before it is taken (``change_parameters``' ``verdict_of``), and an
+infeasible verdict stops the commands (``refusing``) until a feasible set or goal, or
+``strict_feasibility: false``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import diagnostics_layout
+from .clock import ns_to_seconds
+from .control_law import LawOutput, PrescribedPerformanceLaw
+from .controller_config import ControllerConfig
+from .diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
+from .errors import GoalRejected, ParameterError
+from .event_summary import EventSummary
+from .feasibility_request import CheckRequest
+from .goal_admission import RETARGET_MARGIN, admission_config
+from .latency_window import LatencyWindow
+from .robot_model import RobotModel
+from .safe_hold import HoldGains, SafeHold
+from .sampled_feasibility import FeasibilityReport
+from .stamp_rate import RATE_WINDOW, StampRateEstimator
+from .supervisor_settings import SupervisorSettings
+
+FloatArray = NDArray[np.float64]
+LogSink = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
+VerdictOf = Callable[[CheckRequest], tuple[FeasibilityReport | None, str] | None]
+
+RATE_TOLERANCE = 0.05  # re-check when the state rate moves by more than this fraction [-]
+REFUSAL_LOG_NS = 5_000_000_000  # strict refusal: repeat the error this often [ns]
+VIOLATION_LOG_NS = 5_000_000_000  # clamped samples (on_violation continue): summary period
+ANSWER_MIN_SAMPLES = 500  # the measured answer time counts once a second holds this many
+DELAY_RECHECK_PERIODS = 0.25  # re-check when the measured delay outgrows the checked one
+DELAY_RECHECK_MIN_NS = 5_000_000_000  # ... at most this often [ns]
+GOAL_CHECK_SETTLE_NS = 100_000_000  # a goal's check waits until goals settled this long
+GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summarised
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What to publish for one joint state: the torque in model joint order [N m] and the
+    diagnostics row; None: publish nothing on that topic."""
+
+    torque: FloatArray | None
+    diagnostics: list[float] | None
+
+
+NOTHING = Answer(None, None)
+
+
+class ControllerSupervisor:
+    """The controller's state machine (see the module docstring).
+
+    Args:
+        config: the law's parameter set.
+        settings: the node's supervision parameters.
+        model: the robot model (kinematics, inverse kinematics, the hold's dynamics).
+        log: where log lines go.
+        submit_check: hands a sampled-data check to the check process.
+    """
+
+    def __init__(self, config: ControllerConfig, settings: SupervisorSettings,
+                 model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None]):
+        self.config = config
+        self.settings = settings
+        self.model = model
+        self.law = PrescribedPerformanceLaw(config)
+        self._log = log
+        self._submit = submit_check
+        self.mode = MODE_LAW
+        self._hold: SafeHold | None = None
+        self._goal_floor = 0.0  # the running goal's widened rho_0 floor [m] (0: not widened)
+        self._pending_goal: FloatArray | None = None
+        self._last_stamp_ns: int | None = None
+        self._last_t: float | None = None
+        self._first_after_goal = True
+        self._last_state_ns: int | None = None
+        self._now_ns = 0
+        self.stale = False
+        self.rejected_states = 0
+        self.rejected_goals = 0
+        self.retargets = 0
+        self._rejected_states_log = EventSummary()
+        self._rejected_goals_log = EventSummary(burst=GOAL_LOG_BURST)
+        self._goals_log = EventSummary(burst=GOAL_LOG_BURST)  # goals accepted at arrival
+        self._admitted_log = EventSummary(burst=GOAL_LOG_BURST)  # funnels started for a goal
+        self._holding_position = False  # the running funnel holds where the arm was
+        self._violation_log = EventSummary(VIOLATION_LOG_NS)
+        self._answer_times = LatencyWindow()
+        # sampled-data feasibility
+        self._rate_estimator = StampRateEstimator()
+        self.rate_hz: float | None = None
+        self.feasible: bool | None = None
+        self.last_report: FeasibilityReport | None = None
+        self.refusing = False
+        self._readmit = False
+        self._refusal_log_ns: int | None = None
+        self._check_generation = 0
+        self._checked_delay: float | None = None
+        self._delay_check_ns: int | None = None
+        self._goal_check_due_ns: int | None = None
+        self._strict_wait = False
+        self._deferred_check: str | None = None
+        self._last_q: FloatArray | None = None
+        self._last_x: FloatArray | None = None
+        self._funnel_start_x: FloatArray | None = None
+
+    # --- states -----------------------------------------------------------------------------
+    def on_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
+        """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``."""
+        self._now_ns = now_ns
+        self._last_state_ns = now_ns
+        if self.stale:
+            self.stale = False
+            self._log("info", "joint states are back: commanding again")
+        rate = self._rate_estimator.add(stamp_ns)
+        if self.refusing:
+            self._last_q, self._last_x = q, self.model.ee_position(q)
+            if rate is not None:
+                self._update_rate(rate)
+            if self._refusal_log_ns is None or now_ns - self._refusal_log_ns >= REFUSAL_LOG_NS:
+                self._refusal_log_ns = now_ns
+                self._log("error", "strict_feasibility: still refusing to command with this set "
+                                   "(no torque published): "
+                                   f"{self.last_report.message() if self.last_report else ''}")
+            return NOTHING
+        if stamp_ns == self._last_stamp_ns:
+            return NOTHING  # a republication of the state already answered
+        t = ns_to_seconds(stamp_ns)
+        kin = self.model.kinematics(q, v)
+        self._last_q, self._last_x = q, kin.x
+        restarted = self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns
+        if restarted:
+            self._log("warning", f"joint-state stamp went back from {self._last_t:.6f} s to "
+                                 f"{t:.6f} s (sim restarted or reset): re-admitting the current "
+                                 f"goal at t={t:.6f} s")
+        elif self._readmit:
+            self._log("info", f"re-admitting the current goal at t={t:.6f} s")
+        if restarted or self._readmit:
+            if self._pending_goal is None and self.law.goal is not None:
+                self._pending_goal = self.law.goal
+            self._last_t = None
+            restarted, self._readmit = True, False
+        self._admit(t, kin.x, restarted=restarted)
+        if rate is not None:
+            self._update_rate(rate)
+        dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
+        self._first_after_goal = False
+        self._last_stamp_ns = stamp_ns
+        self._last_t = t
+        if self.mode != MODE_LAW:
+            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
+        out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian)
+        if out.violated.any() and self.settings.on_violation != "continue":
+            self._enter_fault(out, q)
+            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
+        if out.clamped:
+            self._log_clamped(t, out)
+        return Answer(out.tau, self._diagnostics(out, MODE_LAW))
+
+    def answered(self, arrival_ns: int, published_ns: int) -> None:
+        """A state that arrived at ``arrival_ns`` was answered at ``published_ns``."""
+        self._answer_times.add(arrival_ns, published_ns - arrival_ns)
+
+    def reject_state(self, reason: str, now_ns: int) -> None:
+        """A joint state the node could not translate (names, lengths, non-finite values)."""
+        self.rejected_states += 1
+        self._rejected_states_log.record(now_ns, reason)
+        line = self._rejected_states_log.line(now_ns)
+        if line is not None:
+            self._log("warning", f"joint state rejected, no command sent: {line}")
+
+    def _diagnostics(self, out: LawOutput, mode: int) -> list[float]:
+        goal = self.law.goal
+        return diagnostics_layout.encode(out, t_goal=self.law.goal_time or 0.0,
+                                         goal=goal if goal is not None else out.error * np.nan,
+                                         feasible=self.feasible, mode=mode)
+
+    # --- faults -----------------------------------------------------------------------------
+    def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:
+        reaction = self.settings.on_violation
+        self.mode = MODE_HOLD if reaction == "hold" else MODE_ZERO
+        axis = int(np.argmax(out.violated))
+        what = (f"holding the arm at q={np.round(q, 4).tolist()} rad (gravity compensation, "
+                f"joint stiffness {self.settings.hold_stiffness:g} 1/s^2, damping "
+                f"{self.settings.hold_damping:g} 1/s)" if reaction == "hold" else
+                "publishing no torque command (the drive's watchdog applies zero torque)")
+        self._hold = SafeHold(self.model, q, HoldGains(self.settings.hold_stiffness,
+                                                       self.settings.hold_damping))
+        self._log("error",
+                  f"FUNNEL LOST at t={out.t:.6f} s: e_{'xyz'[axis]}={out.error[axis]:.4g} m "
+                  f"reached its bound ({out.lower[axis]:.4g}, {out.upper[axis]:.4g}) m; "
+                  f"on_violation={reaction}: {what}. A new goal restarts the funnel from "
+                  f"where the arm is (ros2 topic pub --once /goal_pose ...)")
+
+    def _fault_answer(self, t: float, q: FloatArray, v: FloatArray, x: FloatArray,
+                      xdot: FloatArray, jacobian: FloatArray) -> Answer:
+        out = self.law.evaluate(t, x, xdot, jacobian)
+        if self.mode == MODE_ZERO or self._hold is None:
+            return Answer(None, self._diagnostics(out, MODE_ZERO))
+        return Answer(self._hold.torque(q, v), self._diagnostics(out, MODE_HOLD))
+
+    def _log_clamped(self, t: float, out: LawOutput) -> None:
+        """A clamped sample (on_violation continue): counted, logged at most every 5 s."""
+        self._violation_log.record(self._now_ns, f"t={t:.6f} s, e={out.error.tolist()} m, "
+                                                 f"rho={out.rho:.3e} m",
+                                   float(np.max(np.abs(out.error))))
+        line = self._violation_log.line(self._now_ns)
+        if line is None:
+            return
+        events = self.law.violation_events
+        last = events[-1] if events else None
+        detail = (f"; first exit of this episode on axis {'xyz'[last.axis]} at t={last.t:.6f} s "
+                  f"(e={last.error:.3e} m, bound {last.bound:.3e} m)" if last else "")
+        self._log("error",
+                  f"FUNNEL VIOLATION (clamped samples): {line}{detail}; {out.violation_count} "
+                  f"violation(s) so far; the normalised error is clamped, the torque stays "
+                  f"finite (on_violation=continue)")
+
+    # --- goals ------------------------------------------------------------------------------
+    def on_goal(self, goal: FloatArray, frame: str, now_ns: int) -> None:
+        """A goal X_d [m] in ``frame`` arrived: checked now, admitted at the next state."""
+        self._now_ns = now_ns
+        try:
+            if frame != self.settings.base_frame:
+                raise GoalRejected(f"frame_id={frame!r} must be base_frame="
+                                   f"{self.settings.base_frame!r} (no transforms are applied)")
+            if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+                raise GoalRejected(f"goal {goal.tolist()} must be 3 finite numbers")
+            self.model.inverse_kinematics(goal)
+        except GoalRejected as exc:
+            self.rejected_goals += 1
+            self._rejected_goals_log.record(now_ns, f"goal {goal.tolist()} rejected: {exc}")
+            line = self._rejected_goals_log.line(now_ns)
+            if line is not None:
+                self._log("warning", f"{line}; the previous goal stays")
+            return
+        self._pending_goal = goal
+        self._goals_log.record(now_ns, f"goal {goal.tolist()} m in {frame!r} accepted")
+        line = self._goals_log.line(now_ns)
+        if line is not None:
+            self._log("info", f"{line}: the funnel starts at the next joint state")
+        if self.refusing:
+            self._request_check("new goal while refusing")
+
+    def _admit(self, t: float, x: FloatArray, *, restarted: bool) -> None:
+        """Take the pending goal at ``t`` (retarget or restart the funnel); hold ``x`` when
+        there is no goal (or a restarted sim's state cannot admit the current one)."""
+        goal, self._pending_goal = self._pending_goal, None
+        if goal is not None:
+            if (not restarted and self.mode == MODE_LAW and self.law.has_goal
+                    and not self._holding_position):
+                try:
+                    self.law.retarget(goal, margin=RETARGET_MARGIN)
+                except GoalRejected:
+                    pass  # too far for the running funnel: restart it below
+                else:
+                    self.retargets += 1
+                    self._goal_check_due_ns = self._now_ns + GOAL_CHECK_SETTLE_NS
+                    self._invalidate_verdict()
+                    return
+            try:
+                config, floor = admission_config(self.config, x - goal, self.settings.goal_admission)
+                self.law.set_goal(t, goal, x, config=config)
+            except GoalRejected as exc:
+                self.rejected_goals += 1
+                keep = ("holding position" if restarted or not self.law.has_goal
+                        else "the previous goal stays")
+                self._log("warning", f"goal {goal.tolist()} rejected at t={t:.6f} s: {exc}; {keep}")
+            else:
+                widened = f", rho_0 widened to {config.rho_0:.4g} m" if floor > 0.0 else ""
+                self._started_funnel(x, floor, holding=False)
+                self._admitted_log.record(self._now_ns, f"goal {goal.tolist()} m admitted at "
+                                                        f"t={t:.6f} s from x="
+                                                        f"{np.round(x, 6).tolist()} m{widened}")
+                line = self._admitted_log.line(self._now_ns)
+                if line is not None:
+                    self._log("info", line)
+                return
+        if not self.law.has_goal or restarted:
+            self.law.set_goal(t, x, x, config=self.config)
+            self._started_funnel(x, 0.0, holding=True)
+            self._log("info", f"holding position x={np.round(x, 6).tolist()} m from t={t:.6f} s")
+
+    def _started_funnel(self, x: FloatArray, floor: float, *, holding: bool) -> None:
+        """A funnel started at ``x`` (``holding``: toward ``x`` itself): leave a fault, and have
+        it checked once goals settle."""
+        self._first_after_goal = True
+        self._holding_position = holding
+        self._funnel_start_x = np.array(x, dtype=float)
+        self._goal_floor = floor
+        if self.mode != MODE_LAW:
+            self.mode = MODE_LAW
+            self._hold = None
+            self.law.w = np.zeros_like(self.law.w)  # the integral wound up during the fault
+            self._log("info", "funnel restarted: the fault is over, the law commands again "
+                              "(integral reset)")
+        self._goal_check_due_ns = self._now_ns + GOAL_CHECK_SETTLE_NS
+        self._invalidate_verdict()
+
+    # --- parameters -------------------------------------------------------------------------
+    def change_parameters(self, config: ControllerConfig, settings: SupervisorSettings,
+                          verdict_of: VerdictOf) -> None:
+        """Take a validated parameter set as a whole (between two states), or raise.
+
+        With ``strict_feasibility`` a set that changes the verdict is checked first
+        (``verdict_of`` answers the request, or None when no verdict came).
+
+        Raises:
+            ParameterError: the current error would lie outside the new funnel, or strict
+                feasibility refuses the set. Nothing changes then.
+        """
+        law_changed = config != self.config
+        affects_verdict = (law_changed or settings.strict_feasibility != self.settings.strict_feasibility
+                           or settings.check_delay != self.settings.check_delay)
+        report: FeasibilityReport | None = None
+        if settings.strict_feasibility and affects_verdict:
+            report = self._strict_verdict(config, settings, verdict_of)
+            if report is not None and not report.feasible:
+                raise ParameterError(f"strict_feasibility: {report.message()}")
+        if law_changed and self.mode == MODE_LAW:
+            self.law.reconfigure(self._effective(config))  # raises ParameterError: no change
+        self.config = config
+        was_strict = self.settings.strict_feasibility
+        self.settings = settings
+        if not affects_verdict:
+            return
+        if was_strict and not settings.strict_feasibility and self.refusing:
+            self._resume("strict_feasibility is now false: commanding with the infeasible set")
+        if report is not None:
+            self._checked_delay = report.delay_samples
+            self._take_verdict(report, "parameter change")
+        else:
+            self._request_check("parameter change")
+        if self._deferred_check is not None:  # asked for while the strict check ran
+            reason, self._deferred_check = self._deferred_check, None
+            if report is not None:  # (without a verdict the set was just re-checked above)
+                self._request_check(reason)
+
+    def _effective(self, config: ControllerConfig) -> ControllerConfig:
+        """``config`` with the running goal's widened rho_0 floor, if any."""
+        if self._goal_floor > config.rho_0:
+            return replace(config, rho_0=self._goal_floor)
+        return config
+
+    def _strict_verdict(self, config: ControllerConfig, settings: SupervisorSettings,
+                        verdict_of: VerdictOf) -> FeasibilityReport | None:
+        request = self._make_request(self._effective(config), "parameter change (strict)",
+                                     delay=self.check_delay_periods(settings.check_delay))
+        if request is None:
+            return None  # before the rate is known: taken, and checked at start-up
+        self._check_generation = request.generation
+        self._strict_wait = True
+        try:
+            result = verdict_of(request)
+        finally:
+            self._strict_wait = False
+        if result is None or result[0] is None:
+            why = result[1] if result is not None else "no verdict (check process)"
+            self._log("warning", f"sampled-data check of the new set failed: {why}; taking "
+                                 f"it unchecked")
+            return None
+        return result[0]
+
+    # --- sampled-data feasibility -----------------------------------------------------------
+    def measured_delay(self) -> float | None:
+        """The p99 of the answer time over the last second [periods]; None before the rate
+        is known or with fewer than ANSWER_MIN_SAMPLES answers in that second."""
+        if self.rate_hz is None:
+            return None
+        _, p99, _, count = self._answer_times.stats(self._now_ns)
+        if count < ANSWER_MIN_SAMPLES:
+            return None
+        return min(p99 * self.rate_hz, self.settings.max_check_delay)
+
+    def check_delay_periods(self, check_delay: float | None = None) -> float:
+        """The delay the check assumes [periods]: the larger of ``check_delay`` (default:
+        the setting) and the measured answer time."""
+        floor = self.settings.check_delay if check_delay is None else check_delay
+        measured = self.measured_delay()
+        return max(floor, measured if measured is not None else 0.0)
+
+    def _update_rate(self, rate: float) -> None:
+        previous = self.rate_hz
+        if previous is not None and abs(rate / previous - 1.0) <= RATE_TOLERANCE:
+            return
+        self.rate_hz = rate
+        if previous is None:
+            self._log("info", f"state rate {rate:.6g} Hz (smallest stamp difference of "
+                              f"{RATE_WINDOW} states): running the sampled-data check")
+        else:
+            self._log("warning", f"state rate changed from {previous:.6g} Hz to {rate:.6g} Hz "
+                                 f"(more than {RATE_TOLERANCE:.0%}): re-running the "
+                                 f"sampled-data check")
+        self._request_check("start-up" if previous is None else "state rate changed")
+
+    def _make_request(self, config: ControllerConfig, reason: str, *,
+                      delay: float | None = None) -> CheckRequest | None:
+        """The check of ``config`` toward the pending goal (from here) or the current goal
+        (from where its funnel started); None before the rate is known."""
+        if self.rate_hz is None or self._last_q is None or self._last_x is None:
+            return None
+        goal = self.law.goal
+        if self._pending_goal is not None:
+            x_goal, x_start = self._pending_goal, self._last_x
+        elif self.refusing and goal is not None:  # re-admitted from here when it resumes
+            x_goal, x_start = goal, self._last_x
+        elif goal is not None and self._funnel_start_x is not None:
+            x_goal, x_start = goal, self._funnel_start_x
+        else:
+            return None
+        elbow = "up" if self._last_q[2] < 0.0 else "down"  # the URDF's axes: q3 < 0 is elbow up
+        return CheckRequest(generation=self._check_generation + 1, config=config,
+                            rate_hz=self.rate_hz,
+                            delay=self.check_delay_periods() if delay is None else delay,
+                            x_goal=np.array(x_goal, dtype=float),
+                            x_start=np.array(x_start, dtype=float), elbow=elbow, reason=reason)
+
+    def _invalidate_verdict(self) -> None:
+        """The verdict no longer applies (a new goal): unknown until its check answers."""
+        self._check_generation += 1
+        self.feasible = None
+
+    def _request_check(self, reason: str) -> None:
+        if self._strict_wait:  # a strict check is running: ask again once it has ended
+            self._deferred_check = reason
+            return
+        request = self._make_request(self.law.config, reason)
+        if request is None:
+            return  # before the rate is known: the start-up check covers it
+        self._goal_check_due_ns = None  # this check covers the current goal
+        self._check_generation = request.generation
+        self._checked_delay = request.delay
+        self.feasible = None
+        self._submit(request)
+
+    def on_verdict(self, request: CheckRequest, report: FeasibilityReport | None,
+                   error: str) -> None:
+        """The check process answered ``request`` (dropped when outdated)."""
+        if request.generation != self._check_generation:
+            return  # the set, goal or rate changed since: a newer check runs or is due
+        if report is None:
+            self._log("warning", f"sampled-data check ({request.reason}) failed: {error}; "
+                                 f"feasibility unknown")
+            return
+        self._take_verdict(report, request.reason)
+
+    def _take_verdict(self, report: FeasibilityReport, reason: str) -> None:
+        self.feasible = report.feasible
+        self.last_report = report
+        if report.feasible:
+            self._log("info", f"sampled-data check ({reason}): {report.message()}")
+            if self.refusing:
+                self._resume("feasible set: commanding again")
+            return
+        if self.settings.strict_feasibility:
+            self._log("error", f"strict_feasibility: refusing to command with this set "
+                               f"({reason}): {report.message()}. No torque is published until "
+                               f"a feasible set is given (e.g. ros2 param set /ppc_controller "
+                               f"rho_inf <value>) or strict_feasibility is set to false")
+            self.refusing = True
+            self._refusal_log_ns = self._now_ns
+        else:
+            if self.refusing:  # strict_feasibility was turned off with this change
+                self._resume("strict_feasibility is false: commanding with the infeasible set")
+            self._log("warning", f"sampled-data check ({reason}): {report.message()}. Running "
+                                 f"anyway (strict_feasibility=false): the funnel will not hold "
+                                 f"at this rate")
+
+    def _resume(self, why: str) -> None:
+        self.refusing = False
+        self._readmit = True
+        self._log("info", f"{why}; the goal is re-admitted at the next joint state")
+
+    # --- the 100 Hz tick --------------------------------------------------------------------
+    def on_tick(self, now_ns: int) -> None:
+        """Stale states, a goal check once goals settled, a re-check if answers got slower."""
+        self._now_ns = now_ns
+        due = self._goal_check_due_ns
+        if due is not None and now_ns >= due and self.mode == MODE_LAW:
+            self._goal_check_due_ns = None
+            self._request_check("goal admitted")
+        self._recheck_if_slower(now_ns)
+        if self.stale or self._last_state_ns is None:
+            return
+        silent_s = (now_ns - self._last_state_ns) * 1e-9
+        if silent_s > self.settings.state_timeout:
+            self.stale = True
+            self._log("warning", f"no joint state for {silent_s:.3f} s (state_timeout="
+                                 f"{self.settings.state_timeout} s): stopped commanding until "
+                                 f"states return")
+
+    def _recheck_if_slower(self, now_ns: int) -> None:
+        checked = self._checked_delay
+        if checked is None or (self._delay_check_ns is not None
+                               and now_ns - self._delay_check_ns < DELAY_RECHECK_MIN_NS):
+            return
+        self._delay_check_ns = now_ns
+        delay = self.check_delay_periods()
+        if delay > checked + DELAY_RECHECK_PERIODS:
+            self._log("warning", f"the controller's answer time (p99 over 1 s) is {delay:.2f} "
+                                 f"periods, more than the {checked:g} the verdict assumed: "
+                                 f"re-running the sampled-data check")
+            self._request_check("answer time grew")
