@@ -16,7 +16,7 @@ slows down where it is). The torque is clipped to the URDF effort limits.
 The node's defaults (``hold_stiffness`` 1600 1/s^2, ``hold_damping`` 120 1/s: 40 rad/s,
 damping ratio 1.5) hold at 1 kHz with a few periods of command delay (the damping loop's
 gain is 0.12 per period; it stays stable up to about 13 periods of delay) and stop an arm
-that left its funnel at 1.5-3.5 m/s (a k_eps ten times too large) within 0.5-2.4 cm at 1-3
+that left its funnel at 2.8-4.0 m/s (a k_eps ten times too large) within 0.5-2.4 cm at 1-3
 periods of delay (tests/test_supervisor.py).
 """
 
