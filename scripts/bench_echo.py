@@ -36,23 +36,14 @@ import threading
 import time
 
 import rclpy
+from ppc_controller_pkg.qos import COMMAND_QOS, STATE_PUB_QOS, STATE_SUB_QOS, STATUS_QOS, reliable
 from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority, sleep_until
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-
-def _qos(depth: int) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-STATE_PUB_QOS = _qos(100)  # sim_node.STATE_QOS
-STATE_SUB_QOS = _qos(10)  # controller_node.STATE_QOS
-COMMAND_QOS = _qos(10)  # sim_node.COMMAND_QOS, controller_node.COMMAND_QOS
 STATUS_LABEL = "bench_drive_status_v1"
 STATUS_FIELDS = ("t", "steps", "deadline_misses", "max_consecutive_misses")
 SPIN_NS = 50_000  # spin-wait this long before each deadline [ns]
@@ -78,7 +69,7 @@ class Drive(Node):
         self._msg = JointState(name=list(JOINTS), position=[0.1, 0.2, 0.3],
                                velocity=[0.0, 0.0, 0.0], effort=[0.0, 0.0, 0.0])
         self._pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
-        self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", _qos(10))
+        self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
         self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_QOS)
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(0.1, self._publish_status)
@@ -210,7 +201,7 @@ def client(index: int, timeout: float) -> None:
     rclpy.init()
     node = rclpy.create_node(f"bench_client_{index}")
     got = threading.Event()
-    node.create_subscription(JointState, "/joint_states", lambda _m: got.set(), _qos(10))
+    node.create_subscription(JointState, "/joint_states", lambda _m: got.set(), reliable(10))
     deadline = time.monotonic() + timeout
     while not got.is_set() and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)

@@ -18,12 +18,9 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
                                                                    core/diagnostics_layout.py)
 =====================  ==============================  ==========  ==============================
 
-QoS: ``joint_states`` (sub, keep-last 10), ``torque_command`` (keep-last 10) and
-``ppc/funnel`` (keep-last 100, so a recorder lagging 100 ms at 1 kHz loses nothing) are
-reliable and volatile. ``goal_pose`` is reliable, volatile, keep-last 1: volatile so that
-every publisher matches it (RViz's goal tool and default-QoS nodes publish volatile). A goal is
-therefore received only once the subscription is matched; publish after the controller is
-up (``ros2 topic pub`` does).
+QoS: :mod:`ppc_controller_pkg.qos` (all reliable and volatile). A goal is therefore received
+only once the subscription is matched; publish after the controller is up (``ros2 topic pub``
+does).
 
 This node only translates: joint states (matched by name, reordered to the model's joints),
 goals, parameters and the check process's answers go to
@@ -53,7 +50,6 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -75,18 +71,11 @@ from .core.supervisor import ControllerSupervisor
 from .core.supervisor_settings import SupervisorSettings
 from .node_log import NodeLog
 from .node_runner import run_node
+from .qos import COMMAND_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
 from .realtime_scheduling import raise_thread_priority
 from .ros_parameters import BatchParameterService, ParameterBridge, declare_from_specs
 
 NODE_NAME = "ppc_controller"
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 TICK_PERIOD_S = 0.01  # the supervisor's tick and the check process's poll [s, wall]
 STRICT_CHECK_TIMEOUT_S = 10.0  # strict: a live change waits this long for its verdict [s]
 
@@ -124,7 +113,7 @@ class ControllerNode(Node):
         self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_QOS)
         self._funnel_pub = self.create_publisher(Float64MultiArray, "ppc/funnel", FUNNEL_QOS)
         self._state_sub = self.create_subscription(JointState, "joint_states", self._on_state,
-                                                   STATE_QOS)
+                                                   STATE_SUB_QOS)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
         self.create_timer(TICK_PERIOD_S, self._on_tick)
         self._index_cache: dict[tuple[str, ...], np.ndarray] = {}

@@ -46,6 +46,7 @@ from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.node_log import NodeLog
 from ppc_controller_pkg.node_runner import run_node
+from ppc_controller_pkg.qos import CLOCK_QOS, COMMAND_QOS, STATE_PUB_QOS, STATUS_QOS
 from ppc_controller_pkg.realtime_scheduling import (
     hold_cpu_latency,
     name_os_thread,
@@ -55,7 +56,6 @@ from ppc_controller_pkg.realtime_scheduling import (
 )
 from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -76,16 +76,6 @@ REPUBLISH_PERIOD_S = 0.1  # lockstep: republish the waiting state this often [s,
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
 TICK_SPIN_NS = 50_000  # realtime, default scheduler: spin this long before a deadline [ns]
 GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# Reliable: a reliable writer matches both reliable readers (ros2 bag, the recorder) and the
-# best-effort clock subscriptions of rclcpp/rclpy; a best-effort writer matches only the latter.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 class SimNode(Node):
@@ -108,7 +98,7 @@ class SimNode(Node):
         self._lock = threading.Lock()
         self._bridge = ParameterBridge(self, PARAMETER_SPECS, self._apply_parameters)
 
-        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self._state_pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
         self._clock_pub = self.create_publisher(Clock, "clock", CLOCK_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
         self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_QOS)
