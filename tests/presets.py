@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ppc_controller_pkg.core.controller_config import ControllerConfig, split_parameters
-from ppc_controller_pkg.core.params_file import load_params_file
+from ppc_controller_pkg.core.controller_config import ControllerConfig
+from ppc_controller_pkg.core.preset import load_preset
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 PRESETS = ("paper_t1", "paper_t2", "paper_t1_1khz", "paper_t2_1khz")
@@ -13,5 +13,4 @@ PRESETS = ("paper_t1", "paper_t2", "paper_t1_1khz", "paper_t2_1khz")
 
 def preset_config(name: str) -> ControllerConfig:
     """The law parameters of ``config/<name>.yaml`` as a validated :class:`ControllerConfig`."""
-    law, _ = split_parameters(load_params_file(CONFIG / f"{name}.yaml")["ppc_controller"])
-    return ControllerConfig.from_parameters(law)
+    return load_preset(CONFIG / f"{name}.yaml").controller

@@ -90,7 +90,8 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         "notyaml.yaml": "ppc_controller: [\n",
         "unknown.yaml": "ppc_controller:\n  ros__parameters:\n    Kq: [1.0]\n",
         "rule.yaml": "ppc_controller:\n  ros__parameters:\n    rho_inf: 0.5\n",
-        "nocontroller.yaml": "ppc_sim:\n  ros__parameters:\n    rate_hz: 1000.0\n",
+        "notapreset.yaml": "someone_else:\n  ros__parameters:\n    rate_hz: 1000.0\n",
+        "simrange.yaml": "ppc_sim:\n  ros__parameters:\n    rate_hz: 50000\n",
         "goal.yaml": ("ppc_controller:\n  ros__parameters:\n    k_eps: 0.8\n"
                       "ppc_scenario:\n  ros__parameters:\n    goal_position: [0.2, 0.3]\n"),
     }
@@ -103,6 +104,19 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         assert err.startswith("ppc-check: error:") and "\n" not in err, (name, err)
     assert main(["--params", str(CONFIG / "paper_t1.yaml"), "--rate", "0"]) == 2
     assert "rate_hz=0.0" in capsys.readouterr().err
+
+
+@pytest.mark.core
+def test_a_missing_section_is_its_defaults(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                           ) -> None:
+    """As for the nodes and ppc-simulate: no ppc_controller section, the built-in law set."""
+    p = tmp_path / "simonly.yaml"
+    p.write_text("ppc_sim:\n  ros__parameters:\n    rate_hz: 1000.0\n")
+    assert main(["--params", str(p), "--json"]) == 0
+    only = json.loads(capsys.readouterr().out)
+    assert main(["--params", str(CONFIG / "paper_t1_1khz.yaml"), "--json"]) == 0
+    shipped = json.loads(capsys.readouterr().out)
+    assert only["sampled"] == shipped["sampled"]
 
 
 @pytest.mark.core

@@ -1,19 +1,22 @@
-"""The controller parameter set: defaults, the paper's cross-parameter rules, the specs."""
+"""The controller parameter sets: defaults, the paper's cross-parameter rules, the specs."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import pytest
 from ppc_controller_pkg.core.controller_config import (
+    CONTROLLER_SECTION,
+    NODE_PARAMETER_SPECS,
     NODE_PARAMETERS,
     PARAMETER_SPECS,
     PARAMETERS,
     TASK_DIM,
     ControllerConfig,
-    config_field_names,
+    ControllerNodeConfig,
     split_parameters,
 )
 from ppc_controller_pkg.core.errors import ParameterError
@@ -81,7 +84,9 @@ def test_every_shipped_preset_validates_and_round_trips(name: str) -> None:
     ({"clamp_margin": 0.0}, r"clamp_margin=0\.0 must be >= 1e-09"),
     ({"torque_limit": [1.0, -1.0, 1.0]}, r"torque_limit\[1\]=-1\.0 must be >= 0\.0"),
     ({"torque_rate_limit": -5.0}, r"torque_rate_limit=-5\.0 must be >= 0\.0"),
-    ({"Kd": [1.0, 1.0, 1.0]}, r"unknown controller parameter 'Kd'"),
+    ({"k_eps": 1e12}, r"k_eps=1000000000000\.0 must be <= 1000000000\.0"),
+    ({"Kd": [1.0, 1.0, 1.0]}, r"unknown parameter 'Kd'"),
+    ({"rho_infinity": 0.1}, r"unknown parameter 'rho_infinity' \(did you mean 'rho_inf'\?\)"),
 ])
 def test_each_rule_is_enforced_with_a_message_naming_value_and_rule(values: dict[str, Any],
                                                                     pattern: str) -> None:
@@ -89,18 +94,35 @@ def test_each_rule_is_enforced_with_a_message_naming_value_and_rule(values: dict
         ControllerConfig.from_parameters(values)
 
 
-@pytest.mark.parametrize(("fields", "pattern"), [
-    ({"rho_inf": 0.5}, r"rho_inf=0\.5 must be < rho_0=0\.2"),
-    ({"kp": (1.0, 2.0)}, r"kp has 2 entries, must have 3"),
-    ({"kv": (1.0, math.inf, 1.0)}, r"Kv\[1\]=inf must be > 0"),
-    ({"k_eps": math.nan}, r"k_eps=nan must be > 0"),
-    ({"transformation": "T2", "m": 0.1, "beta": math.nan}, r"beta=nan must be > 0 with T2"),
-    ({"clamp_margin": 0.3}, r"clamp_margin=0\.3 must be in \(0, 0\.25\]"),
-    ({"torque_limit": (1.0, math.nan, 1.0)}, r"torque_limit\[1\]=nan must be >= 0"),
+@pytest.mark.parametrize(("fields", "parameters"), [
+    ({"k_eps": 1e12}, {"k_eps": 1e12}),
+    ({"rho_inf": 0.5}, {"rho_inf": 0.5}),
+    ({"kp": (1.0, 2.0)}, {"Kp": [1.0, 2.0]}),
+    ({"kv": (1.0, math.inf, 1.0)}, {"Kv": [1.0, math.inf, 1.0]}),
+    ({"k_eps": math.nan}, {"k_eps": math.nan}),
+    ({"transformation": "T2", "m": 0.1, "beta": math.nan},
+     {"transformation": "T2", "M": 0.1, "beta": math.nan}),
+    ({"clamp_margin": 0.3}, {"clamp_margin": 0.3}),
+    ({"torque_limit": (1.0, math.nan, 1.0)}, {"torque_limit": [1.0, math.nan, 1.0]}),
+    ({"l": -1.0}, {"l": -1.0}),
+    ({"m": 1.5}, {"M": 1.5}),
+    ({"transformation": "T3"}, {"transformation": "T3"}),
+    ({"k_eps": "0.8"}, {"k_eps": "0.8"}),
 ])
-def test_direct_construction_validates_too(fields: dict[str, Any], pattern: str) -> None:
-    with pytest.raises(ParameterError, match=pattern):
+def test_direct_construction_refuses_as_parsing_does(fields: dict[str, Any],
+                                                     parameters: dict[str, Any]) -> None:
+    """One check for both ways in: the same value gives the same message."""
+    with pytest.raises(ParameterError) as parsed:
+        ControllerConfig.from_parameters(parameters)
+    with pytest.raises(ParameterError) as constructed:
         ControllerConfig(**fields)
+    assert str(constructed.value) == str(parsed.value)
+
+
+def test_direct_construction_normalises_as_parsing_does() -> None:
+    config = ControllerConfig(kp=[100, 200, 300], k_eps=1, l=3)  # type: ignore[arg-type]
+    assert config == ControllerConfig.from_parameters({"Kp": [100, 200, 300], "k_eps": 1, "l": 3})
+    assert config.kp == (100.0, 200.0, 300.0) and isinstance(config.k_eps, float)
 
 
 def test_integers_are_accepted_as_doubles() -> None:
@@ -122,8 +144,24 @@ def test_from_parameters_changes_only_what_it_is_given() -> None:
 def test_torque_limit_takes_its_length_from_the_joint_count() -> None:
     config = ControllerConfig.from_parameters({"torque_limit": [5, 5, 5, 5]}, joint_count=4)
     assert config.torque_limit == (5.0, 5.0, 5.0, 5.0)
-    with pytest.raises(ParameterError, match="torque_limit has 4 entries, must have 3"):
-        ControllerConfig.from_parameters({"torque_limit": [5, 5, 5, 5]})
+    with pytest.raises(ParameterError, match="torque_limit has 4 entries, must have 3 "
+                                             r"\(one per joint\)"):
+        ControllerConfig.from_parameters({"torque_limit": [5, 5, 5, 5]}, joint_count=3)
+    with pytest.raises(ParameterError, match=r"torque_limit has 0 entries, must have 3"):
+        ControllerConfig.from_parameters({"torque_limit": []}, joint_count=3)
+
+
+def test_the_section_ties_torque_limit_to_joint_names() -> None:
+    """The node and the offline loaders both parse the section: one entry per joint name."""
+    four = ["j1", "j2", "j3", "j4"]
+    parsed = CONTROLLER_SECTION.parse({"joint_names": four, "torque_limit": [5, 5, 5, 5]})
+    assert parsed.law.torque_limit == (5.0,) * 4 and parsed.node.joint_names == tuple(four)
+    with pytest.raises(ParameterError) as exc:
+        CONTROLLER_SECTION.parse({"joint_names": four})  # the default torque_limit has 3
+    assert str(exc.value) == ("ppc_controller: torque_limit has 3 entries, must have 4 (one "
+                              "per joint of joint_names)")
+    with pytest.raises(ParameterError, match="ppc_controller: torque_limit has 2 entries"):
+        CONTROLLER_SECTION.parse({"torque_limit": [1.0, 1.0]})
 
 
 def test_split_parameters() -> None:
@@ -133,7 +171,7 @@ def test_split_parameters() -> None:
     assert law == {"Kp": [1.0, 1.0, 1.0], "M": 0.0}
     assert node == {"base_frame": "base_link", "joint_names": ["a"], "use_sim_time": True,
                     "strict_feasibility": False}
-    with pytest.raises(ParameterError, match="unknown controller parameter 'rate_hz'"):
+    with pytest.raises(ParameterError, match="unknown parameter 'rate_hz'"):
         split_parameters({"rate_hz": 1000.0})
 
 
@@ -149,9 +187,11 @@ def test_every_spec_is_described_and_its_default_is_valid(spec: Any) -> None:
             assert spec.maximum is None or v <= spec.maximum
     if spec.choices:
         assert spec.default in spec.choices
-    if spec.name in PARAMETER_SPECS:
-        config = ControllerConfig.from_parameters({spec.name: spec.default})
-        assert config.to_parameters()[spec.name] == spec.default
+    config_type = ControllerConfig if spec.name in PARAMETER_SPECS else ControllerNodeConfig
+    config = config_type.from_parameters({spec.name: spec.default})
+    assert config.to_parameters()[spec.name] == spec.default
+    default = getattr(config_type(), spec.field)  # the field's default is the spec's
+    assert (list(default) if isinstance(default, tuple) else default) == spec.default
 
 
 def test_structure_parameters_are_read_only_and_names_are_unique() -> None:
@@ -160,5 +200,9 @@ def test_structure_parameters_are_read_only_and_names_are_unique() -> None:
     for name in ("base_frame", "ee_frame", "joint_names", "robot_description_file"):
         assert next(s for s in NODE_PARAMETERS if s.name == name).read_only
     assert not any(s.read_only for s in PARAMETERS)  # the law's gains may change live
-    assert set(config_field_names()) == {ControllerConfig.field_name(s.name) for s in PARAMETERS}
+    assert {f.name for f in fields(ControllerConfig)} == {s.field for s in PARAMETERS}
+    assert {f.name for f in fields(ControllerNodeConfig)} == {s.field for s in NODE_PARAMETERS}
+    assert ControllerConfig.field_name("M") == "m"
+    assert ControllerConfig.field_name("l") == "l"
+    assert set(NODE_PARAMETER_SPECS) == {s.name for s in NODE_PARAMETERS}
     assert all(len(s.default) == TASK_DIM for s in PARAMETERS if s.kind == "double_array")

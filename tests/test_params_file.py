@@ -64,3 +64,18 @@ def test_malformed_files_are_refused(tmp_path: Path, text: str, pattern: str) ->
     path.write_text(text)
     with pytest.raises(ParameterError, match=pattern):
         load_params_file(path)
+
+
+def test_numbers_and_namespaces_are_read_as_the_ros_parser_reads_them(tmp_path: Path) -> None:
+    """rcl reads ``1e-2`` as a double (PyYAML alone: a string) and a nested mapping as a
+    parameter namespace (``a: {b: 1}`` is the parameter ``a.b``)."""
+    import yaml
+
+    path = tmp_path / "p.yaml"
+    path.write_text("ppc_controller:\n  ros__parameters:\n    rho_inf: 1e-2\n    k_eps: -5E+1\n"
+                    "    l: 2.0e0\n    quoted: '1e3'\n    plain: 7\n    word: e5\n"
+                    "    bogus: {a: 1, b: {c: 2}}\n")
+    section = load_params_file(path)["ppc_controller"]
+    assert section == {"rho_inf": 0.01, "k_eps": -50.0, "l": 2.0, "quoted": "1e3", "plain": 7,
+                       "word": "e5", "bogus.a": 1, "bogus.b.c": 2}
+    assert yaml.safe_load("x: 1e-2") == {"x": "1e-2"}  # PyYAML's own loader is unchanged

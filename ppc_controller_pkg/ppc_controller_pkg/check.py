@@ -2,9 +2,11 @@
 
     ppc-check --params FILE [--rate HZ] [--delay PERIODS] [--json]
 
-Reads the ``ppc_controller`` section (the law's parameters), the ``ppc_sim`` section
-(``initial_position``, ``elbow``, ``rate_hz``) and ``ppc_scenario.goal_position`` of a
-params YAML, and prints two reports:
+Reads a preset with :func:`ppc_controller_pkg.core.preset.load_preset`, the parser of
+``ppc-simulate``, the demo and the nodes (a file one of them refuses, this refuses with the
+same message): the ``ppc_controller`` section (the law's parameters), the ``ppc_sim``
+section (``initial_position`` or ``initial_joint_positions``, ``elbow``, ``rate_hz``) and
+``ppc_scenario.goal_position``; a missing section is its defaults. It prints two reports:
 
 1. the paper's sufficient gain conditions (24), (25), (28), (29), (30) over N_X / N_q
    (:mod:`ppc_controller_pkg.core.gain_conditions`), continuous time;
@@ -12,9 +14,8 @@ params YAML, and prints two reports:
    allowed; :mod:`ppc_controller_pkg.core.sampled_feasibility`), with the fixes.
 
 Exit status: 0 when the set is feasible at the rate, 1 when it is not, 2 for a bad file
-(one line on stderr naming the problem). The default rate is the YAML's
-``ppc_sim.rate_hz``, else 1000 Hz. This module reads the YAML itself: the controller
-package does not import the simulator package.
+(one line on stderr naming the problem). The default rate is the preset's
+``ppc_sim.rate_hz``.
 """
 
 from __future__ import annotations
@@ -29,57 +30,35 @@ from typing import Any
 
 import numpy as np
 
-from ppc_controller_pkg.core.controller_config import ControllerConfig, split_parameters
+from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.gain_conditions import GainConditionsReport, check_gain_conditions
-from ppc_controller_pkg.core.params_file import load_params_file
+from ppc_controller_pkg.core.preset import load_preset
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport, assess
 
-DEFAULT_RATE_HZ = 1000.0
-DEFAULT_GOAL = (0.2, 0.25, 0.2)  # [m], the paper's X_d (as ppc_sim_pkg's scenario default)
-DEFAULT_START = (0.3, 0.35, 0.3)  # [m], the paper's X(0)
 SAFETY = 1.25  # factor applied to each boundary in the suggested fixes
 
 
-class CheckInputError(PpcError, ValueError):
-    """The params file cannot be checked (missing section value, wrong shape)."""
+def load_check_inputs(path: str, model: RobotModel | None = None
+                      ) -> tuple[ControllerConfig, np.ndarray, np.ndarray, str, float]:
+    """(config, x_goal, x_start, elbow, rate_hz) of a preset.
 
-
-def _vector(section: dict[str, Any], name: str, default: tuple[float, ...], where: str
-            ) -> np.ndarray:
-    value = section.get(name, list(default))
-    try:
-        out = np.array([float(v) for v in value], dtype=float)
-    except (TypeError, ValueError):
-        raise CheckInputError(f"{where}.{name}={value!r} must be 3 numbers") from None
-    if out.shape != (3,) or not np.all(np.isfinite(out)):
-        raise CheckInputError(f"{where}.{name}={value!r} must be 3 finite numbers")
-    return out
-
-
-def load_check_inputs(path: str) -> tuple[ControllerConfig, np.ndarray, np.ndarray, str, float]:
-    """(config, x_goal, x_start, elbow, rate_hz) of a params file.
+    ``x_start`` is X(0) of the sim: the position of ``initial_joint_positions`` when the
+    preset gives them (on ``model``, default the shipped arm), else ``initial_position``.
 
     Raises:
         PpcError: naming the offending value (missing file, unknown parameter, broken rule).
     """
-    sections = load_params_file(path)
-    if "ppc_controller" not in sections:
-        raise CheckInputError(f"params file {path} has no ppc_controller section")
-    law, _node = split_parameters(sections["ppc_controller"])
-    config = ControllerConfig.from_parameters(law)
-    sim = sections.get("ppc_sim", {})
-    scenario = sections.get("ppc_scenario", {})
-    x_goal = _vector(scenario, "goal_position", DEFAULT_GOAL, "ppc_scenario")
-    x_start = _vector(sim, "initial_position", DEFAULT_START, "ppc_sim")
-    elbow = sim.get("elbow", "up")
-    if elbow not in ("up", "down"):
-        raise CheckInputError(f"ppc_sim.elbow={elbow!r} must be 'up' or 'down'")
-    rate = sim.get("rate_hz", DEFAULT_RATE_HZ)
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate):
-        raise CheckInputError(f"ppc_sim.rate_hz={rate!r} must be a finite number")
-    return config, x_goal, x_start, str(elbow), float(rate)
+    preset = load_preset(path)
+    sim = preset.sim
+    x_goal = np.array(preset.scenario.goal_position, dtype=float)
+    if sim.initial_joint_positions:
+        model = model if model is not None else RobotModel()
+        x_start = model.ee_position(sim.start_configuration(model))
+    else:
+        x_start = np.array(sim.initial_position, dtype=float)
+    return preset.controller, x_goal, x_start, sim.elbow, sim.rate_hz
 
 
 def _fmt(v: float | None, unit: str = "") -> str:
@@ -146,7 +125,7 @@ def _parser() -> argparse.ArgumentParser:
                     "2 bad input.")
     p.add_argument("--params", required=True, help="params YAML (config/*.yaml)")
     p.add_argument("--rate", type=float, default=None,
-                   help="control rate [Hz] (default: ppc_sim.rate_hz, else 1000)")
+                   help="control rate [Hz] (default: the preset's ppc_sim.rate_hz)")
     p.add_argument("--delay", type=float, default=0.0,
                    help="command delay [periods, fractions allowed]: 0 = the command applies "
                         "from the start of the period (lockstep), 1 = one period late; a "
@@ -159,10 +138,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ppc-check``; returns the exit status (0, 1 or 2)."""
     args = _parser().parse_args(argv)
     try:
-        config, x_goal, x_start, elbow, rate = load_check_inputs(args.params)
+        model = RobotModel()
+        config, x_goal, x_start, elbow, rate = load_check_inputs(args.params, model)
         if args.rate is not None:
             rate = args.rate
-        model = RobotModel()
         q_goal = model.inverse_kinematics(x_goal, elbow=elbow)
         gains = check_gain_conditions(config, model, x_goal=x_goal, x_start=x_start, elbow=elbow)
         feas = assess(config, model, rate_hz=rate, x_goal=x_goal, q_goal=q_goal,

@@ -1,14 +1,22 @@
-"""ROS parameters declared from the core :class:`ParameterSpec` tables, validated by the core.
+"""ROS parameters declared from the core's parameter specs, validated by the core.
 
-Both nodes use this module, so a parameter is declared once, in the core table
-(``core/controller_config.py`` for the controller, ``ppc_sim_pkg/core/sim_config.py`` for the
-sim), and this adapter only turns each spec into a ``ParameterDescriptor``:
+Both nodes use this module, so a parameter is declared once, as a field of a core parameter
+set (``core/controller_config.py`` for the controller, ``core/preset.py`` for the sim; see
+``core/parameter_spec.py``), and this adapter only turns each :class:`ParameterSpec` into a
+``ParameterDescriptor``:
 
 * ``description`` is the spec's sentence (what goes wrong when the value is wrong), plus the
   allowed choices for strings;
-* a ``FloatingPointRange`` from the spec's ``minimum``/``maximum`` for scalar doubles (rclpy
-  applies it only to ``double``; arrays are range-checked by the core);
+* a ``FloatingPointRange`` / ``IntegerRange`` from the spec's ``minimum``/``maximum`` for
+  scalars (rclpy applies it to ``double`` and ``integer`` only; arrays, their length and
+  their entries are checked by the core, and ``additional_constraints`` says so);
 * ``read_only`` for structure (joint names, frames, the sim's rate and mode).
+
+Start-up. :func:`declare_section` parses the node's parameter overrides (``--params-file``,
+``-p``) with the core's :class:`ParameterSection` before declaring anything, so a preset the
+offline tools refuse (``load_preset``: ``ppc-check``, ``ppc-simulate``, the demo) the node
+refuses too, with the same :class:`ParameterError` message (an unknown name, a value out of
+its range, a broken rule of the paper), which ``node_runner`` logs as one fatal line.
 
 Integers for doubles. ``ros2 param set /ppc_controller k_eps 1`` sends an INTEGER. A
 pre-set callback turns an integer (or integer array) given for a double (or double array)
@@ -24,8 +32,10 @@ answers that service by trying the whole request as one atomic set first; only w
 set is refused does it fall back to rclpy's one-at-a-time semantics (each parameter taken or
 refused with its own reason), so a request with one bad value still sets the good ones.
 
-Live changes. :class:`ParameterBridge` registers an on-set callback that hands the whole
-set of changes to a node-supplied ``apply(changes)`` function; that function validates
+Live changes. :class:`ParameterBridge` registers an on-set callback that checks each
+changed value with its spec (``ParameterSpec.parse``, the check of start-up and of the
+offline loaders) and hands the whole set of changes to a node-supplied ``apply(changes)``
+function; that function validates
 through the core (e.g. ``ControllerConfig.from_parameters(changes, base=current)``) and
 raises :class:`~ppc_controller_pkg.core.errors.PpcError` (or ``ValueError``) to refuse. The
 callback then answers ``successful=False`` with the error's message as the reason and logs
@@ -34,7 +44,6 @@ it; nothing is changed.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -50,7 +59,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
 
-from .core.controller_config import ParameterSpec
+from .core.errors import ParameterError
+from .core.parameter_spec import ParameterSection, ParameterSpec
 from .node_log import NodeLog
 
 _TYPES: dict[str, Parameter.Type] = {
@@ -82,9 +92,18 @@ def descriptor_for(spec: ParameterSpec) -> ParameterDescriptor:
     elif spec.kind == "integer" and spec.minimum is not None and spec.maximum is not None:
         descriptor.integer_range = [
             IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
-    elif spec.kind == "double_array" and (spec.minimum is not None or spec.maximum is not None):
-        descriptor.additional_constraints = (
-            f"each entry in [{spec.minimum}, {spec.maximum}] (checked by the core)")
+    elif spec.kind in ("double_array", "string_array"):
+        rules = []
+        if spec.length is not None:
+            rules.append(f"{spec.length} entries")
+        elif spec.entry:
+            rules.append(f"one entry per {spec.entry}")
+        if spec.minimum is not None or spec.maximum is not None:
+            rules.append(f"each entry in [{spec.minimum}, {spec.maximum}]")
+        if spec.kind == "string_array":
+            rules.append("distinct, non-empty names")
+        if rules:
+            descriptor.additional_constraints = f"{', '.join(rules)} (checked by the core)"
     return descriptor
 
 
@@ -113,32 +132,73 @@ def coerce_parameter(param: Parameter, spec: ParameterSpec | None) -> Parameter:
     return param
 
 
+def _overrides(node: Node, specs: Mapping[str, ParameterSpec]) -> dict[str, Parameter]:
+    """The node's parameter overrides, fixed in place for their specs.
+
+    An integer for a double is taken as that double, a typeless empty list
+    (``initial_joint_positions: []`` in a params file) as an empty array.
+    """
+    overrides: dict[str, Parameter] = getattr(node, "_parameter_overrides", {})
+    for name, override in list(overrides.items()):
+        spec = specs.get(name)
+        if spec is None:
+            continue
+        fixed = coerce_parameter(override, spec)
+        if spec.kind in ("double_array", "string_array") and (
+                fixed.value is None
+                or (isinstance(fixed.value, (list, tuple)) and len(fixed.value) == 0)):
+            fixed = Parameter(spec.name, _TYPES[spec.kind], [])
+        overrides[name] = fixed
+    return overrides
+
+
 def declare_from_specs(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, Any]:
     """Declare every spec on ``node`` (overrides from ``--params-file``/``-p`` apply).
 
-    An integer override for a double parameter is taken as that double. An empty list in a
-    params file (``initial_joint_positions: []``) arrives as a typeless array and is taken
-    as an empty double array.
+    Each override is checked with its spec first (``spec.parse``), so a value the core
+    refuses is refused here with the core's message, prefixed by the node's name. An integer
+    override for a double parameter is taken as that double; an empty list in a params file
+    is taken as an empty array. :func:`declare_section` also refuses unknown names and
+    checks the rules that tie parameters together.
 
     Returns:
         The declared values by name, as plain Python values.
+
+    Raises:
+        ParameterError: ``"<node>: <what is wrong>"`` for an override its spec refuses.
     """
-    specs = list(specs)
-    overrides: dict[str, Parameter] = getattr(node, "_parameter_overrides", {})
-    for spec in specs:
-        override = overrides.get(spec.name)
-        if override is not None:
-            fixed = coerce_parameter(override, spec)
-            if spec.kind in ("double_array", "string_array") and (
-                    fixed.value is None
-                    or (isinstance(fixed.value, (list, tuple)) and len(fixed.value) == 0)):
-                fixed = Parameter(spec.name, _TYPES[spec.kind], [])
-            overrides[spec.name] = fixed
+    by_name = {spec.name: spec for spec in specs}
+    overrides = _overrides(node, by_name)
+    for name, spec in by_name.items():
+        if name in overrides:
+            try:
+                spec.parse(plain_value(overrides[name]))
+            except ParameterError as exc:
+                raise ParameterError(f"{node.get_name()}: {exc}") from None
     values: dict[str, Any] = {}
-    for spec in specs:
+    for spec in by_name.values():
         param = node.declare_parameter(spec.name, _default_value(spec), descriptor_for(spec))
         values[spec.name] = plain_value(param)
     return values
+
+
+def declare_section(node: Node, section: ParameterSection[Any]) -> dict[str, Any]:
+    """Parse the node's overrides as its params-file section, then declare its parameters.
+
+    The overrides go through ``section.parse`` (unknown names, each value, the rules that tie
+    values together), the parser ``core.preset.load_preset`` applies to the same section of
+    the same file, so the node and the offline tools refuse a preset alike.
+
+    Returns:
+        The declared values by name, as plain Python values.
+
+    Raises:
+        ParameterError: ``"<node>: <what is wrong>"``, nothing declared.
+    """
+    specs = {spec.name: spec for spec in section.specs}
+    overrides = _overrides(node, specs)
+    section.parse({name: plain_value(p) for name, p in overrides.items()}, name=node.get_name())
+    return declare_from_specs(node, section.specs)
 
 
 def plain_value(param: Parameter) -> Any:
@@ -153,12 +213,6 @@ def plain_value(param: Parameter) -> Any:
 def changes_of(params: Iterable[Parameter]) -> dict[str, Any]:
     """A parameter list as ``{name: plain value}``."""
     return {p.name: plain_value(p) for p in params}
-
-
-def is_finite_number(value: Any) -> bool:
-    """True for a finite int/float (not bool)."""
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(float(value)))
 
 
 class BatchParameterService(ParameterService):
@@ -211,6 +265,7 @@ class ParameterBridge:
 
     def __init__(self, node: Node, specs: Mapping[str, ParameterSpec],
                  apply: Callable[[dict[str, Any]], None]):
+        """Register the pre-set and on-set callbacks on ``node``."""
         self._node = node
         self._log = NodeLog(node)
         self._specs = dict(specs)
@@ -227,11 +282,11 @@ class ParameterBridge:
                    or plain_value(self._node.get_parameter(name)) != value}
         if not changes:  # every value equals the current one: nothing to check or log
             return SetParametersResult(successful=True)
-        for name, value in changes.items():
-            spec = self._specs.get(name)
-            if spec is not None and spec.kind == "double" and not is_finite_number(value):
-                return self._refuse(f"{name}={value} must be a finite number")
         try:
+            for name, value in changes.items():  # each value: its spec's type and range
+                spec = self._specs.get(name)
+                if spec is not None:
+                    spec.parse(value)
             self._apply(changes)
         except ValueError as exc:  # ParameterError, GoalRejected are ValueErrors
             return self._refuse(str(exc))
@@ -245,5 +300,5 @@ class ParameterBridge:
 
 __all__ = [
     "BatchParameterService", "ParameterBridge", "ParameterType", "changes_of",
-    "coerce_parameter", "declare_from_specs", "descriptor_for", "plain_value",
+    "coerce_parameter", "declare_from_specs", "declare_section", "descriptor_for", "plain_value",
 ]

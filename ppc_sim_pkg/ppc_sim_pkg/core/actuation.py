@@ -33,10 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core.latency_window import LatencyWindow
+from ppc_controller_pkg.core.preset import ACTUATION_MODELS  # the names a preset may use
 
 FloatArray = NDArray[np.float64]
-
-ACTUATION_MODELS = ("on_arrival", "start_of_period")
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.preset import DISTURBANCE_PROFILES  # the names a preset may use
 
 FloatArray = NDArray[np.float64]
-
-DISTURBANCE_PROFILES = ("off", "paper", "scaled")
 
 
 @dataclass(frozen=True)

@@ -21,13 +21,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.preset import INTEGRATORS
 from ppc_controller_pkg.core.robot_model import RobotModel
 
 from .disturbance import Disturbance
 
 FloatArray = NDArray[np.float64]
 
-INTEGRATORS = ("rk4", "euler")
+__all__ = ["INTEGRATORS", "Plant", "PlantState", "SampledPlant"]
 
 
 @dataclass

@@ -1,20 +1,20 @@
-"""A scenario: one ``config/*.yaml`` read without ROS (sim, controller and goal sections).
+"""A scenario: one preset (``config/*.yaml``) ready to run offline, read without ROS.
 
 The same file is given to both nodes with ``--params-file``; ``ppc-simulate``, the demo and
-the tests read it here so that all of them run exactly what the nodes run.
+the tests read it with :func:`load_scenario`, which parses it with
+:func:`ppc_controller_pkg.core.preset.load_preset`, the parser the nodes and ``ppc-check``
+use too, so that all of them run (or refuse) exactly what the nodes run (or refuse).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.controller_config import ControllerConfig, split_parameters
-from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.params_file import load_params_file
+from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
+from ppc_controller_pkg.core.preset import Preset, ScenarioConfig, load_preset
 from ppc_controller_pkg.core.robot_model import RobotModel
 
 from .disturbance import Disturbance
@@ -23,76 +23,82 @@ from .sim_config import SimConfig
 
 FloatArray = NDArray[np.float64]
 
-DEFAULT_GOAL = (0.2, 0.25, 0.2)
-DEFAULT_DURATION = 10.0
-
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything a run needs: the sim and controller parameter sets, the goal, the duration."""
+    """Everything a run needs: the sim and controller parameter sets, the goal, the duration.
+
+    ``goal_position`` and ``duration`` are checked as the ``ppc_scenario`` section's
+    parameters (:class:`~ppc_controller_pkg.core.preset.ScenarioConfig`), with its defaults.
+    """
 
     sim: SimConfig = field(default_factory=SimConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    controller_node: dict[str, Any] = field(default_factory=dict)
-    goal_position: tuple[float, float, float] = DEFAULT_GOAL
-    duration: float = DEFAULT_DURATION
+    controller_node: ControllerNodeConfig = field(default_factory=ControllerNodeConfig)
+    goal_position: tuple[float, ...] = ScenarioConfig.goal_position
+    duration: float = ScenarioConfig.duration
     source: str = "built-in defaults"
+
+    def __post_init__(self) -> None:
+        """Check the goal and the duration with the ``ppc_scenario`` specs.
+
+        Raises:
+            ParameterError: naming the value and the rule.
+        """
+        checked = ScenarioConfig(goal_position=self.goal_position, duration=self.duration)
+        object.__setattr__(self, "goal_position", checked.goal_position)
+        object.__setattr__(self, "duration", checked.duration)
+
+    @classmethod
+    def from_preset(cls, preset: Preset) -> Scenario:
+        """The scenario of a parsed preset."""
+        return cls(sim=preset.sim, controller=preset.controller,
+                   controller_node=preset.controller_node,
+                   goal_position=preset.scenario.goal_position,
+                   duration=preset.scenario.duration, source=preset.source)
 
     def with_overrides(self, *, rate_hz: float | None = None, duration: float | None = None,
                        disturbance: str | None = None) -> Scenario:
-        """A copy with the rate, the duration or the disturbance profile replaced."""
-        sim = self.sim
-        if rate_hz is not None:
-            sim = SimConfig.from_parameters({"rate_hz": rate_hz}, base=sim)
-        if disturbance is not None:
-            sim = SimConfig.from_parameters({"disturbance": disturbance}, base=sim)
-        return Scenario(sim=sim, controller=self.controller, controller_node=self.controller_node,
+        """A copy with the rate, the duration or the disturbance profile replaced.
+
+        Raises:
+            ParameterError: for a value the parameter's spec refuses.
+        """
+        sim_changes = {name: value for name, value in
+                       (("rate_hz", rate_hz), ("disturbance", disturbance)) if value is not None}
+        return Scenario(sim=SimConfig.from_parameters(sim_changes, base=self.sim),
+                        controller=self.controller, controller_node=self.controller_node,
                         goal_position=self.goal_position,
-                        duration=self.duration if duration is None else float(duration),
+                        duration=self.duration if duration is None else duration,
                         source=self.source)
 
     def initial_joint_positions(self, model: RobotModel) -> FloatArray:
-        """q(0) [rad]: ``initial_joint_positions`` if given, else IK of ``initial_position``."""
-        if self.sim.initial_joint_positions:
-            q0 = np.array(self.sim.initial_joint_positions, dtype=float)
-            if q0.size != model.nq:
-                raise ParameterError(
-                    f"initial_joint_positions has {q0.size} entries, the arm has {model.nq} joints")
-            return q0
-        return model.inverse_kinematics(np.array(self.sim.initial_position), elbow=self.sim.elbow)
+        """q(0) [rad]: ``initial_joint_positions`` if given, else IK of ``initial_position``.
+
+        Raises:
+            ParameterError: ``initial_joint_positions`` does not have one entry per joint.
+            ModelError: ``initial_position`` is not reachable.
+        """
+        return self.sim.start_configuration(model)
 
     def make_plant(self, model: RobotModel) -> SampledPlant:
         """The sampled plant of this scenario, at its initial state."""
         disturbance = Disturbance(self.sim.disturbance, self.sim.disturbance_scale, model.nv)
-        plant = Plant(model, step=self.sim.integrator_step, integrator=self.sim.integrator,
-                      disturbance=disturbance)
+        plant = Plant(model, step=self.sim.integrator_step,
+                      integrator=self.sim.integrator, disturbance=disturbance)
         return SampledPlant(plant, self.initial_joint_positions(model), np.zeros(model.nv),
                             self.sim.period_ns)
 
 
 def load_scenario(path: str | Path | None) -> Scenario:
-    """Read a scenario YAML (``ppc_sim``, ``ppc_controller``, ``ppc_scenario`` sections).
+    """Read a preset (``ppc_sim``, ``ppc_controller``, ``ppc_scenario`` sections).
 
     ``None`` gives the built-in defaults (the ``paper_t1_1khz`` preset).
 
     Raises:
-        ParameterError: for a missing file, an unknown parameter or a broken rule.
+        ParameterError: for a missing file, an unknown parameter or a broken rule, with
+            the message ``ppc-check`` and the nodes give for the same file.
     """
     if path is None:
         return Scenario()
-    sections = load_params_file(path)
-    sim = SimConfig.from_parameters(sections.get("ppc_sim", {}))
-    law_params, node_params = split_parameters(sections.get("ppc_controller", {}))
-    controller = ControllerConfig.from_parameters(law_params)
-    scenario = sections.get("ppc_scenario", {})
-    unknown = set(scenario) - {"goal_position", "duration"}
-    if unknown:
-        raise ParameterError(f"unknown ppc_scenario parameter(s) {sorted(unknown)} in {path}")
-    goal = tuple(float(v) for v in scenario.get("goal_position", DEFAULT_GOAL))
-    if len(goal) != 3:
-        raise ParameterError(f"goal_position={list(goal)} must have 3 entries")
-    duration = float(scenario.get("duration", DEFAULT_DURATION))
-    if not duration > 0.0:
-        raise ParameterError(f"duration={duration} must be > 0")
-    return Scenario(sim=sim, controller=controller, controller_node=node_params,
-                    goal_position=(goal[0], goal[1], goal[2]), duration=duration, source=str(path))
+    return Scenario.from_preset(load_preset(path))

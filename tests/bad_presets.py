@@ -1,0 +1,108 @@
+"""A table of bad presets: each is the shipped ``paper_t1_1khz`` preset with one section
+changed, and the one message every loader and node must refuse it with.
+
+Used by tests/test_preset_refusals.py (the offline loaders: ``load_scenario``,
+``ppc-check``, ``ppc-simulate``) and tests/test_node_parameter_refusals.py (the nodes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+BASE = CONFIG / "paper_t1_1khz.yaml"
+NODE_SECTIONS = ("ppc_controller", "ppc_sim")  # the sections a node reads (by its name)
+
+
+@dataclass(frozen=True)
+class BadPreset:
+    """``changes`` (section -> parameters) merged into the base preset; refused with ``message``."""
+
+    name: str
+    section: str  # the section whose reader refuses it
+    changes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    message: str = ""
+
+    def write(self, directory: Path) -> Path:
+        """The preset as a file in ``directory``."""
+        raw = yaml.safe_load(BASE.read_text())
+        for section, params in self.changes.items():
+            raw.setdefault(section, {"ros__parameters": {}})["ros__parameters"].update(params)
+        path = directory / f"{self.name}.yaml"
+        path.write_text(yaml.safe_dump(raw, sort_keys=False))
+        return path
+
+
+BAD_PRESETS: tuple[BadPreset, ...] = (
+    BadPreset("sim_rate_and_bogus_key", "ppc_sim", {"ppc_sim": {"rate_hz": 50000, "bogus_key": 1}},
+              "ppc_sim: unknown parameter 'bogus_key'"),
+    BadPreset("sim_bogus_key", "ppc_sim", {"ppc_sim": {"bogus_key": 1}},
+              "ppc_sim: unknown parameter 'bogus_key'"),
+    BadPreset("sim_rate_out_of_range", "ppc_sim", {"ppc_sim": {"rate_hz": 50000}},
+              "ppc_sim: rate_hz=50000.0 must be <= 10000.0"),
+    BadPreset("sim_typo", "ppc_sim", {"ppc_sim": {"rate_hzz": 500.0}},
+              "ppc_sim: unknown parameter 'rate_hzz' (did you mean 'rate_hz'?)"),
+    BadPreset("sim_mode", "ppc_sim", {"ppc_sim": {"mode": "fast"}},
+              "ppc_sim: mode='fast' must be one of ['realtime', 'lockstep']"),
+    BadPreset("sim_integrator_step", "ppc_sim", {"ppc_sim": {"integrator_step": 0.5}},
+              "ppc_sim: integrator_step=0.5 must be <= 0.01"),
+    BadPreset("sim_integer_as_double", "ppc_sim", {"ppc_sim": {"wait_for_subscribers": 1.5}},
+              "ppc_sim: wait_for_subscribers=1.5 must be an integer"),
+    BadPreset("sim_initial_position_length", "ppc_sim",
+              {"ppc_sim": {"initial_position": [0.3, 0.35]}},
+              "ppc_sim: initial_position has 2 entries, must have 3 (one per axis)"),
+    BadPreset("sim_command_timeout_negative", "ppc_sim", {"ppc_sim": {"command_timeout": -1.0}},
+              "ppc_sim: command_timeout=-1.0 must be >= 0.001"),
+    BadPreset("controller_k_eps_huge", "ppc_controller", {"ppc_controller": {"k_eps": 1e12}},
+              "ppc_controller: k_eps=1000000000000.0 must be <= 1000000000.0"),
+    BadPreset("controller_rho_inf_above_rho_0", "ppc_controller",
+              {"ppc_controller": {"rho_inf": 0.3}},
+              "ppc_controller: rho_inf=0.3 must be < rho_0=0.2 (eq. 8)"),
+    BadPreset("controller_unknown", "ppc_controller", {"ppc_controller": {"Kd": [1.0, 1.0, 1.0]}},
+              "ppc_controller: unknown parameter 'Kd'"),
+    BadPreset("controller_t2_needs_m", "ppc_controller",
+              {"ppc_controller": {"transformation": "T2", "beta": 0.1, "M": 0.0}},
+              "ppc_controller: M=0.0 must be > 0 with T2 (eq. 10 divides by M)"),
+    BadPreset("controller_t1_beta", "ppc_controller", {"ppc_controller": {"beta": 0.1}},
+              "ppc_controller: beta=0.1 must be 0 with T1 (eq. 14)"),
+    BadPreset("controller_gain_length", "ppc_controller",
+              {"ppc_controller": {"Kp": [170.0, 170.0]}},
+              "ppc_controller: Kp has 2 entries, must have 3 (one per axis)"),
+    BadPreset("controller_gain_zero", "ppc_controller",
+              {"ppc_controller": {"Kv": [60.0, 0.0, 60.0]}},
+              "ppc_controller: Kv[1]=0.0 must be > 0 (positive definite gain)"),
+    BadPreset("controller_not_a_number", "ppc_controller", {"ppc_controller": {"k_eps": "abc"}},
+              "ppc_controller: k_eps='abc' must be a number"),
+    BadPreset("controller_M_above_1", "ppc_controller", {"ppc_controller": {"M": 1.5}},
+              "ppc_controller: M=1.5 must be <= 1.0"),
+    BadPreset("controller_state_timeout", "ppc_controller",
+              {"ppc_controller": {"state_timeout": 100.0}},
+              "ppc_controller: state_timeout=100.0 must be <= 60.0"),
+    BadPreset("controller_check_delay", "ppc_controller",
+              {"ppc_controller": {"check_delay": -0.5}},
+              "ppc_controller: check_delay=-0.5 must be >= 0.0"),
+    BadPreset("controller_realtime_priority", "ppc_controller",
+              {"ppc_controller": {"realtime_priority": 99}},
+              "ppc_controller: realtime_priority=99 must be <= 98"),
+    BadPreset("controller_joint_names_twice", "ppc_controller",
+              {"ppc_controller": {"joint_names": ["joint_1", "joint_1", "joint_3"]}},
+              "ppc_controller: joint_names=['joint_1', 'joint_1', 'joint_3'] names ['joint_1'] "
+              "more than once"),
+    BadPreset("controller_torque_limit_per_joint", "ppc_controller",
+              {"ppc_controller": {"torque_limit": [5.0, 5.0]}},
+              "ppc_controller: torque_limit has 2 entries, must have 3 (one per joint of "
+              "joint_names)"),
+    BadPreset("wildcard_reaches_the_controller", "ppc_controller", {"/**": {"rate_hz": 500.0}},
+              "ppc_controller: unknown parameter 'rate_hz'"),
+    BadPreset("scenario_duration", "ppc_scenario", {"ppc_scenario": {"duration": 0.0}},
+              "ppc_scenario: duration=0.0 must be > 0"),
+    BadPreset("scenario_goal_length", "ppc_scenario",
+              {"ppc_scenario": {"goal_position": [0.2, 0.25]}},
+              "ppc_scenario: goal_position has 2 entries, must have 3 (one per axis)"),
+    BadPreset("scenario_unknown", "ppc_scenario", {"ppc_scenario": {"goal": [0.2, 0.25, 0.2]}},
+              "ppc_scenario: unknown parameter 'goal'"),
+)

@@ -1,0 +1,103 @@
+"""One parser for every way a preset is read offline: a bad file is refused by each loader
+with the same message (tests/bad_presets.py holds the table), a good one accepted by each.
+
+The loaders: ``load_scenario`` (``ppc-simulate``, the demo, the tests), ``ppc-check``'s
+``load_check_inputs``, and the two command lines, whose one line on stderr carries the
+message. The nodes' side of the same table is tests/test_node_parameter_refusals.py.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bad_presets import BAD_PRESETS, CONFIG, BadPreset
+from ppc_controller_pkg.check import load_check_inputs
+from ppc_controller_pkg.check import main as check_main
+from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.preset import load_preset
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_sim_pkg.core.scenario import load_scenario
+from ppc_sim_pkg.simulate import main as simulate_main
+
+pytestmark = pytest.mark.core
+
+SHIPPED = sorted(CONFIG.glob("*.yaml"))
+
+
+def _message(load: object, path: Path) -> str:
+    with pytest.raises(ParameterError) as exc:
+        load(path)  # type: ignore[operator]
+    return str(exc.value)
+
+
+@pytest.mark.parametrize("case", BAD_PRESETS, ids=lambda c: c.name)
+def test_every_loader_refuses_a_bad_preset_with_the_same_message(
+        case: BadPreset, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = case.write(tmp_path)
+    assert _message(load_scenario, path) == case.message
+    assert _message(load_preset, path) == case.message
+    assert _message(load_check_inputs, path) == case.message
+    assert check_main(["--params", str(path)]) == 2
+    assert capsys.readouterr().err == f"ppc-check: error: {case.message}\n"
+    assert simulate_main(["--params", str(path), "--out", str(tmp_path / "bag")]) == 2
+    assert capsys.readouterr().err == f"ppc-simulate: error: {case.message}\n"
+    assert not (tmp_path / "bag").exists()
+
+
+def test_the_table_covers_every_section_and_the_issue_case() -> None:
+    assert {c.section for c in BAD_PRESETS} == {"ppc_controller", "ppc_sim", "ppc_scenario"}
+    issue = next(c for c in BAD_PRESETS if c.name == "sim_rate_and_bogus_key")
+    assert issue.changes == {"ppc_sim": {"rate_hz": 50000, "bogus_key": 1}}
+
+
+def test_the_base_of_the_table_is_accepted(tmp_path: Path) -> None:
+    """The table's cases fail for their change, not for the base they change."""
+    path = BadPreset("base", "ppc_sim").write(tmp_path)
+    assert load_scenario(path).controller == load_scenario(CONFIG / "paper_t1_1khz.yaml").controller
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_every_loader_reads_a_shipped_preset_alike(path: Path) -> None:
+    preset = load_preset(path)
+    scenario = load_scenario(path)
+    config, x_goal, x_start, elbow, rate = load_check_inputs(str(path))
+    assert scenario.controller == preset.controller == config
+    assert scenario.sim == preset.sim and scenario.controller_node == preset.controller_node
+    np.testing.assert_array_equal(x_goal, scenario.goal_position)
+    np.testing.assert_array_equal(x_start, scenario.sim.initial_position)
+    assert (elbow, rate) == (scenario.sim.elbow, scenario.sim.rate_hz)
+
+
+def test_an_exponent_without_a_dot_is_a_number_as_for_the_nodes(tmp_path: Path) -> None:
+    """rcl reads ``1e-2`` as a double; PyYAML alone reads it as a string."""
+    path = tmp_path / "exp.yaml"
+    path.write_text((CONFIG / "paper_t1_1khz.yaml").read_text()
+                    .replace("rho_inf: 0.01", "rho_inf: 1e-2"))
+    assert "rho_inf: 1e-2" in path.read_text()
+    assert load_scenario(path).controller.rho_inf == 0.01
+    assert load_check_inputs(str(path))[0].rho_inf == 0.01
+
+
+def test_a_file_with_no_section_of_the_product_is_not_a_preset(tmp_path: Path) -> None:
+    path = tmp_path / "other.yaml"
+    path.write_text("someone_else:\n  ros__parameters:\n    rate_hz: 1.0\n")
+    message = _message(load_scenario, path)
+    assert message == _message(load_check_inputs, path)
+    assert "has none of the sections ['ppc_controller', 'ppc_sim', 'ppc_scenario']" in message
+
+
+def test_initial_joint_positions_give_the_start_of_the_check(tmp_path: Path) -> None:
+    """ppc-check starts where the sim starts: at the joints given, else at initial_position."""
+    base = load_scenario(CONFIG / "paper_t1_1khz.yaml")
+    model = RobotModel()
+    q0 = base.initial_joint_positions(model)
+    text = (CONFIG / "paper_t1_1khz.yaml").read_text()
+    path = tmp_path / "joints.yaml"
+    path.write_text(text.replace("initial_joint_positions: []",
+                                 f"initial_joint_positions: {q0.tolist()}"))
+    assert path.read_text() != text
+    _, _, x_start, _, _ = load_check_inputs(str(path), model)
+    np.testing.assert_allclose(x_start, base.sim.initial_position, atol=1e-9)
+    np.testing.assert_array_equal(load_scenario(path).initial_joint_positions(model), q0)
