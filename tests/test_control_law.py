@@ -18,25 +18,26 @@ pytestmark = pytest.mark.core
 GOAL = np.array([0.2, 0.25, 0.2])  # X_d of Section IV [m]
 X0 = np.array([0.3, 0.35, 0.3])  # X(0) [m]
 T1_CFG = ControllerConfig()  # paper_t1_1khz: T1, M = 0
-T1_M = replace(T1_CFG, m=0.3)
+T1_M = replace(T1_CFG, overshoot_bound=0.3)
 T2_CFG = ControllerConfig(transformation="T2", kp=(100.0,) * 3, kv=(200.0,) * 3, k_eps=0.25,
-                          beta=0.1, m=0.1)
+                          beta=0.1, overshoot_bound=0.1)
 CONFIGS = [T1_CFG, T1_M, T2_CFG]
 CONFIG_IDS = ["T1-M0", "T1-M0.3", "T2-M0.1"]
 
 
 # --- eq. (8)-(14) written out from the paper, independently of the package -------------------
 def rho_by_hand(c: ControllerConfig, t: float) -> float:
-    return (c.rho_0 - c.rho_inf) * math.exp(-c.l * t) + c.rho_inf
+    return (c.rho_0 - c.rho_inf) * math.exp(-c.decay_rate * t) + c.rho_inf
 
 
 def k_by_hand(c: ControllerConfig, t: float) -> float:
-    rho_dot = -c.l * (c.rho_0 - c.rho_inf) * math.exp(-c.l * t)
+    rho_dot = -c.decay_rate * (c.rho_0 - c.rho_inf) * math.exp(-c.decay_rate * t)
     return -rho_dot / rho_by_hand(c, t) + c.beta
 
 
-def axis_m_by_hand(c: ControllerConfig, e0: np.ndarray) -> list[float]:
-    return [1.0 if c.m == 0.0 and abs(e) < c.zero_error_fraction * c.rho_0 else c.m for e in e0]
+def overshoot_bounds_by_hand(c: ControllerConfig, e0: np.ndarray) -> list[float]:
+    m = c.overshoot_bound
+    return [1.0 if m == 0.0 and abs(e) < c.zero_error_fraction * c.rho_0 else m for e in e0]
 
 
 def transformed_by_hand(c: ControllerConfig, x: float, e0: float, m: float) -> tuple[float, float]:
@@ -55,7 +56,7 @@ def force_by_hand(c: ControllerConfig, tf: float, x: np.ndarray, xdot: np.ndarra
                   integral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(-Kp e - Kv Xdot - KI int y - k_eps dT_X eps_X, the sum of the terms' magnitudes)."""
     rho = rho_by_hand(c, tf)
-    ms = axis_m_by_hand(c, e0)
+    ms = overshoot_bounds_by_hand(c, e0)
     force, size = np.empty(3), np.empty(3)
     for i in range(3):
         e = x[i] - goal[i]
@@ -76,7 +77,7 @@ def torque_by_hand(c: ControllerConfig, tf: float, x: np.ndarray, xdot: np.ndarr
 def inside_point(c: ControllerConfig, rng: np.random.Generator, e0: np.ndarray,
                  rho: float) -> np.ndarray:
     """A normalised error strictly inside the funnel of eq. (4)/(5), 5 % away from the bounds."""
-    ms = axis_m_by_hand(c, e0)
+    ms = overshoot_bounds_by_hand(c, e0)
     out = np.empty(3)
     for i in range(3):
         lo, hi = (-ms[i], 1.0) if e0[i] >= 0.0 else (-1.0, ms[i])
@@ -111,7 +112,7 @@ def test_torque_is_jt_times_eq_11_by_hand(config: ControllerConfig) -> None:
         assert not out.violated.any() and not out.clamped and out.margin > 0.0
         rho = rho_by_hand(config, tf)
         bounds = [(-m * rho, rho) if e >= 0.0 else (-rho, m * rho)
-                  for e, m in zip(e0, axis_m_by_hand(config, e0), strict=True)]
+                  for e, m in zip(e0, overshoot_bounds_by_hand(config, e0), strict=True)]
         np.testing.assert_allclose(out.lower, [b[0] for b in bounds], rtol=1e-14, atol=0.0)
         np.testing.assert_allclose(out.upper, [b[1] for b in bounds], rtol=1e-14, atol=0.0)
         margin = min(min(e - lo, hi - e) for e, (lo, hi) in zip(x - GOAL, bounds, strict=True))
@@ -240,13 +241,13 @@ def test_m0_zero_error_rule_gives_the_symmetric_funnel_on_that_axis() -> None:
     law = PrescribedPerformanceLaw(T1_CFG)  # M = 0, zero_error_fraction = 0.05, rho_0 = 0.2
     e0 = np.array([0.1, 0.0099, -0.1])  # 0.0099 < 0.05 * 0.2 = 0.01
     law.set_goal(0.0, GOAL, GOAL + e0)
-    np.testing.assert_array_equal(law.axis_m, [0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(law.overshoot_bounds, [0.0, 1.0, 0.0])
     out = law.step(0.0, 0.0, GOAL + e0, np.zeros(3), np.eye(3))
     np.testing.assert_allclose(out.lower, [0.0, -0.2, -0.2], rtol=0.0, atol=1e-15)
     np.testing.assert_allclose(out.upper, [0.2, 0.2, 0.0], rtol=0.0, atol=1e-15)
     e0 = np.array([0.0, 0.01, -0.0])  # exactly zero, at the threshold (M stays 0), minus zero
     law.set_goal(0.0, GOAL, GOAL + e0)
-    np.testing.assert_array_equal(law.axis_m, [1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(law.overshoot_bounds, [1.0, 0.0, 1.0])
     # With zero_error_fraction = 0 there is no rule: a zero start error is refused.
     strict = PrescribedPerformanceLaw(replace(T1_CFG, zero_error_fraction=0.0))
     with pytest.raises(GoalRejected, match=r"e_y\(0\)=0 m lies on a bound of the M=0 funnel"):
@@ -254,7 +255,7 @@ def test_m0_zero_error_rule_gives_the_symmetric_funnel_on_that_axis() -> None:
     # M > 0 never needs the rule.
     law = PrescribedPerformanceLaw(T2_CFG)
     law.set_goal(0.0, GOAL, GOAL)
-    np.testing.assert_array_equal(law.axis_m, [0.1, 0.1, 0.1])
+    np.testing.assert_array_equal(law.overshoot_bounds, [0.1, 0.1, 0.1])
 
 
 # --- the bound policy ---------------------------------------------------------------------
@@ -296,7 +297,7 @@ def test_at_and_beyond_a_bound_the_torque_stays_finite_and_violations_are_counte
 def test_a_lower_bound_reached_exactly_is_a_violation() -> None:
     zero = np.zeros(3)
     # M = 0.5: e/rho = -0.1/0.2 = -0.5 exactly, on the lower bound -M of the + branch.
-    law = PrescribedPerformanceLaw(replace(T1_CFG, m=0.5))
+    law = PrescribedPerformanceLaw(replace(T1_CFG, overshoot_bound=0.5))
     law.set_goal(0.0, zero, np.array([0.1, 0.1, 0.1]))
     out = law.step(0.0, 0.0, np.array([0.1, -0.1, 0.1]), zero, np.eye(3))
     np.testing.assert_array_equal(out.violated, [False, True, False])
@@ -451,8 +452,8 @@ def test_reconfigure_refuses_a_set_that_puts_the_error_outside_and_keeps_the_old
     b = twin.step(2e-3, 1e-3, X0 - 0.002, np.ones(3), np.eye(3))
     np.testing.assert_array_equal(a.tau, b.tau)
     # A switch to T2 would need M > 0 and beta > 0; with them it is accepted (same funnel).
-    law.reconfigure(replace(T1_CFG, transformation="T2", m=0.1, beta=0.1))
-    np.testing.assert_array_equal(law.axis_m, [0.1, 0.1, 0.1])
+    law.reconfigure(replace(T1_CFG, transformation="T2", overshoot_bound=0.1, beta=0.1))
+    np.testing.assert_array_equal(law.overshoot_bounds, [0.1, 0.1, 0.1])
 
 
 def test_reconfigure_without_a_goal_just_applies() -> None:

@@ -100,12 +100,12 @@ def test_each_rule_is_enforced_with_a_message_naming_value_and_rule(values: dict
     ({"kp": (1.0, 2.0)}, {"Kp": [1.0, 2.0]}),
     ({"kv": (1.0, math.inf, 1.0)}, {"Kv": [1.0, math.inf, 1.0]}),
     ({"k_eps": math.nan}, {"k_eps": math.nan}),
-    ({"transformation": "T2", "m": 0.1, "beta": math.nan},
+    ({"transformation": "T2", "overshoot_bound": 0.1, "beta": math.nan},
      {"transformation": "T2", "M": 0.1, "beta": math.nan}),
     ({"clamp_margin": 0.3}, {"clamp_margin": 0.3}),
     ({"torque_limit": (1.0, math.nan, 1.0)}, {"torque_limit": [1.0, math.nan, 1.0]}),
-    ({"l": -1.0}, {"l": -1.0}),
-    ({"m": 1.5}, {"M": 1.5}),
+    ({"decay_rate": -1.0}, {"l": -1.0}),
+    ({"overshoot_bound": 1.5}, {"M": 1.5}),
     ({"transformation": "T3"}, {"transformation": "T3"}),
     ({"k_eps": "0.8"}, {"k_eps": "0.8"}),
 ])
@@ -120,7 +120,7 @@ def test_direct_construction_refuses_as_parsing_does(fields: dict[str, Any],
 
 
 def test_direct_construction_normalises_as_parsing_does() -> None:
-    config = ControllerConfig(kp=[100, 200, 300], k_eps=1, l=3)  # type: ignore[arg-type]
+    config = ControllerConfig(kp=[100, 200, 300], k_eps=1, decay_rate=3)  # type: ignore[arg-type]
     assert config == ControllerConfig.from_parameters({"Kp": [100, 200, 300], "k_eps": 1, "l": 3})
     assert config.kp == (100.0, 200.0, 300.0) and isinstance(config.k_eps, float)
 
@@ -129,13 +129,13 @@ def test_integers_are_accepted_as_doubles() -> None:
     config = ControllerConfig.from_parameters({"k_eps": 1, "Kp": [100, 200, 300], "l": 3})
     assert config.k_eps == 1.0 and isinstance(config.k_eps, float)
     assert config.kp == (100.0, 200.0, 300.0) and all(isinstance(v, float) for v in config.kp)
-    assert config.l == 3.0 and isinstance(config.l, float)
+    assert config.decay_rate == 3.0 and isinstance(config.decay_rate, float)
 
 
 def test_from_parameters_changes_only_what_it_is_given() -> None:
     base = ControllerConfig.from_parameters({"transformation": "T2", "M": 0.1, "beta": 0.1})
     config = ControllerConfig.from_parameters({"k_eps": 0.5}, base=base)
-    assert config.transformation == "T2" and config.m == 0.1 and config.k_eps == 0.5
+    assert config.transformation == "T2" and config.overshoot_bound == 0.1 and config.k_eps == 0.5
     assert config.kp == base.kp
     with pytest.raises(ParameterError, match="beta=0.0 must be > 0 with T2"):
         ControllerConfig.from_parameters({"beta": 0.0}, base=base)  # the base is kept whole
@@ -202,7 +202,7 @@ def test_structure_parameters_are_read_only_and_names_are_unique() -> None:
     assert not any(s.read_only for s in PARAMETERS)  # the law's gains may change live
     assert {f.name for f in fields(ControllerConfig)} == {s.field for s in PARAMETERS}
     assert {f.name for f in fields(ControllerNodeConfig)} == {s.field for s in NODE_PARAMETERS}
-    assert ControllerConfig.field_name("M") == "m"
-    assert ControllerConfig.field_name("l") == "l"
+    assert ControllerConfig.field_name("M") == "overshoot_bound"
+    assert ControllerConfig.field_name("l") == "decay_rate"
     assert set(NODE_PARAMETER_SPECS) == {s.name for s in NODE_PARAMETERS}
     assert all(len(s.default) == TASK_DIM for s in PARAMETERS if s.kind == "double_array")

@@ -326,7 +326,7 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
     assert all(r.successful for name, r in by_name.items()
                if name not in ("base_frame", "goal_position")), [
         (n, r.reason) for n, r in by_name.items() if not r.successful]
-    assert node.config.transformation == "T1" and node.config.m == 0.0
+    assert node.config.transformation == "T1" and node.config.overshoot_bound == 0.0
     assert node.get_parameter("beta").value == 0.0
 
     req, resp = _set_request({"k_eps": 0.1, "rho_inf": -1.0})

@@ -20,7 +20,7 @@ IDS = ["paper", "paper_1khz", "slow"]
 def test_starts_at_rho_0_and_tends_to_rho_inf(f: PerformanceFunnel) -> None:
     assert f.rho(0.0) == f.rho_0
     assert f.rho(-3.0) == f.rho_0  # before the goal the funnel has not started
-    late = 30.0 / f.l  # exp(-30) = 9e-14 of the span is left
+    late = 30.0 / f.decay_rate  # exp(-30) = 9e-14 of the span is left
     assert f.rho(late) - f.rho_inf == pytest.approx((f.rho_0 - f.rho_inf) * math.exp(-30.0),
                                                     rel=1e-3)
     assert f.rho(1e6) == f.rho_inf  # the limit, to the last bit
@@ -33,12 +33,12 @@ def test_starts_at_rho_0_and_tends_to_rho_inf(f: PerformanceFunnel) -> None:
 @pytest.mark.parametrize("f", FUNNELS, ids=IDS)
 def test_rho_dot_is_the_derivative(f: PerformanceFunnel) -> None:
     h = 1e-6
-    for t in np.linspace(1e-3, 5.0 / f.l, 200):
+    for t in np.linspace(1e-3, 5.0 / f.decay_rate, 200):
         fd = (f.rho(t + h) - f.rho(t - h)) / (2.0 * h)
         # Central differences: truncation l^3 span h^2/6 and rounding 1e-16 rho_0 / h.
         assert f.rho_dot(t) == pytest.approx(fd, rel=1e-6, abs=1e-9)
     assert f.rho_dot(-1.0) == 0.0
-    assert f.rho_dot(0.0) == -f.l * (f.rho_0 - f.rho_inf)
+    assert f.rho_dot(0.0) == -f.decay_rate * (f.rho_0 - f.rho_inf)
 
 
 @pytest.mark.parametrize("f", FUNNELS, ids=IDS)
@@ -49,7 +49,7 @@ def test_rho_and_rate_equals_the_two_calls_bit_for_bit(f: PerformanceFunnel) -> 
 
 @pytest.mark.parametrize("f", FUNNELS, ids=IDS)
 def test_time_to_reach_inverts_rho(f: PerformanceFunnel) -> None:
-    for t in np.linspace(0.0, 8.0 / f.l, 50):
+    for t in np.linspace(0.0, 8.0 / f.decay_rate, 50):
         rho = f.rho(float(t))
         assert f.time_to_reach(rho) == pytest.approx(t, rel=1e-9, abs=1e-9)
     assert f.time_to_reach(f.rho_0) == 0.0

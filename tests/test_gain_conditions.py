@@ -72,9 +72,9 @@ def test_constants_are_consistent(model: RobotModel) -> None:
     assert r.condition("28").rhs == pytest.approx(r.condition("29").rhs, rel=1e-9)
     # The xi-free part of (28) plus the xi term, recomputed.
     cfg = preset_config("paper_t1")
-    a = (cfg.l + cfg.beta) * r.Lambda_x + r.c_0 * (cfg.l * (cfg.rho_0 - cfg.rho_inf))
-    assert r.condition("28").rhs == pytest.approx(a + cfg.l ** 2 * r.Lambda_x * r.xi / 8)
-    assert r.condition("25").rhs == pytest.approx(2 * (cfg.l + cfg.beta) * r.Lambda_x)
+    a = (cfg.decay_rate + cfg.beta) * r.Lambda_x + r.c_0 * (cfg.decay_rate * (cfg.rho_0 - cfg.rho_inf))
+    assert r.condition("28").rhs == pytest.approx(a + cfg.decay_rate ** 2 * r.Lambda_x * r.xi / 8)
+    assert r.condition("25").rhs == pytest.approx(2 * (cfg.decay_rate + cfg.beta) * r.Lambda_x)
 
 
 @pytest.mark.core

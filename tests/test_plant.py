@@ -43,21 +43,21 @@ def _energy(model: RobotModel, state: PlantState) -> float:
 def test_halving_the_step_changes_a_1s_run_by_less_than_1e_6(model: RobotModel,
                                                              q0: np.ndarray) -> None:
     tau = 0.9 * model.gravity(q0)  # the arm sags about 1.2 rad, up to 14 rad/s, in 1 s
-    coarse = _run(Plant(model, step=1e-3, disturbance=None), q0, tau, 1000)
-    fine = _run(Plant(model, step=5e-4, disturbance=None), q0, tau, 1000)
+    coarse = _run(Plant(model, integrator_step=1e-3, disturbance=None), q0, tau, 1000)
+    fine = _run(Plant(model, integrator_step=5e-4, disturbance=None), q0, tau, 1000)
     assert float(np.max(np.abs(coarse.q - q0))) > 0.5  # the run goes somewhere
     assert float(np.max(np.abs(coarse.q - fine.q))) < 1e-6
     assert float(np.max(np.abs(coarse.v - fine.v))) < 1e-6
     assert coarse.t == pytest.approx(1.0, abs=1e-12)
     # The same check catches a first-order integrator.
-    euler = [_run(Plant(model, step=s, integrator="euler", disturbance=None), q0, tau, 1000)
+    euler = [_run(Plant(model, integrator_step=s, integrator="euler", disturbance=None), q0, tau, 1000)
              for s in (1e-3, 5e-4)]
     assert float(np.max(np.abs(euler[0].q - euler[1].q))) > 1e-4
     assert float(np.max(np.abs(euler[0].v - euler[1].v))) > 1e-2
 
 
 def test_rk4_conserves_energy_without_torque(model: RobotModel, q0: np.ndarray) -> None:
-    plant = Plant(model, step=1e-3, disturbance=None)
+    plant = Plant(model, integrator_step=1e-3, disturbance=None)
     state = PlantState(q0.copy(), np.zeros(3), 0.0)
     e0 = _energy(model, state)
     worst = 0.0
@@ -151,21 +151,21 @@ def test_disturbance_acts_on_the_plant(model: RobotModel, q0: np.ndarray) -> Non
 def test_bad_plant_settings_are_refused(model: RobotModel) -> None:
     for step in (0.0, -1e-3, math.nan):
         with pytest.raises(ParameterError, match=f"integrator_step={step} must be finite and > 0"):
-            Plant(model, step=step)
+            Plant(model, integrator_step=step)
     with pytest.raises(ParameterError, match=r"integrator='rk2' must be one of \['rk4', 'euler'\]"):
         Plant(model, integrator="rk2")
 
 
 def test_a_period_is_split_into_equal_substeps(model: RobotModel) -> None:
-    assert Plant(model, step=1e-3).substeps(1e-3) == 1
-    assert Plant(model, step=4e-4).substeps(1e-3) == 3
-    assert Plant(model, step=1e-3).substeps(1e-4) == 1
-    assert Plant(model, step=1e-4).substeps(1e-3) == 10  # not 11 from rounding of 1e-3/1e-4
+    assert Plant(model, integrator_step=1e-3).substeps(1e-3) == 1
+    assert Plant(model, integrator_step=4e-4).substeps(1e-3) == 3
+    assert Plant(model, integrator_step=1e-3).substeps(1e-4) == 1
+    assert Plant(model, integrator_step=1e-4).substeps(1e-3) == 10  # not 11 from rounding of 1e-3/1e-4
 
 
 def test_sampled_plant_matches_plant_and_counts_periods(model: RobotModel, q0: np.ndarray) -> None:
     period_ns = 1_000_000
-    plant = Plant(model, step=1e-3, disturbance=Disturbance("paper"))
+    plant = Plant(model, integrator_step=1e-3, disturbance=Disturbance("paper"))
     sampled = SampledPlant(plant, q0, np.zeros(3), period_ns)
     state = PlantState(q0.copy(), np.zeros(3), 0.0)
     rng = np.random.default_rng(3)
@@ -203,7 +203,7 @@ def test_sampled_plant_rejects_bad_input_without_moving(model: RobotModel, q0: n
 
 def test_one_segment_is_advance_bit_for_bit(model: RobotModel, q0: np.ndarray) -> None:
     period_ns = 1_000_000
-    plant = Plant(model, step=1e-3, disturbance=Disturbance("paper"))
+    plant = Plant(model, integrator_step=1e-3, disturbance=Disturbance("paper"))
     whole = SampledPlant(plant, q0, np.zeros(3), period_ns)
     segmented = SampledPlant(plant, q0, np.zeros(3), period_ns)
     rng = np.random.default_rng(5)
@@ -220,7 +220,7 @@ def test_one_segment_is_advance_bit_for_bit(model: RobotModel, q0: np.ndarray) -
 def test_two_segments_are_the_two_pieces_integrated_by_hand(model: RobotModel,
                                                             q0: np.ndarray) -> None:
     period_ns, split_ns = 1_000_000, 300_000
-    plant = Plant(model, step=2e-4, disturbance=Disturbance("paper"))
+    plant = Plant(model, integrator_step=2e-4, disturbance=Disturbance("paper"))
     sampled = SampledPlant(plant, q0, np.zeros(3), period_ns)
     sampled.k = 2000  # start at t = 2 s, inside the pulse, so D(t) must be timed right
     state = PlantState(q0.copy(), np.zeros(3), 2.0)
@@ -246,7 +246,7 @@ def test_two_segments_are_the_two_pieces_integrated_by_hand(model: RobotModel,
 def test_the_same_torque_twice_is_one_segment_up_to_the_rk4_steps(model: RobotModel,
                                                                   q0: np.ndarray) -> None:
     period_ns = 1_000_000
-    plant = Plant(model, step=1e-3, disturbance=Disturbance("paper"))
+    plant = Plant(model, integrator_step=1e-3, disturbance=Disturbance("paper"))
     whole = SampledPlant(plant, q0, np.zeros(3), period_ns)
     halves = SampledPlant(plant, q0, np.zeros(3), period_ns)
     tau = 0.9 * model.gravity(q0)  # the arm sags about 1.2 rad in 1 s

@@ -102,7 +102,7 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
     cfg = dataclasses.replace(base, rho_0=rho * (1 + 1e-9), rho_inf=rho)
     q_goal = model.inverse_kinematics(GOAL)
     prob = _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
-                    m_axis=np.zeros(3), delay=0)
+                    overshoot_bounds=np.zeros(3), delay=0)
     phi = prob.one_period_map(rho, rate_hz=rate, k_eps=cfg.k_eps, rho_inf=cfg.rho_inf)
     xs, q_star = prob.operating_point(rho, cfg.k_eps, np.asarray(cfg.kp))
     x_eq = GOAL + rho * xs
@@ -110,7 +110,7 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
     law.set_goal(0.0, GOAL, x_eq)
     jac = model.ee_jacobian(q_star)
     law.w = -np.linalg.solve(jac.T, model.gravity(q_star)) / np.asarray(cfg.ki)
-    plant = Plant(model, step=1e-5, disturbance=None)
+    plant = Plant(model, integrator_step=1e-5, disturbance=None)
     rng = np.random.default_rng(7)
     dz = rng.normal(size=6) * 1e-6
     period = 1.0 / rate
@@ -239,7 +239,7 @@ def test_the_recommended_rate_is_accepted_and_feasible(model: RobotModel, name: 
 def _fractional_problem(model: RobotModel, delay: float) -> tuple[_Problem, ControllerConfig]:
     cfg = preset_config("paper_t1")
     return _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=model.inverse_kinematics(GOAL),
-                    branch=np.ones(3), m_axis=np.zeros(3), delay=delay), cfg
+                    branch=np.ones(3), overshoot_bounds=np.zeros(3), delay=delay), cfg
 
 
 @pytest.mark.core
@@ -286,7 +286,7 @@ def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotMod
     cfg = dataclasses.replace(preset_config("paper_t1"), rho_0=rho * (1 + 1e-9), rho_inf=rho)
     q_goal = model.inverse_kinematics(GOAL)
     prob = _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
-                    m_axis=np.zeros(3), delay=delay)
+                    overshoot_bounds=np.zeros(3), delay=delay)
     phi = prob.one_period_map(rho, rate_hz=rate, k_eps=cfg.k_eps, rho_inf=cfg.rho_inf)
     d, frac = int(math.floor(delay)), delay - math.floor(delay)
     xs, q_star = prob.operating_point(rho, cfg.k_eps, np.asarray(cfg.kp))
@@ -295,7 +295,7 @@ def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotMod
     jac = model.ee_jacobian(q_star)
     law.w = -np.linalg.solve(jac.T, model.gravity(q_star)) / np.asarray(cfg.ki)
     tau_eq = model.gravity(q_star)
-    plant = Plant(model, step=1e-5, disturbance=None)
+    plant = Plant(model, integrator_step=1e-5, disturbance=None)
     period = 1.0 / rate
     rng = np.random.default_rng(11)
     dz = rng.normal(size=6) * 1e-6

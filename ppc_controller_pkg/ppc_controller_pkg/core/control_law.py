@@ -5,9 +5,13 @@
     k(t) = -rho_dot(t)/rho(t) + beta,  beta = 0 with T1, beta > 0 with T2            (14)
     eps_X,i = T_i(e_X,i / rho(t)),  dT_X,i = T_i'(e_X,i / rho(t)) / rho(t)           (6), (12)
 
-The law works for any joint count n and any task dimension m: it is given X, Xdot and the
-m x n Jacobian of the task (3-D position today; a 6-D pose task only has to supply its own
-X, Xdot and analytical Jacobian, the law is unchanged).
+The law works for any joint count n and any task dimension (``task_dim``): it is given X,
+Xdot and the task_dim x n Jacobian of the task (3-D position today; a 6-D pose task only has
+to supply its own X, Xdot and analytical Jacobian, the law is unchanged).
+
+Names: ``overshoot_bound`` is the paper's M (eq. 4-5; ``m`` in the formulas of
+:mod:`.transformation`), ``decay_rate`` its l (eq. 8). :meth:`PrescribedPerformanceLaw.step`
+is one control cycle (one sampled state answered), not an integration step.
 
 The integral is kept as ``I(t) = (X(t) - X_ref) + w(t)``: the Xdot part of y integrates
 exactly to X - X_ref, and only ``w = integral k(t) e_X dt`` is accumulated numerically
@@ -76,7 +80,7 @@ class _Goal:
     t0: float
     e0: FloatArray
     branch: FloatArray
-    m_axis: FloatArray
+    overshoot_bounds: FloatArray  # M per axis
     lower_n: FloatArray
     upper_n: FloatArray
 
@@ -87,7 +91,7 @@ class _Axis(NamedTuple):
     goal: float  # X_d,i [m]
     ref: float  # X_ref,i [m], the position at the last goal change
     branch: float  # +1 or -1, eq. (7)
-    m: float  # M on this axis
+    overshoot_bound: float  # M on this axis
     lower: float  # bounds of e_i / rho, eq. (7)
     upper: float
     lower_c: float  # the bounds moved clamp_margin of the width inside (bound policy)
@@ -145,6 +149,7 @@ class PrescribedPerformanceLaw:
     violation_events: list[ViolationEvent] = field(default_factory=list)
 
     def __post_init__(self) -> None:
+        """Take the configuration; no goal yet, the integral empty."""
         self._apply_config(self.config)
         self._goal: _Goal | None = None
         self._axes: tuple[_Axis, ...] = ()
@@ -159,10 +164,6 @@ class PrescribedPerformanceLaw:
         self.config = config
         self.funnel: PerformanceFunnel = config.funnel
         self.transformation: ErrorTransformation = make_transformation(config.transformation)
-        self._kp = np.asarray(config.kp, dtype=float)
-        self._kv = np.asarray(config.kv, dtype=float)
-        self._ki = np.asarray(config.ki, dtype=float)
-        self._torque_limit = np.asarray(config.torque_limit, dtype=float)
         self._limits: tuple[float, ...] | None = (
             tuple(config.torque_limit) if any(v > 0.0 for v in config.torque_limit) else None)
 
@@ -173,7 +174,8 @@ class PrescribedPerformanceLaw:
             lo, hi = float(goal.lower_n[i]), float(goal.upper_n[i])
             delta = config.clamp_margin * (hi - lo)
             axes.append(_Axis(goal=float(goal.x_goal[i]), ref=float(self._x_ref[i]),
-                              branch=float(goal.branch[i]), m=float(goal.m_axis[i]),
+                              branch=float(goal.branch[i]),
+                              overshoot_bound=float(goal.overshoot_bounds[i]),
                               lower=lo, upper=hi, lower_c=lo + delta, upper_c=hi - delta,
                               kp=config.kp[i], kv=config.kv[i], ki=config.ki[i]))
         return tuple(axes)
@@ -181,6 +183,7 @@ class PrescribedPerformanceLaw:
     # --- goal -----------------------------------------------------------------------------
     @property
     def has_goal(self) -> bool:
+        """True once :meth:`set_goal` has started a funnel."""
         return self._goal is not None
 
     @property
@@ -194,15 +197,15 @@ class PrescribedPerformanceLaw:
         return None if self._goal is None else self._goal.t0
 
     @property
-    def axis_m(self) -> FloatArray | None:
+    def overshoot_bounds(self) -> FloatArray | None:
         """The M in use on each axis (M, or 1 where the zero-error rule applied)."""
-        return None if self._goal is None else self._goal.m_axis.copy()
+        return None if self._goal is None else self._goal.overshoot_bounds.copy()
 
-    def _axis_m(self, e0: FloatArray, config: ControllerConfig) -> FloatArray:
-        m_axis = np.full(e0.shape, config.m)
-        if config.m == 0.0:
-            m_axis[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
-        return m_axis
+    def _overshoot_bounds(self, e0: FloatArray, config: ControllerConfig) -> FloatArray:
+        bounds = np.full(e0.shape, config.overshoot_bound)
+        if config.overshoot_bound == 0.0:
+            bounds[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
+        return bounds
 
     def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike) -> None:
         """Restart the funnel at ``t`` toward ``x_goal`` from the position ``x_now``.
@@ -238,8 +241,8 @@ class PrescribedPerformanceLaw:
                 f"|e_{_axis_label(axis, size)}(0)|={abs(e0[axis]):.6g} m must be < "
                 f"rho_0={rho_0} m: the funnel cannot admit this goal from here")
         branch = branch_from_initial_error(e0)
-        m_axis = self._axis_m(e0, self.config)
-        lower_n, upper_n = interval(branch, m_axis)
+        bounds = self._overshoot_bounds(e0, self.config)
+        lower_n, upper_n = interval(branch, bounds)
         start = e0 / rho_0
         on_bound = ~((start > lower_n) & (start < upper_n))
         if np.any(on_bound):
@@ -249,8 +252,8 @@ class PrescribedPerformanceLaw:
                 f"(zero_error_fraction={self.config.zero_error_fraction}); set "
                 f"zero_error_fraction > 0 or M > 0")
         integral_now = self.integral(x_now)
-        self._goal = _Goal(x_goal=x_goal, t0=float(t), e0=e0, branch=branch, m_axis=m_axis,
-                           lower_n=lower_n, upper_n=upper_n)
+        self._goal = _Goal(x_goal=x_goal, t0=float(t), e0=e0, branch=branch,
+                           overshoot_bounds=bounds, lower_n=lower_n, upper_n=upper_n)
         self._x_ref = x_now.copy()
         self.w = integral_now
         self._axes = self._make_axes(self._goal)
@@ -282,8 +285,8 @@ class PrescribedPerformanceLaw:
             return
         tf = self._last_t - goal.t0
         e = np.array(self._last_e)
-        m_axis = self._axis_m(goal.e0, config)
-        lower_n, upper_n = interval(goal.branch, m_axis)
+        bounds = self._overshoot_bounds(goal.e0, config)
+        lower_n, upper_n = interval(goal.branch, bounds)
         rho_new = config.funnel.rho(tf)
         xn = e / rho_new
         inside = (xn > lower_n) & (xn < upper_n)
@@ -294,7 +297,7 @@ class PrescribedPerformanceLaw:
                 f"{e[axis]:.6g} m is outside the funnel ({lower_n[axis] * rho_new:.6g}, "
                 f"{upper_n[axis] * rho_new:.6g}) m at t={self._last_t:.6g} s; refused")
         self._apply_config(config)
-        goal.m_axis, goal.lower_n, goal.upper_n = m_axis, lower_n, upper_n
+        goal.overshoot_bounds, goal.lower_n, goal.upper_n = bounds, lower_n, upper_n
         self._axes = self._make_axes(goal)
 
     # --- the law --------------------------------------------------------------------------
@@ -331,7 +334,7 @@ class PrescribedPerformanceLaw:
                 xc, clamped = ax.upper_c, True
             else:
                 xc = xn
-            eps, slope = pair(xc, ax.branch, ax.m)
+            eps, slope = pair(xc, ax.branch, ax.overshoot_bound)
             dtx = slope / rho  # eq. (12)
             integral = (xi - ax.ref) + wi
             force.append(-(ax.kp * e + ax.kv * vi + ax.ki * integral + k_eps * dtx * eps))
@@ -432,8 +435,9 @@ class PrescribedPerformanceLaw:
                             rate_limited=rate_limited)
 
     def _clip_to_limits(self, tau_list: list[float]) -> bool:
-        """Clip ``tau_list`` in place to the configured ``torque_limit`` (0 = off on a joint);
-        True when it acted.
+        """Clip ``tau_list`` in place to the configured ``torque_limit``; True when it acted.
+
+        A limit of 0 is off on that joint.
 
         Raises:
             ParameterError: a torque_limit whose length is not the joint count.
@@ -454,9 +458,10 @@ class PrescribedPerformanceLaw:
         return acted
 
     def limit_torque(self, out: LawOutput) -> LawOutput:
-        """``out`` with the ``torque_limit`` applied as :meth:`step` applies it (the rate
-        limit needs the sampled history and is not applied): for :meth:`evaluate` inside an
-        ODE. Pure: changes no state.
+        """``out`` with the ``torque_limit`` applied as :meth:`step` applies it.
+
+        The rate limit needs the sampled history and is not applied: this is for
+        :meth:`evaluate` inside an ODE. Pure: changes no state.
 
         Raises:
             ParameterError: a torque_limit whose length is not the joint count.

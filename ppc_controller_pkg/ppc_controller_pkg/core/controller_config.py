@@ -84,10 +84,10 @@ class ControllerConfig(ParameterSet):
         0.01, "Steady-state funnel width rho_inf [m] (eq. 8), 0 < rho_inf < rho_0. Too small "
         "for the sample rate and the loop leaves the funnel (see ppc-check).", minimum=0.0,
         maximum=1e3)
-    l: float = double(  # noqa: E741 - the paper's name for the decay rate (eq. 8)
+    decay_rate: float = double(
         2.0, "Funnel decay rate l [1/s] (eq. 8), > 0: the minimum speed of convergence.",
         name="l", minimum=0.0, maximum=1e4)
-    m: float = double(  # the paper's M
+    overshoot_bound: float = double(
         0.0, "Overshoot bound M in [0, 1] (eq. 4-5) as a fraction of rho(t); T2 needs M > 0.",
         name="M", minimum=0.0, maximum=1.0)
     zero_error_fraction: float = double(
@@ -140,8 +140,8 @@ class ControllerConfig(ParameterSet):
                         f"{spec.name}[{i}]={v} must be > 0 (positive definite gain)")
         if not self.k_eps > 0.0:
             raise ParameterError(f"k_eps={self.k_eps} must be > 0")
-        PerformanceFunnel(self.rho_0, self.rho_inf, self.l)  # 0 < rho_inf < rho_0, l > 0
-        transformation.check_m(self.m)
+        PerformanceFunnel(self.rho_0, self.rho_inf, self.decay_rate)  # 0 < rho_inf < rho_0, l > 0
+        transformation.check_m(self.overshoot_bound)
         if self.transformation == "T1" and self.beta != 0.0:
             raise ParameterError(f"beta={self.beta} must be 0 with T1 (eq. 14)")
         if self.transformation == "T2" and not self.beta > 0.0:
@@ -150,7 +150,7 @@ class ControllerConfig(ParameterSet):
     @property
     def funnel(self) -> PerformanceFunnel:
         """The performance funnel rho(t) of these parameters (eq. 8)."""
-        return PerformanceFunnel(self.rho_0, self.rho_inf, self.l)
+        return PerformanceFunnel(self.rho_0, self.rho_inf, self.decay_rate)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 
 The diagnostics travel as ``std_msgs/Float64MultiArray`` (no custom message package is
 needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v1"``, ``size = stride = N``;
-``data`` holds the fields below in this order, for a task of dimension m (3 today):
+``data`` holds the fields below in this order, for a task of dimension ``task_dim`` (3
+today; a length ``d`` below is ``task_dim`` entries):
 
 ====================  ======  =====================================================
 field                 length  meaning [unit]
@@ -10,18 +11,18 @@ field                 length  meaning [unit]
 t                     1       stamp of the joint state this sample answers [s]
 t_goal                1       start of the funnel (arrival of the goal) [s]
 rho                   1       rho(t - t_goal) [m]
-error                 m       e_X = X - X_d in base_frame [m]
-lower                 m       lower bound of (4)/(5) [m]
-upper                 m       upper bound of (4)/(5) [m]
-epsilon               m       transformed error eps_X (eq. 6) [-]
+error                 d       e_X = X - X_d in base_frame [m]
+lower                 d       lower bound of (4)/(5) [m]
+upper                 d       upper bound of (4)/(5) [m]
+epsilon               d       transformed error eps_X (eq. 6) [-]
 margin                1       smallest distance of any e_i to its bound [m] (<= 0: violated)
 violation_count       1       entries into violation since start, all axes [-]
-violated              m       1 where e_i/rho is at or beyond a bound, else 0
+violated              d       1 where e_i/rho is at or beyond a bound, else 0
 clamped               1       1 when the bound policy clamped e/rho on some axis
 torque_limited        1       1 when the torque limit acted (funnel guarantee void)
 rate_limited          1       1 when the torque-rate limit acted (funnel guarantee void)
 feasible              1       sampled-data verdict at the state rate: 1, 0, or NaN unknown
-goal                  m       X_d in base_frame [m]
+goal                  d       X_d in base_frame [m]
 ====================  ======  =====================================================
 
 The same module encodes (controller node, offline runner) and decodes (analysis).
@@ -41,7 +42,7 @@ FloatArray = NDArray[np.float64]
 
 LAYOUT_LABEL = "ppc_funnel_v1"
 
-#: (name, length in units of m, or 0 for a scalar)
+#: (name, 1 for one entry per task axis, 0 for a scalar)
 FIELDS: tuple[tuple[str, int], ...] = (
     ("t", 0), ("t_goal", 0), ("rho", 0), ("error", 1), ("lower", 1), ("upper", 1),
     ("epsilon", 1), ("margin", 0), ("violation_count", 0), ("violated", 1), ("clamped", 0),
@@ -49,20 +50,20 @@ FIELDS: tuple[tuple[str, int], ...] = (
 )
 
 
-def field_slices(m: int = 3) -> dict[str, slice]:
-    """The slice of ``data`` that holds each field, for task dimension ``m``."""
+def field_slices(task_dim: int = 3) -> dict[str, slice]:
+    """The slice of ``data`` that holds each field, for a task of ``task_dim`` axes."""
     out: dict[str, slice] = {}
     i = 0
     for name, per_axis in FIELDS:
-        n = m if per_axis else 1
+        n = task_dim if per_axis else 1
         out[name] = slice(i, i + n)
         i += n
     return out
 
 
-def size(m: int = 3) -> int:
-    """The length of the diagnostics array for task dimension ``m``."""
-    return sum(m if per_axis else 1 for _, per_axis in FIELDS)
+def size(task_dim: int = 3) -> int:
+    """The length of the diagnostics array for a task of ``task_dim`` axes."""
+    return sum(task_dim if per_axis else 1 for _, per_axis in FIELDS)
 
 
 def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None) -> list[float]:
@@ -71,10 +72,10 @@ def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | N
     Raises:
         ValueError: when ``goal`` does not have one entry per task axis.
     """
-    m = out.error.size
+    task_dim = out.error.size
     goal_values = np.asarray(goal, dtype=float).ravel().tolist()
-    if len(goal_values) != m:
-        raise ValueError(f"goal has {len(goal_values)} entries, the task has {m} axes")
+    if len(goal_values) != task_dim:
+        raise ValueError(f"goal has {len(goal_values)} entries, the task has {task_dim} axes")
     data: list[float] = [float(out.t), float(t_goal), float(out.rho)]
     data += out.error.tolist()
     data += out.lower.tolist()
@@ -112,16 +113,17 @@ class FunnelSample:
     goal: FloatArray
 
 
-def decode(data: list[float] | FloatArray, m: int = 3) -> FunnelSample:
+def decode(data: list[float] | FloatArray, task_dim: int = 3) -> FunnelSample:
     """Decode one diagnostics array (see the table above).
 
     Raises:
         ValueError: when the array does not have the length of this layout.
     """
     arr = np.asarray(data, dtype=float)
-    if arr.size != size(m):
-        raise ValueError(f"funnel diagnostics have {arr.size} entries, layout {LAYOUT_LABEL} has {size(m)}")
-    s = field_slices(m)
+    if arr.size != size(task_dim):
+        raise ValueError(f"funnel diagnostics have {arr.size} entries, layout {LAYOUT_LABEL} has "
+                         f"{size(task_dim)}")
+    s = field_slices(task_dim)
     feasible = float(arr[s["feasible"]][0])
     return FunnelSample(
         t=float(arr[s["t"]][0]), t_goal=float(arr[s["t_goal"]][0]), rho=float(arr[s["rho"]][0]),

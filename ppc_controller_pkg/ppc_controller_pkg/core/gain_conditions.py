@@ -145,12 +145,12 @@ def neighbourhood_box(config: ControllerConfig, x_goal: FloatArray, x_start: Flo
     """
     law = PrescribedPerformanceLaw(config)
     law.set_goal(0.0, x_goal, x_start)
-    m_axis = law.axis_m
-    assert m_axis is not None
+    overshoot_bounds = law.overshoot_bounds
+    assert overshoot_bounds is not None
     e0 = np.asarray(x_start, dtype=float) - np.asarray(x_goal, dtype=float)
     rho_0 = config.rho_0
-    upper = np.where(e0 >= 0.0, rho_0, m_axis * rho_0) + x_goal
-    lower = np.where(e0 >= 0.0, -m_axis * rho_0, -rho_0) + x_goal
+    upper = np.where(e0 >= 0.0, rho_0, overshoot_bounds * rho_0) + x_goal
+    lower = np.where(e0 >= 0.0, -overshoot_bounds * rho_0, -rho_0) + x_goal
     return lower, upper
 
 
@@ -223,7 +223,7 @@ def check_gain_conditions(config: ControllerConfig, model: RobotModel, *, x_goal
     coarse = [np.unique(np.linspace(lower[i], upper[i], coarse_per_axis)) for i in range(3)]
     kp = np.diag(np.asarray(config.kp, dtype=float))
     kv_min = float(min(config.kv))
-    l_rate, beta, rho_0, rho_inf = config.l, config.beta, config.rho_0, config.rho_inf
+    decay_rate, beta, rho_0, rho_inf = config.decay_rate, config.beta, config.rho_0, config.rho_inf
 
     reachable = True
     sigma_min = math.inf
@@ -278,12 +278,12 @@ def check_gain_conditions(config: ControllerConfig, model: RobotModel, *, x_goal
     ok = reachable and sigma_min >= SINGULAR_TOL and math.isfinite(lam)
     if not math.isfinite(lam):
         lam, Lam = math.nan, math.nan
-    a = (l_rate + beta) * Lam + c_0 * (l_rate * (rho_0 - rho_inf) + beta * rho_0)
-    quad = l_rate * l_rate * Lam / 8.0
+    a = (decay_rate + beta) * Lam + c_0 * (decay_rate * (rho_0 - rho_inf) + beta * rho_0)
+    quad = decay_rate * decay_rate * Lam / 8.0
     xi = (-a + math.sqrt(a * a + 4.0 * quad * Lam)) / (2.0 * quad) if ok else math.nan
     rhs = {
         "(24)": 4.0 * c_g,
-        "(25)": 2.0 * (l_rate + beta) * Lam,
+        "(25)": 2.0 * (decay_rate + beta) * Lam,
         "(28)": a + quad * xi,
         "(29)": Lam / xi if ok else math.nan,
         "(30)": c_g * c_j,

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -139,7 +139,6 @@ class FeasibilityReport:
     transformation: str = "T1"
     rho_inf: float = 0.0
     k_eps: float = 0.0
-    extra: dict[str, float] = field(default_factory=dict)
 
     @property
     def margin(self) -> float:
@@ -245,7 +244,7 @@ class _Problem:
     x_goal: FloatArray
     q_goal: FloatArray
     branch: FloatArray
-    m_axis: FloatArray
+    overshoot_bounds: FloatArray
     delay: float
 
     def __post_init__(self) -> None:
@@ -255,7 +254,7 @@ class _Problem:
     def operating_point(self, rho: float, k_eps: float, kp: FloatArray
                         ) -> tuple[FloatArray, FloatArray]:
         """(x* per axis, q*) at this rho: the balance point and its joint angles."""
-        xs = balance_point(self.tr, self.branch, self.m_axis, kp, k_eps, rho)
+        xs = balance_point(self.tr, self.branch, self.overshoot_bounds, kp, k_eps, rho)
         target = self.x_goal + rho * xs
         q = self.q_goal.copy()
         for _ in range(20):
@@ -287,7 +286,7 @@ class _Problem:
             g_mat[:, j] = (model.gravity(q + dq) - model.gravity(q - dq)) / (2 * _FD_STEP)
             gj_mat[:, j] = ((model.ee_jacobian(q + dq).T - model.ee_jacobian(q - dq).T) @ f0) / (
                 2 * _FD_STEP)
-        k_t = transformed_stiffness(self.tr, xs, self.branch, self.m_axis, k_eps, rho)
+        k_t = transformed_stiffness(self.tr, xs, self.branch, self.overshoot_bounds, k_eps, rho)
         out = (h, jac, g_mat, gj_mat, k_t)
         self._cache[key] = out
         return out
@@ -302,7 +301,7 @@ class _Problem:
         cfg = self.config
         h, jac, g_mat, gj_mat, k_t = self.plant_terms(rho, k_eps)
         n = h.shape[0]
-        mdim = jac.shape[0]
+        task_dim = jac.shape[0]
         period = 1.0 / rate_hz
         hinv = np.linalg.inv(h)
         # Continuous plant: d/dt [dq, dv] = A [dq, dv] + B tau.
@@ -321,14 +320,14 @@ class _Problem:
         ki = np.asarray(cfg.ki, dtype=float)
         # eq. (14) with rho frozen: -rho_dot/rho = l (rho - rho_inf)/rho. Below rho_inf (only
         # scanned to find how small rho_inf could be) k takes its limit beta.
-        k_gain = cfg.l * max(rho - rho_inf, 0.0) / rho + cfg.beta
+        k_gain = cfg.decay_rate * max(rho - rho_inf, 0.0) / rho + cfg.beta
         # Law, linearised: u_k = Kz z_k + Kw w_k, w_k = w_{k-1} + k T J dq_k.
         pos = jac  # dX = J dq
         kz = np.zeros((n, 2 * n))
         kz[:, :n] = -jac.T @ np.diag(kp + k_t + ki) @ pos + gj_mat
         kz[:, n:] = -jac.T @ np.diag(kv) @ jac
         kw = -jac.T @ np.diag(ki)
-        wz = np.zeros((mdim, 2 * n))
+        wz = np.zeros((task_dim, 2 * n))
         wz[:, :n] = k_gain * period * pos
         # u_k = (Kz + Kw Wz) z_k + Kw w_{k-1}
         uz = kz + kw @ wz
@@ -337,17 +336,17 @@ class _Problem:
         frac = self.delay - d
         if frac > 0.0:
             return self._fractional_map(a, b, period, uz, uw, wz, d, frac)
-        dim = 2 * n + mdim + d * n
+        dim = 2 * n + task_dim + d * n
         phi = np.zeros((dim, dim))
-        zs, ws = slice(0, 2 * n), slice(2 * n, 2 * n + mdim)
+        zs, ws = slice(0, 2 * n), slice(2 * n, 2 * n + task_dim)
         # w_k row
         phi[ws, zs] = wz
-        phi[ws, ws] = np.eye(mdim)
+        phi[ws, ws] = np.eye(task_dim)
         if d == 0:
             phi[zs, zs] = ad + bd @ uz
             phi[zs, ws] = bd @ uw
         else:
-            base = 2 * n + mdim
+            base = 2 * n + task_dim
             phi[zs, zs] = ad
             phi[zs, base + (d - 1) * n: base + d * n] = bd  # u_{k-d} is applied now
             # buffer: new u_{k} enters slot 0, the others shift by one
@@ -365,7 +364,7 @@ class _Problem:
         z_{k+1} = Ad z_k + B_late u_{k-d-1} + B_now u_{k-d}; u_k = uz z_k + uw w_{k-1}.
         """
         nz, n = b.shape
-        mdim = wz.shape[0]
+        task_dim = wz.shape[0]
 
         def zoh(s: float) -> tuple[FloatArray, FloatArray]:
             """(e^{A s}, Gamma(s)) from the augmented-matrix exponential."""
@@ -379,7 +378,7 @@ class _Problem:
         e_now, b_now = zoh((1.0 - frac) * period)
         b_late = e_now @ zoh(frac * period)[1]
         slots = d + 1  # slot s holds u_{k-1-s}
-        base = nz + mdim
+        base = nz + task_dim
         dim = base + slots * n
         phi = np.zeros((dim, dim))
         zs, ws = slice(0, nz), slice(nz, base)
@@ -388,7 +387,7 @@ class _Problem:
             return slice(base + s * n, base + (s + 1) * n)
 
         phi[ws, zs] = wz
-        phi[ws, ws] = np.eye(mdim)
+        phi[ws, ws] = np.eye(task_dim)
         phi[zs, zs] = ad
         # u_{k-d-1}: the last slot, over [0, frac T).
         phi[zs, slot(d)] += b_late
@@ -416,8 +415,10 @@ class _Problem:
 
 def _bisect_log(pred_ok: Callable[[float], bool], ok: float, bad: float,
                 rtol: float = RHO_RTOL) -> float:
-    """Bisection in log space between a value where ``pred_ok`` holds and one where it
-    fails; returns the ok end (the safe side) once the two are within ``rtol``."""
+    """Bisection in log space between a value where ``pred_ok`` holds and one where it fails.
+
+    Returns the ok end (the safe side) once the two are within ``rtol``.
+    """
     while abs(math.log(bad / ok)) > rtol:
         mid = math.sqrt(ok * bad)
         if pred_ok(mid):
@@ -519,15 +520,15 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
                              f"(|f(q_goal) - x_goal| must be <= 1e-6 m)")
     if x_start is None:
         branch = np.ones(3)
-        m_axis = np.full(3, config.m)
+        overshoot_bounds = np.full(3, config.overshoot_bound)
     else:
         e0 = np.array(x_start, dtype=float) - x_goal
         branch = np.where(e0 >= 0.0, 1.0, -1.0)
-        m_axis = np.full(3, config.m)
-        if config.m == 0.0:
-            m_axis[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
+        overshoot_bounds = np.full(3, config.overshoot_bound)
+        if config.overshoot_bound == 0.0:
+            overshoot_bounds[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
     problem = _Problem(config=config, model=model, x_goal=x_goal, q_goal=q, branch=branch,
-                       m_axis=m_axis, delay=float(delay_samples))
+                       overshoot_bounds=overshoot_bounds, delay=float(delay_samples))
     k_eps, rho_inf, rho_0 = config.k_eps, config.rho_inf, config.rho_0
     rho_min = _scan(problem, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf, rho_0=rho_0)
     feasible = rho_min <= rho_inf

@@ -40,6 +40,7 @@ class PlantState:
     t: float = 0.0
 
     def copy(self) -> PlantState:
+        """An independent copy (the arrays are copied)."""
         return PlantState(self.q.copy(), self.v.copy(), self.t)
 
 
@@ -49,20 +50,26 @@ class Plant:
 
     Attributes:
         model: the robot model whose ``forward_dynamics`` (ABA) drives the integration.
-        step: the largest integration step [s]; a period is split into
-            ``ceil(period / step)`` equal steps.
+        integrator_step: the largest integration step [s] (the ``integrator_step``
+            parameter); a period is split into ``ceil(period / integrator_step)`` equal
+            steps.
         integrator: ``"rk4"`` (default) or ``"euler"`` (semi-implicit, for comparison).
         disturbance: D(t), or None.
     """
 
     model: RobotModel
-    step: float = 1e-3
+    integrator_step: float = 1e-3
     integrator: str = "rk4"
     disturbance: Callable[[float], FloatArray] | None = field(default_factory=Disturbance)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.step) and self.step > 0.0):
-            raise ParameterError(f"integrator_step={self.step} must be finite and > 0")
+        """Check the step and the integrator.
+
+        Raises:
+            ParameterError: a step that is not finite and > 0, an unknown integrator.
+        """
+        if not (math.isfinite(self.integrator_step) and self.integrator_step > 0.0):
+            raise ParameterError(f"integrator_step={self.integrator_step} must be finite and > 0")
         if self.integrator not in INTEGRATORS:
             raise ParameterError(f"integrator={self.integrator!r} must be one of {list(INTEGRATORS)}")
         self._limit: FloatArray = np.zeros(0)
@@ -94,7 +101,7 @@ class Plant:
 
     def substeps(self, period: float) -> int:
         """The number of fixed steps for a period [s]."""
-        return max(1, math.ceil(period / self.step - 1e-9))
+        return max(1, math.ceil(period / self.integrator_step - 1e-9))
 
     def _loaded(self, tau: FloatArray, t: float) -> FloatArray:
         """``tau`` plus D(t) [N m]; a :class:`Disturbance` is added as its scalar (no array)."""
@@ -108,12 +115,13 @@ class Plant:
         return loaded
 
     def acceleration(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float) -> FloatArray:
-        """qdd [rad/s^2] under the applied torque plus D(t)."""
+        """The joint accelerations qdd [rad/s^2] under the applied torque plus D(t)."""
         return self.model.forward_dynamics(q, v, self._loaded(tau, t))
 
     def advance(self, state: PlantState, tau: ArrayLike, period: float) -> PlantState:
-        """The state one ``period`` [s] later with ``tau`` [N m] held (and saturated at the
-        effort limits); ``state`` is not changed.
+        """The state one ``period`` [s] later with ``tau`` [N m] held; ``state`` is kept.
+
+        The torque is saturated at the effort limits.
 
         Raises:
             ValueError: for a NaN or wrongly sized ``tau`` (see :meth:`applied_torque`).
@@ -164,7 +172,7 @@ class Plant:
 class SampledPlant:
     """The sampled loop's plant side, shared by the sim node and ``ppc-simulate``.
 
-    Step k publishes the state at t_k = k * period_ns (integer nanoseconds, see
+    Period k publishes the state at t_k = k * period_ns (integer nanoseconds, see
     :mod:`ppc_controller_pkg.core.clock`), then :meth:`advance` integrates [t_k, t_k+1] with
     the torque that answers that state held (zero-order hold). Using this one class on both
     sides is what makes a lockstep run and an offline run bit-identical.
@@ -175,6 +183,11 @@ class SampledPlant:
     """
 
     def __init__(self, plant: Plant, q0: FloatArray, v0: FloatArray, period_ns: int):
+        """Start at (q0, v0) at t = 0 with a period of ``period_ns``.
+
+        Raises:
+            ValueError: for a period that is not > 0.
+        """
         if period_ns <= 0:
             raise ValueError(f"period_ns={period_ns} must be > 0")
         self.plant = plant
@@ -196,7 +209,7 @@ class SampledPlant:
         return self.k * self.period_ns
 
     def advance(self, tau: ArrayLike) -> None:
-        """Integrate one period with ``tau`` [N m] held; the state is then at step k + 1.
+        """Integrate one period with ``tau`` [N m] held; the state is then at period k + 1.
 
         Raises:
             ValueError: for a NaN or wrongly sized ``tau``; the state does not change then.

@@ -3,7 +3,7 @@
 Two modes, one closed loop (the arm of Section IV under the law of eq. 11-14):
 
 * **sampled** (:func:`run_sampled`): exactly what the sim node and the controller node do in
-  lockstep. At step k the state is at t_k = k * period_ns (integer ns); the law answers it
+  lockstep. At control cycle k the state is at t_k = k * period_ns (integer ns); the law answers it
   with ``law.step(t_k, dt_k, ...)`` and the plant integrates one period with that torque
   held (zero-order hold). A lockstep bag and this run agree sample for sample. With a
   command delay (``delay`` periods, fractions allowed) the answer to state j takes effect
@@ -107,7 +107,7 @@ class RunResult:
 
     @property
     def rho(self) -> FloatArray:
-        """rho(t) [m], (N,)."""
+        """The funnel bound [m] at each sample, (N,)."""
         return self._column("rho")[:, 0]
 
     @property
@@ -142,8 +142,10 @@ class RunResult:
         return float(np.max(np.abs(self.tau_cmd)))
 
     def all_finite(self) -> bool:
-        """True when no array of the result holds NaN or inf (the feasible flag is NaN by
-        design and is left out)."""
+        """True when no array of the result holds NaN or inf.
+
+        The feasible flag is NaN by design and is left out.
+        """
         fin = diagnostics_layout.field_slices(self.x.shape[1])["feasible"]
         keep = np.ones(self.funnel.shape[1], dtype=bool)
         keep[fin] = False
@@ -175,9 +177,11 @@ def _empty(n: int, width: int) -> FloatArray:
 
 
 def delay_segments(delay: float, period_ns: int) -> tuple[int, int]:
-    """(d, offset_ns) of a command delay of ``delay`` periods: d = floor(delay) whole
-    periods, then the command takes effect ``offset_ns`` = round(f * period_ns) into the
-    period (f = delay - d; an offset that rounds to a full period counts as d + 1, 0).
+    """(d, offset_ns) of a command delay of ``delay`` periods.
+
+    d = floor(delay) whole periods, then the command takes effect ``offset_ns`` =
+    round(f * period_ns) into the period (f = delay - d; an offset that rounds to a full
+    period counts as d + 1, 0).
 
     Raises:
         ParameterError: for a delay that is not a finite number in [0, 10] (bool refused).
@@ -231,12 +235,12 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     delayed = d > 0 or offset_ns > 0
     law = PrescribedPerformanceLaw(scenario.controller)
     goal = _goal_array(scenario)
-    nj, m = model.nv, goal.size
+    nj, task_dim = model.nv, goal.size
     t = np.empty(n)
     t_ns = np.empty(n, dtype=np.int64)
     q, v, tau_cmd, tau_applied = (_empty(n, nj) for _ in range(4))
-    x = _empty(n, m)
-    funnel = _empty(n, diagnostics_layout.size(m))
+    x = _empty(n, task_dim)
+    funnel = _empty(n, diagnostics_layout.size(task_dim))
     zero = np.zeros(nj)
 
     x0 = model.kinematics(plant.q, plant.v).x
@@ -340,7 +344,7 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     plant = sampled.plant
     law = PrescribedPerformanceLaw(scenario.controller)
     goal = _goal_array(scenario)
-    nj, m = model.nv, goal.size
+    nj, task_dim = model.nv, goal.size
 
     wall0 = time.perf_counter()
     kin0 = model.kinematics(sampled.q, sampled.v)
@@ -367,8 +371,8 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     ys = sol.y.T
     q, v = ys[:, :nj].copy(), ys[:, nj:2 * nj].copy()
     tau_cmd, tau_applied = _empty(n, nj), _empty(n, nj)
-    x = _empty(n, m)
-    funnel = _empty(n, diagnostics_layout.size(m))
+    x = _empty(n, task_dim)
+    funnel = _empty(n, diagnostics_layout.size(task_dim))
     for k in range(n):
         kin = model.kinematics(q[k], v[k])
         out = law.limit_torque(law.evaluate(float(t[k]), kin.x, kin.xdot, kin.jacobian,

@@ -84,7 +84,7 @@ class Scenario:
     def make_plant(self, model: RobotModel) -> SampledPlant:
         """The sampled plant of this scenario, at its initial state."""
         disturbance = Disturbance(self.sim.disturbance, self.sim.disturbance_scale, model.nv)
-        plant = Plant(model, step=self.sim.integrator_step,
+        plant = Plant(model, integrator_step=self.sim.integrator_step,
                       integrator=self.sim.integrator, disturbance=disturbance)
         return SampledPlant(plant, self.initial_joint_positions(model), np.zeros(model.nv),
                             self.sim.period_ns)
