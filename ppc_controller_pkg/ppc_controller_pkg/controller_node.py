@@ -119,11 +119,12 @@ from .core import diagnostics_layout
 from .core.clock import NS_PER_S, stamp_to_seconds
 from .core.control_law import PrescribedPerformanceLaw
 from .core.controller_config import (
+    CONTROLLER_SECTION,
     NODE_PARAMETER_SPECS,
-    NODE_PARAMETERS,
     PARAMETER_SPECS,
-    PARAMETERS,
     ControllerConfig,
+    ControllerNodeConfig,
+    split_parameters,
 )
 from .core.errors import GoalRejected, ParameterError
 from .core.event_summary import EventSummary
@@ -133,7 +134,7 @@ from .core.sampled_feasibility import FeasibilityReport
 from .node_log import NodeLog
 from .node_runner import run_node
 from .realtime_scheduling import raise_thread_priority
-from .ros_parameters import BatchParameterService, ParameterBridge, declare_from_specs
+from .ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
 NODE_NAME = "ppc_controller"
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -193,8 +194,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         self.log = NodeLog(self)
-        law_values = declare_from_specs(self, PARAMETERS)
-        node_values = declare_from_specs(self, NODE_PARAMETERS)
+        law_values, node_values = split_parameters(declare_section(self, CONTROLLER_SECTION))
         self.base_frame: str = node_values["base_frame"]
         self.joint_names: list[str] = list(node_values["joint_names"])
         self.state_timeout: float = float(node_values["state_timeout"])
@@ -274,7 +274,7 @@ class ControllerNode(Node):
         self._funnel_start_x: np.ndarray | None = None  # X at the admission of law.goal [m]
         self.log.info(
             f"ppc_controller: {self.config.transformation}, rho_0={self.config.rho_0} m, "
-            f"rho_inf={self.config.rho_inf} m, l={self.config.l} 1/s, joints {self.joint_names}, "
+            f"rho_inf={self.config.rho_inf} m, l={self.config.decay_rate} 1/s, joints {self.joint_names}, "
             f"goals in {self.base_frame!r}, strict_feasibility={self.strict_feasibility}, "
             f"threads: {self.scheduling}")
 
@@ -311,11 +311,7 @@ class ControllerNode(Node):
         node_changes = {k: v for k, v in changes.items() if k in NODE_PARAMETER_SPECS}
         config = ControllerConfig.from_parameters(law_changes, base=self.config,
                                                   joint_count=self.n)
-        for name, value in node_changes.items():  # the node's numbers: their spec's range
-            spec = NODE_PARAMETER_SPECS[name]
-            if spec.kind == "double" and spec.minimum is not None and spec.maximum is not None \
-                    and not (spec.minimum <= float(value) <= spec.maximum):
-                raise ParameterError(f"{name}={value} must be in [{spec.minimum}, {spec.maximum}]")
+        ControllerNodeConfig.from_parameters(node_changes)  # each value: its spec's type, range
         timeout = float(node_changes.get("state_timeout", self.state_timeout))
         check_delay = float(node_changes.get("check_delay", self.check_delay))
         strict = bool(node_changes.get("strict_feasibility", self.strict_feasibility))

@@ -95,7 +95,7 @@ from ppc_controller_pkg.realtime_scheduling import (
     raise_thread_priority,
     set_timer_slack,
 )
-from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_from_specs
+from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_section
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -106,7 +106,7 @@ from std_srvs.srv import Trigger
 from .core.actuation import CommandTimeline
 from .core.disturbance import Disturbance
 from .core.scenario import Scenario
-from .core.sim_config import PARAMETER_SPECS, PARAMETERS, SimConfig
+from .core.sim_config import PARAMETER_SPECS, SIM_SECTION, SimConfig
 
 NODE_NAME = "ppc_sim"
 SIM_STATUS_LABEL = "ppc_sim_status_v2"
@@ -154,7 +154,7 @@ class SimNode(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
         self.log = NodeLog(self)
-        values = declare_from_specs(self, PARAMETERS)
+        values = declare_section(self, SIM_SECTION)
         self.config = SimConfig.from_parameters(values)
         self.model = RobotModel()
         self.joint_names = list(self.model.joint_names)
