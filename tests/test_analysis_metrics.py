@@ -134,7 +134,7 @@ def test_eq8_fit_recovers_the_funnel(rho_inf: float) -> None:
         assert fit is not None
         assert fit.rho_inf == pytest.approx(rho_inf, rel=1e-6)
         assert fit.rho_0 == pytest.approx(0.2, rel=1e-6)
-        assert fit.decay_l == pytest.approx(2.0, rel=1e-6)
+        assert fit.decay_rate == pytest.approx(2.0, rel=1e-6)
     t = np.arange(0.0, 3.0, DT)
     assert fit_funnel(t, 0.2 - 0.01 * t) is None  # not of the form of eq. 8
 

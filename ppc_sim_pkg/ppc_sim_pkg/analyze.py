@@ -45,7 +45,7 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
     if m.funnel_fit is not None:
         ff = m.funnel_fit
         lines.append(f"  funnel (eq. 8 fit of the recorded rho): rho_0 = {ff.rho_0:.4g} m, "
-                     f"rho_inf = {ff.rho_inf:.4g} m, l = {ff.decay_l:.4g} 1/s")
+                     f"rho_inf = {ff.rho_inf:.4g} m, l = {ff.decay_rate:.4g} 1/s")
     else:
         lines.append("  funnel: rho(t) does not fit eq. 8; rho_inf unknown")
     lines.append(f"  band = {m.band:.4g} m ({m.band_source}); disturbance window "

@@ -82,10 +82,10 @@ class FunnelSeries:
         t: sample times [s] (stamp of the joint state each sample answers: sim time).
         t_goal: start of the funnel [s] per sample.
         rho: rho(t - t_goal) [m].
-        error, lower, upper, epsilon, goal: (N, m) arrays [m] ([-] for epsilon).
+        error, lower, upper, epsilon, goal: (N, task_dim) arrays [m] ([-] for epsilon).
         margin: recorded smallest distance to a bound [m].
         violation_count: recorded entries into violation since start [-].
-        violated: (N, m) recorded violation flags.
+        violated: (N, task_dim) recorded violation flags.
         clamped, torque_limited, rate_limited: (N,) flags.
         feasible: (N,) 1, 0 or NaN (unknown).
         log_time_ns: (N,) receive times [ns].
@@ -109,7 +109,7 @@ class FunnelSeries:
     log_time_ns: NDArray[np.int64]
 
     @property
-    def m(self) -> int:
+    def task_dim(self) -> int:
         """Task dimension (3 for the paper's arm)."""
         return int(self.error.shape[1])
 
@@ -277,9 +277,9 @@ def _deserialize(store: Typestore, msg: RawMessage) -> Any:
 
 
 def _task_dimension(n: int) -> int:
-    for m in range(1, 7):
-        if layout.size(m) == n:
-            return m
+    for task_dim in range(1, 7):
+        if layout.size(task_dim) == n:
+            return task_dim
     raise BagError(f"{FUNNEL_TOPIC} arrays have {n} entries: not the {layout.LAYOUT_LABEL} layout "
                    f"(expected {layout.size(3)} for a 3-D task)")
 
@@ -305,11 +305,11 @@ def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
     n = rows[0].size
     if any(r.size != n for r in rows):
         raise BagError(f"{FUNNEL_TOPIC} arrays change length within the bag")
-    m = _task_dimension(n)
+    task_dim = _task_dimension(n)
     data = np.vstack(rows)
-    order = np.argsort(data[:, layout.field_slices(m)["t"].start], kind="stable")
+    order = np.argsort(data[:, layout.field_slices(task_dim)["t"].start], kind="stable")
     data = data[order]
-    s = layout.field_slices(m)
+    s = layout.field_slices(task_dim)
 
     def col(name: str) -> FloatArray:
         return np.ascontiguousarray(data[:, s[name]])

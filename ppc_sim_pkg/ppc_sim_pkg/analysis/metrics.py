@@ -60,7 +60,7 @@ class FunnelFit:
 
     rho_0: float  # [m]
     rho_inf: float  # [m]
-    decay_l: float  # l of eq. 8 [1/s]
+    decay_rate: float  # l of eq. 8 [1/s]
     max_residual: float  # largest |fit - recorded rho| [m]
 
 
@@ -267,7 +267,7 @@ def fit_funnel(t_rel: FloatArray, rho: FloatArray) -> FunnelFit | None:
     resid = float(np.max(np.abs(pred - rho)))
     if resid > 1e-6 * rho_0:
         return None
-    return FunnelFit(rho_0=rho_0, rho_inf=rho_inf, decay_l=decay, max_residual=resid)
+    return FunnelFit(rho_0=rho_0, rho_inf=rho_inf, decay_rate=decay, max_residual=resid)
 
 
 # -- the whole run ----------------------------------------------------------------------------
@@ -321,7 +321,7 @@ def analyze_run(run: RunData, *, band: float | None = None,
         band_m, band_source = DEFAULT_BAND_M, "default 1 mm (rho_inf not recoverable)"
 
     axes: list[AxisMetrics] = []
-    for i in range(f.m):
+    for i in range(f.task_dim):
         e = f.error[seg, i]
         e0 = float(e[0])
         check = funnel_check(t, e, f.lower[seg, i], f.upper[seg, i], flagged=f.violated[seg, i])

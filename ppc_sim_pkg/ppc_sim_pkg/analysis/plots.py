@@ -38,7 +38,7 @@ def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
     f = run.funnel
     seg = _segment(run)
     t = f.t[seg]
-    fig, axs = plt.subplots(f.m, 1, figsize=(8, 2.6 * f.m), sharex=True)
+    fig, axs = plt.subplots(f.task_dim, 1, figsize=(8, 2.6 * f.task_dim), sharex=True)
     axs = np.atleast_1d(axs)
     for i, ax in enumerate(axs):
         name = AXES[i] if i < len(AXES) else str(i)
