@@ -18,10 +18,10 @@ import dataclasses
 from collections import deque
 
 import numpy as np
+from ppc_controller_pkg.core.controller_config import ControllerNodeConfig
 from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, decode
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.supervisor import ControllerSupervisor
-from ppc_controller_pkg.core.supervisor_settings import SupervisorSettings
 from ppc_sim_pkg.core.scenario import load_scenario
 
 
@@ -29,7 +29,7 @@ def excursion(params: str, factor: float, delay: int) -> tuple[float, float, flo
     """(fault time [s], speed at the fault [m/s], largest distance after it [m])."""
     model, scenario = RobotModel(), load_scenario(params)
     plant = scenario.make_plant(model)
-    sup = ControllerSupervisor(scenario.controller, SupervisorSettings(), model,
+    sup = ControllerSupervisor(scenario.controller, ControllerNodeConfig(), model,
                                lambda level, text: None, lambda request: None)
     sup.on_goal(np.array(scenario.goal_position), "base_link", 0)
     fifo = deque([np.zeros(model.nv)] * delay)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ppc_controller_pkg.core.controller_config import ControllerNodeConfig
 from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.feasibility_request import CheckRequest, run_check
@@ -21,7 +22,6 @@ from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.safe_hold import HoldGains, SafeHold
 from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport
 from ppc_controller_pkg.core.supervisor import NOTHING, ControllerSupervisor
-from ppc_controller_pkg.core.supervisor_settings import SupervisorSettings
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
 pytestmark = pytest.mark.core
@@ -46,7 +46,7 @@ class Harness:
     def __init__(self, scenario: Scenario, model: RobotModel, **settings: object):
         self.logs: list[tuple[str, str]] = []
         self.checks: list[CheckRequest] = []
-        self.sup = ControllerSupervisor(scenario.controller, SupervisorSettings(**settings), model,
+        self.sup = ControllerSupervisor(scenario.controller, ControllerNodeConfig(**settings), model,
                                         lambda level, text: self.logs.append((level, text)),
                                         self.checks.append)
         self.scenario, self.model = scenario, model
@@ -259,10 +259,10 @@ def test_strict_feasibility_refuses_an_infeasible_change_and_changes_nothing(sce
 
 def test_settings_refuse_bad_values() -> None:
     with pytest.raises(ParameterError, match="on_violation"):
-        SupervisorSettings(on_violation="explode")
+        ControllerNodeConfig(on_violation="explode")
     with pytest.raises(ParameterError, match="goal_admission"):
-        SupervisorSettings(goal_admission="maybe")
+        ControllerNodeConfig(goal_admission="maybe")
     with pytest.raises(ParameterError, match="hold_damping"):
-        SupervisorSettings(hold_damping=0.0)
+        ControllerNodeConfig(hold_damping=0.0)
     with pytest.raises(ParameterError, match="state_timeout"):
-        SupervisorSettings(state_timeout=-1.0)
+        ControllerNodeConfig(state_timeout=-1.0)

@@ -57,23 +57,23 @@ from .check_worker import CheckWorker
 from .core import diagnostics_layout
 from .core.clock import NS_PER_S
 from .core.controller_config import (
+    CONTROLLER_SECTION,
     NODE_PARAMETER_SPECS,
-    NODE_PARAMETERS,
     PARAMETER_SPECS,
-    PARAMETERS,
     ControllerConfig,
+    ControllerNodeConfig,
+    split_parameters,
 )
 from .core.errors import ParameterError
 from .core.feasibility_request import CheckRequest
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport
 from .core.supervisor import ControllerSupervisor
-from .core.supervisor_settings import SupervisorSettings
 from .node_log import NodeLog
 from .node_runner import run_node
 from .qos import COMMAND_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
 from .realtime_scheduling import raise_thread_priority
-from .ros_parameters import BatchParameterService, ParameterBridge, declare_from_specs
+from .ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
 NODE_NAME = "ppc_controller"
 TICK_PERIOD_S = 0.01  # the supervisor's tick and the check process's poll [s, wall]
@@ -86,8 +86,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         self.log = NodeLog(self)
-        law_values = declare_from_specs(self, PARAMETERS)
-        node_values = declare_from_specs(self, NODE_PARAMETERS)
+        law_values, node_values = split_parameters(declare_section(self, CONTROLLER_SECTION))
         self.joint_names: list[str] = list(node_values["joint_names"])
         self.model = RobotModel(node_values["robot_description_file"] or None,
                                 ee_frame=node_values["ee_frame"])
@@ -104,7 +103,7 @@ class ControllerNode(Node):
                              "stays unknown until it does")
         self.supervisor = ControllerSupervisor(
             ControllerConfig.from_parameters(law_values, joint_count=self.n),
-            SupervisorSettings.from_parameters(node_values), self.model, self._log,
+            ControllerNodeConfig.from_parameters(node_values), self.model, self._log,
             self._worker.submit)
         self._bridge = ParameterBridge(self, {**PARAMETER_SPECS, **NODE_PARAMETER_SPECS},
                                        self._apply_parameters)
@@ -134,7 +133,7 @@ class ControllerNode(Node):
         config, settings = self.supervisor.config, self.supervisor.settings
         self.log.info(
             f"ppc_controller: {config.transformation}, rho_0={config.rho_0} m, "
-            f"rho_inf={config.rho_inf} m, l={config.l} 1/s, joints {self.joint_names}, "
+            f"rho_inf={config.rho_inf} m, l={config.decay_rate} 1/s, joints {self.joint_names}, "
             f"goals in {settings.base_frame!r}, on_violation={settings.on_violation}, "
             f"goal_admission={settings.goal_admission}, strict_feasibility="
             f"{settings.strict_feasibility}, threads: {self.scheduling}")
@@ -154,7 +153,7 @@ class ControllerNode(Node):
         config = ControllerConfig.from_parameters(
             {k: v for k, v in changes.items() if k in PARAMETER_SPECS}, base=sup.config,
             joint_count=self.n)
-        settings = SupervisorSettings.from_parameters(
+        settings = ControllerNodeConfig.from_parameters(
             {k: v for k, v in changes.items() if k in NODE_PARAMETER_SPECS}, base=sup.settings)
         sup.change_parameters(config, settings, self._strict_verdict)
 

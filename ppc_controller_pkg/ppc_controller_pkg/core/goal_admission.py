@@ -32,7 +32,6 @@ from .controller_config import ControllerConfig
 
 RETARGET_MARGIN = 0.1  # a retargeted error keeps this fraction of the interval to each bound
 WIDEN_FACTOR = 1.25  # a widened funnel starts at this multiple of the largest start error
-GOAL_ADMISSIONS = ("widen", "strict")
 
 
 def admission_config(config: ControllerConfig, e0: NDArray[np.float64],

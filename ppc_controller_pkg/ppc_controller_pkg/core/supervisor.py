@@ -66,7 +66,7 @@ from numpy.typing import NDArray
 from . import diagnostics_layout
 from .clock import ns_to_seconds
 from .control_law import LawOutput, PrescribedPerformanceLaw
-from .controller_config import ControllerConfig
+from .controller_config import ControllerConfig, ControllerNodeConfig
 from .diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
 from .errors import GoalRejected, ParameterError
 from .event_summary import EventSummary
@@ -77,7 +77,6 @@ from .robot_model import RobotModel
 from .safe_hold import HoldGains, SafeHold
 from .sampled_feasibility import FeasibilityReport
 from .stamp_rate import RATE_WINDOW, StampRateEstimator
-from .supervisor_settings import SupervisorSettings
 
 FloatArray = NDArray[np.float64]
 LogSink = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
@@ -90,6 +89,7 @@ ANSWER_MIN_SAMPLES = 500  # the measured answer time counts once a second holds 
 DELAY_RECHECK_PERIODS = 0.25  # re-check when the measured delay outgrows the checked one
 DELAY_RECHECK_MIN_NS = 5_000_000_000  # ... at most this often [ns]
 GOAL_CHECK_SETTLE_NS = 100_000_000  # a goal's check waits until goals settled this long
+MAX_CHECK_DELAY = float(ControllerNodeConfig.spec("check_delay").maximum or 10.0)  # [periods]
 GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summarised
 
 
@@ -110,13 +110,13 @@ class ControllerSupervisor:
 
     Args:
         config: the law's parameter set.
-        settings: the node's supervision parameters.
+        settings: the node's own parameters (supervision: timeouts, the check, the reaction).
         model: the robot model (kinematics, inverse kinematics, the hold's dynamics).
         log: where log lines go.
         submit_check: hands a sampled-data check to the check process.
     """
 
-    def __init__(self, config: ControllerConfig, settings: SupervisorSettings,
+    def __init__(self, config: ControllerConfig, settings: ControllerNodeConfig,
                  model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None]):
         self.config = config
         self.settings = settings
@@ -356,7 +356,7 @@ class ControllerSupervisor:
         self._invalidate_verdict()
 
     # --- parameters -------------------------------------------------------------------------
-    def change_parameters(self, config: ControllerConfig, settings: SupervisorSettings,
+    def change_parameters(self, config: ControllerConfig, settings: ControllerNodeConfig,
                           verdict_of: VerdictOf) -> None:
         """Take a validated parameter set as a whole (between two states), or raise.
 
@@ -400,7 +400,7 @@ class ControllerSupervisor:
             return replace(config, rho_0=self._goal_floor)
         return config
 
-    def _strict_verdict(self, config: ControllerConfig, settings: SupervisorSettings,
+    def _strict_verdict(self, config: ControllerConfig, settings: ControllerNodeConfig,
                         verdict_of: VerdictOf) -> FeasibilityReport | None:
         request = self._make_request(self._effective(config), "parameter change (strict)",
                                      delay=self.check_delay_periods(settings.check_delay))
@@ -428,7 +428,7 @@ class ControllerSupervisor:
         _, p99, _, count = self._answer_times.stats(self._now_ns)
         if count < ANSWER_MIN_SAMPLES:
             return None
-        return min(p99 * self.rate_hz, self.settings.max_check_delay)
+        return min(p99 * self.rate_hz, MAX_CHECK_DELAY)
 
     def check_delay_periods(self, check_delay: float | None = None) -> float:
         """The delay the check assumes [periods]: the larger of ``check_delay`` (default:
