@@ -11,10 +11,11 @@ from pathlib import Path
 import pytest
 from ppc_controller_pkg.check import main
 
+pytestmark = pytest.mark.core
+
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("name,code", [("paper_t1", 1), ("paper_t2", 1), ("paper_t1_1khz", 0),
                                        ("paper_t2_1khz", 0)])
 def test_exit_code_of_shipped_presets(name: str, code: int, capsys: pytest.CaptureFixture[str]
@@ -27,7 +28,6 @@ def test_exit_code_of_shipped_presets(name: str, code: int, capsys: pytest.Captu
     assert "rho_min_holdable" in out and "fix: rho_inf >=" in out
 
 
-@pytest.mark.core
 def test_json_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--params", str(CONFIG / "paper_t1.yaml"), "--json"]) == 1
     data = json.loads(capsys.readouterr().out)
@@ -43,7 +43,6 @@ def test_json_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert ok["feasible"] is True and ok["onset_time"] == "inf"
 
 
-@pytest.mark.core
 def test_rate_and_delay_options(capsys: pytest.CaptureFixture[str]) -> None:
     path = str(CONFIG / "paper_t1_1khz.yaml")
     assert main(["--params", path, "--rate", "100"]) == 1  # 100 Hz cannot hold 1 cm
@@ -54,7 +53,6 @@ def test_rate_and_delay_options(capsys: pytest.CaptureFixture[str]) -> None:
     capsys.readouterr()
 
 
-@pytest.mark.core
 def test_fractional_delay_is_printed_and_bad_delays_exit_2(
         capsys: pytest.CaptureFixture[str]) -> None:
     path = str(CONFIG / "paper_t1.yaml")
@@ -73,7 +71,6 @@ def test_fractional_delay_is_printed_and_bad_delays_exit_2(
     assert "invalid float value: 'one'" in capsys.readouterr().err
 
 
-@pytest.mark.core
 def test_delay_help_says_what_the_delay_is(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         main(["--help"])
@@ -83,7 +80,6 @@ def test_delay_help_says_what_the_delay_is(capsys: pytest.CaptureFixture[str]) -
     assert "1 = one period late" in text and "about 0.5-1" in text
 
 
-@pytest.mark.core
 def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     cases = {
         "missing.yaml": None,
@@ -105,7 +101,6 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert "rate_hz=0.0" in capsys.readouterr().err
 
 
-@pytest.mark.core
 def test_console_script_exit_codes() -> None:
     """The installed entry point, as a process (generous time-out: the machine is shared)."""
     exe = shutil.which("ppc-check", path=str(Path(sys.executable).parent))

@@ -13,6 +13,8 @@ from ppc_controller_pkg.core.gain_conditions import check_gain_conditions, neigh
 from ppc_controller_pkg.core.robot_model import RobotModel
 from presets import preset_config
 
+pytestmark = pytest.mark.core
+
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 GOAL = np.array([0.2, 0.25, 0.2])
 START = np.array([0.3, 0.35, 0.3])
@@ -24,8 +26,6 @@ def model() -> RobotModel:
     return RobotModel()
 
 
-
-@pytest.mark.core
 def test_box_is_one_sided_with_m_zero_and_follows_the_sign() -> None:
     cfg = preset_config("paper_t1")  # M = 0, rho_0 = 0.2, e(0) = +0.1 on every axis
     lo, hi = neighbourhood_box(cfg, GOAL, START)
@@ -40,13 +40,11 @@ def test_box_is_one_sided_with_m_zero_and_follows_the_sign() -> None:
     assert lo[1] == pytest.approx(GOAL[1] - 0.2) and hi[1] == pytest.approx(GOAL[1] + 0.2)
 
 
-@pytest.mark.core
 def test_goal_outside_rho_0_rejected() -> None:
     with pytest.raises(GoalRejected):
         neighbourhood_box(preset_config("paper_t1"), GOAL, GOAL + 0.3)
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("name", PRESETS)
 def test_shipped_sets_meet_25_28_29(model: RobotModel, name: str) -> None:
     r = check_gain_conditions(preset_config(name), model, x_goal=GOAL, x_start=START)
@@ -59,7 +57,6 @@ def test_shipped_sets_meet_25_28_29(model: RobotModel, name: str) -> None:
         assert c.holds == (c.margin >= 0.0)
 
 
-@pytest.mark.core
 def test_constants_are_consistent(model: RobotModel) -> None:
     r = check_gain_conditions(preset_config("paper_t1"), model, x_goal=GOAL, x_start=START)
     assert 0.0 < r.lambda_x <= r.Lambda_x
@@ -77,7 +74,6 @@ def test_constants_are_consistent(model: RobotModel) -> None:
     assert r.condition("25").rhs == pytest.approx(2 * (cfg.l + cfg.beta) * r.Lambda_x)
 
 
-@pytest.mark.core
 def test_c_g_bounds_the_gravity_inequalities_at_random_points(model: RobotModel) -> None:
     """(2) and (3) with the estimated c_g hold at 200 random points of N_X (seed 11),
     up to 5 % slack on c_g (it is a sampled estimate, not a certified bound)."""
@@ -95,7 +91,6 @@ def test_c_g_bounds_the_gravity_inequalities_at_random_points(model: RobotModel)
         assert e @ (model.gravity(q) - g_d) >= -1.05 * r.c_g * n2
 
 
-@pytest.mark.core
 def test_higher_kv_kp_meet_more_conditions(model: RobotModel) -> None:
     cfg = preset_config("paper_t2")
     base = check_gain_conditions(cfg, model, x_goal=GOAL, x_start=START)
@@ -109,7 +104,6 @@ def test_higher_kv_kp_meet_more_conditions(model: RobotModel) -> None:
     assert not rw.condition("25").holds and not rw.condition("28").holds
 
 
-@pytest.mark.core
 def test_unreachable_box_fails_every_condition(model: RobotModel) -> None:
     cfg = dataclasses.replace(preset_config("paper_t1_1khz"), rho_0=0.5)
     goal = np.array([0.55, 0.55, 0.3])  # |X_d| = 0.83 m; the box reaches past 1.0 m
@@ -119,7 +113,6 @@ def test_unreachable_box_fails_every_condition(model: RobotModel) -> None:
     assert "not reachable" in r.note
 
 
-@pytest.mark.core
 def test_bad_grid_rejected(model: RobotModel) -> None:
     with pytest.raises(ParameterError):
         check_gain_conditions(preset_config("paper_t1"), model, x_goal=GOAL, x_start=START,

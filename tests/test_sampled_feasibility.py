@@ -30,6 +30,8 @@ from ppc_controller_pkg.core.transformation import T1, T2
 from presets import preset_config
 from scipy.linalg import expm
 
+pytestmark = pytest.mark.core
+
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 GOAL = np.array([0.2, 0.25, 0.2])
 START = np.array([0.3, 0.35, 0.3])
@@ -40,8 +42,6 @@ def model() -> RobotModel:
     return RobotModel()
 
 
-
-@pytest.mark.core
 def test_expm_small_matches_scipy() -> None:
     rng = np.random.default_rng(3)
     for scale in (1e-4, 0.1, 2.0, 40.0):
@@ -50,7 +50,6 @@ def test_expm_small_matches_scipy() -> None:
         assert np.max(np.abs(expm_small(a) - ref)) <= 1e-11 * np.max(np.abs(ref))
 
 
-@pytest.mark.core
 def test_balance_point_limits() -> None:
     one = np.ones(1)
     # T1 with M = 0: x* -> 1/2 as rho -> 0 (the zero of T1), below it for a large rho.
@@ -64,7 +63,6 @@ def test_balance_point_limits() -> None:
     assert abs(x2) < 1e-6 and abs(x2 + x2m) < 1e-12
 
 
-@pytest.mark.core
 def test_stiffness_matches_finite_difference_of_the_law_term() -> None:
     """K_eps = d/de [k_eps dT_X eps_X] against central differences (rel. 1e-6)."""
     for tr, m in ((T1(), 0.0), (T2(), 0.1), (T1(), 0.3)):
@@ -86,7 +84,6 @@ def test_stiffness_matches_finite_difference_of_the_law_term() -> None:
     assert k[0] == pytest.approx(16 * 0.8 / 1e-8, rel=1e-12)
 
 
-@pytest.mark.core
 def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None:
     """Phi applied to a small perturbation = one real period of law.step + RK4 plant.
 
@@ -129,7 +126,6 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
     assert np.max(np.abs(real - lin)) <= 0.02 * np.max(np.abs(lin))
 
 
-@pytest.mark.core
 def test_shipped_presets_verdicts(model: RobotModel) -> None:
     """Paper sets infeasible at 1 kHz with onset before the measured violations
     (1.879 s T1, 1.749 s T2, within 0.5 s); the _1khz presets feasible."""
@@ -147,7 +143,6 @@ def test_shipped_presets_verdicts(model: RobotModel) -> None:
         assert "feasible" in r.message()
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz"])
 def test_1khz_presets_hold_a_period_of_delay_with_margin(model: RobotModel, name: str) -> None:
     """A command applied one period late (a drive with a round trip): feasible down to at most
@@ -162,7 +157,6 @@ def test_1khz_presets_hold_a_period_of_delay_with_margin(model: RobotModel, name
                       with_fixes=False).feasible
 
 
-@pytest.mark.core
 def test_monotone_in_rate_and_delay(model: RobotModel) -> None:
     cfg = preset_config("paper_t1")
     rhos = [assess(cfg, model, rate_hz=f, x_goal=GOAL, with_fixes=False).rho_min_holdable
@@ -172,7 +166,6 @@ def test_monotone_in_rate_and_delay(model: RobotModel) -> None:
     assert late.rho_min_holdable > rhos[1]
 
 
-@pytest.mark.core
 def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     """Each suggested fix (with the 25 % safety of the message) makes the check pass."""
     cfg = preset_config("paper_t1")
@@ -197,7 +190,6 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
                       x_start=START).feasible
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("kwargs", [
     {"rate_hz": 0.0}, {"rate_hz": math.nan}, {"rate_hz": 1e9}, {"rate_hz": 1000.0, "delay_samples": -1},
     {"rate_hz": 1000.0, "delay_samples": -0.25}, {"rate_hz": 1000.0, "delay_samples": 10.5},
@@ -218,7 +210,6 @@ def _recommended_rate(message: str) -> float:
     return float(message.split("rate >= ")[1].split(" Hz")[0])
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("name", ["paper_t1", "paper_t2"])
 @pytest.mark.parametrize("delay", [0, 1])
 def test_the_recommended_rate_is_accepted_and_feasible(model: RobotModel, name: str,
@@ -242,7 +233,6 @@ def _fractional_problem(model: RobotModel, delay: float) -> tuple[_Problem, Cont
                     branch=np.ones(3), m_axis=np.zeros(3), delay=delay), cfg
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("d", [0, 1, 2])
 def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d: int) -> None:
     """The d + f map (modified z-transform) tends to the integer map of d (with an unused
@@ -272,7 +262,6 @@ def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d
     assert radii[0] < radii[1] < radii[2]
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("delay", [0.5, 1.25])
 def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotModel,
                                                                  delay: float) -> None:
@@ -318,7 +307,6 @@ def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotMod
     assert np.max(np.abs(real - lin)) <= 0.02 * np.max(np.abs(lin))
 
 
-@pytest.mark.core
 def test_rho_min_grows_with_the_fractional_delay(model: RobotModel) -> None:
     cfg = preset_config("paper_t1")
     rhos = [assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=dl,
@@ -330,7 +318,6 @@ def test_rho_min_grows_with_the_fractional_delay(model: RobotModel) -> None:
                              with_fixes=False).delay_samples, float)
 
 
-@pytest.mark.core
 def test_assess_is_fast(model: RobotModel) -> None:
     """Generous bound: the node calls assess() before its first command (budget 1 s)."""
     cfg = preset_config("paper_t2")

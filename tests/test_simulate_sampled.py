@@ -19,6 +19,8 @@ from ppc_sim_pkg.core.sim_config import SimConfig
 from ppc_sim_pkg.simulate import RunResult, main, run_sampled, write_bag
 from rosbags.rosbag2 import Reader
 
+pytestmark = pytest.mark.core
+
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 AXES = "xyz"
 

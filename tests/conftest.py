@@ -1,0 +1,132 @@
+"""What every test run shares: tiers declared, ROS tiers skipped without rclpy, no empty green.
+
+* Each ``test_*.py`` module declares its tier at module level (see ``tests/tiers.py``); a
+  module without one is a collection error, whatever ``-m`` selects, so a new file cannot
+  be deselected silently by ``-m core``.
+* When ``rclpy`` cannot be imported, the modules of the ROS tiers (``node``,
+  ``integration``) are skipped before they import it, with the import error as the reason
+  (``-ra`` lists it); a test of another module that carries a ROS-tier marker itself is
+  skipped the same way.
+* A run that tests nothing fails: pytest exits 5 (``NO_TESTS_COLLECTED``) when nothing is
+  selected (a ``-m`` or ``-k`` that matches no test), and this file gives a run whose every
+  selected test was skipped the same exit status, with a line saying why. ``--collect-only``
+  is left alone.
+* Tests that took more than 30 s without ``pytest.mark.slow`` are listed at the end (a note
+  for whoever tiers them, not a failure).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+from pathlib import Path
+
+import pytest
+from tiers import ROS_TIERS, TierError, module_tier
+
+SLOW_S = 30.0  # a test over this [s, wall] should carry pytest.mark.slow (reported, not asserted)
+
+
+@functools.cache
+def rclpy_unavailable() -> str | None:
+    """Why ``import rclpy`` fails in this interpreter, or None when it imports."""
+    try:
+        importlib.import_module("rclpy")
+    except ImportError as exc:
+        return f"rclpy cannot be imported ({type(exc).__name__}: {exc})"
+    return None
+
+
+class UntieredModule(pytest.Module):
+    """A test module without a readable tier: collecting it is an error naming the fix."""
+
+    tier_error = ""
+
+    def collect(self) -> list[pytest.Item | pytest.Collector]:
+        """Refuse the module.
+
+        Raises:
+            pytest.Collector.CollectError: Always, with the message of :class:`TierError`.
+        """
+        raise self.CollectError(self.tier_error)
+
+
+class RosUnavailableModule(pytest.Module):
+    """A ROS-tier module collected where rclpy cannot be imported: skipped, never imported."""
+
+    reason = ""
+
+    def collect(self) -> list[pytest.Item | pytest.Collector]:
+        """Skip the whole module before its imports run.
+
+        Raises:
+            pytest.skip.Exception: Always, with the reason rclpy cannot be imported.
+        """
+        pytest.skip(self.reason, allow_module_level=True)
+
+
+def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector) -> pytest.Module | None:
+    """Check the module's tier; stand in for a ROS-tier module when rclpy is missing."""
+    try:
+        tier = module_tier(module_path)
+    except TierError as exc:
+        untiered = UntieredModule.from_parent(parent, path=module_path)
+        untiered.tier_error = str(exc)
+        return untiered
+    except SyntaxError:
+        return None  # pytest's own import reports it, with the line
+    if tier in ROS_TIERS and (reason := rclpy_unavailable()) is not None:
+        skipped = RosUnavailableModule.from_parent(parent, path=module_path)
+        skipped.reason = f"{tier} tier: {reason}"
+        return skipped
+    return None
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Skip a test marked with a ROS tier itself (in a core module) when rclpy is missing."""
+    for item in items:
+        tiers = ROS_TIERS.intersection(mark.name for mark in item.iter_markers())
+        if tiers and (reason := rclpy_unavailable()) is not None:
+            item.add_marker(pytest.mark.skip(reason=f"{sorted(tiers)[0]} tier: {reason}"))
+
+
+class RunRecord:
+    """What the session ran: the tests that reached their call phase, and the long ones."""
+
+    def __init__(self) -> None:
+        """Start with nothing run."""
+        self.called = 0
+        self.unmarked_slow: list[tuple[str, float]] = []
+        self.all_skipped = False
+
+
+RUN = RunRecord()
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Count the tests that ran (a call phase) and note long ones without ``slow``."""
+    if report.when != "call":
+        return
+    RUN.called += 1
+    if report.duration > SLOW_S and "slow" not in report.keywords:
+        RUN.unmarked_slow.append((report.nodeid, report.duration))
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int | pytest.ExitCode) -> None:
+    """Turn a green run that ran no test (all skipped) into exit status 5."""
+    if (exitstatus == pytest.ExitCode.OK and RUN.called == 0
+            and not session.config.option.collectonly):
+        RUN.all_skipped = True
+        session.exitstatus = pytest.ExitCode.NO_TESTS_COLLECTED
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """Say why an all-skipped run failed, and list long tests without ``slow``."""
+    if RUN.all_skipped:
+        terminalreporter.write_line(
+            "no test ran: every selected test was skipped (see the reasons above); exit "
+            "status 5, as for a run that selects nothing", red=True)
+    for nodeid, duration in RUN.unmarked_slow:
+        terminalreporter.write_line(
+            f"note: {nodeid} took {duration:.0f} s without pytest.mark.slow (over {SLOW_S:.0f} s)",
+            yellow=True)
