@@ -12,6 +12,7 @@ PKG_META := $(wildcard ppc_*/setup.py ppc_*/setup.cfg ppc_*/package.xml)
 CASE ?= t1
 DURATION ?= 10
 OUT ?= runs/demo
+PYTEST_ARGS ?=
 
 .PHONY: demo test venv bench lint clean
 
@@ -31,8 +32,10 @@ $(STAMP): requirements.lock $(PKG_META)
 demo: $(STAMP)
 	$(BIN)/python scripts/demo.py --case $(CASE) --duration $(DURATION) --out $(OUT)
 
-test: $(STAMP)
-	$(BIN)/python -m pytest tests
+# The linters first, then the whole suite (PYTEST_ARGS: more pytest options, e.g. -m core).
+# A run in which no test ran fails (pytest's exit status 5, see tests/conftest.py).
+test: lint
+	$(BIN)/python -m pytest tests $(PYTEST_ARGS)
 
 # Benchmarks are scripts, not tests: numbers depend on the machine (run it on a quiet one).
 bench: $(STAMP)
@@ -41,9 +44,16 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_recorder.py
 	@bash -c 'TIMEFORMAT="ppc-check, full run: %R s wall"; time $(BIN)/ppc-check --params config/paper_t1.yaml > /dev/null || true'
 
+# ruff (its docstring rules included, ruff.toml) on all the Python code; mypy --strict on
+# every module that imports no ROS (the `files` of mypy.ini, kept complete by
+# tests/test_lint_coverage.py), then on each setup.py alone (both are the module `setup`).
+# Every check runs and prints its findings; the target fails if any of them failed.
 lint: $(STAMP)
-	$(BIN)/ruff check ppc_controller_pkg ppc_sim_pkg tests scripts
-	$(BIN)/mypy --strict ppc_controller_pkg/ppc_controller_pkg/core ppc_sim_pkg/ppc_sim_pkg/core
+	status=0; \
+	$(BIN)/ruff check ppc_controller_pkg ppc_sim_pkg tests scripts || status=1; \
+	$(BIN)/mypy --strict || status=1; \
+	for setup in ppc_*/setup.py; do $(BIN)/mypy --strict $$setup || status=1; done; \
+	exit $$status
 
 clean:
 	rm -rf $(VENV) build install log runs

@@ -8,10 +8,14 @@ Prints one table: median and p99 microseconds per control-law evaluation (``law.
 precomputed kinematics, and with ``model.kinematics`` included) and per plant RK4 step
 (``Plant.advance`` over one 1 ms period, 4 ABA calls), the real-time factor of the 10 s
 sampled run without and with writing the bag, and the wall time of the continuous run of
-the paper's T1 case. Then the functions that dominate the sampled run (cProfile, tottime).
+the paper's T1 case, and the milliseconds of one sampled-data feasibility check
+(``assess``, the verdict alone and with the fixes: what the controller's check worker runs
+once the state rate is known). Then the functions that dominate the sampled run (cProfile,
+tottime).
 
 Targets (from the brief): law <= 20 us median, RK4 step <= 25 us, sampled >= 20x real time
-without the bag and >= 10x with it. Numbers depend on the machine and on its load.
+without the bag and >= 10x with it, one check with its fixes <= 1 s (it delays the first
+verdict, not a command). Numbers depend on the machine and on its load.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.sampled_feasibility import assess
 from ppc_sim_pkg.core.plant import PlantState
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ppc_sim_pkg.simulate import run_continuous, run_sampled, write_bag
@@ -109,6 +114,29 @@ def bench_plant(scenario: Scenario, model: RobotModel, calls: int) -> dict[str, 
     return {label: _time_calls(rk4, calls), "forward_dynamics (ABA)": _time_calls(aba, calls)}
 
 
+def bench_assess(scenario: Scenario, model: RobotModel, calls: int
+                 ) -> dict[str, tuple[float, float]]:
+    """(median, p99) [ms] of one ``assess`` at the scenario's rate, without and with fixes."""
+    goal = np.array(scenario.goal_position)
+    rows = {}
+    for with_fixes in (False, True):
+        def check(_i: int, with_fixes: bool = with_fixes) -> object:
+            return assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
+                          delay_samples=1, with_fixes=with_fixes)
+
+        check(0)  # warm-up: the first call builds the model's caches
+        clock = time.perf_counter_ns
+        times = []
+        for i in range(calls):
+            t0 = clock()
+            check(i)
+            times.append(clock() - t0)
+        median_us, p99_us = _stats_us(times)
+        rows[f"assess, delay 1{', with fixes' if with_fixes else ''}"] = (median_us * 1e-3,
+                                                                          p99_us * 1e-3)
+    return rows
+
+
 def bench_runs(scenario: Scenario, model: RobotModel, continuous_params: Path | None
                ) -> list[tuple[str, float, str]]:
     """Wall time and real-time factor of the sampled run (with/without bag) and the continuous run."""
@@ -150,6 +178,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--params", type=Path, default=ROOT / "config" / "paper_t1_1khz.yaml")
     p.add_argument("--calls", type=int, default=20000, help="timed calls per micro-benchmark")
+    p.add_argument("--checks", type=int, default=20, help="timed feasibility checks per row")
     p.add_argument("--no-continuous", action="store_true", help="skip the continuous run")
     p.add_argument("--profile", type=int, default=15, help="cProfile rows (0: none)")
     args = p.parse_args()
@@ -163,6 +192,12 @@ def main() -> None:
     for name, (med, p99) in micro.items():
         target = targets.get(name, 25.0 if name.startswith("plant RK4") else None)
         mark = "" if target is None else (f"<= {target:g}" + (" ok" if med <= target else " MISS"))
+        print(f"{name:44s} {med:10.1f} {p99:10.1f} {mark:>8s}")
+    print()
+    print(f"{'feasibility check (' + str(args.checks) + ' calls)':44s} {'median ms':>10s} "
+          f"{'p99 ms':>10s} {'target':>8s}")
+    for name, (med, p99) in bench_assess(scenario, model, args.checks).items():
+        mark = "<= 1000" + (" ok" if med <= 1000.0 else " MISS") if "fixes" in name else ""
         print(f"{name:44s} {med:10.1f} {p99:10.1f} {mark:>8s}")
     print()
     cont = None if args.no_continuous else ROOT / "config" / "paper_t1.yaml"

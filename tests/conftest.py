@@ -77,7 +77,7 @@ def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector) -> 
         return None  # pytest's own import reports it, with the line
     if tier in ROS_TIERS and (reason := rclpy_unavailable()) is not None:
         skipped = RosUnavailableModule.from_parent(parent, path=module_path)
-        skipped.reason = f"{tier} tier: {reason}"
+        skipped.reason = f"{module_path.name} ({tier} tier): {reason}"
         return skipped
     return None
 
@@ -87,7 +87,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         tiers = ROS_TIERS.intersection(mark.name for mark in item.iter_markers())
         if tiers and (reason := rclpy_unavailable()) is not None:
-            item.add_marker(pytest.mark.skip(reason=f"{sorted(tiers)[0]} tier: {reason}"))
+            item.add_marker(pytest.mark.skip(reason=f"{item.name} ({sorted(tiers)[0]} tier): "
+                                                    f"{reason}"))
 
 
 class RunRecord:
@@ -97,7 +98,7 @@ class RunRecord:
         """Start with nothing run."""
         self.called = 0
         self.unmarked_slow: list[tuple[str, float]] = []
-        self.all_skipped = False
+        self.none_ran = False
 
 
 RUN = RunRecord()
@@ -113,19 +114,19 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int | pytest.ExitCode) -> None:
-    """Turn a green run that ran no test (all skipped) into exit status 5."""
-    if (exitstatus == pytest.ExitCode.OK and RUN.called == 0
-            and not session.config.option.collectonly):
-        RUN.all_skipped = True
+    """Give a run in which no test ran (nothing selected, or all skipped) exit status 5."""
+    empty = (pytest.ExitCode.OK, pytest.ExitCode.NO_TESTS_COLLECTED)
+    if exitstatus in empty and RUN.called == 0 and not session.config.option.collectonly:
+        RUN.none_ran = True
         session.exitstatus = pytest.ExitCode.NO_TESTS_COLLECTED
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
-    """Say why an all-skipped run failed, and list long tests without ``slow``."""
-    if RUN.all_skipped:
+    """Say why a run in which no test ran failed, and list long tests without ``slow``."""
+    if RUN.none_ran:
         terminalreporter.write_line(
-            "no test ran: every selected test was skipped (see the reasons above); exit "
-            "status 5, as for a run that selects nothing", red=True)
+            "no test ran (none selected, or every selected test skipped: the reasons are "
+            "above): exit status 5", red=True)
     for nodeid, duration in RUN.unmarked_slow:
         terminalreporter.write_line(
             f"note: {nodeid} took {duration:.0f} s without pytest.mark.slow (over {SLOW_S:.0f} s)",

@@ -108,6 +108,7 @@ def test_disturbance_deviation_relative_to_the_value_at_the_window_start() -> No
     e2 = 0.01 * math.exp(-2.0)
     # max |e(t) - e(2)| on [2, 3]: the bump at 2.3 s on top of the decay since 2 s
     ref = np.max(np.abs(e[(t >= 2.0) & (t <= 3.0)] - e2))
+    assert dev is not None and dev_t is not None
     assert dev == pytest.approx(ref, rel=1e-9)
     assert 0.002 - 0.01 * (math.exp(-2.0) - math.exp(-2.3)) - 1e-6 <= dev <= 0.002 + 1e-4
     assert dev_t == pytest.approx(2.3, abs=0.05)

@@ -70,7 +70,8 @@ def torque_by_hand(c: ControllerConfig, tf: float, x: np.ndarray, xdot: np.ndarr
                    jac: np.ndarray, goal: np.ndarray, e0: np.ndarray,
                    integral: np.ndarray) -> np.ndarray:
     """u = J^T (-Kp e - Kv Xdot - KI int y - k_eps dT_X eps_X), eq. (11)."""
-    return jac.T @ force_by_hand(c, tf, x, xdot, goal, e0, integral)[0]
+    torque: np.ndarray = jac.T @ force_by_hand(c, tf, x, xdot, goal, e0, integral)[0]
+    return torque
 
 
 def inside_point(c: ControllerConfig, rng: np.random.Generator, e0: np.ndarray,
@@ -328,7 +329,8 @@ def test_xdot_of_1e9_gives_a_finite_torque() -> None:
     ((0.0, -1e-3, X0, np.zeros(3), np.eye(3)), r"dt=-0\.001 finite and >= 0"),
     ((0.0, math.inf, X0, np.zeros(3), np.eye(3)), r"dt=inf"),
 ])
-def test_absurd_states_are_rejected_and_change_nothing(args: tuple, pattern: str) -> None:
+def test_absurd_states_are_rejected_and_change_nothing(
+        args: tuple[float, float, np.ndarray, np.ndarray, np.ndarray], pattern: str) -> None:
     law = PrescribedPerformanceLaw(T1_CFG)
     law.set_goal(0.0, GOAL, X0)
     law.step(0.0, 0.0, X0, np.zeros(3), np.eye(3))

@@ -53,8 +53,8 @@ def test_shipped_sets_meet_25_28_29(model: RobotModel, name: str) -> None:
         assert r.condition(c).holds, r.condition(c)
     # (28) is stricter than (25) per the paper only when c_0 terms dominate; both sides
     # are reported, and the margin is consistent with the flag.
-    for c in r.conditions:
-        assert c.holds == (c.margin >= 0.0)
+    for cond in r.conditions:
+        assert cond.holds == (cond.margin >= 0.0)
 
 
 def test_constants_are_consistent(model: RobotModel) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -183,7 +184,7 @@ def test_absurd_ik_targets_raise_goal_rejected(model: RobotModel, target: list[f
         model.inverse_kinematics(np.array(target))
 
 
-def test_unknown_elbow_and_missing_urdf_raise_model_error(model: RobotModel, tmp_path) -> None:
+def test_unknown_elbow_and_missing_urdf_raise_model_error(model: RobotModel, tmp_path: Path) -> None:
     with pytest.raises(ModelError, match="elbow='sideways'"):
         model.inverse_kinematics(X0, elbow="sideways")
     with pytest.raises(ModelError, match="not found"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -139,9 +140,9 @@ def test_halving_the_integrator_step_changes_little(model: RobotModel, name: str
 
 
 # --- the bag ----------------------------------------------------------------------------
-def _read_bag(path: Path) -> dict[str, list[tuple[int, object]]]:
+def _read_bag(path: Path) -> dict[str, list[tuple[int, Any]]]:
     store = jazzy_typestore()
-    out: dict[str, list[tuple[int, object]]] = {}
+    out: dict[str, list[tuple[int, Any]]] = {}  # rosbags message classes, built at run time
     with Reader(path) as reader:
         for conn, t_ns, raw in reader.messages():
             out.setdefault(conn.topic, []).append((t_ns, store.deserialize_cdr(raw, conn.msgtype)))
