@@ -9,17 +9,24 @@ checked to lie in the tree and printed. Then, in the same run, the bare echo of
 ``scripts/bench_echo.py``: a drive and an echo, two rclpy processes with the nodes' QoS,
 the floor of Python + rclpy + DDS on this machine. Each system goes through:
 
-1. Realtime, quiet (``--duration`` s after ``--settle`` s): CPU of each process [% of one
-   core] (/proc/<pid>/stat utime + stime); round trip p50/p99/max (a command's DDS source
-   timestamp minus that of the last state published before it); the longest answer wait
-   (a state to the first command after it); state period p99/max (source timestamps);
-   deadline misses (``ppc/sim_status``: layout by ``layout.dim[0].label``, fields by
-   name); whether the funnel held (``violation_count`` of ``ppc/funnel``, nodes only).
+1. Realtime, quiet (``--duration`` s after ``--settle`` s): the first command's delay
+   after the first state (source timestamps, from the start of the run); CPU of each
+   process [% of one core] (/proc/<pid>/stat utime + stime); the state rate (ticks, one
+   stamp period each, per second of the publisher's clock); round trip p50/p99/max (a
+   command's DDS source timestamp minus that of the last state published before it); the
+   longest answer wait (a state to the first command after it); state period p99/max
+   (source timestamps); deadline misses (``ppc/sim_status``: layout by
+   ``layout.dim[0].label``, fields by name); whether the funnel held (``violation_count``
+   of ``ppc/funnel``, nodes only).
 2. Realtime, right after, ``--clients`` clients join, one every ``--client-period`` s,
    each doing what ``ros2 topic echo --once /joint_states`` does: the longest state gap
    and answer wait in a window around each client's start (start to its first message +
-   0.5 s) and exit (that message to exit + 0.5 s); the deadline misses of the phase. A
-   stall is anything more than one period late (a gap or a wait over two periods).
+   0.5 s) and exit (that message to exit + 0.5 s); the deadline misses of the phase and
+   the sim's longest skip (``max_skip``: deadlines skipped at once). A stall is anything
+   more than one period late (a gap or a wait over two periods).
+   Then (nodes only) the controller is killed (SIGKILL): the watchdog's reaction is the
+   time from the last command to the first state with zero effort, against
+   ``command_timeout``.
 3. Lockstep (fresh processes, ``--lockstep-duration`` s simulated): the real-time factor
    from the source timestamps of the first and the last step's states; every stamp
    answered by exactly one command.
@@ -139,7 +146,7 @@ class Probe:
         self.node = rclpy.create_node("bench_probe", context=self.context)
         self.lock = threading.Lock()
         self.rows: dict[str, list[tuple[int, int, int]]] = {key: [] for key in self.TOPICS}
-        self.raw: dict[str, list[bytes]] = {"status": [], "funnel": []}
+        self.raw: dict[str, list[bytes]] = {"status": [], "funnel": [], "states": []}
         self.subs = {key: self.node.create_subscription(t, topic, lambda _m: None, PROBE_QOS)
                      for key, (topic, t) in self.TOPICS.items()}
         self._running = True
@@ -336,6 +343,39 @@ def loop_metrics(probe: Probe, t0: int, t1: int) -> dict[str, float]:
             "lost": lost(raw, t0, t1) + lost(cmds, t0, t1)}
 
 
+def tick_rate(states: np.ndarray, t0: int, t1: int, period_ns: int) -> float:
+    """Ticks per second [Hz] of the states published in [t0, t1) [ns, source time].
+
+    ``states`` holds rows (source timestamp, stamp, sequence number), republications
+    dropped; a tick advances the stamp by ``period_ns``, so lost states do not lower it.
+    """
+    w = states[(states[:, 0] >= t0) & (states[:, 0] < t1)]
+    if len(w) < 2:
+        return float("nan")
+    return float((w[-1, 1] - w[0, 1]) / period_ns / ((w[-1, 0] - w[0, 0]) * 1e-9))
+
+
+def first_command_delay_ms(states: np.ndarray, commands: np.ndarray) -> float:
+    """From the first state's publication to the first command's [ms, source time]."""
+    if not len(states) or not len(commands):
+        return float("nan")
+    return float((commands[0, 0] - states[0, 0]) * 1e-6)
+
+
+def watchdog_reaction_ms(states: np.ndarray, zero_effort: np.ndarray,
+                         commands: np.ndarray) -> float:
+    """From the last command to the first later state with zero effort [ms, source time].
+
+    ``zero_effort[i]`` says whether state row ``i`` carries an all-zero effort; NaN when no
+    such state follows the last command.
+    """
+    if not len(commands):
+        return float("nan")
+    last = commands[-1, 0]
+    later = np.flatnonzero((states[:, 0] > last) & zero_effort)
+    return float((states[later[0], 0] - last) * 1e-6) if later.size else float("nan")
+
+
 def settle_probe(probe: Probe, t_ns: int) -> None:
     """Wait (at most 30 s) until the probe holds what was published up to ``t_ns``."""
     try:
@@ -349,9 +389,9 @@ def counted(system: System, probe: Probe, t0: int, t1: int) -> dict[str, float |
     """Deadline misses and steps between the statuses published at t0 and t1 [ns]."""
     st0, st1 = probe.at("status", t0, system.layouts), probe.at("status", t1, system.layouts)
     if st0 is None or st1 is None:
-        return {"misses": None, "steps": None, "max_consecutive_misses": None}
+        return {"misses": None, "steps": None, "max_consecutive_misses": None, "max_skip": None}
     return {"misses": st1["deadline_misses"] - st0["deadline_misses"], "steps": st1["steps"] - st0["steps"],
-            "max_consecutive_misses": st1.get("max_consecutive_misses")}
+            "max_consecutive_misses": st1.get("max_consecutive_misses"), "max_skip": st1.get("max_skip")}
 
 
 def quiet_phase(probe: Probe, system: System, procs: list[Proc], seconds: float) -> dict[str, Any]:
@@ -360,7 +400,9 @@ def quiet_phase(probe: Probe, system: System, procs: list[Proc], seconds: float)
     cpu1, m1, w1 = [p.cpu_s() for p in procs], time.monotonic(), time.time_ns()
     settle_probe(probe, w1)
     funnel = probe.at("funnel", w1, system.layouts)
+    rate = tick_rate(first_per_stamp(probe.array("states")), w0, w1, system.period_ns)
     return {**loop_metrics(probe, w0, w1), **counted(system, probe, w0, w1), "load": [load0, load1()],
+            "rate_hz": rate,
             "funnel_violations": None if funnel is None else funnel.get("violation_count"),
             "cpu": {p.name: (c1 - c0) / (m1 - m0) * 100 for p, c0, c1 in zip(procs, cpu0, cpu1, strict=True)},
             "scheduling": {p.name: p.scheduling() for p in procs}}
@@ -403,16 +445,41 @@ def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
             "lost": loop_metrics(probe, w0, w1)["lost"]}
 
 
+def watchdog_phase(probe: Probe, system: System, procs: list[Proc]) -> dict[str, Any]:
+    """Kill the controller; how long until the sim publishes zero effort (nodes only)."""
+    if system.tree is None:
+        return {"reaction_ms": None, "timeout_ms": None}
+    timeout_s = system.scenario.sim.command_timeout
+    controller = next(p for p in procs if p.name == "controller")
+    killed = time.time_ns()
+    controller.proc.kill()
+    controller.proc.wait(timeout=10)
+    sleep_alive(timeout_s + 0.5, [p for p in procs if p is not controller])
+    target = killed + round((timeout_s + 0.4) * 1e9)  # commands have stopped: states only
+    wait_until(lambda: probe.newest("states")[0] >= target, 30, "the states after the kill")
+    with probe.lock:
+        rows = np.array(probe.rows["states"], dtype=np.int64).reshape(-1, 3)
+        raw = list(probe.raw["states"])
+    after = rows[:, 0] > killed - 1_000_000_000  # decode only the last second before on
+    zero = np.zeros(len(rows), dtype=bool)
+    zero[after] = [not any(deserialize_message(r, JointState).effort)
+                   for r, a in zip(raw, after, strict=True) if a]
+    return {"reaction_ms": watchdog_reaction_ms(rows, zero, probe.array("commands")),
+            "timeout_ms": timeout_s * 1e3}
+
+
 def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
     probe, procs = Probe(domain), []
     try:
         procs = system.start("realtime", probe)
         wait_until(lambda: min(len(probe.rows[k]) for k in ("states", "commands", "status")) > 0
                    and len(probe.rows["commands"]) > 100, 60, f"{system.label}: states, commands, a status")
+        first = first_command_delay_ms(probe.array("states"), probe.array("commands"))
         sleep_alive(args.settle, procs)
         quiet = quiet_phase(probe, system, procs, args.duration)
         joins = clients_phase(probe, system, procs, args.clients, args.client_period)
-        return {"quiet": quiet, "joins": joins}
+        watchdog = watchdog_phase(probe, system, procs)
+        return {"quiet": {**quiet, "first_command_ms": first}, "joins": joins, "watchdog": watchdog}
     finally:
         stop_all(procs)
         probe.close()
@@ -449,8 +516,11 @@ def f(value: float | None, fmt: str = ".3f") -> str:
 def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | None]]:
     """(metric, value, target, verdict or None) of one system."""
     q, j, ls = r["realtime"]["quiet"], r["realtime"]["joins"], r["lockstep"]
+    wd = r["realtime"]["watchdog"]
     cpu_pub, cpu_ans = (q["cpu"][name] for name in system.roles)
     two, stall = 2 * system.period_ns * 1e-6, max(j["gap_max"], j["wait_max"])
+    nominal = 1e9 / system.period_ns
+    wd_bound = None if wd["timeout_ms"] is None else wd["timeout_ms"] + two
 
     def misses(d: dict[str, Any]) -> str:
         return f"{d['misses']:.0f}/{d['steps']:.0f} ({d['misses'] / d['steps']:.2%})" if d["steps"] else "n/a"
@@ -461,9 +531,13 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
     return [
         ("processes", " + ".join(system.roles), "", None),
         ("scheduling (threads)", " | ".join(q["scheduling"][name] for name in system.roles), "", None),
+        ("first state -> first command [ms]", f(q["first_command_ms"], ".1f"), "< 1000",
+         check(q["first_command_ms"], lambda v: v < 1000)),
         ("CPU, state publisher [% core]", f(cpu_pub, ".1f"), "<= 30", cpu_pub <= 30),
         ("CPU, answerer [% core]", f(cpu_ans, ".1f"), "<= 30", cpu_ans <= 30),
         ("commands / states", f"{q['commands']}/{q['states']}", "", None),
+        ("state rate [Hz]", f(q["rate_hz"], ".1f"), f"{nominal:g} +- 5 %",
+         check(q["rate_hz"], lambda v: abs(v - nominal) <= 0.05 * nominal)),
         ("round trip p50 [ms]", f(q["rtt_p50"]), "", None),
         ("round trip p99 [ms]", f(q["rtt_p99"]), "", None),
         ("round trip max [ms]", f(q["rtt_max"]), "", None),
@@ -478,11 +552,15 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
         ("joins: longest answer wait [ms]", f(j["wait_max"]), "", None),
         ("joins: longest stall [ms]", f(stall), f"<= {two:g}", check(stall, lambda v: v <= two)),
         ("joins: deadline misses", misses(j), "", None),
+        ("joins: sim's longest skip [periods]", f(j["max_skip"], ".0f"), "", None),
         ("max consecutive misses (status)", f(j["max_consecutive_misses"], ".0f"), "<= 1",
          check(j["max_consecutive_misses"], lambda v: v <= 1)),
         ("joins: clients answered", f"{j['answered']}/{len(j['clients'])}", "", None),
         ("joins: slowest first message [s]", f(j["slowest_first_message_s"], ".2f"), "", None),
         ("load avg before/after joins", "{} / {}".format(*j["load"]), "", None),
+        ("watchdog: last command -> zero effort [ms]", f(wd["reaction_ms"], ".1f"),
+         "" if wd_bound is None else f"<= {wd_bound:g}",
+         None if wd_bound is None else check(wd["reaction_ms"], lambda v: v <= wd_bound)),
         ("lockstep real-time factor", f(ls["rtf"], ".2f") + "x", ">= 2x", check(ls["rtf"], lambda v: v >= 2)),
         ("lockstep steps answered once", f"{ls['answered_once']}/{ls['steps']}", "all",
          ls["complete"] and ls["answered_once"] == ls["steps"]),

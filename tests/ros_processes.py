@@ -1,8 +1,12 @@
-"""Reusable process and DDS fixtures for tests that run the real nodes.
+"""The process and DDS fixtures of every test that talks to ROS: one allocator, one starter.
 
 * :func:`next_domain_id` hands out a ROS_DOMAIN_ID from this module's range (10-59), one
-  per test, so parallel tests never see each other's traffic; discovery is kept on the
-  host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+  per call, and claims it for this process with a lock file, so that test runs going on
+  at the same time on the machine (other checkouts, other users) take different domains
+  too; discovery is kept on the host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+  In-process tests pass it to ``rclpy.init(domain_id=...)``.
+* :func:`process_env` is the environment of a process on a domain (host-only discovery,
+  unbuffered output); every process a test starts gets it.
 * :class:`NodeProcess` starts a console script of ``.venv/bin`` with
   ``--ros-args --params-file ... -p name:=value``, captures its output in a file (searchable
   with :meth:`NodeProcess.wait_for_output`), and stops it: SIGINT, then SIGKILL after a
@@ -12,16 +16,20 @@
   parameter services and other services exactly as the ros2 CLI would. Every wait has a
   deadline.
 * The :func:`ros_env` fixture yields a :class:`RosEnv` (domain id, a probe, a process
-  starter) and stops everything in teardown.
+  starter, a short-lived Python client runner) and stops everything in teardown.
 """
 
 from __future__ import annotations
 
+import collections
+import fcntl
 import itertools
 import os
 import re
 import signal
 import subprocess
+import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -43,6 +51,9 @@ REPO = Path(__file__).resolve().parent.parent
 VENV_BIN = REPO / ".venv" / "bin"
 CONFIG = REPO / "config"
 DOMAIN_RANGE = range(10, 60)
+DOMAIN_LOCKS = Path(tempfile.gettempdir()) / "ppc_ros_domain_ids"
+"""One lock file per domain id; a process holding its flock has claimed the id."""
+DOMAINS_HELD = 4  # claims a process keeps (the newest); a test uses one or two at a time
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
@@ -55,11 +66,66 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 """Goal publisher QoS: transient-local, which also matches the controller's volatile goal subscription."""
 
 _counter = itertools.count((os.getpid() * 7) % len(DOMAIN_RANGE))
+_held: collections.deque[tuple[int, int]] = collections.deque()  # (domain id, lock fd)
 
 
 def next_domain_id() -> int:
-    """A domain id from 10-59, different for each call in this process (cycles after 50)."""
-    return DOMAIN_RANGE[next(_counter) % len(DOMAIN_RANGE)]
+    """A ROS_DOMAIN_ID from :data:`DOMAIN_RANGE` that no other process has claimed.
+
+    Successive calls go round the range from a start that depends on the process id, and
+    take the first id whose lock file (in :data:`DOMAIN_LOCKS`) this process can lock. The
+    newest :data:`DOMAINS_HELD` claims are kept (older ones are released), all of them when
+    the process exits; the node processes a test starts do not inherit the locks.
+
+    Returns:
+        The domain id. When every id of the range is claimed elsewhere, the next one in
+        turn, shared (what happened before claims existed).
+    """
+    DOMAIN_LOCKS.mkdir(exist_ok=True)
+    first = None
+    for _ in range(len(DOMAIN_RANGE)):
+        domain = DOMAIN_RANGE[next(_counter) % len(DOMAIN_RANGE)]
+        first = domain if first is None else first
+        if any(held == domain for held, _ in _held):
+            _release(domain)  # ours from a previous turn round the range: take it again
+        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        _held.append((domain, fd))
+        while len(_held) > DOMAINS_HELD:
+            os.close(_held.popleft()[1])
+        return domain
+    assert first is not None
+    return first
+
+
+def _release(domain: int) -> None:
+    """Give up this process's claim on ``domain`` (closing the file drops the lock)."""
+    for entry in [e for e in _held if e[0] == domain]:
+        _held.remove(entry)
+        os.close(entry[1])
+
+
+def process_env(domain_id: int, env: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a process a test starts on ``domain_id``.
+
+    Args:
+        domain_id: Its ROS_DOMAIN_ID.
+        env: Variables to set on top (they win over the defaults below).
+
+    Returns:
+        This process's environment with ROS_DOMAIN_ID, host-only discovery
+        (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and unbuffered Python and rcutils
+        output, so that what a node prints is in its log as soon as it prints it.
+    """
+    full = dict(os.environ)
+    full.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                 "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"})
+    full.update(env or {})
+    return full
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str,
@@ -78,6 +144,17 @@ class NodeProcess:
     def __init__(self, executable: str | Path, *, domain_id: int, log_path: Path,
                  params_file: str | Path | None = None, params: dict[str, Any] | None = None,
                  extra_args: list[str] | None = None, env: dict[str, str] | None = None):
+        """Start ``executable --ros-args [--params-file F] [-p name:=value ...] [extra_args]``.
+
+        Args:
+            executable: A console script name of ``.venv/bin``, or a path to any executable.
+            domain_id: The ROS_DOMAIN_ID of the process (see :func:`process_env`).
+            log_path: The file that receives its stdout and stderr.
+            params_file: A ``--params-file`` YAML.
+            params: ``-p name:=value`` overrides; bools, lists written as ROS parses them.
+            extra_args: Arguments after those.
+            env: Extra environment variables (see :func:`process_env`).
+        """
         exe = Path(executable)
         if not exe.is_absolute():
             exe = VENV_BIN / exe
@@ -90,20 +167,17 @@ class NodeProcess:
         cmd += extra_args or []
         self.cmd = cmd
         self.log_path = log_path
-        full_env = dict(os.environ)
-        full_env.update({"ROS_DOMAIN_ID": str(domain_id),
-                         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                         "PYTHONUNBUFFERED": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"})
-        full_env.update(env or {})
-        self._log = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=full_env,
-                                     cwd=str(REPO))
+        self._log = open(log_path, "wb")  # closed in stop(): the process writes to it until then
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=process_env(domain_id, env), cwd=str(REPO))
 
     @property
     def pid(self) -> int:
+        """The process id."""
         return self.proc.pid
 
     def alive(self) -> bool:
+        """Whether the process is still running."""
         return self.proc.poll() is None
 
     def output(self) -> str:
@@ -177,23 +251,28 @@ class Recorder:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def callback(self, msg: Any) -> None:
+        """Store ``msg`` with its receive time (the subscription's callback)."""
         now = time.monotonic()
         with self.lock:
             self.messages.append(msg)
             self.wall.append(now)
 
     def __len__(self) -> int:
+        """The number of messages received so far."""
         return len(self.messages)
 
     def snapshot(self) -> list[Any]:
+        """A copy of the messages received so far, oldest first."""
         with self.lock:
             return list(self.messages)
 
     def last(self) -> Any | None:
+        """The newest message, None before any."""
         with self.lock:
             return self.messages[-1] if self.messages else None
 
     def clear(self) -> None:
+        """Forget every message received so far."""
         with self.lock:
             self.messages.clear()
             self.wall.clear()
@@ -218,6 +297,7 @@ class Recorder:
         return found[0]
 
     def wait_count(self, count: int, timeout: float) -> None:
+        """Wait until ``count`` messages have arrived; fail after ``timeout`` [s]."""
         wait_until(lambda: len(self) >= count, timeout, f"{count} messages on {self.topic}")
 
 
@@ -225,6 +305,7 @@ class Probe:
     """A test node in an isolated context on ``domain_id``, spun in a background thread."""
 
     def __init__(self, domain_id: int, name: str = "ppc_test_probe"):
+        """Create the context, the node ``name`` and the executor thread on ``domain_id``."""
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node(name, context=self.context)
@@ -244,18 +325,22 @@ class Probe:
                 raise
 
     def subscribe(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE) -> Recorder:
+        """Subscribe to ``topic``; the returned :class:`Recorder` collects its messages."""
         rec = Recorder(topic)
         self.node.create_subscription(msg_type, topic, rec.callback, qos)
         return rec
 
     def publisher(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE) -> Any:
+        """A publisher of ``msg_type`` on ``topic`` from the probe's node."""
         return self.node.create_publisher(msg_type, topic, qos)
 
     def wait_for_subscribers(self, publisher: Any, count: int = 1, timeout: float = 20.0) -> None:
+        """Wait until ``publisher`` has matched ``count`` subscriptions; fail after ``timeout`` [s]."""
         wait_until(lambda: publisher.get_subscription_count() >= count, timeout,
                    f"{count} subscriber(s) on {publisher.topic_name}")
 
     def wait_for_publishers(self, topic: str, count: int = 1, timeout: float = 20.0) -> None:
+        """Wait until ``topic`` has ``count`` publishers in the graph; fail after ``timeout`` [s]."""
         wait_until(lambda: self.node.count_publishers(topic) >= count, timeout,
                    f"{count} publisher(s) on {topic}")
 
@@ -283,6 +368,7 @@ class Probe:
 
     def set_parameters_atomically(self, node: str, values: dict[str, Any],
                                   timeout: float = 20.0) -> SetParametersResult:
+        """``ros2 param set`` of all ``values`` at once: one result, all taken or none."""
         req = SetParametersAtomically.Request()
         req.parameters = [parameter_msg(k, v) for k, v in values.items()]
         return self.call(SetParametersAtomically, f"/{node}/set_parameters_atomically", req,
@@ -296,6 +382,7 @@ class Probe:
         return {n: parameter_value(v) for n, v in zip(names, resp.values, strict=True)}
 
     def close(self) -> None:
+        """Stop the executor thread, destroy the node and shut the context down."""
         self._running = False
         self._thread.join(timeout=5)
         try:
@@ -337,6 +424,11 @@ class RosEnv:
     def start(self, executable: str, *, params_file: str | Path | None = None,
               params: dict[str, Any] | None = None, name: str | None = None,
               extra_args: list[str] | None = None, env: dict[str, str] | None = None) -> NodeProcess:
+        """Start a :class:`NodeProcess` on this domain, logged to ``<name>-<n>.log``.
+
+        ``name`` (default: the executable's) labels the log file; the other arguments are
+        those of :class:`NodeProcess`. :meth:`stop_all` stops it.
+        """
         label = name or Path(executable).name
         log = self.log_dir / f"{label}-{len(self.processes)}.log"
         proc = NodeProcess(executable, domain_id=self.domain_id, log_path=log,
@@ -344,7 +436,28 @@ class RosEnv:
         self.processes.append(proc)
         return proc
 
+    def process_env(self, env: dict[str, str] | None = None) -> dict[str, str]:
+        """The environment of a process on this domain (:func:`process_env`)."""
+        return process_env(self.domain_id, env)
+
+    def run_python(self, code: str, timeout: float) -> subprocess.CompletedProcess[str]:
+        """Run ``python -c code`` on this domain to its end, output captured.
+
+        For short-lived clients (what ``ros2 topic echo --once`` does, say).
+
+        Raises:
+            AssertionError: It did not end within ``timeout`` [s] (it is killed first).
+        """
+        try:
+            return subprocess.run([sys.executable, "-c", code], env=self.process_env(),
+                                  capture_output=True, text=True, timeout=timeout, cwd=str(REPO))
+        except subprocess.TimeoutExpired as exc:
+            stderr = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else ""
+            raise AssertionError(f"a python -c client did not end within {timeout} s; its "
+                                 f"stderr:\n{stderr[-2000:]}") from None
+
     def stop_all(self) -> None:
+        """Stop every process started through :meth:`start`, newest first."""
         for proc in reversed(self.processes):
             proc.stop()
 

@@ -7,15 +7,17 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from ros_processes import CONFIG, REPO, VENV_BIN, NodeProcess, Probe, next_domain_id
+import ros_processes
+from ros_processes import CONFIG, REPO, VENV_BIN, RosEnv
 from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
+ros_env = ros_processes.ros_env
 PACKAGES = ("ppc_controller_pkg", "ppc_sim_pkg")
 EXECUTABLES = {"ppc_sim_pkg": "sim_node", "ppc_controller_pkg": "controller_node"}
 
 
-def test_colcon_build_install_tree_and_run(tmp_path: Path) -> None:
+def test_colcon_build_install_tree_and_run(tmp_path: Path, ros_env: RosEnv) -> None:
     build, install = tmp_path / "build", tmp_path / "install"
     env = dict(os.environ)
     env["PATH"] = f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}"
@@ -34,19 +36,11 @@ def test_colcon_build_install_tree_and_run(tmp_path: Path) -> None:
     site += sorted((install / "ppc_controller_pkg" / "lib").glob("python3*/site-packages"))
     assert site, "no site-packages in the install tree"
     run_env = {"PYTHONPATH": os.pathsep.join(str(p) for p in site)}
-    domain = next_domain_id()
-    probe = Probe(domain)
-    states = probe.subscribe(JointState, "/joint_states")
+    states = ros_env.probe.subscribe(JointState, "/joint_states")
     script = install / "ppc_sim_pkg" / "lib" / "ppc_sim_pkg" / "sim_node"
-    node = NodeProcess(script, domain_id=domain,
-                       log_path=tmp_path / "installed_sim.log",
-                       params_file=CONFIG / "paper_t1_1khz.yaml", params={"mode": "lockstep"},
-                       env=run_env)
-    try:
-        states.wait_count(1, timeout=60)
-        assert list(states.last().name) == ["joint_1", "joint_2", "joint_3"]
-        out = node.output()
-        assert "ppc_sim: lockstep" in out
-    finally:
-        node.stop()
-        probe.close()
+    node = ros_env.start(str(script), name="installed_sim",
+                         params_file=CONFIG / "paper_t1_1khz.yaml", params={"mode": "lockstep"},
+                         env=run_env)
+    states.wait_count(1, timeout=60)
+    assert list(states.last().name) == ["joint_1", "joint_2", "joint_3"]
+    assert "ppc_sim: lockstep" in node.output()

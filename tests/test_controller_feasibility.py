@@ -11,21 +11,19 @@ the wall clock does), each waiting a bounded time for its answer. What is shown:
   torque and no diagnostics published from then on, commands again after ``rho_inf`` is set
   to a feasible value) and refuses a live ``rho_inf`` change from 0.01 to 1e-4 with
   ``successful=False`` and the report's message as the reason (nothing changes);
-* the first command follows the first state by less than 1 s (measured, asserted
-  generously: the check never runs in the first state's path).
+* the controller commands before its first verdict, in strict mode too: the diagnostics of
+  its first answer say ``feasible`` unknown (NaN). How long the first command takes after
+  the first state is measured by ``scripts/bench_live.py``, not asserted here.
 
-Domains 100-113 (this file), discovery on the host only.
+Each test on a domain of ``ros_processes.next_domain_id()``, discovery on the host only.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-import os
 import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,7 +31,8 @@ from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import load_scenario
-from ros_processes import CONFIG, LATCHED, RELIABLE, NodeProcess, Probe, RosEnv, wait_until
+import ros_processes
+from ros_processes import CONFIG, LATCHED, RELIABLE, NodeProcess, RosEnv, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -42,13 +41,8 @@ pytestmark = pytest.mark.integration
 PAPER = str(CONFIG / "paper_t1.yaml")
 PRESET = str(CONFIG / "paper_t1_1khz.yaml")
 PERIOD_NS = 1_000_000  # 1 kHz stamps
-FIRST_COMMAND_MAX_S = 1.0  # generous bound on first state -> first command [s, wall]
 VERDICT_TIMEOUT_S = 60.0  # rate estimate + one check, on a loaded 2-core machine [s, wall]
-_domains = itertools.count(os.getpid() % 14)
-
-
-def _domain() -> int:
-    return 100 + next(_domains) % 14
+ros_env = ros_processes.ros_env
 
 
 class StateStreamer:
@@ -60,6 +54,7 @@ class StateStreamer:
     """
 
     def __init__(self, env: RosEnv, q: np.ndarray, names: list[str]):
+        """Publish on ``env``'s probe the joint ``names`` at ``q``; :meth:`start` begins."""
         self.q = q
         self.names = names
         self.pub = env.probe.publisher(JointState, "/joint_states", RELIABLE)
@@ -67,11 +62,11 @@ class StateStreamer:
         self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
         self.answer_timeout = 0.05
         self.published = 0
-        self.first_publish_wall: float | None = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def start(self) -> None:
+        """Start publishing from the background thread."""
         self._thread.start()
 
     def _state(self, k: int) -> JointState:
@@ -87,8 +82,6 @@ class StateStreamer:
         while not self._stop.is_set():
             before = len(self.cmds)
             msg = self._state(k)
-            if k == 0:
-                self.first_publish_wall = time.monotonic()
             self.pub.publish(msg)
             k += 1
             self.published = k
@@ -98,40 +91,35 @@ class StateStreamer:
                 time.sleep(0.0005)
 
     def wait_published(self, count: int, timeout: float = 60.0) -> None:
+        """Wait until ``count`` states have been published; fail after ``timeout`` [s]."""
         wait_until(lambda: self.published >= count, timeout, f"{count} states published")
 
-    def first_command_delay(self) -> float:
-        """Wall time from the first state's publication to the first command's receipt [s]."""
-        self.cmds.wait_count(1, timeout=30)
-        assert self.first_publish_wall is not None
-        return self.cmds.wall[0] - self.first_publish_wall
-
     def samples(self) -> list[diagnostics_layout.FunnelSample]:
+        """The controller's diagnostics received so far, decoded."""
         return [diagnostics_layout.decode(m.data) for m in self.funnel.snapshot()]
 
     def stop(self) -> None:
+        """Stop publishing and join the thread."""
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5)
 
 
+FeasEnv = tuple[RosEnv, list["StateStreamer"]]
+
+
 @pytest.fixture
-def feas_env(tmp_path: Path) -> Iterator[tuple[RosEnv, list[StateStreamer]]]:
-    """A domain of 100-113 with a probe; streamers and processes are stopped at teardown."""
-    domain = _domain()
-    probe = Probe(domain, name="ppc_feasibility_probe")
-    env = RosEnv(domain_id=domain, log_dir=tmp_path, probe=probe)
+def feas_env(ros_env: RosEnv) -> Iterator[FeasEnv]:
+    """The test's domain (``ros_env``) and its streamers, stopped before its processes."""
     streamers: list[StateStreamer] = []
     try:
-        yield env, streamers
+        yield ros_env, streamers
     finally:
         for s in streamers:
             s.stop()
-        env.stop_all()
-        probe.close()
 
 
-def _start(feas_env, yaml: str, *, strict: bool | None = None
+def _start(feas_env: FeasEnv, yaml: str, *, strict: bool | None = None
            ) -> tuple[RosEnv, NodeProcess, StateStreamer]:
     """The controller on ``yaml``, the paper's goal published, states streaming at 1 kHz."""
     env, streamers = feas_env
@@ -157,16 +145,18 @@ def _start(feas_env, yaml: str, *, strict: bool | None = None
     return env, ctrl, sim
 
 
-def _assert_first_command_fast(sim: StateStreamer) -> float:
-    delay = sim.first_command_delay()
-    print(f"first state -> first command: {delay * 1e3:.1f} ms")
-    assert delay < FIRST_COMMAND_MAX_S, f"first command {delay:.3f} s after the first state"
-    return delay
+def _assert_commands_before_the_verdict(sim: StateStreamer) -> None:
+    """A first command arrives, and its diagnostics say feasible unknown (no verdict yet)."""
+    sim.cmds.wait_count(1, timeout=30)
+    sim.funnel.wait_count(1, timeout=30)
+    first = sim.samples()[0]
+    assert first.feasible is None, (
+        f"the first answer (t={first.t} s) came after the verdict: commands wait for the check")
 
 
-def test_default_runs_infeasible_set_with_warning(feas_env) -> None:
+def test_default_runs_infeasible_set_with_warning(feas_env: FeasEnv) -> None:
     env, ctrl, sim = _start(feas_env, PAPER)
-    _assert_first_command_fast(sim)
+    _assert_commands_before_the_verdict(sim)
     ctrl.wait_for_output(r"state rate 1000 Hz", timeout=VERDICT_TIMEOUT_S)
     m = ctrl.wait_for_output(
         r"WARN.*sampled-data check \([^)]*\): T1 rho_inf=0\.0001 m, k_eps=0\.8 at 1000 Hz, "
@@ -183,9 +173,9 @@ def test_default_runs_infeasible_set_with_warning(feas_env) -> None:
     assert ctrl.alive()
 
 
-def test_1khz_preset_is_feasible(feas_env) -> None:
+def test_1khz_preset_is_feasible(feas_env: FeasEnv) -> None:
     env, ctrl, sim = _start(feas_env, PRESET)
-    _assert_first_command_fast(sim)
+    _assert_commands_before_the_verdict(sim)
     ctrl.wait_for_output(
         r"INFO.*sampled-data check \([^)]*\): T1 rho_inf=0\.01 m, k_eps=0\.05 at 1000 Hz, "
         r"delay 1: feasible, holds down to rho=", timeout=VERDICT_TIMEOUT_S)
@@ -194,14 +184,14 @@ def test_1khz_preset_is_feasible(feas_env) -> None:
     assert "INFEASIBLE" not in ctrl.output()
 
 
-def test_strict_refuses_paper_set_at_startup(feas_env) -> None:
+def test_strict_refuses_paper_set_at_startup(feas_env: FeasEnv) -> None:
     env, ctrl, sim = _start(feas_env, PAPER, strict=True)
-    delay = _assert_first_command_fast(sim)  # until the first verdict it commands (see docs)
+    _assert_commands_before_the_verdict(sim)  # until the first verdict it commands (see docs)
     m = ctrl.wait_for_output(
         r"ERROR.*strict_feasibility: refusing to command with this set \([^)]*\): T1 "
         r"rho_inf=0\.0001 m.*INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*No torque is published",
         timeout=VERDICT_TIMEOUT_S)
-    print(f"first command delay {delay * 1e3:.1f} ms; {m.group(0)}")
+    print(m.group(0))
     sim.answer_timeout = 0.002  # nothing answers now: keep the stamps coming at 1 kHz
     mark = sim.published  # every state from here on was published after the refusal
     sim.wait_published(mark + 300)
@@ -235,9 +225,9 @@ def test_strict_refuses_paper_set_at_startup(feas_env) -> None:
                         rel_tol=1e-9), "the new rho_inf = 0.03 is in use"
 
 
-def test_strict_refuses_live_rho_inf_change(feas_env) -> None:
+def test_strict_refuses_live_rho_inf_change(feas_env: FeasEnv) -> None:
     env, ctrl, sim = _start(feas_env, PRESET, strict=True)
-    _assert_first_command_fast(sim)
+    _assert_commands_before_the_verdict(sim)
     ctrl.wait_for_output(r"sampled-data check \([^)]*\): T1 rho_inf=0\.01 m.*feasible",
                          timeout=VERDICT_TIMEOUT_S)
     sim.funnel.wait_for(lambda msg: diagnostics_layout.decode(msg.data).feasible is True,

@@ -6,13 +6,12 @@ What is shown: the declared parameters equal the YAML with their static types (d
 double arrays); every descriptor has a description, doubles carry their range; a torque
 answer equals the core law's torque for the same state to 1e-12 N m; ``torque_limit`` and
 ``torque_rate_limit`` act (torque clipped, the diagnostics flags set) and the answer still
-equals the core law with the same limits. Domains 114-119, discovery on the host only.
+equals the core law with the same limits. Each test on a domain of
+``ros_processes.next_domain_id()``, discovery on the host only.
 """
 
 from __future__ import annotations
 
-import itertools
-import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -37,16 +36,14 @@ from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_processes import CONFIG, LATCHED, RELIABLE
+from ros_processes import CONFIG, LATCHED, RELIABLE, next_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.node
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 YAML = str(CONFIG / "paper_t2_1khz.yaml")
 TAU_TOL = 1e-12  # [N m]
-_domains = itertools.count(os.getpid() % 6)
 _TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
           "string": Parameter.Type.STRING, "string_array": Parameter.Type.STRING_ARRAY,
           "integer": Parameter.Type.INTEGER,
@@ -92,7 +89,7 @@ class InProcess:
 @pytest.fixture
 def inproc() -> Iterator[InProcess]:
     context = Context()
-    rclpy.init(context=context, domain_id=114 + next(_domains) % 6,
+    rclpy.init(context=context, domain_id=next_domain_id(),
                args=["--ros-args", "--params-file", YAML])
     node = driver = executor = None
     try:

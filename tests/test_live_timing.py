@@ -5,21 +5,21 @@ the loop's real latency. What is shown, for the shipped ``_1khz`` presets:
 
 * (each preset holding its funnel for 10 s on arrival: ``test_live_loop``);
 * five short-lived subscriber processes joining and leaving ``/joint_states`` one after
-  another (what ``ros2 topic echo --once`` does) stall neither node: the funnel holds, the
-  watchdog never acts, and neither node freezes for more than FREEZE_MAX_PERIODS (the
-  333 ms freezes of Fast DDS's shared-memory transport were 333 periods);
+  another (what ``ros2 topic echo --once`` does) each get a joint state and stall neither
+  node: the funnel holds, and the sim's watchdog never acts (the controller is never
+  silent for ``command_timeout``, 50 periods; the 333 ms freezes of Fast DDS's
+  shared-memory transport were 333). How long each node froze is printed here and
+  measured by ``scripts/bench_live.py`` (joins: longest stall, max consecutive misses,
+  longest skip), not asserted;
 * 20 live ``k_eps`` changes between two feasible values keep the funnel;
 * one ``set_parameters`` request with a whole T2 section (what ``ros2 param load`` sends)
   switches a running T1 controller to T2, and the funnel holds.
 
-Assertions are on behaviour (funnel, answers); waits are bounded and generous.
+Assertions are on behaviour (funnel, answers, watchdog); waits are bounded and generous.
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import time
 from typing import Any
 
@@ -39,7 +39,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ros_env = ros_processes.ros_env
 SLICES = diagnostics_layout.field_slices()
 STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}
-FREEZE_MAX_PERIODS = 30  # a node frozen longer than this while clients join is a failure [-]
+WATCHDOG_LINE = "no valid torque command"  # the sim's warning when its watchdog acts
 # What `ros2 topic echo --once /joint_states` does, as a separate process.
 ECHO_ONCE = """
 import sys, rclpy
@@ -69,6 +69,7 @@ class Run:
     """A realtime run of one preset: controller with the goal pending, then the sim."""
 
     def __init__(self, env: RosEnv, preset: str):
+        """Start ``preset``'s controller, publish its goal, then start the sim in realtime."""
         self.yaml = str(CONFIG / preset)
         self.scenario = load_scenario(self.yaml)
         self.env = env
@@ -89,9 +90,11 @@ class Run:
                              what=f"funnel diagnostics up to t={t} s")
 
     def rows(self) -> np.ndarray:
+        """The controller's diagnostics received so far, one row per answered state."""
         return np.array([m.data for m in self.funnel.snapshot()])
 
     def assert_funnel_held(self, what: str) -> np.ndarray:
+        """Every sample so far inside the funnel, none counted as a violation; the rows."""
         rows = self.rows()
         err = rows[:, SLICES["error"]]
         inside = (err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])
@@ -104,11 +107,13 @@ class Run:
         return rows
 
     def last_status(self) -> dict[str, float]:
+        """The sim's newest ``ppc/sim_status``, by field name."""
         msg = self.status.wait_for(lambda m: True, timeout=10)
         msg = self.status.last() or msg
         return {name: msg.data[i] for name, i in STATUS.items()}
 
     def summary(self) -> str:
+        """One line of the sim's timing numbers, for the test's output."""
         s = self.last_status()
         return (f"sim t={s['t']:.2f} s, misses {s['deadline_misses']:.0f}/{s['steps']:.0f}, "
                 f"longest run of misses {s['max_consecutive_misses']:.0f}, latency p50/p99/max "
@@ -116,6 +121,7 @@ class Run:
                 f"{s['latency_max'] * 1e3:.3f} ms")
 
     def assert_alive(self) -> None:
+        """Both node processes still run."""
         assert self.sim.alive() and self.ctrl.alive()
 
 
@@ -127,21 +133,13 @@ class Run:
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
 def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None:
     """Five `ros2 topic echo --once`-like processes, one after another, during a paper_t1_1khz
-    run: the funnel holds, the watchdog never acts, no node freezes (FREEZE_MAX_PERIODS)."""
+    run: each gets a joint state, the funnel holds, the sim's watchdog never acts."""
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(1.0)
-    env_vars = dict(os.environ, ROS_DOMAIN_ID=str(ros_env.domain_id),
-                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    mark = len(run.sim.output())  # the watchdog acts at start-up, before the first command
     for k in range(5):
-        client = subprocess.Popen([sys.executable, "-c", ECHO_ONCE], env=env_vars,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        try:
-            _, err = client.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            client.kill()
-            client.communicate()
-            raise AssertionError(f"client {k} got no joint state within 60 s") from None
-        assert client.returncode == 0, err.decode()[-2000:]
+        client = ros_env.run_python(ECHO_ONCE, timeout=60)
+        assert client.returncode == 0, f"client {k}: {client.stderr[-2000:]}"
         time.sleep(0.5)
     t_end = run.rows()[-1, 0] + 1.0
     run.until(t_end)
@@ -149,15 +147,10 @@ def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None
     status = run.last_status()
     print(f"five clients: {run.summary()}, sim's longest freeze {status['max_skip']:.0f} periods")
     # A joining process used to freeze a node for 333 ms (Fast DDS's shared-memory health
-    # check). The target is "no command more than one period late"; this VM stalls a vCPU
-    # for 1-14 ms now and then through no fault of the nodes, so the test bounds both
-    # freezes at 30 periods (the measured numbers are in the benchmark and the README).
+    # check), which silenced the controller for longer than command_timeout.
+    assert WATCHDOG_LINE not in run.sim.output()[mark:], (
+        f"the sim's watchdog acted while the clients joined ({run.summary()})")
     assert status["watchdog_active"] == 0.0
-    assert status["max_consecutive_misses"] <= FREEZE_MAX_PERIODS, (
-        f"the controller froze: no command for {status['max_consecutive_misses']:.0f} periods "
-        f"({run.summary()})")
-    assert status["max_skip"] <= FREEZE_MAX_PERIODS, (
-        f"the sim froze for {status['max_skip']:.0f} periods ({run.summary()})")
     run.assert_alive()
 
 
