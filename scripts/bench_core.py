@@ -161,7 +161,7 @@ def bench_runs(scenario: Scenario, model: RobotModel, continuous_params: Path | 
 
 
 def profile_sampled(scenario: Scenario, model: RobotModel, top: int) -> str:
-    """cProfile of a 2 s sampled run plus its bag, sorted by tottime."""
+    """The ``top`` functions of a 2 s sampled run plus its bag by own time (cProfile tottime)."""
     short = scenario.with_overrides(duration=2.0)
     prof = cProfile.Profile()
     with tempfile.TemporaryDirectory() as tmp:
@@ -175,6 +175,7 @@ def profile_sampled(scenario: Scenario, model: RobotModel, top: int) -> str:
 
 
 def main() -> None:
+    """Print the per-call table, the feasibility check, the runs and the profile."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--params", type=Path, default=ROOT / "config" / "paper_t1_1khz.yaml")
     p.add_argument("--calls", type=int, default=20000, help="timed calls per micro-benchmark")

@@ -74,6 +74,11 @@ class Drive(Node):
     """The sim's timing without the plant: states on deadlines, answers counted."""
 
     def __init__(self, rate_hz: float, mode: str, priority: int, wait_for: int):
+        """A drive publishing at ``rate_hz`` in ``mode`` ("realtime" or "lockstep").
+
+        ``priority`` is the tick thread's SCHED_FIFO priority (0: default scheduling);
+        the first state waits for ``wait_for`` subscribers.
+        """
         super().__init__("bench_drive")
         self.period_ns = round(1e9 / rate_hz)
         self.lockstep = mode == "lockstep"
@@ -166,6 +171,7 @@ class Drive(Node):
         self._status_pub.publish(msg)
 
     def destroy_node(self) -> None:
+        """Stop the tick thread (2 s at most), then destroy the node."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2.0)
@@ -176,6 +182,7 @@ class Echo(Node):
     """The controller's I/O without the law: one command of 3 values per new stamp."""
 
     def __init__(self) -> None:
+        """Answer each new stamp on joint_states with one command on torque_command."""
         super().__init__("bench_echo")
         self._last_stamp: tuple[int, int] | None = None
         self._dim = [MultiArrayDimension(label="joints", size=3, stride=3)]
@@ -233,6 +240,7 @@ def client(index: int, timeout: float) -> None:
 
 
 def main() -> None:
+    """Run one role: the drive, the echo, or a short-lived client."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("role", choices=("drive", "echo", "client"))

@@ -28,6 +28,7 @@ DEFAULT_PRESETS = ("config/paper_t1_1khz.yaml", "config/paper_t2_1khz.yaml")
 
 
 def one_run(system: System, domain: int, duration: float) -> dict[str, float | None]:
+    """One realtime run of ``duration`` [s]: violations, misses, longest runs, CPU."""
     probe, procs = Probe(domain), []
     try:
         procs = system.start("realtime", probe)
@@ -48,6 +49,7 @@ def one_run(system: System, domain: int, duration: float) -> dict[str, float | N
 
 
 def main() -> int:
+    """Run each preset ``--runs`` times and print one line per run and a tally."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", action="append", help=f"default: {' and '.join(DEFAULT_PRESETS)}")

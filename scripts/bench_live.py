@@ -102,6 +102,7 @@ def literal_constants(path: Path, *names: str) -> list[Any] | None:
 
 
 def funnel_names(fields: tuple[tuple[str, int], ...], m: int = 3) -> tuple[str, ...]:
+    """The flat field names of a funnel layout: a per-axis field ``e`` gives ``e0 .. e{m-1}``."""
     return tuple(n for name, axes in fields for n in ([f"{name}{i}" for i in range(m)] if axes else [name]))
 
 
@@ -125,6 +126,7 @@ def decode(raw: bytes, layouts: dict[str, tuple[str, ...]]) -> dict[str, float] 
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll ``predicate`` every 20 ms; TimeoutError naming ``what`` after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
@@ -133,14 +135,18 @@ def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None
 
 
 class Probe:
-    """A node in its own context whose thread takes the messages raw (no executor): per message
-    the DDS source timestamp [ns], the header stamp [ns] (states) and the writer's sequence
-    number; the serialized status and funnel messages."""
+    """A node in its own context whose thread takes the messages raw, without an executor.
+
+    Per message it keeps the DDS source timestamp [ns], the header stamp [ns] (states) and
+    the writer's sequence number in :attr:`rows`; the serialized states, status and funnel
+    messages in :attr:`raw`.
+    """
 
     TOPICS = {"states": ("/joint_states", JointState), "commands": ("/torque_command", Float64MultiArray),
               "status": ("/ppc/sim_status", Float64MultiArray), "funnel": ("/ppc/funnel", Float64MultiArray)}
 
     def __init__(self, domain: int):
+        """Subscribe to :attr:`TOPICS` on ``domain`` and start taking messages."""
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("bench_probe", context=self.context)
@@ -175,6 +181,7 @@ class Probe:
         return rows[-1][:2] if rows else (-1, -1)
 
     def array(self, key: str) -> np.ndarray:
+        """The rows of ``key`` so far: (source timestamp, stamp, sequence number) [ns, -]."""
         with self.lock:
             return np.array(self.rows[key], dtype=np.int64).reshape(-1, 3)
 
@@ -185,6 +192,7 @@ class Probe:
             return decode(self.raw[key][i], layouts) if i >= 0 else None
 
     def goal(self, position: tuple[float, ...], frame: str = "base_link") -> None:
+        """Publish the goal ``position`` [m] in ``frame`` (transient local, as ros2 topic pub)."""
         pub = self.node.create_publisher(PoseStamped, "/goal_pose", LATCHED)
         wait_until(lambda: pub.get_subscription_count() > 0, 30, "the goal subscription")
         msg = PoseStamped()
@@ -194,6 +202,7 @@ class Probe:
         pub.publish(msg)
 
     def close(self) -> None:
+        """Stop taking messages, destroy the node, shut the context down."""
         self._running = False
         self._thread.join(timeout=5)
         self.node.destroy_node()
@@ -204,19 +213,23 @@ class Proc:
     """A process with its output in a log file; stop() sends SIGINT, then SIGKILL after 10 s."""
 
     def __init__(self, name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path):
+        """Start ``cmd`` in ``cwd`` with ``env``, its output to ``log``; ``name`` is for messages."""
         self.name, self.log = name, log
         with open(log, "wb") as out:
             self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd)
 
     def check(self) -> None:
+        """Raise RuntimeError (naming the log) if the process has exited."""
         if self.proc.poll() is not None:
             raise RuntimeError(f"{self.name} exited ({self.proc.returncode}), see {self.log}")
 
     def wait_for_output(self, pattern: str, timeout: float) -> None:
+        """Wait until the log matches the regex ``pattern``; fail if the process exits."""
         wait_until(lambda: self.check() or bool(re.search(pattern, self.log.read_text(errors="replace"))),
                    timeout, f"{pattern!r} from {self.name} ({self.log})")
 
     def cpu_s(self) -> float:
+        """The CPU time the process has used so far, user plus system [s]."""
         fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
 
@@ -232,6 +245,7 @@ class Proc:
         return "+".join(sorted(got))
 
     def stop(self) -> None:
+        """SIGINT, then SIGKILL if it has not exited after 10 s."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -245,6 +259,17 @@ class System:
     """How to start one system (``tree`` None: the bare echo): its state publisher and answerer."""
 
     def __init__(self, tree: Path | None, params: str, env: dict[str, str], logs: Path):
+        """Describe the system of ``tree`` (None: the bare echo).
+
+        Args:
+            tree: A checkout whose nodes to run (its sources first on PYTHONPATH).
+            params: The preset, relative to the tree unless absolute.
+            env: The processes' environment (domain, discovery range).
+            logs: Where the processes' logs go.
+
+        Raises:
+            RuntimeError: ``python -m`` would not run the tree's own node modules.
+        """
         self.tree, self.env, self.logs = tree, dict(env), logs
         self.yaml = Path(params) if Path(params).is_absolute() else (tree or SCRIPTS.parent) / params
         self.scenario = load_scenario(str(self.yaml))
@@ -293,11 +318,13 @@ class System:
 
 
 def stop_all(procs: list[Proc]) -> None:
+    """Stop ``procs``, the last started first."""
     for proc in reversed(procs):
         proc.stop()
 
 
 def load1() -> float:
+    """The 1-minute load average, rounded to 0.01."""
     return round(os.getloadavg()[0], 2)
 
 
@@ -336,7 +363,10 @@ def loop_metrics(probe: Probe, t0: int, t1: int) -> dict[str, float]:
     after = np.searchsorted(csrc, win, side="right")  # the first command after each state
     end = max(src[-1], csrc[-1]) if csrc.size else src[-1]  # unanswered: waited at least until here
     wait = (np.where(after < csrc.size, csrc[np.minimum(after, csrc.size - 1)], end) - win) * 1e-6
-    q = lambda a, p: float(np.percentile(a, p)) if a.size else float("nan")  # noqa: E731
+
+    def q(a: np.ndarray, p: float) -> float:
+        return float(np.percentile(a, p)) if a.size else float("nan")
+
     return {"rtt_p50": q(rtt, 50), "rtt_p99": q(rtt, 99), "rtt_max": q(rtt, 100),
             "wait_max": q(wait, 100), "period_p99": q(period, 99), "period_max": q(period, 100),
             "states": int(win.size), "commands": int(cwin.size),
@@ -395,6 +425,7 @@ def counted(system: System, probe: Probe, t0: int, t1: int) -> dict[str, float |
 
 
 def quiet_phase(probe: Probe, system: System, procs: list[Proc], seconds: float) -> dict[str, Any]:
+    """Phase 1: ``seconds`` of the running system left alone; its loop metrics, CPU, rate."""
     load0, w0, cpu0, m0 = load1(), time.time_ns(), [p.cpu_s() for p in procs], time.monotonic()
     sleep_alive(seconds, procs)
     cpu1, m1, w1 = [p.cpu_s() for p in procs], time.monotonic(), time.time_ns()
@@ -424,6 +455,7 @@ def run_client(index: int, env: dict[str, str]) -> dict[str, Any]:
 
 def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
                   period: float) -> dict[str, Any]:
+    """Phase 2: ``count`` clients joining, one every ``period`` [s]; the stalls around each."""
     load0, w0, clients = load1(), time.time_ns(), []
     for i in range(count):
         spawn = time.monotonic()
@@ -437,7 +469,10 @@ def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
         c["join"] = loop_metrics(probe, c["start"], middle + WINDOW_TAIL_NS)
         c["leave"] = loop_metrics(probe, middle, c["exit"] + WINDOW_TAIL_NS)
         c["first_message_s"] = None if c["got"] is None else (c["got"] - c["start"]) * 1e-9
-    worst = lambda key: max(c[w][key] for c in clients for w in ("join", "leave"))  # noqa: E731
+
+    def worst(key: str) -> float:
+        return max(c[w][key] for c in clients for w in ("join", "leave"))
+
     return {**counted(system, probe, w0, w1), "load": [load0, load1()], "clients": clients,
             "gap_max": worst("period_max"), "wait_max": worst("wait_max"),
             "answered": sum(c["got"] is not None for c in clients),
@@ -469,6 +504,7 @@ def watchdog_phase(probe: Probe, system: System, procs: list[Proc]) -> dict[str,
 
 
 def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
+    """The realtime run of ``system``: first command, quiet, clients, watchdog phases."""
     probe, procs = Probe(domain), []
     try:
         procs = system.start("realtime", probe)
@@ -486,6 +522,7 @@ def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str,
 
 
 def lockstep(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
+    """Phase 3: a lockstep run of ``system``; its real-time factor and completeness."""
     probe, procs, load0 = Probe(domain), [], load1()
     period, end = system.period_ns, round(args.lockstep_duration * 1e9)
     try:
@@ -510,6 +547,7 @@ def lockstep(system: System, domain: int, args: argparse.Namespace) -> dict[str,
 
 
 def f(value: float | None, fmt: str = ".3f") -> str:
+    """``value`` formatted with ``fmt``; "n/a" for None or NaN."""
     return "n/a" if value is None or value != value else format(value, fmt)
 
 
@@ -552,13 +590,13 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
         ("joins: longest answer wait [ms]", f(j["wait_max"]), "", None),
         ("joins: longest stall [ms]", f(stall), f"<= {two:g}", check(stall, lambda v: v <= two)),
         ("joins: deadline misses", misses(j), "", None),
-        ("joins: sim's longest skip [periods]", f(j["max_skip"], ".0f"), "", None),
+        ("joins: longest skip [periods]", f(j["max_skip"], ".0f"), "", None),
         ("max consecutive misses (status)", f(j["max_consecutive_misses"], ".0f"), "<= 1",
          check(j["max_consecutive_misses"], lambda v: v <= 1)),
         ("joins: clients answered", f"{j['answered']}/{len(j['clients'])}", "", None),
         ("joins: slowest first message [s]", f(j["slowest_first_message_s"], ".2f"), "", None),
         ("load avg before/after joins", "{} / {}".format(*j["load"]), "", None),
-        ("watchdog: last command -> zero effort [ms]", f(wd["reaction_ms"], ".1f"),
+        ("watchdog: command -> 0 torque [ms]", f(wd["reaction_ms"], ".1f"),
          "" if wd_bound is None else f"<= {wd_bound:g}",
          None if wd_bound is None else check(wd["reaction_ms"], lambda v: v <= wd_bound)),
         ("lockstep real-time factor", f(ls["rtf"], ".2f") + "x", ">= 2x", check(ls["rtf"], lambda v: v >= 2)),
@@ -570,17 +608,22 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
 
 
 def print_table(results: list[tuple[System, dict[str, Any]]]) -> None:
+    """One column per system, one row per metric, each marked ok or MISS against its target."""
     table = [rows(r, s) for s, r in results]
     cells = [[v + ("" if ok is None else " ok" if ok else " MISS") for _, v, _, ok in t] for t in table]
     widths = [max(len(s.label), *map(len, col)) for (s, _), col in zip(results, cells, strict=True)]
-    line = lambda name, values, target: print(  # noqa: E731
-        f"{name:34s} " + " ".join(f"{v:>{w}s}" for v, w in zip(values, widths, strict=True)) + f"  {target}")
+
+    def line(name: str, values: list[str], target: str) -> None:
+        row = " ".join(f"{v:>{w}s}" for v, w in zip(values, widths, strict=True))
+        print(f"{name:34s} {row}  {target}")
+
     line("metric", [s.label for s, _ in results], "target")
     for i, (name, _, target, _) in enumerate(table[0]):
         line(name, [col[i] for col in cells], target)
 
 
 def main() -> int:
+    """Measure each ``--tree`` and the bare echo; 1 if a system could not be measured."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tree", action="append", type=Path,

@@ -31,12 +31,13 @@ RATE_HZ = 1000.0
 
 
 def cpu_ticks(pid: int) -> int:
-    """utime + stime of ``pid`` [clock ticks]."""
+    """The CPU time of ``pid``, user plus system (utime + stime) [clock ticks]."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return int(fields[11]) + int(fields[12])  # fields 14 and 15 of proc(5)
 
 
 def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
+    """Part 1: the recorder's CPU and completeness at 4 topics x 1 kHz for ``seconds``."""
     import rclpy
     from builtin_interfaces.msg import Time
     from ppc_controller_pkg.core import diagnostics_layout as layout
@@ -108,6 +109,7 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
 
 
 def bench_analysis(seconds: float, tmp: Path) -> None:
+    """Part 2: reading, analysing and plotting a bag of ``seconds`` of simulated run."""
     from ppc_sim_pkg.analysis.bag_reader import load_run
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
@@ -130,6 +132,7 @@ def bench_analysis(seconds: float, tmp: Path) -> None:
 
 
 def main() -> int:
+    """Run both parts in a temporary folder."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="publishing time [s]")
     parser.add_argument("--domain-id", type=int, default=97, help="ROS_DOMAIN_ID of the benchmark")

@@ -46,6 +46,7 @@ def _table(specs: tuple[ParameterSpec, ...]) -> list[str]:
 
 
 def render() -> str:
+    """The Markdown of ppc_msgs_notes/parameters.md, one table per parameter set."""
     lines = [
         "# Parameters",
         "",
@@ -89,6 +90,7 @@ def render() -> str:
 
 
 def main() -> int:
+    """Write the file; 0."""
     OUT.write_text(render())
     print(f"wrote {OUT}")
     return 0

@@ -35,8 +35,10 @@ def answers(worker: CheckWorker, last: int, timeout: float = 120.0) -> list[int]
 
 
 def test_a_burst_is_checked_for_its_first_and_last_request() -> None:
-    """200 requests in a row (a burst of parameter changes): the caller never waits on the
-    pipe, the child checks the one it had and then only the latest."""
+    """200 requests in a row (a burst of parameter changes): only the first and last are checked.
+
+    The caller never waits on the pipe; the child checks the one it had, then only the latest.
+    """
     worker = CheckWorker(None, "ee_link")
     try:
         assert worker.ready

@@ -69,7 +69,7 @@ def force_by_hand(c: ControllerConfig, tf: float, x: np.ndarray, xdot: np.ndarra
 def torque_by_hand(c: ControllerConfig, tf: float, x: np.ndarray, xdot: np.ndarray,
                    jac: np.ndarray, goal: np.ndarray, e0: np.ndarray,
                    integral: np.ndarray) -> np.ndarray:
-    """u = J^T (-Kp e - Kv Xdot - KI int y - k_eps dT_X eps_X), eq. (11)."""
+    """The torque of eq. (11), u = J^T (-Kp e - Kv Xdot - KI int y - k_eps dT_X eps_X)."""
     torque: np.ndarray = jac.T @ force_by_hand(c, tf, x, xdot, goal, e0, integral)[0]
     return torque
 

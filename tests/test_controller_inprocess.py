@@ -1,6 +1,8 @@
-"""The controller node in-process (the middle tier): an isolated ``rclpy.context.Context``,
-``--params-file config/paper_t2_1khz.yaml``, driven by a publisher/subscriber node in the same
-context and a single-threaded executor spun with ``spin_once`` and deadlines.
+"""The controller node in-process (the middle tier), driven by a node in its own Context.
+
+An isolated ``rclpy.context.Context``, ``--params-file config/paper_t2_1khz.yaml``, a
+publisher/subscriber node in the same context and a single-threaded executor spun with
+``spin_once`` and deadlines.
 
 What is shown: the declared parameters equal the YAML with their static types (double,
 double arrays); every descriptor has a description, doubles carry their range; a torque
@@ -64,6 +66,7 @@ class InProcess:
     funnel: list[list[float]] = field(default_factory=list)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin the executor until ``predicate()``; fail naming ``what`` after ``timeout`` [s]."""
         deadline = time.monotonic() + timeout
         while not predicate():
             if time.monotonic() > deadline:
@@ -307,10 +310,13 @@ def _t1_1khz_section() -> dict[str, Any]:
 
 
 def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
-    """What `ros2 param load` sends: the whole T1 file in one SetParameters request switches
-    the T2 node to T1 (one at a time, M = 0 is refused under T2); the read-only base_frame
-    in the file is answered as rclpy answers it; a request with one bad value still sets the
-    good ones and refuses the bad one with its reason."""
+    """What `ros2 param load` sends, the whole T1 file in one request, switches T2 to T1.
+
+    One SetParameters request with the whole file switches the T2 node to T1 (one at a time,
+    M = 0 is refused under T2); the read-only base_frame in the file is answered as rclpy
+    answers it; a request with one bad value still sets the good ones and refuses the bad
+    one with its reason.
+    """
     node = inproc.node
     section = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
                for k, v in _t1_1khz_section().items()}

@@ -40,6 +40,7 @@ class FakeSim:
     """Publishes joint states with explicit stamps and waits for each answer."""
 
     def __init__(self, env: RosEnv, q: np.ndarray, names: list[str]):
+        """Publish the joint ``names`` at ``q`` from ``env``'s probe, record the answers."""
         self.env = env
         self.q = q
         self.names = names
@@ -48,6 +49,7 @@ class FakeSim:
         self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
 
     def state(self, t_ns: int, *, names: list[str] | None = None, q=None, v=None) -> JointState:
+        """The joint state stamped ``t_ns``; ``names``, ``q``, ``v`` replace the defaults."""
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
         msg.name = list(names if names is not None else self.names)
@@ -87,10 +89,14 @@ def controller(ros_env: RosEnv):
 
 
 class Reference:
+    """The core law the node should run, fed the same states (all at the fixed ``q``)."""
+
     def __init__(self, law: PrescribedPerformanceLaw, model: RobotModel, q: np.ndarray):
+        """Step ``law`` on ``model``'s kinematics at ``q``, velocity zero."""
         self.law, self.model, self.q = law, model, q
 
     def step(self, t_ns: int, dt: float) -> np.ndarray:
+        """The law's torque for the state at ``t_ns`` [ns], ``dt`` [s] after the previous."""
         kin = self.model.kinematics(self.q, np.zeros(3))
         return self.law.step(t_ns * 1e-9, dt, kin.x, kin.xdot, kin.jacobian).tau
 

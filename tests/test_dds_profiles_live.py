@@ -26,8 +26,10 @@ print("done")
 
 @pytest.mark.parametrize("range_", ["LOCALHOST", "SUBNET"])
 def test_fast_dds_parses_the_profile_it_is_given(range_: str) -> None:
-    """Fast DDS reports a profile it cannot parse and then ignores all of it (SHM comes back):
-    a real participant with each profile prints no XMLPARSER error."""
+    """A real participant with each shipped profile prints no XMLPARSER error.
+
+    Fast DDS reports a profile it cannot parse and then ignores all of it (SHM comes back).
+    """
     env = {k: v for k, v in os.environ.items() if k not in ("PPC_DDS_TRANSPORT", *PROFILE_VARS)}
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = range_
     configure_transport(env)

@@ -1,5 +1,7 @@
-"""The sampled-data check predicts a delayed loop: ``assess(..., delay_samples=D)`` against
-``run_sampled(..., delay=D)``, the command answering state k applied from t_k + D T.
+"""The sampled-data check predicts a delayed loop, against the offline runner.
+
+``assess(..., delay_samples=D)`` against ``run_sampled(..., delay=D)``, the command
+answering state k applied from t_k + D T.
 
 For sets the check finds infeasible at 1 kHz with the delay, the offline run leaves the
 funnel after the predicted onset and at most 0.5 s after it (the window of the lockstep
@@ -63,8 +65,10 @@ def test_a_delayed_run_leaves_the_funnel_in_the_predicted_window(model: RobotMod
 
 @pytest.mark.parametrize("delay", [1.0, 1.5])
 def test_the_lockstep_prediction_would_be_too_late(model: RobotModel, delay: float) -> None:
-    """The check can fail: without the delay model the predicted onset is after the run has
-    already left the funnel."""
+    """The check can fail: without the delay model it predicts the violation too late.
+
+    The predicted onset is then after the run has already left the funnel.
+    """
     scenario = _scenario("paper_t1")
     lockstep = _assess(scenario, model, 0.0)
     result = run_sampled(scenario.with_overrides(duration=lockstep.onset_time + 0.5),

@@ -75,8 +75,10 @@ def test_constants_are_consistent(model: RobotModel) -> None:
 
 
 def test_c_g_bounds_the_gravity_inequalities_at_random_points(model: RobotModel) -> None:
-    """(2) and (3) with the estimated c_g hold at 200 random points of N_X (seed 11),
-    up to 5 % slack on c_g (it is a sampled estimate, not a certified bound)."""
+    """(2) and (3) with the estimated c_g hold at 200 random points of N_X (seed 11).
+
+    Up to 5 % slack on c_g: it is a sampled estimate, not a certified bound.
+    """
     cfg = preset_config("paper_t2")
     r = check_gain_conditions(cfg, model, x_goal=GOAL, x_start=START)
     q_d = model.inverse_kinematics(GOAL)

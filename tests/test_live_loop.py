@@ -36,8 +36,11 @@ ros_env = ros_processes.ros_env
 
 
 def reference_sampled(scenario: Scenario, model: RobotModel) -> tuple[np.ndarray, np.ndarray, list]:
-    """The sampled loop as specified for ``run_sampled`` (t_ns, x, violation events), written
-    out here so the live run is checked against the specification itself as well."""
+    """The sampled loop as specified for ``run_sampled``: (t_ns, x, violation events).
+
+    Written out here so that the live run is checked against the specification itself as
+    well as against the runner.
+    """
     from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 
     plant = scenario.make_plant(model)
@@ -153,8 +156,11 @@ def test_lockstep_matches_offline_and_holds_funnel(ros_env: RosEnv, preset: str)
 
 
 def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
-    """The exact paper T1 preset (rho_inf=1e-4) leaves the funnel at 1 kHz: live reports it at
-    the same time and axis as the offline runner, and both nodes keep running."""
+    """The exact paper T1 preset (rho_inf=1e-4) leaves the funnel at 1 kHz, live as offline.
+
+    Live reports the violation at the same time and axis as the offline runner, and both
+    nodes keep running.
+    """
     duration = 2.5
     yaml = str(CONFIG / "paper_t1.yaml")
     scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration)
@@ -212,30 +218,38 @@ class SourceTimes:
     The source timestamp is the publisher's wall clock (CLOCK_REALTIME) when it published the
     message, written by DDS on the publisher's side: a rate measured with it does not depend
     on when the probe got round to the message (a Python probe lagging under load receives
-    late, and may lose messages once the publisher's history has moved on)."""
+    late, and may lose messages once the publisher's history has moved on).
+    """
 
     def __init__(self) -> None:
+        """Start empty."""
         self.lock = threading.Lock()
         self.messages: list[Any] = []
         self.rows: list[tuple[int, int]] = []  # (source timestamp [ns], sequence number)
 
     def callback(self, msg: Any, info: dict) -> None:
+        """Keep ``msg`` with the source timestamp and sequence number of its ``info``."""
         row = (int(info["source_timestamp"]), int(info["publication_sequence_number"]))
         with self.lock:
             self.messages.append(msg)
             self.rows.append(row)
 
     def __len__(self) -> int:
+        """The number of messages so far."""
         return len(self.rows)
 
     def snapshot(self) -> tuple[list[Any], np.ndarray]:
+        """The messages so far, and their (source timestamp, sequence number) rows."""
         with self.lock:
             return list(self.messages), np.array(self.rows, dtype=np.int64).reshape(-1, 2)
 
 
 def tick_rate(stamps_ns: np.ndarray, source_ns: np.ndarray, period: float) -> tuple[float, float]:
-    """(ticks per wall second [Hz], wall span [s]) from the first to the last message: one
-    tick advances the stamp by one period; the wall clock is the publisher's (source time)."""
+    """(ticks per wall second [Hz], wall span [s]) from the first to the last message.
+
+    One tick advances the stamp by one period; the wall clock is the publisher's (source
+    time).
+    """
     ticks = round((stamps_ns[-1] - stamps_ns[0]) * 1e-9 / period)
     span = (source_ns[-1] - source_ns[0]) * 1e-9
     return ticks / span, span

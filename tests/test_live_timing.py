@@ -132,8 +132,11 @@ class Run:
 # failed attempt; none is hidden.
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
 def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None:
-    """Five `ros2 topic echo --once`-like processes, one after another, during a paper_t1_1khz
-    run: each gets a joint state, the funnel holds, the sim's watchdog never acts."""
+    """Five `ros2 topic echo --once`-like clients, one after another, stall neither node.
+
+    During a paper_t1_1khz run each gets a joint state, the funnel holds, the sim's watchdog
+    never acts.
+    """
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(1.0)
     mark = len(run.sim.output())  # the watchdog acts at start-up, before the first command
@@ -156,8 +159,10 @@ def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None
 
 @pytest.mark.flaky(reruns=2, reruns_delay=5)  # a realtime run on the VM: see above
 def test_twenty_live_k_eps_changes_keep_the_funnel(ros_env: RosEnv) -> None:
-    """`ros2 param set /ppc_controller k_eps` 20 times between 0.03 and 0.05 (both feasible
-    two periods late) during a run: every change taken, the funnel held."""
+    """20 `ros2 param set /ppc_controller k_eps` during a run: every change taken, funnel held.
+
+    The values alternate between 0.03 and 0.05, both feasible two periods late.
+    """
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(0.5)
     for k in range(20):
@@ -178,9 +183,11 @@ def _section(preset: str) -> dict[str, Any]:
 
 
 def test_one_request_switches_t1_to_t2(ros_env: RosEnv) -> None:
-    """`ros2 param load /ppc_controller config/paper_t2_1khz.yaml` on a T1 run: one
-    set_parameters request with every parameter of the file; one at a time it cannot be
-    taken (beta > 0 is refused under T1), as one set it is."""
+    """`ros2 param load /ppc_controller config/paper_t2_1khz.yaml` switches a T1 run to T2.
+
+    One set_parameters request with every parameter of the file: one at a time it cannot
+    be taken (beta > 0 is refused under T1), as one set it is.
+    """
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(1.0)
     section = _section("paper_t2_1khz.yaml")

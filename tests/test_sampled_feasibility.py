@@ -132,8 +132,11 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
 
 
 def test_shipped_presets_verdicts(model: RobotModel) -> None:
-    """Paper sets infeasible at 1 kHz with onset before the measured violations
-    (1.879 s T1, 1.749 s T2, within 0.5 s); the _1khz presets feasible."""
+    """The paper's sets are infeasible at 1 kHz, the _1khz presets feasible.
+
+    The predicted onsets come before the measured violations (1.879 s T1, 1.749 s T2),
+    within 0.5 s.
+    """
     measured = {"paper_t1": 1.879, "paper_t2": 1.749}
     for name, t_viol in measured.items():
         r = assess(preset_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
@@ -150,9 +153,12 @@ def test_shipped_presets_verdicts(model: RobotModel) -> None:
 
 @pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz"])
 def test_1khz_presets_hold_a_period_of_delay_with_margin(model: RobotModel, name: str) -> None:
-    """A command applied one period late (a drive with a round trip): feasible down to at most
-    0.5 rho_inf; two periods late (a live loop's late commands): down to at most 0.72 rho_inf;
-    four periods late: not (the margin is finite, and the check says so)."""
+    """The _1khz presets hold one and two periods of command delay, not four.
+
+    One period late (a drive with a round trip): feasible down to at most 0.5 rho_inf; two
+    periods late (a live loop's late commands): down to at most 0.72 rho_inf; four periods
+    late: not (the margin is finite, and the check says so).
+    """
     cfg = preset_config(name)
     for delay, bound in ((1, 0.5), (2, 0.72)):
         late = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START,
@@ -240,9 +246,12 @@ def _fractional_problem(model: RobotModel, delay: float) -> tuple[_Problem, Cont
 
 @pytest.mark.parametrize("d", [0, 1, 2])
 def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d: int) -> None:
-    """The d + f map (modified z-transform) tends to the integer map of d (with an unused
-    slot) as f -> 0 and to the integer map of d + 1 as f -> 1, to 1e-12: the integer path
-    and the fractional one are the same model. In between it is neither."""
+    """The d + f map (modified z-transform) meets the integer maps of d and d + 1 at its ends.
+
+    It tends to the integer map of d (with an unused slot) as f -> 0 and to the integer map
+    of d + 1 as f -> 1, to 1e-12: the integer path and the fractional one are the same
+    model. In between it is neither.
+    """
     rho = 0.01  # where the delay decides: radius 1 (neutral) at d = 0, > 1 from 0.5 on
     prob, cfg = _fractional_problem(model, float(d))
     kwargs = {"rate_hz": 1000.0, "k_eps": cfg.k_eps, "rho_inf": 0.01}
@@ -270,9 +279,12 @@ def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d
 @pytest.mark.parametrize("delay", [0.5, 1.25])
 def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotModel,
                                                                  delay: float) -> None:
-    """Phi of delay d + f applied to a perturbation = one real period: the plant holds the
-    buffered u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T) (RK4, 1e-5 s steps), the law answers
-    the perturbed state. Perturbations 1e-6; tolerance 2 % of the response."""
+    """Phi of delay d + f applied to a perturbation equals one real period of law and plant.
+
+    The plant holds the buffered u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T) (RK4, 1e-5 s
+    steps), the law answers the perturbed state. Perturbations 1e-6; tolerance 2 % of the
+    response.
+    """
     pytest.importorskip("ppc_sim_pkg.core.plant")
     from ppc_sim_pkg.core.plant import Plant, PlantState
 
@@ -345,7 +357,7 @@ AGREEMENT = [("paper_t1", 500.0), ("paper_t1", 1000.0), ("paper_t1", 2000.0),
 @pytest.mark.parametrize("name,rate", AGREEMENT)
 def test_simulation_leaves_funnel_after_predicted_onset(model: RobotModel, name: str,
                                                         rate: float) -> None:
-    """onset <= first violation <= onset + 0.5 s (the brief's window)."""
+    """The first violation falls in [onset, onset + 0.5 s] (the brief's window)."""
     r = assess(preset_config(name), model, rate_hz=rate, x_goal=GOAL, x_start=START, with_fixes=False)
     assert not r.feasible and 0.0 < r.onset_time < 5.0
     res = _run(name, rate, r.onset_time + 1.0, model)
@@ -356,11 +368,14 @@ def test_simulation_leaves_funnel_after_predicted_onset(model: RobotModel, name:
 
 @pytest.mark.slow
 def test_t2_at_500hz_unstable_from_the_start(model: RobotModel) -> None:
-    """T2 paper set at 500 Hz: K_v T / lambda(joint-1 inertia) = 2.08 > 2 near the goal, so
-    the check finds even rho_0 unholdable (onset 0). The simulation does leave the funnel,
-    but only at ~1.41 s: the unstable mode is a Nyquist chatter of the base joint whose
-    position amplitude is small until rho(t) is ~1 cm. The 0.5 s window of the brief does
-    NOT hold for this case; the bound asserted is 1.5 s."""
+    """The T2 paper set at 500 Hz is unstable from the start (onset 0) and leaves by 1.5 s.
+
+    K_v T / lambda(joint-1 inertia) = 2.08 > 2 near the goal, so the check finds even rho_0
+    unholdable (onset 0). The simulation does leave the funnel, but only at ~1.41 s: the
+    unstable mode is a Nyquist chatter of the base joint whose position amplitude is small
+    until rho(t) is ~1 cm. The 0.5 s window of the brief does NOT hold for this case; the
+    bound asserted is 1.5 s.
+    """
     r = assess(preset_config("paper_t2"), model, rate_hz=500.0, x_goal=GOAL, x_start=START,
                with_fixes=False)
     assert not r.feasible and r.onset_time == 0.0 and math.isinf(r.rho_min_holdable)

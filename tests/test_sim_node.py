@@ -74,8 +74,11 @@ def test_lockstep_state_content_and_step(lockstep_sim) -> None:
 @pytest.mark.parametrize("bad", [[1.0, 2.0], [1.0, 2.0, 3.0, 4.0], [float("nan"), 0.0, 0.0],
                                  [0.0, float("inf"), 0.0]])
 def test_bad_command_rejected_state_unchanged(lockstep_sim, bad: list[float]) -> None:
-    """A wrong-length or non-finite command is rejected with a log line and counted; the sim
-    keeps running, does not step, and the next valid command steps from the same state."""
+    """A wrong-length or non-finite command is rejected with a log line and counted.
+
+    The sim keeps running, does not step, and the next valid command steps from the same
+    state.
+    """
     env, sim, states, status, cmd_pub = lockstep_sim
     cmd_pub.publish(command(bad))
     log = sim.wait_for_output(r"torque command rejected, keeping the last valid one: ", timeout=10)

@@ -1,5 +1,8 @@
-"""``ppc-simulate`` sampled as the nodes run: the paper's presets lose the funnel at 1 kHz,
-the ``_1khz`` presets hold it; the bag reads back; the CLI's errors are one line, exit 2."""
+"""``ppc-simulate`` sampled as the nodes run, its bag and its command line.
+
+The paper's presets lose the funnel at 1 kHz, the ``_1khz`` presets hold it; the bag reads
+back; the CLI's errors are one line, exit 2.
+"""
 
 from __future__ import annotations
 
@@ -44,8 +47,11 @@ def runs(model: RobotModel) -> dict[str, RunResult]:
 
 
 def _check_complete(result: RunResult, *, feasible: bool) -> None:
-    """All N = 10000 samples at t_k = k ms, nothing non-finite, saturation as the plant's,
-    and the sampled-data verdict (the one the controller node publishes) in every row."""
+    """All N = 10000 samples at t_k = k ms, finite, with the node's diagnostics in every row.
+
+    Saturation is the plant's, and the sampled-data verdict (the one the controller node
+    publishes) is in every row.
+    """
     assert result.mode == "sampled@1000Hz"
     assert result.t.size == 10_000 and result.q.shape == (10_000, 3)
     np.testing.assert_array_equal(result.t_ns, np.arange(10_000) * 1_000_000)
@@ -96,8 +102,11 @@ def test_1khz_presets_hold_the_funnel_with_the_disturbance(runs: dict[str, RunRe
 
 
 def test_t2_1khz_converges(runs: dict[str, RunResult]) -> None:
-    """T2 drives e toward 0 (measured 3.3e-4 m at 10 s with k_eps = 0.005: the soft spring at
-    the goal; 1e-5 m with the paper-like k_eps = 0.25), T1 with M = 0 sits at rho_inf/2."""
+    """T2 drives e toward 0, T1 with M = 0 sits at rho_inf/2.
+
+    T2: measured 3.3e-4 m at 10 s with k_eps = 0.005 (the soft spring at the goal), 1e-5 m
+    with the paper-like k_eps = 0.25.
+    """
     final = runs["paper_t2_1khz"].final_error()
     assert np.all(np.abs(final) < 5e-4), f"T2 final error {final} m, want every |e_i| < 5e-4 m"
     assert np.all(np.abs(runs["paper_t1_1khz"].final_error()) > 4e-3)
@@ -277,9 +286,11 @@ def test_delay_0_is_the_lockstep_run_bit_for_bit(model: RobotModel) -> None:
                                                  (1.25, 1, 250_000), (2.0, 2, 0)])
 def test_a_delayed_run_is_its_commands_replayed_late(model: RobotModel, delay: float, d: int,
                                                      offset_ns: int) -> None:
-    """Replaying the recorded commands on a fresh plant, u_j from t_j + delay T and zero
-    before the first, gives the run's states bit for bit; tau_applied is the plant's
-    time-weighted mean of the saturated torques."""
+    """Replaying the recorded commands on a fresh plant gives the run's states bit for bit.
+
+    u_j applies from t_j + delay T, zero before the first; tau_applied is the plant's
+    time-weighted mean of the saturated torques.
+    """
     from ppc_sim_pkg.core.runners import delay_segments
 
     scenario = load_scenario(CONFIG / "paper_t2_1khz.yaml").with_overrides(duration=0.2)

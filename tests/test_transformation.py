@@ -31,7 +31,7 @@ def _bounds(branch: float, m: float) -> tuple[float, float]:
 
 
 def _grid(branch: float, m: float, n: int, *, inset: float) -> np.ndarray:
-    """n sorted points of the open interval, ``inset`` of its width away from each end."""
+    """``n`` sorted points of the open interval, ``inset`` of its width away from each end."""
     lo, hi = _bounds(branch, m)
     return lo + (hi - lo) * np.linspace(inset, 1.0 - inset, n)
 

@@ -45,8 +45,19 @@ CheckResult = tuple["CheckRequest", FeasibilityReport | None, str]
 
 @dataclass(frozen=True)
 class CheckRequest:
-    """One sampled-data check: the set, the rate [Hz], the delay [periods], X_d and the
-    funnel's start X(0) [m], the elbow branch of the current joint position."""
+    """One sampled-data check, as the node hands it to the child.
+
+    Attributes:
+        generation: Numbers the node's requests; an answer to an older one than the
+            node's latest is outdated.
+        config: The law's parameter set.
+        rate_hz: The state rate [Hz].
+        delay: The command delay [periods].
+        x_goal: X_d [m] in the base frame.
+        x_start: The funnel's start X(0) [m].
+        elbow: The elbow branch of the current joint position, "up" or "down".
+        reason: Why the check runs (a goal, a parameter change), for the node's log line.
+    """
 
     generation: int
     config: ControllerConfig
@@ -60,6 +71,13 @@ class CheckRequest:
 
 def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
     """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
+
+    Args:
+        model: The child's robot model (Pinocchio).
+        request: What to check.
+
+    Returns:
+        The report; with its fixes when the set is infeasible.
 
     Raises:
         PpcError: a goal the IK cannot reach on that branch, a rate or delay out of range.
@@ -106,14 +124,17 @@ def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
 
 
 class CheckWorker:
-    """The child process that runs the checks, with its own ``RobotModel``.
-
-    Args:
-        urdf_path: the URDF of the arm (None: the shipped one).
-        ee_frame: the end-effector frame.
-    """
+    """The child process that runs the checks, with its own ``RobotModel``."""
 
     def __init__(self, urdf_path: str | Path | None, ee_frame: str):
+        """Start the child and wait (up to READY_TIMEOUT_S) until it has built its model.
+
+        Args:
+            urdf_path: the URDF of the arm (None: the shipped one).
+            ee_frame: the end-effector frame.
+
+        ``ready`` says whether the child reported :data:`READY` in time.
+        """
         self._args = (str(urdf_path) if urdf_path else None, ee_frame)
         self._ctx = multiprocessing.get_context("spawn")
         self._conn: Connection | None = None
@@ -148,10 +169,12 @@ class CheckWorker:
         return self._process is not None and self._process.is_alive()
 
     def submit(self, request: CheckRequest) -> None:
-        """Ask for ``request``'s verdict without ever blocking: one request is with the child
-        at a time, and a request submitted meanwhile replaces the one waiting behind it (a
-        burst of changes or goals is checked once, for its last state). A dead child is
-        started again first."""
+        """Ask for ``request``'s verdict without ever blocking.
+
+        One request is with the child at a time, and a request submitted meanwhile replaces
+        the one waiting behind it (a burst of changes or goals is checked once, for its last
+        state). A dead child is started again first.
+        """
         if not self.alive:
             self.restarts += 1
             self._in_flight = False
@@ -168,8 +191,13 @@ class CheckWorker:
         self._in_flight = True
 
     def _receive(self, timeout: float) -> CheckResult | None:
-        """One answer from the child within ``timeout`` [s] (0: a poll), then the waiting
-        request goes out; None when there is none or the pipe broke."""
+        """One answer from the child within ``timeout`` [s] (0: a poll).
+
+        Once an answer is in, the request waiting behind it goes out.
+
+        Returns:
+            The answer; None when there is none yet or the pipe broke.
+        """
         conn = self._conn
         if conn is None:
             return None
@@ -193,9 +221,17 @@ class CheckWorker:
         return self._receive(0.0)
 
     def wait(self, generation: int, timeout: float, idle: Callable[[], None]) -> CheckResult | None:
-        """Block until the answer of ``generation`` arrives, calling ``idle()`` about every
-        0.5 ms meanwhile; other answers are kept for :meth:`take`. None after ``timeout``
-        [s] or if the child died."""
+        """Block until the answer of ``generation`` arrives.
+
+        Args:
+            generation: The :attr:`CheckRequest.generation` to wait for.
+            timeout: The longest wait [s].
+            idle: Called about every 0.5 ms meanwhile (the node serves its callbacks).
+
+        Returns:
+            That answer; None after ``timeout`` or if the child died. Other answers that
+            arrive meanwhile are kept for :meth:`take`.
+        """
         deadline = time.monotonic() + timeout
         while self._conn is not None and time.monotonic() < deadline:
             result = self._receive(0.0005)

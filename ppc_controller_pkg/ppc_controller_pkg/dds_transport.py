@@ -34,8 +34,15 @@ PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE
 
 
 def configure_transport(environ: MutableMapping[str, str] | None = None) -> str:
-    """Choose the nodes' DDS transport in ``environ`` (default: this process's); returns
-    what was chosen, for the log."""
+    """Choose the nodes' DDS transport by setting variables of ``environ``.
+
+    Args:
+        environ: The environment to change (default: this process's ``os.environ``); it
+            must be changed before ``rclpy.init`` reads it.
+
+    Returns:
+        What was chosen, one line for the node's log.
+    """
     env = os.environ if environ is None else environ
     if env.get("PPC_DDS_TRANSPORT", "") == "keep":
         return "DDS transport as configured (PPC_DDS_TRANSPORT=keep)"

@@ -27,6 +27,7 @@ class NodeLog:
     """The log of one node (its logger name and level), cheap enough for the control path."""
 
     def __init__(self, node: Node):
+        """Log under ``node``'s logger name, at the level rcutils holds for it."""
         self.name = node.get_logger().name
 
     def _log(self, severity: LoggingSeverity, message: str) -> None:
@@ -37,16 +38,21 @@ class NodeLog:
                                          caller.f_code.co_filename, caller.f_lineno)
 
     def debug(self, message: str) -> None:
+        """Log ``message`` at DEBUG severity (as ``get_logger().debug()``)."""
         self._log(LoggingSeverity.DEBUG, message)
 
     def info(self, message: str) -> None:
+        """Log ``message`` at INFO severity (as ``get_logger().info()``)."""
         self._log(LoggingSeverity.INFO, message)
 
     def warning(self, message: str) -> None:
+        """Log ``message`` at WARN severity (as ``get_logger().warning()``)."""
         self._log(LoggingSeverity.WARN, message)
 
     def error(self, message: str) -> None:
+        """Log ``message`` at ERROR severity (as ``get_logger().error()``)."""
         self._log(LoggingSeverity.ERROR, message)
 
     def fatal(self, message: str) -> None:
+        """Log ``message`` at FATAL severity (as ``get_logger().fatal()``)."""
         self._log(LoggingSeverity.FATAL, message)

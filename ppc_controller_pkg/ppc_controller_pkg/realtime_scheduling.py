@@ -19,9 +19,16 @@ NICE_FALLBACK = -10  # nice value tried when SCHED_FIFO is not permitted
 
 
 def raise_thread_priority(tid: int, priority: int, *, rt_only: bool = False) -> str:
-    """Give thread ``tid`` (a Linux thread id) ``SCHED_FIFO`` at ``priority`` (1-99), else
-    ``nice NICE_FALLBACK`` (unless ``rt_only``), else leave it; returns what it got (for the
-    log, with how to get SCHED_FIFO when it was refused)."""
+    """Give a thread ``SCHED_FIFO``, else a lower nice value, else leave it.
+
+    Args:
+        tid: A Linux thread id (:func:`threading.get_native_id`, :func:`process_thread_ids`).
+        priority: The SCHED_FIFO priority, 1-99.
+        rt_only: Do not fall back to ``nice NICE_FALLBACK`` when SCHED_FIFO is refused.
+
+    Returns:
+        What the thread got, for the log; when SCHED_FIFO was refused, how to permit it.
+    """
     try:
         os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         return f"SCHED_FIFO {priority}"
@@ -55,8 +62,11 @@ def name_os_thread(name: str) -> None:
 
 
 def set_timer_slack(nanoseconds: int) -> None:
-    """The calling thread's timer slack (``PR_SET_TIMERSLACK``): how late the kernel may wake
-    a sleep to batch wake-ups (default 50 us for normal threads; 0 for SCHED_FIFO)."""
+    """Set the calling thread's timer slack (``PR_SET_TIMERSLACK``) [ns].
+
+    The slack is how late the kernel may wake a sleep to batch wake-ups (default 50 us for
+    normal threads; 0 for SCHED_FIFO). Linux only; a no-op elsewhere.
+    """
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(29, int(nanoseconds), 0, 0, 0)  # PR_SET_TIMERSLACK
@@ -68,12 +78,17 @@ _cpu_latency_fd: int | None = None
 
 
 def hold_cpu_latency(microseconds: int = 0) -> str:
-    """Ask the kernel's PM QoS for a CPU wake-up latency of at most ``microseconds`` while this
-    process lives (``/dev/cpu_dma_latency``, as ``cyclictest`` does): idle CPUs then poll
-    instead of halting. Measured on this 2-vCPU VM (cpuidle driver haltpoll): halted vCPUs
-    woke the 1 kHz loop late enough for 1.4-1.6 % deadline misses in 10 s on the idle machine;
-    with the request held, a run missed well under 1 %. The request ends when the process
-    exits. Returns what it got (for the log)."""
+    """Ask the kernel's PM QoS for a CPU wake-up latency of at most ``microseconds``.
+
+    The request (``/dev/cpu_dma_latency``, as ``cyclictest`` does) holds while this process
+    lives: idle CPUs then poll instead of halting. Measured on this 2-vCPU VM (cpuidle
+    driver haltpoll): halted vCPUs woke the 1 kHz loop late enough for 1.4-1.6 % deadline
+    misses in 10 s on the idle machine; with the request held, a run missed well under 1 %.
+    Calling it again keeps the first request.
+
+    Returns:
+        What it got, for the log (not held, and why, where the device is not writable).
+    """
     global _cpu_latency_fd
     if _cpu_latency_fd is not None:
         return f"cpu_dma_latency held at {microseconds} us"

@@ -13,13 +13,14 @@ SUMMARY_PERIOD_NS = 5_000_000_000  # one summary line at most this often [ns]
 
 
 class EventSummary:
-    """Counts one kind of event and keeps the worst, for one log line per period.
-
-    Args:
-        period_ns: the shortest time between two summary lines [ns].
-    """
+    """Counts one kind of event and keeps the worst, for one log line per period."""
 
     def __init__(self, period_ns: int = SUMMARY_PERIOD_NS):
+        """Start with no event.
+
+        Args:
+            period_ns: the shortest time between two summary lines [ns].
+        """
         self.period_ns = int(period_ns)
         self.count = 0
         self.total = 0  # events since construction [-]
@@ -38,8 +39,16 @@ class EventSummary:
             self._worst_size, self._worst_text = size, text
 
     def line(self, now_ns: int) -> str | None:
-        """The summary of the events since the last line, when there are some and the
-        period has passed since the last line (the first event is reported at once)."""
+        """The summary of the events since the last line, if it is time for one.
+
+        Args:
+            now_ns: The current time [ns], on the clock of :meth:`record`.
+
+        Returns:
+            The worst event's text alone for a single event, else the count, the span and
+            the worst; None when there was no event, or when the last line is younger than
+            ``period_ns`` (the first event is reported at once). A line resets the count.
+        """
         if self.count == 0 or self._since_ns is None:
             return None
         if self._last_line_ns is not None and now_ns - self._last_line_ns < self.period_ns:

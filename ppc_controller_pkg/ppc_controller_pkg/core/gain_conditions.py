@@ -80,12 +80,15 @@ class Condition:
 
     @property
     def margin(self) -> float:
-        """lhs - rhs (>= 0 when it holds)."""
+        """The left side less the right, lhs - rhs (>= 0 when it holds)."""
         return self.lhs - self.rhs
 
     @property
     def ratio(self) -> float:
-        """lhs / rhs (inf when rhs <= 0): how many times over the condition is met."""
+        """The left side over the right, lhs / rhs: how many times over the condition is met.
+
+        inf when rhs <= 0.
+        """
         return self.lhs / self.rhs if self.rhs > 0.0 else math.inf
 
 
@@ -204,7 +207,8 @@ def check_gain_conditions(config: ControllerConfig, model: RobotModel, *, x_goal
     Args:
         config: the parameter set (K_p, K_v, l, beta, rho_0, rho_inf, M).
         model: the robot model.
-        x_goal: X_d [m]; x_start: X(0) [m] (picks the branch of (7) per axis).
+        x_goal: X_d [m].
+        x_start: X(0) [m]; picks the branch of (7) per axis.
         elbow: the IK branch of N_q ("up" or "down"), the scenario's.
         samples_per_axis: grid points per axis of N_X (>= 2).
         coarse_per_axis: grid points per axis for c_0 (>= 2).

@@ -20,14 +20,15 @@ CAPACITY = 4096  # samples kept at most (a second at up to 4 kHz) [-]
 
 
 class LatencyWindow:
-    """The latencies of the last ``window_ns``, at most ``capacity`` of them.
-
-    Args:
-        window_ns: the length of the window [ns].
-        capacity: the ring's size; older samples are overwritten when it is full.
-    """
+    """The latencies of the last ``window_ns``, at most ``capacity`` of them."""
 
     def __init__(self, window_ns: int = WINDOW_NS, capacity: int = CAPACITY):
+        """Allocate the ring, empty.
+
+        Args:
+            window_ns: the length of the window [ns].
+            capacity: the ring's size; older samples are overwritten when it is full.
+        """
         self.window_ns = int(window_ns)
         self._times = np.zeros(capacity, dtype=np.int64)
         self._values = np.zeros(capacity, dtype=np.float64)
@@ -49,9 +50,13 @@ class LatencyWindow:
         return values[times >= now_ns - self.window_ns]
 
     def stats(self, now_ns: int) -> tuple[float, float, float, int]:
-        """(p50, p99, max) [s] of the window ending at ``now_ns`` and the sample count;
-        NaN for an empty window. Quantiles are the order statistics at ceil(q n) (the
-        nearest-rank definition)."""
+        """The latency quantiles of the window ending at ``now_ns``.
+
+        Quantiles are the order statistics at ceil(q n) (the nearest-rank definition).
+
+        Returns:
+            (p50, p99, max) [s] and the sample count; NaN (and 0) for an empty window.
+        """
         values = self.recent(now_ns)
         n = values.size
         if n == 0:

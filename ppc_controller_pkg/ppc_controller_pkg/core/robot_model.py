@@ -47,6 +47,15 @@ class RobotModel:
     """
 
     def __init__(self, urdf_path: str | Path | None = None, *, ee_frame: str = DEFAULT_EE_FRAME):
+        """Build the Pinocchio model of the arm.
+
+        Args:
+            urdf_path: The URDF (None: the shipped 3-DOF arm, :func:`default_urdf_path`).
+            ee_frame: The end-effector frame, X is its origin in the base frame.
+
+        Raises:
+            ModelError: The URDF is not found, or has no frame ``ee_frame``.
+        """
         path = Path(urdf_path) if urdf_path else default_urdf_path()
         if not path.is_file():
             raise ModelError(f"URDF {path} not found")
@@ -103,7 +112,7 @@ class RobotModel:
         return float(pin.computePotentialEnergy(self.model, self.data, self._joints("q", q)))
 
     def forward_dynamics(self, q: FloatArray, qdot: FloatArray, tau: FloatArray) -> FloatArray:
-        """qddot = H^-1 (tau - C qdot - g) by the articulated-body algorithm [rad/s^2].
+        """The joint accelerations, qddot = H^-1 (tau - C qdot - g), by the ABA [rad/s^2].
 
         The plant's hot path: Pinocchio refuses a wrong length (ValueError); a NaN input
         gives a NaN result (the plant refuses NaN torques before calling this).

@@ -416,8 +416,11 @@ class _Problem:
 
 def _bisect_log(pred_ok: Callable[[float], bool], ok: float, bad: float,
                 rtol: float = RHO_RTOL) -> float:
-    """Bisection in log space between a value where ``pred_ok`` holds and one where it
-    fails; returns the ok end (the safe side) once the two are within ``rtol``."""
+    """Bisection in log space between a value where ``pred_ok`` holds and one where it fails.
+
+    Returns:
+        The ok end (the safe side) once the two ends are within ``rtol`` (relative).
+    """
     while abs(math.log(bad / ok)) > rtol:
         mid = math.sqrt(ok * bad)
         if pred_ok(mid):

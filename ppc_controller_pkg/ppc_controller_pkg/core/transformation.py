@@ -71,7 +71,10 @@ class ErrorTransformation(abc.ABC):
         """The normalised error at which T = 0 (where the transformed term vanishes)."""
 
     def value(self, x: FloatArray, branch: FloatArray, m: FloatArray) -> FloatArray:
-        """epsilon = T(x), eq. (6); ``x`` must lie strictly inside :func:`interval`."""
+        """The transformed error, epsilon = T(x), eq. (6).
+
+        ``x`` must lie strictly inside :func:`interval`.
+        """
         u = branch * x
         return branch * np.log(self._log_argument(m + u, 1.0 - u, m))
 
@@ -96,7 +99,9 @@ class ErrorTransformation(abc.ABC):
         return branch * math.log(self._log_argument(a, b, m)), (1.0 + m) / (a * b)
 
     def inverse(self, eps: ArrayLike, branch: FloatArray, m: FloatArray) -> FloatArray:
-        """x = T^-1(eps): finite for every eps but NaN, in the closed interval.
+        """The normalised error of a transformed one, x = T^-1(eps), in the closed interval.
+
+        Finite for every eps but NaN.
 
         Strictly inside for |eps| below about 36; beyond, the nearest float is the bound.
         """
@@ -121,6 +126,7 @@ class T1(ErrorTransformation):
         return np.where(eps >= 0.0, (1.0 - m * z) / (1.0 + z), (z - m) / (1.0 + z))
 
     def zero(self, branch: FloatArray, m: FloatArray) -> FloatArray:
+        """The error T1 regulates to: x = s (1 - M) / 2, where M + u = 1 - u (rho_inf / 2 at M = 0)."""
         return branch * (1.0 - m) / 2.0
 
 
@@ -133,6 +139,7 @@ class T2(ErrorTransformation):
     name = "T2"
 
     def check_m(self, m: float) -> None:
+        """Raise :class:`ParameterError` unless 0 < ``m`` <= 1 (T2 divides by M)."""
         super().check_m(m)
         if not m > 0.0:
             raise ParameterError(f"M={m} must be > 0 with T2 (eq. 10 divides by M)")
@@ -146,6 +153,7 @@ class T2(ErrorTransformation):
         return np.where(eps >= 0.0, m * (1.0 - z) / (z + m), m * (z - 1.0) / (1.0 + m * z))
 
     def zero(self, branch: FloatArray, m: FloatArray) -> FloatArray:
+        """Zero on every axis: T2 regulates the error itself to zero."""
         return np.zeros_like(np.asarray(m, dtype=float) * branch)
 
 

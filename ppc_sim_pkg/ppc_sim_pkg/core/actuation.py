@@ -41,23 +41,31 @@ ACTUATION_MODELS = ("on_arrival", "start_of_period")
 
 @dataclass(frozen=True)
 class PeriodTorque:
-    """The torque over one period: pieces (start offset [ns], torque [N m]) and whether the
-    period was missed (no command arrived in it)."""
+    """The torque over one period, piece by piece.
+
+    Attributes:
+        segments: (start offset in the period [ns], torque [N m]) pieces, the first at 0.
+        missed: Whether no command arrived in the period (and the watchdog was not acting).
+    """
 
     segments: list[tuple[int, FloatArray]]
     missed: bool
 
 
 class CommandTimeline:
-    """The commands of the period being integrated and the latency of each answer.
-
-    Args:
-        n: the number of joints.
-        period_ns: the control period [ns].
-        model: ``"on_arrival"`` or ``"start_of_period"``.
-    """
+    """The commands of the period being integrated and the latency of each answer."""
 
     def __init__(self, n: int, period_ns: int, model: str = "on_arrival"):
+        """Start with zero torque held and no period open.
+
+        Args:
+            n: the number of joints.
+            period_ns: the control period [ns].
+            model: ``"on_arrival"`` or ``"start_of_period"``.
+
+        Raises:
+            ValueError: an unknown ``model`` or a period <= 0.
+        """
         if model not in ACTUATION_MODELS:
             raise ValueError(f"actuation={model!r} must be one of {list(ACTUATION_MODELS)}")
         if period_ns <= 0:
@@ -75,8 +83,11 @@ class CommandTimeline:
         self._latencies = LatencyWindow()  # publication to the first command [ns]
 
     def start_period(self, start_ns: int, published_ns: int) -> None:
-        """A new period starts at nominal wall time ``start_ns``; its start state was
-        published at ``published_ns`` (>= start_ns when the tick woke late)."""
+        """Open the period that starts at nominal wall time ``start_ns`` [ns].
+
+        Its start state was published at ``published_ns`` (>= start_ns when the tick woke
+        late); the first command after it is the period's answer.
+        """
         self._start_ns = int(start_ns)
         self._published_ns = int(published_ns)
         self._answered = False
@@ -132,7 +143,10 @@ class CommandTimeline:
         self._arrivals.clear()
 
     def latency_stats(self, now_ns: int) -> tuple[float, float, float]:
-        """(p50, p99, max) of the answers' latency over the last second [s]; NaN without
-        answers in that second."""
+        """The answers' latency over the last second before ``now_ns``.
+
+        Returns:
+            (p50, p99, max) [s]; NaN without answers in that second.
+        """
         p50, p99, worst, _ = self._latencies.stats(now_ns)
         return p50, p99, worst

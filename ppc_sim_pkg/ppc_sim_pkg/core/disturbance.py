@@ -29,6 +29,12 @@ class Disturbance:
     _gain: float = field(init=False, repr=False, compare=False, default=0.0)
 
     def __post_init__(self) -> None:
+        """Check the fields and fix the pulse's gain (0 for ``"off"``).
+
+        Raises:
+            ParameterError: an unknown profile, a scale that is not a finite number, a
+                joint count that is not an integer >= 1.
+        """
         if self.profile not in DISTURBANCE_PROFILES:
             raise ParameterError(
                 f"disturbance={self.profile!r} must be one of {list(DISTURBANCE_PROFILES)}")
