@@ -43,7 +43,8 @@ def test_profiles_use_udp_only(name: str) -> None:
     root = ET.parse(PROFILE_DIR / name).getroot()
     kinds = [t.text for t in root.iterfind(".//d:transport_descriptor/d:type", ns)]
     assert kinds == ["UDPv4"]
-    assert root.find(".//d:useBuiltinTransports", ns).text == "false"  # type: ignore[union-attr]
+    builtin = root.find(".//d:useBuiltinTransports", ns)
+    assert builtin is not None and builtin.text == "false"
 
 
 def _nack_suppression_ns(name: str) -> int:

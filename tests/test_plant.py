@@ -126,7 +126,7 @@ def test_disturbance_is_the_papers_pulse() -> None:
 ])
 def test_bad_disturbance_settings_are_refused(kwargs: dict[str, object], pattern: str) -> None:
     with pytest.raises(ParameterError, match=pattern):
-        Disturbance(**kwargs)  # type: ignore[arg-type]
+        Disturbance(**kwargs)  # type: ignore[arg-type]  # bad values on purpose
 
 
 def test_disturbance_acts_on_the_plant(model: RobotModel, q0: np.ndarray) -> None:
@@ -285,7 +285,7 @@ def test_bad_segment_lists_are_rejected_without_moving(model: RobotModel, q0: np
     sampled.advance(model.gravity(q0) + 1.0)
     q, v, applied = sampled.q.copy(), sampled.v.copy(), sampled.applied.copy()
     with pytest.raises(ValueError, match=pattern):
-        sampled.advance_segments(segments)  # type: ignore[arg-type]
+        sampled.advance_segments(segments)  # type: ignore[arg-type]  # malformed on purpose
     assert sampled.k == 1
     np.testing.assert_array_equal(sampled.q, q)
     np.testing.assert_array_equal(sampled.v, v)

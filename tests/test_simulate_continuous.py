@@ -95,6 +95,7 @@ def test_default_tolerances_are_converged(model: RobotModel) -> None:
     scenario = load_scenario(CONFIG / "paper_t1.yaml").with_overrides(duration=3.0)
     a = run_continuous(scenario, model=model)
     for options in ({"rtol": 3e-7, "atol": 3e-10}, {"max_step": 1e-3}):
+        # the options are solve_ivp's (floats); a dict of them does not match the keyword types
         b = run_continuous(scenario, model=model, **options)  # type: ignore[arg-type]
         diff = float(np.max(np.abs(a.x - b.x)))
         assert diff < 1e-8, f"default tolerances differ from {options} by {diff:.3g} m"

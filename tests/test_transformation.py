@@ -172,7 +172,7 @@ def test_m_outside_0_1_is_refused(tr: ErrorTransformation, m: float) -> None:
 @pytest.mark.parametrize("name", ["T3", "t1", "", None, ["T1"]])
 def test_make_transformation_refuses_unknown_names(name: object) -> None:
     with pytest.raises(ParameterError, match=r"transformation=.* must be one of \['T1', 'T2'\]"):
-        make_transformation(name)  # type: ignore[arg-type]
+        make_transformation(name)  # type: ignore[arg-type]  # wrong types on purpose
 
 
 def test_make_transformation_knows_t1_and_t2() -> None:
