@@ -7,10 +7,10 @@
   In-process tests pass it to ``rclpy.init(domain_id=...)``.
 * :func:`process_env` is the environment of a process on a domain (host-only discovery,
   unbuffered output); every process a test starts gets it.
-* :class:`NodeProcess` starts a console script of ``.venv/bin`` with
-  ``--ros-args --params-file ... -p name:=value``, captures its output in a file (searchable
-  with :meth:`NodeProcess.wait_for_output`), and stops it: SIGINT, then SIGKILL after a
-  timeout.
+* :class:`NodeProcess` starts a console script of ``.venv/bin`` (or any executable) with
+  its own arguments, then ``--ros-args --params-file ... -p name:=value`` when there are ROS
+  arguments, captures its output in a file (searchable with
+  :meth:`NodeProcess.wait_for_output`), and stops it: SIGINT, then SIGKILL after a timeout.
 * :class:`Probe` is a node in its own :class:`rclpy.context.Context` on the test's domain,
   spun by an executor in a background thread: it records topics, publishes, and calls the
   parameter services and other services exactly as the ros2 CLI would. Every wait has a
@@ -73,9 +73,10 @@ def next_domain_id() -> int:
     """A ROS_DOMAIN_ID from :data:`DOMAIN_RANGE` that no other process has claimed.
 
     Successive calls go round the range from a start that depends on the process id, and
-    take the first id whose lock file (in :data:`DOMAIN_LOCKS`) this process can lock. The
-    newest :data:`DOMAINS_HELD` claims are kept (older ones are released), all of them when
-    the process exits; the node processes a test starts do not inherit the locks.
+    take the first id whose lock file (in :data:`DOMAIN_LOCKS`) this process can lock,
+    skipping the ones it holds itself. The newest :data:`DOMAINS_HELD` claims are kept
+    (older ones are released), all of them when the process exits; the node processes a
+    test starts do not inherit the locks.
 
     Returns:
         The domain id. When every id of the range is claimed elsewhere, the next one in
@@ -87,7 +88,7 @@ def next_domain_id() -> int:
         domain = DOMAIN_RANGE[next(_counter) % len(DOMAIN_RANGE)]
         first = domain if first is None else first
         if any(held == domain for held, _ in _held):
-            _release(domain)  # ours from a previous turn round the range: take it again
+            continue  # one of this process's newest: a test may still be using it
         fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -100,13 +101,6 @@ def next_domain_id() -> int:
         return domain
     assert first is not None
     return first
-
-
-def _release(domain: int) -> None:
-    """Give up this process's claim on ``domain`` (closing the file drops the lock)."""
-    for entry in [e for e in _held if e[0] == domain]:
-        _held.remove(entry)
-        os.close(entry[1])
 
 
 def process_env(domain_id: int, env: dict[str, str] | None = None) -> dict[str, str]:
@@ -143,8 +137,9 @@ class NodeProcess:
 
     def __init__(self, executable: str | Path, *, domain_id: int, log_path: Path,
                  params_file: str | Path | None = None, params: dict[str, Any] | None = None,
-                 extra_args: list[str] | None = None, env: dict[str, str] | None = None):
-        """Start ``executable --ros-args [--params-file F] [-p name:=value ...] [extra_args]``.
+                 extra_args: list[str] | None = None, env: dict[str, str] | None = None,
+                 args: list[str] | None = None):
+        """Start ``executable [args] --ros-args [--params-file F] [-p name:=value] [extra_args]``.
 
         Args:
             executable: A console script name of ``.venv/bin``, or a path to any executable.
@@ -152,23 +147,25 @@ class NodeProcess:
             log_path: The file that receives its stdout and stderr.
             params_file: A ``--params-file`` YAML.
             params: ``-p name:=value`` overrides; bools, lists written as ROS parses them.
-            extra_args: Arguments after those.
+            extra_args: ROS arguments after those (``-r`` remappings, ``--log-level``).
             env: Extra environment variables (see :func:`process_env`).
+            args: The program's own arguments, before ``--ros-args``; without ROS arguments
+                (no params file, params or extra_args) no ``--ros-args`` is added at all.
         """
         exe = Path(executable)
         if not exe.is_absolute():
             exe = VENV_BIN / exe
         self.executable = exe
-        cmd = [str(exe), "--ros-args"]
+        ros: list[str] = []
         if params_file is not None:
-            cmd += ["--params-file", str(params_file)]
+            ros += ["--params-file", str(params_file)]
         for name, value in (params or {}).items():
-            cmd += ["-p", f"{name}:={_ros_arg(value)}"]
-        cmd += extra_args or []
-        self.cmd = cmd
+            ros += ["-p", f"{name}:={_ros_arg(value)}"]
+        ros += extra_args or []
+        self.cmd = [str(exe), *(args or []), *(["--ros-args", *ros] if ros else [])]
         self.log_path = log_path
         self._log = open(log_path, "wb")  # closed in stop(): the process writes to it until then
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+        self.proc = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                      env=process_env(domain_id, env), cwd=str(REPO))
 
     @property
@@ -211,8 +208,24 @@ class NodeProcess:
 
     def interrupt(self) -> None:
         """SIGINT (what Ctrl-C in ``ros2 run`` sends)."""
+        self.send_signal(signal.SIGINT)
+
+    def send_signal(self, sig: int) -> None:
+        """Send ``sig`` (``signal.SIGTERM``, say) if the process still runs."""
         if self.alive():
-            self.proc.send_signal(signal.SIGINT)
+            self.proc.send_signal(sig)
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to exit; its exit code.
+
+        Raises:
+            AssertionError: It still runs after ``timeout`` [s] (it is not stopped here).
+        """
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{self.executable.name} still runs {timeout} s later:\n"
+                                 f"{self.output()[-3000:]}") from None
 
     def kill(self) -> None:
         """SIGKILL: the process dies without cleanup (a crash)."""
@@ -423,7 +436,8 @@ class RosEnv:
 
     def start(self, executable: str, *, params_file: str | Path | None = None,
               params: dict[str, Any] | None = None, name: str | None = None,
-              extra_args: list[str] | None = None, env: dict[str, str] | None = None) -> NodeProcess:
+              extra_args: list[str] | None = None, env: dict[str, str] | None = None,
+              args: list[str] | None = None) -> NodeProcess:
         """Start a :class:`NodeProcess` on this domain, logged to ``<name>-<n>.log``.
 
         ``name`` (default: the executable's) labels the log file; the other arguments are
@@ -432,7 +446,8 @@ class RosEnv:
         label = name or Path(executable).name
         log = self.log_dir / f"{label}-{len(self.processes)}.log"
         proc = NodeProcess(executable, domain_id=self.domain_id, log_path=log,
-                           params_file=params_file, params=params, extra_args=extra_args, env=env)
+                           params_file=params_file, params=params, extra_args=extra_args, env=env,
+                           args=args)
         self.processes.append(proc)
         return proc
 
