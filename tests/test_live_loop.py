@@ -261,7 +261,7 @@ def tick_rate(stamps_ns: np.ndarray, source_ns: np.ndarray, period: float) -> tu
 # ("R" in the progress line, the reason in the summary); none is hidden.
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
 @pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
-def test_realtime_1khz_holds_rate_funnel_and_accuracy(ros_env: RosEnv, preset: str) -> None:
+def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -> None:
     """Realtime at 1 kHz, 10 s, each ``_1khz`` preset, commands applied on arrival.
 
     The sim's default actuation: funnel held at every sample, end error within 2x the
