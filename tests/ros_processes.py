@@ -82,14 +82,17 @@ def next_domain_id() -> int:
         The domain id. When every id of the range is claimed elsewhere, the next one in
         turn, shared (what happened before claims existed).
     """
-    DOMAIN_LOCKS.mkdir(exist_ok=True)
+    _make_lock_dir()
     first = None
     for _ in range(len(DOMAIN_RANGE)):
         domain = DOMAIN_RANGE[next(_counter) % len(DOMAIN_RANGE)]
         first = domain if first is None else first
         if any(held == domain for held, _ in _held):
             continue  # one of this process's newest: a test may still be using it
-        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        try:  # read-only is enough for flock, and works on another user's lock file
+            fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_CREAT | os.O_RDONLY, 0o644)
+        except OSError:
+            continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -101,6 +104,20 @@ def next_domain_id() -> int:
         return domain
     assert first is not None
     return first
+
+
+def _make_lock_dir() -> None:
+    """Create :data:`DOMAIN_LOCKS`, writable by every user as /tmp is (sticky bit)."""
+    try:
+        DOMAIN_LOCKS.mkdir()
+    except FileExistsError:
+        return
+    except OSError:
+        return  # no claims then: every id is "taken elsewhere" and shared, as before
+    try:
+        os.chmod(DOMAIN_LOCKS, 0o1777)
+    except OSError:
+        pass
 
 
 def process_env(domain_id: int, env: dict[str, str] | None = None) -> dict[str, str]:

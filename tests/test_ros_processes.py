@@ -26,7 +26,7 @@ HOLD = """
 import fcntl, os, sys
 held = []
 for domain in {ids!r}:  # those it can: this process and others may hold some already
-    fd = os.open("{locks}/%d.lock" % domain, os.O_CREAT | os.O_RDWR, 0o666)
+    fd = os.open("{locks}/%d.lock" % domain, os.O_CREAT | os.O_RDONLY, 0o644)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -42,7 +42,7 @@ def free_domain() -> int:
     """An id of the range that no process holds right now (found by locking and unlocking)."""
     DOMAIN_LOCKS.mkdir(exist_ok=True)
     for domain in reversed(DOMAIN_RANGE):
-        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_CREAT | os.O_RDONLY, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -79,7 +79,7 @@ def test_a_claimed_id_is_locked_for_other_processes() -> None:
     domain = next_domain_id()
     probe = textwrap.dedent(f"""
         import fcntl, os
-        fd = os.open("{DOMAIN_LOCKS}/{domain}.lock", os.O_RDWR)
+        fd = os.open("{DOMAIN_LOCKS}/{domain}.lock", os.O_RDONLY)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
