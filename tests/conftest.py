@@ -129,5 +129,5 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
             "above): exit status 5", red=True)
     for nodeid, duration in RUN.unmarked_slow:
         terminalreporter.write_line(
-            f"note: {nodeid} took {duration:.0f} s without pytest.mark.slow (over {SLOW_S:.0f} s)",
+            f"note: {nodeid} took {duration:.1f} s without pytest.mark.slow (over {SLOW_S:.0f} s)",
             yellow=True)
