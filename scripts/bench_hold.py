@@ -52,6 +52,7 @@ def excursion(params: str, factor: float, delay: int) -> tuple[float, float, flo
 
 
 def main() -> None:
+    """Print the excursion for each delay."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--params", default="config/paper_t1_1khz.yaml")

@@ -9,17 +9,24 @@ checked to lie in the tree and printed. Then, in the same run, the bare echo of
 ``scripts/bench_echo.py``: a drive and an echo, two rclpy processes with the nodes' QoS,
 the floor of Python + rclpy + DDS on this machine. Each system goes through:
 
-1. Realtime, quiet (``--duration`` s after ``--settle`` s): CPU of each process [% of one
-   core] (/proc/<pid>/stat utime + stime); round trip p50/p99/max (a command's DDS source
-   timestamp minus that of the last state published before it); the longest answer wait
-   (a state to the first command after it); state period p99/max (source timestamps);
-   deadline misses (``ppc/sim_status``: layout by ``layout.dim[0].label``, fields by
-   name); whether the funnel held (``violation_count`` of ``ppc/funnel``, nodes only).
+1. Realtime, quiet (``--duration`` s after ``--settle`` s): the first command's delay
+   after the first state (source timestamps, from the start of the run); CPU of each
+   process [% of one core] (/proc/<pid>/stat utime + stime); the state rate (ticks, one
+   stamp period each, per second of the publisher's clock); round trip p50/p99/max (a
+   command's DDS source timestamp minus that of the last state published before it); the
+   longest answer wait (a state to the first command after it); state period p99/max
+   (source timestamps); deadline misses (``ppc/sim_status``: layout by
+   ``layout.dim[0].label``, fields by name); whether the funnel held (``violation_count``
+   of ``ppc/funnel``, nodes only).
 2. Realtime, right after, ``--clients`` clients join, one every ``--client-period`` s,
    each doing what ``ros2 topic echo --once /joint_states`` does: the longest state gap
    and answer wait in a window around each client's start (start to its first message +
-   0.5 s) and exit (that message to exit + 0.5 s); the deadline misses of the phase. A
-   stall is anything more than one period late (a gap or a wait over two periods).
+   0.5 s) and exit (that message to exit + 0.5 s); the deadline misses of the phase and
+   the sim's longest skip (``max_skip``: deadlines skipped at once). A stall is anything
+   more than one period late (a gap or a wait over two periods).
+   Then (nodes only) the controller is killed (SIGKILL): the watchdog's reaction is the
+   time from the last command to the first state with zero effort, against
+   ``command_timeout``.
 3. Lockstep (fresh processes, ``--lockstep-duration`` s simulated): the real-time factor
    from the source timestamps of the first and the last step's states; every stamp
    answered by exactly one command.
@@ -95,6 +102,7 @@ def literal_constants(path: Path, *names: str) -> list[Any] | None:
 
 
 def funnel_names(fields: tuple[tuple[str, int], ...], m: int = 3) -> tuple[str, ...]:
+    """The flat field names of a funnel layout: a per-axis field ``e`` gives ``e0 .. e{m-1}``."""
     return tuple(n for name, axes in fields for n in ([f"{name}{i}" for i in range(m)] if axes else [name]))
 
 
@@ -118,6 +126,7 @@ def decode(raw: bytes, layouts: dict[str, tuple[str, ...]]) -> dict[str, float] 
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll ``predicate`` every 20 ms; TimeoutError naming ``what`` after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
@@ -126,20 +135,24 @@ def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None
 
 
 class Probe:
-    """A node in its own context whose thread takes the messages raw (no executor): per message
-    the DDS source timestamp [ns], the header stamp [ns] (states) and the writer's sequence
-    number; the serialized status and funnel messages."""
+    """A node in its own context whose thread takes the messages raw, without an executor.
+
+    Per message it keeps the DDS source timestamp [ns], the header stamp [ns] (states) and
+    the writer's sequence number in :attr:`rows`; the serialized states, status and funnel
+    messages in :attr:`raw`.
+    """
 
     TOPICS = {"states": ("/joint_states", JointState), "commands": ("/torque_command", Float64MultiArray),
               "status": ("/ppc/sim_status", Float64MultiArray), "funnel": ("/ppc/funnel", Float64MultiArray)}
 
     def __init__(self, domain: int):
+        """Subscribe to :attr:`TOPICS` on ``domain`` and start taking messages."""
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("bench_probe", context=self.context)
         self.lock = threading.Lock()
         self.rows: dict[str, list[tuple[int, int, int]]] = {key: [] for key in self.TOPICS}
-        self.raw: dict[str, list[bytes]] = {"status": [], "funnel": []}
+        self.raw: dict[str, list[bytes]] = {"status": [], "funnel": [], "states": []}
         self.subs = {key: self.node.create_subscription(t, topic, lambda _m: None, PROBE_QOS)
                      for key, (topic, t) in self.TOPICS.items()}
         self._running = True
@@ -168,6 +181,7 @@ class Probe:
         return rows[-1][:2] if rows else (-1, -1)
 
     def array(self, key: str) -> np.ndarray:
+        """The rows of ``key`` so far: (source timestamp, stamp, sequence number) [ns, -]."""
         with self.lock:
             return np.array(self.rows[key], dtype=np.int64).reshape(-1, 3)
 
@@ -178,6 +192,7 @@ class Probe:
             return decode(self.raw[key][i], layouts) if i >= 0 else None
 
     def goal(self, position: tuple[float, ...], frame: str = "base_link") -> None:
+        """Publish the goal ``position`` [m] in ``frame`` (transient local, as ros2 topic pub)."""
         pub = self.node.create_publisher(PoseStamped, "/goal_pose", LATCHED)
         wait_until(lambda: pub.get_subscription_count() > 0, 30, "the goal subscription")
         msg = PoseStamped()
@@ -187,6 +202,7 @@ class Probe:
         pub.publish(msg)
 
     def close(self) -> None:
+        """Stop taking messages, destroy the node, shut the context down."""
         self._running = False
         self._thread.join(timeout=5)
         self.node.destroy_node()
@@ -197,19 +213,23 @@ class Proc:
     """A process with its output in a log file; stop() sends SIGINT, then SIGKILL after 10 s."""
 
     def __init__(self, name: str, cmd: list[str], env: dict[str, str], cwd: Path, log: Path):
+        """Start ``cmd`` in ``cwd`` with ``env``, its output to ``log``; ``name`` is for messages."""
         self.name, self.log = name, log
         with open(log, "wb") as out:
             self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd)
 
     def check(self) -> None:
+        """Raise RuntimeError (naming the log) if the process has exited."""
         if self.proc.poll() is not None:
             raise RuntimeError(f"{self.name} exited ({self.proc.returncode}), see {self.log}")
 
     def wait_for_output(self, pattern: str, timeout: float) -> None:
+        """Wait until the log matches the regex ``pattern``; fail if the process exits."""
         wait_until(lambda: self.check() or bool(re.search(pattern, self.log.read_text(errors="replace"))),
                    timeout, f"{pattern!r} from {self.name} ({self.log})")
 
     def cpu_s(self) -> float:
+        """The CPU time the process has used so far, user plus system [s]."""
         fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
 
@@ -225,6 +245,7 @@ class Proc:
         return "+".join(sorted(got))
 
     def stop(self) -> None:
+        """SIGINT, then SIGKILL if it has not exited after 10 s."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -238,6 +259,17 @@ class System:
     """How to start one system (``tree`` None: the bare echo): its state publisher and answerer."""
 
     def __init__(self, tree: Path | None, params: str, env: dict[str, str], logs: Path):
+        """Describe the system of ``tree`` (None: the bare echo).
+
+        Args:
+            tree: A checkout whose nodes to run (its sources first on PYTHONPATH).
+            params: The preset, relative to the tree unless absolute.
+            env: The processes' environment (domain, discovery range).
+            logs: Where the processes' logs go.
+
+        Raises:
+            RuntimeError: ``python -m`` would not run the tree's own node modules.
+        """
         self.tree, self.env, self.logs = tree, dict(env), logs
         self.yaml = Path(params) if Path(params).is_absolute() else (tree or SCRIPTS.parent) / params
         self.scenario = load_scenario(str(self.yaml))
@@ -286,11 +318,13 @@ class System:
 
 
 def stop_all(procs: list[Proc]) -> None:
+    """Stop ``procs``, the last started first."""
     for proc in reversed(procs):
         proc.stop()
 
 
 def load1() -> float:
+    """The 1-minute load average, rounded to 0.01."""
     return round(os.getloadavg()[0], 2)
 
 
@@ -329,11 +363,47 @@ def loop_metrics(probe: Probe, t0: int, t1: int) -> dict[str, float]:
     after = np.searchsorted(csrc, win, side="right")  # the first command after each state
     end = max(src[-1], csrc[-1]) if csrc.size else src[-1]  # unanswered: waited at least until here
     wait = (np.where(after < csrc.size, csrc[np.minimum(after, csrc.size - 1)], end) - win) * 1e-6
-    q = lambda a, p: float(np.percentile(a, p)) if a.size else float("nan")  # noqa: E731
+
+    def q(a: np.ndarray, p: float) -> float:
+        return float(np.percentile(a, p)) if a.size else float("nan")
+
     return {"rtt_p50": q(rtt, 50), "rtt_p99": q(rtt, 99), "rtt_max": q(rtt, 100),
             "wait_max": q(wait, 100), "period_p99": q(period, 99), "period_max": q(period, 100),
             "states": int(win.size), "commands": int(cwin.size),
             "lost": lost(raw, t0, t1) + lost(cmds, t0, t1)}
+
+
+def tick_rate(states: np.ndarray, t0: int, t1: int, period_ns: int) -> float:
+    """Ticks per second [Hz] of the states published in [t0, t1) [ns, source time].
+
+    ``states`` holds rows (source timestamp, stamp, sequence number), republications
+    dropped; a tick advances the stamp by ``period_ns``, so lost states do not lower it.
+    """
+    w = states[(states[:, 0] >= t0) & (states[:, 0] < t1)]
+    if len(w) < 2:
+        return float("nan")
+    return float((w[-1, 1] - w[0, 1]) / period_ns / ((w[-1, 0] - w[0, 0]) * 1e-9))
+
+
+def first_command_delay_ms(states: np.ndarray, commands: np.ndarray) -> float:
+    """From the first state's publication to the first command's [ms, source time]."""
+    if not len(states) or not len(commands):
+        return float("nan")
+    return float((commands[0, 0] - states[0, 0]) * 1e-6)
+
+
+def watchdog_reaction_ms(states: np.ndarray, zero_effort: np.ndarray,
+                         commands: np.ndarray) -> float:
+    """From the last command to the first later state with zero effort [ms, source time].
+
+    ``zero_effort[i]`` says whether state row ``i`` carries an all-zero effort; NaN when no
+    such state follows the last command.
+    """
+    if not len(commands):
+        return float("nan")
+    last = commands[-1, 0]
+    later = np.flatnonzero((states[:, 0] > last) & zero_effort)
+    return float((states[later[0], 0] - last) * 1e-6) if later.size else float("nan")
 
 
 def settle_probe(probe: Probe, t_ns: int) -> None:
@@ -349,18 +419,21 @@ def counted(system: System, probe: Probe, t0: int, t1: int) -> dict[str, float |
     """Deadline misses and steps between the statuses published at t0 and t1 [ns]."""
     st0, st1 = probe.at("status", t0, system.layouts), probe.at("status", t1, system.layouts)
     if st0 is None or st1 is None:
-        return {"misses": None, "steps": None, "max_consecutive_misses": None}
+        return {"misses": None, "steps": None, "max_consecutive_misses": None, "max_skip": None}
     return {"misses": st1["deadline_misses"] - st0["deadline_misses"], "steps": st1["steps"] - st0["steps"],
-            "max_consecutive_misses": st1.get("max_consecutive_misses")}
+            "max_consecutive_misses": st1.get("max_consecutive_misses"), "max_skip": st1.get("max_skip")}
 
 
 def quiet_phase(probe: Probe, system: System, procs: list[Proc], seconds: float) -> dict[str, Any]:
+    """Phase 1: ``seconds`` of the running system left alone; its loop metrics, CPU, rate."""
     load0, w0, cpu0, m0 = load1(), time.time_ns(), [p.cpu_s() for p in procs], time.monotonic()
     sleep_alive(seconds, procs)
     cpu1, m1, w1 = [p.cpu_s() for p in procs], time.monotonic(), time.time_ns()
     settle_probe(probe, w1)
     funnel = probe.at("funnel", w1, system.layouts)
+    rate = tick_rate(first_per_stamp(probe.array("states")), w0, w1, system.period_ns)
     return {**loop_metrics(probe, w0, w1), **counted(system, probe, w0, w1), "load": [load0, load1()],
+            "rate_hz": rate,
             "funnel_violations": None if funnel is None else funnel.get("violation_count"),
             "cpu": {p.name: (c1 - c0) / (m1 - m0) * 100 for p, c0, c1 in zip(procs, cpu0, cpu1, strict=True)},
             "scheduling": {p.name: p.scheduling() for p in procs}}
@@ -382,6 +455,7 @@ def run_client(index: int, env: dict[str, str]) -> dict[str, Any]:
 
 def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
                   period: float) -> dict[str, Any]:
+    """Phase 2: ``count`` clients joining, one every ``period`` [s]; the stalls around each."""
     load0, w0, clients = load1(), time.time_ns(), []
     for i in range(count):
         spawn = time.monotonic()
@@ -395,7 +469,10 @@ def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
         c["join"] = loop_metrics(probe, c["start"], middle + WINDOW_TAIL_NS)
         c["leave"] = loop_metrics(probe, middle, c["exit"] + WINDOW_TAIL_NS)
         c["first_message_s"] = None if c["got"] is None else (c["got"] - c["start"]) * 1e-9
-    worst = lambda key: max(c[w][key] for c in clients for w in ("join", "leave"))  # noqa: E731
+
+    def worst(key: str) -> float:
+        return max(c[w][key] for c in clients for w in ("join", "leave"))
+
     return {**counted(system, probe, w0, w1), "load": [load0, load1()], "clients": clients,
             "gap_max": worst("period_max"), "wait_max": worst("wait_max"),
             "answered": sum(c["got"] is not None for c in clients),
@@ -403,22 +480,49 @@ def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
             "lost": loop_metrics(probe, w0, w1)["lost"]}
 
 
+def watchdog_phase(probe: Probe, system: System, procs: list[Proc]) -> dict[str, Any]:
+    """Kill the controller; how long until the sim publishes zero effort (nodes only)."""
+    if system.tree is None:
+        return {"reaction_ms": None, "timeout_ms": None}
+    timeout_s = system.scenario.sim.command_timeout
+    controller = next(p for p in procs if p.name == "controller")
+    killed = time.time_ns()
+    controller.proc.kill()
+    controller.proc.wait(timeout=10)
+    sleep_alive(timeout_s + 0.5, [p for p in procs if p is not controller])
+    target = killed + round((timeout_s + 0.4) * 1e9)  # commands have stopped: states only
+    wait_until(lambda: probe.newest("states")[0] >= target, 30, "the states after the kill")
+    with probe.lock:
+        rows = np.array(probe.rows["states"], dtype=np.int64).reshape(-1, 3)
+        raw = list(probe.raw["states"])
+    after = rows[:, 0] > killed - 1_000_000_000  # decode only the last second before on
+    zero = np.zeros(len(rows), dtype=bool)
+    zero[after] = [not any(deserialize_message(r, JointState).effort)
+                   for r, a in zip(raw, after, strict=True) if a]
+    return {"reaction_ms": watchdog_reaction_ms(rows, zero, probe.array("commands")),
+            "timeout_ms": timeout_s * 1e3}
+
+
 def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
+    """The realtime run of ``system``: first command, quiet, clients, watchdog phases."""
     probe, procs = Probe(domain), []
     try:
         procs = system.start("realtime", probe)
         wait_until(lambda: min(len(probe.rows[k]) for k in ("states", "commands", "status")) > 0
                    and len(probe.rows["commands"]) > 100, 60, f"{system.label}: states, commands, a status")
+        first = first_command_delay_ms(probe.array("states"), probe.array("commands"))
         sleep_alive(args.settle, procs)
         quiet = quiet_phase(probe, system, procs, args.duration)
         joins = clients_phase(probe, system, procs, args.clients, args.client_period)
-        return {"quiet": quiet, "joins": joins}
+        watchdog = watchdog_phase(probe, system, procs)
+        return {"quiet": {**quiet, "first_command_ms": first}, "joins": joins, "watchdog": watchdog}
     finally:
         stop_all(procs)
         probe.close()
 
 
 def lockstep(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
+    """Phase 3: a lockstep run of ``system``; its real-time factor and completeness."""
     probe, procs, load0 = Probe(domain), [], load1()
     period, end = system.period_ns, round(args.lockstep_duration * 1e9)
     try:
@@ -443,14 +547,18 @@ def lockstep(system: System, domain: int, args: argparse.Namespace) -> dict[str,
 
 
 def f(value: float | None, fmt: str = ".3f") -> str:
+    """``value`` formatted with ``fmt``; "n/a" for None or NaN."""
     return "n/a" if value is None or value != value else format(value, fmt)
 
 
 def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | None]]:
     """(metric, value, target, verdict or None) of one system."""
     q, j, ls = r["realtime"]["quiet"], r["realtime"]["joins"], r["lockstep"]
+    wd = r["realtime"]["watchdog"]
     cpu_pub, cpu_ans = (q["cpu"][name] for name in system.roles)
     two, stall = 2 * system.period_ns * 1e-6, max(j["gap_max"], j["wait_max"])
+    nominal = 1e9 / system.period_ns
+    wd_bound = None if wd["timeout_ms"] is None else wd["timeout_ms"] + two
 
     def misses(d: dict[str, Any]) -> str:
         return f"{d['misses']:.0f}/{d['steps']:.0f} ({d['misses'] / d['steps']:.2%})" if d["steps"] else "n/a"
@@ -461,9 +569,13 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
     return [
         ("processes", " + ".join(system.roles), "", None),
         ("scheduling (threads)", " | ".join(q["scheduling"][name] for name in system.roles), "", None),
+        ("first state -> first command [ms]", f(q["first_command_ms"], ".1f"), "< 1000",
+         check(q["first_command_ms"], lambda v: v < 1000)),
         ("CPU, state publisher [% core]", f(cpu_pub, ".1f"), "<= 30", cpu_pub <= 30),
         ("CPU, answerer [% core]", f(cpu_ans, ".1f"), "<= 30", cpu_ans <= 30),
         ("commands / states", f"{q['commands']}/{q['states']}", "", None),
+        ("state rate [Hz]", f(q["rate_hz"], ".1f"), f"{nominal:g} +- 5 %",
+         check(q["rate_hz"], lambda v: abs(v - nominal) <= 0.05 * nominal)),
         ("round trip p50 [ms]", f(q["rtt_p50"]), "", None),
         ("round trip p99 [ms]", f(q["rtt_p99"]), "", None),
         ("round trip max [ms]", f(q["rtt_max"]), "", None),
@@ -478,11 +590,15 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
         ("joins: longest answer wait [ms]", f(j["wait_max"]), "", None),
         ("joins: longest stall [ms]", f(stall), f"<= {two:g}", check(stall, lambda v: v <= two)),
         ("joins: deadline misses", misses(j), "", None),
+        ("joins: longest skip [periods]", f(j["max_skip"], ".0f"), "", None),
         ("max consecutive misses (status)", f(j["max_consecutive_misses"], ".0f"), "<= 1",
          check(j["max_consecutive_misses"], lambda v: v <= 1)),
         ("joins: clients answered", f"{j['answered']}/{len(j['clients'])}", "", None),
         ("joins: slowest first message [s]", f(j["slowest_first_message_s"], ".2f"), "", None),
         ("load avg before/after joins", "{} / {}".format(*j["load"]), "", None),
+        ("watchdog: command -> 0 torque [ms]", f(wd["reaction_ms"], ".1f"),
+         "" if wd_bound is None else f"<= {wd_bound:g}",
+         None if wd_bound is None else check(wd["reaction_ms"], lambda v: v <= wd_bound)),
         ("lockstep real-time factor", f(ls["rtf"], ".2f") + "x", ">= 2x", check(ls["rtf"], lambda v: v >= 2)),
         ("lockstep steps answered once", f"{ls['answered_once']}/{ls['steps']}", "all",
          ls["complete"] and ls["answered_once"] == ls["steps"]),
@@ -492,17 +608,22 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
 
 
 def print_table(results: list[tuple[System, dict[str, Any]]]) -> None:
+    """One column per system, one row per metric, each marked ok or MISS against its target."""
     table = [rows(r, s) for s, r in results]
     cells = [[v + ("" if ok is None else " ok" if ok else " MISS") for _, v, _, ok in t] for t in table]
     widths = [max(len(s.label), *map(len, col)) for (s, _), col in zip(results, cells, strict=True)]
-    line = lambda name, values, target: print(  # noqa: E731
-        f"{name:34s} " + " ".join(f"{v:>{w}s}" for v, w in zip(values, widths, strict=True)) + f"  {target}")
+
+    def line(name: str, values: list[str], target: str) -> None:
+        row = " ".join(f"{v:>{w}s}" for v, w in zip(values, widths, strict=True))
+        print(f"{name:34s} {row}  {target}")
+
     line("metric", [s.label for s, _ in results], "target")
     for i, (name, _, target, _) in enumerate(table[0]):
         line(name, [col[i] for col in cells], target)
 
 
 def main() -> int:
+    """Measure each ``--tree`` and the bare echo; 1 if a system could not be measured."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tree", action="append", type=Path,

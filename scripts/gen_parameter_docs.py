@@ -57,7 +57,7 @@ def _table(specs: tuple[ParameterSpec, ...], *, node: bool = True) -> list[str]:
 
 
 def render() -> str:
-    """The text of ppc_msgs_notes/parameters.md."""
+    """The Markdown of ppc_msgs_notes/parameters.md, one table per parameter set."""
     lines = [
         "# Parameters",
         "",
@@ -102,7 +102,7 @@ def render() -> str:
 
 
 def main() -> int:
-    """Write ppc_msgs_notes/parameters.md; returns the exit status."""
+    """Write the file; 0."""
     OUT.write_text(render())
     print(f"wrote {OUT}")
     return 0

@@ -1,5 +1,6 @@
-"""A table of bad presets: each is the shipped ``paper_t1_1khz`` preset with one section
-changed, and the one message every loader and node must refuse it with.
+"""A table of bad presets and the one message every loader and node must refuse each with.
+
+Each is the shipped ``paper_t1_1khz`` preset with one section changed.
 
 Used by tests/test_preset_refusals.py (the offline loaders: ``load_scenario``,
 ``ppc-check``, ``ppc-simulate``) and tests/test_node_parameter_refusals.py (the nodes).

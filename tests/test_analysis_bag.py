@@ -201,7 +201,8 @@ def test_garbage_file_is_a_one_line_error(tmp_path: Path) -> None:
 
 def test_unclosed_bag_is_read_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
     """What a SIGKILL leaves: chunks closed every 1000 samples, then the file cut mid-chunk,
-    without summary, footer or metadata.yaml."""
+    without summary, footer or metadata.yaml.
+    """
     t, e, rho = decaying_run(duration=3.0)
     marks: list[int] = []
     bag = write_run_bag(tmp_path / "bag", t, e, rho, chunk_every=1000, chunk_marks=marks)

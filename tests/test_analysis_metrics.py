@@ -1,7 +1,8 @@
-"""The metrics of known signals: funnel violation time (to one sample), 2 % settling time of a
-first-order decay (tau ln 50, to one sample), overshoot, steady-state error, disturbance
-deviation, peak/RMS torque, and the eq. (8) fit that gives the default band; the same numbers
-through a bag written with rosbags.
+"""The metrics of known signals, directly and through a bag written with rosbags.
+
+Funnel violation time (to one sample), 2 % settling time of a first-order decay (tau ln 50,
+to one sample), overshoot, steady-state error, disturbance deviation, peak/RMS torque, and
+the eq. (8) fit that gives the default band.
 """
 
 from __future__ import annotations
@@ -108,6 +109,7 @@ def test_disturbance_deviation_relative_to_the_value_at_the_window_start() -> No
     e2 = 0.01 * math.exp(-2.0)
     # max |e(t) - e(2)| on [2, 3]: the bump at 2.3 s on top of the decay since 2 s
     ref = np.max(np.abs(e[(t >= 2.0) & (t <= 3.0)] - e2))
+    assert dev is not None and dev_t is not None
     assert dev == pytest.approx(ref, rel=1e-9)
     assert 0.002 - 0.01 * (math.exp(-2.0) - math.exp(-2.3)) - 1e-6 <= dev <= 0.002 + 1e-4
     assert dev_t == pytest.approx(2.3, abs=0.05)

@@ -1,18 +1,19 @@
-"""The controller node in-process (the middle tier): an isolated ``rclpy.context.Context``,
-``--params-file config/paper_t2_1khz.yaml``, driven by a publisher/subscriber node in the same
-context and a single-threaded executor spun with ``spin_once`` and deadlines.
+"""The controller node in-process (the middle tier), driven by a node in its own Context.
+
+An isolated ``rclpy.context.Context``, ``--params-file config/paper_t2_1khz.yaml``, a
+publisher/subscriber node in the same context and a single-threaded executor spun with
+``spin_once`` and deadlines.
 
 What is shown: the declared parameters equal the YAML with their static types (double,
 double arrays); every descriptor has a description, doubles carry their range; a torque
 answer equals the core law's torque for the same state to 1e-12 N m; ``torque_limit`` and
 ``torque_rate_limit`` act (torque clipped, the diagnostics flags set) and the answer still
-equals the core law with the same limits. Domains 114-119, discovery on the host only.
+equals the core law with the same limits. Each test on a domain of
+``ros_processes.next_domain_id()``, discovery on the host only.
 """
 
 from __future__ import annotations
 
-import itertools
-import os
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -38,16 +39,14 @@ from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_processes import CONFIG, LATCHED, RELIABLE
+from ros_processes import CONFIG, LATCHED, RELIABLE, next_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 pytestmark = pytest.mark.node
 
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 YAML = str(CONFIG / "paper_t2_1khz.yaml")
 TAU_TOL = 1e-12  # [N m]
-_domains = itertools.count(os.getpid() % 6)
 _TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE_ARRAY,
           "string": Parameter.Type.STRING, "string_array": Parameter.Type.STRING_ARRAY,
           "integer": Parameter.Type.INTEGER,
@@ -68,6 +67,7 @@ class InProcess:
     funnel: list[list[float]] = field(default_factory=list)
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        """Spin the executor until ``predicate()``; fail naming ``what`` after ``timeout`` [s]."""
         deadline = time.monotonic() + timeout
         while not predicate():
             if time.monotonic() > deadline:
@@ -93,7 +93,7 @@ class InProcess:
 @pytest.fixture
 def inproc() -> Iterator[InProcess]:
     context = Context()
-    rclpy.init(context=context, domain_id=114 + next(_domains) % 6,
+    rclpy.init(context=context, domain_id=next_domain_id(),
                args=["--ros-args", "--params-file", YAML])
     node = driver = executor = None
     try:
@@ -313,10 +313,13 @@ def _t1_1khz_section() -> dict[str, Any]:
 
 
 def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
-    """What `ros2 param load` sends: the whole T1 file in one SetParameters request switches
-    the T2 node to T1 (one at a time, M = 0 is refused under T2); the read-only base_frame
-    in the file is answered as rclpy answers it; a request with one bad value still sets the
-    good ones and refuses the bad one with its reason."""
+    """What `ros2 param load` sends, the whole T1 file in one request, switches T2 to T1.
+
+    One SetParameters request with the whole file switches the T2 node to T1 (one at a time,
+    M = 0 is refused under T2); the read-only base_frame in the file is answered as rclpy
+    answers it; a request with one bad value still sets the good ones and refuses the bad
+    one with its reason.
+    """
     node = inproc.node
     section = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
                for k, v in _t1_1khz_section().items()}

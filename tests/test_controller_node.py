@@ -41,6 +41,7 @@ class FakeSim:
     """Publishes joint states with explicit stamps and waits for each answer."""
 
     def __init__(self, env: RosEnv, q: np.ndarray, names: list[str]):
+        """Publish the joint ``names`` at ``q`` from ``env``'s probe, record the answers."""
         self.env = env
         self.q = q
         self.names = names
@@ -49,6 +50,7 @@ class FakeSim:
         self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
 
     def state(self, t_ns: int, *, names: list[str] | None = None, q=None, v=None) -> JointState:
+        """The joint state stamped ``t_ns``; ``names``, ``q``, ``v`` replace the defaults."""
         msg = JointState()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
         msg.name = list(names if names is not None else self.names)
@@ -88,10 +90,14 @@ def controller(ros_env: RosEnv):
 
 
 class Reference:
+    """The core law the node should run, fed the same states (all at the fixed ``q``)."""
+
     def __init__(self, law: PrescribedPerformanceLaw, model: RobotModel, q: np.ndarray):
+        """Step ``law`` on ``model``'s kinematics at ``q``, velocity zero."""
         self.law, self.model, self.q = law, model, q
 
     def step(self, t_ns: int, dt: float) -> np.ndarray:
+        """The law's torque for the state at ``t_ns`` [ns], ``dt`` [s] after the previous."""
         kin = self.model.kinematics(self.q, np.zeros(3))
         return self.law.step(t_ns * 1e-9, dt, kin.x, kin.xdot, kin.jacobian).tau
 
@@ -182,8 +188,10 @@ def test_rejected_goal_keeps_previous(controller, index: int) -> None:
 
 
 def test_goal_outside_funnel_rejected_at_admission_when_strict(controller) -> None:
-    """goal_admission strict: a reachable goal with |e_i(0)| >= rho_0 is rejected when the next
-    state arrives (the default, widen, admits it with a wider rho_0: test_supervisor)."""
+    """goal_admission strict: a goal with |e_i(0)| >= rho_0 is rejected at the next state.
+
+    The default, widen, admits it with a wider rho_0 (test_supervisor).
+    """
     env, ctrl, sim, goal_pub, ref, _ = controller
     assert env.probe.set_parameters("ppc_controller", {"goal_admission": "strict"})[0].successful
     try:

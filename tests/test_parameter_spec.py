@@ -40,6 +40,7 @@ class Example(ParameterSet):
     flag: bool = boolean(False, "A flag.", read_only=True)
 
     def check_rules(self) -> None:
+        """Mode b needs a gain."""
         if self.mode == "b" and self.gain == 0.0:
             raise ParameterError("gain=0.0 must be > 0 with mode b")
 
@@ -114,9 +115,10 @@ def test_a_caller_may_fix_an_array_length() -> None:
 
 
 def test_construction_and_parsing_check_alike() -> None:
-    for fields_, params in [({"gain": 11.0}, {"Gain": 11.0}), ({"axes": (1.0,)}, {"axes": [1.0]}),
-                            ({"mode": "b", "gain": 0.0}, {"mode": "b", "Gain": 0.0}),
-                            ({"count": 1.5}, {"count": 1.5})]:
+    pairs: list[tuple[dict[str, Any], dict[str, Any]]] = [
+        ({"gain": 11.0}, {"Gain": 11.0}), ({"axes": (1.0,)}, {"axes": [1.0]}),
+        ({"mode": "b", "gain": 0.0}, {"mode": "b", "Gain": 0.0}), ({"count": 1.5}, {"count": 1.5})]
+    for fields_, params in pairs:
         with pytest.raises(ParameterError) as built:
             Example(**fields_)
         with pytest.raises(ParameterError) as parsed:
@@ -138,7 +140,8 @@ def test_from_parameters_keeps_the_base_and_round_trips() -> None:
 
 def test_a_section_refuses_unknown_names_and_prefixes_its_messages() -> None:
     assert SECTION.parse({"Gain": 2}) == Example(gain=2.0)
-    cases = [({"Gian": 1.0}, "example: unknown parameter 'Gian' (did you mean 'Gain'?)"),
+    cases: list[tuple[dict[str, Any], str]] = [
+             ({"Gian": 1.0}, "example: unknown parameter 'Gian' (did you mean 'Gain'?)"),
              ({"zz": 1, "yy": 2}, "example: unknown parameters 'zz', 'yy'"),
              ({"Gain": 20.0}, "example: Gain=20.0 must be <= 10.0"),
              ({"mode": "b", "Gain": 0.0}, "example: gain=0.0 must be > 0 with mode b"),

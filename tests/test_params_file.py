@@ -67,8 +67,11 @@ def test_malformed_files_are_refused(tmp_path: Path, text: str, pattern: str) ->
 
 
 def test_numbers_and_namespaces_are_read_as_the_ros_parser_reads_them(tmp_path: Path) -> None:
-    """rcl reads ``1e-2`` as a double (PyYAML alone: a string) and a nested mapping as a
-    parameter namespace (``a: {b: 1}`` is the parameter ``a.b``)."""
+    """Numbers and nested mappings are read as rcl reads them.
+
+    Rcl reads ``1e-2`` as a double (PyYAML alone: a string) and a nested mapping as a
+    parameter namespace (``a: {b: 1}`` is the parameter ``a.b``).
+    """
     import yaml
 
     path = tmp_path / "p.yaml"

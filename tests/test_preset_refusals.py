@@ -1,5 +1,7 @@
-"""One parser for every way a preset is read offline: a bad file is refused by each loader
-with the same message (tests/bad_presets.py holds the table), a good one accepted by each.
+"""One parser for every way a preset is read offline.
+
+A bad file is refused by each loader with the same message (tests/bad_presets.py holds the
+table), a good one accepted by each.
 
 The loaders: ``load_scenario`` (``ppc-simulate``, the demo, the tests), ``ppc-check``'s
 ``load_check_inputs``, and the two command lines, whose one line on stderr carries the
@@ -71,7 +73,7 @@ def test_every_loader_reads_a_shipped_preset_alike(path: Path) -> None:
 
 
 def test_an_exponent_without_a_dot_is_a_number_as_for_the_nodes(tmp_path: Path) -> None:
-    """rcl reads ``1e-2`` as a double; PyYAML alone reads it as a string."""
+    """Rcl reads ``1e-2`` as a double; PyYAML alone reads it as a string."""
     path = tmp_path / "exp.yaml"
     path.write_text((CONFIG / "paper_t1_1khz.yaml").read_text()
                     .replace("rho_inf: 0.01", "rho_inf: 1e-2"))

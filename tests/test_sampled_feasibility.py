@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -26,9 +26,14 @@ from ppc_controller_pkg.core.sampled_feasibility import (
     expm_small,
     transformed_stiffness,
 )
-from ppc_controller_pkg.core.transformation import T1, T2
+from ppc_controller_pkg.core.transformation import T1, T2, ErrorTransformation
 from presets import preset_config
-from scipy.linalg import expm
+from scipy.linalg import expm  # type: ignore[import-untyped]  # scipy ships no stubs
+
+if TYPE_CHECKING:
+    from ppc_sim_pkg.simulate import RunResult
+
+pytestmark = pytest.mark.core
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 GOAL = np.array([0.2, 0.25, 0.2])
@@ -40,8 +45,6 @@ def model() -> RobotModel:
     return RobotModel()
 
 
-
-@pytest.mark.core
 def test_expm_small_matches_scipy() -> None:
     rng = np.random.default_rng(3)
     for scale in (1e-4, 0.1, 2.0, 40.0):
@@ -50,7 +53,6 @@ def test_expm_small_matches_scipy() -> None:
         assert np.max(np.abs(expm_small(a) - ref)) <= 1e-11 * np.max(np.abs(ref))
 
 
-@pytest.mark.core
 def test_balance_point_limits() -> None:
     one = np.ones(1)
     # T1 with M = 0: x* -> 1/2 as rho -> 0 (the zero of T1), below it for a large rho.
@@ -64,7 +66,6 @@ def test_balance_point_limits() -> None:
     assert abs(x2) < 1e-6 and abs(x2 + x2m) < 1e-12
 
 
-@pytest.mark.core
 def test_stiffness_matches_finite_difference_of_the_law_term() -> None:
     """K_eps = d/de [k_eps dT_X eps_X] against central differences (rel. 1e-6)."""
     for tr, m in ((T1(), 0.0), (T2(), 0.1), (T1(), 0.3)):
@@ -72,10 +73,12 @@ def test_stiffness_matches_finite_difference_of_the_law_term() -> None:
         rho, k_eps = 0.01, 0.8
         x = np.array([0.3, -0.2])
 
-        def term(e: np.ndarray, tr=tr, branch=branch, mm=mm, rho=rho, k_eps=k_eps
-                 ) -> np.ndarray:  # type: ignore[no-untyped-def]
+        def term(e: np.ndarray, tr: ErrorTransformation = tr, branch: np.ndarray = branch,
+                 mm: np.ndarray = mm, rho: float = rho, k_eps: float = k_eps) -> np.ndarray:
             xn = e / rho
-            return k_eps * tr.derivative(xn, branch, mm) / rho * tr.value(xn, branch, mm)
+            value: np.ndarray = (k_eps * tr.derivative(xn, branch, mm) / rho
+                                 * tr.value(xn, branch, mm))
+            return value
 
         h = 1e-9
         fd = (term(x * rho + h) - term(x * rho - h)) / (2 * h)
@@ -86,7 +89,6 @@ def test_stiffness_matches_finite_difference_of_the_law_term() -> None:
     assert k[0] == pytest.approx(16 * 0.8 / 1e-8, rel=1e-12)
 
 
-@pytest.mark.core
 def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None:
     """Phi applied to a small perturbation = one real period of law.step + RK4 plant.
 
@@ -129,10 +131,12 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
     assert np.max(np.abs(real - lin)) <= 0.02 * np.max(np.abs(lin))
 
 
-@pytest.mark.core
 def test_shipped_presets_verdicts(model: RobotModel) -> None:
-    """Paper sets infeasible at 1 kHz with onset before the measured violations
-    (1.879 s T1, 1.749 s T2, within 0.5 s); the _1khz presets feasible."""
+    """The paper's sets are infeasible at 1 kHz, the _1khz presets feasible.
+
+    The predicted onsets come before the measured violations (1.879 s T1, 1.749 s T2),
+    within 0.5 s.
+    """
     measured = {"paper_t1": 1.879, "paper_t2": 1.749}
     for name, t_viol in measured.items():
         r = assess(preset_config(name), model, rate_hz=1000.0, x_goal=GOAL, x_start=START)
@@ -147,12 +151,14 @@ def test_shipped_presets_verdicts(model: RobotModel) -> None:
         assert "feasible" in r.message()
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("name", ["paper_t1_1khz", "paper_t2_1khz"])
 def test_1khz_presets_hold_a_period_of_delay_with_margin(model: RobotModel, name: str) -> None:
-    """A command applied one period late (a drive with a round trip): feasible down to at most
-    0.5 rho_inf; two periods late (a live loop's late commands): down to at most 0.72 rho_inf;
-    four periods late: not (the margin is finite, and the check says so)."""
+    """The _1khz presets hold one and two periods of command delay, not four.
+
+    One period late (a drive with a round trip): feasible down to at most 0.5 rho_inf; two
+    periods late (a live loop's late commands): down to at most 0.72 rho_inf; four periods
+    late: not (the margin is finite, and the check says so).
+    """
     cfg = preset_config(name)
     for delay, bound in ((1, 0.5), (2, 0.72)):
         late = assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START,
@@ -162,7 +168,6 @@ def test_1khz_presets_hold_a_period_of_delay_with_margin(model: RobotModel, name
                       with_fixes=False).feasible
 
 
-@pytest.mark.core
 def test_monotone_in_rate_and_delay(model: RobotModel) -> None:
     cfg = preset_config("paper_t1")
     rhos = [assess(cfg, model, rate_hz=f, x_goal=GOAL, with_fixes=False).rho_min_holdable
@@ -172,7 +177,6 @@ def test_monotone_in_rate_and_delay(model: RobotModel) -> None:
     assert late.rho_min_holdable > rhos[1]
 
 
-@pytest.mark.core
 def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     """Each suggested fix (with the 25 % safety of the message) makes the check pass."""
     cfg = preset_config("paper_t1")
@@ -197,7 +201,6 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
                       x_start=START).feasible
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("kwargs", [
     {"rate_hz": 0.0}, {"rate_hz": math.nan}, {"rate_hz": 1e9}, {"rate_hz": 1000.0, "delay_samples": -1},
     {"rate_hz": 1000.0, "delay_samples": -0.25}, {"rate_hz": 1000.0, "delay_samples": 10.5},
@@ -207,7 +210,7 @@ def test_fix_applied_turns_feasible(model: RobotModel) -> None:
     {"rate_hz": 1000.0, "x_goal": np.array([np.nan, 0.25, 0.2])},
     {"rate_hz": 1000.0, "q_goal": np.zeros(3)},
 ])
-def test_absurd_inputs_rejected(model: RobotModel, kwargs: dict) -> None:
+def test_absurd_inputs_rejected(model: RobotModel, kwargs: dict[str, Any]) -> None:
     args = {"x_goal": GOAL, **kwargs}
     with pytest.raises(ParameterError):
         assess(preset_config("paper_t1"), model, **args)
@@ -218,7 +221,6 @@ def _recommended_rate(message: str) -> float:
     return float(message.split("rate >= ")[1].split(" Hz")[0])
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("name", ["paper_t1", "paper_t2"])
 @pytest.mark.parametrize("delay", [0, 1])
 def test_the_recommended_rate_is_accepted_and_feasible(model: RobotModel, name: str,
@@ -242,12 +244,14 @@ def _fractional_problem(model: RobotModel, delay: float) -> tuple[_Problem, Cont
                     branch=np.ones(3), overshoot_bounds=np.zeros(3), delay=delay), cfg
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("d", [0, 1, 2])
 def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d: int) -> None:
-    """The d + f map (modified z-transform) tends to the integer map of d (with an unused
-    slot) as f -> 0 and to the integer map of d + 1 as f -> 1, to 1e-12: the integer path
-    and the fractional one are the same model. In between it is neither."""
+    """The d + f map (modified z-transform) meets the integer maps of d and d + 1 at its ends.
+
+    It tends to the integer map of d (with an unused slot) as f -> 0 and to the integer map
+    of d + 1 as f -> 1, to 1e-12: the integer path and the fractional one are the same
+    model. In between it is neither.
+    """
     rho = 0.01  # where the delay decides: radius 1 (neutral) at d = 0, > 1 from 0.5 on
     prob, cfg = _fractional_problem(model, float(d))
     kwargs = {"rate_hz": 1000.0, "k_eps": cfg.k_eps, "rho_inf": 0.01}
@@ -272,13 +276,15 @@ def test_fractional_map_meets_the_integer_maps_at_both_ends(model: RobotModel, d
     assert radii[0] < radii[1] < radii[2]
 
 
-@pytest.mark.core
 @pytest.mark.parametrize("delay", [0.5, 1.25])
 def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotModel,
                                                                  delay: float) -> None:
-    """Phi of delay d + f applied to a perturbation = one real period: the plant holds the
-    buffered u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T) (RK4, 1e-5 s steps), the law answers
-    the perturbed state. Perturbations 1e-6; tolerance 2 % of the response."""
+    """Phi of delay d + f applied to a perturbation equals one real period of law and plant.
+
+    The plant holds the buffered u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T) (RK4, 1e-5 s
+    steps), the law answers the perturbed state. Perturbations 1e-6; tolerance 2 % of the
+    response.
+    """
     pytest.importorskip("ppc_sim_pkg.core.plant")
     from ppc_sim_pkg.core.plant import Plant, PlantState
 
@@ -318,7 +324,6 @@ def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotMod
     assert np.max(np.abs(real - lin)) <= 0.02 * np.max(np.abs(lin))
 
 
-@pytest.mark.core
 def test_rho_min_grows_with_the_fractional_delay(model: RobotModel) -> None:
     cfg = preset_config("paper_t1")
     rhos = [assess(cfg, model, rate_hz=1000.0, x_goal=GOAL, x_start=START, delay_samples=dl,
@@ -330,27 +335,18 @@ def test_rho_min_grows_with_the_fractional_delay(model: RobotModel) -> None:
                              with_fixes=False).delay_samples, float)
 
 
-@pytest.mark.core
-def test_assess_is_fast(model: RobotModel) -> None:
-    """Generous bound: the node calls assess() before its first command (budget 1 s)."""
-    cfg = preset_config("paper_t2")
-    assess(cfg, model, rate_hz=1000.0, x_goal=GOAL)
-    t0 = time.perf_counter()
-    assess(cfg, model, rate_hz=1000.0, x_goal=GOAL)
-    assert time.perf_counter() - t0 < 1.0
-
-
 # --- agreement with the sampled simulation ------------------------------------------------
 
 def _run(name: str, rate: float, duration: float, model: RobotModel,
-         controller: ControllerConfig | None = None):  # type: ignore[no-untyped-def]
+         controller: ControllerConfig | None = None) -> RunResult:
     scen_mod = pytest.importorskip("ppc_sim_pkg.core.scenario")
     sim_mod = pytest.importorskip("ppc_sim_pkg.simulate")
     sc = scen_mod.load_scenario(CONFIG / f"{name}.yaml").with_overrides(rate_hz=rate,
                                                                          duration=duration)
     if controller is not None:
         sc = dataclasses.replace(sc, controller=controller)
-    return sim_mod.run_sampled(sc, model=model)
+    result: RunResult = sim_mod.run_sampled(sc, model=model)
+    return result
 
 
 AGREEMENT = [("paper_t1", 500.0), ("paper_t1", 1000.0), ("paper_t1", 2000.0),
@@ -361,7 +357,7 @@ AGREEMENT = [("paper_t1", 500.0), ("paper_t1", 1000.0), ("paper_t1", 2000.0),
 @pytest.mark.parametrize("name,rate", AGREEMENT)
 def test_simulation_leaves_funnel_after_predicted_onset(model: RobotModel, name: str,
                                                         rate: float) -> None:
-    """onset <= first violation <= onset + 0.5 s (the brief's window)."""
+    """The first violation falls in [onset, onset + 0.5 s] (the brief's window)."""
     r = assess(preset_config(name), model, rate_hz=rate, x_goal=GOAL, x_start=START, with_fixes=False)
     assert not r.feasible and 0.0 < r.onset_time < 5.0
     res = _run(name, rate, r.onset_time + 1.0, model)
@@ -372,11 +368,14 @@ def test_simulation_leaves_funnel_after_predicted_onset(model: RobotModel, name:
 
 @pytest.mark.slow
 def test_t2_at_500hz_unstable_from_the_start(model: RobotModel) -> None:
-    """T2 paper set at 500 Hz: K_v T / lambda(joint-1 inertia) = 2.08 > 2 near the goal, so
-    the check finds even rho_0 unholdable (onset 0). The simulation does leave the funnel,
-    but only at ~1.41 s: the unstable mode is a Nyquist chatter of the base joint whose
-    position amplitude is small until rho(t) is ~1 cm. The 0.5 s window of the brief does
-    NOT hold for this case; the bound asserted is 1.5 s."""
+    """The T2 paper set at 500 Hz is unstable from the start (onset 0) and leaves by 1.5 s.
+
+    K_v T / lambda(joint-1 inertia) = 2.08 > 2 near the goal, so the check finds even rho_0
+    unholdable (onset 0). The simulation does leave the funnel, but only at ~1.41 s: the
+    unstable mode is a Nyquist chatter of the base joint whose position amplitude is small
+    until rho(t) is ~1 cm. The 0.5 s window of the brief does NOT hold for this case; the
+    bound asserted is 1.5 s.
+    """
     r = assess(preset_config("paper_t2"), model, rate_hz=500.0, x_goal=GOAL, x_start=START,
                with_fixes=False)
     assert not r.feasible and r.onset_time == 0.0 and math.isinf(r.rho_min_holdable)

@@ -1,5 +1,7 @@
-"""The controller's supervisor without ROS: goals, retargets, widened admission, the reaction to
-a lost funnel and the way back, coalesced checks, stale states, strict feasibility.
+"""The controller's supervisor without ROS.
+
+Goals, retargets, widened admission, the reaction to a lost funnel and the way back,
+coalesced checks, stale states, strict feasibility.
 
 Closed loops run the supervisor against the paper's plant (``SampledPlant``) at 1 kHz with the
 command applied one or more periods late, as a drive that applies commands on arrival does.
@@ -9,7 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -40,10 +44,14 @@ def scenario() -> Scenario:
     return load_scenario(CONFIG / "paper_t1_1khz.yaml")
 
 
+Event = Callable[["Harness"], None]
+
+
 class Harness:
     """A supervisor with its log lines and check requests collected."""
 
-    def __init__(self, scenario: Scenario, model: RobotModel, **settings: object):
+    def __init__(self, scenario: Scenario, model: RobotModel, **settings: Any):
+        """A supervisor for ``scenario`` with node ``settings``, and the scenario's plant."""
         self.logs: list[tuple[str, str]] = []
         self.checks: list[CheckRequest] = []
         self.sup = ControllerSupervisor(scenario.controller, ControllerNodeConfig(**settings), model,
@@ -53,12 +61,17 @@ class Harness:
         self.plant = scenario.make_plant(model)
 
     def lines(self, level: str, text: str = "") -> list[str]:
+        """The log lines of ``level`` that contain ``text``."""
         return [t for lv, t in self.logs if lv == level and text in t]
 
-    def run(self, periods: int, *, delay: int = 1, events: dict | None = None) -> dict[str, np.ndarray]:
-        """Close the loop for ``periods`` at 1 kHz; the command of state k acts from period
-        k + delay (zero torque before the first, and while none is published, like the
-        sim's watchdog). ``events`` maps a period index to a callable run before its state."""
+    def run(self, periods: int, *, delay: int = 1,
+            events: dict[int, Event] | None = None) -> dict[str, Any]:
+        """Close the loop for ``periods`` at 1 kHz.
+
+        The command of state k acts from period k + delay (zero torque before the first, and
+        while none is published, like the sim's watchdog). ``events`` maps a period index to
+        a callable run before its state.
+        """
         fifo: deque[np.ndarray] = deque([np.zeros(3)] * delay)
         xs, modes, torques = [], [], []
         for k in range(periods):
@@ -76,36 +89,50 @@ class Harness:
         return {"x": np.array(xs), "mode": np.array(modes), "torque": torques}
 
 
-def goal_event(goal: object) -> object:
+def goal_of(h: Harness) -> np.ndarray:
+    """The running funnel's goal X_d [m]."""
+    goal = h.sup.law.goal
+    assert goal is not None
+    return goal
+
+
+def law_goal_time(h: Harness) -> float:
+    """The running funnel's start [s]."""
+    t = h.sup.law.goal_time
+    assert t is not None
+    return t
+
+
+def goal_event(goal: Any) -> Event:
     return lambda h: h.sup.on_goal(np.array(goal, dtype=float), "base_link", h.plant.t_ns)
 
 
-def k_eps_event(value: float) -> object:
+def k_eps_event(value: float) -> Event:
     def change(h: Harness) -> None:
         h.sup.change_parameters(dataclasses.replace(h.sup.config, k_eps=value), h.sup.settings,
                                 lambda request: None)
     return change
 
 
-def test_holds_position_before_a_goal_and_answers_a_stamp_once(scenario, model) -> None:
+def test_holds_position_before_a_goal_and_answers_a_stamp_once(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     q, v = h.plant.q.copy(), h.plant.v.copy()
     first = h.sup.on_state(0, q, v, 0)
     assert first.torque is not None and first.diagnostics is not None
-    assert np.allclose(h.sup.law.goal, model.ee_position(q))
+    assert np.allclose(goal_of(h), model.ee_position(q))
     assert h.lines("info", "holding position")
     assert h.sup.on_state(0, q, v, MS) is NOTHING  # a republication
 
 
-def test_goal_is_admitted_at_the_next_state(scenario, model) -> None:
+def test_goal_is_admitted_at_the_next_state(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     h.run(5)
-    holding = h.sup.law.goal
+    holding = goal_of(h)
     h.sup.on_goal(np.array(scenario.goal_position), "base_link", 5 * MS)
-    assert np.array_equal(h.sup.law.goal, holding)  # not yet
+    assert np.array_equal(goal_of(h), holding)  # not yet
     h.run(1)
-    assert np.allclose(h.sup.law.goal, scenario.goal_position)
-    assert h.sup.law.goal_time == pytest.approx(0.005)
+    assert np.allclose(goal_of(h), scenario.goal_position)
+    assert law_goal_time(h) == pytest.approx(0.005)
 
 
 @pytest.mark.parametrize("frame, goal, why", [
@@ -113,59 +140,63 @@ def test_goal_is_admitted_at_the_next_state(scenario, model) -> None:
     ("base_link", [np.nan, 0.25, 0.2], "finite"),
     ("base_link", [5.0, 0.0, 0.0], "reach"),
 ])
-def test_bad_goals_are_rejected_with_a_reason(scenario, model, frame, goal, why) -> None:
+def test_bad_goals_are_rejected_with_a_reason(scenario: Scenario, model: RobotModel, frame: str,
+                                              goal: list[float], why: str) -> None:
     h = Harness(scenario, model)
     h.run(3)
-    before = h.sup.law.goal
+    before = goal_of(h)
     h.sup.on_goal(np.array(goal, dtype=float), frame, 3 * MS)
     h.run(1)
     assert h.sup.rejected_goals == 1
     assert any(why in line for line in h.lines("warning", "rejected"))
-    assert np.allclose(h.sup.law.goal, before)
+    assert np.allclose(goal_of(h), before)
 
 
-def test_a_nearby_goal_retargets_without_restarting_the_funnel(scenario, model) -> None:
+def test_a_nearby_goal_retargets_without_restarting_the_funnel(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     h.run(1000, events={0: goal_event(scenario.goal_position)})
-    t_goal = h.sup.law.goal_time
+    t_goal = law_goal_time(h)
     near = np.array(scenario.goal_position) + [0.0, 0.0, 5e-4]
     h.run(1, events={0: goal_event(near)})
-    assert h.sup.retargets == 1 and h.sup.law.goal_time == t_goal
-    assert np.allclose(h.sup.law.goal, near)
+    assert h.sup.retargets == 1 and law_goal_time(h) == t_goal
+    assert np.allclose(goal_of(h), near)
     far = np.array(scenario.goal_position) + [0.05, 0.0, 0.0]
     h.run(1, events={0: goal_event(far)})
-    assert h.sup.retargets == 1 and h.sup.law.goal_time > t_goal  # restarted
+    assert h.sup.retargets == 1 and law_goal_time(h) > t_goal  # restarted
 
 
-def test_a_far_goal_widens_rho_0_and_strict_admission_refuses_it(scenario, model) -> None:
+def test_a_far_goal_widens_rho_0_and_strict_admission_refuses_it(scenario: Scenario, model: RobotModel) -> None:
     far = np.array(scenario.goal_position) - [0.0, 0.0, 0.25]  # |e_z(0)| = 0.35 m > rho_0
     for admission in ("widen", "strict"):
         h = Harness(scenario, model, goal_admission=admission)
         start = model.ee_position(h.plant.q)
         h.run(1, events={0: goal_event(far)})
         if admission == "widen":
-            assert np.allclose(h.sup.law.goal, far)
+            assert np.allclose(goal_of(h), far)
             expected = WIDEN_FACTOR * np.max(np.abs(start - far))
             assert h.sup.law.config.rho_0 == pytest.approx(expected)
             assert h.sup.config.rho_0 == scenario.controller.rho_0  # the user's set is unchanged
             assert any("rho_0 widened" in line for line in h.lines("info"))
         else:
-            assert h.sup.rejected_goals == 1 and np.allclose(h.sup.law.goal, start)
+            assert h.sup.rejected_goals == 1 and np.allclose(goal_of(h), start)
             assert h.lines("warning", "must be < rho_0")
 
 
-def test_the_paper_goal_is_not_widened(scenario, model) -> None:
+def test_the_paper_goal_is_not_widened(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     h.run(1, events={0: goal_event(scenario.goal_position)})
     assert h.sup.law.config == scenario.controller
 
 
 @pytest.mark.parametrize("delay", [1, 2])
-def test_a_lost_funnel_holds_the_arm_within_2_cm_and_a_goal_brings_it_back(scenario, model,
-                                                                           delay) -> None:
-    """k_eps 10x the preset's at t = 3 s (the check says it cannot hold): the funnel is lost
+def test_a_lost_funnel_holds_the_arm_within_2_cm_and_a_goal_brings_it_back(
+        scenario: Scenario, model: RobotModel, delay: int) -> None:
+    """A lost funnel ends in a hold within 2 cm, and one goal brings the arm back.
+
+    k_eps 10x the preset's at t = 3 s (the check says it cannot hold): the funnel is lost
     within tens of ms; the hold stops the arm within 2 cm of where that happened, stays there,
-    and a new goal restarts the funnel from there and converges."""
+    and a new goal restarts the funnel from there and converges.
+    """
     h = Harness(scenario, model)
     run = h.run(5000, delay=delay, events={0: goal_event(scenario.goal_position),
                                            3000: k_eps_event(0.5)})
@@ -177,9 +208,12 @@ def test_a_lost_funnel_holds_the_arm_within_2_cm_and_a_goal_brings_it_back(scena
     assert len(h.lines("error", "FUNNEL LOST")) == 1  # said once
     assert h.sup.law.violation_events and len(h.sup.law.violation_events) == 1
     # the hold torque is the model's, for the joint position at the fault
-    hold = SafeHold(model, h.sup._hold.q_hold, HoldGains(1600.0, 120.0))  # type: ignore[union-attr]
+    q_fault = model.inverse_kinematics(run["x"][fault], elbow="up")  # the arm at the fault
+    hold = SafeHold(model, q_fault, HoldGains(1600.0, 120.0))  # the node's default gains
     q, v = h.plant.q.copy(), h.plant.v.copy()
-    assert np.allclose(h.sup.on_state(h.plant.t_ns, q, v, h.plant.t_ns).torque, hold.torque(q, v))
+    torque = h.sup.on_state(h.plant.t_ns, q, v, h.plant.t_ns).torque
+    assert torque is not None
+    assert np.allclose(torque, hold.torque(q, v), atol=1e-6)
     # the way back: k_eps back to the preset's, then one goal
     k_eps_event(scenario.controller.k_eps)(h)
     back = h.run(6000, delay=delay, events={0: goal_event(scenario.goal_position)})
@@ -189,7 +223,7 @@ def test_a_lost_funnel_holds_the_arm_within_2_cm_and_a_goal_brings_it_back(scena
     assert len(h.sup.law.violation_events) == 1  # no violation on the way back
 
 
-def test_zero_stops_commanding_and_continue_keeps_the_law(scenario, model) -> None:
+def test_zero_stops_commanding_and_continue_keeps_the_law(scenario: Scenario, model: RobotModel) -> None:
     for reaction, mode in (("zero", MODE_ZERO), ("continue", MODE_LAW)):
         h = Harness(scenario, model, on_violation=reaction)
         run = h.run(3200, events={0: goal_event(scenario.goal_position), 3000: k_eps_event(0.5)})
@@ -202,7 +236,7 @@ def test_zero_stops_commanding_and_continue_keeps_the_law(scenario, model) -> No
             assert all(tau is not None for tau in run["torque"])
 
 
-def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(scenario, model) -> None:
+def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     h.run(3200, events={0: goal_event(scenario.goal_position), 3000: k_eps_event(0.5)})
     assert h.sup.mode == MODE_HOLD
@@ -212,9 +246,12 @@ def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(scen
     assert h.sup.law.config.k_eps == 0.04 and h.sup.mode == MODE_LAW
 
 
-def test_a_goal_stream_retargets_and_coalesces_checks_and_logs(scenario, model) -> None:
-    """1 kHz of goals moving 5 cm along a line in 1 s after convergence: the funnel is never
-    restarted or lost, a handful of checks and log lines, then convergence at the end."""
+def test_a_goal_stream_retargets_and_coalesces_checks_and_logs(scenario: Scenario, model: RobotModel) -> None:
+    """A 1 kHz goal stream retargets the funnel, with a handful of checks and log lines.
+
+    Goals moving 5 cm along a line in 1 s after convergence: the funnel is never restarted or
+    lost, and the arm converges at the end.
+    """
     h = Harness(scenario, model)
     h.sup.rate_hz = 1000.0  # as if the rate estimate had come in
     start = np.array(scenario.goal_position)
@@ -229,7 +266,7 @@ def test_a_goal_stream_retargets_and_coalesces_checks_and_logs(scenario, model) 
     assert np.linalg.norm(run["x"][-1] - (start + [0.0, 0.05, 0.0])) < scenario.controller.rho_inf
 
 
-def test_stale_states_are_said_once(scenario, model) -> None:
+def test_stale_states_are_said_once(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     h.run(10)
     h.sup.on_tick(h.plant.t_ns + 50 * MS)
@@ -241,7 +278,7 @@ def test_stale_states_are_said_once(scenario, model) -> None:
     assert not h.sup.stale and h.lines("info", "states are back")
 
 
-def test_strict_feasibility_refuses_an_infeasible_change_and_changes_nothing(scenario, model) -> None:
+def test_strict_feasibility_refuses_an_infeasible_change_and_changes_nothing(scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model, strict_feasibility=True)
     h.run(600, events={0: goal_event(scenario.goal_position)})
     assert h.sup.rate_hz == pytest.approx(1000.0)

@@ -84,6 +84,14 @@ class ControllerNode(Node):
     """Answers each joint state with the supervisor's torque and publishes its diagnostics."""
 
     def __init__(self, **kwargs: Any):
+        """Declare the parameters, build the model, the supervisor and the check process.
+
+        Args:
+            kwargs: passed to :class:`rclpy.node.Node` (a test's isolated context).
+
+        Raises:
+            ParameterError: a preset value its spec refuses, or joint names not the URDF's.
+        """
         super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         self.log = NodeLog(self)
         law_values, node_values = split_parameters(declare_section(self, CONTROLLER_SECTION))
@@ -158,8 +166,11 @@ class ControllerNode(Node):
         sup.change_parameters(config, settings, self._strict_verdict)
 
     def _strict_verdict(self, request: CheckRequest) -> tuple[FeasibilityReport | None, str] | None:
-        """The check process's verdict on ``request``; the joint states that arrive while it
-        works are answered meanwhile (taken from the subscription by hand)."""
+        """The check process's verdict on ``request`` (None: none in time).
+
+        The joint states that arrive while it works are answered meanwhile (taken from the
+        subscription by hand), so the wait costs the loop no period.
+        """
         self._worker.submit(request)
         result = self._worker.wait(request.generation, STRICT_CHECK_TIMEOUT_S,
                                    self._answer_pending_states)

@@ -87,6 +87,11 @@ class SimNode(Node):
     """
 
     def __init__(self, **kwargs: Any):
+        """Declare the parameters, build the plant, publish the state at t = 0 (or wait).
+
+        Args:
+            kwargs: passed to :class:`rclpy.node.Node` (a test's isolated context).
+        """
         super().__init__(NODE_NAME, **kwargs)
         self.log = NodeLog(self)
         values = declare_section(self, SIM_SECTION)
@@ -200,8 +205,10 @@ class SimNode(Node):
 
     # --- stepping -------------------------------------------------------------------------
     def _step(self, segments: list[tuple[int, np.ndarray]]) -> None:
-        """Integrate one period with the torque pieces ``segments`` (offset [ns], torque
-        [N m]; lockstep: one piece), count saturation, then publish (lock held)."""
+        """Integrate one period, count saturation, then publish (lock held).
+
+        ``segments``: the torque pieces (offset [ns], torque [N m]); lockstep: one piece.
+        """
         if len(segments) == 1:
             self.plant.advance(segments[0][1])
         else:
@@ -213,8 +220,11 @@ class SimNode(Node):
         self._publish_state()
 
     def _start_ticks(self, t0_ns: int, tau: np.ndarray) -> None:
-        """Realtime, at the first valid command (lock held): the clock starts at its arrival
-        (the state at t = 0 is the one it answers), then the tick thread runs."""
+        """Start the realtime clock at the first valid command (lock held).
+
+        The clock starts at its arrival (the state at t = 0 is the one it answers), then the
+        tick thread runs.
+        """
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self._t0_ns = t0_ns
         self._timeline.start_period(t0_ns, t0_ns)
@@ -267,7 +277,8 @@ class SimNode(Node):
     def _tick_once(self, start_ns: int) -> None:
         """Integrate the period that ended, publish the state of the next one (lock held).
 
-        ``start_ns`` is the nominal wall time of the new period's start."""
+        ``start_ns`` is the nominal wall time of the new period's start.
+        """
         change = self._watchdog.update(time.monotonic_ns(), self._last_cmd_ns)
         if change == "engaged":
             self.log.warning(
@@ -298,8 +309,10 @@ class SimNode(Node):
             self._clock_pub.publish(self._clock_msg)
 
     def _republish(self) -> None:
-        """The waiting state again, for late joiners (lockstep, and realtime before the first
-        command)."""
+        """Publish the waiting state again, for late joiners.
+
+        Lockstep, and realtime before the first command.
+        """
         if not self._started:
             matched = self._state_pub.get_subscription_count()
             if matched < self.config.wait_for_subscribers:

@@ -18,13 +18,15 @@ class EventSummary:
     The first ``burst`` events of a period are each given a line of their own at once (a
     user who sends three goals sees three lines); the rest of the period is summarised in
     one line once the period has passed.
-
-    Args:
-        period_ns: the shortest time between two summary lines [ns].
-        burst: events per period reported one by one before summarising [-], >= 1.
     """
 
     def __init__(self, period_ns: int = SUMMARY_PERIOD_NS, burst: int = 1):
+        """Start with no event.
+
+        Args:
+            period_ns: the shortest time between two summary lines [ns].
+            burst: events per period reported one by one before summarising [-], >= 1.
+        """
         self.period_ns = int(period_ns)
         self.burst = max(int(burst), 1)
         self.count = 0
@@ -45,8 +47,16 @@ class EventSummary:
             self._worst_size, self._worst_text = size, text
 
     def line(self, now_ns: int) -> str | None:
-        """The line due at ``now_ns``: an event of its own while the period's burst lasts, a
-        summary of the events since the last line once the period has passed, else None."""
+        """The line due at ``now_ns``, if any.
+
+        Args:
+            now_ns: The current time [ns], on the clock of :meth:`record`.
+
+        Returns:
+            While the period's burst lasts, the event's own text; once the period has
+            passed, the worst event's text alone for a single event, else the count, the
+            span and the worst; otherwise None. A line resets the count.
+        """
         if self.count == 0 or self._since_ns is None:
             return None
         start = self._period_start_ns

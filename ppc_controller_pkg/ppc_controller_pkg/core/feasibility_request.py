@@ -18,8 +18,19 @@ from .sampled_feasibility import FeasibilityReport, assess
 
 @dataclass(frozen=True)
 class CheckRequest:
-    """One sampled-data check: the set, the rate [Hz], the delay [periods], X_d and the
-    funnel's start X(0) [m], the elbow branch of the current joint position."""
+    """One sampled-data check, as the supervisor hands it to the check process.
+
+    Attributes:
+        generation: Numbers the supervisor's requests; an answer to an older one than its
+            latest is outdated.
+        config: The law's parameter set.
+        rate_hz: The state rate [Hz].
+        delay: The command delay [periods].
+        x_goal: X_d [m] in the base frame.
+        x_start: The funnel's start X(0) [m].
+        elbow: The elbow branch of the current joint position, "up" or "down".
+        reason: Why the check runs (a goal, a parameter change), for the log line.
+    """
 
     generation: int
     config: ControllerConfig
@@ -33,6 +44,13 @@ class CheckRequest:
 
 def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
     """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
+
+    Args:
+        model: The check process's robot model (Pinocchio).
+        request: What to check.
+
+    Returns:
+        The report; with its fixes when the set is infeasible.
 
     Raises:
         PpcError: a goal the IK cannot reach on that branch, a rate or delay out of range.

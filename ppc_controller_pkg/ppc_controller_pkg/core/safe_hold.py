@@ -46,6 +46,11 @@ class HoldGains:
     damping: float
 
     def __post_init__(self) -> None:
+        """Refuse gains the hold cannot use.
+
+        Raises:
+            ParameterError: a negative stiffness or a damping that is not > 0.
+        """
         if not (np.isfinite(self.stiffness) and self.stiffness >= 0.0):
             raise ParameterError(f"hold_stiffness={self.stiffness} must be >= 0")
         if not (np.isfinite(self.damping) and self.damping > 0.0):
@@ -62,6 +67,7 @@ class SafeHold:
     """
 
     def __init__(self, model: RobotModel, q_hold: ArrayLike, gains: HoldGains):
+        """Hold ``q_hold`` with ``gains`` on ``model`` (see the class docstring)."""
         self.model = model
         self.q_hold: FloatArray = np.array(q_hold, dtype=float)
         self.gains = gains

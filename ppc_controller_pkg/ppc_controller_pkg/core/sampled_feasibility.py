@@ -417,7 +417,8 @@ def _bisect_log(pred_ok: Callable[[float], bool], ok: float, bad: float,
                 rtol: float = RHO_RTOL) -> float:
     """Bisection in log space between a value where ``pred_ok`` holds and one where it fails.
 
-    Returns the ok end (the safe side) once the two are within ``rtol``.
+    Returns:
+        The ok end (the safe side) once the two ends are within ``rtol`` (relative).
     """
     while abs(math.log(bad / ok)) > rtol:
         mid = math.sqrt(ok * bad)

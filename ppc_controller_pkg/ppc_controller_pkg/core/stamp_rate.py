@@ -21,6 +21,7 @@ class StampRateEstimator:
     """
 
     def __init__(self, window: int = RATE_WINDOW):
+        """Estimate once every ``window`` new stamps."""
         self.window = window
         self._diffs: list[int] = []
         self._last_ns: int | None = None

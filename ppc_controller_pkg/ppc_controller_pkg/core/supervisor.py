@@ -95,8 +95,12 @@ GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summari
 
 @dataclass(frozen=True)
 class Answer:
-    """What to publish for one joint state: the torque in model joint order [N m] and the
-    diagnostics row; None: publish nothing on that topic."""
+    """What to publish for one joint state; None: publish nothing on that topic.
+
+    Attributes:
+        torque: the command in model joint order [N m].
+        diagnostics: the ``ppc/funnel`` row (``diagnostics_layout``).
+    """
 
     torque: FloatArray | None
     diagnostics: list[float] | None
@@ -118,6 +122,7 @@ class ControllerSupervisor:
 
     def __init__(self, config: ControllerConfig, settings: ControllerNodeConfig,
                  model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None]):
+        """Start with no goal, no state and no verdict (see the class docstring)."""
         self.config = config
         self.settings = settings
         self.model = model
@@ -301,8 +306,11 @@ class ControllerSupervisor:
             self._request_check("new goal while refusing")
 
     def _admit(self, t: float, x: FloatArray, *, restarted: bool) -> None:
-        """Take the pending goal at ``t`` (retarget or restart the funnel); hold ``x`` when
-        there is no goal (or a restarted sim's state cannot admit the current one)."""
+        """Take the pending goal at ``t``: retarget or restart the funnel.
+
+        Without a goal (or when a restarted sim's state cannot admit the current one) the
+        funnel holds ``x``.
+        """
         goal, self._pending_goal = self._pending_goal, None
         if goal is not None:
             if (not restarted and self.mode == MODE_LAW and self.law.has_goal
@@ -340,8 +348,10 @@ class ControllerSupervisor:
             self._log("info", f"holding position x={np.round(x, 6).tolist()} m from t={t:.6f} s")
 
     def _started_funnel(self, x: FloatArray, floor: float, *, holding: bool) -> None:
-        """A funnel started at ``x`` (``holding``: toward ``x`` itself): leave a fault, and have
-        it checked once goals settle."""
+        """A funnel started at ``x``: leave a fault, check it once goals settle.
+
+        ``holding``: the funnel holds ``x`` itself (no goal yet, or none admissible).
+        """
         self._first_after_goal = True
         self._holding_position = holding
         self._funnel_start_x = np.array(x, dtype=float)
@@ -421,8 +431,11 @@ class ControllerSupervisor:
 
     # --- sampled-data feasibility -----------------------------------------------------------
     def measured_delay(self) -> float | None:
-        """The p99 of the answer time over the last second [periods]; None before the rate
-        is known or with fewer than ANSWER_MIN_SAMPLES answers in that second."""
+        """The p99 of the answer time over the last second [periods].
+
+        None before the rate is known or with fewer than ANSWER_MIN_SAMPLES answers in that
+        second (start-up and goal admission are one-offs).
+        """
         if self.rate_hz is None:
             return None
         _, p99, _, count = self._answer_times.stats(self._now_ns)
@@ -431,8 +444,10 @@ class ControllerSupervisor:
         return min(p99 * self.rate_hz, MAX_CHECK_DELAY)
 
     def check_delay_periods(self, check_delay: float | None = None) -> float:
-        """The delay the check assumes [periods]: the larger of ``check_delay`` (default:
-        the setting) and the measured answer time."""
+        """The delay the check assumes [periods].
+
+        The larger of ``check_delay`` (default: the setting) and the measured answer time.
+        """
         floor = self.settings.check_delay if check_delay is None else check_delay
         measured = self.measured_delay()
         return max(floor, measured if measured is not None else 0.0)
@@ -453,8 +468,11 @@ class ControllerSupervisor:
 
     def _make_request(self, config: ControllerConfig, reason: str, *,
                       delay: float | None = None) -> CheckRequest | None:
-        """The check of ``config`` toward the pending goal (from here) or the current goal
-        (from where its funnel started); None before the rate is known."""
+        """The check of ``config``; None before the rate is known.
+
+        Toward the pending goal from here, or toward the current goal from where its funnel
+        started (from here while refusing: that is where it is re-admitted).
+        """
         if self.rate_hz is None or self._last_q is None or self._last_x is None:
             return None
         goal = self.law.goal

@@ -35,6 +35,11 @@ class DeadlineTicker:
     """
 
     def __init__(self, t0_ns: int, period_ns: int):
+        """Start before the first deadline.
+
+        Raises:
+            ValueError: a period that is not > 0.
+        """
         if period_ns <= 0:
             raise ValueError(f"period_ns={period_ns} must be > 0")
         self.t0_ns = int(t0_ns)
@@ -67,12 +72,16 @@ class CommandWatchdog:
     """
 
     def __init__(self, timeout_s: float):
+        """Start released (commands count as flowing until the first update)."""
         self.timeout_s = float(timeout_s)
         self.active = False
 
     def update(self, now_ns: int, last_command_ns: int | None) -> str | None:
-        """Whether zero torque applies now (:attr:`active`); returns ``"engaged"`` or
-        ``"released"`` when that changed, else None."""
+        """Update :attr:`active` (zero torque applies) for ``now_ns``.
+
+        Returns:
+            ``"engaged"`` or ``"released"`` when that changed, else None.
+        """
         timed_out = (last_command_ns is None
                      or (now_ns - last_command_ns) * 1e-9 > self.timeout_s)
         if timed_out == self.active:
