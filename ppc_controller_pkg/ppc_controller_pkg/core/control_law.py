@@ -134,6 +134,22 @@ def _vector(name: str, value: ArrayLike, size: int) -> list[float]:
     return out
 
 
+def _first_outside(e: FloatArray, rho: float, lower_n: FloatArray, upper_n: FloatArray,
+                   margin: float) -> tuple[int, float, float] | None:
+    """The first axis whose error ``e`` [m] is not strictly inside its funnel at ``rho``.
+
+    ``margin`` of each axis's interval width is kept clear of both bounds. Returns (axis, lower
+    bound [m], upper bound [m]) of that axis, or None when every axis is inside.
+    """
+    width = upper_n - lower_n
+    xn = e / rho
+    inside = (xn > lower_n + margin * width) & (xn < upper_n - margin * width)
+    if np.all(inside):
+        return None
+    axis = int(np.argmin(inside))
+    return axis, float(lower_n[axis] * rho), float(upper_n[axis] * rho)
+
+
 @dataclass
 class PrescribedPerformanceLaw:
     """The law of eq. (11) with its integral state. Step it with explicit ``t`` and ``dt``.
@@ -292,15 +308,12 @@ class PrescribedPerformanceLaw:
             raise GoalRejected(f"goal {new.tolist()} must be {goal.x_goal.size} finite numbers")
         rho = self.funnel.rho(self._last_t - goal.t0)
         e_new = np.array(self._last_e) + (goal.x_goal - new)
-        xn = e_new / rho
-        width = goal.upper_n - goal.lower_n
-        inside = (xn > goal.lower_n + margin * width) & (xn < goal.upper_n - margin * width)
-        if not np.all(inside):
-            axis = int(np.argmin(inside))
+        outside = _first_outside(e_new, rho, goal.lower_n, goal.upper_n, margin)
+        if outside is not None:
+            axis, lo, hi = outside
             raise GoalRejected(
                 f"e_{_axis_label(axis, new.size)}={e_new[axis]:.6g} m toward the new goal is "
-                f"not inside the current funnel ({goal.lower_n[axis] * rho:.6g}, "
-                f"{goal.upper_n[axis] * rho:.6g}) m with {margin:.0%} to spare")
+                f"not inside the current funnel ({lo:.6g}, {hi:.6g}) m with {margin:.0%} to spare")
         goal.x_goal = new
         self._axes = self._make_axes(goal)
         self._last_e = e_new.tolist()
@@ -331,15 +344,13 @@ class PrescribedPerformanceLaw:
         e = np.array(self._last_e)
         bounds = self._overshoot_bounds(goal.e0, config)
         lower_n, upper_n = interval(goal.branch, bounds)
-        rho_new = config.funnel.rho(tf)
-        xn = e / rho_new
-        inside = (xn > lower_n) & (xn < upper_n)
-        if not np.all(inside):
-            axis = int(np.argmin(inside))
+        outside = _first_outside(e, config.funnel.rho(tf), lower_n, upper_n, 0.0)
+        if outside is not None:
+            axis, lo, hi = outside
             raise ParameterError(
                 f"with these parameters the current error e_{_axis_label(axis, e.size)}="
-                f"{e[axis]:.6g} m is outside the funnel ({lower_n[axis] * rho_new:.6g}, "
-                f"{upper_n[axis] * rho_new:.6g}) m at t={self._last_t:.6g} s; refused")
+                f"{e[axis]:.6g} m is outside the funnel ({lo:.6g}, {hi:.6g}) m at "
+                f"t={self._last_t:.6g} s; refused")
         self._apply_config(config)
         goal.overshoot_bounds, goal.lower_n, goal.upper_n = bounds, lower_n, upper_n
         self._axes = self._make_axes(goal)
