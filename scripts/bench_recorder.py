@@ -97,7 +97,7 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
         log.close()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    from ppc_sim_pkg.analysis.bag_reader import read_bag
+    from ppc_sim_pkg.bags.reader import read_bag
 
     recorded = read_bag(bag, []).counts
     share = 100.0 * (c1 - c0) / hz / (t1 - t0)
@@ -108,9 +108,9 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
 
 
 def bench_analysis(seconds: float, tmp: Path) -> None:
-    from ppc_sim_pkg.analysis.bag_reader import load_run
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
+    from ppc_sim_pkg.analysis.run_data import load_run
 
     bag = tmp / "sim_bag"
     subprocess.run([str(BIN / "ppc-simulate"), "--params", str(REPO / "config" / "paper_t1_1khz.yaml"),

@@ -163,7 +163,7 @@ def wait_until(pred: object, timeout: float, what: str) -> None:
 
 
 def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int) -> int:
-    from ppc_sim_pkg.analysis.bag_reader import BagError, load_run
+    from ppc_sim_pkg.analysis import BagError, load_run
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
     from ppc_sim_pkg.analyze import format_table

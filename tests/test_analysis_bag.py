@@ -13,15 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ppc_controller_pkg.core import diagnostics_layout as layout
-from ppc_sim_pkg.analysis.bag_reader import BagError, load_run
+from ppc_sim_pkg.analysis import BagError, load_run
+from ppc_sim_pkg.bags.typestore import jazzy_typestore
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
 
 pytestmark = pytest.mark.core
 
 REPO = Path(__file__).resolve().parent.parent
 ANALYZE = REPO / ".venv" / "bin" / "ppc-analyze"
-TS = get_typestore(Stores.ROS2_JAZZY)
+TS = jazzy_typestore()
 DT = 1e-3  # [s] sample period of the synthetic runs
 
 

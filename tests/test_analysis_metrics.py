@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_sim_pkg.analysis.bag_reader import TorqueSeries, load_run
 from ppc_sim_pkg.analysis.metrics import (
     DEFAULT_BAND_M,
     analyze_run,
@@ -23,6 +22,7 @@ from ppc_sim_pkg.analysis.metrics import (
     steady_state_error,
     torque_stats,
 )
+from ppc_sim_pkg.analysis.run_data import TorqueSeries, load_run
 from test_analysis_bag import DT, rho_of, write_run_bag
 
 pytestmark = pytest.mark.core

@@ -9,14 +9,16 @@ import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
 from ppc_controller_pkg.core import diagnostics_layout
-from ppc_sim_pkg.bag_writer import (
-    PPC_TOPICS,
-    TORQUE_LABEL,
-    BagWriteError,
+from ppc_sim_pkg.bags.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_sim_pkg.bags.errors import BagWriteError
+from ppc_sim_pkg.bags.qos import DEFAULT_QOS
+from ppc_sim_pkg.bags.topics import PPC_TOPICS, TORQUE_LABEL
+from ppc_sim_pkg.bags.typestore import jazzy_typestore
+from ppc_sim_pkg.bags.writer import (
     BagWriter,
     clock_msg,
+    float64_array_msg,
     funnel_msg,
-    jazzy_typestore,
     joint_state_msg,
     pose_stamped_msg,
     torque_command_msg,
@@ -136,7 +138,6 @@ def test_write_raw_takes_rclpy_cdr_bytes(tmp_path: Path) -> None:
 
 
 def test_custom_qos_is_written(tmp_path: Path) -> None:
-    from ppc_sim_pkg.bag_writer import DEFAULT_QOS
     from rosbags.interfaces import QosDurability, QosReliability
 
     latched = DEFAULT_QOS._replace(durability=QosDurability.TRANSIENT_LOCAL, depth=1,
@@ -167,7 +168,7 @@ def test_overwrite_never_deletes_a_directory_that_is_not_a_bag(tmp_path: Path) -
     precious = tmp_path / "notes"
     precious.mkdir()
     (precious / "thesis.tex").write_text("keep me")
-    with pytest.raises(BagWriteError, match="not a rosbag2 directory"):
+    with pytest.raises(BagWriteError, match="is not a rosbag2 directory"):
         BagWriter(precious, overwrite=True).open()
     assert (precious / "thesis.tex").read_text() == "keep me"
 
@@ -192,8 +193,6 @@ def test_bad_use_is_a_clear_error(tmp_path: Path) -> None:
 @pytest.mark.parametrize("t_ns", [0, 1_234_567_891, 10**12 + 5])
 def test_joint_state_encoder_matches_the_typestore_byte_for_byte(names: tuple[str, ...],
                                                                  t_ns: int) -> None:
-    from ppc_sim_pkg.bag_writer import JointStateEncoder
-
     p, v, e = np.random.default_rng(3).normal(size=(3, len(names)))
     ref = jazzy_typestore().serialize_cdr(joint_state_msg(t_ns, names, p, v, e),
                                           PPC_TOPICS["/joint_states"])
@@ -203,8 +202,6 @@ def test_joint_state_encoder_matches_the_typestore_byte_for_byte(names: tuple[st
 @pytest.mark.parametrize("label", [TORQUE_LABEL, diagnostics_layout.LAYOUT_LABEL, "", "abc"])
 @pytest.mark.parametrize("size", [0, 1, 3, diagnostics_layout.size()])
 def test_float64_array_encoder_matches_the_typestore_byte_for_byte(label: str, size: int) -> None:
-    from ppc_sim_pkg.bag_writer import Float64ArrayEncoder, float64_array_msg
-
     data = np.random.default_rng(4).normal(size=size)
     ref = jazzy_typestore().serialize_cdr(float64_array_msg(data, label),
                                           "std_msgs/msg/Float64MultiArray")
@@ -213,15 +210,11 @@ def test_float64_array_encoder_matches_the_typestore_byte_for_byte(label: str, s
 
 @pytest.mark.parametrize("t_ns", [0, 999_999_999, 10**9, 3 * 10**12 + 7])
 def test_clock_encoder_matches_the_typestore_byte_for_byte(t_ns: int) -> None:
-    from ppc_sim_pkg.bag_writer import encode_clock
-
     assert encode_clock(t_ns) == bytes(jazzy_typestore().serialize_cdr(clock_msg(t_ns),
                                                                        PPC_TOPICS["/clock"]))
 
 
 def test_encoders_refuse_a_wrong_length() -> None:
-    from ppc_sim_pkg.bag_writer import Float64ArrayEncoder, JointStateEncoder
-
     with pytest.raises(BagWriteError, match="effort has 2 entries, 3 joints are named"):
         JointStateEncoder(NAMES).encode(0, [1, 2, 3], [1, 2, 3], [1, 2])
     with pytest.raises(BagWriteError, match="array has 4 entries, the encoder was built for 3"):

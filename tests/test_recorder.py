@@ -30,7 +30,7 @@ from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from ppc_controller_pkg.core import diagnostics_layout as layout
-from ppc_sim_pkg.analysis.bag_reader import load_run
+from ppc_sim_pkg.analysis import load_run
 from ros_processes import Probe, wait_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -290,7 +290,7 @@ def test_refuses_an_existing_output(tmp_path: Path) -> None:
     old.mkdir()
     (old / "metadata.yaml").write_text("x")
     (old / "old_bag.mcap").write_bytes(b"x")
-    from ppc_sim_pkg.recorder import prepare_output
+    from ppc_sim_pkg.bags.output import prepare_output
 
     prepare_output(old, overwrite=True)  # an old bag is removed when asked
     assert not old.exists()

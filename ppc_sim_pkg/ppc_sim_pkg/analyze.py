@@ -3,9 +3,12 @@
 Reads a bag of the live system (``ppc-record``) or of the offline runner (``ppc-simulate``)
 with :mod:`ppc_sim_pkg.analysis`, prints a table (or JSON) and writes the paper-style figures.
 
-Exit codes: 0 the funnel held at every sample, 1 the funnel was violated (the table says
-where and when), 2 bad input (missing path, bag without ``/ppc/funnel``, truncated bag): a
-one-line error on stderr.
+The verdict is the samples': exit code 0 when every funnel sample in the bag is strictly
+inside its bounds, 1 when one is not (the table says where and when), 2 for bad input
+(missing path, bag without ``/ppc/funnel``, truncated bag: a one-line error on stderr). The
+controller's own counter, which counts every violation since the node started (before the
+recording too, and for every goal), is printed on its own line and does not change the
+verdict. A bag that does not hold the start of its run says so right below its title.
 """
 
 from __future__ import annotations
@@ -16,8 +19,9 @@ import math
 import sys
 from collections.abc import Sequence
 
-from .analysis.bag_reader import BagError, RunData, load_run
 from .analysis.metrics import DISTURBANCE_WINDOW_S, RunMetrics, analyze_run
+from .analysis.run_data import RunData, load_run
+from .bags.errors import BagError
 
 EXIT_HELD = 0
 EXIT_VIOLATED = 1
@@ -35,10 +39,12 @@ def _time(value: float | None) -> str:
 
 
 def format_table(m: RunMetrics, *, title: str = "run") -> str:
-    """The human-readable report of one run's metrics."""
+    """The human-readable report of one run's metrics (title, start of the bag, table, verdict)."""
     lines: list[str] = []
     state = "complete" if m.complete else f"INCOMPLETE ({m.note})"
     lines.append(f"{title}: {m.bag} [{state}]")
+    for note in m.start_notes:
+        lines.append(f"  STARTS MID-RUN: {note}")
     goal = ", ".join(f"{v:.4g}" for v in m.goal)
     lines.append(f"  {m.samples} funnel samples, t = {m.t_start:.3f} .. {m.t_end:.3f} s, "
                  f"goal X_d = [{goal}] m from t_goal = {m.t_goal:.3f} s")
@@ -78,9 +84,13 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
     else:
         bad = [f"{a.axis} from t = {_num(a.funnel.first_violation_t, '.4f')} s "
                f"({a.funnel.samples_outside} samples outside)" for a in m.axes if not a.funnel.held]
-        detail = "; ".join(bad) if bad else "no recorded sample outside"
-        lines.append(f"  FUNNEL VIOLATED: {detail}; controller violation count "
-                     f"{m.recorded_violation_count}")
+        lines.append(f"  FUNNEL VIOLATED: {'; '.join(bad)}")
+    lines.append(f"  controller's violation count (lifetime, all goals since the node started; not "
+                 f"the verdict): {m.lifetime_violation_count} at the last sample, "
+                 f"{m.violation_count_at_start} at the first")
+    if m.repeated_states:
+        lines.append(f"  {m.repeated_states} /joint_states republished with the stamp of an earlier "
+                     "one (a waiting sim): each sample counted once")
     feas = {None: "unknown", True: "yes", False: "NO"}[m.feasible]
     lines.append(f"  clamped {m.clamped_samples}, torque-limited {m.torque_limited_samples}, "
                  f"rate-limited {m.rate_limited_samples} samples; sampled-data feasible: {feas}")

@@ -1,44 +1,47 @@
-"""``ppc-record``: record ROS 2 topics into a rosbag2 bag (MCAP storage) the way ``ros2 bag record`` does.
+"""``ppc-record`` (``ros2 run ppc_sim_pkg recorder``): record topics into a rosbag2 bag, MCAP.
 
-======================  ==================================  =====================================
-topic (default set)     type                                what
-======================  ==================================  =====================================
-/joint_states           sensor_msgs/msg/JointState          q [rad], dq [rad/s], effort [N m]
-/torque_command         std_msgs/msg/Float64MultiArray      u [N m]
-/goal_pose              geometry_msgs/msg/PoseStamped       X_d [m] in base_link
-/ppc/funnel             std_msgs/msg/Float64MultiArray      funnel diagnostics (ppc_funnel_v1)
-/clock                  rosgraph_msgs/msg/Clock             simulated time
-======================  ==================================  =====================================
+    ppc-record [TOPIC ... | --all] [-o DIR] [--overwrite] [--subscribe-last TOPIC] [--ros-args ...]
 
-``--all`` records every topic discovered in the graph, rediscovered every second.
-
-What ends up in the bag (one directory, ``metadata.yaml`` of rosbag2 version 9, one ``.mcap``):
+Without topics it records the topics of a run (:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`:
+names, types, frames and units are there); ``--all`` records every topic of the graph,
+rediscovered every :data:`DISCOVERY_PERIOD_S`. The bag is written by
+:class:`~ppc_sim_pkg.bags.writer.BagWriter`:
 
 * the raw CDR bytes of each message as the subscription received it (``raw=True``: no
-  deserialisation in the recorder), with the Jazzy message definition and RIHS01 hash of its
-  type (rosbags' Jazzy typestore);
+  deserialisation here), with the Jazzy message definition and type hash of its type;
 * log time = receive time on the node clock [ns] (system time unless ``use_sim_time``);
-* the QoS profiles offered by the publishers (``get_publishers_info_by_topic``) in the metadata.
+* the QoS profiles the publishers offer (``get_publishers_info_by_topic``) in the metadata;
+* a republished state (the stamp of the previous message of a stamped topic) is written once
+  and counted (:mod:`ppc_sim_pkg.bags.republication`; the count goes into ``metadata.yaml``).
+
+Complete from t = 0. ``--subscribe-last /joint_states`` subscribes to that topic only once
+every other recorded topic that comes once per state (``/torque_command``, ``/ppc/funnel``,
+``/clock``) has matched its publisher. The sim publishes its first state only once
+``wait_for_subscribers`` subscribers (the controller and the recorder) have matched its
+``joint_states``, so its clock starts only when the recorder has matched every topic it
+records: the bag holds every topic from the first state. Each subscription says when it
+matched (``ppc-record: matched TOPIC``).
 
 Loss and crash behaviour:
 
-* each topic is subscribed reliable, keep-last with a depth of :data:`QUEUE_DEPTH` (best effort
-  when a publisher only offers best effort, as ``ros2 bag record`` adapts); the callback only
-  writes the bytes into an in-memory MCAP chunk, and the EventsExecutor runs it;
-* once a second the pending MCAP chunk is closed and the file flushed, so after a SIGKILL the
-  file holds every message up to the last second (no footer, no ``metadata.yaml``:
-  :mod:`ppc_sim_pkg.analysis.bag_reader` reads such a bag and says it is incomplete);
-* SIGINT or SIGTERM closes the bag cleanly (summary, footer, ``metadata.yaml``).
+* each topic is subscribed reliable, keep-last :data:`QUEUE_DEPTH` (best effort when a
+  publisher offers only best effort, as ``ros2 bag record`` adapts); the callback only writes
+  the bytes into an in-memory MCAP chunk;
+* once every :data:`FLUSH_PERIOD_S` the pending chunk is closed and the file flushed, so after
+  a SIGKILL the file holds every message up to the last flush (no footer, no ``metadata.yaml``:
+  :mod:`ppc_sim_pkg.bags.reader` reads such a bag and says it is incomplete);
+* SIGINT or SIGTERM, once or repeatedly (``ros2 launch`` and Ctrl-C send two SIGINTs, then a
+  SIGTERM), close the bag cleanly (summary, footer, ``metadata.yaml``) and exit 0
+  (:mod:`ppc_controller_pkg.node_runner`).
 
-An existing output directory is never replaced unless ``--overwrite`` is given, and even then
-only when it holds nothing but bag files.
+An existing output directory is replaced only with ``--overwrite``, and only when it is a bag
+(:mod:`ppc_sim_pkg.bags.output`). Exit status: 0 after a clean close, 2 for bad input.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import shutil
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -46,38 +49,19 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import rclpy
-from ppc_controller_pkg.dds_transport import configure_transport
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
+from ppc_controller_pkg.node_runner import run_node
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
-from rosbags.interfaces import (
-    Connection,
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
-from rosbags.typesys.store import Typestore
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 
-#: The topics recorded when none are named (the PPC system's interface).
-DEFAULT_TOPICS: dict[str, str] = {
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/torque_command": "std_msgs/msg/Float64MultiArray",
-    "/goal_pose": "geometry_msgs/msg/PoseStamped",
-    "/ppc/funnel": "std_msgs/msg/Float64MultiArray",
-    "/clock": "rosgraph_msgs/msg/Clock",
-}
+from .bags.errors import BagError
+from .bags.output import check_output
+from .bags.qos import offered_qos, offers_best_effort_only
+from .bags.republication import CUSTOM_DATA_KEY, RepublicationFilter
+from .bags.topics import PER_STATE_TOPICS, PPC_TOPICS, STAMPED_TOPICS
+from .bags.writer import BagWriter
+
+NODE_NAME = "ppc_recorder"
 
 #: Subscription queue depth [messages]: 1 s at 1 kHz, so a stall of the callback thread
 #: shorter than a second loses nothing.
@@ -89,134 +73,106 @@ FLUSH_PERIOD_S = 1.0
 #: Period [s] of graph discovery (new publishers, their offered QoS, ``--all`` topics).
 DISCOVERY_PERIOD_S = 0.5
 
-#: Longest wait [s] of one executor turn: how late a shutdown by signal is noticed.
-SPIN_TIMEOUT_S = 0.1
+#: Period [s] of looking whether the topics a ``--subscribe-last`` topic waits for matched.
+GATE_PERIOD_S = 0.02
 
-#: Files a bag directory may hold; ``--overwrite`` removes nothing else.
-_BAG_SUFFIXES = (".mcap", ".yaml", ".db3")
-
-
-class RecorderError(Exception):
-    """A recording that cannot start (bad output path, unknown message type)."""
+EXIT_BAD_INPUT = 2
 
 
-def _qos_time(duration_ns: int) -> QosTime:
-    """A rosbag2 QoS time of a duration [ns] (infinite stays INT64_MAX split in sec/nsec)."""
-    sec, nsec = divmod(int(duration_ns), 1_000_000_000)
-    return QosTime(sec, nsec)
-
-
-def offered_qos(info: Any) -> Qos:
-    """The rosbags QoS of one publisher's ``TopicEndpointInfo.qos_profile``.
-
-    rclpy's policy enums carry the rmw values, which are the values of rosbags' enums.
-    """
-    p = info.qos_profile
-    return Qos(
-        history=QosHistory(int(p.history)),
-        depth=int(p.depth),
-        reliability=QosReliability(int(p.reliability)),
-        durability=QosDurability(int(p.durability)),
-        deadline=_qos_time(p.deadline.nanoseconds),
-        lifespan=_qos_time(p.lifespan.nanoseconds),
-        liveliness=QosLiveliness(int(p.liveliness)),
-        liveliness_lease_duration=_qos_time(p.liveliness_lease_duration.nanoseconds),
-        avoid_ros_namespace_conventions=bool(p.avoid_ros_namespace_conventions),
-    )
+class RecorderError(BagError):
+    """A recording that cannot start: bad arguments or a message type that is not importable."""
 
 
 def message_class(msgtype: str) -> type:
     """The Python message class of ``pkg/msg/Name``.
 
     Raises:
-        RecorderError: when the type's package is not importable.
+        RecorderError: when the type is malformed or its package is not importable.
     """
     parts = msgtype.split("/")
     if len(parts) != 3:
         raise RecorderError(f"message type {msgtype!r} is not of the form pkg/msg/Name")
     try:
         module = importlib.import_module(f"{parts[0]}.{parts[1]}")
-        return getattr(module, parts[2])
+        cls: type = getattr(module, parts[2])
     except (ImportError, AttributeError):
         raise RecorderError(f"message type {msgtype} is not importable here") from None
-
-
-def prepare_output(path: Path, *, overwrite: bool) -> None:
-    """Make sure ``path`` does not exist, removing an old bag there when ``overwrite``.
-
-    Raises:
-        RecorderError: when ``path`` exists and may not (or must not) be removed.
-    """
-    if not path.exists():
-        if not path.parent.is_dir():
-            raise RecorderError(f"output parent directory {path.parent} does not exist")
-        return
-    if not overwrite:
-        raise RecorderError(f"output {path} exists; pass --overwrite to replace it")
-    if not path.is_dir():
-        raise RecorderError(f"output {path} exists and is not a bag directory; not removing it")
-    foreign = [p.name for p in path.iterdir() if p.is_dir() or p.suffix not in _BAG_SUFFIXES]
-    if foreign:
-        raise RecorderError(f"output {path} holds non-bag entries {sorted(foreign)[:3]}; not removing it")
-    shutil.rmtree(path)
+    return cls
 
 
 class _TopicSink:
     """The callback of one topic: raw bytes in, one bag record out (connection made lazily)."""
 
-    __slots__ = ("recorder", "topic", "msgtype", "connection", "count", "write", "now_ns")
+    __slots__ = ("recorder", "topic", "msgtype", "write", "now_ns", "republication")
 
-    def __init__(self, recorder: BagRecorder, topic: str, msgtype: str) -> None:
+    def __init__(self, recorder: RecorderNode, topic: str, msgtype: str) -> None:
         self.recorder = recorder
         self.topic = topic
         self.msgtype = msgtype
-        self.connection: Connection | None = None
-        self.count = 0
-        self.write: Callable[[Connection, int, bytes], None] = recorder.writer.write
+        self.write: Callable[[str, int, bytes], None] = recorder.bag.write_raw
         self.now_ns: Callable[[], int] = recorder.now_ns
+        self.republication = recorder.republications.is_republication
 
     def __call__(self, data: bytes) -> None:
         t_ns = self.now_ns()
-        conn = self.connection
-        if conn is None:
-            conn = self.connection = self.recorder.add_connection(self.topic, self.msgtype)
-        self.write(conn, t_ns, data)
-        self.count += 1
+        if self.republication(self.topic, data):
+            return
+        if self.topic not in self.recorder.bag.counts:
+            self.recorder.add_connection(self.topic, self.msgtype)
+        self.write(self.topic, t_ns, data)
 
 
-class BagRecorder:
-    """Subscribes to topics and writes what arrives into an open rosbags :class:`Writer`.
+class RecorderNode(Node):
+    """Subscribes to topics and writes what arrives into a bag; ``destroy_node`` closes it.
 
     Args:
-        node: the node that owns the subscriptions and timers.
-        writer: an opened rosbags writer (MCAP storage).
-        topics: topic name -> message type, or ``None`` for every discovered topic (``--all``).
-        typestore: where the message definitions written into the bag come from.
+        output: the bag directory to create.
+        topics: topic name -> message type (None: discovered), or ``None`` for every
+            discovered topic (``--all``).
+        overwrite: replace an existing bag at ``output``.
+        subscribe_last: a recorded topic subscribed only once every other recorded
+            per-state topic has matched its publisher (see the module docstring).
+
+    Raises:
+        BagWriteError: the bag cannot be created at ``output``.
     """
 
-    def __init__(self, node: Node, writer: Writer, topics: dict[str, str | None] | None,
-                 typestore: Typestore) -> None:
-        self.node = node
-        self.writer = writer
-        self.typestore = typestore
+    def __init__(self, output: Path, topics: dict[str, str | None] | None, *, overwrite: bool,
+                 subscribe_last: str | None = None) -> None:
+        super().__init__(NODE_NAME)
+        self.output = output
+        self.bag = BagWriter(output, overwrite=overwrite)
+        self.bag.open()
         self.record_all = topics is None
         self.wanted: dict[str, str | None] = dict(topics or {})
         self.sinks: dict[str, _TopicSink] = {}
-        self.subscriptions: dict[str, Any] = {}
+        self.subscriptions_by_topic: dict[str, Any] = {}
         self.matched: set[str] = set()  # topics whose subscription has matched a publisher
         self.best_effort: set[str] = set()
         self.skipped: dict[str, str] = {}
-        use_sim_time = bool(node.get_parameter("use_sim_time").value)
-        clock = node.get_clock()
+        self.republications = RepublicationFilter(STAMPED_TOPICS & set(self.wanted))
+        self.held_back = subscribe_last
+        self.awaited = sorted((PER_STATE_TOPICS & set(self.wanted)) - {subscribe_last})
+        use_sim_time = bool(self.get_parameter("use_sim_time").value)
+        clock = self.get_clock()
         # The node clock without sim time is the system clock: read it without a Time object.
         self.now_ns: Callable[[], int] = (
             (lambda: clock.now().nanoseconds) if use_sim_time else time.time_ns)
         for topic, msgtype in self.wanted.items():
-            if msgtype is not None:
+            if msgtype is not None and topic != self.held_back:
                 self._subscribe(topic, msgtype, best_effort=False)
         self.discover()
-        node.create_timer(DISCOVERY_PERIOD_S, self.discover)
-        node.create_timer(FLUSH_PERIOD_S, self.flush)
+        self.create_timer(DISCOVERY_PERIOD_S, self.discover)
+        self.create_timer(FLUSH_PERIOD_S, self.bag.flush)
+        self._gate_timer = None
+        if self.held_back is not None:
+            self._gate_timer = self.create_timer(GATE_PERIOD_S, self._open_gate)
+            self._open_gate()
+        what = "all topics" if topics is None else " ".join(self.wanted)
+        print(f"ppc-record: recording {what} to {output}", flush=True)
+        if self.held_back is not None and self.held_back in self.wanted:
+            print(f"ppc-record: subscribing to {self.held_back} once "
+                  f"{', '.join(self.awaited) or 'nothing else'} matched", flush=True)
 
     # -- graph ---------------------------------------------------------------------------
     def _subscribe(self, topic: str, msgtype: str, *, best_effort: bool) -> None:
@@ -225,20 +181,20 @@ class BagRecorder:
         except RecorderError as exc:
             self._skip(topic, str(exc))
             return
-        if msgtype not in self.typestore.types:
+        if msgtype not in self.bag.typestore.types:
             self._skip(topic, f"type {msgtype} is not in the Jazzy typestore (no definition for the bag)")
             return
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE)
-        old = self.subscriptions.pop(topic, None)
+        old = self.subscriptions_by_topic.pop(topic, None)
         if old is not None:
-            self.node.destroy_subscription(old)
+            self.destroy_subscription(old)
         sink = self.sinks.get(topic)
         if sink is None:
             sink = self.sinks[topic] = _TopicSink(self, topic, msgtype)
-        self.subscriptions[topic] = self.node.create_subscription(cls, topic, sink, qos, raw=True)
+        self.subscriptions_by_topic[topic] = self.create_subscription(cls, topic, sink, qos, raw=True)
         if best_effort:
             self.best_effort.add(topic)
 
@@ -247,62 +203,80 @@ class BagRecorder:
             self.skipped[topic] = reason
             print(f"ppc-record: not recording {topic}: {reason}", file=sys.stderr, flush=True)
 
+    def _open_gate(self) -> None:
+        """Subscribe to the held-back topic once every awaited topic has matched."""
+        topic = self.held_back
+        if topic is None:
+            return
+        for awaited in self.awaited:
+            sub = self.subscriptions_by_topic.get(awaited)
+            if awaited not in self.skipped and (sub is None or sub.get_publisher_count() == 0):
+                return
+        self.held_back = None
+        if self._gate_timer is not None:
+            self.destroy_timer(self._gate_timer)
+            self._gate_timer = None
+        msgtype = self.wanted.get(topic)
+        if msgtype is not None:
+            self._subscribe(topic, msgtype, best_effort=False)
+        print(f"ppc-record: {', '.join(self.awaited) or 'no other topic'} matched: "
+              f"subscribed to {topic}", flush=True)
+        self.discover()
+
     def discover(self) -> None:
         """Subscribe to newly discovered topics and adapt to publishers that offer best effort."""
-        types = dict(self.node.get_topic_names_and_types())
+        types = dict(self.get_topic_names_and_types())
         if self.record_all:
             for topic in types:
                 if topic not in self.wanted and not topic.split("/")[-1].startswith("_"):
                     self.wanted[topic] = None
         for topic, msgtype in self.wanted.items():
-            if topic in self.skipped:
+            if topic in self.skipped or topic == self.held_back:
                 continue
             if msgtype is None:
                 if topic not in types:
                     continue
                 msgtype = self.wanted[topic] = types[topic][0]
-            if topic not in self.subscriptions:
+            if topic not in self.subscriptions_by_topic:
                 self._subscribe(topic, msgtype, best_effort=False)
-            if topic not in self.matched and self.subscriptions[topic].get_publisher_count() > 0:
+                if topic not in self.subscriptions_by_topic:
+                    continue
+            if topic not in self.matched and self.subscriptions_by_topic[topic].get_publisher_count() > 0:
                 self.matched.add(topic)  # said once, so that a launcher can wait for it
                 print(f"ppc-record: matched {topic}", flush=True)
-            sink = self.sinks.get(topic)
-            if sink is None or (sink.connection is not None and topic in self.best_effort):
+            connected = topic in self.bag.counts
+            if connected and topic in self.best_effort:
                 continue
-            infos = self.node.get_publishers_info_by_topic(topic)
+            infos = self.get_publishers_info_by_topic(topic)
             if not infos:
                 continue
-            if topic not in self.best_effort and any(
-                    int(i.qos_profile.reliability) == int(ReliabilityPolicy.BEST_EFFORT)
-                    for i in infos):
+            if topic not in self.best_effort and any(offers_best_effort_only(i) for i in infos):
                 self._subscribe(topic, msgtype, best_effort=True)
-            if sink.connection is None:
+            if not connected:
                 # In the bag from discovery on, with the offered QoS, as ros2 bag record does.
-                sink.connection = self.add_connection(topic, msgtype)
+                self.add_connection(topic, msgtype)
 
-    def add_connection(self, topic: str, msgtype: str) -> Connection:
-        """The bag connection of ``topic``, with its publishers' offered QoS (first message)."""
-        infos = self.node.get_publishers_info_by_topic(topic)
-        return self.writer.add_connection(
-            topic, msgtype, typestore=self.typestore,
-            offered_qos_profiles=[offered_qos(i) for i in infos])
+    def add_connection(self, topic: str, msgtype: str) -> None:
+        """Add ``topic`` to the bag with its publishers' offered QoS (at discovery or first message)."""
+        infos = self.get_publishers_info_by_topic(topic)
+        self.bag.add_topic(topic, msgtype, qos=[offered_qos(i) for i in infos] or None)
 
-    # -- storage -------------------------------------------------------------------------
-    def flush(self) -> None:
-        """Close the pending MCAP chunk and flush the file (survives a SIGKILL from now on)."""
-        storage = self.writer.storage
-        if storage is None:
-            return
-        chunk = getattr(storage, "chunk", None)
-        if chunk is not None and chunk.msgs:
-            storage.close_chunk()
-        bio = getattr(storage, "bio", None)
-        if bio is not None:
-            bio.flush()
-
+    # -- the end ----------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:
-        """Messages recorded so far, per topic."""
-        return {topic: sink.count for topic, sink in self.sinks.items()}
+        """Messages written so far, per topic."""
+        return dict(self.bag.counts)
+
+    def destroy_node(self) -> None:
+        """Close the bag (summary, footer, ``metadata.yaml``), say what it holds, then go."""
+        if self.bag.is_open:
+            counts = self.counts()
+            if any(self.republications.dropped.values()):
+                self.bag.set_custom_data(CUSTOM_DATA_KEY, self.republications.summary())
+            self.bag.close()
+            summary = ", ".join(f"{t}={n}" for t, n in sorted(counts.items()))
+            print(f"ppc-record: closed {self.output}: {sum(counts.values())} messages ({summary}); "
+                  f"republished states not written: {self.republications.summary()}", flush=True)
+        super().destroy_node()
 
 
 def default_output() -> Path:
@@ -311,11 +285,11 @@ def default_output() -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The command line of ``ppc-record``."""
+    """The command line of ``ppc-record`` (ROS arguments after ``--ros-args`` are rclpy's)."""
     parser = argparse.ArgumentParser(
         prog="ppc-record",
         description="Record topics into a rosbag2 bag (MCAP, version 9). Default topics: "
-                    + ", ".join(DEFAULT_TOPICS))
+                    + ", ".join(PPC_TOPICS))
     parser.add_argument("topics", nargs="*", help="topics to record (default: the PPC topics)")
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="bag directory to create (default rosbag2_<date>-<time>)")
@@ -323,64 +297,49 @@ def build_parser() -> argparse.ArgumentParser:
                         help="replace an existing bag directory at --output")
     parser.add_argument("-a", "--all", action="store_true",
                         help="record every discovered topic (rediscovered periodically)")
+    parser.add_argument("--subscribe-last", metavar="TOPIC", default=None,
+                        help="subscribe to TOPIC (e.g. /joint_states) only once every other "
+                             "recorded per-state topic has matched its publisher, so that a "
+                             "publisher waiting for its subscribers starts when the bag is ready")
     return parser
 
 
-def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of ``recorder`` / ``ppc-record``; exit code 0 on a clean close, 2 on bad input."""
-    argv = list(sys.argv[1:] if args is None else args)
-    ros_args: list[str] = []
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        argv, ros_args = argv[:i], argv[i:]
-    opts = build_parser().parse_args(argv)
+def parse_args(argv: Sequence[str]) -> tuple[argparse.Namespace, dict[str, str | None] | None]:
+    """The options and the topics to record (None: ``--all``) of a command line without ROS args.
+
+    Raises:
+        RecorderError: contradicting options.
+    """
+    opts = build_parser().parse_args(list(argv))
     if opts.all and opts.topics:
-        print("ppc-record: give topics or --all, not both", file=sys.stderr)
-        return 2
+        raise RecorderError("give topics or --all, not both")
     topics: dict[str, str | None] | None
     if opts.all:
         topics = None
     elif opts.topics:
-        topics = {t: DEFAULT_TOPICS.get(t) for t in opts.topics}
+        topics = {t: PPC_TOPICS.get(t) for t in opts.topics}
     else:
-        topics = dict(DEFAULT_TOPICS)
-    output: Path = opts.output or default_output()
-    try:
-        prepare_output(output, overwrite=opts.overwrite)
-    except RecorderError as exc:
-        print(f"ppc-record: {exc}", file=sys.stderr)
-        return 2
+        topics = dict(PPC_TOPICS)
+    if opts.subscribe_last is not None and (topics is None or opts.subscribe_last not in topics):
+        raise RecorderError(f"--subscribe-last {opts.subscribe_last} must be one of the recorded "
+                            f"topics {sorted(topics or {})} (not with --all)")
+    return opts, topics
 
-    configure_transport()  # UDP without shared memory, as the nodes (dds_transport)
-    rclpy.init(args=["ppc-record", *ros_args])
-    node = Node("ppc_recorder")
-    writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    recorder: BagRecorder | None = None
-    code = 0
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of ``recorder`` / ``ppc-record``; exit code 0 on a clean close, 2 on bad input."""
+    argv = list(sys.argv if args is None else ["ppc-record", *args])
     try:
-        recorder = BagRecorder(node, writer, topics, get_typestore(Stores.ROS2_JAZZY))
-        what = "all topics" if topics is None else " ".join(topics)
-        print(f"ppc-record: recording {what} to {output}", flush=True)
-        executor = EventsExecutor()
-        executor.add_node(node)
-        # spin_once in a loop, not spin(): EventsExecutor.spin() of rclpy 7.1.6 busy-waits and
-        # does not return when a signal shuts the context down.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:  # noqa: BLE001 - the bag is closed below whatever happened
-        print(f"ppc-record: {type(exc).__name__}: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        writer.close()
-        counts = recorder.counts() if recorder else {}
-        summary = ", ".join(f"{t}={n}" for t, n in sorted(counts.items()))
-        print(f"ppc-record: closed {output}: {sum(counts.values())} messages ({summary})", flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+        opts, topics = parse_args(remove_ros_args(args=argv)[1:])
+        output: Path = opts.output or default_output()
+        check_output(output, overwrite=opts.overwrite)
+    except BagError as exc:
+        print(f"ppc-record: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    run_node(lambda: RecorderNode(output, topics, overwrite=opts.overwrite,
+                                  subscribe_last=opts.subscribe_last),
+             NODE_NAME, argv)
+    return 0
 
 
 if __name__ == "__main__":

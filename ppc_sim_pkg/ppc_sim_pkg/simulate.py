@@ -18,17 +18,10 @@ pure runners of :mod:`ppc_sim_pkg.core.runners` (re-exported here):
   here; a sampled loop can lose it when rho_inf is small for the rate (a violation is
   reported, never hidden).
 
-The bag written (:func:`write_bag`, rosbag2 version 9, MCAP) holds, with log time = sim time:
-
-=================  ===============================  ======================================
-topic              type                             per run
-=================  ===============================  ======================================
-/joint_states      sensor_msgs/msg/JointState       one per sample, effort = applied [N m]
-/torque_command    std_msgs/msg/Float64MultiArray   one per sample [N m]
-/goal_pose         geometry_msgs/msg/PoseStamped    once at t = 0, base_link [m]
-/ppc/funnel        std_msgs/msg/Float64MultiArray   one per sample (diagnostics_layout)
-/clock             rosgraph_msgs/msg/Clock          one per sample
-=================  ===============================  ======================================
+The bag written (:func:`write_bag`, through :mod:`ppc_sim_pkg.bags`) holds the topics of a
+run (:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`) with log time = sim time: per sample one
+``/joint_states`` (effort = the applied torque), ``/torque_command``, ``/ppc/funnel`` and
+``/clock``; ``/goal_pose`` once, at the start of the funnel.
 
 Exit status: 0 after a run (a funnel violation is a result, printed), 2 for bad input (a
 params file that does not load, an existing bag without ``--overwrite``).
@@ -46,34 +39,18 @@ import numpy as np
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 
-from ppc_sim_pkg.bag_writer import (
-    TORQUE_LABEL,
-    BagWriteError,
-    BagWriter,
-    Float64ArrayEncoder,
-    JointStateEncoder,
-    encode_clock,
-    pose_stamped_msg,
-)
-from ppc_sim_pkg.core.runners import (
-    CONTINUOUS_ATOL,
-    CONTINUOUS_MAX_STEP,
-    CONTINUOUS_METHOD,
-    CONTINUOUS_RTOL,
-    RunResult,
-    run_continuous,
-    run_sampled,
-    sample_count,
-)
+from ppc_sim_pkg.bags.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_sim_pkg.bags.output import check_output
+from ppc_sim_pkg.bags.topics import CLOCK, FUNNEL, GOAL_POSE, JOINT_STATES, TORQUE_COMMAND, TORQUE_LABEL
+from ppc_sim_pkg.bags.writer import BagWriter, pose_stamped_msg
+from ppc_sim_pkg.core.runners import RunResult, run_continuous, run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
-__all__ = [
-    "CONTINUOUS_ATOL", "CONTINUOUS_MAX_STEP", "CONTINUOUS_METHOD", "CONTINUOUS_RTOL",
-    "RunResult", "main", "run_continuous", "run_sampled", "sample_count", "summary",
-    "write_bag",
-]
+# The runners are re-exported: scripts and tests import them with the CLI.
+__all__ = ["RunResult", "main", "run_continuous", "run_sampled", "summary", "write_bag"]
 
 AXES = "xyz"
+
 
 def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
               overwrite: bool = False) -> Path:
@@ -98,15 +75,14 @@ def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
     with BagWriter(path, overwrite=overwrite) as bag:
         bag.add_ppc_topics()
         t_goal_ns = int(round(result.t_goal * 1e9))
-        bag.write("/goal_pose", t_goal_ns, pose_stamped_msg(t_goal_ns, result.goal))
+        bag.write(GOAL_POSE, t_goal_ns, pose_stamped_msg(t_goal_ns, result.goal))
         write = bag.write_raw
         for k in range(result.t.size):
             tk = int(result.t_ns[k])
-            write("/clock", tk, encode_clock(tk))
-            write("/joint_states", tk,
-                  joint_state.encode(tk, result.q[k], result.v[k], effort[k]))
-            write("/torque_command", tk, torque.encode(result.tau_cmd[k]))
-            write("/ppc/funnel", tk, funnel.encode(result.funnel[k]))
+            write(CLOCK, tk, encode_clock(tk))
+            write(JOINT_STATES, tk, joint_state.encode(tk, result.q[k], result.v[k], effort[k]))
+            write(TORQUE_COMMAND, tk, torque.encode(result.tau_cmd[k]))
+            write(FUNNEL, tk, funnel.encode(result.funnel[k]))
         bag.set_custom_data("ppc.mode", result.mode)
         bag.set_custom_data("ppc.params", scenario.source)
     return path
@@ -182,8 +158,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rate_hz=args.rate, duration=args.duration,
             disturbance="off" if args.no_disturbance else None)
         out = Path(args.out)
-        if out.exists() and not args.overwrite:
-            raise BagWriteError(f"bag {out} exists already; pass --overwrite to replace it")
+        check_output(out, overwrite=args.overwrite)  # before the run, not after it
         if args.continuous:
             if args.delay != 0.0:
                 raise ParameterError(f"--delay={args.delay:g} is for the sampled mode only "

@@ -8,13 +8,15 @@ The same code reads a bag of the live system (``ppc-record``) and of the offline
     metrics = analyze_run(load_run("runs/demo/bag"))
     print(metrics.funnel_held, metrics.min_margin)
 
-``ppc-analyze`` (:mod:`ppc_sim_pkg.analyze`) is the command line around it.
+``ppc-analyze`` (:mod:`ppc_sim_pkg.analyze`) is the command line around it; the raw bag
+access underneath is :mod:`ppc_sim_pkg.bags`.
 """
 
-from .bag_reader import BagError, FunnelSeries, RunData, TorqueSeries, load_run, read_bag
+from ..bags.errors import BagError
 from .metrics import AxisMetrics, JointMetrics, RunMetrics, analyze_run
+from .run_data import FunnelSeries, RunData, TorqueSeries, load_run
 
 __all__ = [
     "AxisMetrics", "BagError", "FunnelSeries", "JointMetrics", "RunData", "RunMetrics",
-    "TorqueSeries", "analyze_run", "load_run", "read_bag",
+    "TorqueSeries", "analyze_run", "load_run",
 ]

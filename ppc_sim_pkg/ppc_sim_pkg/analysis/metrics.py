@@ -2,10 +2,13 @@
 
 Per task axis i (x, y, z of e_X = X - X_d, paper Section II) and overall:
 
-* **funnel held**: every sample strictly inside the bounds of (4)/(5),
+* **funnel held**: every sample in the bag strictly inside the bounds of (4)/(5),
   ``lower_i(t) < e_i(t) < upper_i(t)``, recomputed from the recorded e and bounds and OR-ed
-  with the controller's own violation flags and counter (a violation is never hidden);
-  the first violating sample's time and the number of samples outside are reported;
+  with each sample's own violation flags; the first violating sample's time and the number
+  of samples outside are reported. The verdict is the samples'. The controller's counter
+  (``violation_count``: every entry into violation since the node started, all goals) is
+  reported apart: at the first and the last sample of the bag, with a warning when it grew
+  within the analysed samples while none of them shows a violation (samples missing);
 * **smallest margin** ``min_t min(upper_i - e_i, e_i - lower_i)`` [m] (<= 0: violated);
 * **overshoot** [m]: ``max(0, max_t(-sign(e_i(0)) e_i(t)))``, the largest excursion past the
   goal in the direction opposite to the initial error (eq. 4/5 allow at most M rho(t));
@@ -17,7 +20,11 @@ Per task axis i (x, y, z of e_X = X - X_d, paper Section II) and overall:
 * **disturbance deviation** [m]: ``max |e_i(t) - e_i(t_a)|`` for ``t_a <= t <= t_b``, the
   paper's pulse window (D(t) acts in 2 <= t <= 2.5 s; the window [2, 3] s includes the
   recovery); ``None`` when the run ends before t_a;
-* per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m].
+* per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m];
+* **start of the bag**: whether the bag holds the run from its start. It does not when the
+  first funnel sample comes more than 1.5 sample periods after the start of its funnel
+  (``t_goal``), or when the first joint state is later than 1.5 periods after t = 0 (the sim
+  ran before the recording began); :attr:`RunMetrics.start_notes` says which.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .bag_reader import AXES, RunData, TorqueSeries
+from .run_data import AXES, RunData, TorqueSeries
 
 FloatArray = NDArray[np.float64]
 
@@ -92,7 +99,13 @@ class JointMetrics:
 
 @dataclass(frozen=True)
 class RunMetrics:
-    """Everything ``ppc-analyze`` reports about one run."""
+    """Everything ``ppc-analyze`` reports about one run.
+
+    ``funnel_held`` is the verdict of the samples in the bag; ``lifetime_violation_count``
+    and ``violation_count_at_start`` are the controller's counter at the last and the first
+    recorded sample (all goals since the node started), reported apart from the verdict.
+    ``starts_mid_run`` says the bag lacks the start of the run, ``start_notes`` how.
+    """
 
     bag: str
     complete: bool
@@ -118,7 +131,11 @@ class RunMetrics:
     settling_band: float | None
     steady_state_error_norm: float
     disturbance_deviation: float | None
-    recorded_violation_count: int
+    lifetime_violation_count: int
+    violation_count_at_start: int
+    starts_mid_run: bool
+    start_notes: tuple[str, ...]
+    repeated_states: int
     clamped_samples: int
     torque_limited_samples: int
     rate_limited_samples: int
@@ -127,7 +144,8 @@ class RunMetrics:
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary (NaN and inf become ``None``)."""
-        return _clean(asdict(self))
+        doc: dict[str, Any] = _clean(asdict(self))
+        return doc
 
 
 def _clean(value: Any) -> Any:
@@ -271,6 +289,35 @@ def fit_funnel(t_rel: FloatArray, rho: FloatArray) -> FunnelFit | None:
 
 
 # -- the whole run ----------------------------------------------------------------------------
+def _start_notes(run: RunData, t_first: float, t_goal: float, period: float) -> tuple[str, ...]:
+    """Why the bag does not hold the run from its start (empty: it does)."""
+    if not period > 0.0:
+        return ()
+    notes: list[str] = []
+    if t_first - t_goal > 1.5 * period:
+        missing = int(round((t_first - t_goal) / period))
+        notes.append(f"the first funnel sample is at t = {t_first:.3f} s but its funnel started at "
+                     f"t_goal = {t_goal:.3f} s: about {missing} samples of this goal are not in the bag")
+    if run.first_state_t is not None and run.first_state_t > 1.5 * period:
+        notes.append(f"the first joint state in the bag is at t = {run.first_state_t:.3f} s: the "
+                     "sim ran before the recording began (its run starts at t = 0)")
+    return tuple(notes)
+
+
+def _counter_ends(counts: FloatArray) -> tuple[int, int]:
+    """The controller's violation counter at the last and at the first finite sample."""
+    finite = counts[np.isfinite(counts)]
+    if finite.size == 0:
+        return 0, 0
+    return int(np.max(finite)), int(finite[0])
+
+
+def _counter_growth(counts: FloatArray) -> int:
+    """How much the controller's counter grew over these samples (0 without finite values)."""
+    finite = counts[np.isfinite(counts)]
+    return int(finite[-1] - finite[0]) if finite.size else 0
+
+
 def analyze_run(run: RunData, *, band: float | None = None,
                 disturbance_window: tuple[float, float] = DISTURBANCE_WINDOW_S,
                 steady_window: float = STEADY_STATE_WINDOW_S) -> RunMetrics:
@@ -303,15 +350,14 @@ def analyze_run(run: RunData, *, band: float | None = None,
                         "not analysed")
     t = f.t[seg]
     gaps = 0
+    period = float(np.median(np.diff(f.t))) if len(f) > 2 else 0.0
     if t.size > 2:
         dt = np.diff(t)
         gaps = int(np.count_nonzero(dt > 1.5 * float(np.median(dt))))
         if gaps:
             warnings.append(f"{gaps} gap(s) in the funnel samples (intervals > 1.5x the median "
                             f"{float(np.median(dt)) * 1e3:.3g} ms): missed or unrecorded cycles")
-        if t[0] - t_goal > 1.5 * float(np.median(dt)):
-            warnings.append(f"the first funnel sample is at {t[0]:.3f} s, the funnel started at "
-                            f"{t_goal:.3f} s: the start of the run is not in the bag")
+    start_notes = _start_notes(run, float(t[0]), t_goal, period)
     fit = fit_funnel(t - t_goal, f.rho[seg])
     if band is not None:
         band_m, band_source = float(band), "given"
@@ -352,18 +398,13 @@ def analyze_run(run: RunData, *, band: float | None = None,
     else:
         warnings.append("no torque in the bag (/joint_states without effort, no /torque_command)")
 
-    counts = f.violation_count[seg]
-    # The controller's counter runs from its start: violations before the first recorded sample
-    # count too (a late recorder must not hide them).
-    recorded_violations = int(np.nanmax(counts)) if np.any(np.isfinite(counts)) else 0
-    if counts.size and counts[0] > 0 and not np.any(f.violated[seg[0]]):
-        warnings.append(f"the controller had counted {int(counts[0])} violation(s) before the "
-                        "first recorded sample")
     feasible_known = f.feasible[seg][np.isfinite(f.feasible[seg])]
-    held = all(a.funnel.held for a in axes) and recorded_violations == 0
-    if recorded_violations and all(a.funnel.held for a in axes):
-        warnings.append(f"the controller counted {recorded_violations} violation(s) that the "
-                        "recorded samples do not show")
+    held = all(a.funnel.held for a in axes)  # the verdict of the samples in the bag
+    lifetime, at_start = _counter_ends(f.violation_count)
+    grew = _counter_growth(f.violation_count[seg])
+    if held and grew:
+        warnings.append(f"the controller counted {grew} violation(s) while the analysed samples "
+                        "show none: samples are missing from the bag (see the gaps)")
     firsts = [a.funnel.first_violation_t for a in axes if a.funnel.first_violation_t is not None]
     s2 = [a.settling_2pct for a in axes]
     sb = [a.settling_band for a in axes]
@@ -384,7 +425,9 @@ def analyze_run(run: RunData, *, band: float | None = None,
         settling_band=None if any(v is None for v in sb) else max(v for v in sb if v is not None),
         steady_state_error_norm=float(np.linalg.norm(ss)),
         disturbance_deviation=max(devs) if devs else None,
-        recorded_violation_count=recorded_violations,
+        lifetime_violation_count=lifetime, violation_count_at_start=at_start,
+        starts_mid_run=bool(start_notes), start_notes=start_notes,
+        repeated_states=run.repeated_states,
         clamped_samples=int(np.count_nonzero(f.clamped[seg])),
         torque_limited_samples=int(np.count_nonzero(f.torque_limited[seg])),
         rate_limited_samples=int(np.count_nonzero(f.rate_limited[seg])),

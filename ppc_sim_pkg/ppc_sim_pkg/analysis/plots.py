@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -18,10 +19,10 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from mpl_toolkits.axes_grid1.inset_locator import inset_axes  # noqa: E402
+from mpl_toolkits.axes_grid1.inset_locator import inset_axes  # type: ignore[import-untyped]  # noqa: E402
 
-from .bag_reader import AXES, RunData  # noqa: E402
 from .metrics import DISTURBANCE_WINDOW_S  # noqa: E402
+from .run_data import AXES, RunData  # noqa: E402
 
 #: Length [s] of the early transient shown in the torque insets.
 EARLY_TRANSIENT_S = 0.5
@@ -83,7 +84,7 @@ def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Pat
     x = f.goal[seg] + f.error[seg]
     goal = f.goal[seg[0]]
     fig = plt.figure(figsize=(11, 6))
-    ax = fig.add_axes((0.0, 0.05, 0.6, 0.88), projection="3d")
+    ax: Any = fig.add_axes((0.0, 0.05, 0.6, 0.88), projection="3d")  # an Axes3D
     ax.plot(x[:, 0], x[:, 1], x[:, 2], "b-", lw=1.3, label="end effector")
     if compare is not None:
         cseg = _segment(compare)
@@ -99,7 +100,7 @@ def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Pat
     d = np.linalg.norm(x - goal, axis=1)
     near = d <= max(0.05 * float(d[0]), float(np.quantile(d, 0.1)))
     if np.count_nonzero(near) > 1:
-        ins = fig.add_axes((0.6, 0.2, 0.38, 0.6), projection="3d")
+        ins: Any = fig.add_axes((0.6, 0.2, 0.38, 0.6), projection="3d")
         ins.plot(x[near, 0], x[near, 1], x[near, 2], "b-", lw=1.0)
         ins.scatter(*goal, color="r", marker="*", s=40)
         ins.tick_params(labelsize=5)
@@ -119,8 +120,8 @@ def plot_torques(run: RunData, out: Path, *, compare: RunData | None = None) -> 
         return None
     tq = run.torque
     n = tq.tau.shape[1]
-    fig, axs = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True)
-    axs = np.atleast_1d(axs)
+    fig, grid = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True, squeeze=False)
+    axs = grid[:, 0]
     t0 = float(tq.t[0])
     for j, ax in enumerate(axs):
         ax.plot(tq.t, tq.tau[:, j], "b-", lw=1.1, label="run")

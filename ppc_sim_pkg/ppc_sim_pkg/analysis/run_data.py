@@ -1,0 +1,263 @@
+"""A recorded PPC run decoded from its bag: the funnel samples, the torques, the states' times.
+
+The same code reads a bag of the live system (``ppc-record``) and of the offline runner
+(``ppc-simulate``); the raw access (closed bags, bags a killed recorder left open) is
+:mod:`ppc_sim_pkg.bags.reader`. Topics used (types in :mod:`ppc_sim_pkg.bags.topics`):
+
+* ``/ppc/funnel`` (required): t, e_X, bounds, rho, flags of every sample;
+* ``/joint_states``: the applied torque (effort) [N m] at each state's stamp (sim time), the
+  time of the first state in the bag, and states republished with the same stamp;
+* ``/torque_command``: the torque when ``/joint_states`` carries no effort.
+
+Every failure is a :class:`~ppc_sim_pkg.bags.errors.BagReadError` with a one-line message
+naming what is missing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from ppc_controller_pkg.core import diagnostics_layout as layout
+from rosbags.typesys.store import Typestore
+
+from ..bags.cdr import stamp_ns_of
+from ..bags.errors import BagReadError
+from ..bags.reader import RawMessage, read_bag
+from ..bags.topics import FUNNEL, JOINT_STATES, TORQUE_COMMAND
+from ..bags.typestore import jazzy_typestore
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class FunnelSeries:
+    """The decoded ``/ppc/funnel`` samples (layout ``ppc_funnel_v1``), one row per sample.
+
+    Attributes:
+        t: sample times [s] (stamp of the joint state each sample answers: sim time).
+        t_goal: start of the funnel [s] per sample.
+        rho: rho(t - t_goal) [m].
+        error: (N, m) e_X [m].
+        lower: (N, m) lower bounds of (4)/(5) [m].
+        upper: (N, m) upper bounds [m].
+        epsilon: (N, m) transformed errors [-].
+        margin: recorded smallest distance to a bound [m].
+        violation_count: the controller's entries into violation since it started [-].
+        violated: (N, m) recorded violation flags.
+        clamped: (N,) the law clamped e/rho.
+        torque_limited: (N,) the torque limit acted.
+        rate_limited: (N,) the torque-rate limit acted.
+        feasible: (N,) 1, 0 or NaN (unknown).
+        goal: (N, m) X_d [m].
+        log_time_ns: (N,) receive times [ns].
+    """
+
+    t: FloatArray
+    t_goal: FloatArray
+    rho: FloatArray
+    error: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    epsilon: FloatArray
+    margin: FloatArray
+    violation_count: FloatArray
+    violated: BoolArray
+    clamped: BoolArray
+    torque_limited: BoolArray
+    rate_limited: BoolArray
+    feasible: FloatArray
+    goal: FloatArray
+    log_time_ns: NDArray[np.int64]
+
+    @property
+    def m(self) -> int:
+        """Task dimension (3 for the paper's arm)."""
+        return int(self.error.shape[1])
+
+    def __len__(self) -> int:
+        """The number of samples."""
+        return int(self.t.size)
+
+
+@dataclass(frozen=True)
+class TorqueSeries:
+    """Joint torques [N m] over time [s] (sim time), one column per joint."""
+
+    t: FloatArray
+    tau: FloatArray
+    names: tuple[str, ...]
+    source: str
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One run as recorded: funnel samples, torques, and how complete the bag was.
+
+    Attributes:
+        path: the bag.
+        funnel: the funnel samples, sorted by time.
+        torque: the joint torques, or None when the bag has none.
+        complete: the bag was closed by its writer.
+        note: what was missing when it was not, else empty.
+        counts: messages per topic in the bag.
+        first_state_t: sim time [s] of the first ``/joint_states`` in the bag (None: none).
+        repeated_states: ``/joint_states`` messages with the stamp of another one
+            (republications of a waiting state), each sample counted once.
+    """
+
+    path: Path
+    funnel: FunnelSeries
+    torque: TorqueSeries | None
+    complete: bool
+    note: str
+    counts: dict[str, int] = field(default_factory=dict)
+    first_state_t: float | None = None
+    repeated_states: int = 0
+
+
+def _deserialize(store: Typestore, msg: RawMessage) -> Any:
+    try:
+        return store.deserialize_cdr(msg.data, msg.msgtype)
+    except Exception as exc:  # noqa: BLE001 - any decoding failure is a broken bag
+        raise BagReadError(f"a {msg.topic} message ({msg.msgtype}) at log time {msg.log_time_ns} ns "
+                           f"cannot be decoded: {type(exc).__name__}: {exc}") from None
+
+
+def _task_dimension(n: int) -> int:
+    for m in range(1, 7):
+        if layout.size(m) == n:
+            return m
+    raise BagReadError(f"{FUNNEL} arrays have {n} entries: not the {layout.LAYOUT_LABEL} layout "
+                       f"(expected {layout.size(3)} for a 3-D task)")
+
+
+def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
+    """Stack the ``/ppc/funnel`` messages into arrays (see :mod:`diagnostics_layout`).
+
+    Raises:
+        BagReadError: no message, or arrays of another layout.
+    """
+    if not msgs:
+        raise BagReadError(f"no {FUNNEL} message in the bag")
+    store = jazzy_typestore()
+    rows: list[FloatArray] = []
+    label = None
+    for msg in msgs:
+        decoded = _deserialize(store, msg)
+        if label is None and decoded.layout.dim:
+            label = decoded.layout.dim[0].label
+        rows.append(np.asarray(decoded.data, dtype=float))
+    if label is not None and label != layout.LAYOUT_LABEL:
+        raise BagReadError(f"{FUNNEL} layout label is {label!r}, expected {layout.LAYOUT_LABEL!r}")
+    n = rows[0].size
+    if any(r.size != n for r in rows):
+        raise BagReadError(f"{FUNNEL} arrays change length within the bag")
+    m = _task_dimension(n)
+    data = np.vstack(rows)
+    s = layout.field_slices(m)
+    order = np.argsort(data[:, s["t"].start], kind="stable")
+    data = data[order]
+
+    def col(name: str) -> FloatArray:
+        return np.ascontiguousarray(data[:, s[name]])
+
+    return FunnelSeries(
+        t=col("t")[:, 0], t_goal=col("t_goal")[:, 0], rho=col("rho")[:, 0], error=col("error"),
+        lower=col("lower"), upper=col("upper"), epsilon=col("epsilon"), margin=col("margin")[:, 0],
+        violation_count=col("violation_count")[:, 0], violated=col("violated") > 0.5,
+        clamped=col("clamped")[:, 0] > 0.5, torque_limited=col("torque_limited")[:, 0] > 0.5,
+        rate_limited=col("rate_limited")[:, 0] > 0.5, feasible=col("feasible")[:, 0],
+        goal=col("goal"),
+        log_time_ns=np.array([m_.log_time_ns for m_ in msgs], dtype=np.int64)[order])
+
+
+def decode_joint_efforts(msgs: list[RawMessage]) -> TorqueSeries | None:
+    """Applied torques from ``/joint_states`` effort (time = header stamp); ``None`` if empty.
+
+    A state republished with the same stamp (a lockstep sim waiting for its command) is one
+    sample, kept once.
+    """
+    store = jazzy_typestore()
+    ts: list[float] = []
+    rows: list[FloatArray] = []
+    names: tuple[str, ...] = ()
+    for msg in msgs:
+        js = _deserialize(store, msg)
+        effort = np.asarray(js.effort, dtype=float)
+        if effort.size == 0 or (rows and effort.size != rows[0].size):
+            continue
+        if not names:
+            names = tuple(js.name) if len(js.name) == effort.size else tuple(
+                f"joint{i + 1}" for i in range(effort.size))
+        ts.append(js.header.stamp.sec + js.header.stamp.nanosec * 1e-9)
+        rows.append(effort)
+    if not rows:
+        return None
+    t_sorted, first = np.unique(np.array(ts), return_index=True)
+    return TorqueSeries(t_sorted, np.vstack(rows)[first], names, f"{JOINT_STATES} effort")
+
+
+def decode_torque_commands(msgs: list[RawMessage], funnel: FunnelSeries) -> TorqueSeries | None:
+    """Torques from ``/torque_command`` (no stamp: log time mapped onto the funnel's sim time).
+
+    The log time of each command is shifted by the offset between the first funnel sample's
+    log time and its sim time, which is exact for a bag of ``ppc-simulate`` (log time = sim
+    time) and, for a live bag, off by the transport delay.
+    """
+    store = jazzy_typestore()
+    rows: list[FloatArray] = []
+    logs: list[int] = []
+    for msg in msgs:
+        arr = np.asarray(_deserialize(store, msg).data, dtype=float)
+        if arr.size == 0 or (rows and arr.size != rows[0].size):
+            continue
+        rows.append(arr)
+        logs.append(msg.log_time_ns)
+    if not rows:
+        return None
+    offset = funnel.t[0] - funnel.log_time_ns[0] * 1e-9
+    t = np.array(logs, dtype=float) * 1e-9 + offset
+    names = tuple(f"joint{i + 1}" for i in range(rows[0].size))
+    return TorqueSeries(t, np.vstack(rows), names, f"{TORQUE_COMMAND} (log time)")
+
+
+def state_stamps_ns(msgs: list[RawMessage]) -> NDArray[np.int64]:
+    """The stamps [ns] of the ``/joint_states`` messages, in bag order (read without decoding)."""
+    return np.array([stamp_ns_of(m.data) for m in msgs], dtype=np.int64)
+
+
+def load_run(path: str | Path) -> RunData:
+    """One run out of a bag: the funnel samples, the joint torques, the states' times.
+
+    Raises:
+        BagReadError: see :func:`~ppc_sim_pkg.bags.reader.read_bag`, or a bag without
+            ``/ppc/funnel``.
+    """
+    contents = read_bag(path, (FUNNEL, JOINT_STATES, TORQUE_COMMAND))
+    funnel_msgs = contents.messages.get(FUNNEL, [])
+    if not funnel_msgs:
+        if FUNNEL in contents.topics:
+            where = "complete chunk" if not contents.complete else "message"
+            raise BagReadError(f"{contents.path}: no {where} of {FUNNEL} in the bag "
+                               f"(topic listed with 0 readable messages)")
+        present = ", ".join(sorted(contents.topics)) or "none"
+        raise BagReadError(f"{contents.path}: topic {FUNNEL} missing from the bag (topics: {present})")
+    funnel = decode_funnel(funnel_msgs)
+    state_msgs = contents.messages.get(JOINT_STATES, [])
+    torque = decode_joint_efforts(state_msgs)
+    if torque is None:
+        torque = decode_torque_commands(contents.messages.get(TORQUE_COMMAND, []), funnel)
+    if not math.isfinite(float(funnel.t[0])):
+        raise BagReadError(f"{contents.path}: {FUNNEL} sample times are not finite")
+    stamps = state_stamps_ns(state_msgs)
+    return RunData(Path(path), funnel, torque, contents.complete, contents.note, contents.counts,
+                   first_state_t=float(stamps.min()) * 1e-9 if stamps.size else None,
+                   repeated_states=int(stamps.size - np.unique(stamps).size))
