@@ -1,31 +1,96 @@
-"""The Jazzy entry point shared by the nodes: init, spin on the EventsExecutor, clean shutdown.
+"""The Jazzy main loop of every process of the product: the two nodes and the recorder.
 
-The DDS transport is chosen first (``dds_transport``: UDP, no shared memory). Then
-``rclpy.init(args=args)``; spin inside ``try/except (KeyboardInterrupt,
-ExternalShutdownException)``; ``finally: node.destroy_node(); rclpy.try_shutdown()``. A node
-whose constructor refuses its parameters (a :class:`PpcError`) logs one fatal line and exits
-with status 2 instead of a traceback.
+:func:`run_node` chooses the DDS transport (``dds_transport``: UDP, no shared memory), calls
+``rclpy.init``, builds the node, spins it on the EventsExecutor and, whatever ends the spin,
+destroys the node and shuts rclpy down. A node whose constructor refuses its parameters (a
+:class:`PpcError`) logs one fatal line and exits with status 2 instead of a traceback.
+
+Stopping. SIGINT and SIGTERM are requests to stop (:class:`StopSignals`), never exceptions:
+
+* ``ros2 run`` and Ctrl-C: one SIGINT. ``ros2 launch`` and Ctrl-C: the terminal's SIGINT to
+  the whole process group, launch's own SIGINT a moment later, SIGTERM after 5 s to what is
+  still running. ``kill``: SIGTERM.
+* The first signal ends the spin at the next executor turn (at most :data:`SPIN_TIMEOUT_S`);
+  then the node is destroyed (its own ``destroy_node`` stops its threads and closes what it
+  writes) while the context is still valid, and only then is rclpy shut down. A second or
+  third signal changes nothing: the shutdown under way finishes (a bag is closed, not cut).
+* rclpy's own signal handlers are not installed (``SignalHandlerOptions.NO``): they shut the
+  context down from the signal, under callbacks and threads that are still publishing
+  (``publisher's context is invalid``), and Python's SIGINT handler raised
+  ``KeyboardInterrupt`` inside callbacks the C++ executor runs (``terminate called after
+  throwing pybind11::error_already_set``).
+
+The exit status is 0 after a stop by signal or by an external ``rclpy.shutdown``.
 """
 
 from __future__ import annotations
 
 import gc
+import signal
 from collections.abc import Callable
+from types import FrameType
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from .core.errors import PpcError
 from .dds_transport import configure_transport
 
+#: Longest wait [s] of one executor turn: how late a stop request is noticed.
+SPIN_TIMEOUT_S = 0.1
+
+#: The signals that ask a process to stop.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopSignals:
+    """SIGINT and SIGTERM recorded as a request to stop; the handlers never raise.
+
+    Python runs the handler in the main thread between two bytecodes, possibly inside a
+    callback; it only takes note, so the callback finishes and the loop ends after it.
+    """
+
+    def __init__(self) -> None:
+        self.first: signal.Signals | None = None
+        self.count = 0
+
+    def install(self) -> StopSignals:
+        """Handle :data:`STOP_SIGNALS` from now on (call from the main thread)."""
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+        if self.first is None:
+            self.first = signal.Signals(signum)
+
+    @property
+    def requested(self) -> bool:
+        """A stop signal has arrived."""
+        return self.first is not None
+
 
 def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
-    """Create the node with ``make_node`` and spin it until shutdown (Ctrl-C, SIGTERM)."""
+    """Create the node with ``make_node`` and spin it until a stop signal or an rclpy shutdown.
+
+    Args:
+        make_node: builds the node (after ``rclpy.init``); its ``destroy_node`` releases
+            everything the node started.
+        name: the logger name of a node that fails to start.
+        args: the command line (default ``sys.argv``), ROS arguments included.
+
+    Raises:
+        SystemExit: with status 2 when ``make_node`` refuses its parameters (PpcError).
+    """
+    stop = StopSignals().install()  # first: from here on no signal interrupts anything
     transport = configure_transport()  # before rclpy.init creates the DDS participant
-    rclpy.init(args=args)
-    node = None
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node: Node | None = None
+    executor = None
     try:
         node = make_node()
         node.get_logger().info(transport)
@@ -35,10 +100,12 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
         # scans so that a collection during the run stays short.
         gc.collect()
         gc.freeze()
-        # EventsExecutor.spin() does not return on SIGINT in this rclpy (7.1.6); spin_once does.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        # EventsExecutor.spin() does not return on a signal in this rclpy (7.1.6); spin_once does.
+        while not stop.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        if stop.first is not None:
+            node.get_logger().info(f"{stop.first.name}: shutting down")
+    except ExternalShutdownException:
         pass
     except PpcError as exc:
         if node is None:
@@ -46,6 +113,8 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             raise SystemExit(2) from None
         raise
     finally:
+        if executor is not None and node is not None:
+            executor.remove_node(node)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
