@@ -13,7 +13,9 @@ constructor waits for it, so the imports never overlap the first control periods
 without blocking. One request is with the child at a time and the latest one waits behind
 it (a burst of 200 parameter changes filled the pipe and blocked the control thread on it);
 the caller drops outdated verdicts by their generation. A child that died is started again
-at the next request.
+at the next request. The child is born with SIGINT blocked: a Ctrl-C goes to the terminal's
+whole process group, and the child's end is its parent's to decide (:meth:`CheckWorker.stop`),
+so a check under way is never cut by a ``KeyboardInterrupt`` traceback.
 Nothing here imports ROS.
 """
 
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import time
 from collections import deque
 from collections.abc import Callable
@@ -131,7 +134,13 @@ class CheckWorker:
         parent, child = self._ctx.Pipe()
         process = self._ctx.Process(target=_serve, args=(child, *self._args),
                                     name="ppc_feasibility", daemon=True)
-        process.start()
+        # The spawned interpreter inherits this thread's signal mask; a SIGINT that arrives
+        # meanwhile stays pending for the parent (or goes to one of its other threads).
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            process.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         child.close()
         self._conn, self._process = parent, process
 

@@ -380,6 +380,9 @@ class SimNode(Node):
             if matched < self.config.wait_for_subscribers:
                 return
             self._started = True
+            # The clock's subscribers now, not at the last status period: a recorder that
+            # matched /clock before joint_states gets the clock of the first state too.
+            self._clock_wanted = self._clock_pub.get_subscription_count() > 0
             self.log.info(f"{matched} subscriber(s) of joint_states matched: first state at t=0")
             with self._lock:
                 self._publish_state()
