@@ -12,13 +12,17 @@ to see it reported).
 
 Steps, each bounded in time:
 
-1. ``ppc-record`` on a private ROS_DOMAIN_ID (discovery on localhost), writing ``DIR/bag``;
+1. ``ppc-record --subscribe-last /joint_states`` on a private ROS_DOMAIN_ID (discovery on
+   localhost), writing ``DIR/bag``;
 2. ``controller_node --ros-args --params-file YAML``;
 3. the goal X_d of the YAML's ``ppc_scenario`` published on ``/goal_pose`` (reliable,
    transient-local) and accepted by the controller *before* the sim starts, so the funnel
    starts at the first state, t = 0 — the paper's scenario;
-4. ``sim_node --ros-args --params-file YAML -p mode:=MODE`` until DURATION s of simulated
-   time (progress from ``/ppc/sim_status``);
+4. ``sim_node --ros-args --params-file YAML -p mode:=MODE -p wait_for_subscribers:=2`` until
+   DURATION s of simulated time (progress from ``/ppc/sim_status``). The sim publishes its
+   first state once the controller and the recorder subscribe to its joint states, and the
+   recorder subscribes to them only once it has matched every other topic it records
+   (``/torque_command``, ``/ppc/funnel``, ``/clock``): the bag holds every topic from t = 0;
 5. sim, controller and recorder stopped (SIGINT, then SIGKILL after a timeout); the bag
    analysed (:mod:`ppc_sim_pkg.analysis`): the table printed, the figures written to
    ``DIR/figures``.
@@ -187,7 +191,8 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
     status: list[float] = []
     ran = False
     try:
-        rec = Proc("recorder", [str(BIN / "ppc-record"), "-o", str(bag), "--overwrite"], env, logs)
+        rec = Proc("recorder", [str(BIN / "ppc-record"), "-o", str(bag), "--overwrite",
+                                "--subscribe-last", "/joint_states"], env, logs)
         procs.append(rec)
         rec.wait_for(r"ppc-record: recording", START_TIMEOUT_S)
         print(f"  [1/5] recorder up, writing {bag}", flush=True)
@@ -202,12 +207,8 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
         ctrl.wait_for(r"goal .* accepted", START_TIMEOUT_S)
         print("  [3/5] goal accepted by the controller before the first state: funnel from t = 0",
               flush=True)
-        # The recorder's subscriptions to the controller's topics must have matched its
-        # publishers before the first state (it says so), or the bag misses their start.
-        for topic in ("/torque_command", "/ppc/funnel"):
-            rec.wait_for(rf"ppc-record: matched {topic}\b", START_TIMEOUT_S)
         # wait_for_subscribers:=2 (the controller and the recorder): the first state is published
-        # only once both are matched, so that the bag holds the run from t = 0.
+        # only once both subscribe, and the recorder subscribes last to the joint states.
         sim = Proc("sim", [str(BIN / "sim_node"), "--ros-args", "--params-file", str(params),
                            "-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"], env, logs)
         procs.append(sim)

@@ -36,8 +36,9 @@ the sim's longest freeze in periods).
 
 QoS: ``joint_states``, ``torque_command`` and ``ppc/sim_status`` are reliable, volatile,
 keep-last (100 for the states so that a recorder lagging by up to 100 ms at 1 kHz loses
-nothing, 10 for commands, which the sim consumes at once); ``clock`` is best-effort keep-last
-1 as the clock convention wants.
+nothing, 10 for commands, which the sim consumes at once); ``clock`` is reliable keep-last
+100 as well (a reliable writer matches the best-effort clock subscriptions of rclcpp/rclpy,
+and keeps a lagging recorder's clock complete).
 
 Modes (parameter ``mode``):
 
@@ -125,7 +126,8 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Reliable: a reliable writer matches both reliable readers (ros2 bag, the recorder) and the
 # best-effort clock subscriptions of rclcpp/rclpy; a best-effort writer matches only the latter.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+# Keep-last 100 as the states: with 1, a recorder lagging one period lost clock messages.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
