@@ -19,7 +19,8 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
 =====================  ==============================  ==========  ==============================
 
 QoS: ``joint_states`` (sub, keep-last 10), ``torque_command`` and ``ppc/funnel`` (keep-last
-100, so a recorder lagging 100 ms at 1 kHz loses nothing) are reliable and volatile. ``goal_pose`` is reliable, volatile, keep-last 1: volatile so that
+1000, so a recorder lagging up to 1 s at 1 kHz loses nothing) are reliable and volatile.
+``goal_pose`` is reliable, volatile, keep-last 1: volatile so that
 every publisher matches it (RViz's goal tool and default-QoS nodes publish volatile; a
 transient-local subscription would refuse them). A goal is therefore received only once the
 subscription is matched; publish after the controller is up (``ros2 topic pub`` does).
@@ -137,9 +138,9 @@ from .ros_parameters import BatchParameterService, ParameterBridge, declare_from
 NODE_NAME = "ppc_controller"
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,

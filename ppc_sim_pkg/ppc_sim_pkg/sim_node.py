@@ -35,10 +35,10 @@ time is that many periods behind the wall clock) and ``max_skip`` (the most skip
 the sim's longest freeze in periods).
 
 QoS: ``joint_states``, ``torque_command`` and ``ppc/sim_status`` are reliable, volatile,
-keep-last (100 for the states so that a recorder lagging by up to 100 ms at 1 kHz loses
+keep-last (1000 for the states so that a recorder lagging by up to 1 s at 1 kHz loses
 nothing, 10 for commands, which the sim consumes at once); ``clock`` is reliable keep-last
-100 as well (a reliable writer matches the best-effort clock subscriptions of rclcpp/rclpy,
-and keeps a lagging recorder's clock complete).
+1000 as well (a reliable writer matches the best-effort clock subscriptions of rclcpp/rclpy,
+and the depth keeps a lagging recorder's clock complete).
 
 Modes (parameter ``mode``):
 
@@ -118,7 +118,7 @@ REPUBLISH_PERIOD_S = 0.1  # lockstep: republish the waiting state this often [s,
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
 TICK_SPIN_NS = 50_000  # realtime, default scheduler: spin this long before a deadline [ns]
 GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -126,8 +126,8 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Reliable: a reliable writer matches both reliable readers (ros2 bag, the recorder) and the
 # best-effort clock subscriptions of rclcpp/rclpy; a best-effort writer matches only the latter.
-# Keep-last 100 as the states: with 1, a recorder lagging one period lost clock messages.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+# Keep-last as deep as the states: with 1, a recorder lagging one period lost clock messages.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
