@@ -248,8 +248,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
                 p.stop()
         if watcher is not None:
             watcher.close()
-    time.sleep(0.5)
-    code = rec.stop()
+    code = rec.stop()  # last: the sim and the controller delivered everything before they exited
     print(f"  [5/5] processes stopped; recorder exit {code}: "
           f"{rec.output().strip().splitlines()[-1] if rec.output().strip() else ''}", flush=True)
     try:

@@ -10,10 +10,14 @@ Stopping. SIGINT and SIGTERM are requests to stop (:class:`StopSignals`), never 
 * ``ros2 run`` and Ctrl-C: one SIGINT. ``ros2 launch`` and Ctrl-C: the terminal's SIGINT to
   the whole process group, launch's own SIGINT a moment later, SIGTERM after 5 s to what is
   still running. ``kill``: SIGTERM.
-* The first signal ends the spin at the next executor turn (at most :data:`SPIN_TIMEOUT_S`);
-  then the node is destroyed (its own ``destroy_node`` stops its threads and closes what it
-  writes) while the context is still valid, and only then is rclpy shut down. A second or
-  third signal changes nothing: the shutdown under way finishes (a bag is closed, not cut).
+* The first signal ends the spin at the next executor turn (at most :data:`SPIN_TIMEOUT_S`).
+  Then the node lets its subscribers have what it published: each reliable publisher waits
+  until its matched readers acknowledged every sample (:func:`deliver_published`, at most
+  :data:`ACK_TIMEOUT_S` in all), so a recorder that lags behind loses nothing when the node
+  goes first. Then the node is destroyed (its own ``destroy_node`` stops its threads and
+  closes what it writes) while the context is still valid, and only then is rclpy shut down.
+  A second or third signal changes nothing: the shutdown under way finishes (a bag is
+  closed, not cut).
 * rclpy's own signal handlers are not installed (``SignalHandlerOptions.NO``): they shut the
   context down from the signal, under callbacks and threads that are still publishing
   (``publisher's context is invalid``), and Python's SIGINT handler raised
@@ -27,10 +31,12 @@ from __future__ import annotations
 
 import gc
 import signal
+import time
 from collections.abc import Callable
 from types import FrameType
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -41,6 +47,9 @@ from .dds_transport import configure_transport
 
 #: Longest wait [s] of one executor turn: how late a stop request is noticed.
 SPIN_TIMEOUT_S = 0.1
+
+#: Longest wait [s] at shutdown for the subscribers to acknowledge what was published.
+ACK_TIMEOUT_S = 2.0
 
 #: The signals that ask a process to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -74,6 +83,22 @@ class StopSignals:
         return self.first is not None
 
 
+def deliver_published(node: Node, timeout_s: float = ACK_TIMEOUT_S) -> bool:
+    """Wait until every matched reader acknowledged every sample of the node's publishers.
+
+    Best-effort publishers return at once. The wait ends after ``timeout_s`` [s] in all.
+
+    Returns:
+        True when everything was acknowledged in time.
+    """
+    deadline = time.monotonic() + timeout_s
+    for publisher in list(node.publishers):
+        remaining_ns = int((deadline - time.monotonic()) * 1e9)
+        if remaining_ns <= 0 or not publisher.wait_for_all_acked(Duration(nanoseconds=remaining_ns)):
+            return False
+    return True
+
+
 def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = None) -> None:
     """Create the node with ``make_node`` and spin it until a stop signal or an rclpy shutdown.
 
@@ -105,6 +130,10 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         if stop.first is not None:
             node.get_logger().info(f"{stop.first.name}: shutting down")
+        if not deliver_published(node):
+            node.get_logger().warning(
+                f"shutting down with published samples some subscriber had not acknowledged "
+                f"within {ACK_TIMEOUT_S:g} s")
     except ExternalShutdownException:
         pass
     except PpcError as exc:

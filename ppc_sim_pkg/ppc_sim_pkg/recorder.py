@@ -266,9 +266,27 @@ class RecorderNode(Node):
         """Messages written so far, per topic."""
         return dict(self.bag.counts)
 
+    def drain(self) -> int:
+        """Write the messages the subscriptions received but the executor has not run yet.
+
+        Returns:
+            How many were taken.
+        """
+        taken = 0
+        for topic, sub in list(self.subscriptions_by_topic.items()):
+            sink = self.sinks[topic]
+            while True:
+                message = sub.handle.take_message(sub.msg_type, sub.raw)
+                if message is None:
+                    break
+                sink(message[0])
+                taken += 1
+        return taken
+
     def destroy_node(self) -> None:
-        """Close the bag (summary, footer, ``metadata.yaml``), say what it holds, then go."""
+        """Drain the subscriptions, close the bag (summary, footer, ``metadata.yaml``), go."""
         if self.bag.is_open:
+            self.drain()
             counts = self.counts()
             if any(self.republications.dropped.values()):
                 self.bag.set_custom_data(CUSTOM_DATA_KEY, self.republications.summary())
