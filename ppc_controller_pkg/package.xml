@@ -11,6 +11,7 @@
   <maintainer email="ppc@example.com">PPC founding engineers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every package imported here, by its rosdep key (pinned for the venv in requirements.lock). -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

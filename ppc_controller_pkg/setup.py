@@ -1,3 +1,5 @@
+"""ament_python packaging of ppc_controller_pkg (core, node, ppc-check, the presets of config/)."""
+
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -12,6 +14,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # The presets of the repository's config/, found by package name (launch files).
+        ("share/" + package_name + "/config", sorted(glob("../config/*.yaml"))),
         ("share/" + package_name + "/urdf", glob(package_name + "/urdf/*.urdf")),
     ],
     install_requires=["setuptools"],

@@ -11,6 +11,8 @@
   <maintainer email="ppc@example.com">PPC founding engineers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every package imported here, by its rosdep key (pinned for the venv in requirements.lock;
+       launch and launch_ros have no wheel there). -->
   <exec_depend>ppc_controller_pkg</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -23,6 +25,8 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 

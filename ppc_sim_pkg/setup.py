@@ -1,3 +1,5 @@
+"""ament_python packaging of ppc_sim_pkg (sim, offline runner, recorder, analysis, launch, presets)."""
+
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -11,6 +13,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # The presets of the repository's config/, found by package name (launch files).
+        ("share/" + package_name + "/config", sorted(glob("../config/*.yaml"))),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     install_requires=["setuptools"],

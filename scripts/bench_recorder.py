@@ -31,12 +31,13 @@ RATE_HZ = 1000.0
 
 
 def cpu_ticks(pid: int) -> int:
-    """utime + stime of ``pid`` [clock ticks]."""
+    """The CPU time (utime + stime) of ``pid`` [clock ticks]."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return int(fields[11]) + int(fields[12])  # fields 14 and 15 of proc(5)
 
 
 def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
+    """Publish the four per-state topics at RATE_HZ to a ppc-record process; print its CPU and counts."""
     import rclpy
     from builtin_interfaces.msg import Time
     from ppc_controller_pkg.core import diagnostics_layout as layout
@@ -108,6 +109,7 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
 
 
 def bench_analysis(seconds: float, tmp: Path) -> None:
+    """Time reading, analysing and plotting a ppc-simulate bag of ``seconds`` of simulated time."""
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
     from ppc_sim_pkg.analysis.run_data import load_run
@@ -128,8 +130,8 @@ def bench_analysis(seconds: float, tmp: Path) -> None:
           f"(funnel held: {metrics.funnel_held}, min margin {metrics.min_margin:.4g} m)")
 
 
-
 def main() -> int:
+    """Run both benchmarks; exit status 0."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="publishing time [s]")
     parser.add_argument("--domain-id", type=int, default=97, help="ROS_DOMAIN_ID of the benchmark")

@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
-"""The paper's scenario live: sim, controller and recorder as separate processes over DDS,
-then the analysis of the recorded bag.
+"""The paper's scenario live: sim, controller and recorder over DDS, then the bag's analysis.
+
+The three run as separate processes, each in its own session (a Ctrl-C of the demo stops
+them through the demo, in order).
 
     scripts/demo.py [--case t1|t2] [--duration S] [--out DIR] [--mode realtime|lockstep]
                     [--domain-id N]
@@ -60,6 +62,7 @@ class Proc:
     """A child process with its output in a log file; stopped SIGINT, then SIGKILL."""
 
     def __init__(self, name: str, cmd: list[str], env: dict[str, str], log_dir: Path) -> None:
+        """Start ``cmd`` as ``name``, its output into ``log_dir/name.log``."""
         self.name = name
         self.log = log_dir / f"{name}.log"
         self._fh = self.log.open("wb")
@@ -67,12 +70,15 @@ class Proc:
                                      cwd=REPO, start_new_session=True)
 
     def output(self) -> str:
+        """Everything the process printed so far."""
         return self.log.read_text(errors="replace")
 
     def alive(self) -> bool:
+        """The process runs."""
         return self.proc.poll() is None
 
     def wait_for(self, pattern: str, timeout: float) -> None:
+        """Wait until the output matches ``pattern``; DemoError after ``timeout`` [s] or an exit."""
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout
         while not regex.search(self.output()):
@@ -84,6 +90,7 @@ class Proc:
             time.sleep(0.05)
 
     def stop(self) -> int | None:
+        """SIGINT, then SIGKILL after STOP_TIMEOUT_S; the exit code."""
         if self.alive():
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -100,6 +107,7 @@ class Watcher:
     """A node in its own context: publishes the goal, follows ``/ppc/sim_status``."""
 
     def __init__(self, domain_id: int) -> None:
+        """Join ``domain_id`` with a goal publisher and a sim-status subscription."""
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -139,10 +147,12 @@ class Watcher:
             self.status = list(msg.data)  # type: ignore[attr-defined]
 
     def last_status(self) -> list[float]:
+        """The latest ``/ppc/sim_status`` data (empty before the first)."""
         with self.lock:
             return list(self.status)
 
     def publish_goal(self, goal: tuple[float, float, float]) -> None:
+        """Publish X_d [m] in base_link (transient local: the controller gets it when it joins)."""
         from geometry_msgs.msg import PoseStamped
 
         msg = PoseStamped()
@@ -152,6 +162,7 @@ class Watcher:
         self.goal_pub.publish(msg)
 
     def close(self) -> None:
+        """Stop spinning and leave the domain."""
         self._run = False
         self._thread.join(timeout=5)
         self.node.destroy_node()
@@ -159,6 +170,7 @@ class Watcher:
 
 
 def wait_until(pred: object, timeout: float, what: str) -> None:
+    """Poll ``pred`` until true; DemoError naming ``what`` after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout
     while not pred():  # type: ignore[operator]
         if time.monotonic() > deadline:
@@ -167,6 +179,7 @@ def wait_until(pred: object, timeout: float, what: str) -> None:
 
 
 def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int) -> int:
+    """The five steps of the module docstring; the exit code."""
     from ppc_sim_pkg.analysis import BagError, load_run
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
@@ -265,6 +278,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the command line and run the demo; the exit code."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--case", choices=sorted(CASES), default="t1",
                         help="t1: config/paper_t1_1khz.yaml, t2: config/paper_t2_1khz.yaml")

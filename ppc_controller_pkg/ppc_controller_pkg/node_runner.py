@@ -63,6 +63,7 @@ class StopSignals:
     """
 
     def __init__(self) -> None:
+        """No signal yet."""
         self.first: signal.Signals | None = None
         self.count = 0
 

@@ -139,6 +139,7 @@ class RecorderNode(Node):
 
     def __init__(self, output: Path, topics: dict[str, str | None] | None, *, overwrite: bool,
                  subscribe_last: str | None = None) -> None:
+        """Open the bag, subscribe to the topics, start discovery and the flush timer."""
         super().__init__(NODE_NAME)
         self.output = output
         self.bag = BagWriter(output, overwrite=overwrite)

@@ -168,7 +168,8 @@ def funnel_check(t: FloatArray, e: FloatArray, lower: FloatArray, upper: FloatAr
     Args:
         t: sample times [s].
         e: error component [m].
-        lower, upper: its bounds [m] at the same samples.
+        lower: its lower bound [m] at the same samples.
+        upper: its upper bound [m] at the same samples.
         flagged: the recorder's own violation flags, OR-ed in (a violation is never hidden).
     """
     margin = np.minimum(upper - e, e - lower)

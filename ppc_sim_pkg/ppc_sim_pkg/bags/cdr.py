@@ -73,6 +73,7 @@ class Float64ArrayEncoder:
     """
 
     def __init__(self, label: str, size: int) -> None:
+        """Build the layout part of the message once."""
         if size < 0:
             raise BagWriteError(f"size={size} must be >= 0")
         head = _U32.pack(1) + _cdr_string(label)
@@ -100,6 +101,7 @@ class JointStateEncoder:
     """CDR of ``sensor_msgs/msg/JointState`` for fixed joint ``names`` (frame_id empty)."""
 
     def __init__(self, names: Sequence[str]) -> None:
+        """Build the header part after the stamp (frame_id and names) once."""
         self.n = len(names)
         body = _cdr_string("")  # header.frame_id, after the 8-byte stamp
         body += _pad(8 + len(body), 4) + _U32.pack(self.n)

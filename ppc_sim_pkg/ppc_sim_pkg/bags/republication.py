@@ -28,6 +28,7 @@ class RepublicationFilter:
     """
 
     def __init__(self, stamped_topics: Iterable[str]) -> None:
+        """No stamp seen yet on any of the topics."""
         self._last: dict[str, bytes | None] = {topic: None for topic in stamped_topics}
         self.dropped: dict[str, int] = {topic: 0 for topic in self._last}
 

@@ -56,6 +56,7 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path, *, overwrite: bool = False, qos_depth: int = 10) -> None:
+        """Check ``path`` now; nothing is created before :meth:`open`."""
         self.path = Path(path)
         self._qos = default_qos(qos_depth)
         check_output(self.path, overwrite=overwrite)
