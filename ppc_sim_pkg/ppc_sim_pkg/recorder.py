@@ -24,9 +24,11 @@ matched (``ppc-record: matched TOPIC``).
 
 Loss and crash behaviour:
 
-* each topic is subscribed reliable, keep-last :data:`QUEUE_DEPTH` (best effort when a
-  publisher offers only best effort, as ``ros2 bag record`` adapts); the callback only writes
-  the bytes into an in-memory MCAP chunk;
+* each topic is subscribed reliable, keep-last :data:`QUEUE_DEPTH`, and adapted to what its
+  publishers offer as ``ros2 bag record`` does (best effort when one offers only that;
+  transient local when all offer it and nothing of the topic is in the bag yet, so that a
+  publisher that matched the recorder late hands over what it kept); the callback only
+  writes the bytes into an in-memory MCAP chunk;
 * once every :data:`FLUSH_PERIOD_S` the pending chunk is closed and the file flushed, so after
   a SIGKILL the file holds every message up to the last flush (no footer, no ``metadata.yaml``:
   :mod:`ppc_sim_pkg.bags.reader` reads such a bag and says it is incomplete);
@@ -56,7 +58,7 @@ from rclpy.utilities import remove_ros_args
 
 from .bags.errors import BagError
 from .bags.output import check_output
-from .bags.qos import offered_qos, offers_best_effort_only
+from .bags.qos import offered_qos, recording_qos
 from .bags.republication import CUSTOM_DATA_KEY, RepublicationFilter
 from .bags.topics import PER_STATE_TOPICS, PPC_TOPICS, STAMPED_TOPICS
 from .bags.writer import BagWriter
@@ -149,7 +151,7 @@ class RecorderNode(Node):
         self.sinks: dict[str, _TopicSink] = {}
         self.subscriptions_by_topic: dict[str, Any] = {}
         self.matched: set[str] = set()  # topics whose subscription has matched a publisher
-        self.best_effort: set[str] = set()
+        self.subscription_qos: dict[str, tuple[bool, bool]] = {}  # (best effort, transient local)
         self.skipped: dict[str, str] = {}
         self.republications = RepublicationFilter(STAMPED_TOPICS & set(self.wanted))
         self.held_back = subscribe_last
@@ -161,7 +163,7 @@ class RecorderNode(Node):
             (lambda: clock.now().nanoseconds) if use_sim_time else time.time_ns)
         for topic, msgtype in self.wanted.items():
             if msgtype is not None and topic != self.held_back:
-                self._subscribe(topic, msgtype, best_effort=False)
+                self._subscribe(topic, msgtype)
         self.discover()
         self.create_timer(DISCOVERY_PERIOD_S, self.discover)
         self.create_timer(FLUSH_PERIOD_S, self.bag.flush)
@@ -176,7 +178,8 @@ class RecorderNode(Node):
                   f"{', '.join(self.awaited) or 'nothing else'} matched", flush=True)
 
     # -- graph ---------------------------------------------------------------------------
-    def _subscribe(self, topic: str, msgtype: str, *, best_effort: bool) -> None:
+    def _subscribe(self, topic: str, msgtype: str, *, best_effort: bool = False,
+                   transient_local: bool = False) -> None:
         try:
             cls = message_class(msgtype)
         except RecorderError as exc:
@@ -188,7 +191,7 @@ class RecorderNode(Node):
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE)
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
         old = self.subscriptions_by_topic.pop(topic, None)
         if old is not None:
             self.destroy_subscription(old)
@@ -196,13 +199,31 @@ class RecorderNode(Node):
         if sink is None:
             sink = self.sinks[topic] = _TopicSink(self, topic, msgtype)
         self.subscriptions_by_topic[topic] = self.create_subscription(cls, topic, sink, qos, raw=True)
-        if best_effort:
-            self.best_effort.add(topic)
+        self.subscription_qos[topic] = (best_effort, transient_local)
 
     def _skip(self, topic: str, reason: str) -> None:
         if topic not in self.skipped:
             self.skipped[topic] = reason
             print(f"ppc-record: not recording {topic}: {reason}", file=sys.stderr, flush=True)
+
+    def _adapt(self, topic: str, msgtype: str) -> bool:
+        """Subscribe ``topic`` as its publishers offer (``recording_qos``); True when it is.
+
+        Once best effort, a topic stays best effort. A topic is subscribed transient local
+        only while nothing of it is in the bag (the history handed over would repeat it).
+        """
+        infos = self.get_publishers_info_by_topic(topic)
+        if not infos:
+            return False
+        want_best_effort, want_transient_local = recording_qos(infos)
+        have = self.subscription_qos[topic]
+        recorded = self.bag.counts.get(topic, 0) > 0
+        wanted = (have[0] or want_best_effort,
+                  want_transient_local and (have[1] or not recorded))
+        if wanted != have:
+            self._subscribe(topic, msgtype, best_effort=wanted[0], transient_local=wanted[1])
+            return False
+        return True
 
     def _open_gate(self) -> None:
         """Subscribe to the held-back topic once every awaited topic has matched."""
@@ -210,8 +231,13 @@ class RecorderNode(Node):
         if topic is None:
             return
         for awaited in self.awaited:
+            if awaited in self.skipped:
+                continue
             sub = self.subscriptions_by_topic.get(awaited)
-            if awaited not in self.skipped and (sub is None or sub.get_publisher_count() == 0):
+            msgtype = self.wanted.get(awaited)
+            if sub is None or msgtype is None or not self._adapt(awaited, msgtype):
+                return
+            if sub.get_publisher_count() == 0:
                 return
         self.held_back = None
         if self._gate_timer is not None:
@@ -219,13 +245,14 @@ class RecorderNode(Node):
             self._gate_timer = None
         msgtype = self.wanted.get(topic)
         if msgtype is not None:
-            self._subscribe(topic, msgtype, best_effort=False)
+            self._subscribe(topic, msgtype)
+            self._adapt(topic, msgtype)
         print(f"ppc-record: {', '.join(self.awaited) or 'no other topic'} matched: "
               f"subscribed to {topic}", flush=True)
         self.discover()
 
     def discover(self) -> None:
-        """Subscribe to newly discovered topics and adapt to publishers that offer best effort."""
+        """Subscribe to newly discovered topics, each as its publishers offer."""
         types = dict(self.get_topic_names_and_types())
         if self.record_all:
             for topic in types:
@@ -239,21 +266,14 @@ class RecorderNode(Node):
                     continue
                 msgtype = self.wanted[topic] = types[topic][0]
             if topic not in self.subscriptions_by_topic:
-                self._subscribe(topic, msgtype, best_effort=False)
+                self._subscribe(topic, msgtype)
                 if topic not in self.subscriptions_by_topic:
                     continue
+            self._adapt(topic, msgtype)
             if topic not in self.matched and self.subscriptions_by_topic[topic].get_publisher_count() > 0:
                 self.matched.add(topic)  # said once, so that a launcher can wait for it
                 print(f"ppc-record: matched {topic}", flush=True)
-            connected = topic in self.bag.counts
-            if connected and topic in self.best_effort:
-                continue
-            infos = self.get_publishers_info_by_topic(topic)
-            if not infos:
-                continue
-            if topic not in self.best_effort and any(offers_best_effort_only(i) for i in infos):
-                self._subscribe(topic, msgtype, best_effort=True)
-            if not connected:
+            if topic not in self.bag.counts and self.get_publishers_info_by_topic(topic):
                 # In the bag from discovery on, with the offered QoS, as ros2 bag record does.
                 self.add_connection(topic, msgtype)
 

@@ -3,12 +3,14 @@
 A bag records, for each topic, the QoS its publishers offered, so that ``ros2 bag play``
 offers the same. ``ppc-simulate`` writes what the nodes offer by default (:data:`DEFAULT_QOS`:
 reliable, volatile, keep-last 10); the recorder writes what each live publisher offers
-(:func:`offered_qos` of ``Node.get_publishers_info_by_topic``). Nothing here imports rclpy:
+(:func:`offered_qos` of ``Node.get_publishers_info_by_topic``), and subscribes as they
+offer (:func:`recording_qos`). Nothing here imports rclpy:
 rclpy's policy enums carry the rmw values, which are the values of rosbags' enums.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -64,3 +66,20 @@ def offered_qos(endpoint: Any) -> Qos:
 def offers_best_effort_only(endpoint: Any) -> bool:
     """True when a publisher offers best effort, to which only a best-effort reader matches."""
     return bool(int(endpoint.qos_profile.reliability) == QosReliability.BEST_EFFORT.value)
+
+
+def offers_transient_local(endpoint: Any) -> bool:
+    """True when a publisher keeps its history for late-joining transient-local readers."""
+    return bool(int(endpoint.qos_profile.durability) == QosDurability.TRANSIENT_LOCAL.value)
+
+
+def recording_qos(endpoints: Sequence[Any]) -> tuple[bool, bool]:
+    """(best effort, transient local) of a subscription that records these publishers.
+
+    As ``ros2 bag record`` adapts: reliable unless a publisher offers only best effort (a
+    reliable reader would not match it); transient local when every publisher offers it, so
+    that a writer that matched the reader late still hands over the samples it kept (a
+    transient-local reader would not match a volatile writer).
+    """
+    return (any(offers_best_effort_only(e) for e in endpoints),
+            bool(endpoints) and all(offers_transient_local(e) for e in endpoints))
