@@ -18,8 +18,12 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
                                                                    core/diagnostics_layout.py)
 =====================  ==============================  ==========  ==============================
 
-QoS: ``joint_states`` (sub, keep-last 10), ``torque_command`` and ``ppc/funnel`` (keep-last
-1000, so a recorder lagging up to 1 s at 1 kHz loses nothing) are reliable and volatile.
+QoS: ``joint_states`` (sub, keep-last 10) is reliable and volatile. ``torque_command`` and
+``ppc/funnel`` are reliable, transient local, keep-last 1000: a recorder lagging up to 1 s at
+1 kHz loses nothing, and one whose subscription this node matched late (its discovery
+answered late under load: the first 0.43 s of a launch's bag were missing) still gets the
+samples from the first one (a transient-local reader such as ``ros2 bag record`` or
+``ppc-record`` is handed the kept history; volatile readers, the sim's, are not).
 ``goal_pose`` is reliable, volatile, keep-last 1: volatile so that
 every publisher matches it (RViz's goal tool and default-QoS nodes publish volatile; a
 transient-local subscription would refuse them). A goal is therefore received only once the
@@ -139,9 +143,11 @@ NODE_NAME = "ppc_controller"
 STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 FUNNEL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
