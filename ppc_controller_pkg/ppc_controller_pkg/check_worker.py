@@ -28,6 +28,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from multiprocessing import resource_tracker
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -135,7 +136,10 @@ class CheckWorker:
         process = self._ctx.Process(target=_serve, args=(child, *self._args),
                                     name="ppc_feasibility", daemon=True)
         # The spawned interpreter inherits this thread's signal mask; a SIGINT that arrives
-        # meanwhile stays pending for the parent (or goes to one of its other threads).
+        # meanwhile stays pending for the parent (or goes to one of its other threads). The
+        # first start also starts multiprocessing's resource tracker, which unblocks SIGINT
+        # in this thread when it is up: start it before.
+        resource_tracker.ensure_running()
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             process.start()
