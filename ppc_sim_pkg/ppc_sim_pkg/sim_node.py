@@ -217,6 +217,10 @@ class SimNode(Node):
         self.stop_ticks()
         super().destroy_node()
 
+    def stop_publishing(self) -> None:
+        """Stop the tick thread (node_runner, before it waits for the subscribers' acks)."""
+        self.stop_ticks()
+
     def stop_ticks(self, timeout: float = 2.0) -> None:
         """Stop the realtime tick thread and wait for it, at most ``timeout`` [s]."""
         self._stop_ticks.set()
