@@ -151,6 +151,17 @@ class Watcher:
         with self.lock:
             return list(self.status)
 
+    def goal_reaches(self, *nodes: str) -> bool:
+        """The goal publisher matched every ``/goal_pose`` subscription, those of ``nodes`` among them.
+
+        Counting matches alone is not enough: a recorder that adapts its subscription to the
+        publisher's QoS holds two for a moment, which made two without the controller.
+        """
+        endpoints = self.node.get_subscriptions_info_by_topic("/goal_pose")
+        names = {e.node_name for e in endpoints}
+        return (all(n in names for n in nodes)
+                and self.goal_pub.get_subscription_count() >= len(endpoints))
+
     def publish_goal(self, goal: tuple[float, float, float]) -> None:
         """Publish X_d [m] in base_link (transient local: the controller gets it when it joins)."""
         from geometry_msgs.msg import PoseStamped
@@ -213,7 +224,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
                                    str(params)], env, logs)
         procs.append(ctrl)
         watcher = Watcher(domain_id)
-        wait_until(lambda: watcher.goal_pub.get_subscription_count() >= 2, START_TIMEOUT_S,
+        wait_until(lambda: watcher.goal_reaches("ppc_controller", "ppc_recorder"), START_TIMEOUT_S,
                    "the controller and the recorder on /goal_pose")
         print("  [2/5] controller up", flush=True)
         watcher.publish_goal(goal)

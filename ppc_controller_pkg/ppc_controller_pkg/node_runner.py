@@ -11,7 +11,8 @@ Stopping. SIGINT and SIGTERM are requests to stop (:class:`StopSignals`), never 
   the whole process group, launch's own SIGINT a moment later, SIGTERM after 5 s to what is
   still running. ``kill``: SIGTERM.
 * The first signal ends the spin at the next executor turn (at most :data:`SPIN_TIMEOUT_S`).
-  Then the node lets its subscribers have what it published: each reliable publisher waits
+  A node with threads of its own that publish stops them (:class:`PublishingThreads`). Then
+  the node lets its subscribers have what it published: each reliable publisher waits
   until its matched readers acknowledged every sample (:func:`deliver_published`, at most
   :data:`ACK_TIMEOUT_S` in all), so a recorder that lags behind loses nothing when the node
   goes first. Then the node is destroyed (its own ``destroy_node`` stops its threads and
@@ -34,6 +35,7 @@ import signal
 import time
 from collections.abc import Callable
 from types import FrameType
+from typing import Protocol, runtime_checkable
 
 import rclpy
 from rclpy.duration import Duration
@@ -48,11 +50,21 @@ from .dds_transport import configure_transport
 #: Longest wait [s] of one executor turn: how late a stop request is noticed.
 SPIN_TIMEOUT_S = 0.1
 
-#: Longest wait [s] at shutdown for the subscribers to acknowledge what was published.
-ACK_TIMEOUT_S = 2.0
+#: Longest wait [s] at shutdown for the subscribers to acknowledge what was published: a
+#: recorder starved of CPU lagged more than 2 s behind a lockstep run; under ``ros2 launch``
+#: the SIGKILL comes 10 s after the SIGINT (a reader that exits ends the wait at once).
+ACK_TIMEOUT_S = 5.0
 
 #: The signals that ask a process to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@runtime_checkable
+class PublishingThreads(Protocol):
+    """A node whose own threads publish (the sim's realtime tick), stopped before the acks."""
+
+    def stop_publishing(self) -> None:
+        """Stop the node's threads that publish; nothing is published after this returns."""
 
 
 class StopSignals:
@@ -131,6 +143,8 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         if stop.first is not None:
             node.get_logger().info(f"{stop.first.name}: shutting down")
+        if isinstance(node, PublishingThreads):
+            node.stop_publishing()
         if not deliver_published(node):
             node.get_logger().warning(
                 f"shutting down with published samples some subscriber had not acknowledged "
