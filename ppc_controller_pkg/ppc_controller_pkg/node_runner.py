@@ -10,8 +10,11 @@ Stopping. SIGINT and SIGTERM are requests to stop (:class:`StopSignals`), never 
 * ``ros2 run`` and Ctrl-C: one SIGINT. ``ros2 launch`` and Ctrl-C: the terminal's SIGINT to
   the whole process group, launch's own SIGINT a moment later, SIGTERM after 5 s to what is
   still running. ``kill``: SIGTERM.
-* The first signal ends the spin at the next executor turn (at most :data:`SPIN_TIMEOUT_S`).
-  A node with threads of its own that publish stops them (:class:`PublishingThreads`). Then
+* The first signal ends the spin at the next executor turn (at most :data:`SPIN_TIMEOUT_S`),
+  or, for a node that takes in what others still deliver (:class:`Draining`: the recorder,
+  whose publishers are stopping too under ``ros2 launch``), once it says it is drained, at
+  most :data:`DRAIN_TIMEOUT_S` later. A node with threads of its own that publish stops
+  them (:class:`PublishingThreads`). Then
   the node lets its subscribers have what it published: each reliable publisher waits
   until its matched readers acknowledged every sample (:func:`deliver_published`, at most
   :data:`ACK_TIMEOUT_S` in all), so a recorder that lags behind loses nothing when the node
@@ -55,8 +58,20 @@ SPIN_TIMEOUT_S = 0.1
 #: the SIGKILL comes 10 s after the SIGINT (a reader that exits ends the wait at once).
 ACK_TIMEOUT_S = 5.0
 
+#: Longest time [s] a :class:`Draining` node spins on after the stop request: below the 5 s
+#: after which ``ros2 launch`` sends SIGTERM (which changes nothing here either).
+DRAIN_TIMEOUT_S = 4.0
+
 #: The signals that ask a process to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@runtime_checkable
+class Draining(Protocol):
+    """A node that keeps taking messages after the stop request until they stop coming."""
+
+    def drained(self) -> bool:
+        """Nothing more is to come (e.g. every publisher it records from has gone)."""
 
 
 @runtime_checkable
@@ -143,6 +158,10 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         if stop.first is not None:
             node.get_logger().info(f"{stop.first.name}: shutting down")
+        if isinstance(node, Draining):
+            deadline = time.monotonic() + DRAIN_TIMEOUT_S
+            while rclpy.ok() and not node.drained() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         if isinstance(node, PublishingThreads):
             node.stop_publishing()
         if not deliver_published(node):

@@ -34,7 +34,10 @@ Loss and crash behaviour:
   :mod:`ppc_sim_pkg.bags.reader` reads such a bag and says it is incomplete);
 * SIGINT or SIGTERM, once or repeatedly (``ros2 launch`` and Ctrl-C send two SIGINTs, then a
   SIGTERM), close the bag cleanly (summary, footer, ``metadata.yaml``) and exit 0
-  (:mod:`ppc_controller_pkg.node_runner`).
+  (:mod:`ppc_controller_pkg.node_runner`). Before it closes, the recorder goes on recording
+  while its publishers are still there, at most ``DRAIN_TIMEOUT_S`` (4 s): stopped together
+  with the nodes (Ctrl-C under ``ros2 launch``) it gets what they deliver while they stop;
+  stopped alone, it closes after that time.
 
 An existing output directory is replaced only with ``--overwrite``, and only when it is a bag
 (:mod:`ppc_sim_pkg.bags.output`). Exit status: 0 after a clean close, 2 for bad input.
@@ -286,6 +289,10 @@ class RecorderNode(Node):
     def counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
         return dict(self.bag.counts)
+
+    def drained(self) -> bool:
+        """Every publisher of the recorded topics has gone (node_runner spins until then)."""
+        return all(sub.get_publisher_count() == 0 for sub in self.subscriptions_by_topic.values())
 
     def drain(self) -> int:
         """Write the messages the subscriptions received but the executor has not run yet.
