@@ -9,6 +9,8 @@ The publishers run in an isolated rclpy Context (the ``ros_env`` probe). Checked
   interrupted twice and then terminated, as ``ros2 launch`` and a terminal do;
 * SIGKILL mid-run leaves a bag the analysis still reads, up to about a second before the kill;
 * a state republished with the same stamp is written once and counted in the metadata;
+* a transient-local publisher's kept samples (the controller's funnel) are recorded even
+  when they were published before the recorder started;
 * ``--subscribe-last`` subscribes to its topic only once the other per-state topics matched;
 * ``--all`` finds a topic that appears after the start;
 * an existing output directory is refused (and --overwrite removes only bags).
@@ -35,7 +37,8 @@ from ppc_controller_pkg.core import diagnostics_layout as layout
 from ppc_sim_pkg.analysis import load_run
 from ppc_sim_pkg.bags.reader import has_mcap_footer
 from ppc_sim_pkg.bags.republication import CUSTOM_DATA_KEY
-from ros_processes import VENV_BIN, NodeProcess, Probe, RosEnv
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_processes import VENV_BIN, NodeProcess, Probe, RosEnv, wait_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
@@ -106,6 +109,11 @@ class Streams:
                 self.count[topic] += 1
             self.k += 1
 
+    def close(self) -> None:
+        """Destroy the publishers, as nodes that stop do (the recorder then closes at once)."""
+        for pub in self.pubs.values():
+            self.probe.node.destroy_publisher(pub)
+
     def run(self, seconds: float, *, on_tick: Callable[[int], None] | None = None) -> None:
         """Publish every topic at RATE_HZ for ``seconds`` (absolute schedule, no drift)."""
         t0 = time.monotonic()
@@ -162,6 +170,7 @@ def test_records_every_message_at_1khz(ros_env: RosEnv, tmp_path: Path) -> None:
     rec, bag, streams = start_recording(ros_env, tmp_path)
     streams.publish_goal()
     streams.run(3.0)
+    streams.close()
     assert stop(rec) == 0, rec.output()
 
     meta = metadata(bag)
@@ -194,7 +203,10 @@ def test_records_every_message_at_1khz(ros_env: RosEnv, tmp_path: Path) -> None:
 def test_sigterm_closes_the_bag(ros_env: RosEnv, tmp_path: Path) -> None:
     rec, bag, streams = start_recording(ros_env, tmp_path)
     streams.run(1.0)
+    t0 = time.monotonic()
     assert stop(rec, signal.SIGTERM) == 0, rec.output()
+    # Its publishers still there, the recorder records on for at most 4 s, then closes.
+    assert time.monotonic() - t0 < 4.0 + 10.0
     assert metadata(bag)["message_count"] == sum(streams.count.values())
     assert has_mcap_footer(bag / "bag.mcap")
     assert "closed" in rec.output() and "Traceback" not in rec.output()
@@ -257,6 +269,7 @@ def test_a_republished_state_is_written_once_and_counted(ros_env: RosEnv, tmp_pa
         streams.publish_one(again=True)
         time.sleep(0.01)
     streams.run(0.5)
+    streams.close()
     assert stop(rec) == 0, rec.output()
     msgs = read_independently(bag / "bag.mcap")
     stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs["/joint_states"]]  # type: ignore[attr-defined]
@@ -266,6 +279,24 @@ def test_a_republished_state_is_written_once_and_counted(ros_env: RosEnv, tmp_pa
     assert isinstance(custom, dict)
     assert custom[CUSTOM_DATA_KEY] == "/clock=3, /joint_states=3"
     assert "republished states not written: /clock=3, /joint_states=3" in rec.output()
+
+
+def test_transient_local_publishers_hand_over_what_they_kept(ros_env: RosEnv, tmp_path: Path) -> None:
+    """As the controller's funnel: rows published before the recorder matched are in the bag."""
+    kept = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    funnel = ros_env.probe.publisher(Float64MultiArray, "/ppc/funnel", kept)
+    for k in range(100):
+        arr = funnel_array(k / RATE_HZ, 0.1 * np.ones(3), 0.2)
+        funnel.publish(Float64MultiArray(data=arr.tolist()))
+    bag = tmp_path / "bag"
+    rec = start_recorder(ros_env, "-o", str(bag))
+    wait_until(lambda: "matched /ppc/funnel" in rec.output(), START_TIMEOUT_S, "the recorder on /ppc/funnel")
+    time.sleep(1.0)  # the handed-over history arrives
+    ros_env.probe.node.destroy_publisher(funnel)
+    assert stop(rec) == 0, rec.output()
+    run = load_run(bag)
+    np.testing.assert_allclose(run.funnel.t, np.arange(100) / RATE_HZ, atol=1e-9)
 
 
 def test_subscribe_last_waits_for_the_other_per_state_topics(ros_env: RosEnv, tmp_path: Path) -> None:
