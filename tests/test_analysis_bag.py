@@ -1,7 +1,10 @@
-"""The bag side of the analysis: bags written here with rosbags (Jazzy typestore, MCAP) with
-known signals are read back exactly; ``ppc-analyze`` prints, writes JSON and figures; bad
-input (missing path, no /ppc/funnel, truncated file) is a one-line error with exit code 2;
-a bag whose recorder died (no metadata.yaml, no footer) is read up to its last complete chunk.
+"""The bag side of the analysis, on bags written here with rosbags (Jazzy typestore, MCAP).
+
+Bags with known signals are read back exactly; ``ppc-analyze`` prints, writes JSON and
+figures; its verdict is the samples' (the controller's lifetime count apart), a bag that
+starts mid-run says so in its first lines, republished states count once; bad input
+(missing path, no /ppc/funnel, truncated file) is a one-line error with exit code 2; a bag
+whose recorder died (no metadata.yaml, no footer) is read up to its last complete chunk.
 """
 
 from __future__ import annotations
@@ -50,11 +53,15 @@ def funnel_array(t: float, e: np.ndarray, rho: float, *, m_over: float = 0.0,
 
 def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray, *,
                   tau: np.ndarray | None = None, m_over: float = 0.0, with_funnel: bool = True,
-                  chunk_every: int = 0, chunk_marks: list[int] | None = None) -> Path:
+                  chunk_every: int = 0, chunk_marks: list[int] | None = None, t_goal: float = 0.0,
+                  violation_count: np.ndarray | None = None, repeat_state_at: tuple[int, ...] = ()
+                  ) -> Path:
     """A bag like the system records: /ppc/funnel and /joint_states (effort = tau) at each t.
 
     ``chunk_every`` > 0 closes the MCAP chunk after that many samples (as the recorder does
-    once a second) and appends the file size after each close to ``chunk_marks``.
+    once a second) and appends the file size after each close to ``chunk_marks``. ``t_goal``
+    is the funnel's start, ``violation_count`` the controller's counter per sample, and the
+    states at the indices ``repeat_state_at`` are written twice (a waiting sim republished them).
     """
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     with writer:
@@ -71,7 +78,8 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
         for k, tk in enumerate(t):
             t_ns = int(round(tk * 1e9))
             if funnel_c is not None:
-                arr = funnel_array(float(tk), error[k], float(rho[k]), m_over=m_over)
+                arr = funnel_array(float(tk), error[k], float(rho[k]), m_over=m_over, t_goal=t_goal,
+                                   violation_count=0 if violation_count is None else int(violation_count[k]))
                 msg = F64(layout=Layout(dim=[Dim(label=layout.LAYOUT_LABEL, size=arr.size,
                                                  stride=arr.size)], data_offset=0), data=arr)
                 writer.write(funnel_c, t_ns, TS.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
@@ -80,7 +88,8 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
                                   frame_id="base_link"),
                     name=[f"joint_{j + 1}" for j in range(n_j)], position=np.zeros(n_j),
                     velocity=np.zeros(n_j), effort=np.asarray(eff, dtype=float))
-            writer.write(js_c, t_ns, TS.serialize_cdr(js, "sensor_msgs/msg/JointState"))
+            for _ in range(2 if k in repeat_state_at else 1):
+                writer.write(js_c, t_ns, TS.serialize_cdr(js, "sensor_msgs/msg/JointState"))
             if chunk_every and (k + 1) % chunk_every == 0:
                 storage = writer.storage
                 storage.close_chunk()  # type: ignore[union-attr]
@@ -170,6 +179,60 @@ def test_violation_gives_exit_code_1_and_is_printed(tmp_path: Path) -> None:
     assert "FUNNEL VIOLATED: y from t = 1.5000 s" in proc.stdout
 
 
+def test_the_verdict_is_the_samples_and_the_lifetime_count_is_apart(tmp_path: Path) -> None:
+    """The controller counted 3 violations before the recording (or for an earlier goal).
+
+    No sample of this bag violates, so the funnel held here; the count is reported apart.
+    """
+    t, e, rho = decaying_run(duration=2.0)
+    bag = write_run_bag(tmp_path / "bag", t, e, rho, violation_count=np.full(t.size, 3))
+    proc = run_cli(bag)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "FUNNEL HELD on every axis at every sample" in proc.stdout
+    assert ("controller's violation count (lifetime, all goals since the node started; not the "
+            "verdict): 3 at the last sample, 3 at the first") in proc.stdout
+    doc = json.loads(run_cli(bag, "--json").stdout)["run"]
+    assert doc["funnel_held"] is True
+    assert (doc["lifetime_violation_count"], doc["violation_count_at_start"]) == (3, 3)
+
+
+def test_a_counter_that_grows_under_held_samples_says_samples_are_missing(tmp_path: Path) -> None:
+    t, e, rho = decaying_run(duration=2.0)
+    counts = np.where(t >= 1.0, 1, 0)  # the controller saw a violation the bag does not hold
+    proc = run_cli(write_run_bag(tmp_path / "bag", t, e, rho, violation_count=counts))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "counted 1 violation(s) while the analysed samples show none" in proc.stdout
+
+
+def test_a_bag_that_starts_mid_run_says_so_in_its_first_lines(tmp_path: Path) -> None:
+    t, e, rho = decaying_run(duration=4.0)
+    late = t >= 2.5  # the recording began 2.5 s into the run and its funnel
+    bag = write_run_bag(tmp_path / "bag", t[late], e[late], rho[late])
+    lines = run_cli(bag).stdout.splitlines()
+    assert lines[1].startswith("  STARTS MID-RUN: the first funnel sample is at t = 2.500 s but its "
+                               "funnel started at t_goal = 0.000 s: about 2500 samples"), lines[:3]
+    assert lines[2].startswith("  STARTS MID-RUN: the first joint state in the bag is at t = 2.500 s"), \
+        lines[:3]
+    doc = json.loads(run_cli(bag, "--json").stdout)["run"]
+    assert doc["starts_mid_run"] is True and len(doc["start_notes"]) == 2
+    whole = write_run_bag(tmp_path / "whole", t, e, rho)
+    assert "STARTS MID-RUN" not in run_cli(whole).stdout
+    # A goal admitted later in a run that the bag holds from t = 0: not mid-run.
+    goal = write_run_bag(tmp_path / "goal", t[late], e[late], rho[late], t_goal=2.5)
+    assert "the first funnel sample" not in run_cli(goal).stdout
+
+
+def test_republished_states_are_counted_once(tmp_path: Path) -> None:
+    t, e, rho = decaying_run(duration=1.0)
+    tau = np.stack([t, t, t], axis=1)
+    bag = write_run_bag(tmp_path / "bag", t, e, rho, tau=tau, repeat_state_at=(0, 500, 501))
+    run = load_run(bag)
+    assert run.repeated_states == 3 and run.counts["/joint_states"] == t.size + 3
+    assert run.torque is not None and run.torque.t.size == t.size
+    np.testing.assert_array_equal(run.torque.tau, tau)
+    assert "3 /joint_states republished with the stamp of an earlier one" in run_cli(bag).stdout
+
+
 def test_missing_path_is_a_one_line_error(tmp_path: Path) -> None:
     assert_one_line_error(run_cli(tmp_path / "nope"), "nope", "does not exist")
 
@@ -200,8 +263,10 @@ def test_garbage_file_is_a_one_line_error(tmp_path: Path) -> None:
 
 
 def test_unclosed_bag_is_read_up_to_its_last_complete_chunk(tmp_path: Path) -> None:
-    """What a SIGKILL leaves: chunks closed every 1000 samples, then the file cut mid-chunk,
-    without summary, footer or metadata.yaml."""
+    """What a SIGKILL leaves: chunks closed every 1000 samples, then the file cut mid-chunk.
+
+    No summary, footer or metadata.yaml.
+    """
     t, e, rho = decaying_run(duration=3.0)
     marks: list[int] = []
     bag = write_run_bag(tmp_path / "bag", t, e, rho, chunk_every=1000, chunk_marks=marks)

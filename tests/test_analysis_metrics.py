@@ -1,7 +1,8 @@
-"""The metrics of known signals: funnel violation time (to one sample), 2 % settling time of a
-first-order decay (tau ln 50, to one sample), overshoot, steady-state error, disturbance
-deviation, peak/RMS torque, and the eq. (8) fit that gives the default band; the same numbers
-through a bag written with rosbags.
+"""The metrics of known signals, and the same numbers through a bag written with rosbags.
+
+Funnel violation time (to one sample), 2 % settling time of a first-order decay (tau ln 50,
+to one sample), overshoot, steady-state error, disturbance deviation, peak/RMS torque, and
+the eq. (8) fit that gives the default band.
 """
 
 from __future__ import annotations
