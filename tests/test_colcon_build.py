@@ -1,4 +1,8 @@
-"""``colcon build`` of both packages into a temporary tree, then the installed sim node runs."""
+"""``colcon build`` of both packages into a temporary tree, then the installed sim node runs.
+
+Both packages install the presets of ``config/`` into ``share/<pkg>/config`` (where the
+launch file finds them by package name) and the sim package its launch file.
+"""
 
 from __future__ import annotations
 
@@ -29,6 +33,9 @@ def test_colcon_build_install_tree_and_run(tmp_path: Path) -> None:
         assert marker.is_file(), f"missing {marker}"
         script = install / pkg / "lib" / pkg / exe
         assert script.is_file() and os.access(script, os.X_OK), f"missing executable {script}"
+        presets = sorted(p.name for p in (install / pkg / "share" / pkg / "config").glob("*.yaml"))
+        assert presets == sorted(p.name for p in CONFIG.glob("*.yaml")), (pkg, presets)
+    assert (install / "ppc_sim_pkg" / "share" / "ppc_sim_pkg" / "launch" / "ppc_demo.launch.py").is_file()
 
     site = sorted((install / "ppc_sim_pkg" / "lib").glob("python3*/site-packages"))
     site += sorted((install / "ppc_controller_pkg" / "lib").glob("python3*/site-packages"))

@@ -1,9 +1,11 @@
-"""``scripts/demo.py`` end to end (shortened to 3 s of simulated time): sim, controller and
-recorder as processes over DDS (ROS_DOMAIN_ID 68), then the analysis of the recorded bag.
+"""``scripts/demo.py`` end to end, shortened to 3 s of simulated time.
 
-It exits 0, prints the table with the funnel held on every axis, the recorded run starts at
-t = 0 (the goal was accepted before the sim stepped), and writes the three PNG figures. The
-bag recorded from the live nodes is decoded by an independent reader (mcap + mcap_ros2).
+Sim, controller and recorder run as processes over DDS (on a domain nobody else was seen
+on, :mod:`domain_watch`), then the recorded bag is analysed. The demo exits 0, prints the
+table with the funnel held on every axis, the recorded run starts at t = 0 (the goal was
+accepted before the sim stepped) and holds every per-state topic from the first state, and
+it writes the three PNG figures. The bag recorded from the live nodes is decoded by an
+independent reader (mcap + mcap_ros2).
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from bag_checks import assert_closed, assert_from_first_state, per_state_record
+from domain_watch import quiet_domain
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -41,7 +45,14 @@ def run_demo(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_demo_t1_three_seconds(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    res = run_demo("--case", "t1", "--duration", "3", "--out", str(out), "--domain-id", "68")
+    watch = quiet_domain(("ppc_recorder", "ppc_controller", "ppc_sim", "ppc_demo"))
+    try:
+        res = run_demo("--case", "t1", "--duration", "3", "--out", str(out),
+                       "--domain-id", str(watch.domain_id))
+    finally:
+        watch.look()
+        watch.close()
+    assert not watch.foreign, f"domain {watch.domain_id} shared with {sorted(watch.foreign)}"
     assert res.returncode == 0, res.stdout + res.stderr
     text = res.stdout
     assert "sim mode lockstep" in text or "sim mode realtime" in text
@@ -78,3 +89,5 @@ def test_demo_t1_three_seconds(tmp_path: Path) -> None:
     reported = {k: int(v) for k, v in (item.split("=") for item in closed.group(2).split(", "))}
     assert counts == reported
     assert counts["/joint_states"] >= 2900 and counts["/goal_pose"] == 1
+    assert_closed(out / "bag")
+    assert_from_first_state(per_state_record(out / "bag"), lockstep=True)
