@@ -195,6 +195,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
     from ppc_sim_pkg.analyze import format_table
+    from ppc_sim_pkg.bags.topics import JOINT_STATES
     from ppc_sim_pkg.core.scenario import load_scenario
 
     scenario = load_scenario(params)
@@ -216,7 +217,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
     ran = False
     try:
         rec = Proc("recorder", [str(BIN / "ppc-record"), "-o", str(bag), "--overwrite",
-                                "--subscribe-last", "/joint_states"], env, logs)
+                                "--subscribe-last", JOINT_STATES], env, logs)
         procs.append(rec)
         rec.wait_for(r"ppc-record: recording", START_TIMEOUT_S)
         print(f"  [1/5] recorder up, writing {bag}", flush=True)
