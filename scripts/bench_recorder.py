@@ -89,6 +89,8 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
         for topic in pubs:
             counts[topic] = n
         time.sleep(1.0)
+        for pub in pubs.values():  # gone, as stopping nodes: the recorder closes at once
+            node.destroy_publisher(pub)
         rec.send_signal(signal.SIGINT)
         rec.wait(timeout=30)
     finally:
