@@ -36,7 +36,7 @@ import threading
 import time
 
 import rclpy
-from ppc_controller_pkg.qos import COMMAND_QOS, STATE_PUB_QOS, STATE_SUB_QOS, STATUS_QOS, reliable
+from ppc_controller_pkg.qos import COMMAND_SUB_QOS, STATE_PUB_QOS, STATE_SUB_QOS, STATUS_QOS, reliable
 from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority, sleep_until
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -75,7 +75,7 @@ class Drive(Node):
                                velocity=[0.0, 0.0, 0.0], effort=[0.0, 0.0, 0.0])
         self._pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
-        self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_SUB_QOS)
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(0.1, self._publish_status)
         self._latency = "" if self.lockstep else hold_cpu_latency(0)
@@ -167,7 +167,7 @@ class Echo(Node):
         super().__init__("bench_echo")
         self._last_stamp: tuple[int, int] | None = None
         self._dim = [MultiArrayDimension(label="joints", size=3, stride=3)]
-        self._pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_QOS)
+        self._pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_SUB_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, STATE_SUB_QOS)
 
     def _on_state(self, msg: JointState) -> None:

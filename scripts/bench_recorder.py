@@ -31,13 +31,13 @@ RATE_HZ = 1000.0
 
 
 def cpu_ticks(pid: int) -> int:
-    """The CPU time of ``pid``, user plus system (utime + stime) [clock ticks]."""
+    """The CPU time (utime + stime) of ``pid`` [clock ticks]."""
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return int(fields[11]) + int(fields[12])  # fields 14 and 15 of proc(5)
 
 
 def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
-    """Part 1: the recorder's CPU and completeness at 4 topics x 1 kHz for ``seconds``."""
+    """Publish the four per-state topics at RATE_HZ to a ppc-record process; print its CPU and counts."""
     import rclpy
     from builtin_interfaces.msg import Time
     from ppc_controller_pkg.core import diagnostics_layout as layout
@@ -89,6 +89,8 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
         for topic in pubs:
             counts[topic] = n
         time.sleep(1.0)
+        for pub in pubs.values():  # gone, as stopping nodes: the recorder closes at once
+            node.destroy_publisher(pub)
         rec.send_signal(signal.SIGINT)
         rec.wait(timeout=30)
     finally:
@@ -98,7 +100,7 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
         log.close()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    from ppc_sim_pkg.analysis.bag_reader import read_bag
+    from ppc_sim_pkg.bags.reader import read_bag
 
     recorded = read_bag(bag, []).counts
     share = 100.0 * (c1 - c0) / hz / (t1 - t0)
@@ -109,10 +111,10 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
 
 
 def bench_analysis(seconds: float, tmp: Path) -> None:
-    """Part 2: reading, analysing and plotting a bag of ``seconds`` of simulated run."""
-    from ppc_sim_pkg.analysis.bag_reader import load_run
+    """Time reading, analysing and plotting a ppc-simulate bag of ``seconds`` of simulated time."""
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
+    from ppc_sim_pkg.analysis.run_data import load_run
 
     bag = tmp / "sim_bag"
     subprocess.run([str(BIN / "ppc-simulate"), "--params", str(REPO / "config" / "paper_t1_1khz.yaml"),
@@ -130,9 +132,8 @@ def bench_analysis(seconds: float, tmp: Path) -> None:
           f"(funnel held: {metrics.funnel_held}, min margin {metrics.min_margin:.4g} m)")
 
 
-
 def main() -> int:
-    """Run both parts in a temporary folder."""
+    """Run both benchmarks; exit status 0."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="publishing time [s]")
     parser.add_argument("--domain-id", type=int, default=97, help="ROS_DOMAIN_ID of the benchmark")

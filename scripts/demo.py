@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
-"""The paper's scenario live: sim, controller and recorder as separate processes over DDS,
-then the analysis of the recorded bag.
+"""The paper's scenario live: sim, controller and recorder over DDS, then the bag's analysis.
+
+The three run as separate processes, each in its own session (a Ctrl-C of the demo stops
+them through the demo, in order).
 
     scripts/demo.py [--case t1|t2] [--duration S] [--out DIR] [--mode realtime|lockstep]
                     [--domain-id N]
@@ -12,13 +14,17 @@ to see it reported).
 
 Steps, each bounded in time:
 
-1. ``ppc-record`` on a private ROS_DOMAIN_ID (discovery on localhost), writing ``DIR/bag``;
+1. ``ppc-record --subscribe-last /joint_states`` on a private ROS_DOMAIN_ID (discovery on
+   localhost), writing ``DIR/bag``;
 2. ``controller_node --ros-args --params-file YAML``;
 3. the goal X_d of the YAML's ``ppc_scenario`` published on ``/goal_pose`` (reliable,
    transient-local) and accepted by the controller *before* the sim starts, so the funnel
    starts at the first state, t = 0 — the paper's scenario;
-4. ``sim_node --ros-args --params-file YAML -p mode:=MODE`` until DURATION s of simulated
-   time (progress from ``/ppc/sim_status``);
+4. ``sim_node --ros-args --params-file YAML -p mode:=MODE -p wait_for_subscribers:=2`` until
+   DURATION s of simulated time (progress from ``/ppc/sim_status``). The sim publishes its
+   first state once the controller and the recorder subscribe to its joint states, and the
+   recorder subscribes to them only once it has matched every other topic it records
+   (``/torque_command``, ``/ppc/funnel``, ``/clock``): the bag holds every topic from t = 0;
 5. sim, controller and recorder stopped (SIGINT, then SIGKILL after a timeout); the bag
    analysed (:mod:`ppc_sim_pkg.analysis`): the table printed, the figures written to
    ``DIR/figures``.
@@ -56,6 +62,7 @@ class Proc:
     """A child process with its output in a log file; stopped SIGINT, then SIGKILL."""
 
     def __init__(self, name: str, cmd: list[str], env: dict[str, str], log_dir: Path) -> None:
+        """Start ``cmd`` as ``name``, its output into ``log_dir/name.log``."""
         self.name = name
         self.log = log_dir / f"{name}.log"
         self._fh = self.log.open("wb")
@@ -63,12 +70,15 @@ class Proc:
                                      cwd=REPO, start_new_session=True)
 
     def output(self) -> str:
+        """Everything the process printed so far."""
         return self.log.read_text(errors="replace")
 
     def alive(self) -> bool:
+        """The process runs."""
         return self.proc.poll() is None
 
     def wait_for(self, pattern: str, timeout: float) -> None:
+        """Wait until the output matches ``pattern``; DemoError after ``timeout`` [s] or an exit."""
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout
         while not regex.search(self.output()):
@@ -80,6 +90,7 @@ class Proc:
             time.sleep(0.05)
 
     def stop(self) -> int | None:
+        """SIGINT, then SIGKILL after STOP_TIMEOUT_S; the exit code."""
         if self.alive():
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -96,6 +107,7 @@ class Watcher:
     """A node in its own context: publishes the goal, follows ``/ppc/sim_status``."""
 
     def __init__(self, domain_id: int) -> None:
+        """Join ``domain_id`` with a goal publisher and a sim-status subscription."""
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -135,10 +147,23 @@ class Watcher:
             self.status = list(msg.data)  # type: ignore[attr-defined]
 
     def last_status(self) -> list[float]:
+        """The latest ``/ppc/sim_status`` data (empty before the first)."""
         with self.lock:
             return list(self.status)
 
+    def goal_reaches(self, *nodes: str) -> bool:
+        """The goal publisher matched every ``/goal_pose`` subscription, those of ``nodes`` among them.
+
+        Counting matches alone is not enough: a recorder that adapts its subscription to the
+        publisher's QoS holds two for a moment, which made two without the controller.
+        """
+        endpoints = self.node.get_subscriptions_info_by_topic("/goal_pose")
+        names = {e.node_name for e in endpoints}
+        return (all(n in names for n in nodes)
+                and self.goal_pub.get_subscription_count() >= len(endpoints))
+
     def publish_goal(self, goal: tuple[float, float, float]) -> None:
+        """Publish X_d [m] in base_link (transient local: the controller gets it when it joins)."""
         from geometry_msgs.msg import PoseStamped
 
         msg = PoseStamped()
@@ -148,6 +173,7 @@ class Watcher:
         self.goal_pub.publish(msg)
 
     def close(self) -> None:
+        """Stop spinning and leave the domain."""
         self._run = False
         self._thread.join(timeout=5)
         self.node.destroy_node()
@@ -155,6 +181,7 @@ class Watcher:
 
 
 def wait_until(pred: object, timeout: float, what: str) -> None:
+    """Poll ``pred`` until true; DemoError naming ``what`` after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout
     while not pred():  # type: ignore[operator]
         if time.monotonic() > deadline:
@@ -163,10 +190,12 @@ def wait_until(pred: object, timeout: float, what: str) -> None:
 
 
 def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int) -> int:
-    from ppc_sim_pkg.analysis.bag_reader import BagError, load_run
+    """The five steps of the module docstring; the exit code."""
+    from ppc_sim_pkg.analysis import BagError, load_run
     from ppc_sim_pkg.analysis.metrics import analyze_run
     from ppc_sim_pkg.analysis.plots import write_plots
     from ppc_sim_pkg.analyze import format_table
+    from ppc_sim_pkg.bags.topics import JOINT_STATES
     from ppc_sim_pkg.core.scenario import load_scenario
 
     scenario = load_scenario(params)
@@ -187,7 +216,8 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
     status: list[float] = []
     ran = False
     try:
-        rec = Proc("recorder", [str(BIN / "ppc-record"), "-o", str(bag), "--overwrite"], env, logs)
+        rec = Proc("recorder", [str(BIN / "ppc-record"), "-o", str(bag), "--overwrite",
+                                "--subscribe-last", JOINT_STATES], env, logs)
         procs.append(rec)
         rec.wait_for(r"ppc-record: recording", START_TIMEOUT_S)
         print(f"  [1/5] recorder up, writing {bag}", flush=True)
@@ -195,19 +225,15 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
                                    str(params)], env, logs)
         procs.append(ctrl)
         watcher = Watcher(domain_id)
-        wait_until(lambda: watcher.goal_pub.get_subscription_count() >= 2, START_TIMEOUT_S,
+        wait_until(lambda: watcher.goal_reaches("ppc_controller", "ppc_recorder"), START_TIMEOUT_S,
                    "the controller and the recorder on /goal_pose")
         print("  [2/5] controller up", flush=True)
         watcher.publish_goal(goal)
         ctrl.wait_for(r"goal .* accepted", START_TIMEOUT_S)
         print("  [3/5] goal accepted by the controller before the first state: funnel from t = 0",
               flush=True)
-        # The recorder's subscriptions to the controller's topics must have matched its
-        # publishers before the first state (it says so), or the bag misses their start.
-        for topic in ("/torque_command", "/ppc/funnel"):
-            rec.wait_for(rf"ppc-record: matched {topic}\b", START_TIMEOUT_S)
         # wait_for_subscribers:=2 (the controller and the recorder): the first state is published
-        # only once both are matched, so that the bag holds the run from t = 0.
+        # only once both subscribe, and the recorder subscribes last to the joint states.
         sim = Proc("sim", [str(BIN / "sim_node"), "--ros-args", "--params-file", str(params),
                            "-p", f"mode:={mode}", "-p", "wait_for_subscribers:=2"], env, logs)
         procs.append(sim)
@@ -247,8 +273,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
                 p.stop()
         if watcher is not None:
             watcher.close()
-    time.sleep(0.5)
-    code = rec.stop()
+    code = rec.stop()  # last: the sim and the controller delivered everything before they exited
     print(f"  [5/5] processes stopped; recorder exit {code}: "
           f"{rec.output().strip().splitlines()[-1] if rec.output().strip() else ''}", flush=True)
     try:
@@ -265,6 +290,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the command line and run the demo; the exit code."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--case", choices=sorted(CASES), default="t1",
                         help="t1: config/paper_t1_1khz.yaml, t2: config/paper_t2_1khz.yaml")

@@ -1,4 +1,4 @@
-"""The metrics of known signals, directly and through a bag written with rosbags.
+"""The metrics of known signals, and the same numbers through a bag written with rosbags.
 
 Funnel violation time (to one sample), 2 % settling time of a first-order decay (tau ln 50,
 to one sample), overshoot, steady-state error, disturbance deviation, peak/RMS torque, and
@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_sim_pkg.analysis.bag_reader import TorqueSeries, load_run
 from ppc_sim_pkg.analysis.metrics import (
     DEFAULT_BAND_M,
     analyze_run,
@@ -24,6 +23,7 @@ from ppc_sim_pkg.analysis.metrics import (
     steady_state_error,
     torque_stats,
 )
+from ppc_sim_pkg.analysis.run_data import TorqueSeries, load_run
 from test_analysis_bag import DT, rho_of, write_run_bag
 
 pytestmark = pytest.mark.core

@@ -7,8 +7,8 @@ import time
 import numpy as np
 import pytest
 from ppc_controller_pkg.check_worker import CheckWorker
-from ppc_controller_pkg.core.feasibility_request import CheckRequest
 from ppc_controller_pkg.core.controller_config import ControllerConfig
+from ppc_controller_pkg.core.feasibility_request import CheckRequest
 
 pytestmark = pytest.mark.core
 

@@ -165,7 +165,8 @@ def test_a_nearby_goal_retargets_without_restarting_the_funnel(scenario: Scenari
     assert h.sup.retargets == 1 and law_goal_time(h) > t_goal  # restarted
 
 
-def test_a_far_goal_widens_rho_0_and_strict_admission_refuses_it(scenario: Scenario, model: RobotModel) -> None:
+def test_a_far_goal_widens_rho_0_and_strict_admission_refuses_it(
+        scenario: Scenario, model: RobotModel) -> None:
     far = np.array(scenario.goal_position) - [0.0, 0.0, 0.25]  # |e_z(0)| = 0.35 m > rho_0
     for admission in ("widen", "strict"):
         h = Harness(scenario, model, goal_admission=admission)
@@ -236,7 +237,8 @@ def test_zero_stops_commanding_and_continue_keeps_the_law(scenario: Scenario, mo
             assert all(tau is not None for tau in run["torque"])
 
 
-def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(scenario: Scenario, model: RobotModel) -> None:
+def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(
+        scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model)
     h.run(3200, events={0: goal_event(scenario.goal_position), 3000: k_eps_event(0.5)})
     assert h.sup.mode == MODE_HOLD
@@ -278,7 +280,8 @@ def test_stale_states_are_said_once(scenario: Scenario, model: RobotModel) -> No
     assert not h.sup.stale and h.lines("info", "states are back")
 
 
-def test_strict_feasibility_refuses_an_infeasible_change_and_changes_nothing(scenario: Scenario, model: RobotModel) -> None:
+def test_strict_feasibility_refuses_an_infeasible_change_and_changes_nothing(
+        scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model, strict_feasibility=True)
     h.run(600, events={0: goal_event(scenario.goal_position)})
     assert h.sup.rate_hz == pytest.approx(1000.0)

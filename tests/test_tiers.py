@@ -25,6 +25,9 @@ TEST_MODULES = sorted(TESTS.glob("test_*.py"))
 # Core-tier modules that still import ROS, each with why; the test below fails once one of
 # them no longer does (then delete its line), so the list cannot go stale.
 CORE_MODULES_IMPORTING_ROS = {
+    "test_launch_file.py": "reads the launch file against stand-ins of launch and launch_ros "
+                           "(tests/launch_standins.py), installed only for that test: no ROS "
+                           "package is imported",
     "test_bag_writer.py": "test_write_raw_takes_rclpy_cdr_bytes imports rclpy.serialization "
                           "(it should importorskip it, or move to the node tier); the file is "
                           "being changed elsewhere",

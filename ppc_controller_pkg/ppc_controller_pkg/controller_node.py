@@ -18,9 +18,8 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
                                                                    core/diagnostics_layout.py)
 =====================  ==============================  ==========  ==============================
 
-QoS: :mod:`ppc_controller_pkg.qos` (all reliable and volatile). A goal is therefore received
-only once the subscription is matched; publish after the controller is up (``ros2 topic pub``
-does).
+QoS: :mod:`ppc_controller_pkg.qos`. A goal is received only once the subscription is
+matched; publish after the controller is up (``ros2 topic pub`` does).
 
 This node only translates: joint states (matched by name, reordered to the model's joints),
 goals, parameters and the check process's answers go to
@@ -71,7 +70,7 @@ from .core.sampled_feasibility import FeasibilityReport
 from .core.supervisor import ControllerSupervisor
 from .node_log import NodeLog
 from .node_runner import run_node
-from .qos import COMMAND_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
+from .qos import COMMAND_PUB_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
 from .realtime_scheduling import raise_thread_priority
 from .ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
@@ -117,7 +116,7 @@ class ControllerNode(Node):
                                        self._apply_parameters)
         self._parameter_service = BatchParameterService(self)
 
-        self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_QOS)
+        self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_PUB_QOS)
         self._funnel_pub = self.create_publisher(Float64MultiArray, "ppc/funnel", FUNNEL_QOS)
         self._state_sub = self.create_subscription(JointState, "joint_states", self._on_state,
                                                    STATE_SUB_QOS)

@@ -1,12 +1,13 @@
 """The simulated 3-DOF arm of the paper as a ROS 2 node (``ppc_sim``).
 
 Topics (names relative, so they remap the ROS way; the contract with units, layouts and QoS is
-``ppc_msgs_notes/topics.md``): ``joint_states`` (pub, sensor_msgs/JointState: q [rad], qdot
-[rad/s], effort = the torque applied over the period that ended [N m], header.stamp =
-simulated time), ``torque_command`` (sub, std_msgs/Float64MultiArray: one torque per joint in
-the URDF's order [N m]), ``clock`` (pub while it has a subscriber), ``ppc/sim_status`` (pub,
-10 Hz, layout :data:`SIM_STATUS_LABEL`, fields :data:`SIM_STATUS_FIELDS`) and the service
-``~/reset`` (std_srvs/Trigger: back to the initial state at t = 0).
+``ppc_msgs_notes/topics.md``, the profiles :mod:`ppc_controller_pkg.qos`): ``joint_states``
+(pub, sensor_msgs/JointState: q [rad], qdot [rad/s], effort = the torque applied over the
+period that ended [N m], header.stamp = simulated time), ``torque_command`` (sub,
+std_msgs/Float64MultiArray: one torque per joint in the URDF's order [N m]), ``clock`` (pub
+while it has a subscriber), ``ppc/sim_status`` (pub, 10 Hz, layout :data:`SIM_STATUS_LABEL`,
+fields :data:`SIM_STATUS_FIELDS`) and the service ``~/reset`` (std_srvs/Trigger: back to the
+initial state at t = 0).
 
 Modes (parameter ``mode``):
 
@@ -46,7 +47,7 @@ from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.node_log import NodeLog
 from ppc_controller_pkg.node_runner import run_node
-from ppc_controller_pkg.qos import CLOCK_QOS, COMMAND_QOS, STATE_PUB_QOS, STATUS_QOS
+from ppc_controller_pkg.qos import CLOCK_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATUS_QOS
 from ppc_controller_pkg.realtime_scheduling import (
     hold_cpu_latency,
     name_os_thread,
@@ -106,7 +107,7 @@ class SimNode(Node):
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
         self._clock_pub = self.create_publisher(Clock, "clock", CLOCK_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
-        self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_SUB_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
 
         self.steps = 0
@@ -154,6 +155,10 @@ class SimNode(Node):
         """Stop the tick thread (it publishes) before the publishers go."""
         self.stop_ticks()
         super().destroy_node()
+
+    def stop_publishing(self) -> None:
+        """Stop the tick thread (node_runner, before it waits for the subscribers' acks)."""
+        self.stop_ticks()
 
     def stop_ticks(self, timeout: float = 2.0) -> None:
         """Stop the realtime tick thread and wait for it, at most ``timeout`` [s]."""
@@ -318,6 +323,9 @@ class SimNode(Node):
             if matched < self.config.wait_for_subscribers:
                 return
             self._started = True
+            # The clock's subscribers now, not at the last status period: a recorder that
+            # matched /clock before joint_states gets the clock of the first state too.
+            self._clock_wanted = self._clock_pub.get_subscription_count() > 0
             self.log.info(f"{matched} subscriber(s) of joint_states matched: first state at t=0")
             with self._lock:
                 self._publish_state()
