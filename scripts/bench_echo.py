@@ -22,8 +22,7 @@ Roles (``bench_echo.py ROLE``):
   [ns, time.time_ns]: ``init`` (before rclpy.init), ``got`` (the message, null after
   ``--timeout``), ``end`` (after shutdown).
 
-QoS as the nodes': reliable, volatile, keep-last 100 for the published states (sim), 10 for
-the state subscription (controller) and for the commands. Both long-lived roles spin an
+QoS: the nodes' own profiles (``ppc_controller_pkg.qos``). Both long-lived roles spin an
 EventsExecutor with ``spin_once``, as ``ppc_controller_pkg.node_runner`` does.
 """
 
@@ -36,7 +35,7 @@ import threading
 import time
 
 import rclpy
-from ppc_controller_pkg.qos import COMMAND_SUB_QOS, STATE_PUB_QOS, STATE_SUB_QOS, STATUS_QOS, reliable
+from ppc_controller_pkg.qos import COMMAND_PUB_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATE_SUB_QOS, STATUS_QOS, reliable
 from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority, sleep_until
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -167,7 +166,7 @@ class Echo(Node):
         super().__init__("bench_echo")
         self._last_stamp: tuple[int, int] | None = None
         self._dim = [MultiArrayDimension(label="joints", size=3, stride=3)]
-        self._pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_SUB_QOS)
+        self._pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_PUB_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, STATE_SUB_QOS)
 
     def _on_state(self, msg: JointState) -> None:

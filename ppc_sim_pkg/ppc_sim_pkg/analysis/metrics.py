@@ -328,7 +328,7 @@ def analyze_run(run: RunData, *, band: float | None = None,
     of settling are measured from that ``t_goal``, the disturbance window is in sim time.
 
     Args:
-        run: the decoded bag (:func:`~ppc_sim_pkg.analysis.bag_reader.load_run`).
+        run: the decoded bag (:func:`~ppc_sim_pkg.analysis.run_data.load_run`).
         band: absolute settling band [m] (> 0); default rho_inf of the run, else 1 mm.
         disturbance_window: ``(t_a, t_b)`` [s] of the disturbance-deviation metric.
         steady_window: length [s] of the end averaged for the steady-state error.

@@ -10,7 +10,7 @@ topic               type                            frame      units / content
                                                                layout label ``joints``
 /goal_pose          geometry_msgs/msg/PoseStamped   base_link  X_d [m], identity orientation
 /ppc/funnel         std_msgs/msg/Float64MultiArray  base_link  funnel diagnostics, layout
-                                                               ``ppc_funnel_v1`` (diagnostics_layout)
+                                                               ``ppc_funnel_v2`` (diagnostics_layout)
 /clock              rosgraph_msgs/msg/Clock         -          simulated time of each state
 ==================  ==============================  =========  ========================================
 
