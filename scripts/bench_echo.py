@@ -35,7 +35,14 @@ import threading
 import time
 
 import rclpy
-from ppc_controller_pkg.qos import COMMAND_PUB_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATE_SUB_QOS, STATUS_QOS, reliable
+from ppc_controller_pkg.qos import (
+    COMMAND_PUB_QOS,
+    COMMAND_SUB_QOS,
+    STATE_PUB_QOS,
+    STATE_SUB_QOS,
+    STATUS_QOS,
+    reliable,
+)
 from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority, sleep_until
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
