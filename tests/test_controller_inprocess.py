@@ -284,20 +284,20 @@ def test_rate_is_estimated_and_change_rechecked(inproc: InProcess) -> None:
     for _ in range(RATE_WINDOW + 1):
         inproc.exchange(t_ns, q0, np.zeros(3))
         t_ns += 1_000_000
-    assert node.supervisor.rate_hz == 1000.0
-    inproc.spin_until(lambda: node.supervisor.feasible is not None, 60, "the verdict at 1 kHz")
-    assert node.supervisor.feasible is True and node.supervisor.last_report is not None
-    assert node.supervisor.last_report.rate_hz == 1000.0
+    assert node.supervisor.checks.rate_hz == 1000.0
+    inproc.spin_until(lambda: node.supervisor.checks.feasible is not None, 60, "the verdict at 1 kHz")
+    assert node.supervisor.checks.feasible is True and node.supervisor.checks.last_report is not None
+    assert node.supervisor.checks.last_report.rate_hz == 1000.0
     _, sample = inproc.exchange(t_ns, q0, np.zeros(3))
     assert sample.feasible is True
     for _ in range(RATE_WINDOW):  # 2 kHz stamps: more than 5 % off, re-checked
         t_ns += 500_000
         inproc.exchange(t_ns, q0, np.zeros(3))
-    assert node.supervisor.rate_hz == 2000.0
-    sup = node.supervisor
+    assert node.supervisor.checks.rate_hz == 2000.0
+    sup = node.supervisor.checks
     inproc.spin_until(lambda: sup.feasible is not None and sup.last_report is not None
                       and sup.last_report.rate_hz == 2000.0, 60, "the verdict at 2 kHz")
-    assert node.supervisor.feasible is True
+    assert node.supervisor.checks.feasible is True
 
 
 def _set_request(values: dict[str, Any]) -> Any:
@@ -345,7 +345,7 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
 def test_an_unchanged_value_is_no_change(inproc: InProcess) -> None:
     """Setting a parameter to its current value checks nothing and logs nothing."""
     node = inproc.node
-    generation = node.supervisor._check_generation
+    generation = node.supervisor.checks.generation
     result = node.set_parameters_atomically([Parameter("k_eps", value=node.supervisor.config.k_eps)])
     assert result.successful
-    assert node.supervisor._check_generation == generation
+    assert node.supervisor.checks.generation == generation

@@ -255,7 +255,7 @@ def test_a_goal_stream_retargets_and_coalesces_checks_and_logs(scenario: Scenari
     lost, and the arm converges at the end.
     """
     h = Harness(scenario, model)
-    h.sup.rate_hz = 1000.0  # as if the rate estimate had come in
+    h.sup.checks.rate_hz = 1000.0  # as if the rate estimate had come in
     start = np.array(scenario.goal_position)
     h.run(4000, events={0: goal_event(start)})
     checks, lines = len(h.checks), len(h.logs)
@@ -284,7 +284,7 @@ def test_strict_feasibility_refuses_an_infeasible_change_and_changes_nothing(
         scenario: Scenario, model: RobotModel) -> None:
     h = Harness(scenario, model, strict_feasibility=True)
     h.run(600, events={0: goal_event(scenario.goal_position)})
-    assert h.sup.rate_hz == pytest.approx(1000.0)
+    assert h.sup.checks.rate_hz == pytest.approx(1000.0)
     bad = dataclasses.replace(h.sup.config, k_eps=0.5)
     asked: list[CheckRequest] = []
 

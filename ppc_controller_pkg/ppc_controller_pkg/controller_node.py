@@ -229,7 +229,7 @@ class ControllerNode(Node):
     def _on_tick(self) -> None:
         done = self._worker.take()
         if done is not None:
-            self.supervisor.on_verdict(*done)
+            self.supervisor.checks.on_verdict(*done)
         self.supervisor.on_tick(time.monotonic_ns())
 
 

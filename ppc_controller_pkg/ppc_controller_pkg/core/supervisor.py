@@ -45,14 +45,9 @@ logged once and shown in the diagnostics (``mode``); it lasts until a goal is ad
 integral reset) or the sim is reset. Parameter changes during a fault are taken with that
 goal.
 
-Sampled-data feasibility. The state rate comes from the stamps (:mod:`.stamp_rate`); the
-delay is the larger of ``check_delay`` and the answer time measured here (p99 over 1 s); a
-check runs for the current set, toward the current goal from where its funnel started, after
-start-up, each accepted change, each settled goal, a rate change, and when the answer time
-outgrows the verdict's delay. ``strict_feasibility`` refuses an infeasible set: a live
-change is checked before it is taken (``change_parameters``' ``verdict_of``), and an
-infeasible verdict stops the commands (``refusing``) until a feasible set or goal, or
-``strict_feasibility: false``.
+Sampled-data feasibility: :class:`~.feasibility_tracker.FeasibilityTracker` (``checks``)
+keeps the verdict on the running set, rate and delay current, and refuses with
+``strict_feasibility``; the supervisor tells it what changed and what a check is about.
 """
 
 from __future__ import annotations
@@ -71,25 +66,16 @@ from .diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
 from .errors import GoalRejected, ParameterError
 from .event_summary import EventSummary
 from .feasibility_request import CheckRequest
+from .feasibility_tracker import FeasibilityTracker, VerdictOf
 from .goal_admission import RETARGET_MARGIN, admission_config
-from .latency_window import LatencyWindow
 from .robot_model import RobotModel
 from .safe_hold import HoldGains, SafeHold
 from .sampled_feasibility import FeasibilityReport
-from .stamp_rate import RATE_WINDOW, StampRateEstimator
 
 FloatArray = NDArray[np.float64]
 LogSink = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
-VerdictOf = Callable[[CheckRequest], tuple[FeasibilityReport | None, str] | None]
 
-RATE_TOLERANCE = 0.05  # re-check when the state rate moves by more than this fraction [-]
-REFUSAL_LOG_NS = 5_000_000_000  # strict refusal: repeat the error this often [ns]
 VIOLATION_LOG_NS = 5_000_000_000  # clamped samples (on_violation continue): summary period
-ANSWER_MIN_SAMPLES = 500  # the measured answer time counts once a second holds this many
-DELAY_RECHECK_PERIODS = 0.25  # re-check when the measured delay outgrows the checked one
-DELAY_RECHECK_MIN_NS = 5_000_000_000  # ... at most this often [ns]
-GOAL_CHECK_SETTLE_NS = 100_000_000  # a goal's check waits until goals settled this long
-MAX_CHECK_DELAY = float(ControllerNodeConfig.spec("check_delay").maximum or 10.0)  # [periods]
 GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summarised
 
 
@@ -148,21 +134,8 @@ class ControllerSupervisor:
         self._admitted_log = EventSummary(burst=GOAL_LOG_BURST)  # funnels started for a goal
         self._holding_position = False  # the running funnel holds where the arm was
         self._violation_log = EventSummary(VIOLATION_LOG_NS)
-        self._answer_times = LatencyWindow()
-        # sampled-data feasibility
-        self._rate_estimator = StampRateEstimator()
-        self.rate_hz: float | None = None
-        self.feasible: bool | None = None
-        self.last_report: FeasibilityReport | None = None
-        self.refusing = False
-        self._readmit = False
-        self._refusal_log_ns: int | None = None
-        self._check_generation = 0
-        self._checked_delay: float | None = None
-        self._delay_check_ns: int | None = None
-        self._goal_check_due_ns: int | None = None
-        self._strict_wait = False
-        self._deferred_check: str | None = None
+        self.checks = FeasibilityTracker(settings, log, submit_check, self._check_target,
+                                         lambda: self.law.config)
         self._last_q: FloatArray | None = None
         self._last_x: FloatArray | None = None
         self._funnel_start_x: FloatArray | None = None
@@ -170,21 +143,16 @@ class ControllerSupervisor:
     # --- states -----------------------------------------------------------------------------
     def on_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
         """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``."""
-        self._now_ns = now_ns
+        self._now_ns = self.checks.now_ns = now_ns
         self._last_state_ns = now_ns
         if self.stale:
             self.stale = False
             self._log("info", "joint states are back: commanding again")
-        rate = self._rate_estimator.add(stamp_ns)
-        if self.refusing:
+        checks = self.checks
+        if checks.refusing:
             self._last_q, self._last_x = q, self.model.ee_position(q)
-            if rate is not None:
-                self._update_rate(rate)
-            if self._refusal_log_ns is None or now_ns - self._refusal_log_ns >= REFUSAL_LOG_NS:
-                self._refusal_log_ns = now_ns
-                self._log("error", "strict_feasibility: still refusing to command with this set "
-                                   "(no torque published): "
-                                   f"{self.last_report.message() if self.last_report else ''}")
+            checks.on_stamp(stamp_ns)
+            checks.log_refusal()
             return NOTHING
         if stamp_ns == self._last_stamp_ns:
             return NOTHING  # a republication of the state already answered
@@ -196,16 +164,15 @@ class ControllerSupervisor:
             self._log("warning", f"joint-state stamp went back from {self._last_t:.6f} s to "
                                  f"{t:.6f} s (sim restarted or reset): re-admitting the current "
                                  f"goal at t={t:.6f} s")
-        elif self._readmit:
+        elif checks.readmit:
             self._log("info", f"re-admitting the current goal at t={t:.6f} s")
-        if restarted or self._readmit:
+        if restarted or checks.readmit:
             if self._pending_goal is None and self.law.goal is not None:
                 self._pending_goal = self.law.goal
             self._last_t = None
-            restarted, self._readmit = True, False
+            restarted, checks.readmit = True, False
         self._admit(t, kin.x, restarted=restarted)
-        if rate is not None:
-            self._update_rate(rate)
+        checks.on_stamp(stamp_ns)
         dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
         self._first_after_goal = False
         self._last_stamp_ns = stamp_ns
@@ -222,7 +189,7 @@ class ControllerSupervisor:
 
     def answered(self, arrival_ns: int, published_ns: int) -> None:
         """A state that arrived at ``arrival_ns`` was answered at ``published_ns``."""
-        self._answer_times.add(arrival_ns, published_ns - arrival_ns)
+        self.checks.answered(arrival_ns, published_ns)
 
     def reject_state(self, reason: str, now_ns: int) -> None:
         """A joint state the node could not translate (names, lengths, non-finite values)."""
@@ -236,7 +203,7 @@ class ControllerSupervisor:
         goal = self.law.goal
         return diagnostics_layout.encode(out, t_goal=self.law.goal_time or 0.0,
                                          goal=goal if goal is not None else out.error * np.nan,
-                                         feasible=self.feasible, mode=mode)
+                                         feasible=self.checks.feasible, mode=mode)
 
     # --- faults -----------------------------------------------------------------------------
     def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:
@@ -282,7 +249,7 @@ class ControllerSupervisor:
     # --- goals ------------------------------------------------------------------------------
     def on_goal(self, goal: FloatArray, frame: str, now_ns: int) -> None:
         """A goal X_d [m] in ``frame`` arrived: checked now, admitted at the next state."""
-        self._now_ns = now_ns
+        self._now_ns = self.checks.now_ns = now_ns
         try:
             if frame != self.settings.base_frame:
                 raise GoalRejected(f"frame_id={frame!r} must be base_frame="
@@ -302,8 +269,8 @@ class ControllerSupervisor:
         line = self._goals_log.line(now_ns)
         if line is not None:
             self._log("info", f"{line}: the funnel starts at the next joint state")
-        if self.refusing:
-            self._request_check("new goal while refusing")
+        if self.checks.refusing:
+            self.checks.request("new goal while refusing")
 
     def _admit(self, t: float, x: FloatArray, *, restarted: bool) -> None:
         """Take the pending goal at ``t``: retarget or restart the funnel.
@@ -321,8 +288,7 @@ class ControllerSupervisor:
                     pass  # too far for the running funnel: restart it below
                 else:
                     self.retargets += 1
-                    self._goal_check_due_ns = self._now_ns + GOAL_CHECK_SETTLE_NS
-                    self._invalidate_verdict()
+                    self.checks.goal_changed()
                     return
             try:
                 config, floor = admission_config(self.config, x - goal, self.settings.goal_admission)
@@ -362,8 +328,7 @@ class ControllerSupervisor:
             self.law.w = np.zeros_like(self.law.w)  # the integral wound up during the fault
             self._log("info", "funnel restarted: the fault is over, the law commands again "
                               "(integral reset)")
-        self._goal_check_due_ns = self._now_ns + GOAL_CHECK_SETTLE_NS
-        self._invalidate_verdict()
+        self.checks.goal_changed()
 
     # --- parameters -------------------------------------------------------------------------
     def change_parameters(self, config: ControllerConfig, settings: ControllerNodeConfig,
@@ -382,27 +347,16 @@ class ControllerSupervisor:
                            or settings.check_delay != self.settings.check_delay)
         report: FeasibilityReport | None = None
         if settings.strict_feasibility and affects_verdict:
-            report = self._strict_verdict(config, settings, verdict_of)
+            report = self.checks.strict_verdict(self._effective(config), settings, verdict_of)
             if report is not None and not report.feasible:
                 raise ParameterError(f"strict_feasibility: {report.message()}")
         if law_changed and self.mode == MODE_LAW:
             self.law.reconfigure(self._effective(config))  # raises ParameterError: no change
         self.config = config
         was_strict = self.settings.strict_feasibility
-        self.settings = settings
-        if not affects_verdict:
-            return
-        if was_strict and not settings.strict_feasibility and self.refusing:
-            self._resume("strict_feasibility is now false: commanding with the infeasible set")
-        if report is not None:
-            self._checked_delay = report.delay_samples
-            self._take_verdict(report, "parameter change")
-        else:
-            self._request_check("parameter change")
-        if self._deferred_check is not None:  # asked for while the strict check ran
-            reason, self._deferred_check = self._deferred_check, None
-            if report is not None:  # (without a verdict the set was just re-checked above)
-                self._request_check(reason)
+        self.settings = self.checks.settings = settings
+        if affects_verdict:
+            self.checks.changed(report, was_strict=was_strict)
 
     def _effective(self, config: ControllerConfig) -> ControllerConfig:
         """``config`` with the running goal's widened rho_0 floor, if any."""
@@ -410,152 +364,11 @@ class ControllerSupervisor:
             return replace(config, rho_0=self._goal_floor)
         return config
 
-    def _strict_verdict(self, config: ControllerConfig, settings: ControllerNodeConfig,
-                        verdict_of: VerdictOf) -> FeasibilityReport | None:
-        request = self._make_request(self._effective(config), "parameter change (strict)",
-                                     delay=self.check_delay_periods(settings.check_delay))
-        if request is None:
-            return None  # before the rate is known: taken, and checked at start-up
-        self._check_generation = request.generation
-        self._strict_wait = True
-        try:
-            result = verdict_of(request)
-        finally:
-            self._strict_wait = False
-        if result is None or result[0] is None:
-            why = result[1] if result is not None else "no verdict (check process)"
-            self._log("warning", f"sampled-data check of the new set failed: {why}; taking "
-                                 f"it unchecked")
-            return None
-        return result[0]
-
-    # --- sampled-data feasibility -----------------------------------------------------------
-    def measured_delay(self) -> float | None:
-        """The p99 of the answer time over the last second [periods].
-
-        None before the rate is known or with fewer than ANSWER_MIN_SAMPLES answers in that
-        second (start-up and goal admission are one-offs).
-        """
-        if self.rate_hz is None:
-            return None
-        _, p99, _, count = self._answer_times.stats(self._now_ns)
-        if count < ANSWER_MIN_SAMPLES:
-            return None
-        return min(p99 * self.rate_hz, MAX_CHECK_DELAY)
-
-    def check_delay_periods(self, check_delay: float | None = None) -> float:
-        """The delay the check assumes [periods].
-
-        The larger of ``check_delay`` (default: the setting) and the measured answer time.
-        """
-        floor = self.settings.check_delay if check_delay is None else check_delay
-        measured = self.measured_delay()
-        return max(floor, measured if measured is not None else 0.0)
-
-    def _update_rate(self, rate: float) -> None:
-        previous = self.rate_hz
-        if previous is not None and abs(rate / previous - 1.0) <= RATE_TOLERANCE:
-            return
-        self.rate_hz = rate
-        if previous is None:
-            self._log("info", f"state rate {rate:.6g} Hz (smallest stamp difference of "
-                              f"{RATE_WINDOW} states): running the sampled-data check")
-        else:
-            self._log("warning", f"state rate changed from {previous:.6g} Hz to {rate:.6g} Hz "
-                                 f"(more than {RATE_TOLERANCE:.0%}): re-running the "
-                                 f"sampled-data check")
-        self._request_check("start-up" if previous is None else "state rate changed")
-
-    def _make_request(self, config: ControllerConfig, reason: str, *,
-                      delay: float | None = None) -> CheckRequest | None:
-        """The check of ``config``; None before the rate is known.
-
-        Toward the pending goal from here, or toward the current goal from where its funnel
-        started (from here while refusing: that is where it is re-admitted).
-        """
-        if self.rate_hz is None or self._last_q is None or self._last_x is None:
-            return None
-        goal = self.law.goal
-        if self._pending_goal is not None:
-            x_goal, x_start = self._pending_goal, self._last_x
-        elif self.refusing and goal is not None:  # re-admitted from here when it resumes
-            x_goal, x_start = goal, self._last_x
-        elif goal is not None and self._funnel_start_x is not None:
-            x_goal, x_start = goal, self._funnel_start_x
-        else:
-            return None
-        elbow = "up" if self._last_q[2] < 0.0 else "down"  # the URDF's axes: q3 < 0 is elbow up
-        return CheckRequest(generation=self._check_generation + 1, config=config,
-                            rate_hz=self.rate_hz,
-                            delay=self.check_delay_periods() if delay is None else delay,
-                            x_goal=np.array(x_goal, dtype=float),
-                            x_start=np.array(x_start, dtype=float), elbow=elbow, reason=reason)
-
-    def _invalidate_verdict(self) -> None:
-        """The verdict no longer applies (a new goal): unknown until its check answers."""
-        self._check_generation += 1
-        self.feasible = None
-
-    def _request_check(self, reason: str) -> None:
-        if self._strict_wait:  # a strict check is running: ask again once it has ended
-            self._deferred_check = reason
-            return
-        request = self._make_request(self.law.config, reason)
-        if request is None:
-            return  # before the rate is known: the start-up check covers it
-        self._goal_check_due_ns = None  # this check covers the current goal
-        self._check_generation = request.generation
-        self._checked_delay = request.delay
-        self.feasible = None
-        self._submit(request)
-
-    def on_verdict(self, request: CheckRequest, report: FeasibilityReport | None,
-                   error: str) -> None:
-        """The check process answered ``request`` (dropped when outdated)."""
-        if request.generation != self._check_generation:
-            return  # the set, goal or rate changed since: a newer check runs or is due
-        if report is None:
-            self._log("warning", f"sampled-data check ({request.reason}) failed: {error}; "
-                                 f"feasibility unknown")
-            return
-        self._take_verdict(report, request.reason)
-
-    def _take_verdict(self, report: FeasibilityReport, reason: str) -> None:
-        self.feasible = report.feasible
-        self.last_report = report
-        if report.feasible:
-            self._log("info", f"sampled-data check ({reason}): {report.message()}")
-            if self.refusing:
-                self._resume("feasible set: commanding again")
-            return
-        if self.settings.strict_feasibility:
-            self._log("error", f"strict_feasibility: refusing to command with this set "
-                               f"({reason}): {report.message()}. No torque is published until "
-                               f"a feasible set is given (e.g. ros2 param set /ppc_controller "
-                               f"rho_inf <value>) or strict_feasibility is set to false")
-            self.refusing = True
-            self._refusal_log_ns = self._now_ns
-        else:
-            if self.refusing:  # strict_feasibility was turned off with this change
-                self._resume("strict_feasibility is false: commanding with the infeasible set")
-            self._log("warning", f"sampled-data check ({reason}): {report.message()}. Running "
-                                 f"anyway (strict_feasibility=false): the funnel will not hold "
-                                 f"at this rate")
-
-    def _resume(self, why: str) -> None:
-        self.refusing = False
-        self._readmit = True
-        self._log("info", f"{why}; the goal is re-admitted at the next joint state")
-
     # --- the 100 Hz tick --------------------------------------------------------------------
     def on_tick(self, now_ns: int) -> None:
         """Stale states, a goal check once goals settled, a re-check if answers got slower."""
         self._now_ns = now_ns
-        due = self._goal_check_due_ns
-        if due is not None and now_ns >= due and self.mode == MODE_LAW:
-            self._goal_check_due_ns = None
-            self._request_check("goal admitted")
-        self._recheck_if_slower(now_ns)
+        self.checks.on_tick(now_ns, running=self.mode == MODE_LAW)
         if self.stale or self._last_state_ns is None:
             return
         silent_s = (now_ns - self._last_state_ns) * 1e-9
@@ -565,15 +378,22 @@ class ControllerSupervisor:
                                  f"{self.settings.state_timeout} s): stopped commanding until "
                                  f"states return")
 
-    def _recheck_if_slower(self, now_ns: int) -> None:
-        checked = self._checked_delay
-        if checked is None or (self._delay_check_ns is not None
-                               and now_ns - self._delay_check_ns < DELAY_RECHECK_MIN_NS):
-            return
-        self._delay_check_ns = now_ns
-        delay = self.check_delay_periods()
-        if delay > checked + DELAY_RECHECK_PERIODS:
-            self._log("warning", f"the controller's answer time (p99 over 1 s) is {delay:.2f} "
-                                 f"periods, more than the {checked:g} the verdict assumed: "
-                                 f"re-running the sampled-data check")
-            self._request_check("answer time grew")
+    def _check_target(self) -> tuple[FloatArray, FloatArray, str] | None:
+        """What a check is about: (X_d, X(0), elbow branch); None without a goal or a state.
+
+        Toward the pending goal from here, or toward the current goal from where its funnel
+        started (from here while refusing: that is where it is re-admitted).
+        """
+        if self._last_q is None or self._last_x is None:
+            return None
+        goal = self.law.goal
+        if self._pending_goal is not None:
+            x_goal, x_start = self._pending_goal, self._last_x
+        elif self.checks.refusing and goal is not None:
+            x_goal, x_start = goal, self._last_x
+        elif goal is not None and self._funnel_start_x is not None:
+            x_goal, x_start = goal, self._funnel_start_x
+        else:
+            return None
+        elbow = "up" if self._last_q[2] < 0.0 else "down"  # the URDF's axes: q3 < 0 is elbow up
+        return x_goal, x_start, elbow
