@@ -22,8 +22,8 @@ Roles (``bench_echo.py ROLE``):
   [ns, time.time_ns]: ``init`` (before rclpy.init), ``got`` (the message, null after
   ``--timeout``), ``end`` (after shutdown).
 
-QoS: the nodes' own profiles (``ppc_controller_pkg.qos``). Both long-lived roles spin an
-EventsExecutor with ``spin_once``, as ``ppc_controller_pkg.node_runner`` does.
+QoS: the nodes' own profiles (``ppc_controller_pkg.ros_glue.qos``). Both long-lived roles spin an
+EventsExecutor with ``spin_once``, as ``ppc_controller_pkg.ros_glue.node_runner`` does.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import threading
 import time
 
 import rclpy
-from ppc_controller_pkg.qos import (
+from ppc_controller_pkg.ros_glue.qos import (
     COMMAND_PUB_QOS,
     COMMAND_SUB_QOS,
     STATE_PUB_QOS,
@@ -43,7 +43,11 @@ from ppc_controller_pkg.qos import (
     STATUS_QOS,
     reliable,
 )
-from ppc_controller_pkg.realtime_scheduling import hold_cpu_latency, raise_thread_priority, sleep_until
+from ppc_controller_pkg.ros_glue.realtime_scheduling import (
+    hold_cpu_latency,
+    raise_thread_priority,
+    sleep_until,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node

@@ -64,7 +64,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.realtime_scheduling import process_thread_ids
+from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from ppc_controller_pkg.dds_transport import PROFILE_VARS, configure_transport
+from ppc_controller_pkg.ros_glue.dds_transport import PROFILE_VARS, configure_transport
 from ros_processes import next_domain_id, process_env
 
 pytestmark = pytest.mark.integration

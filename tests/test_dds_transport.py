@@ -5,7 +5,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 import pytest
-from ppc_controller_pkg.dds_transport import PROFILE_DIR, configure_transport
+from ppc_controller_pkg.ros_glue.dds_transport import PROFILE_DIR, configure_transport
 
 pytestmark = pytest.mark.core
 

@@ -22,7 +22,7 @@ from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.realtime_scheduling import process_thread_ids
+from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ros_processes import CONFIG, LATCHED, RosEnv, wait_until
 from sensor_msgs.msg import JointState

@@ -18,7 +18,7 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
                                                                    core/diagnostics_layout.py)
 =====================  ==============================  ==========  ==============================
 
-QoS: :mod:`ppc_controller_pkg.qos`. A goal is received only once the subscription is
+QoS: :mod:`ppc_controller_pkg.ros_glue.qos`. A goal is received only once the subscription is
 matched; publish after the controller is up (``ros2 topic pub`` does).
 
 This node only translates: joint states (matched by name, reordered to the model's joints),
@@ -68,11 +68,11 @@ from .core.feasibility_request import CheckRequest
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport
 from .core.supervisor import ControllerSupervisor
-from .node_log import NodeLog
-from .node_runner import run_node
-from .qos import COMMAND_PUB_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
-from .realtime_scheduling import raise_thread_priority
-from .ros_parameters import BatchParameterService, ParameterBridge, declare_section
+from .ros_glue.node_log import NodeLog
+from .ros_glue.node_runner import run_node
+from .ros_glue.qos import COMMAND_PUB_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
+from .ros_glue.realtime_scheduling import raise_thread_priority
+from .ros_glue.ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
 NODE_NAME = "ppc_controller"
 TICK_PERIOD_S = 0.01  # the supervisor's tick and the check process's poll [s, wall]

@@ -34,7 +34,7 @@ Loss and crash behaviour:
   :mod:`ppc_sim_pkg.bags.reader` reads such a bag and says it is incomplete);
 * SIGINT or SIGTERM, once or repeatedly (``ros2 launch`` and Ctrl-C send two SIGINTs, then a
   SIGTERM), close the bag cleanly (summary, footer, ``metadata.yaml``) and exit 0
-  (:mod:`ppc_controller_pkg.node_runner`). Before it closes, the recorder goes on recording
+  (:mod:`ppc_controller_pkg.ros_glue.node_runner`). Before it closes, the recorder goes on recording
   while its publishers are still there, at most ``DRAIN_TIMEOUT_S`` (4 s): stopped together
   with the nodes (Ctrl-C under ``ros2 launch``) it gets what they deliver while they stop;
   stopped alone, it closes after that time.
@@ -54,7 +54,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from ppc_controller_pkg.node_runner import run_node
+from ppc_controller_pkg.ros_glue.node_runner import run_node
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args

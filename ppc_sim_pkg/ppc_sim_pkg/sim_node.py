@@ -1,7 +1,7 @@
 """The simulated 3-DOF arm of the paper as a ROS 2 node (``ppc_sim``).
 
 Topics (names relative, so they remap the ROS way; the contract with units, layouts and QoS is
-``ppc_msgs_notes/topics.md``, the profiles :mod:`ppc_controller_pkg.qos`): ``joint_states``
+``ppc_msgs_notes/topics.md``, the profiles :mod:`ppc_controller_pkg.ros_glue.qos`): ``joint_states``
 (pub, sensor_msgs/JointState: q [rad], qdot [rad/s], effort = the torque applied over the
 period that ended [N m], header.stamp = simulated time), ``torque_command`` (sub,
 std_msgs/Float64MultiArray: one torque per joint in the URDF's order [N m]), ``clock`` (pub
@@ -45,17 +45,17 @@ from ppc_controller_pkg.core.clock import ns_to_stamp
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.node_log import NodeLog
-from ppc_controller_pkg.node_runner import run_node
-from ppc_controller_pkg.qos import CLOCK_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATUS_QOS
-from ppc_controller_pkg.realtime_scheduling import (
+from ppc_controller_pkg.ros_glue.node_log import NodeLog
+from ppc_controller_pkg.ros_glue.node_runner import run_node
+from ppc_controller_pkg.ros_glue.qos import CLOCK_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATUS_QOS
+from ppc_controller_pkg.ros_glue.realtime_scheduling import (
     hold_cpu_latency,
     name_os_thread,
     raise_thread_priority,
     set_timer_slack,
     sleep_until,
 )
-from ppc_controller_pkg.ros_parameters import ParameterBridge, declare_section
+from ppc_controller_pkg.ros_glue.ros_parameters import ParameterBridge, declare_section
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState

@@ -47,7 +47,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from .core.errors import PpcError
+from ..core.errors import PpcError
 from .dds_transport import configure_transport
 
 #: Longest wait [s] of one executor turn: how late a stop request is noticed.

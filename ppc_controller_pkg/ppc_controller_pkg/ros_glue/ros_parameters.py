@@ -59,8 +59,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
 
-from .core.errors import ParameterError
-from .core.parameter_spec import ParameterSection, ParameterSpec
+from ..core.errors import ParameterError
+from ..core.parameter_spec import ParameterSection, ParameterSpec
 from .node_log import NodeLog
 
 _TYPES: dict[str, Parameter.Type] = {
