@@ -6,8 +6,17 @@
     eps_X,i = T_i(e_X,i / rho(t)),  dT_X,i = T_i'(e_X,i / rho(t)) / rho(t)           (6), (12)
 
 The law works for any joint count n and any task dimension (``task_dim``): it is given X,
-Xdot and the task_dim x n Jacobian of the task (3-D position today; a 6-D pose task only has
-to supply its own X, Xdot and analytical Jacobian, the law is unchanged).
+Xdot and the task_dim x n Jacobian of the task (:mod:`.pose_task`: the 3-D position, or the
+6-D pose with its analytic Jacobian; the law is unchanged).
+
+Per-component funnels. With ``rho_0_per_axis``/``rho_inf_per_axis`` set (a pose task mixes
+metres and radians) each component i has its own rho_i(t) (:mod:`.component_funnels`), and
+eq. (6), (12), (13), (14) use rho_i and k_i = -rho_dot_i/rho_i + beta on that component.
+Without them one rho(t) serves every component, computed exactly as before.
+
+Redundancy. For n > m the torque solution of J^T F = tau has a homogeneous part
+(the null space of J^T's left inverse); :meth:`PrescribedPerformanceLaw.step` adds a given
+``homogeneous`` torque (``core.redundancy.NullSpaceDamping``) to J^T F before the limits.
 
 Names: ``overshoot_bound`` is the paper's M (eq. 4-5; ``m`` in the formulas of
 :mod:`.transformation`), ``decay_rate`` its l (eq. 8). :meth:`PrescribedPerformanceLaw.step`
@@ -38,6 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .controller_config import ControllerConfig
 from .errors import GoalRejected, ParameterError, StateRejected
+from .component_funnels import ComponentFunnels, component_labels
 from .funnel import PerformanceFunnel
 from .transformation import ErrorTransformation, branch_from_initial_error, interval, make_transformation
 
@@ -72,6 +82,7 @@ class LawOutput:
     torque_limited: bool  # the torque limit acted on some joint
     rate_limited: bool  # the torque-rate limit acted on some joint
     violation_count: int  # entries into violation since start, all axes
+    rho_axes: FloatArray | None = None  # per-component funnels: rho_i [m or rad], else None
 
 
 @dataclass
@@ -113,10 +124,18 @@ class _Terms(NamedTuple):
     violated: list[bool]
     clamped: bool
     margin: float
+    rhos: list[float] | None = None
+
+
+def _at(rho: float | FloatArray, axis: int) -> float:
+    """rho of ``axis``: the one value, or that component's."""
+    return rho if isinstance(rho, float) else float(rho[axis])
 
 
 def _axis_label(axis: int, size: int) -> str:
-    return "xyz"[axis] if size == 3 else str(axis)
+    if size == 3:
+        return "xyz"[axis]
+    return component_labels("pose", size)[axis] if size == 6 else str(axis)
 
 
 def _vector(name: str, value: ArrayLike, size: int) -> list[float]:
@@ -163,6 +182,7 @@ class PrescribedPerformanceLaw:
     def _apply_config(self, config: ControllerConfig) -> None:
         self.config = config
         self.funnel: PerformanceFunnel = config.funnel
+        self._components: ComponentFunnels | None = config.component_funnels
         self.transformation: ErrorTransformation = make_transformation(config.transformation)
         self._limits: tuple[float, ...] | None = (
             tuple(config.torque_limit) if any(v > 0.0 for v in config.torque_limit) else None)
@@ -204,8 +224,18 @@ class PrescribedPerformanceLaw:
     def _overshoot_bounds(self, e0: FloatArray, config: ControllerConfig) -> FloatArray:
         bounds = np.full(e0.shape, config.overshoot_bound)
         if config.overshoot_bound == 0.0:
-            bounds[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
+            components = config.component_funnels
+            rho_0 = config.rho_0 if components is None else np.array(components.rho_0)
+            bounds[np.abs(e0) < config.zero_error_fraction * rho_0] = 1.0
         return bounds
+
+    def _rho_now(self, tf: float, config: ControllerConfig | None = None) -> float | FloatArray:
+        """rho at ``tf`` since the funnel's start: one float, or one per component."""
+        config = self.config if config is None else config
+        components = config.component_funnels
+        if components is None:
+            return config.funnel.rho(tf)
+        return np.array(components.rho(tf))
 
     def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike, *,
                  config: ControllerConfig | None = None) -> None:
@@ -243,14 +273,18 @@ class PrescribedPerformanceLaw:
             raise GoalRejected(f"current position {x_now.tolist()} must be {size} finite numbers")
         if not math.isfinite(t):
             raise GoalRejected(f"goal time t={t} must be finite")
-        rho_0 = self.config.rho_0
+        components = self._components
+        rho_0: float | FloatArray = (self.config.rho_0 if components is None
+                                     else np.array(components.rho_0))
         e0 = x_now - x_goal
         too_far = np.abs(e0) >= rho_0
         if np.any(too_far):
             axis = int(np.argmax(too_far))
+            r0 = rho_0 if isinstance(rho_0, float) else float(rho_0[axis])
+            unit = "rad" if size == 6 and axis >= 3 else "m"
             raise GoalRejected(
-                f"|e_{_axis_label(axis, size)}(0)|={abs(e0[axis]):.6g} m must be < "
-                f"rho_0={rho_0} m: the funnel cannot admit this goal from here")
+                f"|e_{_axis_label(axis, size)}(0)|={abs(e0[axis]):.6g} {unit} must be < "
+                f"rho_0={r0} {unit}: the funnel cannot admit this goal from here")
         branch = branch_from_initial_error(e0)
         bounds = self._overshoot_bounds(e0, self.config)
         lower_n, upper_n = interval(branch, bounds)
@@ -290,7 +324,7 @@ class PrescribedPerformanceLaw:
         new = np.array(x_goal, dtype=float)
         if new.shape != goal.x_goal.shape or not np.all(np.isfinite(new)):
             raise GoalRejected(f"goal {new.tolist()} must be {goal.x_goal.size} finite numbers")
-        rho = self.funnel.rho(self._last_t - goal.t0)
+        rho = self._rho_now(self._last_t - goal.t0)
         e_new = np.array(self._last_e) + (goal.x_goal - new)
         xn = e_new / rho
         width = goal.upper_n - goal.lower_n
@@ -299,8 +333,8 @@ class PrescribedPerformanceLaw:
             axis = int(np.argmin(inside))
             raise GoalRejected(
                 f"e_{_axis_label(axis, new.size)}={e_new[axis]:.6g} m toward the new goal is "
-                f"not inside the current funnel ({goal.lower_n[axis] * rho:.6g}, "
-                f"{goal.upper_n[axis] * rho:.6g}) m with {margin:.0%} to spare")
+                f"not inside the current funnel ({goal.lower_n[axis] * _at(rho, axis):.6g}, "
+                f"{goal.upper_n[axis] * _at(rho, axis):.6g}) m with {margin:.0%} to spare")
         goal.x_goal = new
         self._axes = self._make_axes(goal)
         self._last_e = e_new.tolist()
@@ -331,15 +365,15 @@ class PrescribedPerformanceLaw:
         e = np.array(self._last_e)
         bounds = self._overshoot_bounds(goal.e0, config)
         lower_n, upper_n = interval(goal.branch, bounds)
-        rho_new = config.funnel.rho(tf)
+        rho_new = self._rho_now(tf, config)
         xn = e / rho_new
         inside = (xn > lower_n) & (xn < upper_n)
         if not np.all(inside):
             axis = int(np.argmin(inside))
             raise ParameterError(
                 f"with these parameters the current error e_{_axis_label(axis, e.size)}="
-                f"{e[axis]:.6g} m is outside the funnel ({lower_n[axis] * rho_new:.6g}, "
-                f"{upper_n[axis] * rho_new:.6g}) m at t={self._last_t:.6g} s; refused")
+                f"{e[axis]:.6g} m is outside the funnel ({lower_n[axis] * _at(rho_new, axis):.6g}, "
+                f"{upper_n[axis] * _at(rho_new, axis):.6g}) m at t={self._last_t:.6g} s; refused")
         self._apply_config(config)
         goal.overshoot_bounds, goal.lower_n, goal.upper_n = bounds, lower_n, upper_n
         self._axes = self._make_axes(goal)
@@ -352,23 +386,42 @@ class PrescribedPerformanceLaw:
         rho, rho_dot = self.funnel.rho_and_rate(t - self._goal.t0)
         return -rho_dot / rho + self.config.beta
 
+    def k_gains(self, t: float) -> FloatArray:
+        """k_i(t) = -rho_dot_i/rho_i + beta per component (eq. 14), t absolute."""
+        if self._goal is None:
+            raise GoalRejected("no goal: call set_goal() first")
+        components = self._components
+        if components is None:
+            return np.full(self._goal.x_goal.size, self.k_gain(t))
+        rhos, rates = components.rho_and_rate(t - self._goal.t0)
+        beta = self.config.beta
+        return np.array([-rd / r + beta for r, rd in zip(rhos, rates, strict=True)])
+
     def integral_rate(self, t: float, x: ArrayLike) -> FloatArray:
         """dw/dt = k(t) e_X: the part of y (eq. 13) that is integrated numerically."""
         if self._goal is None:
             raise GoalRejected("no goal: call set_goal() first")
-        out: FloatArray = self.k_gain(t) * (np.asarray(x, dtype=float) - self._goal.x_goal)
+        gain = self.k_gain(t) if self._components is None else self.k_gains(t)
+        out: FloatArray = gain * (np.asarray(x, dtype=float) - self._goal.x_goal)
         return out
 
     def _terms(self, t: float, rho: float, xs: list[float], vs: list[float], ws: list[float],
-               jacobian: ArrayLike) -> _Terms:
-        """Eq. (11) with the bound policy, axis by axis in plain floats (the hot path)."""
+               jacobian: ArrayLike, rhos: list[float] | None = None,
+               homogeneous: ArrayLike | None = None) -> _Terms:
+        """Eq. (11) with the bound policy, axis by axis in plain floats (the hot path).
+
+        ``rhos``: one rho per component (per-component funnels), else ``rho`` on every one.
+        ``homogeneous``: a null-space torque added to J^T F.
+        """
         pair = self.transformation.value_and_derivative_scalar
         k_eps = self.config.k_eps
         error, lower, upper, epsilon, force = [], [], [], [], []
         violated: list[bool] = []
         clamped = False
         margin = math.inf
-        for ax, xi, vi, wi in zip(self._axes, xs, vs, ws, strict=True):
+        for i, (ax, xi, vi, wi) in enumerate(zip(self._axes, xs, vs, ws, strict=True)):
+            if rhos is not None:
+                rho = rhos[i]
             e = xi - ax.goal
             xn = e / rho
             violated.append(not ax.lower < xn < ax.upper)
@@ -392,10 +445,17 @@ class PrescribedPerformanceLaw:
         if jac.ndim != 2 or jac.shape[0] != len(force):
             raise StateRejected(f"jacobian has shape {jac.shape}, must be ({len(force)}, n)")
         tau: FloatArray = jac.T.dot(np.array(force))
+        if homogeneous is not None:
+            extra = np.asarray(homogeneous, dtype=float)
+            if extra.shape != tau.shape:
+                raise StateRejected(f"homogeneous torque has shape {extra.shape}, must be "
+                                    f"{tau.shape} (one per joint)")
+            tau = tau + extra
         if not all(map(math.isfinite, tau.tolist())):
             raise StateRejected(f"torque {tau.tolist()} is not finite: the jacobian "
                                 f"{jac.tolist()} must be finite")
-        return _Terms(tau, rho, error, lower, upper, epsilon, violated, clamped, margin)
+        return _Terms(tau, rho if rhos is None else rhos[0], error, lower, upper, epsilon,
+                      violated, clamped, margin, rhos)
 
     def _output(self, t: float, terms: _Terms, tau: FloatArray, *, torque_limited: bool,
                 rate_limited: bool) -> LawOutput:
@@ -404,13 +464,16 @@ class PrescribedPerformanceLaw:
                          epsilon=np.array(terms.epsilon), margin=terms.margin,
                          violated=np.array(terms.violated, dtype=bool), clamped=terms.clamped,
                          torque_limited=torque_limited, rate_limited=rate_limited,
-                         violation_count=len(self.violation_events))
+                         violation_count=len(self.violation_events),
+                         rho_axes=None if terms.rhos is None else np.array(terms.rhos))
 
     def evaluate(self, t: float, x: ArrayLike, xdot: ArrayLike, jacobian: ArrayLike,
-                 w: ArrayLike | None = None) -> LawOutput:
+                 w: ArrayLike | None = None, *,
+                 homogeneous: ArrayLike | None = None) -> LawOutput:
         """Eq. (11) at time ``t`` with integral state ``w`` (default: the law's own).
 
         Pure: changes no state. Torque limits are not applied here (see :meth:`step`).
+        ``homogeneous`` is a null-space torque [N m] added to J^T F (see :meth:`step`).
 
         Raises:
             GoalRejected: no goal yet.
@@ -424,12 +487,22 @@ class PrescribedPerformanceLaw:
         size = len(self._axes)
         xs, vs = _vector("x", x, size), _vector("xdot", xdot, size)
         ws = self.w.tolist() if w is None else _vector("w", w, size)
-        terms = self._terms(t, self.funnel.rho(t - goal.t0), xs, vs, ws, jacobian)
+        components = self._components
+        if components is None:
+            terms = self._terms(t, self.funnel.rho(t - goal.t0), xs, vs, ws, jacobian,
+                                homogeneous=homogeneous)
+        else:
+            rhos = components.rho(t - goal.t0)
+            terms = self._terms(t, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
         return self._output(t, terms, terms.tau, torque_limited=False, rate_limited=False)
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
-             jacobian: ArrayLike) -> LawOutput:
+             jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None) -> LawOutput:
         """One sampled cycle: advance the integral by ``dt`` [s] to ``t``, then eq. (11).
+
+        ``homogeneous``, when given, is the homogeneous (null-space) torque [N m] of a
+        redundant arm (``core.redundancy.NullSpaceDamping.torque``); it is added to
+        J^T F before the torque and rate limits.
 
         ``dt`` is the time since the previous step (0 on the first one after a goal); the
         integral is advanced with the rectangle rule on the current sample,
@@ -449,12 +522,22 @@ class PrescribedPerformanceLaw:
             raise StateRejected(f"t={t} must be finite and dt={dt} finite and >= 0")
         axes = self._axes
         xs, vs = _vector("x", x, len(axes)), _vector("xdot", xdot, len(axes))
-        rho, rho_dot = self.funnel.rho_and_rate(t - goal.t0)
         ws: list[float] = self.w.tolist()
-        if dt > 0.0:
-            k = -rho_dot / rho + self.config.beta  # eq. (14)
-            ws = [wi + k * (xi - ax.goal) * dt for wi, xi, ax in zip(ws, xs, axes, strict=True)]
-        terms = self._terms(t, rho, xs, vs, ws, jacobian)
+        components = self._components
+        if components is None:
+            rho, rho_dot = self.funnel.rho_and_rate(t - goal.t0)
+            if dt > 0.0:
+                k = -rho_dot / rho + self.config.beta  # eq. (14)
+                ws = [wi + k * (xi - ax.goal) * dt
+                      for wi, xi, ax in zip(ws, xs, axes, strict=True)]
+            terms = self._terms(t, rho, xs, vs, ws, jacobian, homogeneous=homogeneous)
+        else:
+            rhos, rates = components.rho_and_rate(t - goal.t0)
+            if dt > 0.0:
+                beta = self.config.beta
+                ws = [wi + (-rd / r + beta) * (xi - ax.goal) * dt  # eq. (14) per component
+                      for wi, xi, ax, r, rd in zip(ws, xs, axes, rhos, rates, strict=True)]
+            terms = self._terms(t, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
         tau = terms.tau
         tau_list: list[float] = tau.tolist()
         rate_limited = False

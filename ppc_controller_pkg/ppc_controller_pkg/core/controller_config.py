@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Self
 
+from .component_funnels import ComponentFunnels, component_labels
 from .errors import ParameterError
 from .funnel import PerformanceFunnel
 from .parameter_spec import (
@@ -37,13 +38,21 @@ from .parameter_spec import (
 from .transformation import TRANSFORMATIONS, make_transformation
 
 TASK_DIM = 3
-"""Dimension of the task space in use: the end-effector position (x, y, z) in ``base_frame``."""
+"""Dimension of the default task space: the end-effector position (x, y, z) in ``base_frame``."""
+
+TASK_SPACES: dict[str, int] = {"position": 3, "pose": 6}
+"""``task_space`` -> its dimension m: the position (x, y, z) [m], or the pose (x, y, z) [m]
+and the rotation vector (rx, ry, rz) [rad] of :mod:`ppc_controller_pkg.core.pose_task`."""
 
 __all__ = [
     "CONTROLLER_SECTION", "NODE_PARAMETERS", "NODE_PARAMETER_SPECS", "PARAMETERS",
-    "PARAMETER_SPECS", "TASK_DIM", "ControllerConfig", "ControllerNodeConfig",
+    "PARAMETER_SPECS", "TASK_DIM", "TASK_SPACES", "ControllerConfig", "ControllerNodeConfig",
     "ControllerParameters", "ParameterSpec", "split_parameters",
 ]
+
+
+_PER_COMPONENT = ("Kp", "Kv", "KI")
+"""The gains with one entry per task component (their length follows ``task_space``)."""
 
 
 @dataclass(frozen=True)
@@ -58,18 +67,25 @@ class ControllerConfig(ParameterSet):
     transformation: str = string(
         "T1", "Error transformation: T1 (eq. 9, allows M=0, settles at rho_inf/2) or T2 "
         "(eq. 10, needs M>0 and beta>0, converges to 0).", choices=tuple(TRANSFORMATIONS))
+    task_space: str = string(
+        "position", "Task space X: position (x, y, z [m], 3 components) or pose (x, y, z [m] "
+        "and the rotation vector rx, ry, rz [rad] of the orientation error to the goal, 6 "
+        "components). Every per-component array (Kp, Kv, KI, rho_0_per_axis, "
+        "rho_inf_per_axis) has one entry per component; a set that changes it must change "
+        "them all.", choices=tuple(TASK_SPACES))
     kp: tuple[float, ...] = double_array(
-        (170.0, 170.0, 170.0), "Diagonal task-space stiffness K_p [N/m], one per axis x,y,z, "
-        "each > 0. Too low breaks conditions (24)/(30) (gravity is no longer dominated).",
+        (170.0, 170.0, 170.0), "Diagonal task-space stiffness K_p [N/m; N m/rad for angles], "
+        "one per task component (3: x,y,z; 6 with a pose), each > 0. Too low breaks "
+        "conditions (24)/(30) (gravity is no longer dominated).",
         name="Kp", minimum=0.0, maximum=1e9, length=TASK_DIM, entry="axis")
     kv: tuple[float, ...] = double_array(
-        (60.0, 60.0, 60.0), "Diagonal task-space damping K_v [N s/m], each > 0. Too low "
-        "breaks (25),(28),(29).", name="Kv", minimum=0.0, maximum=1e9, length=TASK_DIM,
-        entry="axis")
-    ki: tuple[float, ...] = double_array(
-        (10.0, 10.0, 10.0), "Diagonal integral gain K_I [N/(m s)] on y = Xdot + k(t) e "
-        "(eq. 13), each > 0; it learns the gravity load.", name="KI", minimum=0.0,
+        (60.0, 60.0, 60.0), "Diagonal task-space damping K_v [N s/m; N m s/rad], one per task "
+        "component, each > 0. Too low breaks (25),(28),(29).", name="Kv", minimum=0.0,
         maximum=1e9, length=TASK_DIM, entry="axis")
+    ki: tuple[float, ...] = double_array(
+        (10.0, 10.0, 10.0), "Diagonal integral gain K_I [N/(m s); N m/(rad s)] on y = Xdot + "
+        "k(t) e (eq. 13), one per task component, each > 0; it learns the gravity load.",
+        name="KI", minimum=0.0, maximum=1e9, length=TASK_DIM, entry="axis")
     k_eps: float = double(
         0.05, "Gain k_eps [N] of the transformed-error term, > 0. Its stiffness ~16 "
         "k_eps/rho^2 is what a sampled loop cannot follow when too high.", minimum=0.0,
@@ -84,6 +100,23 @@ class ControllerConfig(ParameterSet):
         0.01, "Steady-state funnel width rho_inf [m] (eq. 8), 0 < rho_inf < rho_0. Too small "
         "for the sample rate and the loop leaves the funnel (see ppc-check).", minimum=0.0,
         maximum=1e3)
+    rho_0_per_axis: tuple[float, ...] = double_array(
+        (), "Per-component funnel start rho_0,i [m for x,y,z; rad for rx,ry,rz]; empty = "
+        "rho_0 on every component (position task only). With a pose the three angles' "
+        "rho_0 must satisfy sqrt(sum rho_0,r^2) < pi (the rotation vector's chart).",
+        minimum=0.0, maximum=1e3, entry="axis")
+    rho_inf_per_axis: tuple[float, ...] = double_array(
+        (), "Per-component steady-state width rho_inf,i [m; rad], 0 < rho_inf,i < "
+        "rho_0,i; empty = rho_inf on every component (position task only).", minimum=0.0,
+        maximum=1e3, entry="axis")
+    null_space_damping: float = double(
+        0.0, "Redundant arms (n > m): damping d [1/s] of the joint motion the task does not "
+        "see, tau_N = -(H - J^T Lambda J)(d qdot + k (q - q_rest)); 0 = off. It leaves the "
+        "task force untouched.", minimum=0.0, maximum=1e4)
+    null_space_stiffness: float = double(
+        0.0, "Redundant arms: stiffness k [1/s^2] of the null-space pull toward the joint "
+        "configuration at the goal's arrival (the elbow keeps its place against gravity); "
+        "0 = damping only.", minimum=0.0, maximum=1e6)
     decay_rate: float = double(
         2.0, "Funnel decay rate l [1/s] (eq. 8), > 0: the minimum speed of convergence.",
         name="l", minimum=0.0, maximum=1e4)
@@ -106,6 +139,17 @@ class ControllerConfig(ParameterSet):
         0.0, "Per-joint torque rate limit [N m/s]; 0 = off. When it acts the funnel "
         "guarantee no longer holds and the diagnostics say so.", minimum=0.0, maximum=1e9)
 
+    def __post_init__(self) -> None:
+        """Check every field with its spec (gains: one per task component), then the rules."""
+        task_space = self.spec("task_space").parse(self.task_space)
+        dim = TASK_SPACES[task_space]
+        for spec in self.specs():
+            value = getattr(self, spec.field)
+            parsed = spec.parse(value, length=dim if spec.name in _PER_COMPONENT else None)
+            if parsed is not value:
+                object.__setattr__(self, spec.field, parsed)
+        self.check_rules()
+
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any], *, base: Self | None = None,
                         lengths: Mapping[str, int] | None = None,
@@ -124,6 +168,11 @@ class ControllerConfig(ParameterSet):
         """
         if joint_count is not None:
             lengths = {**(lengths or {}), "torque_limit": joint_count}
+        task_space = (cls.spec("task_space").parse(values["task_space"]) if "task_space" in values
+                      else (base.task_space if base is not None else cls.task_space))
+        if task_space in TASK_SPACES:
+            dim = TASK_SPACES[task_space]
+            lengths = {**{name: dim for name in _PER_COMPONENT}, **(lengths or {})}
         return super().from_parameters(values, base=base, lengths=lengths)
 
     def check_rules(self) -> None:
@@ -133,6 +182,18 @@ class ControllerConfig(ParameterSet):
             ParameterError: naming the values and the equation.
         """
         transformation = make_transformation(self.transformation)
+        dim = self.task_dim
+        per = "axis" if self.task_space == "position" else (
+            "component of the pose: x, y, z, rx, ry, rz")
+        for name in ("rho_0_per_axis", "rho_inf_per_axis"):
+            count = len(getattr(self, name))
+            if count not in (0, dim) or (count == 0 and self.task_space == "pose"):
+                allowed = f"{dim}" if self.task_space == "pose" else f"0 or {dim}"
+                raise ParameterError(
+                    f"{name} has {count} entries, must have {allowed} (one per {per}; metres "
+                    f"and radians do not share a funnel width)")
+        if bool(self.rho_0_per_axis) != bool(self.rho_inf_per_axis):
+            raise ParameterError("rho_0_per_axis and rho_inf_per_axis must be given together")
         for spec in (self.spec("Kp"), self.spec("Kv"), self.spec("KI")):
             for i, v in enumerate(getattr(self, spec.field)):
                 if not v > 0.0:
@@ -146,6 +207,28 @@ class ControllerConfig(ParameterSet):
             raise ParameterError(f"beta={self.beta} must be 0 with T1 (eq. 14)")
         if self.transformation == "T2" and not self.beta > 0.0:
             raise ParameterError(f"beta={self.beta} must be > 0 with T2 (eq. 14)")
+        funnels = self.component_funnels  # eq. (8) per component, the message names it
+        if self.task_space == "pose" and funnels is not None:
+            from .orientation import check_orientation_funnel
+            check_orientation_funnel(funnels.rho_0[3:6])
+
+    @property
+    def task_dim(self) -> int:
+        """m, the number of task components of ``task_space``."""
+        return TASK_SPACES[self.task_space]
+
+    @property
+    def component_funnels(self) -> ComponentFunnels | None:
+        """The per-component funnels, or None when one rho(t) serves every component."""
+        if not self.rho_0_per_axis:
+            return None
+        return ComponentFunnels(self.rho_0_per_axis, self.rho_inf_per_axis, self.decay_rate,
+                                component_labels(self.task_space, len(self.rho_0_per_axis)))
+
+    def funnels(self, size: int) -> ComponentFunnels:
+        """The funnels of ``size`` components: the per-component set, or rho(t) on each."""
+        own = self.component_funnels
+        return own if own is not None else ComponentFunnels.uniform(self.funnel, size)
 
     @property
     def funnel(self) -> PerformanceFunnel:

@@ -1,14 +1,27 @@
-"""The robot model: the paper's 3-DOF arm (Section IV) loaded from its URDF with Pinocchio.
+"""The robot model: any fixed-base serial arm from a URDF, loaded with Pinocchio.
+
+The default is the paper's 3-DOF arm (Section IV, the URDF shipped in this package). Any
+other arm comes as ROS gives it: a URDF file (a path, or ``package://<pkg>/<path>``
+resolved through the ament index or the ``share`` folder of a cmeel prefix, where the
+``example-robot-data`` wheel installs its robots, :func:`resolve_urdf`) or the URDF text
+itself (the ``robot_description`` string of robot_state_publisher and ros2_control).
+Joint names, their order (the URDF's chain order), position, velocity and effort limits
+come from the URDF; ``joint_names``, when given, selects the actuated joints and locks
+every other movable joint of the URDF (a gripper's fingers) at the point of its range
+nearest 0 (:data:`ROBOTS` names the two real arms of the presets).
 
 Every rigid-body quantity comes from Pinocchio, none is derived by hand:
 H(q) (``crba``), C(q, qdot) (``computeCoriolisMatrix``), g(q) (``computeGeneralizedGravity``),
-U(q) (``computePotentialEnergy``), the end-effector position and its Jacobian
+U(q) (``computePotentialEnergy``), the end-effector placement and its Jacobian
 (``computeFrameJacobian``, LOCAL_WORLD_ALIGNED), and the forward dynamics (``aba``).
+Positions and orientations are in the URDF's root frame (``base_frame``).
 """
 
 from __future__ import annotations
 
 import math
+import site
+import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,6 +45,78 @@ def default_urdf_path() -> Path:
 
 
 @dataclass(frozen=True)
+class RobotSpec:
+    """Where a known arm's URDF is and which of its frames and joints the presets use."""
+
+    urdf: str
+    ee_frame: str
+    base_frame: str
+    joint_names: tuple[str, ...]
+
+
+ROBOTS: dict[str, RobotSpec] = {
+    "panda": RobotSpec(
+        "package://example-robot-data/robots/panda_description/urdf/panda.urdf",
+        "panda_hand_tcp", "panda_link0", tuple(f"panda_joint{i}" for i in range(1, 8))),
+    "ur5": RobotSpec(
+        "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf",
+        "tool0", "world", ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                           "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")),
+}
+"""The real arms of the shipped presets: the Franka Panda (7 joints, its fingers locked) and
+the UR5 (6 joints), from the ``example-robot-data`` package."""
+
+
+def _share_folders() -> list[Path]:
+    """The ``share`` folders a ``package://`` URI may point into, ament index first."""
+    folders: list[Path] = []
+    roots = {sysconfig.get_paths()["purelib"], *site.getsitepackages()}
+    for root in sorted(roots):
+        folders.append(Path(root) / "cmeel.prefix" / "share")
+    return folders
+
+
+def resolve_urdf(location: str | Path) -> Path:
+    """The file of a URDF location: a path, or ``package://<package>/<path in its share>``.
+
+    A ``package://`` URI is looked up in the ament index (``ament_index_python``, when
+    installed) and then in the ``cmeel.prefix/share`` folder of each site-packages folder
+    (where the PyPI wheel ``example-robot-data`` installs its robots).
+
+    Raises:
+        ModelError: the file is not found (the message names every place searched).
+    """
+    text = str(location)
+    if not text.startswith("package://"):
+        path = Path(text)
+        if not path.is_file():
+            raise ModelError(f"URDF {path} not found")
+        return path
+    package, _, relative = text[len("package://"):].partition("/")
+    searched: list[str] = []
+    try:
+        from ament_index_python.packages import (  # type: ignore[import-not-found,unused-ignore]
+            PackageNotFoundError,
+            get_package_share_directory,
+        )
+        try:
+            candidate = Path(get_package_share_directory(package)) / relative
+            searched.append(str(candidate))
+            if candidate.is_file():
+                return candidate
+        except (PackageNotFoundError, OSError):  # not indexed, or no AMENT_PREFIX_PATH
+            searched.append(f"ament index: no package {package!r}")
+    except ImportError:  # pragma: no cover - ament_index_python is in the lock file
+        pass
+    for share in _share_folders():
+        candidate = share / package / relative
+        searched.append(str(candidate))
+        if candidate.is_file():
+            return candidate
+    raise ModelError(f"URDF {text} not found (searched: {'; '.join(searched)})")
+
+
+@dataclass(frozen=True)
 class Kinematics:
     """End-effector position [m], velocity [m/s] and position Jacobian (3 x n) in base_link."""
 
@@ -46,35 +131,115 @@ class RobotModel:
     Joint order is Pinocchio's (the URDF's chain order): see :attr:`joint_names`.
     """
 
-    def __init__(self, urdf_path: str | Path | None = None, *, ee_frame: str = DEFAULT_EE_FRAME):
+    def __init__(self, urdf_path: str | Path | None = None, *, ee_frame: str = DEFAULT_EE_FRAME,
+                 robot_description: str | None = None,
+                 joint_names: tuple[str, ...] | list[str] | None = None,
+                 base_frame: str | None = None):
         """Build the Pinocchio model of the arm.
 
         Args:
-            urdf_path: The URDF (None: the shipped 3-DOF arm, :func:`default_urdf_path`).
-            ee_frame: The end-effector frame, X is its origin in the base frame.
+            urdf_path: The URDF file or ``package://`` URI (None and no
+                ``robot_description``: the shipped 3-DOF arm, :func:`default_urdf_path`).
+            ee_frame: The end-effector frame, X is its placement in the base frame.
+            robot_description: The URDF text itself (ROS's ``robot_description``); used
+                instead of a file when given (then ``urdf_path`` must be None).
+            joint_names: The actuated joints, in the URDF's chain order; every other
+                movable joint of the URDF is locked at the point of its range nearest 0.
+                None: every movable joint of the URDF.
+            base_frame: When given, it must be the URDF's root frame or a frame fixed to
+                it at the identity (X is expressed in the root frame).
 
         Raises:
-            ModelError: The URDF is not found, or has no frame ``ee_frame``.
+            ModelError: The URDF is not found or does not parse, has no frame ``ee_frame``
+                or ``base_frame``, a joint of ``joint_names`` is not one of its movable
+                joints or is out of order, or a joint has more than one degree of freedom.
         """
-        path = Path(urdf_path) if urdf_path else default_urdf_path()
-        if not path.is_file():
-            raise ModelError(f"URDF {path} not found")
-        self.urdf_path = path
-        self.model = pin.buildModelFromUrdf(str(path))
+        if robot_description is not None and urdf_path is not None:
+            raise ModelError("give either a URDF file or a robot_description string, not both")
+        if robot_description is not None:
+            self.urdf_path: Path | None = None
+            source = "robot_description"
+            try:
+                full = pin.buildModelFromXML(robot_description)
+            except (RuntimeError, ValueError) as exc:
+                raise ModelError(f"robot_description does not parse as a URDF: {exc}") from None
+        else:
+            path = resolve_urdf(urdf_path) if urdf_path else default_urdf_path()
+            if not path.is_file():
+                raise ModelError(f"URDF {path} not found")
+            self.urdf_path = path
+            source = path.name
+            try:
+                full = pin.buildModelFromUrdf(str(path))
+            except (RuntimeError, ValueError) as exc:
+                raise ModelError(f"URDF {path} does not parse: {exc}") from None
+        self.source = source
+        self.model = self._select_joints(full, joint_names, source)
         self.data = self.model.createData()
         if not self.model.existFrame(ee_frame):
-            raise ModelError(f"frame {ee_frame!r} is not in {path.name}")
+            raise ModelError(f"frame {ee_frame!r} is not in {source}")
+        if base_frame is not None:
+            self._check_base_frame(base_frame, source)
         self.ee_frame = ee_frame
         self._ee_id = self.model.getFrameId(ee_frame)
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.nq = self.model.nq
         self.nv = self.model.nv
+        if self.nq != self.nv:
+            raise ModelError(f"{source} has joints with nq != nv (continuous or free joints): "
+                             "only one-degree-of-freedom joints are supported")
         self._zero = np.zeros(self.nv)
         self.effort_limit: FloatArray = np.array(self.model.effortLimit, dtype=float)
-        link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
-        self._l2 = link_lengths[3]  # joint_2 -> joint_3
-        frame = self.model.frames[self._ee_id]
-        self._l3 = float(np.linalg.norm(frame.placement.translation))
+        self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
+        self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
+        self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
+        self._paper_arm = self.urdf_path is not None and self.urdf_path == default_urdf_path()
+        if self._paper_arm:
+            link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
+            self._l2 = link_lengths[3]  # joint_2 -> joint_3
+            frame = self.model.frames[self._ee_id]
+            self._l3 = float(np.linalg.norm(frame.placement.translation))
+
+    @staticmethod
+    def _select_joints(full: pin.Model, joint_names: tuple[str, ...] | list[str] | None,
+                       source: str) -> pin.Model:
+        """``full`` with every movable joint not in ``joint_names`` locked."""
+        movable = list(full.names[1:])
+        if joint_names is None:
+            return full
+        names = list(joint_names)
+        unknown = [name for name in names if name not in movable]
+        if unknown:
+            raise ModelError(f"joint_names {unknown} are not movable joints of {source}; its "
+                             f"movable joints are {movable}")
+        order = [movable.index(name) for name in names]
+        if order != sorted(order):
+            wanted = [name for name in movable if name in names]
+            raise ModelError(f"joint_names {names} must be in the URDF's chain order {wanted}")
+        locked = [name for name in movable if name not in names]
+        if not locked:
+            return full
+        q_lock = pin.neutral(full)
+        for name in locked:
+            joint = full.joints[full.getJointId(name)]
+            lo = full.lowerPositionLimit[joint.idx_q]
+            hi = full.upperPositionLimit[joint.idx_q]
+            q_lock[joint.idx_q] = min(max(0.0, lo), hi)
+        reduced: pin.Model = pin.buildReducedModel(
+            full, [full.getJointId(name) for name in locked], q_lock)
+        return reduced
+
+    def _check_base_frame(self, base_frame: str, source: str) -> None:
+        """Refuse a base frame that is not the root frame or fixed to it at the identity."""
+        if not self.model.existFrame(base_frame):
+            raise ModelError(f"base_frame {base_frame!r} is not a frame of {source}")
+        frame_id = self.model.getFrameId(base_frame)
+        pin.framesForwardKinematics(self.model, self.data, pin.neutral(self.model))
+        placement = self.data.oMf[frame_id]
+        moving = self.model.frames[frame_id].parentJoint != 0
+        if moving or not placement.isIdentity(1e-12):
+            raise ModelError(f"base_frame {base_frame!r} must be the root frame of {source} or "
+                             "fixed to it at the identity (X is expressed in the root frame)")
 
     def _joints(self, name: str, value: ArrayLike) -> FloatArray:
         """``value`` as one finite float per joint.
@@ -133,6 +298,23 @@ class RobotModel:
         pin.framesForwardKinematics(self.model, self.data, self._joints("q", q))
         return np.array(self.data.oMf[self._ee_id].translation)
 
+    def ee_placement(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(R, p): the rotation (3 x 3) and position [m] of ``ee_frame`` in the base frame."""
+        pin.framesForwardKinematics(self.model, self.data, self._joints("q", q))
+        placement = self.data.oMf[self._ee_id]
+        return np.array(placement.rotation), np.array(placement.translation)
+
+    def ee_frame_jacobian(self, q: ArrayLike) -> FloatArray:
+        """The 6 x n LOCAL_WORLD_ALIGNED Jacobian: linear [m/rad] over angular [-] rows."""
+        return np.array(pin.computeFrameJacobian(self.model, self.data, self._joints("q", q),
+                                                 self._ee_id, _WORLD_ALIGNED))
+
+    def mass_matrix_inverse(self, q: ArrayLike) -> FloatArray:
+        """H(q)^-1 [1/(kg m^2)] (``computeMinverse``, symmetrised)."""
+        minv = np.array(pin.computeMinverse(self.model, self.data, self._joints("q", q)))
+        full: FloatArray = np.triu(minv) + np.triu(minv, 1).T
+        return full
+
     def ee_jacobian(self, q: ArrayLike) -> FloatArray:
         """J(q) = df/dq (3 x n): the translational rows of the LOCAL_WORLD_ALIGNED Jacobian."""
         jac = pin.computeFrameJacobian(self.model, self.data, self._joints("q", q), self._ee_id,
@@ -178,6 +360,9 @@ class RobotModel:
             raise GoalRejected(f"IK target {x.tolist()} must be 3 finite numbers")
         if elbow not in ("up", "down"):
             raise ModelError(f"elbow={elbow!r} must be 'up' or 'down'")
+        if not self._paper_arm:
+            raise ModelError(f"inverse_kinematics of a position is the closed form of the "
+                             f"paper's 3-DOF arm; {self.source} needs initial_joint_positions")
         l2, l3 = self._l2, self._l3
         r = math.hypot(x[0], x[1])
         d2 = r * r + x[2] * x[2]

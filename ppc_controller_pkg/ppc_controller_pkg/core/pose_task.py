@@ -1,0 +1,174 @@
+"""The task spaces of the law: the end-effector position (3-D) or its pose (6-D).
+
+A task space turns a joint state into what the law of eq. (11) needs: X, Xdot = J_A qdot and
+the analytic Jacobian J_A = dX/dq (m x n). The law itself is the same for both.
+
+* :class:`PositionTask` (``task_space: position``): X = p [m], J_A the translational rows of
+  the frame Jacobian; exactly :meth:`RobotModel.kinematics`, the paper's 3-D case.
+* :class:`PoseTask` (``task_space: pose``): X = (p [m], phi [rad]) with phi the rotation
+  vector of R_c^T R, R_c the goal's orientation (:mod:`.orientation` documents the chart,
+  its singularity and the refusals), and
+
+      J_A = [ J_v                       ]     J_v, J_w: rows of the LOCAL_WORLD_ALIGNED
+            [ J_log(R_c^T R) R^T J_w     ]     frame Jacobian (linear, angular)
+
+  The goal of the law is X_d = (p_d, 0, 0, 0): the chart is centred on the goal
+  (:meth:`PoseTask.set_goal`), so the orientation error is phi itself.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import GoalRejected, ModelError
+from .orientation import check_goal_rotation, rotation_vector, rotation_vector_rate
+from .robot_model import Kinematics, RobotModel
+
+FloatArray = NDArray[np.float64]
+
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class TaskSpace(Protocol):
+    """What the runners and the feasibility check need of a task space."""
+
+    dim: int
+    model: RobotModel
+
+    def kinematics(self, q: ArrayLike, qdot: ArrayLike) -> Kinematics:
+        """X, Xdot and J_A (m x n) at a joint state."""
+
+    def point(self, q: ArrayLike) -> FloatArray:
+        """X(q)."""
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        """J_A(q) (m x n)."""
+
+
+class PositionTask:
+    """X = the position of the end-effector frame [m] (the paper's 3-D task space)."""
+
+    dim = 3
+
+    def __init__(self, model: RobotModel):
+        """The position task of ``model``'s end-effector frame."""
+        self.model = model
+
+    def kinematics(self, q: ArrayLike, qdot: ArrayLike) -> Kinematics:
+        """:meth:`RobotModel.kinematics`: X, Xdot, J (3 x n)."""
+        return self.model.kinematics(q, qdot)
+
+    def point(self, q: ArrayLike) -> FloatArray:
+        """X(q) = p [m]."""
+        return self.model.ee_position(q)
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        """J(q) (3 x n)."""
+        return self.model.ee_jacobian(q)
+
+
+class PoseTask:
+    """X = (p [m], phi [rad]): the position and the rotation vector of R_c^T R (6-D)."""
+
+    dim = 6
+
+    def __init__(self, model: RobotModel, center: ArrayLike | None = None):
+        """The pose task of ``model``'s end-effector frame, chart centred on ``center``.
+
+        Args:
+            model: the robot model.
+            center: R_c (3 x 3), the goal's orientation; default the identity.
+
+        Raises:
+            ModelError: a centre that is not a rotation matrix.
+        """
+        self.model = model
+        self.center: FloatArray = np.eye(3)
+        if center is not None:
+            self._set_center(center)
+
+    def _set_center(self, center: ArrayLike) -> None:
+        rc = np.array(center, dtype=float)
+        if rc.shape != (3, 3) or not np.all(np.isfinite(rc)) or not np.allclose(
+                rc.T @ rc, np.eye(3), atol=1e-9) or not np.linalg.det(rc) > 0.0:
+            raise ModelError(f"centre {rc.tolist()} must be a rotation matrix")
+        self.center = rc
+        self._center_t = rc.T.copy()
+
+    def set_goal(self, position: ArrayLike, rotation: ArrayLike,
+                 q_now: ArrayLike | None = None) -> FloatArray:
+        """Centre the chart on the goal's orientation; the law's goal X_d = (p_d, 0, 0, 0).
+
+        Args:
+            position: p_d [m] in the base frame.
+            rotation: R_d (3 x 3) in the base frame.
+            q_now: the joints now, to refuse a start about 180 deg from the goal.
+
+        Raises:
+            GoalRejected: a non-finite position or rotation, or a start within
+                CHART_MARGIN of 180 deg from the goal (:func:`check_goal_rotation`).
+        """
+        p = np.array(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise GoalRejected(f"goal position {p.tolist()} must be 3 finite numbers")
+        try:
+            self._check_rotation(rotation)
+        except ModelError as exc:
+            raise GoalRejected(f"goal orientation: {exc}") from None
+        if q_now is not None:
+            check_goal_rotation(self.model.ee_placement(q_now)[0], rotation)
+        self._set_center(rotation)
+        return np.concatenate([p, np.zeros(3)])
+
+    @staticmethod
+    def _check_rotation(rotation: ArrayLike) -> None:
+        rc = np.array(rotation, dtype=float)
+        if rc.shape != (3, 3) or not np.all(np.isfinite(rc)) or not np.allclose(
+                rc.T @ rc, np.eye(3), atol=1e-6) or not np.linalg.det(rc) > 0.0:
+            raise ModelError(f"{rc.tolist()} is not a rotation matrix")
+
+    def kinematics(self, q: ArrayLike, qdot: ArrayLike) -> Kinematics:
+        """X = (p, phi), Xdot = J_A qdot and J_A (6 x n) in one Pinocchio pass."""
+        model = self.model
+        q_arr = model._joints("q", q)
+        v_arr = model._joints("qdot", qdot)
+        jac6 = pin.computeFrameJacobian(model.model, model.data, q_arr, model._ee_id,
+                                        _WORLD_ALIGNED)
+        placement = pin.updateFramePlacement(model.model, model.data, model._ee_id)
+        rotation = placement.rotation
+        relative = self._center_t @ rotation
+        jac = np.empty_like(jac6)
+        jac[:3] = jac6[:3]
+        jac[3:] = pin.Jlog3(relative) @ (rotation.T @ jac6[3:])
+        x = np.concatenate([placement.translation, pin.log3(relative)])
+        return Kinematics(x=x, xdot=jac.dot(v_arr), jacobian=jac)
+
+    def point(self, q: ArrayLike) -> FloatArray:
+        """X(q) = (p [m], log(R_c^T R(q)) [rad])."""
+        rotation, position = self.model.ee_placement(q)
+        return np.concatenate([position, rotation_vector(self._center_t @ rotation)])
+
+    def jacobian(self, q: ArrayLike) -> FloatArray:
+        """J_A(q) (6 x n), see the module docstring."""
+        jac6 = self.model.ee_frame_jacobian(q)
+        rotation, _ = self.model.ee_placement(q)
+        out = jac6.copy()
+        out[3:] = rotation_vector_rate(self._center_t @ rotation) @ (rotation.T @ jac6[3:])
+        return out
+
+
+def make_task(task_space: str, model: RobotModel) -> PositionTask | PoseTask:
+    """The task space called ``task_space`` (``position`` or ``pose``) on ``model``.
+
+    Raises:
+        ModelError: for another name.
+    """
+    if task_space == "position":
+        return PositionTask(model)
+    if task_space == "pose":
+        return PoseTask(model)
+    raise ModelError(f"task_space={task_space!r} must be 'position' or 'pose'")
