@@ -141,17 +141,24 @@ class ScenarioConfig(ParameterSet):
     goal_position: tuple[float, ...] = double_array(
         (0.2, 0.25, 0.2), "X_d [m] in base_link, published on /goal_pose by the demo; must "
         "be reachable.", length=3, entry="axis")
+    goal_orientation: tuple[float, ...] = double_array(
+        (), "Goal orientation of a pose task: a unit quaternion (x, y, z, w) in base_link, as "
+        "in geometry_msgs/Pose; empty with a position task.", minimum=-1.0, maximum=1.0,
+        entry="quaternion entry")
     duration: float = double(10.0, "Simulated time of a run [s], > 0.", minimum=0.0,
                              maximum=1e6)
 
     def check_rules(self) -> None:
-        """A run lasts some time.
+        """A run lasts some time; an orientation is a quaternion.
 
         Raises:
-            ParameterError: for a zero duration.
+            ParameterError: for a zero duration, or an orientation that is not 4 numbers.
         """
         if not self.duration > 0.0:
             raise ParameterError(f"duration={self.duration} must be > 0")
+        if len(self.goal_orientation) not in (0, 4):
+            raise ParameterError(f"goal_orientation has {len(self.goal_orientation)} entries, "
+                                 "must have 4 (a quaternion x, y, z, w) or 0")
 
 
 SIM_SECTION: ParameterSection[SimConfig] = ParameterSection(

@@ -200,6 +200,11 @@ class RobotModel:
             frame = self.model.frames[self._ee_id]
             self._l3 = float(np.linalg.norm(frame.placement.translation))
 
+    @property
+    def is_paper_arm(self) -> bool:
+        """True for the shipped 3-DOF arm of the paper (its closed-form IK applies)."""
+        return self._paper_arm
+
     @staticmethod
     def _select_joints(full: pin.Model, joint_names: tuple[str, ...] | list[str] | None,
                        source: str) -> pin.Model:

@@ -45,6 +45,17 @@ Method (what is computed, and what is assumed):
   :data:`GRID_POINTS` values from rho_0 down to ``rho_inf * FLOOR_FACTOR``, refined by
   bisection in log rho to a relative :data:`RHO_RTOL`.
 
+Any arm and task space. With a ``task`` (:mod:`.pose_task`: the position or the 6-D pose)
+X(q) and J_A(q) are the task's, the operating point is found by pseudo-inverse Newton
+steps (minimum norm from q_goal for n > m), F0 is the least-squares solution of
+J^T F0 = g(q*) (exact for n = m), and with per-component funnels each component has its
+own rho_i: the scan runs over s in (0, 1] with rho_i = rho_inf,i + s' (rho_0,i - rho_inf,i)
+... written as rho_i = scale_i(rho) where rho is the first component's value and every
+component sits at the same point of its own funnel (the same exp(-l t)). A redundant arm's
+homogeneous term (``null_space``) enters linearised at q*: -(H - J^T Lambda J)(d dq_dot +
+k dq). The part of gravity the task cannot balance (the null-space residual of J^T F0 = g)
+is not modelled: the operating point is taken as if the null-space term held it.
+
 This is a local, frozen-parameter prediction: it says when the equilibrium stops being
 stable, not when the error reaches a bound. The simulation leaves the funnel a little after
 the predicted onset, once the growing oscillation (rate ``ln(r) * rate_hz``) is as large as
@@ -62,6 +73,8 @@ from numpy.typing import NDArray
 
 from .controller_config import ControllerConfig
 from .errors import ParameterError
+from .pose_task import PoseTask, PositionTask
+from .redundancy import NullSpaceDamping, null_space_projector
 from .robot_model import RobotModel
 from .transformation import ErrorTransformation, interval, make_transformation
 
@@ -200,7 +213,7 @@ def expm_small(a: FloatArray) -> FloatArray:
 # --- the linearisation ---------------------------------------------------------------------
 
 def balance_point(transformation: ErrorTransformation, branch: FloatArray, m: FloatArray,
-                  kp: FloatArray, k_eps: float, rho: float) -> FloatArray:
+                  kp: FloatArray, k_eps: float, rho: float | FloatArray) -> FloatArray:
     """The normalised error x* per axis where ``K_p rho x + k_eps T'(x) T(x) / rho = 0`` (eq. 11).
 
     The left side is strictly increasing in x on the interval of (7) (from -inf to +inf),
@@ -221,7 +234,7 @@ def balance_point(transformation: ErrorTransformation, branch: FloatArray, m: Fl
 
 
 def transformed_stiffness(transformation: ErrorTransformation, x: FloatArray, branch: FloatArray,
-                          m: FloatArray, k_eps: float, rho: float) -> FloatArray:
+                          m: FloatArray, k_eps: float, rho: float | FloatArray) -> FloatArray:
     """K_eps,i = k_eps (T'^2 + T'' T) / rho^2 [N/m] at x (derivative of the term of eq. 11).
 
     T'' is taken analytically from T' = (1 + M)/((M + u)(1 - u)), u = s x:
@@ -246,48 +259,105 @@ class _Problem:
     branch: FloatArray
     overshoot_bounds: FloatArray
     delay: float
+    task: PositionTask | PoseTask | None = None
+    null_space: NullSpaceDamping | None = None
 
     def __post_init__(self) -> None:
         self.tr = make_transformation(self.config.transformation)
-        self._cache: dict[tuple[float, float], tuple[FloatArray, ...]] = {}
+        self._cache: dict[tuple[float, ...], tuple[FloatArray, ...]] = {}
+        funnels = self.config.component_funnels
+        if funnels is None:
+            self._scale_0 = np.ones(self.x_goal.size)
+            self._scale_inf = np.ones(self.x_goal.size)
+        else:
+            r0, ri = np.array(funnels.rho_0), np.array(funnels.rho_inf)
+            self._scale_0 = r0 / r0[0]
+            self._scale_inf = ri / ri[0]
+        self._rho_inf_now = (self.config.rho_inf if funnels is None
+                             else self.config.rho_inf_per_axis[0])
 
-    def operating_point(self, rho: float, k_eps: float, kp: FloatArray
+    def rhos(self, rho: float, rho_inf: float) -> FloatArray:
+        """rho per component when the first component's funnel is at ``rho``.
+
+        With one funnel: ``rho`` everywhere. Per component: the same point of each funnel,
+        s = (rho - rho_inf) / (rho_0 - rho_inf), rho_i = rho_inf,i + s (rho_0,i - rho_inf,i),
+        with rho_inf scaled like the set's ratio (the fixes scan rho_inf of component 0).
+        """
+        if self.config.component_funnels is None:
+            return np.full(self.x_goal.size, rho)
+        rho_0 = self.config.rho_0_per_axis[0]
+        inf_i = rho_inf * self._scale_inf
+        if rho < rho_inf:  # below the funnel (scanned for the margin): scaled alike
+            below: FloatArray = inf_i * (rho / rho_inf)
+            return below
+        s = (rho - rho_inf) / (rho_0 - rho_inf)
+        out: FloatArray = inf_i + s * (rho_0 * self._scale_0 - inf_i)
+        return out
+
+    def _point(self, q: FloatArray) -> FloatArray:
+        return self.model.ee_position(q) if self.task is None else self.task.point(q)
+
+    def _jacobian(self, q: FloatArray) -> FloatArray:
+        return self.model.ee_jacobian(q) if self.task is None else self.task.jacobian(q)
+
+    def operating_point(self, rho: float | FloatArray, k_eps: float, kp: FloatArray
                         ) -> tuple[FloatArray, FloatArray]:
         """(x* per axis, q*) at this rho: the balance point and its joint angles."""
         xs = balance_point(self.tr, self.branch, self.overshoot_bounds, kp, k_eps, rho)
         target = self.x_goal + rho * xs
         q = self.q_goal.copy()
+        if self.task is None:
+            for _ in range(20):
+                err = self.model.ee_position(q) - target
+                if float(np.max(np.abs(err))) < 1e-13:
+                    break
+                q = q - np.linalg.solve(self.model.ee_jacobian(q), err)
+            return xs, q
         for _ in range(20):
-            err = self.model.ee_position(q) - target
+            err = self._point(q) - target
             if float(np.max(np.abs(err))) < 1e-13:
                 break
-            q = q - np.linalg.solve(self.model.ee_jacobian(q), err)
+            q = q - np.linalg.pinv(self._jacobian(q)) @ err
         return xs, q
 
     def plant_terms(self, rho: float, k_eps: float) -> tuple[FloatArray, ...]:
         """(H, J, G, G_J, K_eps) at the operating point of rho (cached per rho and k_eps)."""
-        key = (rho, k_eps)
+        key: tuple[float, ...] = (rho, k_eps) if self.task is None else (
+            rho, k_eps, self._rho_inf_now)
         hit = self._cache.get(key)
         if hit is not None:
             return hit
         kp = np.asarray(self.config.kp, dtype=float)
-        xs, q = self.operating_point(rho, k_eps, kp)
+        rho_i: float | FloatArray = rho if self.task is None else self.rhos(
+            rho, self._rho_inf_now)
+        xs, q = self.operating_point(rho_i, k_eps, kp)
         model = self.model
         n = q.size
         h = model.mass_matrix(q)
-        jac = model.ee_jacobian(q)
+        jac = model.ee_jacobian(q) if self.task is None else self._jacobian(q)
         g0 = model.gravity(q)
-        f0 = np.linalg.solve(jac.T, g0)  # J^T F0 = g(q*): the force the law holds
+        if jac.shape[0] == n:
+            f0 = np.linalg.solve(jac.T, g0)  # J^T F0 = g(q*): the force the law holds
+        else:  # n > m: the part of g the task can balance (least squares)
+            f0 = np.linalg.lstsq(jac.T, g0, rcond=None)[0]
         g_mat = np.zeros((n, n))
         gj_mat = np.zeros((n, n))
         for j in range(n):
             dq = np.zeros(n)
             dq[j] = _FD_STEP
             g_mat[:, j] = (model.gravity(q + dq) - model.gravity(q - dq)) / (2 * _FD_STEP)
-            gj_mat[:, j] = ((model.ee_jacobian(q + dq).T - model.ee_jacobian(q - dq).T) @ f0) / (
-                2 * _FD_STEP)
-        k_t = transformed_stiffness(self.tr, xs, self.branch, self.overshoot_bounds, k_eps, rho)
-        out = (h, jac, g_mat, gj_mat, k_t)
+            if self.task is None:
+                gj_mat[:, j] = ((model.ee_jacobian(q + dq).T - model.ee_jacobian(q - dq).T)
+                                @ f0) / (2 * _FD_STEP)
+            else:
+                gj_mat[:, j] = ((self._jacobian(q + dq).T - self._jacobian(q - dq).T) @ f0) / (
+                    2 * _FD_STEP)
+        k_t = transformed_stiffness(self.tr, xs, self.branch, self.overshoot_bounds, k_eps,
+                                    rho_i)
+        null_h = np.zeros((n, n))
+        if self.null_space is not None:
+            null_h = null_space_projector(model.mass_matrix_inverse(q), jac).T @ h
+        out = (h, jac, g_mat, gj_mat, k_t, null_h)
         self._cache[key] = out
         return out
 
@@ -299,7 +369,8 @@ class _Problem:
         the module docstring for B_now and B_late).
         """
         cfg = self.config
-        h, jac, g_mat, gj_mat, k_t = self.plant_terms(rho, k_eps)
+        self._rho_inf_now = rho_inf
+        h, jac, g_mat, gj_mat, k_t, null_h = self.plant_terms(rho, k_eps)
         n = h.shape[0]
         task_dim = jac.shape[0]
         period = 1.0 / rate_hz
@@ -320,15 +391,24 @@ class _Problem:
         ki = np.asarray(cfg.ki, dtype=float)
         # eq. (14) with rho frozen: -rho_dot/rho = l (rho - rho_inf)/rho. Below rho_inf (only
         # scanned to find how small rho_inf could be) k takes its limit beta.
-        k_gain = cfg.decay_rate * max(rho - rho_inf, 0.0) / rho + cfg.beta
+        if self.task is None or cfg.component_funnels is None:
+            k_gain: float | FloatArray = cfg.decay_rate * max(rho - rho_inf, 0.0) / rho + cfg.beta
+        else:
+            rho_i = self.rhos(rho, rho_inf)
+            inf_i = rho_inf * self._scale_inf
+            k_gain = cfg.decay_rate * np.maximum(rho_i - inf_i, 0.0) / rho_i + cfg.beta
         # Law, linearised: u_k = Kz z_k + Kw w_k, w_k = w_{k-1} + k T J dq_k.
         pos = jac  # dX = J dq
         kz = np.zeros((n, 2 * n))
         kz[:, :n] = -jac.T @ np.diag(kp + k_t + ki) @ pos + gj_mat
         kz[:, n:] = -jac.T @ np.diag(kv) @ jac
+        if self.null_space is not None:  # the homogeneous term, linearised at q*
+            kz[:, :n] -= self.null_space.stiffness * null_h
+            kz[:, n:] -= self.null_space.damping * null_h
         kw = -jac.T @ np.diag(ki)
         wz = np.zeros((task_dim, 2 * n))
-        wz[:, :n] = k_gain * period * pos
+        wz[:, :n] = (k_gain * period * pos if np.ndim(k_gain) == 0
+                     else (np.asarray(k_gain) * period)[:, None] * pos)
         # u_k = (Kz + Kw Wz) z_k + Kw w_{k-1}
         uz = kz + kw @ wz
         uw = kw
@@ -476,7 +556,9 @@ def _default_q_goal(model: RobotModel, x_goal: FloatArray) -> FloatArray:
 
 def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goal: FloatArray,
            q_goal: FloatArray | None = None, delay_samples: float = 0,
-           x_start: FloatArray | None = None, with_fixes: bool = True) -> FeasibilityReport:
+           x_start: FloatArray | None = None, with_fixes: bool = True,
+           task: PositionTask | PoseTask | None = None,
+           null_space: NullSpaceDamping | None = None) -> FeasibilityReport:
     """Whether a ZOH loop at ``rate_hz`` holds the funnel of ``config`` toward ``x_goal``.
 
     See the module docstring for the method. Typical use in a node, before the first
@@ -500,6 +582,9 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
             law uses on each axis (M = 1 on near-zero axes when M = 0) are taken from it.
             Default: branch +1 and the set's M on every axis (the stiffest choice for T1).
         with_fixes: also search the fixes (about three times the cost of the verdict).
+        task: the task space (default: the end-effector position, the paper's case); with
+            another arm or a pose ``q_goal`` is required.
+        null_space: the homogeneous term of a redundant arm, or None.
 
     Raises:
         ParameterError: a rate, delay or goal out of range (the message names it).
@@ -511,26 +596,39 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
         raise ParameterError(f"delay_samples={delay_samples!r} must be a number of periods in "
                              f"[0, {MAX_DELAY_SAMPLES:g}]")
     x_goal = np.array(x_goal, dtype=float)
-    if x_goal.shape != (3,) or not np.all(np.isfinite(x_goal)):
-        raise ParameterError(f"x_goal={x_goal.tolist()} must be 3 finite numbers")
+    dim = 3 if task is None else task.dim
+    if x_goal.shape != (dim,) or not np.all(np.isfinite(x_goal)):
+        raise ParameterError(f"x_goal={x_goal.tolist()} must be {dim} finite numbers")
+    if dim != config.task_dim:
+        raise ParameterError(f"the task has {dim} components, the parameter set "
+                             f"{config.task_dim} (task_space={config.task_space!r})")
+    if q_goal is None and task is not None:
+        raise ParameterError("q_goal is needed with a task space other than the default")
     q = _default_q_goal(model, x_goal) if q_goal is None else np.array(q_goal, dtype=float)
     if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
         raise ParameterError(f"q_goal={q.tolist()} must be {model.nq} finite numbers")
-    if float(np.max(np.abs(model.ee_position(q) - x_goal))) > 1e-6:
+    reached = model.ee_position(q) if task is None else task.point(q)
+    if float(np.max(np.abs(reached - x_goal))) > 1e-6:
         raise ParameterError(f"q_goal={q.tolist()} does not reach x_goal={x_goal.tolist()} "
                              f"(|f(q_goal) - x_goal| must be <= 1e-6 m)")
     if x_start is None:
-        branch = np.ones(3)
-        overshoot_bounds = np.full(3, config.overshoot_bound)
+        branch = np.ones(dim)
+        overshoot_bounds = np.full(dim, config.overshoot_bound)
     else:
         e0 = np.array(x_start, dtype=float) - x_goal
         branch = np.where(e0 >= 0.0, 1.0, -1.0)
-        overshoot_bounds = np.full(3, config.overshoot_bound)
+        overshoot_bounds = np.full(dim, config.overshoot_bound)
         if config.overshoot_bound == 0.0:
-            overshoot_bounds[np.abs(e0) < config.zero_error_fraction * config.rho_0] = 1.0
+            funnels = config.component_funnels
+            rho_0_axes = config.rho_0 if funnels is None else np.array(funnels.rho_0)
+            overshoot_bounds[np.abs(e0) < config.zero_error_fraction * rho_0_axes] = 1.0
     problem = _Problem(config=config, model=model, x_goal=x_goal, q_goal=q, branch=branch,
-                       overshoot_bounds=overshoot_bounds, delay=float(delay_samples))
+                       overshoot_bounds=overshoot_bounds, delay=float(delay_samples),
+                       task=task, null_space=null_space)
     k_eps, rho_inf, rho_0 = config.k_eps, config.rho_inf, config.rho_0
+    if task is not None and config.component_funnels is not None:
+        # Scanned on component 0's funnel; the others follow at the same point of theirs.
+        rho_inf, rho_0 = config.rho_inf_per_axis[0], config.rho_0_per_axis[0]
     rho_min = _scan(problem, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf, rho_0=rho_0)
     feasible = rho_min <= rho_inf
     onset = math.inf if feasible else config.funnel.time_to_reach(rho_min)
@@ -556,6 +654,8 @@ def _fixes(problem: _Problem, *, rate_hz: float, rho_min: float) -> Fixes:
     """
     cfg = problem.config
     rho_0, rho_inf, k_eps = cfg.rho_0, cfg.rho_inf, cfg.k_eps
+    if problem.task is not None and cfg.component_funnels is not None:
+        rho_0, rho_inf = cfg.rho_0_per_axis[0], cfg.rho_inf_per_axis[0]
 
     def rho_ok(r: float) -> bool:
         return problem.holds(r, rate_hz=rate_hz, k_eps=k_eps, rho_inf=r)

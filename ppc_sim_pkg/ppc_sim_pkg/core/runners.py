@@ -16,6 +16,11 @@ Two modes, one closed loop (the arm of Section IV under the law of eq. 11-14):
 
 Both return a :class:`RunResult`; writing it as a bag and the command line are in
 :mod:`ppc_sim_pkg.simulate`.
+
+The robot, the task space (position or pose) and the goal come from the scenario
+(:meth:`Scenario.make_model`, :meth:`Scenario.make_task`); a redundant arm (n > m) with
+null-space gains gets the homogeneous torque of :mod:`ppc_controller_pkg.core.redundancy`
+added to the law's, with q_rest = q(0).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from numpy.typing import NDArray
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw, ViolationEvent
 from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import MAX_DELAY_SAMPLES, assess
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
@@ -59,7 +65,8 @@ class RunResult:
         tau_applied: the torque the actuators delivered over the period that starts at t[k]
             (saturated, no disturbance; its time-weighted mean when the torque changes inside
             the period) [N m], (N, n). Without a delay: tau_cmd[k] saturated.
-        x: end-effector position in base_link [m], (N, 3).
+        x: the task coordinates X: position in base_link [m], (N, 3), and with a pose
+            task the rotation vector to the goal orientation [rad], (N, 6).
         funnel: the ``/ppc/funnel`` diagnostics row of each sample, (N, size), decodable
             with :func:`diagnostics_layout.decode`.
         violation_events: every entry of an axis into violation (bound policy of the law).
@@ -168,8 +175,17 @@ def sample_count(scenario: Scenario, rate_hz: float | None = None) -> int:
     return int(n)
 
 
-def _goal_array(scenario: Scenario) -> FloatArray:
-    return np.array(scenario.goal_position, dtype=float)
+def _verdict(scenario: Scenario, model: RobotModel, task: PositionTask | PoseTask,
+             goal: FloatArray, x0: FloatArray, delay: float) -> bool:
+    """The sampled-data verdict of :func:`assess` for this run (what the node publishes)."""
+    if isinstance(task, PositionTask) and model.is_paper_arm:
+        # The paper's arm: q_goal by its closed-form IK (elbow up), as it always was.
+        return assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
+                      x_start=x0, delay_samples=delay, with_fixes=False).feasible
+    q_goal = scenario.goal_configuration(model, task, goal)
+    return assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
+                  q_goal=q_goal, x_start=x0, delay_samples=delay, with_fixes=False, task=task,
+                  null_space=scenario.null_space(model)).feasible
 
 
 def _empty(n: int, width: int) -> FloatArray:
@@ -228,13 +244,16 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     Raises:
         ParameterError: for a delay out of range.
     """
-    model = model if model is not None else RobotModel()
+    model = model if model is not None else scenario.make_model()
     n = sample_count(scenario)
     plant = scenario.make_plant(model)
     d, offset_ns = delay_segments(delay, plant.period_ns)
     delayed = d > 0 or offset_ns > 0
     law = PrescribedPerformanceLaw(scenario.controller)
-    goal = _goal_array(scenario)
+    task, goal = scenario.make_task(model)
+    kinematics = task.kinematics
+    null_space = scenario.null_space(model)
+    q_rest = plant.q.copy()
     nj, task_dim = model.nv, goal.size
     t = np.empty(n)
     t_ns = np.empty(n, dtype=np.int64)
@@ -243,11 +262,9 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     funnel = _empty(n, diagnostics_layout.size(task_dim))
     zero = np.zeros(nj)
 
-    x0 = model.kinematics(plant.q, plant.v).x
+    x0 = kinematics(plant.q, plant.v).x
     # The verdict the controller node publishes: can this set hold its funnel at this rate?
-    feasible = assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
-                      x_start=x0, delay_samples=float(delay) if delayed else 0,
-                      with_fixes=False).feasible
+    feasible = _verdict(scenario, model, task, goal, x0, float(delay) if delayed else 0)
     wall0 = time.perf_counter()
     t0 = ns_to_seconds(plant.t_ns)
     law.set_goal(t0, goal, x0)
@@ -256,8 +273,12 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     for k in range(n):
         tk = ns_to_seconds(plant.t_ns)
         dt = 0.0 if k == 0 else tk - t_prev
-        kin = model.kinematics(plant.q, plant.v)
-        out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian)
+        kin = kinematics(plant.q, plant.v)
+        if null_space is None:
+            out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian)
+        else:
+            out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=null_space.torque(
+                model, plant.q, plant.v, kin.jacobian, q_rest))
         t[k], t_ns[k] = tk, plant.t_ns
         q[k], v[k], x[k] = plant.q, plant.v, kin.x
         tau_cmd[k] = out.tau
@@ -337,17 +358,25 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     if scenario.controller.torque_rate_limit > 0.0:
         raise ParameterError(f"torque_rate_limit={scenario.controller.torque_rate_limit} must be "
                              "0 in a continuous run (it is a per-sample limit)")
-    model = model if model is not None else RobotModel()
+    model = model if model is not None else scenario.make_model()
     n = sample_count(scenario, sample_rate_hz)
     period_ns = round(1e9 / sample_rate_hz)
     sampled = scenario.make_plant(model)
     plant = sampled.plant
     law = PrescribedPerformanceLaw(scenario.controller)
-    goal = _goal_array(scenario)
+    task, goal = scenario.make_task(model)
+    kinematics = task.kinematics
+    null_space = scenario.null_space(model)
+    q_rest = sampled.q.copy()
     nj, task_dim = model.nv, goal.size
 
+    def homogeneous(qy: FloatArray, vy: FloatArray, jac: FloatArray) -> FloatArray | None:
+        if null_space is None:
+            return None
+        return null_space.torque(model, qy, vy, jac, q_rest)
+
     wall0 = time.perf_counter()
-    kin0 = model.kinematics(sampled.q, sampled.v)
+    kin0 = kinematics(sampled.q, sampled.v)
     law.set_goal(0.0, goal, kin0.x)
     t_goal = 0.0
     y0 = np.concatenate([sampled.q, sampled.v, law.w])
@@ -356,8 +385,9 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     def rhs(t: float, y: FloatArray) -> FloatArray:
         counter["rhs"] += 1
         qy, vy, wy = y[:nj], y[nj:2 * nj], y[2 * nj:]
-        kin = model.kinematics(qy, vy)
-        out = law.limit_torque(law.evaluate(t, kin.x, kin.xdot, kin.jacobian, wy))
+        kin = kinematics(qy, vy)
+        out = law.limit_torque(law.evaluate(t, kin.x, kin.xdot, kin.jacobian, wy,
+                                            homogeneous=homogeneous(qy, vy, kin.jacobian)))
         acc = plant.acceleration(qy, vy, plant.applied_torque(out.tau), t)
         return np.concatenate([vy, acc, law.integral_rate(t, kin.x)])
 
@@ -374,9 +404,10 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     x = _empty(n, task_dim)
     funnel = _empty(n, diagnostics_layout.size(task_dim))
     for k in range(n):
-        kin = model.kinematics(q[k], v[k])
+        kin = kinematics(q[k], v[k])
         out = law.limit_torque(law.evaluate(float(t[k]), kin.x, kin.xdot, kin.jacobian,
-                                            ys[k, 2 * nj:]))
+                                            ys[k, 2 * nj:],
+                                            homogeneous=homogeneous(q[k], v[k], kin.jacobian)))
         law.record(out)
         out = replace(out, violation_count=len(law.violation_events))
         x[k], tau_cmd[k] = kin.x, out.tau

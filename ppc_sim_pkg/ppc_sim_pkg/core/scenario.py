@@ -4,6 +4,12 @@ The same file is given to both nodes with ``--params-file``; ``ppc-simulate``, t
 the tests read it with :func:`load_scenario`, which parses it with
 :func:`ppc_controller_pkg.core.preset.load_preset`, the parser the nodes and ``ppc-check``
 use too, so that all of them run (or refuse) exactly what the nodes run (or refuse).
+
+The robot and the task space come from the file too: the ``ppc_controller`` section's
+``robot_description_file`` (a path or ``package://`` URI; empty = the paper's arm),
+``ee_frame``, ``base_frame`` and ``joint_names`` (:meth:`Scenario.make_model`; the sim and
+the controller use the same model), and its ``task_space`` (:meth:`Scenario.make_task`);
+a pose goal is ``ppc_scenario.goal_position`` with ``goal_orientation``.
 """
 
 from __future__ import annotations
@@ -14,7 +20,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
+from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.orientation import rotation_from_quaternion
+from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask, make_task, solve_task_ik
 from ppc_controller_pkg.core.preset import Preset, ScenarioConfig, load_preset
+from ppc_controller_pkg.core.redundancy import NullSpaceDamping
 from ppc_controller_pkg.core.robot_model import RobotModel
 
 from .disturbance import Disturbance
@@ -38,6 +48,7 @@ class Scenario:
     goal_position: tuple[float, ...] = ScenarioConfig.goal_position
     duration: float = ScenarioConfig.duration
     source: str = "built-in defaults"
+    goal_orientation: tuple[float, ...] = ScenarioConfig.goal_orientation
 
     def __post_init__(self) -> None:
         """Check the goal and the duration with the ``ppc_scenario`` specs.
@@ -45,9 +56,17 @@ class Scenario:
         Raises:
             ParameterError: naming the value and the rule.
         """
-        checked = ScenarioConfig(goal_position=self.goal_position, duration=self.duration)
+        checked = ScenarioConfig(goal_position=self.goal_position, duration=self.duration,
+                                 goal_orientation=self.goal_orientation)
         object.__setattr__(self, "goal_position", checked.goal_position)
         object.__setattr__(self, "duration", checked.duration)
+        object.__setattr__(self, "goal_orientation", checked.goal_orientation)
+        pose = self.controller.task_space == "pose"
+        if pose != bool(self.goal_orientation):
+            raise ParameterError(
+                f"ppc_scenario: goal_orientation has {len(self.goal_orientation)} entries with "
+                f"task_space={self.controller.task_space!r}: a pose goal needs a quaternion "
+                "(x, y, z, w), a position goal none")
 
     @classmethod
     def from_preset(cls, preset: Preset) -> Scenario:
@@ -55,7 +74,8 @@ class Scenario:
         return cls(sim=preset.sim, controller=preset.controller,
                    controller_node=preset.controller_node,
                    goal_position=preset.scenario.goal_position,
-                   duration=preset.scenario.duration, source=preset.source)
+                   duration=preset.scenario.duration, source=preset.source,
+                   goal_orientation=preset.scenario.goal_orientation)
 
     def with_overrides(self, *, rate_hz: float | None = None, duration: float | None = None,
                        disturbance: str | None = None) -> Scenario:
@@ -70,7 +90,50 @@ class Scenario:
                         controller=self.controller, controller_node=self.controller_node,
                         goal_position=self.goal_position,
                         duration=self.duration if duration is None else duration,
-                        source=self.source)
+                        source=self.source, goal_orientation=self.goal_orientation)
+
+    def make_model(self) -> RobotModel:
+        """The robot of the preset (the controller's URDF, frames and joints).
+
+        Raises:
+            ModelError: a URDF that is not found, an unknown frame or joint name.
+        """
+        node = self.controller_node
+        return RobotModel(node.robot_description_file or None, ee_frame=node.ee_frame,
+                          joint_names=node.joint_names, base_frame=node.base_frame)
+
+    def make_task(self, model: RobotModel) -> tuple[PositionTask | PoseTask, FloatArray]:
+        """(the task space, the law's goal X_d) of this scenario on ``model``.
+
+        A pose task's chart is centred on the goal orientation (X_d = (p_d, 0, 0, 0)).
+
+        Raises:
+            GoalRejected: a start about 180 deg from the goal orientation.
+        """
+        task = make_task(self.controller.task_space, model)
+        position = np.array(self.goal_position, dtype=float)
+        if isinstance(task, PoseTask):
+            rotation = rotation_from_quaternion(self.goal_orientation)
+            goal = task.set_goal(position, rotation, self.initial_joint_positions(model))
+            return task, goal
+        return task, position
+
+    def goal_configuration(self, model: RobotModel, task: PositionTask | PoseTask,
+                           goal: FloatArray) -> FloatArray:
+        """Joint angles at the goal: IK of the paper's arm, else Newton from q(0).
+
+        Raises:
+            ModelError: the goal is not reachable from q(0).
+        """
+        if isinstance(task, PositionTask) and model.nv == 3 and not self.sim.initial_joint_positions:
+            return model.inverse_kinematics(goal, elbow=self.sim.elbow)
+        return solve_task_ik(task, goal, self.initial_joint_positions(model))
+
+    def null_space(self, model: RobotModel) -> NullSpaceDamping | None:
+        """The homogeneous term of a redundant arm (n > m) when its gains are set, else None."""
+        cfg = self.controller
+        term = NullSpaceDamping(cfg.null_space_damping, cfg.null_space_stiffness)
+        return term if term.active and model.nv > cfg.task_dim else None
 
     def initial_joint_positions(self, model: RobotModel) -> FloatArray:
         """q(0) [rad]: ``initial_joint_positions`` if given, else IK of ``initial_position``.
