@@ -13,6 +13,12 @@ section (``initial_position`` or ``initial_joint_positions``, ``elbow``, ``rate_
 2. the sampled-data verdict at the rate and command delay (in periods, fractions
    allowed; :mod:`ppc_controller_pkg.core.sampled_feasibility`), with the fixes.
 
+The robot and the task space come from the preset too (``robot_description_file``,
+``ee_frame``, ``base_frame``, ``joint_names``, ``task_space``; a pose goal adds
+``ppc_scenario.goal_orientation``). The gain conditions of report 1 are evaluated on the
+paper's 3-D position task only (their N_X grid is 3-D); with another arm or a pose the
+report says so and the verdict is the sampled-data one.
+
 Exit status: 0 when the set is feasible at the rate, 1 when it is not, 2 for a bad file
 (one line on stderr naming the problem). The default rate is the preset's
 ``ppc_sim.rate_hz``.
@@ -33,7 +39,10 @@ import numpy as np
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.gain_conditions import GainConditionsReport, check_gain_conditions
-from ppc_controller_pkg.core.preset import load_preset
+from ppc_controller_pkg.core.orientation import rotation_from_quaternion
+from ppc_controller_pkg.core.pose_task import PoseTask, make_task, solve_task_ik
+from ppc_controller_pkg.core.preset import Preset, load_preset
+from ppc_controller_pkg.core.redundancy import NullSpaceDamping
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport, assess
 
@@ -59,6 +68,54 @@ def load_check_inputs(path: str, model: RobotModel | None = None
     else:
         x_start = np.array(sim.initial_position, dtype=float)
     return preset.controller, x_goal, x_start, sim.elbow, sim.rate_hz
+
+
+def preset_model(preset: Preset) -> RobotModel:
+    """The robot of a preset (its ``ppc_controller`` URDF, frames and joints)."""
+    node = preset.controller_node
+    return RobotModel(node.robot_description_file or None, ee_frame=node.ee_frame,
+                      joint_names=node.joint_names, base_frame=node.base_frame)
+
+
+def assess_task_preset(preset: Preset, *, rate: float, delay: float) -> FeasibilityReport:
+    """The sampled-data verdict of a preset on another arm or a pose task.
+
+    q_goal is found by Newton steps from the start configuration (its branch).
+    """
+    model = preset_model(preset)
+    config = preset.controller
+    task = make_task(config.task_space, model)
+    q0 = preset.sim.start_configuration(model)
+    goal = np.array(preset.scenario.goal_position, dtype=float)
+    if isinstance(task, PoseTask):
+        goal = task.set_goal(goal, rotation_from_quaternion(preset.scenario.goal_orientation), q0)
+    q_goal = solve_task_ik(task, goal, q0)
+    term = NullSpaceDamping(config.null_space_damping, config.null_space_stiffness)
+    null_space = term if term.active and model.nv > config.task_dim else None
+    return assess(config, model, rate_hz=rate, x_goal=goal, q_goal=q_goal,
+                  delay_samples=delay, x_start=task.point(q0), task=task, null_space=null_space)
+
+
+def format_task_table(path: str, preset: Preset, feas: FeasibilityReport) -> str:
+    """The report of a preset on another arm or a pose task (the sampled-data verdict)."""
+    node, law = preset.controller_node, preset.controller
+    lines = [f"ppc-check {path}", "",
+             f"Robot {node.robot_description_file or 'ppc_arm.urdf'} ({len(node.joint_names)} "
+             f"joints), task_space={law.task_space} ({law.task_dim} components)",
+             "Gain conditions of Theorem 1: not evaluated (their N_X grid is the paper's 3-D "
+             "position task)", "",
+             f"Sampled-data feasibility at {feas.rate_hz:g} Hz, delay {feas.delay_samples:g} "
+             "period(s) (ZOH, frozen-rho linearisation; rho of component x, the others at "
+             "the same point of their funnels)",
+             f"  verdict              {'FEASIBLE' if feas.feasible else 'INFEASIBLE'}",
+             f"  rho_inf (x)          {feas.rho_inf:.4g} m",
+             f"  rho_min_holdable (x) {feas.rho_min_holdable:.4g} m  (margin x{feas.margin:.3g})",
+             f"  radius at rho_inf    {feas.spectral_radius_at_rho_inf:.6g}  (growth "
+             f"{feas.growth_rate_at_rho_inf:.3g} 1/s)",
+             f"  fix: k_eps <=        {_fmt(feas.fixes.k_eps_max)}",
+             f"  fix: rate >=         {_fmt(feas.fixes.rate_hz_min, ' Hz')}",
+             f"  {feas.message(safety=SAFETY)}"]
+    return "\n".join(lines)
 
 
 def _fmt(v: float | None, unit: str = "") -> str:
@@ -138,6 +195,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ppc-check``; returns the exit status (0, 1 or 2)."""
     args = _parser().parse_args(argv)
     try:
+        preset = load_preset(args.params)
+        node = preset.controller_node
+        if node.robot_description_file or preset.controller.task_space != "position":
+            rate = preset.sim.rate_hz if args.rate is None else args.rate
+            task_feas = assess_task_preset(preset, rate=rate, delay=args.delay)
+            if args.json:
+                out = _jsonable({"params": args.params, "gain_conditions": None,
+                                 "sampled": {**asdict(task_feas), "margin": task_feas.margin,
+                                             "message": task_feas.message(safety=SAFETY)}})
+                print(json.dumps(out, indent=2))
+            else:
+                print(format_task_table(args.params, preset, task_feas))
+            return 0 if task_feas.feasible else 1
         model = RobotModel()
         config, x_goal, x_start, elbow, rate = load_check_inputs(args.params, model)
         if args.rate is not None:

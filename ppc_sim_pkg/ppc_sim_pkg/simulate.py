@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.component_funnels import component_labels
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 
 from ppc_sim_pkg.bag_writer import (
@@ -98,7 +99,7 @@ def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
     with BagWriter(path, overwrite=overwrite) as bag:
         bag.add_ppc_topics()
         t_goal_ns = int(round(result.t_goal * 1e9))
-        bag.write("/goal_pose", t_goal_ns, pose_stamped_msg(t_goal_ns, result.goal))
+        bag.write("/goal_pose", t_goal_ns, pose_stamped_msg(t_goal_ns, result.goal[:3]))
         write = bag.write_raw
         for k in range(result.t.size):
             tk = int(result.t_ns[k])
@@ -134,6 +135,11 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _labels(result: RunResult) -> tuple[str, ...]:
+    """x, y, z (and rx, ry, rz with a pose task)."""
+    return component_labels("pose", result.x.shape[1])
+
+
 def summary(result: RunResult, bag: Path | None) -> str:
     """The printed summary of a run (mode, verdict, errors, torque, speed, bag)."""
     duration = result.duration
@@ -152,13 +158,14 @@ def summary(result: RunResult, bag: Path | None) -> str:
     if first is None and result.funnel_held():
         lines.append("funnel: held at every sample")
     elif first is not None:
-        lines.append(f"funnel: LOST at t={first.t:.4f} s on axis {AXES[first.axis]} "
+        lines.append(f"funnel: LOST at t={first.t:.4f} s on axis {_labels(result)[first.axis]} "
                      f"(e={first.error:.4g} m, bound {first.bound:.4g} m); "
                      f"{len(result.violation_events)} violation(s)")
     else:
         lines.append("funnel: LOST (a sample on a bound)")
     err = np.abs(result.final_error())
-    lines.append("final |e| [m]: " + ", ".join(f"{a}={e:.3e}" for a, e in zip(AXES, err, strict=True)))
+    lines.append("final |e| [m; rad]: " + ", ".join(
+        f"{a}={e:.3e}" for a, e in zip(_labels(result), err, strict=True)))
     applied = float(np.max(np.abs(result.tau_applied)))
     lines.append(f"peak |tau_cmd|: {result.peak_torque():.4g} N m, "
                  f"peak |tau_applied|: {applied:.4g} N m (actuator saturation)")
