@@ -88,6 +88,7 @@ class PoseTask:
         """
         self.model = model
         self.center: FloatArray = np.eye(3)
+        self._center_t: FloatArray = np.eye(3)
         if center is not None:
             self._set_center(center)
 
