@@ -13,6 +13,12 @@ the paper's T1 case, and the milliseconds of one sampled-data feasibility check
 once the state rate is known). Then the functions that dominate the sampled run (cProfile,
 tottime).
 
+Then the per-step costs on the 3-, 6- and 7-DOF models side by side (``--models``: the
+paper's arm with its position task, the UR5 and the Panda with the pose task of their
+presets): the law, the task kinematics, the null-space term (7-DOF), one RK4 plant period,
+and the real-time factor of each preset's 10 s sampled run at one period of delay. Issue 11's
+targets on the 7-DOF arm: law <= 40 us median, one RK4 period <= 60 us.
+
 Targets (from the brief): law <= 20 us median, RK4 step <= 25 us, sampled >= 20x real time
 without the bag and >= 10x with it, one check with its fixes <= 1 s (it delays the first
 verdict, not a command). Numbers depend on the machine and on its load.
@@ -174,6 +180,60 @@ def profile_sampled(scenario: Scenario, model: RobotModel, top: int) -> str:
     return stream.getvalue()
 
 
+MODEL_PRESETS = (("3-DOF paper arm, position", "paper_t1_1khz.yaml"),
+                 ("6-DOF UR5, pose", "ur5_pose_1khz.yaml"),
+                 ("7-DOF Panda, pose", "panda_pose_1khz.yaml"))
+
+
+def bench_models(calls: int, *, runs: bool) -> list[tuple[str, dict[str, tuple[float, float]], str]]:
+    """Per-step costs of each preset's model and task (see the module docstring)."""
+    rows = []
+    for label, name in MODEL_PRESETS:
+        scenario = load_scenario(ROOT / "config" / name)
+        model = scenario.make_model()
+        task, goal = scenario.make_task(model)
+        ref = run_sampled(scenario.with_overrides(duration=max(calls, 2) / scenario.sim.rate_hz),
+                          model=model)
+        n = ref.t.size
+        kins = [task.kinematics(ref.q[k], ref.v[k]) for k in range(n)]
+        law = PrescribedPerformanceLaw(scenario.controller)
+        law.set_goal(0.0, goal, kins[0].x)
+        dt = float(ref.t[1] - ref.t[0])
+        null_space = scenario.null_space(model)
+        q_rest = ref.q[0].copy()
+
+        def step_only(i: int) -> object:
+            k = i % n
+            kin = kins[k]
+            return law.step(float(ref.t[k]), dt if k else 0.0, kin.x, kin.xdot, kin.jacobian)
+
+        def kinematics_only(i: int) -> object:
+            k = i % n
+            return task.kinematics(ref.q[k], ref.v[k])
+
+        def null_only(i: int) -> object:
+            k = i % n
+            assert null_space is not None
+            return null_space.torque(model, ref.q[k], ref.v[k], kins[k].jacobian, q_rest)
+
+        sampled = scenario.make_plant(model)
+        plant, period = sampled.plant, sampled.period_ns * 1e-9
+        state = PlantState(sampled.q.copy(), sampled.v.copy(), 0.0)
+        tau = np.linspace(-1.0, 1.0, model.nv)
+        out = {"law.step (kinematics given)": _time_calls(step_only, calls),
+               "task kinematics": _time_calls(kinematics_only, calls)}
+        if null_space is not None:
+            out["null-space term"] = _time_calls(null_only, calls)
+        out["plant RK4 period"] = _time_calls(lambda i: plant.advance(state, tau, period), calls)
+        note = ""
+        if runs:
+            result = run_sampled(scenario, model=model, delay=1.0)
+            note = (f"10 s at delay 1: {result.duration / result.wall_time:.1f}x real time, "
+                    f"funnel {'held' if result.funnel_held() else 'LOST'}")
+        rows.append((label, out, note))
+    return rows
+
+
 def main() -> None:
     """Print the per-call table, the feasibility check, the runs and the profile."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -182,7 +242,20 @@ def main() -> None:
     p.add_argument("--checks", type=int, default=20, help="timed feasibility checks per row")
     p.add_argument("--no-continuous", action="store_true", help="skip the continuous run")
     p.add_argument("--profile", type=int, default=15, help="cProfile rows (0: none)")
+    p.add_argument("--models", action="store_true",
+                   help="only the per-step costs on the 3-, 6- and 7-DOF models")
+    p.add_argument("--no-runs", action="store_true", help="--models without the 10 s runs")
     args = p.parse_args()
+    if args.models:
+        print(f"{'per call, by model':44s} {'median us':>10s} {'p99 us':>10s}")
+        for label, out, note in bench_models(args.calls, runs=not args.no_runs):
+            print(label)
+            for name, (med, p99) in out.items():
+                print(f"  {name:42s} {med:10.1f} {p99:10.1f}")
+            if note:
+                print(f"  {note}")
+        print("issue 11 targets, 7-DOF: law <= 40 us median, RK4 period <= 60 us")
+        return
     model = RobotModel()
     scenario = load_scenario(args.params)
 
