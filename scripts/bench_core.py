@@ -185,53 +185,55 @@ MODEL_PRESETS = (("3-DOF paper arm, position", "paper_t1_1khz.yaml"),
                  ("7-DOF Panda, pose", "panda_pose_1khz.yaml"))
 
 
+def _bench_model(name: str, calls: int, *, runs: bool) -> tuple[dict[str, tuple[float, float]], str]:
+    """The per-step costs of one preset's model and task, and its run's real-time factor."""
+    scenario = load_scenario(ROOT / "config" / name)
+    model = scenario.make_model()
+    task, goal = scenario.make_task(model)
+    ref = run_sampled(scenario.with_overrides(duration=max(calls, 2) / scenario.sim.rate_hz),
+                      model=model)
+    n = ref.t.size
+    kins = [task.kinematics(ref.q[k], ref.v[k]) for k in range(n)]
+    law = PrescribedPerformanceLaw(scenario.controller)
+    law.set_goal(0.0, goal, kins[0].x)
+    dt = float(ref.t[1] - ref.t[0])
+    null_space = scenario.null_space(model)
+    q_rest = ref.q[0].copy()
+
+    def step_only(i: int) -> object:
+        k = i % n
+        kin = kins[k]
+        return law.step(float(ref.t[k]), dt if k else 0.0, kin.x, kin.xdot, kin.jacobian)
+
+    def kinematics_only(i: int) -> object:
+        k = i % n
+        return task.kinematics(ref.q[k], ref.v[k])
+
+    def null_only(i: int) -> object:
+        k = i % n
+        assert null_space is not None
+        return null_space.torque(model, ref.q[k], ref.v[k], kins[k].jacobian, q_rest)
+
+    sampled = scenario.make_plant(model)
+    plant, period = sampled.plant, sampled.period_ns * 1e-9
+    state = PlantState(sampled.q.copy(), sampled.v.copy(), 0.0)
+    tau = np.linspace(-1.0, 1.0, model.nv)
+    out = {"law.step (kinematics given)": _time_calls(step_only, calls),
+           "task kinematics": _time_calls(kinematics_only, calls)}
+    if null_space is not None:
+        out["null-space term"] = _time_calls(null_only, calls)
+    out["plant RK4 period"] = _time_calls(lambda i: plant.advance(state, tau, period), calls)
+    note = ""
+    if runs:
+        result = run_sampled(scenario, model=model, delay=1.0)
+        note = (f"10 s at delay 1: {result.duration / result.wall_time:.1f}x real time, "
+                f"funnel {'held' if result.funnel_held() else 'LOST'}")
+    return out, note
+
+
 def bench_models(calls: int, *, runs: bool) -> list[tuple[str, dict[str, tuple[float, float]], str]]:
     """Per-step costs of each preset's model and task (see the module docstring)."""
-    rows = []
-    for label, name in MODEL_PRESETS:
-        scenario = load_scenario(ROOT / "config" / name)
-        model = scenario.make_model()
-        task, goal = scenario.make_task(model)
-        ref = run_sampled(scenario.with_overrides(duration=max(calls, 2) / scenario.sim.rate_hz),
-                          model=model)
-        n = ref.t.size
-        kins = [task.kinematics(ref.q[k], ref.v[k]) for k in range(n)]
-        law = PrescribedPerformanceLaw(scenario.controller)
-        law.set_goal(0.0, goal, kins[0].x)
-        dt = float(ref.t[1] - ref.t[0])
-        null_space = scenario.null_space(model)
-        q_rest = ref.q[0].copy()
-
-        def step_only(i: int) -> object:
-            k = i % n
-            kin = kins[k]
-            return law.step(float(ref.t[k]), dt if k else 0.0, kin.x, kin.xdot, kin.jacobian)
-
-        def kinematics_only(i: int) -> object:
-            k = i % n
-            return task.kinematics(ref.q[k], ref.v[k])
-
-        def null_only(i: int) -> object:
-            k = i % n
-            assert null_space is not None
-            return null_space.torque(model, ref.q[k], ref.v[k], kins[k].jacobian, q_rest)
-
-        sampled = scenario.make_plant(model)
-        plant, period = sampled.plant, sampled.period_ns * 1e-9
-        state = PlantState(sampled.q.copy(), sampled.v.copy(), 0.0)
-        tau = np.linspace(-1.0, 1.0, model.nv)
-        out = {"law.step (kinematics given)": _time_calls(step_only, calls),
-               "task kinematics": _time_calls(kinematics_only, calls)}
-        if null_space is not None:
-            out["null-space term"] = _time_calls(null_only, calls)
-        out["plant RK4 period"] = _time_calls(lambda i: plant.advance(state, tau, period), calls)
-        note = ""
-        if runs:
-            result = run_sampled(scenario, model=model, delay=1.0)
-            note = (f"10 s at delay 1: {result.duration / result.wall_time:.1f}x real time, "
-                    f"funnel {'held' if result.funnel_held() else 'LOST'}")
-        rows.append((label, out, note))
-    return rows
+    return [(label, *_bench_model(name, calls, runs=runs)) for label, name in MODEL_PRESETS]
 
 
 def main() -> None:

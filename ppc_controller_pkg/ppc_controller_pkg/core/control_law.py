@@ -45,9 +45,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .component_funnels import ComponentFunnels, component_labels
 from .controller_config import ControllerConfig
 from .errors import GoalRejected, ParameterError, StateRejected
-from .component_funnels import ComponentFunnels, component_labels
 from .funnel import PerformanceFunnel
 from .transformation import ErrorTransformation, branch_from_initial_error, interval, make_transformation
 
@@ -128,7 +128,7 @@ class _Terms(NamedTuple):
 
 
 def _at(rho: float | FloatArray, axis: int) -> float:
-    """rho of ``axis``: the one value, or that component's."""
+    """Rho of ``axis``: the one value, or that component's."""
     return rho if isinstance(rho, float) else float(rho[axis])
 
 
@@ -230,7 +230,7 @@ class PrescribedPerformanceLaw:
         return bounds
 
     def _rho_now(self, tf: float, config: ControllerConfig | None = None) -> float | FloatArray:
-        """rho at ``tf`` since the funnel's start: one float, or one per component."""
+        """Rho at ``tf`` since the funnel's start: one float, or one per component."""
         config = self.config if config is None else config
         components = config.component_funnels
         if components is None:

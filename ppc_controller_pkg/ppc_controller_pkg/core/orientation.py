@@ -48,7 +48,7 @@ CHART_MARGIN = 0.05
 
 
 def rotation_vector(rotation: ArrayLike) -> FloatArray:
-    """phi = log(R) [rad], |phi| in [0, pi] (Pinocchio's ``log3``)."""
+    """Phi = log(R) [rad], |phi| in [0, pi] (Pinocchio's ``log3``)."""
     out: FloatArray = np.array(pin.log3(np.asarray(rotation, dtype=float)))
     return out
 

@@ -277,7 +277,7 @@ class _Problem:
                              else self.config.rho_inf_per_axis[0])
 
     def rhos(self, rho: float, rho_inf: float) -> FloatArray:
-        """rho per component when the first component's funnel is at ``rho``.
+        """Rho per component when the first component's funnel is at ``rho``.
 
         With one funnel: ``rho`` everywhere. Per component: the same point of each funnel,
         s = (rho - rho_inf) / (rho_0 - rho_inf), rho_i = rho_inf,i + s (rho_0,i - rho_inf,i),
