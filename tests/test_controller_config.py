@@ -205,9 +205,4 @@ def test_structure_parameters_are_read_only_and_names_are_unique() -> None:
     assert ControllerConfig.field_name("M") == "overshoot_bound"
     assert ControllerConfig.field_name("l") == "decay_rate"
     assert set(NODE_PARAMETER_SPECS) == {s.name for s in NODE_PARAMETERS}
-    # Every array default has one entry per axis of the default task, except the
-    # per-component funnels, whose empty default means "rho_0 and rho_inf on every axis".
-    per_axis = {"rho_0_per_axis", "rho_inf_per_axis"}
-    assert all(len(s.default) == TASK_DIM for s in PARAMETERS
-               if s.kind == "double_array" and s.name not in per_axis)
-    assert all(len(s.default) == 0 for s in PARAMETERS if s.name in per_axis)
+    assert all(len(s.default) == TASK_DIM for s in PARAMETERS if s.kind == "double_array")

@@ -90,8 +90,10 @@ def test_urdf_mismatches_are_refused_with_a_message_naming_them() -> None:
 def test_a_gain_array_of_the_wrong_length_is_refused_naming_it() -> None:
     with pytest.raises(ParameterError, match=r"Kp has 3 entries, must have 6"):
         ControllerConfig.from_parameters({"task_space": "pose"})
-    with pytest.raises(ParameterError, match=r"rho_0_per_axis has 0 entries, must have 6"):
-        _pose_config(rho_0_per_axis=[], rho_inf_per_axis=[])
+    with pytest.raises(ParameterError, match=r"rho_0_per_axis has 6 entries, all 0, must have 6"):
+        _pose_config(rho_0_per_axis=[0.0] * 6, rho_inf_per_axis=[0.0] * 6)
+    with pytest.raises(ParameterError, match=r"rho_0_per_axis has 3 entries, must have 6"):
+        _pose_config(rho_0_per_axis=[0.1] * 3)
     with pytest.raises(ParameterError, match=r"component rx: rho_inf=0.7 must be < rho_0=0.6"):
         _pose_config(rho_inf_per_axis=[0.005] * 3 + [0.7] * 3)
     with pytest.raises(ParameterError, match=r"rx, ry, rz .* must be < 3.092 rad"):

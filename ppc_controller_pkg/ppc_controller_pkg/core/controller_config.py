@@ -101,13 +101,13 @@ class ControllerConfig(ParameterSet):
         "for the sample rate and the loop leaves the funnel (see ppc-check).", minimum=0.0,
         maximum=1e3)
     rho_0_per_axis: tuple[float, ...] = double_array(
-        (), "Per-component funnel start rho_0,i [m for x,y,z; rad for rx,ry,rz]; empty = "
-        "rho_0 on every component (position task only). With a pose the three angles' "
+        (0.0, 0.0, 0.0), "Per-component funnel start rho_0,i [m for x,y,z; rad for rx,ry,rz]; "
+        "all 0 = rho_0 on every component (position task only). With a pose the three angles' "
         "rho_0 must satisfy sqrt(sum rho_0,r^2) < pi (the rotation vector's chart).",
         minimum=0.0, maximum=1e3, entry="axis")
     rho_inf_per_axis: tuple[float, ...] = double_array(
-        (), "Per-component steady-state width rho_inf,i [m; rad], 0 < rho_inf,i < "
-        "rho_0,i; empty = rho_inf on every component (position task only).", minimum=0.0,
+        (0.0, 0.0, 0.0), "Per-component steady-state width rho_inf,i [m; rad], 0 < rho_inf,i "
+        "< rho_0,i; all 0 = rho_inf on every component (position task only).", minimum=0.0,
         maximum=1e3, entry="axis")
     null_space_damping: float = double(
         0.0, "Redundant arms (n > m): damping d [1/s] of the joint motion the task does not "
@@ -186,14 +186,15 @@ class ControllerConfig(ParameterSet):
         per = "axis" if self.task_space == "position" else (
             "component of the pose: x, y, z, rx, ry, rz")
         for name in ("rho_0_per_axis", "rho_inf_per_axis"):
-            count = len(getattr(self, name))
-            if count not in (0, dim) or (count == 0 and self.task_space == "pose"):
-                allowed = f"{dim}" if self.task_space == "pose" else f"0 or {dim}"
+            values = getattr(self, name)
+            off = not any(values)
+            if len(values) != dim or (off and self.task_space == "pose"):
                 raise ParameterError(
-                    f"{name} has {count} entries, must have {allowed} (one per {per}; metres "
-                    f"and radians do not share a funnel width)")
-        if bool(self.rho_0_per_axis) != bool(self.rho_inf_per_axis):
-            raise ParameterError("rho_0_per_axis and rho_inf_per_axis must be given together")
+                    f"{name} has {len(values)} entries{', all 0' if off else ''}, must have "
+                    f"{dim} (one per {per}; metres and radians do not share a funnel width)")
+        if any(self.rho_0_per_axis) != any(self.rho_inf_per_axis):
+            raise ParameterError("rho_0_per_axis and rho_inf_per_axis must be given together "
+                                 "(both all 0: rho_0 and rho_inf on every component)")
         for spec in (self.spec("Kp"), self.spec("Kv"), self.spec("KI")):
             for i, v in enumerate(getattr(self, spec.field)):
                 if not v > 0.0:
@@ -220,7 +221,7 @@ class ControllerConfig(ParameterSet):
     @property
     def component_funnels(self) -> ComponentFunnels | None:
         """The per-component funnels, or None when one rho(t) serves every component."""
-        if not self.rho_0_per_axis:
+        if not any(self.rho_0_per_axis):
             return None
         return ComponentFunnels(self.rho_0_per_axis, self.rho_inf_per_axis, self.decay_rate,
                                 component_labels(self.task_space, len(self.rho_0_per_axis)))
