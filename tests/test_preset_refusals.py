@@ -68,7 +68,12 @@ def test_every_loader_reads_a_shipped_preset_alike(path: Path) -> None:
     assert scenario.controller == preset.controller == config
     assert scenario.sim == preset.sim and scenario.controller_node == preset.controller_node
     np.testing.assert_array_equal(x_goal, scenario.goal_position)
-    np.testing.assert_array_equal(x_start, scenario.sim.initial_position)
+    if scenario.sim.initial_joint_positions:  # X(0) is the position of the joints given
+        model = scenario.make_model()
+        np.testing.assert_array_equal(
+            x_start, model.ee_position(scenario.initial_joint_positions(model)))
+    else:
+        np.testing.assert_array_equal(x_start, scenario.sim.initial_position)
     assert (elbow, rate) == (scenario.sim.elbow, scenario.sim.rate_hz)
 
 

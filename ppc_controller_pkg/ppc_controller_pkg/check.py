@@ -63,7 +63,7 @@ def load_check_inputs(path: str, model: RobotModel | None = None
     sim = preset.sim
     x_goal = np.array(preset.scenario.goal_position, dtype=float)
     if sim.initial_joint_positions:
-        model = model if model is not None else RobotModel()
+        model = model if model is not None else preset_model(preset)
         x_start = model.ee_position(sim.start_configuration(model))
     else:
         x_start = np.array(sim.initial_position, dtype=float)
