@@ -38,6 +38,7 @@ DEPENDENCIES: dict[str, tuple[str, str | None]] = {
     "matplotlib": ("python3-matplotlib", "matplotlib"),
     "mpl_toolkits": ("python3-matplotlib", "matplotlib"),
     "pinocchio": ("pinocchio", "pin"),
+    "ament_index_python": ("ament_index_python", "ros-ament-index-python"),
     "rosbags": ("python3-rosbags-pip", "rosbags"),
     "mcap": ("python3-mcap-pip", "mcap"),
     "rclpy": ("rclpy", "ros-rclpy"),

@@ -94,9 +94,18 @@ class ControllerNode(Node):
         super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         self.log = NodeLog(self)
         law_values, node_values = split_parameters(declare_section(self, CONTROLLER_SECTION))
+        if law_values.get("task_space", "position") != "position":
+            raise ParameterError(
+                f"task_space={law_values['task_space']!r} runs offline only in this version "
+                f"(ppc-simulate, ppc-check); the live nodes run the position task of the "
+                f"paper's 3-DOF arm")
         self.joint_names: list[str] = list(node_values["joint_names"])
         self.model = RobotModel(node_values["robot_description_file"] or None,
                                 ee_frame=node_values["ee_frame"])
+        if not self.model.is_paper_arm:
+            raise ParameterError(
+                f"{self.model.urdf_path.name} runs offline only in this version (ppc-simulate, "
+                f"ppc-check); the live nodes run the paper's 3-DOF arm")
         if sorted(self.joint_names) != sorted(self.model.joint_names):
             raise ParameterError(
                 f"joint_names={self.joint_names} must name the joints of "

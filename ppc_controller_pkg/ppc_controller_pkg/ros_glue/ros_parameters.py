@@ -152,7 +152,8 @@ def _overrides(node: Node, specs: Mapping[str, ParameterSpec]) -> dict[str, Para
     return overrides
 
 
-def declare_from_specs(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, Any]:
+def declare_from_specs(node: Node, specs: Iterable[ParameterSpec], *,
+                       checked: bool = False) -> dict[str, Any]:
     """Declare every spec on ``node`` (overrides from ``--params-file``/``-p`` apply).
 
     Each override is checked with its spec first (``spec.parse``), so a value the core
@@ -160,6 +161,11 @@ def declare_from_specs(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, 
     override for a double parameter is taken as that double; an empty list in a params file
     is taken as an empty array. :func:`declare_section` also refuses unknown names and
     checks the rules that tie parameters together.
+
+    ``checked``: the overrides were parsed as a whole section already (:func:`declare_section`,
+    whose lengths follow the set, e.g. six gains for a pose task), so they are not checked one
+    by one again. An array whose default is empty is declared with its type (rclpy would take
+    an empty list for a byte array) and reads as empty while unset.
 
     Returns:
         The declared values by name, as plain Python values.
@@ -170,14 +176,23 @@ def declare_from_specs(node: Node, specs: Iterable[ParameterSpec]) -> dict[str, 
     by_name = {spec.name: spec for spec in specs}
     overrides = _overrides(node, by_name)
     for name, spec in by_name.items():
-        if name in overrides:
+        if name in overrides and not checked:
             try:
                 spec.parse(plain_value(overrides[name]))
             except ParameterError as exc:
                 raise ParameterError(f"{node.get_name()}: {exc}") from None
     values: dict[str, Any] = {}
     for spec in by_name.values():
-        param = node.declare_parameter(spec.name, _default_value(spec), descriptor_for(spec))
+        default = _default_value(spec)
+        if spec.kind in ("double_array", "string_array") and len(default) == 0:
+            # rclpy types an empty list as a byte array, an override's and a default's alike:
+            # declare with the override's entries, or typed and unset when there are none.
+            given = plain_value(overrides[spec.name]) if spec.name in overrides else None
+            param = node.declare_parameter(spec.name, given or _TYPES[spec.kind],
+                                           descriptor_for(spec), ignore_override=True)
+            values[spec.name] = plain_value(param) if given else []
+            continue
+        param = node.declare_parameter(spec.name, default, descriptor_for(spec))
         values[spec.name] = plain_value(param)
     return values
 
@@ -198,7 +213,7 @@ def declare_section(node: Node, section: ParameterSection[Any]) -> dict[str, Any
     specs = {spec.name: spec for spec in section.specs}
     overrides = _overrides(node, specs)
     section.parse({name: plain_value(p) for name, p in overrides.items()}, name=node.get_name())
-    return declare_from_specs(node, section.specs)
+    return declare_from_specs(node, section.specs, checked=True)
 
 
 def plain_value(param: Parameter) -> Any:
