@@ -170,15 +170,14 @@ class RecorderNode(Node):
         self.discover()
         self.create_timer(DISCOVERY_PERIOD_S, self.discover)
         self.create_timer(FLUSH_PERIOD_S, self.bag.flush)
-        self._gate_timer = None
-        if self.held_back is not None:
-            self._gate_timer = self.create_timer(GATE_PERIOD_S, self._open_gate)
-            self._open_gate()
         what = "all topics" if topics is None else " ".join(self.wanted)
         print(f"ppc-record: recording {what} to {output}", flush=True)
-        if self.held_back is not None and self.held_back in self.wanted:
+        self._gate_timer = None
+        if self.held_back is not None:
             print(f"ppc-record: subscribing to {self.held_back} once "
                   f"{', '.join(self.awaited) or 'nothing else'} matched", flush=True)
+            self._gate_timer = self.create_timer(GATE_PERIOD_S, self._open_gate)
+            self._open_gate()
 
     # -- graph ---------------------------------------------------------------------------
     def _subscribe(self, topic: str, msgtype: str, *, best_effort: bool = False,
