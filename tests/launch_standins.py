@@ -8,6 +8,7 @@ performs a substitution the way launch does (a list is concatenated, ``FindPacka
 :class:`~ros_processes.NodeProcess`, all in one process group as a terminal's job: the shell
 (or ``ros2 launch``) and its children, which a Ctrl-C reaches at once.
 :func:`ctrl_c_under_launch` then stops them the way ``ros2 launch`` does on Ctrl-C.
+Reading the launch file imports nothing of ROS (the core tier uses it).
 """
 
 from __future__ import annotations
@@ -22,10 +23,12 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ros_processes import REPO, VENV_BIN, NodeProcess, RosEnv
+if TYPE_CHECKING:  # reading the launch file needs no ROS; starting its processes does
+    from ros_processes import NodeProcess, RosEnv
 
+REPO = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = REPO / "ppc_sim_pkg" / "launch" / "ppc_demo.launch.py"
 EXEC_IN_GROUP = Path(__file__).with_name("exec_in_process_group.py")
 
@@ -173,6 +176,8 @@ def start_in_group(env: RosEnv, executable: str, *, group: int, name: str | None
     ``arguments`` are the program's own (given after ``--ros-args ... --``, where rclpy's
     argument parser hands them back); ``node_name`` is remapped as launch does.
     """
+    from ros_processes import VENV_BIN
+
     extra = ["-r", f"__node:={node_name}"] if node_name else []
     if arguments:
         extra += ["--", *arguments]

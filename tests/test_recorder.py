@@ -44,7 +44,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from test_analysis_bag import funnel_array, rho_of
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ros_env = ros_processes.ros_env
 
 ANALYZE = VENV_BIN / "ppc-analyze"
