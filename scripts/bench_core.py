@@ -52,9 +52,9 @@ def _stats_us(samples_ns: list[int]) -> tuple[float, float]:
     return float(np.median(arr)), float(np.percentile(arr, 99))
 
 
-def _time_calls(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
-    """Time ``fn(i)`` for i = 0..calls-1 one by one, after a warm-up of 200 calls."""
-    for i in range(min(200, calls)):
+def _time_calls(fn: Callable[[int], object], calls: int, warmup: int = 200) -> tuple[float, float]:
+    """Time ``fn(i)`` for i = 0..calls-1 one by one, after ``warmup`` calls (at most ``calls``)."""
+    for i in range(min(warmup, calls)):
         fn(i)
     clock = time.perf_counter_ns
     out = []
@@ -130,14 +130,8 @@ def bench_assess(scenario: Scenario, model: RobotModel, calls: int
             return assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
                           delay_samples=1, with_fixes=with_fixes)
 
-        check(0)  # warm-up: the first call builds the model's caches
-        clock = time.perf_counter_ns
-        times = []
-        for i in range(calls):
-            t0 = clock()
-            check(i)
-            times.append(clock() - t0)
-        median_us, p99_us = _stats_us(times)
+        # one warm-up call: the first builds the model's caches (a check takes tens of ms)
+        median_us, p99_us = _time_calls(check, calls, warmup=1)
         rows[f"assess, delay 1{', with fixes' if with_fixes else ''}"] = (median_us * 1e-3,
                                                                           p99_us * 1e-3)
     return rows

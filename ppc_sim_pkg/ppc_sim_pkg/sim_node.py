@@ -114,8 +114,7 @@ class SimNode(Node):
         self.deadline_misses = 0
         self.rejected_commands = 0
         self.saturated = 0
-        self.skipped_ticks = 0  # realtime: deadlines skipped because the tick woke too late
-        self.max_skip = 0  # realtime: the most deadlines skipped at once
+        self._ticker: DeadlineTicker | None = None  # realtime: from the first command
         self._watchdog = CommandWatchdog(self.config.command_timeout)
         # realtime: the commands of the period being integrated (lockstep: unused)
         actuation = "start_of_period" if self.config.mode == "lockstep" else self.config.actuation
@@ -254,7 +253,7 @@ class SimNode(Node):
         self.log.info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
             f"actuation: {self.config.actuation}; {self._cpu_latency})")
-        ticker = DeadlineTicker(self._t0_ns, self.config.period_ns)
+        ticker = self._ticker = DeadlineTicker(self._t0_ns, self.config.period_ns)
         stop = self._stop_ticks
         while not stop.is_set():
             now_ns = sleep_until(ticker.next_deadline(), spin_ns=spin_ns)
@@ -266,7 +265,6 @@ class SimNode(Node):
             with self._lock:
                 if stop.is_set() or not self.context.ok():
                     return
-                self.skipped_ticks, self.max_skip = ticker.skipped, ticker.max_skip
                 try:
                     self._tick_once(tick.start_ns)
                 except Exception:
@@ -343,13 +341,15 @@ class SimNode(Node):
         self._clock_wanted = self._clock_pub.get_subscription_count() > 0
         msg = Float64MultiArray()
         msg.layout.dim = self._status_dim
+        ticker = self._ticker
+        skipped, max_skip = (ticker.skipped, ticker.max_skip) if ticker is not None else (0, 0)
         with self._lock:
             latency = self._timeline.latency_stats(time.monotonic_ns())
             msg.data = [self.plant.t_ns * 1e-9, float(self.steps), float(self.deadline_misses),
                         float(self._watchdog.active), float(self.rejected_commands),
                         float(self.saturated), *latency,
                         float(self._timeline.max_consecutive_misses),
-                        float(self.skipped_ticks), float(self.max_skip)]
+                        float(skipped), float(max_skip)]
         self._status_pub.publish(msg)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

@@ -33,7 +33,7 @@ funnel's goal: a goal stream neither
 restarts the funnel nor floods the log. Otherwise the funnel restarts, at rho_0 or, when the
 start error needs it (``goal_admission: widen``, the default), at
 ``WIDEN_FACTOR * max_i |e_i(0)|``; ``goal_admission: strict`` refuses such a goal instead. A
-goal's check runs once goals have settled for ``GOAL_CHECK_SETTLE_NS``; goal lines are logged
+goal's check runs once goals have settled (``feasibility_tracker``); goal lines are logged
 one by one up to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
 
 A lost funnel is a fault (``on_violation``). At the first sample whose error reaches a bound
@@ -66,16 +66,14 @@ from .diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
 from .errors import GoalRejected, ParameterError
 from .event_summary import EventSummary
 from .feasibility_request import CheckRequest
-from .feasibility_tracker import FeasibilityTracker, VerdictOf
+from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
 from .goal_admission import RETARGET_MARGIN, admission_config
 from .robot_model import RobotModel
 from .safe_hold import HoldGains, SafeHold
 from .sampled_feasibility import FeasibilityReport
 
 FloatArray = NDArray[np.float64]
-LogSink = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
 
-VIOLATION_LOG_NS = 5_000_000_000  # clamped samples (on_violation continue): summary period
 GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summarised
 
 
@@ -133,7 +131,7 @@ class ControllerSupervisor:
         self._goals_log = EventSummary(burst=GOAL_LOG_BURST)  # goals accepted at arrival
         self._admitted_log = EventSummary(burst=GOAL_LOG_BURST)  # funnels started for a goal
         self._holding_position = False  # the running funnel holds where the arm was
-        self._violation_log = EventSummary(VIOLATION_LOG_NS)
+        self._violation_log = EventSummary()  # clamped samples (on_violation continue)
         self.checks = FeasibilityTracker(settings, log, submit_check, self._check_target,
                                          lambda: self.law.config)
         self._last_q: FloatArray | None = None
