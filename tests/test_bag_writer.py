@@ -9,7 +9,6 @@ import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
 from ppc_controller_pkg.core import diagnostics_layout
-from ppc_sim_pkg.bags.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
 from ppc_sim_pkg.bags.errors import BagWriteError
 from ppc_sim_pkg.bags.qos import DEFAULT_QOS
 from ppc_sim_pkg.bags.topics import PPC_TOPICS, TORQUE_LABEL
@@ -17,7 +16,6 @@ from ppc_sim_pkg.bags.typestore import jazzy_typestore
 from ppc_sim_pkg.bags.writer import (
     BagWriter,
     clock_msg,
-    float64_array_msg,
     funnel_msg,
     joint_state_msg,
     pose_stamped_msg,
@@ -186,36 +184,3 @@ def test_bad_use_is_a_clear_error(tmp_path: Path) -> None:
             bag.write("/clock", -1, clock_msg(0))
     with pytest.raises(BagWriteError, match="not open"):
         BagWriter(tmp_path / "other").write_raw("/clock", 0, b"")
-
-
-# --- direct CDR encoders: the same bytes as the typestore, a few microseconds each ----------------
-@pytest.mark.parametrize("names", [NAMES, ("a",), ("ab", "abcde", "x" * 7), ()])
-@pytest.mark.parametrize("t_ns", [0, 1_234_567_891, 10**12 + 5])
-def test_joint_state_encoder_matches_the_typestore_byte_for_byte(names: tuple[str, ...],
-                                                                 t_ns: int) -> None:
-    p, v, e = np.random.default_rng(3).normal(size=(3, len(names)))
-    ref = jazzy_typestore().serialize_cdr(joint_state_msg(t_ns, names, p, v, e),
-                                          PPC_TOPICS["/joint_states"])
-    assert JointStateEncoder(names).encode(t_ns, p, v, e) == bytes(ref)
-
-
-@pytest.mark.parametrize("label", [TORQUE_LABEL, diagnostics_layout.LAYOUT_LABEL, "", "abc"])
-@pytest.mark.parametrize("size", [0, 1, 3, diagnostics_layout.size()])
-def test_float64_array_encoder_matches_the_typestore_byte_for_byte(label: str, size: int) -> None:
-    data = np.random.default_rng(4).normal(size=size)
-    ref = jazzy_typestore().serialize_cdr(float64_array_msg(data, label),
-                                          "std_msgs/msg/Float64MultiArray")
-    assert Float64ArrayEncoder(label, size).encode(data) == bytes(ref)
-
-
-@pytest.mark.parametrize("t_ns", [0, 999_999_999, 10**9, 3 * 10**12 + 7])
-def test_clock_encoder_matches_the_typestore_byte_for_byte(t_ns: int) -> None:
-    assert encode_clock(t_ns) == bytes(jazzy_typestore().serialize_cdr(clock_msg(t_ns),
-                                                                       PPC_TOPICS["/clock"]))
-
-
-def test_encoders_refuse_a_wrong_length() -> None:
-    with pytest.raises(BagWriteError, match="effort has 2 entries, 3 joints are named"):
-        JointStateEncoder(NAMES).encode(0, [1, 2, 3], [1, 2, 3], [1, 2])
-    with pytest.raises(BagWriteError, match="array has 4 entries, the encoder was built for 3"):
-        Float64ArrayEncoder(TORQUE_LABEL, 3).encode([1, 2, 3, 4])

@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
 from ppc_controller_pkg.core.component_funnels import component_labels
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 
-from ppc_sim_pkg.bags.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
 from ppc_sim_pkg.bags.output import check_output
 from ppc_sim_pkg.bags.topics import CLOCK, FUNNEL, GOAL_POSE, JOINT_STATES, TORQUE_COMMAND, TORQUE_LABEL
 from ppc_sim_pkg.bags.writer import BagWriter, pose_stamped_msg

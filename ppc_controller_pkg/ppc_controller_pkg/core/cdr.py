@@ -1,0 +1,255 @@
+"""CDR bytes of the messages the system exchanges, written from arrays and read back into arrays.
+
+The nodes publish and take their per-period messages as bytes (rclpy's raw publish and raw
+subscriptions) and the offline runner writes its bags from them: converting a message object
+to and from its C struct cost the live loop 10-40 us per message (a JointState took 38.7 us
+to arrive as a Python object), this costs a few. The bytes are the ones rmw_fastrtps
+produces: XCDR1 (plain CDR), an encapsulation header, every primitive aligned to its size
+from the start of the payload, a string as a uint32 length (with the NUL) and its bytes, a
+sequence as a uint32 count and its elements; checked byte for byte against
+``rclpy.serialization.serialize_message`` and rosbags' serializer in the tests.
+
+Encoders build the fixed parts of a message once. Decoders accept either byte order (the
+encapsulation header says which) and refuse anything that is not a whole message of their
+type with a :class:`CdrError` that says where it broke.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .clock import NS_PER_S, ns_to_stamp
+from .errors import PpcError
+
+CDR_LE = b"\x00\x01\x00\x00"  # encapsulation header: CDR, little endian (what we write)
+HEADER_SIZE = len(CDR_LE)
+_BYTE_ORDER = {b"\x00\x01": "<", b"\x00\x00": ">"}  # CDR_LE, CDR_BE
+_U32 = {order: struct.Struct(order + "I") for order in "<>"}
+_STAMP = {order: struct.Struct(order + "iI") for order in "<>"}
+_F8 = {"<": np.dtype("<f8"), ">": np.dtype(">f8")}
+
+
+class CdrError(PpcError, ValueError):
+    """Bytes that are not a whole message of the expected type, or arrays of the wrong size."""
+
+
+def _cdr_string(s: str) -> bytes:
+    raw = s.encode() + b"\x00"
+    return _U32["<"].pack(len(raw)) + raw
+
+
+def _pad(offset: int, align: int) -> bytes:
+    return b"\x00" * (-offset % align)
+
+
+def encode_clock(t_ns: int) -> bytes:
+    """CDR of ``rosgraph_msgs/msg/Clock`` at ``t_ns`` [ns]."""
+    return CDR_LE + _STAMP["<"].pack(*ns_to_stamp(t_ns))
+
+
+class Float64ArrayEncoder:
+    """CDR of ``std_msgs/msg/Float64MultiArray`` with one dimension ``label`` of ``size``.
+
+    The layout part is built once; :meth:`encode` appends the data.
+
+    Raises:
+        CdrError: ``size`` < 0.
+    """
+
+    def __init__(self, label: str, size: int) -> None:
+        """Build the layout part of the message once."""
+        if size < 0:
+            raise CdrError(f"size={size} must be >= 0")
+        u32 = _U32["<"]
+        head = u32.pack(1) + _cdr_string(label)
+        head += _pad(len(head), 4) + u32.pack(size) + u32.pack(size)  # size, stride
+        head += u32.pack(0)  # data_offset
+        head += u32.pack(size)
+        if size:  # an empty sequence gets no alignment padding
+            head += _pad(len(head), 8)
+        self.size = size
+        self._head = CDR_LE + head
+
+    def encode(self, data: ArrayLike) -> bytes:
+        """The message bytes of ``data`` (``size`` float64 values).
+
+        Raises:
+            CdrError: ``data`` does not have ``size`` entries.
+        """
+        arr = np.ascontiguousarray(data, dtype="<f8").reshape(-1)
+        if arr.size != self.size:
+            raise CdrError(f"array has {arr.size} entries, the encoder was built for {self.size}")
+        return self._head + arr.tobytes()
+
+
+class JointStateEncoder:
+    """CDR of ``sensor_msgs/msg/JointState`` for fixed joint ``names`` (frame_id empty)."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        """Build the header part after the stamp (frame_id and names) once."""
+        self.n = len(names)
+        u32 = _U32["<"]
+        body = _cdr_string("")  # header.frame_id, after the 8-byte stamp
+        body += _pad(8 + len(body), 4) + u32.pack(self.n)
+        for name in names:
+            body += _pad(8 + len(body), 4) + _cdr_string(name)
+        offset = 8 + len(body)  # payload offset of the position count
+        self._parts: list[bytes] = []  # before each of the three sequences' data
+        for i in range(3):
+            head = _pad(offset, 4) + u32.pack(self.n)
+            offset += len(head)
+            if self.n:
+                head += _pad(offset, 8)
+                offset = offset + (-offset % 8) + 8 * self.n
+            self._parts.append(body + head if i == 0 else head)
+
+    def encode(self, t_ns: int, position: ArrayLike, velocity: ArrayLike, effort: ArrayLike) -> bytes:
+        """The message bytes: stamp ``t_ns`` [ns], position [rad], velocity [rad/s], effort [N m].
+
+        Raises:
+            CdrError: a vector does not have one entry per joint.
+        """
+        parts = [CDR_LE, _STAMP["<"].pack(*ns_to_stamp(t_ns))]
+        for head, label, values in zip(self._parts, ("position", "velocity", "effort"),
+                                       (position, velocity, effort), strict=True):
+            arr = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
+            if arr.size != self.n:
+                raise CdrError(f"{label} has {arr.size} entries, {self.n} joints are named")
+            parts += [head, arr.tobytes()]
+        return b"".join(parts)
+
+
+class _Reader:
+    """A cursor over one message's payload (offsets from the payload's start, as CDR aligns)."""
+
+    __slots__ = ("data", "order", "pos", "what")
+
+    def __init__(self, data: bytes, what: str) -> None:
+        if len(data) < HEADER_SIZE:
+            raise CdrError(f"{what}: {len(data)} bytes hold no CDR encapsulation header")
+        order = _BYTE_ORDER.get(bytes(data[:2]))
+        if order is None:
+            raise CdrError(f"{what}: encapsulation {bytes(data[:2]).hex()} is not plain CDR "
+                           f"(0001 little endian or 0000 big endian)")
+        self.data, self.order, self.pos, self.what = data, order, 0, what
+
+    def _need(self, size: int, field: str) -> int:
+        start = HEADER_SIZE + self.pos
+        if start + size > len(self.data):
+            raise CdrError(f"{self.what}: truncated at {field} ({len(self.data)} bytes, "
+                           f"{start + size} needed)")
+        return start
+
+    def align(self, size: int) -> None:
+        self.pos += -self.pos % size
+
+    def u32(self, field: str) -> int:
+        self.align(4)
+        start = self._need(4, field)
+        self.pos += 4
+        value: int = _U32[self.order].unpack_from(self.data, start)[0]
+        return value
+
+    def stamp_ns(self) -> int:
+        start = self._need(8, "header.stamp")
+        self.pos += 8
+        sec, nanosec = _STAMP[self.order].unpack_from(self.data, start)
+        return int(sec) * NS_PER_S + int(nanosec)
+
+    def string(self, field: str) -> str:
+        length = self.u32(field)
+        start = self._need(length, field)
+        self.pos += length
+        if length == 0 or self.data[start + length - 1] != 0:
+            raise CdrError(f"{self.what}: {field} is not a NUL-terminated string")
+        try:
+            return bytes(self.data[start:start + length - 1]).decode()
+        except UnicodeDecodeError:
+            raise CdrError(f"{self.what}: {field} is not UTF-8") from None
+
+    def skip_string(self, field: str) -> None:
+        length = self.u32(field)
+        self._need(length, field)
+        self.pos += length
+
+    def doubles(self, field: str) -> NDArray[np.float64]:
+        count = self.u32(field)
+        if count == 0:
+            return np.empty(0)
+        self.align(8)
+        start = self._need(8 * count, field)
+        self.pos += 8 * count
+        return np.frombuffer(self.data, dtype=_F8[self.order], count=count, offset=start)
+
+
+class DecodedJointState(NamedTuple):
+    """A ``sensor_msgs/msg/JointState`` as arrays (read-only views of the message's bytes)."""
+
+    stamp_ns: int
+    names: tuple[str, ...]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    effort: NDArray[np.float64]
+
+
+class JointStateDecoder:
+    """Reads ``sensor_msgs/msg/JointState`` bytes; the joint names of the last message are kept.
+
+    A publisher sends the same names in every message: when the bytes of the names are the
+    last message's, they are not decoded again.
+    """
+
+    def __init__(self) -> None:
+        """No names seen yet."""
+        self._names_bytes = b""
+        self._names: tuple[str, ...] = ()
+
+    def decode(self, data: bytes) -> DecodedJointState:
+        """The stamp [ns], names, position [rad], velocity [rad/s] and effort [N m] of ``data``.
+
+        Raises:
+            CdrError: ``data`` is not a whole JointState.
+        """
+        r = _Reader(data, "joint state")
+        stamp_ns = r.stamp_ns()
+        r.skip_string("header.frame_id")
+        r.align(4)
+        names_start = HEADER_SIZE + r.pos
+        known = self._names_bytes
+        if known and data[names_start:names_start + len(known)] == known:
+            names = self._names
+            r.pos += len(known)
+        else:
+            count = r.u32("name")
+            if count > (len(data) - names_start) // 5:  # each name takes at least 5 bytes
+                raise CdrError(f"joint state: {count} names cannot fit in {len(data)} bytes")
+            names = tuple(r.string(f"name[{i}]") for i in range(count))
+            self._names_bytes = bytes(data[names_start:HEADER_SIZE + r.pos])
+            self._names = names
+        position = r.doubles("position")
+        velocity = r.doubles("velocity")
+        effort = r.doubles("effort")
+        return DecodedJointState(stamp_ns, names, position, velocity, effort)
+
+
+def decode_float64_array(data: bytes) -> NDArray[np.float64]:
+    """The data of ``std_msgs/msg/Float64MultiArray`` bytes (the layout is read and not kept).
+
+    Raises:
+        CdrError: ``data`` is not a whole Float64MultiArray.
+    """
+    r = _Reader(data, "Float64MultiArray")
+    dims = r.u32("layout.dim")
+    if dims > (len(data) - HEADER_SIZE) // 13:  # a dimension takes at least 13 bytes
+        raise CdrError(f"Float64MultiArray: {dims} dimensions cannot fit in {len(data)} bytes")
+    for i in range(dims):
+        r.skip_string(f"layout.dim[{i}].label")
+        r.u32(f"layout.dim[{i}].size")
+        r.u32(f"layout.dim[{i}].stride")
+    r.u32("layout.data_offset")
+    return r.doubles("data")

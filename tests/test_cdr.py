@@ -1,0 +1,137 @@
+"""The CDR encoders and decoders of core.cdr: the bytes of rosbags' serializer, read back exactly.
+
+The same bytes as ``rclpy.serialization`` are checked in tests/test_cdr_rclpy.py (ROS tier).
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.cdr import (
+    CdrError,
+    Float64ArrayEncoder,
+    JointStateDecoder,
+    JointStateEncoder,
+    decode_float64_array,
+    encode_clock,
+)
+from ppc_sim_pkg.bags.topics import PPC_TOPICS, TORQUE_LABEL
+from ppc_sim_pkg.bags.typestore import jazzy_typestore
+from ppc_sim_pkg.bags.writer import clock_msg, float64_array_msg, joint_state_msg
+
+pytestmark = pytest.mark.core
+
+NAMES = ("joint_1", "joint_2", "joint_3")
+
+
+@pytest.mark.parametrize("names", [NAMES, ("a",), ("ab", "abcde", "x" * 7), ()])
+@pytest.mark.parametrize("t_ns", [0, 1_234_567_891, 10**12 + 5])
+def test_joint_state_encoder_matches_the_typestore_byte_for_byte(names: tuple[str, ...],
+                                                                 t_ns: int) -> None:
+    p, v, e = np.random.default_rng(3).normal(size=(3, len(names)))
+    ref = jazzy_typestore().serialize_cdr(joint_state_msg(t_ns, names, p, v, e),
+                                          PPC_TOPICS["/joint_states"])
+    assert JointStateEncoder(names).encode(t_ns, p, v, e) == bytes(ref)
+
+
+@pytest.mark.parametrize("label", [TORQUE_LABEL, diagnostics_layout.LAYOUT_LABEL, "", "abc"])
+@pytest.mark.parametrize("size", [0, 1, 3, diagnostics_layout.size()])
+def test_float64_array_encoder_matches_the_typestore_byte_for_byte(label: str, size: int) -> None:
+    data = np.random.default_rng(4).normal(size=size)
+    ref = jazzy_typestore().serialize_cdr(float64_array_msg(data, label),
+                                          "std_msgs/msg/Float64MultiArray")
+    assert Float64ArrayEncoder(label, size).encode(data) == bytes(ref)
+
+
+@pytest.mark.parametrize("t_ns", [0, 999_999_999, 10**9, 3 * 10**12 + 7])
+def test_clock_encoder_matches_the_typestore_byte_for_byte(t_ns: int) -> None:
+    assert encode_clock(t_ns) == bytes(jazzy_typestore().serialize_cdr(clock_msg(t_ns),
+                                                                       PPC_TOPICS["/clock"]))
+
+
+def test_encoders_refuse_a_wrong_length() -> None:
+    with pytest.raises(CdrError, match="effort has 2 entries, 3 joints are named"):
+        JointStateEncoder(NAMES).encode(0, [1, 2, 3], [1, 2, 3], [1, 2])
+    with pytest.raises(CdrError, match="array has 4 entries, the encoder was built for 3"):
+        Float64ArrayEncoder(TORQUE_LABEL, 3).encode([1, 2, 3, 4])
+
+
+def _typestore_joint_state(t_ns: int, names: tuple[str, ...], p: list[float], v: list[float],
+                           e: list[float], frame_id: str = "", *, big_endian: bool = False) -> bytes:
+    store = jazzy_typestore()
+    msg = joint_state_msg(t_ns, names, p, v, [0.0] * len(names))
+    msg.effort = np.asarray(e, dtype=float)  # a publisher may leave any sequence empty
+    msg.header.frame_id = frame_id
+    if big_endian:
+        return bytes(store.serialize_cdr(msg, PPC_TOPICS["/joint_states"], little_endian=False))
+    return bytes(store.serialize_cdr(msg, PPC_TOPICS["/joint_states"]))
+
+
+@pytest.mark.parametrize("big_endian", [False, True])
+@pytest.mark.parametrize("frame_id", ["", "base", "a_longer_frame"])
+def test_joint_state_decoder_reads_what_the_typestore_wrote(frame_id: str, big_endian: bool) -> None:
+    names = ("b", "a_joint", "c" * 6, "dd")
+    rng = np.random.default_rng(5)
+    p, v = rng.normal(size=(2, 4))
+    data = _typestore_joint_state(12 * 10**9 + 345, names, list(p), list(v), [], frame_id,
+                                  big_endian=big_endian)
+    decoder = JointStateDecoder()
+    for _ in range(2):  # the second time with the names of the first
+        got = decoder.decode(data)
+        assert got.stamp_ns == 12 * 10**9 + 345
+        assert got.names == names
+        np.testing.assert_array_equal(got.position, p)
+        np.testing.assert_array_equal(got.velocity, v)
+        assert got.effort.size == 0
+
+
+def test_joint_state_decoder_follows_a_change_of_names() -> None:
+    decoder = JointStateDecoder()
+    first = JointStateEncoder(NAMES).encode(1, [1, 2, 3], [4, 5, 6], [7, 8, 9])
+    other = JointStateEncoder(("joint_3", "joint_1", "joint_2")).encode(2, [3, 1, 2], [0] * 3, [0] * 3)
+    assert decoder.decode(first).names == NAMES
+    got = decoder.decode(other)
+    assert got.names == ("joint_3", "joint_1", "joint_2")
+    np.testing.assert_array_equal(got.position, [3, 1, 2])
+    assert decoder.decode(first).names == NAMES
+
+
+def test_float64_array_decoder_reads_what_the_typestore_wrote() -> None:
+    store = jazzy_typestore()
+    data = np.array([1.5, -2.0, 3e-9])
+    for label in ("", "joints", "x" * 9):
+        msg = float64_array_msg(data, label)
+        for little in (True, False):
+            raw = bytes(store.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray",
+                                            little_endian=little))
+            np.testing.assert_array_equal(decode_float64_array(raw), data)
+    np.testing.assert_array_equal(decode_float64_array(Float64ArrayEncoder("j", 0).encode([])), [])
+
+
+@pytest.mark.parametrize("cut", [0, 3, 4, 8, 11, 20, 40, -9, -1])
+def test_decoders_refuse_truncated_bytes_with_where_they_broke(cut: int) -> None:
+    state = JointStateEncoder(NAMES).encode(1, [1, 2, 3], [4, 5, 6], [7, 8, 9])
+    array = Float64ArrayEncoder(TORQUE_LABEL, 3).encode([1, 2, 3])
+    with pytest.raises(CdrError, match="joint state: .*(truncated at|header)|joint state"):
+        JointStateDecoder().decode(state[:cut])
+    with pytest.raises(CdrError, match="Float64MultiArray"):
+        decode_float64_array(array[:cut])
+
+
+def test_decoders_refuse_what_is_not_plain_cdr_or_not_their_type() -> None:
+    state = JointStateEncoder(NAMES).encode(1, [1, 2, 3], [4, 5, 6], [7, 8, 9])
+    with pytest.raises(CdrError, match="encapsulation 0007 is not plain CDR"):
+        JointStateDecoder().decode(b"\x00\x07" + state[2:])
+    huge = bytearray(state)
+    struct.pack_into("<I", huge, 4 + 16, 10**9)  # the count of names (payload offset 16)
+    with pytest.raises(CdrError, match="1000000000 names cannot fit"):
+        JointStateDecoder().decode(bytes(huge))
+    unterminated = bytearray(state)
+    unterminated[4 + 24 + 7] = ord("x")  # the NUL of "joint_1" (payload offset 24)
+    with pytest.raises(CdrError, match=r"name\[0\] is not a NUL-terminated string"):
+        JointStateDecoder().decode(bytes(unterminated))
+    with pytest.raises(CdrError, match="cannot fit"):
+        decode_float64_array(b"\x00\x01\x00\x00" + struct.pack("<I", 10**6))
