@@ -5,16 +5,16 @@ Roles (``bench_echo.py ROLE``):
 
 * ``drive``: publishes ``joint_states`` (sensor_msgs/JointState, 3 joints, header.stamp =
   steps * period) and counts the answers on ``torque_command``. ``--mode realtime``: a thread
-  publishes on absolute deadlines ``t0 + k * period`` (sleep until 50 us before, spin the
-  rest, as the sim's ``sleep_until``); t0 is the first answer, before which the state at
-  t = 0 is republished every 100 ms; a tick whose state of the previous tick has no answer
-  yet is a deadline miss; a tick woken after the next deadline skips the deadlines passed.
+  publishes on absolute deadlines ``t0 + k * period`` (``sleep_until``, as the sim); t0 is
+  the first answer, before which the state at t = 0 is republished every 100 ms; a tick
+  whose state of the previous tick has no answer yet is a deadline miss; a tick woken after
+  the next deadline skips the deadlines passed.
   ``--mode lockstep``: the next state is published from the callback of the answer.
   ``--wait-for-subscribers N``: the first state waits for N matched subscriptions (as the
   sim's ``wait_for_subscribers``).
   ``ppc/sim_status`` at 10 Hz, layout :data:`STATUS_LABEL`, fields :data:`STATUS_FIELDS`.
   ``--priority N`` (1-98) asks SCHED_FIFO for the tick thread, as the sim's
-  ``realtime_priority``; realtime holds ``/dev/cpu_dma_latency`` at 0 like the sim.
+  ``realtime_priority``; both modes hold ``/dev/cpu_dma_latency`` at 0 like the nodes.
 * ``echo``: answers each new ``joint_states`` stamp with a std_msgs/Float64MultiArray of 3
   values on ``torque_command``.
 * ``client``: what ``ros2 topic echo --once /joint_states`` does (init, a node, a
@@ -56,7 +56,6 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 STATUS_LABEL = "bench_drive_status_v1"
 STATUS_FIELDS = ("t", "steps", "deadline_misses", "max_consecutive_misses")
-SPIN_NS = 50_000  # spin-wait this long before each deadline [ns]
 REPUBLISH_PERIOD_S = 0.1  # the waiting state again this often [s, wall]
 JOINTS = ("joint1", "joint2", "joint3")
 
@@ -88,7 +87,7 @@ class Drive(Node):
         self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_SUB_QOS)
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(0.1, self._publish_status)
-        self._latency = "" if self.lockstep else hold_cpu_latency(0)
+        self._latency = hold_cpu_latency(0)  # both modes, as the nodes
 
     def _publish(self) -> None:
         """Publish the state of ``steps`` and wait for its answer (lock held)."""
@@ -120,7 +119,7 @@ class Drive(Node):
         while not self._stop.is_set():
             k += 1
             deadline_ns = t0_ns + k * self.period_ns
-            now_ns = sleep_until(deadline_ns, spin_ns=SPIN_NS)
+            now_ns = sleep_until(deadline_ns)
             k += max(0, (now_ns - deadline_ns) // self.period_ns)  # skip the deadlines passed
             with self._lock:
                 if self._stop.is_set() or not self.context.ok():

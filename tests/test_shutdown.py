@@ -45,7 +45,8 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 START_TIMEOUT_S = 120.0  # [s] wall, generous: 2 shared cores
 RUN_SIM_S = 1.0  # [s] of simulated time before the stop
 PRESET = CONFIG / "paper_t1_1khz.yaml"
-NODES = ("ppc_recorder", "ppc_controller", "ppc_sim")
+# The nodes these tests start; a realtime sim adds its hidden command-intake node.
+NODES = ("ppc_recorder", "ppc_controller", "ppc_sim", "_ppc_sim_commands")
 
 #: What a clean shutdown never prints.
 UNCLEAN = re.compile(r"Traceback|terminate called|error_already_set|Fatal Python error|\[FATAL\]|"

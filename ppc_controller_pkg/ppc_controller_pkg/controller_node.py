@@ -34,14 +34,19 @@ a value equal to the current one is no change. The sampled-data checks run in a 
 process (``check_worker``); with ``strict_feasibility`` a live change waits for its verdict
 and the joint states arriving meanwhile are answered from here, so no period is lost.
 
+Messages: the per-period ones travel as CDR bytes (``core.cdr``): the joint states are taken
+raw and read into arrays, the commands and the diagnostics are published pre-serialised;
+the bytes are the ones the message objects would give, and a state that is not a whole
+JointState is refused like any other bad state (logged, not answered).
+
 Threads: one. The executor thread answers the states, serves parameters and goals and runs
 the 100 Hz timer; it stays on the default scheduler unless ``realtime_priority`` asks for
-SCHED_FIFO (for a PREEMPT_RT machine). DDS threads are never raised.
+SCHED_FIFO (for a PREEMPT_RT machine). DDS threads are never raised. Where permitted, the
+node holds a zero CPU wake-up latency (``realtime_scheduling.hold_cpu_latency``).
 """
 
 from __future__ import annotations
 
-import array
 import threading
 import time
 from typing import Any
@@ -50,11 +55,11 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
 from .check_worker import CheckWorker
 from .core import diagnostics_layout
-from .core.clock import NS_PER_S
+from .core.cdr import CdrError, Float64ArrayEncoder, JointStateDecoder
 from .core.controller_config import (
     CONTROLLER_SECTION,
     NODE_PARAMETER_SPECS,
@@ -71,7 +76,7 @@ from .core.supervisor import ControllerSupervisor
 from .ros_glue.node_log import NodeLog
 from .ros_glue.node_runner import run_node
 from .ros_glue.qos import COMMAND_PUB_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
-from .ros_glue.realtime_scheduling import raise_thread_priority
+from .ros_glue.realtime_scheduling import hold_cpu_latency, raise_thread_priority
 from .ros_glue.ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
 NODE_NAME = "ppc_controller"
@@ -128,16 +133,13 @@ class ControllerNode(Node):
         self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_PUB_QOS)
         self._funnel_pub = self.create_publisher(Float64MultiArray, "ppc/funnel", FUNNEL_QOS)
         self._state_sub = self.create_subscription(JointState, "joint_states", self._on_state,
-                                                   STATE_SUB_QOS)
+                                                   STATE_SUB_QOS, raw=True)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
         self.create_timer(TICK_PERIOD_S, self._on_tick)
         self._index_cache: dict[tuple[str, ...], np.ndarray] = {}
-        self._cmd_msg = Float64MultiArray()  # reused: publish() serialises at once
-        self._cmd_msg.layout.dim = [MultiArrayDimension(label="joints", size=self.n, stride=self.n)]
-        size = diagnostics_layout.size()
-        self._funnel_msg = Float64MultiArray()
-        self._funnel_msg.layout.dim = [MultiArrayDimension(label=diagnostics_layout.LAYOUT_LABEL,
-                                                           size=size, stride=size)]
+        self._state_decoder = JointStateDecoder()
+        self._cmd_encoder = Float64ArrayEncoder("joints", self.n)
+        self._funnel_encoders: dict[int, Float64ArrayEncoder] = {}  # by diagnostics length
         # The thread that answers the states (this one: the executor spins here) on
         # SCHED_FIFO when permitted; the DDS threads are never raised (at realtime priority
         # without time slicing, a DDS thread busy with discovery kept the executor thread,
@@ -146,6 +148,7 @@ class ControllerNode(Node):
         self.scheduling = (raise_thread_priority(threading.get_native_id(), priority,
                                                  rt_only=True)
                            if priority > 0 else "default scheduling (realtime_priority 0)")
+        self.log.info(hold_cpu_latency(0))  # idle CPUs poll: a state wakes this thread sooner
         config, settings = self.supervisor.config, self.supervisor.settings
         self.log.info(
             f"ppc_controller: {config.transformation}, rho_0={config.rho_0} m, "
@@ -195,8 +198,14 @@ class ControllerNode(Node):
         self.supervisor.on_goal(np.array([p.x, p.y, p.z], dtype=float), msg.header.frame_id,
                                 time.monotonic_ns())
 
-    def _state_arrays(self, msg: JointState, now_ns: int) -> tuple[np.ndarray, np.ndarray] | None:
-        names = tuple(msg.name)
+    def _state_arrays(self, data: bytes, now_ns: int) -> tuple[int, np.ndarray, np.ndarray] | None:
+        """The stamp [ns], q [rad] and qdot [rad/s] of a JointState, in the model's order."""
+        try:
+            msg = self._state_decoder.decode(data)
+        except CdrError as exc:
+            self.supervisor.reject_state(f"{exc}", now_ns)
+            return None
+        names = msg.names
         index = self._index_cache.get(names)
         if index is None:
             missing = [j for j in self.model.joint_names if j not in names]
@@ -217,23 +226,24 @@ class ControllerNode(Node):
             self.supervisor.reject_state(f"joint state q={q.tolist()} v={v.tolist()} is not finite",
                                          now_ns)
             return None
-        return q, v
+        return msg.stamp_ns, q, v
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, data: bytes) -> None:
         arrival_ns = time.monotonic_ns()
-        arrays = self._state_arrays(msg, arrival_ns)
+        arrays = self._state_arrays(data, arrival_ns)
         if arrays is None:
             return
-        stamp = msg.header.stamp
-        answer = self.supervisor.on_state(stamp.sec * NS_PER_S + stamp.nanosec, *arrays, arrival_ns)
+        answer = self.supervisor.on_state(*arrays, arrival_ns)
         if answer.torque is not None:
-            cmd = self._cmd_msg
-            cmd.data = array.array("d", answer.torque[self._to_command].tobytes())
-            self._cmd_pub.publish(cmd)
+            self._cmd_pub.publish(self._cmd_encoder.encode(answer.torque[self._to_command]))
             self.supervisor.answered(arrival_ns, time.monotonic_ns())
         if answer.diagnostics is not None:
-            self._funnel_msg.data = answer.diagnostics
-            self._funnel_pub.publish(self._funnel_msg)
+            size = len(answer.diagnostics)
+            encoder = self._funnel_encoders.get(size)
+            if encoder is None:
+                encoder = Float64ArrayEncoder(diagnostics_layout.LAYOUT_LABEL, size)
+                self._funnel_encoders[size] = encoder
+            self._funnel_pub.publish(encoder.encode(answer.diagnostics))
 
     def _on_tick(self) -> None:
         done = self._worker.take()

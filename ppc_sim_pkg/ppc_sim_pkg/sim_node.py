@@ -21,13 +21,20 @@ Modes (parameter ``mode``):
   once) until commands return. The clock starts at the first valid command; until then the
   state at t = 0 is republished every 100 ms. A tick that wakes after the next deadline skips
   the deadlines that passed (counted, and summarised in the log at most every 5 s). The tick
-  thread sleeps until ``TICK_SPIN_NS`` before a deadline and spins the rest on the default
-  scheduler; ``realtime_priority`` > 0 asks SCHED_FIFO for it alone (a PREEMPT_RT machine;
-  no spin then); the executor thread keeps the subscription (it stamps each arrival), the
-  services and the parameters. ``_lock`` guards what the two threads share.
+  thread sleeps to each deadline (no spin) on the default scheduler; ``realtime_priority``
+  > 0 asks SCHED_FIFO for it alone (a PREEMPT_RT machine). The tick thread also takes the
+  commands, at each deadline, with the time DDS received each
+  (``ros_glue.polled_subscription``: the subscription of the hidden node
+  ``_ppc_sim_commands``, which no executor spins); the executor thread keeps the services,
+  the parameters and the timers. ``_lock`` guards what the two threads share.
 * ``lockstep``: each step waits for the command answering the last published state, then
   integrates at once (deterministic, as fast as the loop allows); the waiting state is
   republished every 100 ms with the same stamp for late joiners.
+
+Messages: the per-period ones travel as CDR bytes (``ppc_controller_pkg.core.cdr``): states,
+clock and status are published pre-serialised, commands are taken raw and read into arrays;
+the bytes are the ones the message objects would give, and a command that is not a whole
+Float64MultiArray is rejected like any other bad command.
 
 All dynamics live in :class:`~ppc_sim_pkg.core.plant.SampledPlant` (shared with the offline
 runner, which is why a lockstep run reproduces it bit for bit).
@@ -41,12 +48,19 @@ import time
 from typing import Any
 
 import numpy as np
-from ppc_controller_pkg.core.clock import ns_to_stamp
+from ppc_controller_pkg.core.cdr import (
+    CdrError,
+    Float64ArrayEncoder,
+    JointStateEncoder,
+    decode_float64_array,
+    encode_clock,
+)
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.ros_glue.node_log import NodeLog
 from ppc_controller_pkg.ros_glue.node_runner import run_node
+from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription
 from ppc_controller_pkg.ros_glue.qos import CLOCK_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATUS_QOS
 from ppc_controller_pkg.ros_glue.realtime_scheduling import (
     hold_cpu_latency,
@@ -59,7 +73,7 @@ from ppc_controller_pkg.ros_glue.ros_parameters import ParameterBridge, declare_
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from .core.actuation import CommandTimeline
@@ -75,16 +89,15 @@ SIM_STATUS_FIELDS = ("t", "steps", "deadline_misses", "watchdog_active", "reject
                      "max_consecutive_misses", "skipped_periods", "max_skip")
 REPUBLISH_PERIOD_S = 0.1  # lockstep: republish the waiting state this often [s, wall]
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
-TICK_SPIN_NS = 50_000  # realtime, default scheduler: spin this long before a deadline [ns]
 GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
 
 
 class SimNode(Node):
     """Integrates the arm with :class:`SampledPlant` and exchanges states and torques.
 
-    Threads: the executor thread runs the callbacks (commands, services, parameters, the
-    republish and status timers); in realtime mode a tick thread runs :meth:`_tick_loop`.
-    ``_lock`` guards the plant, the counters and the hand-over of the answer between them.
+    Threads: the executor thread runs the callbacks (lockstep: the commands; services,
+    parameters, the republish and status timers); in realtime mode a tick thread runs
+    :meth:`_tick_loop` and takes the commands. ``_lock`` guards what they share.
     """
 
     def __init__(self, **kwargs: Any):
@@ -107,14 +120,21 @@ class SimNode(Node):
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
         self._clock_pub = self.create_publisher(Clock, "clock", CLOCK_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
-        self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_SUB_QOS)
+        self.lockstep = self.config.mode == "lockstep"
+        self._commands: PolledSubscription | None = None  # realtime: the tick thread takes them
+        if self.lockstep:
+            self.create_subscription(Float64MultiArray, "torque_command", self._on_command,
+                                     COMMAND_SUB_QOS, raw=True)
+        else:
+            self._commands = PolledSubscription(self, Float64MultiArray, "torque_command",
+                                                COMMAND_SUB_QOS, "commands")
         self.create_service(Trigger, "~/reset", self._on_reset)
 
         self.steps = 0
         self.deadline_misses = 0
         self.rejected_commands = 0
         self.saturated = 0
-        self._ticker: DeadlineTicker | None = None  # realtime: from the first command
+        self._ticker: DeadlineTicker | None = None  # realtime: from the first command on
         self._watchdog = CommandWatchdog(self.config.command_timeout)
         # realtime: the commands of the period being integrated (lockstep: unused)
         actuation = "start_of_period" if self.config.mode == "lockstep" else self.config.actuation
@@ -122,20 +142,14 @@ class SimNode(Node):
         self._late_ticks = EventSummary()
         self._rejected_log = EventSummary()
         self._awaiting = False  # a published state has not been answered yet
-        self._last_cmd_ns: int | None = None  # time.monotonic_ns() of the last valid command
+        self._last_cmd_ns: int | None = None  # arrival of the last valid command [ns, monotonic]
         self._last_publish_ns = 0
-        self._status_dim = [MultiArrayDimension(label=SIM_STATUS_LABEL, size=len(SIM_STATUS_FIELDS),
-                                                stride=len(SIM_STATUS_FIELDS))]
-        self._state_msg = JointState()  # reused: publish() serialises it at once
-        self._state_msg.name = self.joint_names
-        self._clock_msg = Clock()
+        self._status_encoder = Float64ArrayEncoder(SIM_STATUS_LABEL, len(SIM_STATUS_FIELDS))
+        self._state_encoder = JointStateEncoder(self.joint_names)
         self._clock_wanted = False  # clock has a subscriber (updated at STATUS_PERIOD_S)
 
-        self.lockstep = self.config.mode == "lockstep"
-        self._cpu_latency = "" if self.lockstep else hold_cpu_latency(0)
-        self._tick_thread: threading.Thread | None = None  # realtime: from the first command
+        self.log.info(hold_cpu_latency(0))  # both modes: each period wakes threads
         self._stop_ticks = threading.Event()
-        self._t0_ns = 0
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(STATUS_PERIOD_S, self._publish_status)
         self._started = self.config.wait_for_subscribers == 0
@@ -149,10 +163,18 @@ class SimNode(Node):
         self.log.info(
             f"ppc_sim: {self.config.mode} at {self.config.rate_hz:g} Hz, joints {self.joint_names}, "
             f"q0={np.round(self.plant.q, 6).tolist()} rad, disturbance={self.config.disturbance}")
+        self._tick_thread: threading.Thread | None = None
+        if not self.lockstep:  # it waits for the first command, then runs the clock
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+            self._tick_thread = threading.Thread(target=self._tick_loop, name="ppc_sim_tick",
+                                                 daemon=True)
+            self._tick_thread.start()
 
     def destroy_node(self) -> None:
-        """Stop the tick thread (it publishes) before the publishers go."""
+        """Stop the tick thread (it publishes and takes the commands) before the node goes."""
         self.stop_ticks()
+        if self._commands is not None:
+            self._commands.destroy()
         super().destroy_node()
 
     def stop_publishing(self) -> None:
@@ -179,33 +201,65 @@ class SimNode(Node):
             self._watchdog.timeout_s = config.command_timeout
 
     # --- commands -----------------------------------------------------------------------
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, raw: bytes) -> None:
+        """Lockstep (executor thread): a command answering the waiting state steps at once."""
         arrival_ns = time.monotonic_ns()
-        data = np.asarray(msg.data, dtype=float)
-        if data.size != self.n or not np.all(np.isfinite(data)):
-            with self._lock:
-                self.rejected_commands += 1
-            rule = (f"must have {self.n} entries (one per joint {self.joint_names})"
-                    if data.size != self.n else "every entry must be finite")
-            self._rejected_log.record(arrival_ns, f"{data.tolist()}: {rule}")
-            line = self._rejected_log.line(arrival_ns)
-            if line is not None:
-                self.log.warning(f"torque command rejected, keeping the last valid one: {line} "
-                                 f"({self.rejected_commands} rejected so far)")
+        data = self._valid_torque(raw, arrival_ns)
+        if data is None:
             return
         with self._lock:
             self._last_cmd_ns = arrival_ns
-            if self.lockstep:
-                if self._awaiting:
-                    self._awaiting = False
-                    self._step([(0, data)])
-                return
-            if self._tick_thread is None:
-                if self._started and self._awaiting:
-                    self._awaiting = False
-                    self._start_ticks(arrival_ns, data)  # a command before the first state
-                return                                   # starts nothing
+            if self._awaiting:
+                self._awaiting = False
+                self._step([(0, data)])
+
+    def _take_commands(self) -> None:
+        """Realtime (tick thread, lock held): the commands that arrived, into the timeline.
+
+        Before the clock runs, the first valid command that answers the published state at
+        t = 0 starts it at its arrival (a command before the first state starts nothing).
+        """
+        assert self._commands is not None
+        for arrival_ns, raw in self._commands.take():
+            data = self._valid_torque(raw, arrival_ns)
+            if data is None:
+                continue
+            if self._ticker is None:
+                if not (self._started and self._awaiting):
+                    continue
+                self._awaiting = False
+                self._ticker = DeadlineTicker(arrival_ns, self.config.period_ns)
+                self._timeline.start_period(arrival_ns, arrival_ns)
+            self._last_cmd_ns = arrival_ns
             self._timeline.command(arrival_ns, data)
+
+    def _valid_torque(self, raw: bytes, arrival_ns: int) -> np.ndarray | None:
+        """The torque [N m] of a valid command; a refused one is counted and logged.
+
+        One thread writes the count in each mode (executor: lockstep, tick: realtime).
+        """
+        data, rule = self._torque_of(raw)
+        if data is not None:
+            return data
+        self.rejected_commands += 1
+        self._rejected_log.record(arrival_ns, rule)
+        line = self._rejected_log.line(arrival_ns)
+        if line is not None:
+            self.log.warning(f"torque command rejected, keeping the last valid one: {line} "
+                             f"({self.rejected_commands} rejected so far)")
+        return None
+
+    def _torque_of(self, raw: bytes) -> tuple[np.ndarray | None, str]:
+        """The torque [N m] of a command, or None and why it is refused."""
+        try:
+            data = decode_float64_array(raw)
+        except CdrError as exc:
+            return None, str(exc)
+        if data.size != self.n:
+            return None, f"{data.tolist()}: must have {self.n} entries (one per joint {self.joint_names})"
+        if not np.all(np.isfinite(data)):
+            return None, f"{data.tolist()}: every entry must be finite"
+        return data, ""
 
     # --- stepping -------------------------------------------------------------------------
     def _step(self, segments: list[tuple[int, np.ndarray]]) -> None:
@@ -223,40 +277,34 @@ class SimNode(Node):
         self.steps += 1
         self._publish_state()
 
-    def _start_ticks(self, t0_ns: int, tau: np.ndarray) -> None:
-        """Start the realtime clock at the first valid command (lock held).
-
-        The clock starts at its arrival (the state at t = 0 is the one it answers), then the
-        tick thread runs.
-        """
-        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        self._t0_ns = t0_ns
-        self._timeline.start_period(t0_ns, t0_ns)
-        self._timeline.command(t0_ns, tau)
-        self._tick_thread = threading.Thread(target=self._tick_loop, name="ppc_sim_tick",
-                                             daemon=True)
-        self._tick_thread.start()
-
     def _tick_loop(self) -> None:
-        """Realtime tick thread: absolute deadlines t0 + k * period [ns, monotonic]."""
+        """Realtime tick thread: the first command, then deadlines t0 + k * period [ns]."""
         name_os_thread("ppc_sim_tick")
         scheduling = "default scheduling (realtime_priority 0)"
         priority = self.config.realtime_priority
         if priority > 0:
             scheduling = raise_thread_priority(threading.get_native_id(), priority, rt_only=True)
-        fifo = scheduling.startswith("SCHED_FIFO")
-        # SCHED_FIFO wakes on time and needs no spin (nor may it spin: RT throttling); the
-        # default scheduler gets a 1 us timer slack and the last TICK_SPIN_NS spun.
-        spin_ns = 0 if fifo else TICK_SPIN_NS
-        if not fifo:
+        if not scheduling.startswith("SCHED_FIFO"):  # (SCHED_FIFO has no timer slack)
             set_timer_slack(1_000)
+        stop, commands = self._stop_ticks, self._commands
+        assert commands is not None
+        while self._ticker is None:  # no clock yet: wait for the first command
+            try:
+                commands.wait(REPUBLISH_PERIOD_S)
+            except Exception:
+                if stop.is_set() or not self.context.ok():
+                    return
+                raise
+            with self._lock:
+                if stop.is_set():
+                    return
+                self._take_commands()
+        ticker = self._ticker
         self.log.info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
-            f"actuation: {self.config.actuation}; {self._cpu_latency})")
-        ticker = self._ticker = DeadlineTicker(self._t0_ns, self.config.period_ns)
-        stop = self._stop_ticks
+            f"actuation: {self.config.actuation})")
         while not stop.is_set():
-            now_ns = sleep_until(ticker.next_deadline(), spin_ns=spin_ns)
+            now_ns = sleep_until(ticker.next_deadline())
             tick = ticker.woke(now_ns)
             if tick.skipped:
                 self._late_ticks.record(
@@ -266,6 +314,7 @@ class SimNode(Node):
                 if stop.is_set() or not self.context.ok():
                     return
                 try:
+                    self._take_commands()
                     self._tick_once(tick.start_ns)
                 except Exception:
                     if not self.context.ok():  # shut down (SIGINT) during the publication
@@ -297,19 +346,13 @@ class SimNode(Node):
 
     def _publish_state(self) -> None:
         """Publish the current state and wait for its answer (lock held)."""
-        sec, nanosec = ns_to_stamp(self.plant.t_ns)
-        msg = self._state_msg
-        msg.header.stamp.sec = sec
-        msg.header.stamp.nanosec = nanosec
-        msg.position = self.plant.q.tolist()
-        msg.velocity = self.plant.v.tolist()
-        msg.effort = self.plant.applied.tolist()
+        plant = self.plant
+        data = self._state_encoder.encode(plant.t_ns, plant.q, plant.v, plant.applied)
         self._awaiting = True
         self._last_publish_ns = time.monotonic_ns()
-        self._state_pub.publish(msg)
-        if self._clock_wanted:  # 20 us per state saved while nobody listens
-            self._clock_msg.clock = msg.header.stamp
-            self._clock_pub.publish(self._clock_msg)
+        self._state_pub.publish(data)
+        if self._clock_wanted:  # a publication per state saved while nobody listens
+            self._clock_pub.publish(encode_clock(plant.t_ns))
 
     def _republish(self) -> None:
         """Publish the waiting state again, for late joiners.
@@ -329,7 +372,7 @@ class SimNode(Node):
                 self._publish_state()
             return
         with self._lock:
-            waiting = self.lockstep or self._tick_thread is None
+            waiting = self.lockstep or self._ticker is None
             quiet_s = (time.monotonic_ns() - self._last_publish_ns) * 1e-9
             if waiting and self._awaiting and quiet_s >= 0.9 * REPUBLISH_PERIOD_S:
                 self._publish_state()
@@ -339,18 +382,15 @@ class SimNode(Node):
         # discovery lock, and taking it at 1 kHz (or at lockstep speed) delayed the matching
         # of new subscribers by seconds (measured: a probe got its first state after 3 s).
         self._clock_wanted = self._clock_pub.get_subscription_count() > 0
-        msg = Float64MultiArray()
-        msg.layout.dim = self._status_dim
         ticker = self._ticker
         skipped, max_skip = (ticker.skipped, ticker.max_skip) if ticker is not None else (0, 0)
         with self._lock:
             latency = self._timeline.latency_stats(time.monotonic_ns())
-            msg.data = [self.plant.t_ns * 1e-9, float(self.steps), float(self.deadline_misses),
-                        float(self._watchdog.active), float(self.rejected_commands),
-                        float(self.saturated), *latency,
-                        float(self._timeline.max_consecutive_misses),
-                        float(skipped), float(max_skip)]
-        self._status_pub.publish(msg)
+            data = [self.plant.t_ns * 1e-9, float(self.steps), float(self.deadline_misses),
+                    float(self._watchdog.active), float(self.rejected_commands),
+                    float(self.saturated), *latency, float(self._timeline.max_consecutive_misses),
+                    float(skipped), float(max_skip)]
+        self._status_pub.publish(self._status_encoder.encode(data))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:

@@ -4,9 +4,9 @@ The nodes run on the default scheduler unless their ``realtime_priority`` parame
 for SCHED_FIFO; then only the one thread that runs the loop is raised (the sim's tick, the
 controller's executor thread), never the DDS threads: at realtime priority, without time
 slicing, a DDS thread busy with discovery for a joining process kept the loop off the CPU.
-Where SCHED_FIFO is not permitted the node says so, with how to get it. The sim also asks
-the kernel's PM QoS for a zero CPU wake-up latency where permitted, and sleeps to its
-deadlines with :func:`sleep_until` (sleep, then spin the last microseconds). Nothing here
+Where SCHED_FIFO is not permitted the node says so, with how to get it. Both nodes ask
+the kernel's PM QoS for a zero CPU wake-up latency where permitted
+(:func:`hold_cpu_latency`), and the sim sleeps to its deadlines with :func:`sleep_until`. Nothing here
 imports ROS.
 """
 
@@ -87,6 +87,8 @@ def hold_cpu_latency(microseconds: int = 0) -> str:
     lives: idle CPUs then poll instead of halting. Measured on this 2-vCPU VM (cpuidle
     driver haltpoll): halted vCPUs woke the 1 kHz loop late enough for 1.4-1.6 % deadline
     misses in 10 s on the idle machine; with the request held, a run missed well under 1 %.
+    In lockstep, where each step waits for the other process's answer, the request took
+    the real-time factor from 1.49x to 2.65x (every step wakes two threads in each process).
     Calling it again keeps the first request.
 
     Returns:
@@ -104,18 +106,14 @@ def hold_cpu_latency(microseconds: int = 0) -> str:
     return f"cpu_dma_latency held at {microseconds} us"
 
 
-def sleep_until(deadline_ns: int, *, spin_ns: int) -> int:
-    """Sleep until ``spin_ns`` before ``deadline_ns``, then spin the rest.
+def sleep_until(deadline_ns: int) -> int:
+    """Sleep until ``deadline_ns`` [ns, ``time.monotonic_ns``]; returns the wake-up time [ns].
 
-    Times are ``time.monotonic_ns``; ``spin_ns`` = 0: no spin. Returns the wake-up time [ns]
-    (>= the deadline).
+    No spin: with the PM QoS request of :func:`hold_cpu_latency` held, this VM woke a
+    sleeping thread 28 us late at the median, 0.1 ms at p99; spinning the last 50 us took
+    the median to 0 and cost the sim 5 % of a core, for no gain in the worst periods (the
+    late wake-ups of several ms that remain are the host's, and no spin removes them).
     """
-    while True:
-        remaining_ns = deadline_ns - spin_ns - time.monotonic_ns()
-        if remaining_ns <= 0:
-            break
+    while (remaining_ns := deadline_ns - time.monotonic_ns()) > 0:
         time.sleep(remaining_ns * 1e-9)
-    now = time.monotonic_ns()
-    while now < deadline_ns:
-        now = time.monotonic_ns()
-    return now
+    return time.monotonic_ns()
