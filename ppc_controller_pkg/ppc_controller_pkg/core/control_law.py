@@ -34,108 +34,35 @@ transformed term is evaluated there (finite, at its largest, pushing back into t
 the axis is flagged ``violated`` and a :class:`ViolationEvent` (time, axis, error, bound) is
 recorded on each entry into violation. The law then keeps running unchanged: when the
 error re-enters the funnel the flag clears, and a later exit is a new event.
+
+Parts. This module holds the law's state (goal, integral, last torque, violations) and its
+cycle; the goal and its funnel geometry are :mod:`.law_goal`, the per-sample arithmetic of
+eq. (11) :mod:`.law_terms`, the torque and rate limits :mod:`.torque_limits`, and the
+answer types :mod:`.law_output` (:class:`LawOutput` and :class:`ViolationEvent` are
+importable from here as well).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .component_funnels import ComponentFunnels, component_labels
+from .component_funnels import ComponentFunnels
 from .controller_config import ControllerConfig
-from .errors import GoalRejected, ParameterError, StateRejected
+from .errors import GoalRejected, StateRejected
 from .funnel import PerformanceFunnel
-from .transformation import ErrorTransformation, branch_from_initial_error, interval, make_transformation
+from .law_goal import AxisConstants, LawGoal
+from .law_output import LawOutput, ViolationEvent
+from .law_terms import law_terms
+from .torque_limits import clip_to_limits, limit_rate, torque_limits
+from .transformation import ErrorTransformation, make_transformation
+
+__all__ = ["LawOutput", "PrescribedPerformanceLaw", "ViolationEvent"]
 
 FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
-
-
-@dataclass(frozen=True)
-class ViolationEvent:
-    """The normalised error of ``axis`` reached a bound at time ``t`` [s]."""
-
-    t: float
-    axis: int
-    error: float  # e_i [m]
-    bound: float  # the bound it reached [m]
-
-
-@dataclass(frozen=True)
-class LawOutput:
-    """One evaluation of the law: the torque and the funnel diagnostics of that sample."""
-
-    t: float  # [s], the time of the state answered
-    tau: FloatArray  # [N m], one per joint
-    rho: float  # [m]
-    error: FloatArray  # e_X [m]
-    lower: FloatArray  # lower bound of (4)/(5) [m]
-    upper: FloatArray  # upper bound [m]
-    epsilon: FloatArray  # eps_X (eq. 6), evaluated at the clamped normalised error
-    margin: float  # smallest distance of any e_i to its bound [m]; <= 0 when violated
-    violated: BoolArray  # per axis: e_i/rho at or beyond a bound
-    clamped: bool  # the bound policy acted on some axis
-    torque_limited: bool  # the torque limit acted on some joint
-    rate_limited: bool  # the torque-rate limit acted on some joint
-    violation_count: int  # entries into violation since start, all axes
-    rho_axes: FloatArray | None = None  # per-component funnels: rho_i [m or rad], else None
-
-
-@dataclass
-class _Goal:
-    x_goal: FloatArray
-    t0: float
-    e0: FloatArray
-    branch: FloatArray
-    overshoot_bounds: FloatArray  # M per axis
-    lower_n: FloatArray
-    upper_n: FloatArray
-
-
-class _Axis(NamedTuple):
-    """The constants of one task axis for the current goal and parameter set (plain floats)."""
-
-    goal: float  # X_d,i [m]
-    ref: float  # X_ref,i [m], the position at the last goal change
-    branch: float  # +1 or -1, eq. (7)
-    overshoot_bound: float  # M on this axis
-    lower: float  # bounds of e_i / rho, eq. (7)
-    upper: float
-    lower_c: float  # the bounds moved clamp_margin of the width inside (bound policy)
-    upper_c: float
-    kp: float
-    kv: float
-    ki: float
-
-
-class _Terms(NamedTuple):
-    """Eq. (11) at one sample, before the torque limits, as plain floats."""
-
-    tau: FloatArray
-    rho: float
-    error: list[float]
-    lower: list[float]
-    upper: list[float]
-    epsilon: list[float]
-    violated: list[bool]
-    clamped: bool
-    margin: float
-    rhos: list[float] | None = None
-
-
-def _at(rho: float | FloatArray, axis: int) -> float:
-    """Rho of ``axis``: the one value, or that component's."""
-    return rho if isinstance(rho, float) else float(rho[axis])
-
-
-def _axis_label(axis: int, size: int) -> str:
-    if size == 3:
-        return "xyz"[axis]
-    return component_labels("pose", size)[axis] if size == 6 else str(axis)
 
 
 def _vector(name: str, value: ArrayLike, size: int) -> list[float]:
@@ -151,22 +78,6 @@ def _vector(name: str, value: ArrayLike, size: int) -> list[float]:
     if not all(map(math.isfinite, out)):
         raise StateRejected(f"{name}={out} must be finite")
     return out
-
-
-def _first_outside(e: FloatArray, rho: float | FloatArray, lower_n: FloatArray,
-                   upper_n: FloatArray, margin: float) -> tuple[int, float, float] | None:
-    """The first axis whose error ``e`` is not strictly inside its funnel at ``rho``.
-
-    ``margin`` of each axis's interval width is kept clear of both bounds. Returns (axis, lower
-    bound [m], upper bound [m]) of that axis, or None when every axis is inside.
-    """
-    width = upper_n - lower_n
-    xn = e / rho
-    inside = (xn > lower_n + margin * width) & (xn < upper_n - margin * width)
-    if np.all(inside):
-        return None
-    axis = int(np.argmin(inside))
-    return axis, float(lower_n[axis] * _at(rho, axis)), float(upper_n[axis] * _at(rho, axis))
 
 
 @dataclass
@@ -186,8 +97,8 @@ class PrescribedPerformanceLaw:
     def __post_init__(self) -> None:
         """Take the configuration; no goal yet, the integral empty."""
         self._apply_config(self.config)
-        self._goal: _Goal | None = None
-        self._axes: tuple[_Axis, ...] = ()
+        self._goal: LawGoal | None = None
+        self._axes: tuple[AxisConstants, ...] = ()
         self._x_ref = np.zeros(0)
         self.w: FloatArray = np.zeros(0)
         self._violated: list[bool] = []
@@ -200,21 +111,7 @@ class PrescribedPerformanceLaw:
         self.funnel: PerformanceFunnel = config.funnel
         self._components: ComponentFunnels | None = config.component_funnels
         self.transformation: ErrorTransformation = make_transformation(config.transformation)
-        self._limits: tuple[float, ...] | None = (
-            tuple(config.torque_limit) if any(v > 0.0 for v in config.torque_limit) else None)
-
-    def _make_axes(self, goal: _Goal) -> tuple[_Axis, ...]:
-        config = self.config
-        axes = []
-        for i in range(goal.x_goal.size):
-            lo, hi = float(goal.lower_n[i]), float(goal.upper_n[i])
-            delta = config.clamp_margin * (hi - lo)
-            axes.append(_Axis(goal=float(goal.x_goal[i]), ref=float(self._x_ref[i]),
-                              branch=float(goal.branch[i]),
-                              overshoot_bound=float(goal.overshoot_bounds[i]),
-                              lower=lo, upper=hi, lower_c=lo + delta, upper_c=hi - delta,
-                              kp=config.kp[i], kv=config.kv[i], ki=config.ki[i]))
-        return tuple(axes)
+        self._limits = torque_limits(config)
 
     # --- goal -----------------------------------------------------------------------------
     @property
@@ -236,22 +133,6 @@ class PrescribedPerformanceLaw:
     def overshoot_bounds(self) -> FloatArray | None:
         """The M in use on each axis (M, or 1 where the zero-error rule applied)."""
         return None if self._goal is None else self._goal.overshoot_bounds.copy()
-
-    def _overshoot_bounds(self, e0: FloatArray, config: ControllerConfig) -> FloatArray:
-        bounds = np.full(e0.shape, config.overshoot_bound)
-        if config.overshoot_bound == 0.0:
-            components = config.component_funnels
-            rho_0 = config.rho_0 if components is None else np.array(components.rho_0)
-            bounds[np.abs(e0) < config.zero_error_fraction * rho_0] = 1.0
-        return bounds
-
-    def _rho_now(self, tf: float, config: ControllerConfig | None = None) -> float | FloatArray:
-        """Rho at ``tf`` since the funnel's start: one float, or one per component."""
-        config = self.config if config is None else config
-        components = config.component_funnels
-        if components is None:
-            return config.funnel.rho(tf)
-        return np.array(components.rho(tf))
 
     def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike, *,
                  config: ControllerConfig | None = None) -> None:
@@ -277,49 +158,14 @@ class PrescribedPerformanceLaw:
                 self._apply_config(previous)
                 raise
             return
-        size = len(self.config.kp)
-        try:
-            x_goal = np.array(x_goal, dtype=float)
-            x_now = np.array(x_now, dtype=float)
-        except (TypeError, ValueError):
-            raise GoalRejected(f"goal {x_goal!r} and position {x_now!r} must be numbers") from None
-        if x_goal.shape != (size,) or not np.all(np.isfinite(x_goal)):
-            raise GoalRejected(f"goal {x_goal.tolist()} must be {size} finite numbers")
-        if x_now.shape != (size,) or not np.all(np.isfinite(x_now)):
-            raise GoalRejected(f"current position {x_now.tolist()} must be {size} finite numbers")
-        if not math.isfinite(t):
-            raise GoalRejected(f"goal time t={t} must be finite")
-        components = self._components
-        rho_0: float | FloatArray = (self.config.rho_0 if components is None
-                                     else np.array(components.rho_0))
-        e0 = x_now - x_goal
-        too_far = np.abs(e0) >= rho_0
-        if np.any(too_far):
-            axis = int(np.argmax(too_far))
-            r0 = rho_0 if isinstance(rho_0, float) else float(rho_0[axis])
-            unit = "rad" if size == 6 and axis >= 3 else "m"
-            raise GoalRejected(
-                f"|e_{_axis_label(axis, size)}(0)|={abs(e0[axis]):.6g} {unit} must be < "
-                f"rho_0={r0} {unit}: the funnel cannot admit this goal from here")
-        branch = branch_from_initial_error(e0)
-        bounds = self._overshoot_bounds(e0, self.config)
-        lower_n, upper_n = interval(branch, bounds)
-        start = e0 / rho_0
-        on_bound = ~((start > lower_n) & (start < upper_n))
-        if np.any(on_bound):
-            axis = int(np.argmax(on_bound))
-            raise GoalRejected(
-                f"e_{_axis_label(axis, size)}(0)={e0[axis]:.6g} m lies on a bound of the M=0 funnel "
-                f"(zero_error_fraction={self.config.zero_error_fraction}); set "
-                f"zero_error_fraction > 0 or M > 0")
-        integral_now = self.integral(x_now)
-        self._goal = _Goal(x_goal=x_goal, t0=float(t), e0=e0, branch=branch,
-                           overshoot_bounds=bounds, lower_n=lower_n, upper_n=upper_n)
-        self._x_ref = x_now.copy()
+        goal, x_ref = LawGoal.start(t, x_goal, x_now, self.config)
+        integral_now = self.integral(x_ref)
+        self._goal = goal
+        self._x_ref = x_ref.copy()
         self.w = integral_now
-        self._axes = self._make_axes(self._goal)
-        self._violated = [False] * size
-        self._last_e = e0.tolist()
+        self._axes = goal.axes(self._x_ref, self.config)
+        self._violated = [False] * goal.x_goal.size
+        self._last_e = goal.e0.tolist()
         self._last_t = float(t)
 
     def retarget(self, x_goal: ArrayLike, *, margin: float) -> None:
@@ -337,19 +183,10 @@ class PrescribedPerformanceLaw:
         goal = self._goal
         if goal is None:
             raise GoalRejected("no goal to retarget: call set_goal() first")
-        new = np.array(x_goal, dtype=float)
-        if new.shape != goal.x_goal.shape or not np.all(np.isfinite(new)):
-            raise GoalRejected(f"goal {new.tolist()} must be {goal.x_goal.size} finite numbers")
-        rho = self._rho_now(self._last_t - goal.t0)
-        e_new = np.array(self._last_e) + (goal.x_goal - new)
-        outside = _first_outside(e_new, rho, goal.lower_n, goal.upper_n, margin)
-        if outside is not None:
-            axis, lo, hi = outside
-            raise GoalRejected(
-                f"e_{_axis_label(axis, new.size)}={e_new[axis]:.6g} m toward the new goal is "
-                f"not inside the current funnel ({lo:.6g}, {hi:.6g}) m with {margin:.0%} to spare")
+        new, e_new = goal.retarget_error(x_goal, last_e=self._last_e, last_t=self._last_t,
+                                         margin=margin, config=self.config)
         goal.x_goal = new
-        self._axes = self._make_axes(goal)
+        self._axes = goal.axes(self._x_ref, self.config)
         self._last_e = e_new.tolist()
 
     def integral(self, x: ArrayLike) -> FloatArray:
@@ -374,20 +211,11 @@ class PrescribedPerformanceLaw:
         if goal is None:
             self._apply_config(config)
             return
-        tf = self._last_t - goal.t0
-        e = np.array(self._last_e)
-        bounds = self._overshoot_bounds(goal.e0, config)
-        lower_n, upper_n = interval(goal.branch, bounds)
-        outside = _first_outside(e, self._rho_now(tf, config), lower_n, upper_n, 0.0)
-        if outside is not None:
-            axis, lo, hi = outside
-            raise ParameterError(
-                f"with these parameters the current error e_{_axis_label(axis, e.size)}="
-                f"{e[axis]:.6g} m is outside the funnel ({lo:.6g}, {hi:.6g}) m at "
-                f"t={self._last_t:.6g} s; refused")
+        bounds, lower_n, upper_n = goal.bounds_under(config, last_e=self._last_e,
+                                                     last_t=self._last_t)
         self._apply_config(config)
         goal.overshoot_bounds, goal.lower_n, goal.upper_n = bounds, lower_n, upper_n
-        self._axes = self._make_axes(goal)
+        self._axes = goal.axes(self._x_ref, self.config)
 
     # --- the law --------------------------------------------------------------------------
     def k_gain(self, t: float) -> float:
@@ -416,68 +244,6 @@ class PrescribedPerformanceLaw:
         out: FloatArray = gain * (np.asarray(x, dtype=float) - self._goal.x_goal)
         return out
 
-    def _terms(self, t: float, rho: float, xs: list[float], vs: list[float], ws: list[float],
-               jacobian: ArrayLike, rhos: list[float] | None = None,
-               homogeneous: ArrayLike | None = None) -> _Terms:
-        """Eq. (11) with the bound policy, axis by axis in plain floats (the hot path).
-
-        ``rhos``: one rho per component (per-component funnels), else ``rho`` on every one.
-        ``homogeneous``: a null-space torque added to J^T F.
-        """
-        pair = self.transformation.value_and_derivative_scalar
-        k_eps = self.config.k_eps
-        error, lower, upper, epsilon, force = [], [], [], [], []
-        violated: list[bool] = []
-        clamped = False
-        margin = math.inf
-        for i, (ax, xi, vi, wi) in enumerate(zip(self._axes, xs, vs, ws, strict=True)):
-            if rhos is not None:
-                rho = rhos[i]
-            e = xi - ax.goal
-            xn = e / rho
-            violated.append(not ax.lower < xn < ax.upper)
-            if xn < ax.lower_c:
-                xc, clamped = ax.lower_c, True
-            elif xn > ax.upper_c:
-                xc, clamped = ax.upper_c, True
-            else:
-                xc = xn
-            eps, slope = pair(xc, ax.branch, ax.overshoot_bound)
-            dtx = slope / rho  # eq. (12)
-            integral = (xi - ax.ref) + wi
-            force.append(-(ax.kp * e + ax.kv * vi + ax.ki * integral + k_eps * dtx * eps))
-            lo, hi = ax.lower * rho, ax.upper * rho
-            margin = min(margin, e - lo, hi - e)
-            error.append(e)
-            lower.append(lo)
-            upper.append(hi)
-            epsilon.append(eps)
-        jac = np.asarray(jacobian, dtype=float)
-        if jac.ndim != 2 or jac.shape[0] != len(force):
-            raise StateRejected(f"jacobian has shape {jac.shape}, must be ({len(force)}, n)")
-        tau: FloatArray = jac.T.dot(np.array(force))
-        if homogeneous is not None:
-            extra = np.asarray(homogeneous, dtype=float)
-            if extra.shape != tau.shape:
-                raise StateRejected(f"homogeneous torque has shape {extra.shape}, must be "
-                                    f"{tau.shape} (one per joint)")
-            tau = tau + extra
-        if not all(map(math.isfinite, tau.tolist())):
-            raise StateRejected(f"torque {tau.tolist()} is not finite: the jacobian "
-                                f"{jac.tolist()} must be finite")
-        return _Terms(tau, rho if rhos is None else rhos[0], error, lower, upper, epsilon,
-                      violated, clamped, margin, rhos)
-
-    def _output(self, t: float, terms: _Terms, tau: FloatArray, *, torque_limited: bool,
-                rate_limited: bool) -> LawOutput:
-        return LawOutput(t=t, tau=tau, rho=terms.rho, error=np.array(terms.error),
-                         lower=np.array(terms.lower), upper=np.array(terms.upper),
-                         epsilon=np.array(terms.epsilon), margin=terms.margin,
-                         violated=np.array(terms.violated, dtype=bool), clamped=terms.clamped,
-                         torque_limited=torque_limited, rate_limited=rate_limited,
-                         violation_count=len(self.violation_events),
-                         rho_axes=None if terms.rhos is None else np.array(terms.rhos))
-
     def evaluate(self, t: float, x: ArrayLike, xdot: ArrayLike, jacobian: ArrayLike,
                  w: ArrayLike | None = None, *,
                  homogeneous: ArrayLike | None = None) -> LawOutput:
@@ -498,14 +264,16 @@ class PrescribedPerformanceLaw:
         size = len(self._axes)
         xs, vs = _vector("x", x, size), _vector("xdot", xdot, size)
         ws = self.w.tolist() if w is None else _vector("w", w, size)
+        axes, tr, k_eps = self._axes, self.transformation, self.config.k_eps
         components = self._components
         if components is None:
-            terms = self._terms(t, self.funnel.rho(t - goal.t0), xs, vs, ws, jacobian,
-                                homogeneous=homogeneous)
+            terms = law_terms(axes, tr, k_eps, self.funnel.rho(t - goal.t0), xs, vs, ws, jacobian,
+                              homogeneous=homogeneous)
         else:
             rhos = components.rho(t - goal.t0)
-            terms = self._terms(t, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
-        return self._output(t, terms, terms.tau, torque_limited=False, rate_limited=False)
+            terms = law_terms(axes, tr, k_eps, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
+        return terms.output(t, terms.tau, torque_limited=False, rate_limited=False,
+                            violation_count=len(self.violation_events))
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
              jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None) -> LawOutput:
@@ -541,59 +309,32 @@ class PrescribedPerformanceLaw:
                 k = -rho_dot / rho + self.config.beta  # eq. (14)
                 ws = [wi + k * (xi - ax.goal) * dt
                       for wi, xi, ax in zip(ws, xs, axes, strict=True)]
-            terms = self._terms(t, rho, xs, vs, ws, jacobian, homogeneous=homogeneous)
+            terms = law_terms(axes, self.transformation, self.config.k_eps, rho, xs, vs, ws,
+                              jacobian, homogeneous=homogeneous)
         else:
             rhos, rates = components.rho_and_rate(t - goal.t0)
             if dt > 0.0:
                 beta = self.config.beta
                 ws = [wi + (-rd / r + beta) * (xi - ax.goal) * dt  # eq. (14) per component
                       for wi, xi, ax, r, rd in zip(ws, xs, axes, rhos, rates, strict=True)]
-            terms = self._terms(t, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
+            terms = law_terms(axes, self.transformation, self.config.k_eps, rhos[0], xs, vs, ws,
+                              jacobian, rhos, homogeneous)
         tau = terms.tau
         tau_list: list[float] = tau.tolist()
         rate_limited = False
-        torque_limited = self._clip_to_limits(tau_list)
+        torque_limited = clip_to_limits(tau_list, self._limits)
         rate = self.config.torque_rate_limit
         prev = self._tau_prev
         if rate > 0.0 and prev is not None and dt > 0.0 and len(prev) == len(tau_list):
-            step_max = rate * dt
-            for j, previous in enumerate(prev):
-                lo, hi = previous - step_max, previous + step_max
-                if tau_list[j] < lo:
-                    tau_list[j], rate_limited = lo, True
-                elif tau_list[j] > hi:
-                    tau_list[j], rate_limited = hi, True
+            rate_limited = limit_rate(tau_list, prev, rate * dt)
         if torque_limited or rate_limited:
             tau = np.array(tau_list)
         if dt > 0.0:  # the state changes only once every check has passed
             self.w = np.array(ws)
         self._tau_prev = tau_list
         self._bookkeep(t, terms.violated, terms.error, terms.lower, terms.upper)
-        return self._output(t, terms, tau, torque_limited=torque_limited,
-                            rate_limited=rate_limited)
-
-    def _clip_to_limits(self, tau_list: list[float]) -> bool:
-        """Clip ``tau_list`` in place to the configured ``torque_limit``; True when it acted.
-
-        A limit of 0 is off on that joint.
-
-        Raises:
-            ParameterError: a torque_limit whose length is not the joint count.
-        """
-        limits = self._limits
-        if limits is None:
-            return False
-        if len(limits) != len(tau_list):
-            raise ParameterError(f"torque_limit has {len(limits)} entries, the arm has "
-                                 f"{len(tau_list)} joints")
-        acted = False
-        for j, bound in enumerate(limits):
-            if bound > 0.0:
-                if tau_list[j] > bound:
-                    tau_list[j], acted = bound, True
-                elif tau_list[j] < -bound:
-                    tau_list[j], acted = -bound, True
-        return acted
+        return terms.output(t, tau, torque_limited=torque_limited, rate_limited=rate_limited,
+                            violation_count=len(self.violation_events))
 
     def limit_torque(self, out: LawOutput) -> LawOutput:
         """``out`` with the ``torque_limit`` applied as :meth:`step` applies it.
@@ -605,7 +346,7 @@ class PrescribedPerformanceLaw:
             ParameterError: a torque_limit whose length is not the joint count.
         """
         tau_list: list[float] = out.tau.tolist()
-        if not self._clip_to_limits(tau_list):
+        if not clip_to_limits(tau_list, self._limits):
             return out
         return replace(out, tau=np.array(tau_list), torque_limited=True)
 
