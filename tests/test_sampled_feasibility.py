@@ -1,4 +1,4 @@
-"""Tests of the sampled-data feasibility check (core/sampled_feasibility.py).
+"""Tests of the sampled-data feasibility check (core: sampled_feasibility, linearised_loop, zoh_map).
 
 Core tests check the pieces (matrix exponential, balance point, stiffness, the one-period
 map against one real period of the law and the plant). The ``slow`` tests compare the
@@ -17,16 +17,11 @@ import pytest
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.linearised_loop import LinearisedLoop, balance_point, transformed_stiffness
 from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.sampled_feasibility import (
-    MAX_RATE_HZ,
-    _Problem,
-    assess,
-    balance_point,
-    expm_small,
-    transformed_stiffness,
-)
+from ppc_controller_pkg.core.sampled_feasibility import MAX_RATE_HZ, assess
 from ppc_controller_pkg.core.transformation import T1, T2, ErrorTransformation
+from ppc_controller_pkg.core.zoh_map import expm_small
 from presets import preset_config
 from scipy.linalg import expm  # type: ignore[import-untyped]  # scipy ships no stubs
 
@@ -103,8 +98,8 @@ def test_one_period_map_matches_the_law_and_the_plant(model: RobotModel) -> None
     base = preset_config("paper_t1")
     cfg = dataclasses.replace(base, rho_0=rho * (1 + 1e-9), rho_inf=rho)
     q_goal = model.inverse_kinematics(GOAL)
-    prob = _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
-                    overshoot_bounds=np.zeros(3), delay=0)
+    prob = LinearisedLoop(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
+                          overshoot_bounds=np.zeros(3), delay=0)
     phi = prob.one_period_map(rho, rate_hz=rate, k_eps=cfg.k_eps, rho_inf=cfg.rho_inf)
     xs, q_star = prob.operating_point(rho, cfg.k_eps, np.asarray(cfg.kp))
     x_eq = GOAL + rho * xs
@@ -238,10 +233,11 @@ def test_the_recommended_rate_is_accepted_and_feasible(model: RobotModel, name: 
     assert _recommended_rate(near.message()) == MAX_RATE_HZ
 
 
-def _fractional_problem(model: RobotModel, delay: float) -> tuple[_Problem, ControllerConfig]:
+def _fractional_problem(model: RobotModel, delay: float) -> tuple[LinearisedLoop, ControllerConfig]:
     cfg = preset_config("paper_t1")
-    return _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=model.inverse_kinematics(GOAL),
-                    branch=np.ones(3), overshoot_bounds=np.zeros(3), delay=delay), cfg
+    loop = LinearisedLoop(config=cfg, model=model, x_goal=GOAL, q_goal=model.inverse_kinematics(GOAL),
+                          branch=np.ones(3), overshoot_bounds=np.zeros(3), delay=delay)
+    return loop, cfg
 
 
 @pytest.mark.parametrize("d", [0, 1, 2])
@@ -291,8 +287,8 @@ def test_fractional_delay_map_matches_the_law_and_a_split_period(model: RobotMod
     rho, rate = 0.02, 1000.0
     cfg = dataclasses.replace(preset_config("paper_t1"), rho_0=rho * (1 + 1e-9), rho_inf=rho)
     q_goal = model.inverse_kinematics(GOAL)
-    prob = _Problem(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
-                    overshoot_bounds=np.zeros(3), delay=delay)
+    prob = LinearisedLoop(config=cfg, model=model, x_goal=GOAL, q_goal=q_goal, branch=np.ones(3),
+                          overshoot_bounds=np.zeros(3), delay=delay)
     phi = prob.one_period_map(rho, rate_hz=rate, k_eps=cfg.k_eps, rho_inf=cfg.rho_inf)
     d, frac = int(math.floor(delay)), delay - math.floor(delay)
     xs, q_star = prob.operating_point(rho, cfg.k_eps, np.asarray(cfg.kp))

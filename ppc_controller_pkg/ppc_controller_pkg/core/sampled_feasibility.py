@@ -13,48 +13,18 @@ and the loop becomes unstable long before rho reaches rho_inf if rho_inf is too 
 
 Method (what is computed, and what is assumed):
 
-* Equilibrium. For each rho, the normalised error ``x*`` per axis where the transformed
-  term balances the rest of the law with the integral carrying the gravity load:
-  ``K_p rho x + k_eps T'(x) T(x) / rho = 0`` (bisection inside the interval of (7)).
-  T1 with M = 0 then sits just below ``x = 1/2``, T2 just below 0. The joint point is
-  ``q* = f^-1(X_d + rho x*)``, found by Newton steps from ``q_goal`` (its elbow branch).
-* Frozen-rho linearisation. rho is held fixed at each value (rho_dot enters only through
-  k(t) = -rho_dot/rho + beta = l (rho - rho_inf)/rho + beta, eq. 14). The plant (1) is
-  linearised at (q*, 0): ``H dq_dd = dtau - G dq`` with G = dg/dq (central differences,
-  h = 1e-6 rad); Coriolis terms vanish at zero velocity. The law (11) is linearised at
-  the same point: ``dtau = J^T dF + G_J dq`` with ``G_J = d(J^T F0)/dq`` and
-  ``J^T F0 = g(q*)``, ``dF = -(K_p + K_eps) dX - K_v dXdot - K_I (dX + dw)``.
-* Sampling. The continuous plant is discretised exactly for a held torque (ZOH) with the
-  matrix exponential of the augmented matrix ``[[A, B], [0, 0]] s``, whose top blocks are
-  e^{A s} and Gamma(s) = int_0^s e^{A sigma} d sigma B. The integral is the law's own
-  rectangle rule ``w_k = w_{k-1} + k(t) e_k T`` (:meth:`PrescribedPerformanceLaw.step`).
-* Delay. ``delay_samples = d + f`` periods (d integer, 0 <= f < 1, up to 10): the command
-  u_j answering state j takes effect at t_j + (d + f) T, as a command applied on arrival.
-  Over period k the drive holds u_{k-d-1} on [0, fT) and u_{k-d} on [fT, T); exactly
-  (modified z-transform)::
-
-      z_{k+1} = Ad z_k + B_late u_{k-d-1} + B_now u_{k-d},
-      B_now = Gamma((1 - f) T),  B_late = e^{A (1 - f) T} Gamma(f T),
-
-  with a buffer of d past commands when f = 0 (B_late = 0: u_{k-d} all period; 0 is
-  lockstep) and d + 1 when f > 0. 1 is a loop that answers a full period late.
-* Verdict. The spectral radius r of the one-period map (state: dq, dq_dot, w and the
+* Equilibrium and frozen-rho linearisation of the plant (1) and the law (11) at the
+  balance point of each rho, for any arm and task space: :mod:`.linearised_loop`.
+* Sampling and command delay (``delay_samples = d + f`` periods, up to 10): the exact ZOH
+  one-period map, :mod:`.zoh_map`. The integral is the law's own rectangle rule
+  (:meth:`PrescribedPerformanceLaw.step`).
+* Verdict (here). The spectral radius r of the one-period map (state: dq, dq_dot, w and the
   buffered torques). rho is holdable when r <= 1 + 1e-9 (with beta = 0, k = 0 at rho = rho_inf and
   the integral has an exact eigenvalue 1, a neutral mode, not an instability). The set is
   feasible when every rho of [rho_inf, rho_0] is holdable. The scan is a log grid of
   :data:`GRID_POINTS` values from rho_0 down to ``rho_inf * FLOOR_FACTOR``, refined by
-  bisection in log rho to a relative :data:`RHO_RTOL`.
-
-Any arm and task space. With a ``task`` (:mod:`.pose_task`: the position or the 6-D pose)
-X(q) and J_A(q) are the task's, the operating point is found by pseudo-inverse Newton
-steps (minimum norm from q_goal for n > m), F0 is the least-squares solution of
-J^T F0 = g(q*) (exact for n = m), and with per-component funnels each component has its
-own rho_i: the scan runs over s in (0, 1] with rho_i = rho_inf,i + s' (rho_0,i - rho_inf,i)
-... written as rho_i = scale_i(rho) where rho is the first component's value and every
-component sits at the same point of its own funnel (the same exp(-l t)). A redundant arm's
-homogeneous term (``null_space``) enters linearised at q*: -(H - J^T Lambda J)(d dq_dot +
-k dq). The part of gravity the task cannot balance (the null-space residual of J^T F0 = g)
-is not modelled: the operating point is taken as if the null-space term held it.
+  bisection in log rho to a relative :data:`RHO_RTOL`. With per-component funnels the scan
+  runs over the first component's rho, the others at the same point of their funnels.
 
 This is a local, frozen-parameter prediction: it says when the equilibrium stops being
 stable, not when the error reaches a bound. The simulation leaves the funnel a little after
@@ -73,10 +43,12 @@ from numpy.typing import NDArray
 
 from .controller_config import ControllerConfig
 from .errors import ParameterError
+from .law_goal import overshoot_bounds as law_overshoot_bounds
+from .linearised_loop import LinearisedLoop
 from .pose_task import PoseTask, PositionTask
-from .redundancy import NullSpaceDamping, null_space_projector
+from .redundancy import NullSpaceDamping
 from .robot_model import RobotModel
-from .transformation import ErrorTransformation, interval, make_transformation
+from .transformation import branch_from_initial_error
 
 FloatArray = NDArray[np.float64]
 
@@ -99,7 +71,6 @@ MIN_RATE_HZ = 1.0
 """The lowest rate accepted by :func:`assess` and searched for the rate fix [Hz]."""
 MAX_DELAY_SAMPLES = 10.0
 """The longest command delay accepted by :func:`assess` [periods]."""
-_FD_STEP = 1e-6  # [rad], central differences of g(q) and J(q)^T F0
 
 
 @dataclass(frozen=True)
@@ -189,308 +160,10 @@ class FeasibilityReport:
                 f"t={self.onset_time:.2f} s after a goal; fix: {fix}")
 
 
-def expm_small(a: FloatArray) -> FloatArray:
-    """exp(a) by scaling and squaring of an 18-term Taylor series (small dense matrices).
-
-    The matrix is scaled by 2^-s so that its 1-norm is <= 0.5, where the truncation error
-    of the series is below 0.5^19 / 19! (about 1e-23) relative; then squared s times.
-    Written out because scipy's Pade ``expm`` calls threaded LAPACK, which costs ~20 ms per
-    9 x 9 call on a loaded 2-core machine against ~0.05 ms here.
-    """
-    norm = float(np.max(np.sum(np.abs(a), axis=0))) if a.size else 0.0
-    s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    b = a / (2.0 ** s)
-    out = np.eye(a.shape[0])
-    term = np.eye(a.shape[0])
-    for k in range(1, 19):
-        term = term @ b / k
-        out = out + term
-    for _ in range(s):
-        out = out @ out
-    return out
-
-
-# --- the linearisation ---------------------------------------------------------------------
-
-def balance_point(transformation: ErrorTransformation, branch: FloatArray, m: FloatArray,
-                  kp: FloatArray, k_eps: float, rho: float | FloatArray) -> FloatArray:
-    """The normalised error x* per axis where ``K_p rho x + k_eps T'(x) T(x) / rho = 0`` (eq. 11).
-
-    The left side is strictly increasing in x on the interval of (7) (from -inf to +inf),
-    so bisection (vectorised over the axes, 64 halvings: below 1e-16 of the interval)
-    finds the unique root.
-    """
-    lo, hi = interval(branch, m)
-    a, c = lo.astype(float), hi.astype(float)
-    for _ in range(64):
-        mid = 0.5 * (a + c)
-        res = kp * rho * mid + k_eps * transformation.derivative(mid, branch, m) * \
-            transformation.value(mid, branch, m) / rho
-        up = res > 0.0
-        c = np.where(up, mid, c)
-        a = np.where(up, a, mid)
-    out: FloatArray = 0.5 * (a + c)
-    return out
-
-
-def transformed_stiffness(transformation: ErrorTransformation, x: FloatArray, branch: FloatArray,
-                          m: FloatArray, k_eps: float, rho: float | FloatArray) -> FloatArray:
-    """K_eps,i = k_eps (T'^2 + T'' T) / rho^2 [N/m] at x (derivative of the term of eq. 11).
-
-    T'' is taken analytically from T' = (1 + M)/((M + u)(1 - u)), u = s x:
-    dT'/dx = s T' ((M + u) - (1 - u)) / ((M + u)(1 - u)).
-    """
-    u = branch * x
-    d1 = transformation.derivative(x, branch, m)
-    d2 = branch * d1 * ((m + u) - (1.0 - u)) / ((m + u) * (1.0 - u))
-    val = transformation.value(x, branch, m)
-    out: FloatArray = k_eps * (d1 * d1 + d2 * val) / (rho * rho)
-    return out
-
-
-@dataclass
-class _Problem:
-    """Everything fixed for one assessment; :meth:`radius` answers one (rho, rate, ...)."""
-
-    config: ControllerConfig
-    model: RobotModel
-    x_goal: FloatArray
-    q_goal: FloatArray
-    branch: FloatArray
-    overshoot_bounds: FloatArray
-    delay: float
-    task: PositionTask | PoseTask | None = None
-    null_space: NullSpaceDamping | None = None
-
-    def __post_init__(self) -> None:
-        self.tr = make_transformation(self.config.transformation)
-        self._cache: dict[tuple[float, ...], tuple[FloatArray, ...]] = {}
-        funnels = self.config.component_funnels
-        if funnels is None:
-            self._scale_0 = np.ones(self.x_goal.size)
-            self._scale_inf = np.ones(self.x_goal.size)
-        else:
-            r0, ri = np.array(funnels.rho_0), np.array(funnels.rho_inf)
-            self._scale_0 = r0 / r0[0]
-            self._scale_inf = ri / ri[0]
-        self._rho_inf_now = (self.config.rho_inf if funnels is None
-                             else self.config.rho_inf_per_axis[0])
-
-    def rhos(self, rho: float, rho_inf: float) -> FloatArray:
-        """Rho per component when the first component's funnel is at ``rho``.
-
-        With one funnel: ``rho`` everywhere. Per component: the same point of each funnel,
-        s = (rho - rho_inf) / (rho_0 - rho_inf), rho_i = rho_inf,i + s (rho_0,i - rho_inf,i),
-        with rho_inf scaled like the set's ratio (the fixes scan rho_inf of component 0).
-        """
-        if self.config.component_funnels is None:
-            return np.full(self.x_goal.size, rho)
-        rho_0 = self.config.rho_0_per_axis[0]
-        inf_i = rho_inf * self._scale_inf
-        if rho < rho_inf:  # below the funnel (scanned for the margin): scaled alike
-            below: FloatArray = inf_i * (rho / rho_inf)
-            return below
-        s = (rho - rho_inf) / (rho_0 - rho_inf)
-        out: FloatArray = inf_i + s * (rho_0 * self._scale_0 - inf_i)
-        return out
-
-    def _point(self, q: FloatArray) -> FloatArray:
-        return self.model.ee_position(q) if self.task is None else self.task.point(q)
-
-    def _jacobian(self, q: FloatArray) -> FloatArray:
-        return self.model.ee_jacobian(q) if self.task is None else self.task.jacobian(q)
-
-    def operating_point(self, rho: float | FloatArray, k_eps: float, kp: FloatArray
-                        ) -> tuple[FloatArray, FloatArray]:
-        """(x* per axis, q*) at this rho: the balance point and its joint angles."""
-        xs = balance_point(self.tr, self.branch, self.overshoot_bounds, kp, k_eps, rho)
-        target = self.x_goal + rho * xs
-        q = self.q_goal.copy()
-        if self.task is None:
-            for _ in range(20):
-                err = self.model.ee_position(q) - target
-                if float(np.max(np.abs(err))) < 1e-13:
-                    break
-                q = q - np.linalg.solve(self.model.ee_jacobian(q), err)
-            return xs, q
-        for _ in range(20):
-            err = self._point(q) - target
-            if float(np.max(np.abs(err))) < 1e-13:
-                break
-            q = q - np.linalg.pinv(self._jacobian(q)) @ err
-        return xs, q
-
-    def plant_terms(self, rho: float, k_eps: float) -> tuple[FloatArray, ...]:
-        """(H, J, G, G_J, K_eps) at the operating point of rho (cached per rho and k_eps)."""
-        key: tuple[float, ...] = (rho, k_eps) if self.task is None else (
-            rho, k_eps, self._rho_inf_now)
-        hit = self._cache.get(key)
-        if hit is not None:
-            return hit
-        kp = np.asarray(self.config.kp, dtype=float)
-        rho_i: float | FloatArray = rho if self.task is None else self.rhos(
-            rho, self._rho_inf_now)
-        xs, q = self.operating_point(rho_i, k_eps, kp)
-        model = self.model
-        n = q.size
-        h = model.mass_matrix(q)
-        jac = model.ee_jacobian(q) if self.task is None else self._jacobian(q)
-        g0 = model.gravity(q)
-        if jac.shape[0] == n:
-            f0 = np.linalg.solve(jac.T, g0)  # J^T F0 = g(q*): the force the law holds
-        else:  # n > m: the part of g the task can balance (least squares)
-            f0 = np.linalg.lstsq(jac.T, g0, rcond=None)[0]
-        g_mat = np.zeros((n, n))
-        gj_mat = np.zeros((n, n))
-        for j in range(n):
-            dq = np.zeros(n)
-            dq[j] = _FD_STEP
-            g_mat[:, j] = (model.gravity(q + dq) - model.gravity(q - dq)) / (2 * _FD_STEP)
-            if self.task is None:
-                gj_mat[:, j] = ((model.ee_jacobian(q + dq).T - model.ee_jacobian(q - dq).T)
-                                @ f0) / (2 * _FD_STEP)
-            else:
-                gj_mat[:, j] = ((self._jacobian(q + dq).T - self._jacobian(q - dq).T) @ f0) / (
-                    2 * _FD_STEP)
-        k_t = transformed_stiffness(self.tr, xs, self.branch, self.overshoot_bounds, k_eps,
-                                    rho_i)
-        null_h = np.zeros((n, n))
-        if self.null_space is not None:
-            null_h = null_space_projector(model.mass_matrix_inverse(q), jac).T @ h
-        out = (h, jac, g_mat, gj_mat, k_t, null_h)
-        self._cache[key] = out
-        return out
-
-    def one_period_map(self, rho: float, *, rate_hz: float, k_eps: float, rho_inf: float
-                       ) -> FloatArray:
-        """The one-period map of (dq, dq_dot, w_{k-1}, u_{k-1}, ..., u_{k-D}).
-
-        D = d buffered commands for an integer delay d, d + 1 for d + f with f > 0 (see
-        the module docstring for B_now and B_late).
-        """
-        cfg = self.config
-        self._rho_inf_now = rho_inf
-        h, jac, g_mat, gj_mat, k_t, null_h = self.plant_terms(rho, k_eps)
-        n = h.shape[0]
-        task_dim = jac.shape[0]
-        period = 1.0 / rate_hz
-        hinv = np.linalg.inv(h)
-        # Continuous plant: d/dt [dq, dv] = A [dq, dv] + B tau.
-        a = np.zeros((2 * n, 2 * n))
-        a[:n, n:] = np.eye(n)
-        a[n:, :n] = -hinv @ g_mat
-        b = np.zeros((2 * n, n))
-        b[n:, :] = hinv
-        aug = np.zeros((3 * n, 3 * n))
-        aug[:2 * n, :2 * n] = a * period
-        aug[:2 * n, 2 * n:] = b * period
-        e = expm_small(aug)
-        ad, bd = e[:2 * n, :2 * n], e[:2 * n, 2 * n:]
-        kp = np.asarray(cfg.kp, dtype=float)
-        kv = np.asarray(cfg.kv, dtype=float)
-        ki = np.asarray(cfg.ki, dtype=float)
-        # eq. (14) with rho frozen: -rho_dot/rho = l (rho - rho_inf)/rho. Below rho_inf (only
-        # scanned to find how small rho_inf could be) k takes its limit beta.
-        if self.task is None or cfg.component_funnels is None:
-            k_gain: float | FloatArray = cfg.decay_rate * max(rho - rho_inf, 0.0) / rho + cfg.beta
-        else:
-            rho_i = self.rhos(rho, rho_inf)
-            inf_i = rho_inf * self._scale_inf
-            k_gain = cfg.decay_rate * np.maximum(rho_i - inf_i, 0.0) / rho_i + cfg.beta
-        # Law, linearised: u_k = Kz z_k + Kw w_k, w_k = w_{k-1} + k T J dq_k.
-        pos = jac  # dX = J dq
-        kz = np.zeros((n, 2 * n))
-        kz[:, :n] = -jac.T @ np.diag(kp + k_t + ki) @ pos + gj_mat
-        kz[:, n:] = -jac.T @ np.diag(kv) @ jac
-        if self.null_space is not None:  # the homogeneous term, linearised at q*
-            kz[:, :n] -= self.null_space.stiffness * null_h
-            kz[:, n:] -= self.null_space.damping * null_h
-        kw = -jac.T @ np.diag(ki)
-        wz = np.zeros((task_dim, 2 * n))
-        wz[:, :n] = (k_gain * period * pos if np.ndim(k_gain) == 0
-                     else (np.asarray(k_gain) * period)[:, None] * pos)
-        # u_k = (Kz + Kw Wz) z_k + Kw w_{k-1}
-        uz = kz + kw @ wz
-        uw = kw
-        d = math.floor(self.delay)
-        frac = self.delay - d
-        if frac > 0.0:
-            return self._fractional_map(a, b, period, uz, uw, wz, d, frac)
-        dim = 2 * n + task_dim + d * n
-        phi = np.zeros((dim, dim))
-        zs, ws = slice(0, 2 * n), slice(2 * n, 2 * n + task_dim)
-        # w_k row
-        phi[ws, zs] = wz
-        phi[ws, ws] = np.eye(task_dim)
-        if d == 0:
-            phi[zs, zs] = ad + bd @ uz
-            phi[zs, ws] = bd @ uw
-        else:
-            base = 2 * n + task_dim
-            phi[zs, zs] = ad
-            phi[zs, base + (d - 1) * n: base + d * n] = bd  # u_{k-d} is applied now
-            # buffer: new u_{k} enters slot 0, the others shift by one
-            phi[base:base + n, zs] = uz
-            phi[base:base + n, ws] = uw
-            for s in range(1, d):
-                phi[base + s * n: base + (s + 1) * n, base + (s - 1) * n: base + s * n] = np.eye(n)
-        return phi
-
-    @staticmethod
-    def _fractional_map(a: FloatArray, b: FloatArray, period: float, uz: FloatArray,
-                        uw: FloatArray, wz: FloatArray, d: int, frac: float) -> FloatArray:
-        """The one-period map for the delay d + frac, 0 < frac < 1 (d + 1 buffered commands).
-
-        z_{k+1} = Ad z_k + B_late u_{k-d-1} + B_now u_{k-d}; u_k = uz z_k + uw w_{k-1}.
-        """
-        nz, n = b.shape
-        task_dim = wz.shape[0]
-
-        def zoh(s: float) -> tuple[FloatArray, FloatArray]:
-            """(e^{A s}, Gamma(s)) from the augmented-matrix exponential."""
-            aug = np.zeros((nz + n, nz + n))
-            aug[:nz, :nz] = a * s
-            aug[:nz, nz:] = b * s
-            e = expm_small(aug)
-            return e[:nz, :nz], e[:nz, nz:]
-
-        ad = zoh(period)[0]
-        e_now, b_now = zoh((1.0 - frac) * period)
-        b_late = e_now @ zoh(frac * period)[1]
-        slots = d + 1  # slot s holds u_{k-1-s}
-        base = nz + task_dim
-        dim = base + slots * n
-        phi = np.zeros((dim, dim))
-        zs, ws = slice(0, nz), slice(nz, base)
-
-        def slot(s: int) -> slice:
-            return slice(base + s * n, base + (s + 1) * n)
-
-        phi[ws, zs] = wz
-        phi[ws, ws] = np.eye(task_dim)
-        phi[zs, zs] = ad
-        # u_{k-d-1}: the last slot, over [0, frac T).
-        phi[zs, slot(d)] += b_late
-        # u_{k-d}: the fresh command when d = 0, else slot d - 1, over [frac T, T).
-        if d == 0:
-            phi[zs, zs] += b_now @ uz
-            phi[zs, ws] += b_now @ uw
-        else:
-            phi[zs, slot(d - 1)] += b_now
-        # The buffer: u_k enters slot 0, the others shift by one.
-        phi[slot(0), zs] = uz
-        phi[slot(0), ws] = uw
-        for s in range(1, slots):
-            phi[slot(s), slot(s - 1)] = np.eye(n)
-        return phi
-
-    def radius(self, rho: float, *, rate_hz: float, k_eps: float, rho_inf: float) -> float:
-        """Spectral radius of the one-period map at this rho."""
-        phi = self.one_period_map(rho, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf)
-        return float(np.max(np.abs(np.linalg.eigvals(phi))))
-
-    def holds(self, rho: float, *, rate_hz: float, k_eps: float, rho_inf: float) -> bool:
-        return self.radius(rho, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf) <= 1.0 + RADIUS_TOL
+def _holds(loop: LinearisedLoop, rho: float, *, rate_hz: float, k_eps: float,
+           rho_inf: float) -> bool:
+    """Whether the loop holds this rho: spectral radius <= 1 + :data:`RADIUS_TOL`."""
+    return loop.radius(rho, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf) <= 1.0 + RADIUS_TOL
 
 
 def _bisect_log(pred_ok: Callable[[float], bool], ok: float, bad: float,
@@ -531,14 +204,14 @@ def _bracket(pred_ok: Callable[[float], bool], start: float, *, ok_high: bool, l
         x = nxt
 
 
-def _scan(problem: _Problem, *, rate_hz: float, k_eps: float, rho_inf: float, rho_0: float
+def _scan(problem: LinearisedLoop, *, rate_hz: float, k_eps: float, rho_inf: float, rho_0: float
           ) -> float:
     """rho_min_holdable: the smallest rho with every rho of [it, rho_0] holdable."""
     floor = rho_inf * FLOOR_FACTOR
     grid = np.geomspace(rho_0, floor, GRID_POINTS)
 
     def ok(rho: float) -> bool:
-        return problem.holds(rho, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf)
+        return _holds(problem, rho, rate_hz=rate_hz, k_eps=k_eps, rho_inf=rho_inf)
 
     previous: float | None = None
     for rho in grid:
@@ -616,15 +289,11 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
         overshoot_bounds = np.full(dim, config.overshoot_bound)
     else:
         e0 = np.array(x_start, dtype=float) - x_goal
-        branch = np.where(e0 >= 0.0, 1.0, -1.0)
-        overshoot_bounds = np.full(dim, config.overshoot_bound)
-        if config.overshoot_bound == 0.0:
-            funnels = config.component_funnels
-            rho_0_axes = config.rho_0 if funnels is None else np.array(funnels.rho_0)
-            overshoot_bounds[np.abs(e0) < config.zero_error_fraction * rho_0_axes] = 1.0
-    problem = _Problem(config=config, model=model, x_goal=x_goal, q_goal=q, branch=branch,
-                       overshoot_bounds=overshoot_bounds, delay=float(delay_samples),
-                       task=task, null_space=null_space)
+        branch = branch_from_initial_error(e0)
+        overshoot_bounds = law_overshoot_bounds(e0, config)  # as the law picks them
+    problem = LinearisedLoop(config=config, model=model, x_goal=x_goal, q_goal=q, branch=branch,
+                             overshoot_bounds=overshoot_bounds, delay=float(delay_samples),
+                             task=task, null_space=null_space)
     k_eps, rho_inf, rho_0 = config.k_eps, config.rho_inf, config.rho_0
     if task is not None and config.component_funnels is not None:
         # Scanned on component 0's funnel; the others follow at the same point of theirs.
@@ -644,7 +313,7 @@ def assess(config: ControllerConfig, model: RobotModel, *, rate_hz: float, x_goa
         transformation=config.transformation, rho_inf=rho_inf, k_eps=k_eps)
 
 
-def _fixes(problem: _Problem, *, rate_hz: float, rho_min: float) -> Fixes:
+def _fixes(problem: LinearisedLoop, *, rate_hz: float, rho_min: float) -> Fixes:
     """The three single-parameter boundaries (see :class:`Fixes`).
 
     rho_inf: smallest r in [FLOOR_FACTOR rho_inf, rho_0) with rho = r holdable when
@@ -658,7 +327,7 @@ def _fixes(problem: _Problem, *, rate_hz: float, rho_min: float) -> Fixes:
         rho_0, rho_inf = cfg.rho_0_per_axis[0], cfg.rho_inf_per_axis[0]
 
     def rho_ok(r: float) -> bool:
-        return problem.holds(r, rate_hz=rate_hz, k_eps=k_eps, rho_inf=r)
+        return _holds(problem, r, rate_hz=rate_hz, k_eps=k_eps, rho_inf=r)
 
     rho_fix: float | None = None
     floor = rho_inf * FLOOR_FACTOR
@@ -671,13 +340,13 @@ def _fixes(problem: _Problem, *, rate_hz: float, rho_min: float) -> Fixes:
             rho_fix = floor
 
     def keps_ok(k: float) -> bool:
-        return problem.holds(rho_inf, rate_hz=rate_hz, k_eps=k, rho_inf=rho_inf)
+        return _holds(problem, rho_inf, rate_hz=rate_hz, k_eps=k, rho_inf=rho_inf)
 
     br = _bracket(keps_ok, k_eps, ok_high=False, lo=k_eps * 1e-12, hi=1e9, factor=4.0)
     k_fix = _bisect_log(keps_ok, br[0], br[1]) if br is not None else None
 
     def rate_ok(f: float) -> bool:
-        return problem.holds(rho_inf, rate_hz=f, k_eps=k_eps, rho_inf=rho_inf)
+        return _holds(problem, rho_inf, rate_hz=f, k_eps=k_eps, rho_inf=rho_inf)
 
     br = _bracket(rate_ok, rate_hz, ok_high=True, lo=MIN_RATE_HZ, hi=MAX_RATE_HZ)
     rate_fix = _bisect_log(rate_ok, br[0], br[1]) if br is not None else None
