@@ -34,13 +34,14 @@ import numpy as np
 import ppc_controller_pkg.core.diagnostics_layout as diagnostics_layout
 from numpy.typing import NDArray
 from ppc_controller_pkg.core.clock import ns_to_seconds
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw, ViolationEvent
+from ppc_controller_pkg.core.control_law import ViolationEvent
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import MAX_DELAY_SAMPLES, assess
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
+from .closed_loop import ClosedLoop
 from .scenario import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -249,11 +250,8 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     plant = scenario.make_plant(model)
     d, offset_ns = delay_segments(delay, plant.period_ns)
     delayed = d > 0 or offset_ns > 0
-    law = PrescribedPerformanceLaw(scenario.controller)
-    task, goal = scenario.make_task(model)
-    kinematics = task.kinematics
-    null_space = scenario.null_space(model)
-    q_rest = plant.q.copy()
+    loop = ClosedLoop.of(scenario, model, plant.q)
+    law, task, goal, kinematics = loop.law, loop.task, loop.goal, loop.task.kinematics
     nj, task_dim = model.nv, goal.size
     t = np.empty(n)
     t_ns = np.empty(n, dtype=np.int64)
@@ -274,11 +272,8 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
         tk = ns_to_seconds(plant.t_ns)
         dt = 0.0 if k == 0 else tk - t_prev
         kin = kinematics(plant.q, plant.v)
-        if null_space is None:
-            out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian)
-        else:
-            out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=null_space.torque(
-                model, plant.q, plant.v, kin.jacobian, q_rest))
+        out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian,
+                       homogeneous=loop.homogeneous(plant.q, plant.v, kin.jacobian))
         t[k], t_ns[k] = tk, plant.t_ns
         q[k], v[k], x[k] = plant.q, plant.v, kin.x
         tau_cmd[k] = out.tau
@@ -363,17 +358,9 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     period_ns = round(1e9 / sample_rate_hz)
     sampled = scenario.make_plant(model)
     plant = sampled.plant
-    law = PrescribedPerformanceLaw(scenario.controller)
-    task, goal = scenario.make_task(model)
-    kinematics = task.kinematics
-    null_space = scenario.null_space(model)
-    q_rest = sampled.q.copy()
+    loop = ClosedLoop.of(scenario, model, sampled.q)
+    law, goal, kinematics, homogeneous = loop.law, loop.goal, loop.task.kinematics, loop.homogeneous
     nj, task_dim = model.nv, goal.size
-
-    def homogeneous(qy: FloatArray, vy: FloatArray, jac: FloatArray) -> FloatArray | None:
-        if null_space is None:
-            return None
-        return null_space.torque(model, qy, vy, jac, q_rest)
 
     wall0 = time.perf_counter()
     kin0 = kinematics(sampled.q, sampled.v)
