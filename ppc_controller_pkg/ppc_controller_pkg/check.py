@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from ppc_controller_pkg.core.cli_options import add_delay_option, add_params_option
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import PpcError
 from ppc_controller_pkg.core.gain_conditions import GainConditionsReport, check_gain_conditions
@@ -180,13 +181,10 @@ def _parser() -> argparse.ArgumentParser:
         description="Check a PPC parameter set: the paper's gain conditions and whether a "
                     "sampled loop at the rate can hold the funnel. Exit 0 feasible, 1 not, "
                     "2 bad input.")
-    p.add_argument("--params", required=True, help="params YAML (config/*.yaml)")
+    add_params_option(p)
     p.add_argument("--rate", type=float, default=None,
                    help="control rate [Hz] (default: the preset's ppc_sim.rate_hz)")
-    p.add_argument("--delay", type=float, default=0.0,
-                   help="command delay [periods, fractions allowed]: 0 = the command applies "
-                        "from the start of the period (lockstep), 1 = one period late; a "
-                        "realtime loop on this machine needs about 0.5-1")
+    add_delay_option(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of the tables")
     return p
 

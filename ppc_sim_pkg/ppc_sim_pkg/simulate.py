@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_controller_pkg.core.cli_options import add_delay_option, add_params_option
 from ppc_controller_pkg.core.component_funnels import component_labels
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 
@@ -95,16 +96,13 @@ def _parser() -> argparse.ArgumentParser:
         prog="ppc-simulate",
         description="Run a PPC scenario offline (sampled as the nodes do, or continuous) and "
                     "write a rosbag2 (MCAP) bag.")
-    p.add_argument("--params", required=True, help="scenario params YAML (config/*.yaml)")
+    add_params_option(p)
     p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
     rate = p.add_mutually_exclusive_group()
     rate.add_argument("--rate", type=float, default=None, help="control rate [Hz] (sampled)")
     rate.add_argument("--continuous", action="store_true",
                       help="the law inside an implicit ODE solver (the paper's setting)")
-    p.add_argument("--delay", type=float, default=0.0,
-                   help="sampled mode: command delay [periods, fractions allowed]; the "
-                        "command answering state k applies from t_k + DELAY * period (0: "
-                        "lockstep, 1: one period late; a realtime loop here sees about 0.5-1)")
+    add_delay_option(p, scope="sampled mode: ")
     p.add_argument("--no-disturbance", action="store_true", help="D(t) = 0")
     p.add_argument("--out", required=True, help="bag directory to create")
     p.add_argument("--overwrite", action="store_true", help="replace an existing bag")
