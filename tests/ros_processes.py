@@ -17,6 +17,9 @@
   deadline.
 * The :func:`ros_env` fixture yields a :class:`RosEnv` (domain id, a probe, a process
   starter, a short-lived Python client runner) and stops everything in teardown.
+* :class:`Run` is a realtime run of one preset on a :class:`RosEnv`: the controller with its
+  goal (:func:`goal_msg`) pending, then the sim; it reads the funnel diagnostics and the
+  sim's status, and asserts the funnel held.
 """
 
 from __future__ import annotations
@@ -37,8 +40,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import rclpy
+from geometry_msgs.msg import PoseStamped
+from ppc_controller_pkg.core import diagnostics_layout
+from ppc_sim_pkg.core.scenario import load_scenario
+from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
@@ -46,6 +54,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
 
 REPO = Path(__file__).resolve().parent.parent
 VENV_BIN = REPO / ".venv" / "bin"
@@ -64,6 +73,8 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Goal publisher QoS: transient-local, which also matches the controller's volatile goal subscription."""
+_FUNNEL_SLICES = diagnostics_layout.field_slices()  # the columns of /ppc/funnel
+_SIM_STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}  # of /ppc/sim_status
 
 _counter = itertools.count((os.getpid() * 7) % len(DOMAIN_RANGE))
 _held: collections.deque[tuple[int, int]] = collections.deque()  # (domain id, lock fd)
@@ -505,3 +516,72 @@ def ros_env(tmp_path: Path) -> Iterator[RosEnv]:
     finally:
         env.stop_all()
         probe.close()
+
+
+def goal_msg(goal: tuple[float, ...]) -> PoseStamped:
+    """A ``/goal_pose`` message: the position ``goal`` [m] in ``base_link``, identity rotation."""
+    msg = PoseStamped()
+    msg.header.frame_id = "base_link"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+class Run:
+    """A realtime run of one preset: controller with the goal pending, then the sim."""
+
+    def __init__(self, env: RosEnv, preset: str):
+        """Start ``preset``'s controller, publish its goal, then start the sim in realtime."""
+        self.yaml = str(CONFIG / preset)
+        self.scenario = load_scenario(self.yaml)
+        self.env = env
+        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+        self.status = env.probe.subscribe(Float64MultiArray, "/ppc/sim_status")
+        self.ctrl = env.start("controller_node", params_file=self.yaml)
+        pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
+        env.probe.wait_for_subscribers(pub, timeout=60)
+        pub.publish(goal_msg(self.scenario.goal_position))
+        self.ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
+        self.sim = env.start("sim_node", params_file=self.yaml,
+                             params={"mode": "realtime", "wait_for_subscribers": 1})
+        self.sim.wait_for_output(r"realtime clock started", timeout=60)
+
+    def until(self, t: float, timeout: float = 120.0) -> None:
+        """Wait for the controller's diagnostics to reach simulated time ``t`` [s]."""
+        self.funnel.wait_for(lambda m: m.data[0] >= t, timeout=timeout,
+                             what=f"funnel diagnostics up to t={t} s")
+
+    def rows(self) -> np.ndarray:
+        """The controller's diagnostics received so far, one row per answered state."""
+        return np.array([m.data for m in self.funnel.snapshot()])
+
+    def assert_funnel_held(self, what: str) -> np.ndarray:
+        """Every sample so far inside the funnel, none counted as a violation; the rows."""
+        rows = self.rows()
+        err = rows[:, _FUNNEL_SLICES["error"]]
+        inside = (err > rows[:, _FUNNEL_SLICES["lower"]]) & (err < rows[:, _FUNNEL_SLICES["upper"]])
+        bad = ~inside.all(axis=1)
+        assert not bad.any(), (
+            f"{what}: {np.count_nonzero(bad)} samples left the funnel, the first at "
+            f"t={rows[bad, 0][0]:.3f} s")
+        # the controller counts every sample it computed, also any the probe did not receive
+        assert rows[-1, _FUNNEL_SLICES["violation_count"]][0] == 0, f"{what}: violations counted"
+        return rows
+
+    def last_status(self) -> dict[str, float]:
+        """The sim's newest ``ppc/sim_status``, by field name."""
+        msg = self.status.wait_for(lambda m: True, timeout=10)
+        msg = self.status.last() or msg
+        return {name: msg.data[i] for name, i in _SIM_STATUS.items()}
+
+    def summary(self) -> str:
+        """One line of the sim's timing numbers, for the test's output."""
+        s = self.last_status()
+        return (f"sim t={s['t']:.2f} s, misses {s['deadline_misses']:.0f}/{s['steps']:.0f}, "
+                f"longest run of misses {s['max_consecutive_misses']:.0f}, latency p50/p99/max "
+                f"{s['latency_p50'] * 1e3:.3f}/{s['latency_p99'] * 1e3:.3f}/"
+                f"{s['latency_max'] * 1e3:.3f} ms")
+
+    def assert_alive(self) -> None:
+        """Both node processes still run."""
+        assert self.sim.alive() and self.ctrl.alive()

@@ -19,9 +19,8 @@ import ros_processes
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.robot_model import RobotModel
-from ros_processes import LATCHED, RosEnv
+from ros_processes import LATCHED, RosEnv, Run, goal_msg
 from sensor_msgs.msg import JointState
-from test_live_timing import Run, goal_msg
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 

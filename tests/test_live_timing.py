@@ -23,22 +23,14 @@ from __future__ import annotations
 import time
 from typing import Any
 
-import numpy as np
 import pytest
 import ros_processes
-from geometry_msgs.msg import PoseStamped
-from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.params_file import load_params_file
-from ppc_sim_pkg.core.scenario import load_scenario
-from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS
-from ros_processes import CONFIG, LATCHED, RosEnv
-from std_msgs.msg import Float64MultiArray
+from ros_processes import CONFIG, RosEnv, Run
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 ros_env = ros_processes.ros_env
-SLICES = diagnostics_layout.field_slices()
-STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}
 WATCHDOG_LINE = "no valid torque command"  # the sim's warning when its watchdog acts
 # What `ros2 topic echo --once /joint_states` does, as a separate process.
 ECHO_ONCE = """
@@ -55,74 +47,6 @@ while rclpy.ok() and not got:
 node.destroy_node()
 rclpy.try_shutdown()
 """
-
-
-def goal_msg(goal: tuple[float, ...]) -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.frame_id = "base_link"
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
-    msg.pose.orientation.w = 1.0
-    return msg
-
-
-class Run:
-    """A realtime run of one preset: controller with the goal pending, then the sim."""
-
-    def __init__(self, env: RosEnv, preset: str):
-        """Start ``preset``'s controller, publish its goal, then start the sim in realtime."""
-        self.yaml = str(CONFIG / preset)
-        self.scenario = load_scenario(self.yaml)
-        self.env = env
-        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
-        self.status = env.probe.subscribe(Float64MultiArray, "/ppc/sim_status")
-        self.ctrl = env.start("controller_node", params_file=self.yaml)
-        pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
-        env.probe.wait_for_subscribers(pub, timeout=60)
-        pub.publish(goal_msg(self.scenario.goal_position))
-        self.ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
-        self.sim = env.start("sim_node", params_file=self.yaml,
-                             params={"mode": "realtime", "wait_for_subscribers": 1})
-        self.sim.wait_for_output(r"realtime clock started", timeout=60)
-
-    def until(self, t: float, timeout: float = 120.0) -> None:
-        """Wait for the controller's diagnostics to reach simulated time ``t`` [s]."""
-        self.funnel.wait_for(lambda m: m.data[0] >= t, timeout=timeout,
-                             what=f"funnel diagnostics up to t={t} s")
-
-    def rows(self) -> np.ndarray:
-        """The controller's diagnostics received so far, one row per answered state."""
-        return np.array([m.data for m in self.funnel.snapshot()])
-
-    def assert_funnel_held(self, what: str) -> np.ndarray:
-        """Every sample so far inside the funnel, none counted as a violation; the rows."""
-        rows = self.rows()
-        err = rows[:, SLICES["error"]]
-        inside = (err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])
-        bad = ~inside.all(axis=1)
-        assert not bad.any(), (
-            f"{what}: {np.count_nonzero(bad)} samples left the funnel, the first at "
-            f"t={rows[bad, 0][0]:.3f} s")
-        # the controller counts every sample it computed, also any the probe did not receive
-        assert rows[-1, SLICES["violation_count"]][0] == 0, f"{what}: violations counted"
-        return rows
-
-    def last_status(self) -> dict[str, float]:
-        """The sim's newest ``ppc/sim_status``, by field name."""
-        msg = self.status.wait_for(lambda m: True, timeout=10)
-        msg = self.status.last() or msg
-        return {name: msg.data[i] for name, i in STATUS.items()}
-
-    def summary(self) -> str:
-        """One line of the sim's timing numbers, for the test's output."""
-        s = self.last_status()
-        return (f"sim t={s['t']:.2f} s, misses {s['deadline_misses']:.0f}/{s['steps']:.0f}, "
-                f"longest run of misses {s['max_consecutive_misses']:.0f}, latency p50/p99/max "
-                f"{s['latency_p50'] * 1e3:.3f}/{s['latency_p99'] * 1e3:.3f}/"
-                f"{s['latency_max'] * 1e3:.3f} ms")
-
-    def assert_alive(self) -> None:
-        """Both node processes still run."""
-        assert self.sim.alive() and self.ctrl.alive()
 
 
 # A realtime loop on the 2-vCPU VM: each joining Python client takes most of a core for its
