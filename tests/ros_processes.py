@@ -35,7 +35,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -518,10 +518,10 @@ def ros_env(tmp_path: Path) -> Iterator[RosEnv]:
         probe.close()
 
 
-def goal_msg(goal: tuple[float, ...]) -> PoseStamped:
-    """A ``/goal_pose`` message: the position ``goal`` [m] in ``base_link``, identity rotation."""
+def goal_msg(goal: Iterable[float], frame: str = "base_link") -> PoseStamped:
+    """A ``/goal_pose`` message: the position ``goal`` [m] in ``frame``, identity rotation."""
     msg = PoseStamped()
-    msg.header.frame_id = "base_link"
+    msg.header.frame_id = frame
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
     msg.pose.orientation.w = 1.0
     return msg

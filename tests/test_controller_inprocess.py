@@ -39,7 +39,7 @@ from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_processes import CONFIG, LATCHED, RELIABLE, next_domain_id
+from ros_processes import CONFIG, LATCHED, RELIABLE, goal_msg, next_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -124,16 +124,8 @@ def inproc() -> Iterator[InProcess]:
         rclpy.try_shutdown(context=context)
 
 
-def _goal_msg(goal: np.ndarray) -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.frame_id = "base_link"
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
-    msg.pose.orientation.w = 1.0
-    return msg
-
-
 def _send_goal(env: InProcess, goal: np.ndarray) -> None:
-    env.goal_pub.publish(_goal_msg(goal))
+    env.goal_pub.publish(goal_msg(goal))
     env.spin_until(lambda: env.node.supervisor._pending_goal is not None, 20, "the goal to arrive")
 
 

@@ -19,7 +19,7 @@ from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_processes import CONFIG, LATCHED, RosEnv
+from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -27,14 +27,6 @@ pytestmark = pytest.mark.integration
 ros_env = ros_processes.ros_env
 YAML = str(CONFIG / "paper_t1_1khz.yaml")
 TAU_TOL = 1e-12  # [N m]
-
-
-def goal_msg(goal, frame: str = "base_link") -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.frame_id = frame
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
-    msg.pose.orientation.w = 1.0
-    return msg
 
 
 class FakeSim:

@@ -24,7 +24,7 @@ from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
-from ros_processes import CONFIG, LATCHED, RosEnv, wait_until
+from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -72,14 +72,6 @@ def offline_runs(scenario: Scenario, model: RobotModel) -> dict[str, tuple]:
         result = run_sampled(scenario, model=model)
         runs["run_sampled"] = (result.t_ns, result.x, list(result.violation_events))
     return runs
-
-
-def goal_msg(goal: tuple[float, float, float], frame: str = "base_link") -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.frame_id = frame
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
-    msg.pose.orientation.w = 1.0
-    return msg
 
 
 def start_controller_with_goal(env: RosEnv, yaml: str, goal: tuple[float, float, float],
