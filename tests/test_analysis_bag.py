@@ -31,7 +31,7 @@ DT = 1e-3  # [s] sample period of the synthetic runs
 def funnel_array(t: float, e: np.ndarray, rho: float, *, m_over: float = 0.0,
                  goal: np.ndarray | None = None, t_goal: float = 0.0,
                  violated: np.ndarray | None = None, violation_count: int = 0) -> np.ndarray:
-    """One ``ppc_funnel_v1`` array for e(0) >= 0 on every axis: -M rho < e < rho."""
+    """One ``ppc_funnel_v3`` array for e(0) >= 0 on every axis: -M rho < e < rho (one rho)."""
     m = e.size
     s = layout.field_slices(m)
     data = np.zeros(layout.size(m))
@@ -39,6 +39,7 @@ def funnel_array(t: float, e: np.ndarray, rho: float, *, m_over: float = 0.0,
     upper = np.full(m, rho)
     data[s["t"]] = t
     data[s["t_goal"]] = t_goal
+    data[s["task_dim"]] = m
     data[s["rho"]] = rho
     data[s["error"]] = e
     data[s["lower"]] = lower

@@ -41,7 +41,9 @@ def _write_sample_bag(path: Path) -> None:
             bag.write("/clock", t_ns, clock_msg(t_ns))
             bag.write("/joint_states", t_ns, joint_state_msg(t_ns, NAMES, q, -q, 2 * q))
             bag.write("/torque_command", t_ns, torque_command_msg([k, -k, 0.5 * k]))
-            bag.write("/ppc/funnel", t_ns, funnel_msg(rng.normal(size=diagnostics_layout.size())))
+            row = rng.normal(size=diagnostics_layout.size())
+            row[diagnostics_layout.field_slices()["task_dim"]] = 3  # a v3 row says its m
+            bag.write("/ppc/funnel", t_ns, funnel_msg(row))
 
 
 def test_roundtrip_with_rosbags_reader(tmp_path: Path) -> None:

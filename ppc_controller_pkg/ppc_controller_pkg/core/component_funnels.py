@@ -101,3 +101,8 @@ def component_labels(task_space: str, size: int) -> tuple[str, ...]:
     if task_space in ("position", "pose") and size <= len(names):
         return names[:size]
     return tuple(str(i) for i in range(size))
+
+
+def component_units(size: int) -> tuple[str, ...]:
+    """The SI unit of each task component: ``m``, and ``rad`` for rx, ry, rz of a pose (m = 6)."""
+    return tuple("rad" if size == 6 and i >= 3 else "m" for i in range(size))

@@ -1,34 +1,44 @@
 """The layout of the funnel diagnostics array published on ``/ppc/funnel``.
 
 The diagnostics travel as ``std_msgs/Float64MultiArray`` (no custom message package is
-needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v2"``, ``size = stride = N``;
-``data`` holds the fields below in this order, for a task of dimension ``task_dim`` (3
-today; a length ``d`` below is ``task_dim`` entries):
+needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v3"``, ``size = stride = N``;
+``data`` holds the fields below in this order, for a task of m components (m = 3 for the
+position task, 6 for the pose task; a length ``m`` below is m entries, in the order of
+``component_funnels.component_labels``: x, y, z, then rx, ry, rz), N = 10 + 7 m (31, 52):
 
 ====================  ======  =====================================================
 field                 length  meaning [unit]
 ====================  ======  =====================================================
 t                     1       stamp of the joint state this sample answers [s]
 t_goal                1       start of the funnel (arrival of the goal) [s]
-rho                   1       rho(t - t_goal) [m]
-error                 d       e_X = X - X_d in base_frame [m]
-lower                 d       lower bound of (4)/(5) [m]
-upper                 d       upper bound of (4)/(5) [m]
-epsilon               d       transformed error eps_X (eq. 6) [-]
-margin                1       smallest distance of any e_i to its bound [m] (<= 0: violated)
+task_dim              1       m, the number of task components [-]
+rho                   m       rho_i(t - t_goal) of each component, eq. (8) [m; rad]
+error                 m       e_X = X - X_d in base_frame [m; rad]
+lower                 m       lower bound of (4)/(5) [m; rad]
+upper                 m       upper bound of (4)/(5) [m; rad]
+epsilon               m       transformed error eps_X (eq. 6) [-]
+margin                1       smallest distance of any e_i to its bound, in that
+                              component's unit [m or rad] (<= 0: violated)
 violation_count       1       entries into violation since start, all axes [-]
-violated              d       1 where e_i/rho is at or beyond a bound, else 0
+violated              m       1 where e_i/rho_i is at or beyond a bound, else 0
 clamped               1       1 when the bound policy clamped e/rho on some axis
 torque_limited        1       1 when the torque limit acted (funnel guarantee void)
 rate_limited          1       1 when the torque-rate limit acted (funnel guarantee void)
 feasible              1       sampled-data verdict at the state rate: 1, 0, or NaN unknown
-goal                  d       X_d in base_frame [m]
+goal                  m       X_d in base_frame [m; rad] (a pose: (p_d, 0, 0, 0), the
+                              chart is centred on the goal orientation)
 mode                  1       who commands: 0 the law, 1 the safe hold after a lost
                               funnel, 2 nobody (on_violation zero: no torque published)
 ====================  ======  =====================================================
 
-``ppc_funnel_v1`` (bags recorded before the fault reaction) is the same without ``mode``;
-:func:`decode` reads both (mode 0 for v1).
+Units: the position components in metres, the orientation components (a pose task's rx,
+ry, rz: the rotation vector to the goal orientation) in radians. With one funnel for every
+component (no ``rho_0_per_axis``) the m entries of ``rho`` are equal.
+
+Older layouts, decoded too (:func:`decode`, :func:`columns`): ``ppc_funnel_v2`` has one
+scalar ``rho`` and no ``task_dim`` (N = 10 + 6 m: 28 for m = 3), ``ppc_funnel_v1`` is v2
+without ``mode`` (N = 9 + 6 m; mode 0 when decoded). The task dimension of a v3 array is
+its ``task_dim`` field (checked against its length); of a v1/v2 array, its length.
 
 The same module encodes (controller node, offline runner) and decodes (analysis).
 """
@@ -45,46 +55,107 @@ from .control_law import LawOutput
 
 FloatArray = NDArray[np.float64]
 
-LAYOUT_LABEL = "ppc_funnel_v2"
-LABELS = ("ppc_funnel_v2", "ppc_funnel_v1")  #: the labels decode() reads, newest first
+LAYOUT_LABEL = "ppc_funnel_v3"
+LABELS = ("ppc_funnel_v3", "ppc_funnel_v2", "ppc_funnel_v1")  #: the labels decode() reads, newest first
 
-#: (name, 1 for one entry per task axis, 0 for a scalar)
+#: (name, 1 for one entry per task component, 0 for a scalar), the fields of ``ppc_funnel_v3``
 FIELDS: tuple[tuple[str, int], ...] = (
+    ("t", 0), ("t_goal", 0), ("task_dim", 0), ("rho", 1), ("error", 1), ("lower", 1),
+    ("upper", 1), ("epsilon", 1), ("margin", 0), ("violation_count", 0), ("violated", 1),
+    ("clamped", 0), ("torque_limited", 0), ("rate_limited", 0), ("feasible", 0), ("goal", 1),
+    ("mode", 0),
+)
+#: the fields of ``ppc_funnel_v2`` (one rho, no task_dim) and of ``ppc_funnel_v1`` (no mode)
+FIELDS_V2: tuple[tuple[str, int], ...] = (
     ("t", 0), ("t_goal", 0), ("rho", 0), ("error", 1), ("lower", 1), ("upper", 1),
     ("epsilon", 1), ("margin", 0), ("violation_count", 0), ("violated", 1), ("clamped", 0),
     ("torque_limited", 0), ("rate_limited", 0), ("feasible", 0), ("goal", 1), ("mode", 0),
 )
+FIELDS_V1: tuple[tuple[str, int], ...] = FIELDS_V2[:-1]
+LAYOUTS: dict[str, tuple[tuple[str, int], ...]] = {
+    "ppc_funnel_v3": FIELDS, "ppc_funnel_v2": FIELDS_V2, "ppc_funnel_v1": FIELDS_V1}
 MODE_LAW, MODE_HOLD, MODE_ZERO = 0, 1, 2  #: the values of ``mode``
+MAX_TASK_DIM = 6  #: the largest task a decoder looks for when it infers m from a length
 
 
-def field_slices(task_dim: int = 3) -> dict[str, slice]:
-    """The slice of ``data`` that holds each field, for a task of ``task_dim`` axes."""
+def _fields(label: str) -> tuple[tuple[str, int], ...]:
+    try:
+        return LAYOUTS[label]
+    except KeyError:
+        raise ValueError(f"funnel layout label {label!r} is not one of {list(LABELS)}") from None
+
+
+def field_slices(task_dim: int = 3, label: str = LAYOUT_LABEL) -> dict[str, slice]:
+    """The slice of ``data`` that holds each field, for a task of ``task_dim`` components.
+
+    Raises:
+        ValueError: an unknown ``label``.
+    """
     out: dict[str, slice] = {}
     i = 0
-    for name, per_axis in FIELDS:
+    for name, per_axis in _fields(label):
         n = task_dim if per_axis else 1
         out[name] = slice(i, i + n)
         i += n
     return out
 
 
-def size(task_dim: int = 3) -> int:
-    """The length of the diagnostics array for a task of ``task_dim`` axes."""
-    return sum(task_dim if per_axis else 1 for _, per_axis in FIELDS)
+def size(task_dim: int = 3, label: str = LAYOUT_LABEL) -> int:
+    """The length of the diagnostics array for a task of ``task_dim`` components.
+
+    Raises:
+        ValueError: an unknown ``label``.
+    """
+    return sum(task_dim if per_axis else 1 for _, per_axis in _fields(label))
+
+
+def task_dimension(data: ArrayLike, label: str | None = None) -> tuple[str, int]:
+    """(layout label, m) of one diagnostics array; ``label`` as recorded, when known.
+
+    Without a label the array is v3 when its length is 10 + 7 m and its ``task_dim``
+    entry says m, else v2 or v1 by its length alone (m from 1 to :data:`MAX_TASK_DIM`).
+
+    Raises:
+        ValueError: an unknown label, or a length (or ``task_dim``) that fits no layout.
+    """
+    arr = np.asarray(data, dtype=float).ravel()
+    labels = LABELS if label is None else (label,)
+    for name in labels:
+        _fields(name)
+        for m in range(1, MAX_TASK_DIM + 1):
+            if arr.size != size(m, name):
+                continue
+            if name != LAYOUT_LABEL:
+                return name, m
+            if float(arr[field_slices(m)["task_dim"]][0]) == m:
+                return name, m
+            if label is not None:
+                raise ValueError(f"{name} array of {arr.size} entries says task_dim="
+                                 f"{arr[2]:g}, its length says {m}")
+    expected = ", ".join(f"{size(3, n)} (m = 3) or {size(6, n)} (m = 6) for {n}" for n in labels)
+    raise ValueError(f"funnel diagnostics have {arr.size} entries: not a known layout "
+                     f"(expected {expected})")
 
 
 def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None,
            mode: int = MODE_LAW) -> list[float]:
-    """The diagnostics array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
+    """The ``ppc_funnel_v3`` array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
+
+    ``rho`` is ``out.rho_axes`` (per-component funnels), else ``out.rho`` on every component.
 
     Raises:
-        ValueError: when ``goal`` does not have one entry per task axis.
+        ValueError: when ``goal`` or ``out.rho_axes`` does not have one entry per component.
     """
     task_dim = out.error.size
     goal_values = np.asarray(goal, dtype=float).ravel().tolist()
     if len(goal_values) != task_dim:
         raise ValueError(f"goal has {len(goal_values)} entries, the task has {task_dim} axes")
-    data: list[float] = [float(out.t), float(t_goal), float(out.rho)]
+    rho: list[float] = ([float(out.rho)] * task_dim if out.rho_axes is None
+                        else np.asarray(out.rho_axes, dtype=float).ravel().tolist())
+    if len(rho) != task_dim:
+        raise ValueError(f"rho_axes has {len(rho)} entries, the task has {task_dim} axes")
+    data: list[float] = [float(out.t), float(t_goal), float(task_dim)]
+    data += rho
     data += out.error.tolist()
     data += out.lower.tolist()
     data += out.upper.tolist()
@@ -101,9 +172,37 @@ def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | N
     return data
 
 
+def columns(rows: ArrayLike, label: str | None = None) -> dict[str, FloatArray]:
+    """Rows of diagnostics (N x size, one layout) as the v3 fields, each (N, length).
+
+    v2 and v1 rows are brought to v3: ``rho`` repeated on every component, ``task_dim``
+    from the length, ``mode`` 0 for v1. ``label`` is the recorded layout label, if known.
+
+    Raises:
+        ValueError: rows that fit no layout (see :func:`task_dimension`).
+    """
+    data = np.atleast_2d(np.asarray(rows, dtype=float))
+    if data.shape[0] == 0:
+        raise ValueError("no diagnostics rows")
+    name, m = task_dimension(data[0], label)
+    s = field_slices(m, name)
+    out = {field: np.ascontiguousarray(data[:, sl]) for field, sl in s.items()}
+    n = data.shape[0]
+    if name != LAYOUT_LABEL:
+        out["task_dim"] = np.full((n, 1), float(m))
+        out["rho"] = np.repeat(out["rho"], m, axis=1)
+    if "mode" not in out:
+        out["mode"] = np.full((n, 1), float(MODE_LAW))
+    return out
+
+
 @dataclass(frozen=True)
 class FunnelSample:
-    """One decoded diagnostics array."""
+    """One decoded diagnostics array.
+
+    ``rho`` is the first component's rho (the one rho(t) of a scalar funnel), ``rho_axes``
+    every component's [m; rad].
+    """
 
     t: float
     t_goal: float
@@ -121,28 +220,45 @@ class FunnelSample:
     feasible: bool | None
     goal: FloatArray
     mode: int = MODE_LAW
+    rho_axes: FloatArray | None = None
+
+    @property
+    def task_dim(self) -> int:
+        """m, the number of task components."""
+        return int(self.error.size)
 
 
-def decode(data: list[float] | FloatArray, task_dim: int = 3) -> FunnelSample:
-    """Decode one diagnostics array (see the table above).
+def decode(data: list[float] | FloatArray, task_dim: int | None = None, *,
+           label: str | None = None) -> FunnelSample:
+    """Decode one diagnostics array (v3, or v2/v1: see the module docstring).
+
+    Args:
+        data: the array.
+        task_dim: the expected m, if known (checked); default: taken from the array.
+        label: the recorded layout label, if known; default: recognised from the array.
 
     Raises:
-        ValueError: when the array has neither the length of this layout nor that of v1.
+        ValueError: when the array fits no layout, or not one of ``task_dim`` components.
     """
-    arr = np.asarray(data, dtype=float)
-    if arr.size == size(task_dim) - 1:  # ppc_funnel_v1: no mode
-        arr = np.append(arr, float(MODE_LAW))
-    if arr.size != size(task_dim):
-        raise ValueError(f"funnel diagnostics have {arr.size} entries, layout {LAYOUT_LABEL} has "
-                         f"{size(task_dim)}")
-    s = field_slices(task_dim)
-    feasible = float(arr[s["feasible"]][0])
+    cols = columns(np.asarray(data, dtype=float).reshape(1, -1), label)
+    m = int(cols["task_dim"][0, 0])
+    if task_dim is not None and m != task_dim:
+        raise ValueError(f"funnel diagnostics are of a task of {m} components, expected {task_dim}")
+
+    def row(name: str) -> FloatArray:
+        out: FloatArray = cols[name][0].copy()
+        return out
+
+    def one(name: str) -> float:
+        return float(cols[name][0, 0])
+
+    feasible = one("feasible")
+    rho = row("rho")
     return FunnelSample(
-        t=float(arr[s["t"]][0]), t_goal=float(arr[s["t_goal"]][0]), rho=float(arr[s["rho"]][0]),
-        error=arr[s["error"]].copy(), lower=arr[s["lower"]].copy(), upper=arr[s["upper"]].copy(),
-        epsilon=arr[s["epsilon"]].copy(), margin=float(arr[s["margin"]][0]),
-        violation_count=int(arr[s["violation_count"]][0]), violated=arr[s["violated"]] > 0.5,
-        clamped=bool(arr[s["clamped"]][0] > 0.5), torque_limited=bool(arr[s["torque_limited"]][0] > 0.5),
-        rate_limited=bool(arr[s["rate_limited"]][0] > 0.5),
-        feasible=None if math.isnan(feasible) else feasible > 0.5, goal=arr[s["goal"]].copy(),
-        mode=int(arr[s["mode"]][0]))
+        t=one("t"), t_goal=one("t_goal"), rho=float(rho[0]), error=row("error"),
+        lower=row("lower"), upper=row("upper"), epsilon=row("epsilon"), margin=one("margin"),
+        violation_count=int(one("violation_count")), violated=row("violated") > 0.5,
+        clamped=one("clamped") > 0.5, torque_limited=one("torque_limited") > 0.5,
+        rate_limited=one("rate_limited") > 0.5,
+        feasible=None if math.isnan(feasible) else feasible > 0.5, goal=row("goal"),
+        mode=int(one("mode")), rho_axes=rho)

@@ -4,7 +4,8 @@ The same code reads a bag of the live system (``ppc-record``) and of the offline
 (``ppc-simulate``); the raw access (closed bags, bags a killed recorder left open) is
 :mod:`ppc_sim_pkg.bags.reader`. Topics used (types in :mod:`ppc_sim_pkg.bags.topics`):
 
-* ``/ppc/funnel`` (required): t, e_X, bounds, rho, flags of every sample;
+* ``/ppc/funnel`` (required): t, e_X, bounds, rho, flags of every sample, for a task of m
+  components (3: x, y, z [m]; 6: and rx, ry, rz [rad], the pose task's orientation);
 * ``/joint_states``: the applied torque (effort) [N m] at each state's stamp (sim time), the
   time of the first state in the bag, and states republished with the same stamp;
 * ``/torque_command``: the torque when ``/joint_states`` carries no effort.
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core import diagnostics_layout as layout
+from ppc_controller_pkg.core.component_funnels import component_labels, component_units
 from rosbags.typesys.store import Typestore
 
 from ..bags.cdr import stamp_ns_of
@@ -34,20 +36,23 @@ from ..bags.typestore import jazzy_typestore
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-AXES = ("x", "y", "z")
+AXES = ("x", "y", "z")  #: the components of the position task (a pose adds rx, ry, rz)
 
 
 @dataclass(frozen=True)
 class FunnelSeries:
-    """The decoded ``/ppc/funnel`` samples (layout ``ppc_funnel_v2``, or v1), one row per sample.
+    """The decoded ``/ppc/funnel`` samples (layout ``ppc_funnel_v3``, v2 or v1), one row per sample.
+
+    Units: [m] for the position components, [rad] for the orientation components of a pose
+    (:attr:`units`).
 
     Attributes:
         t: sample times [s] (stamp of the joint state each sample answers: sim time).
         t_goal: start of the funnel [s] per sample.
-        rho: rho(t - t_goal) [m].
-        error: (N, m) e_X [m].
-        lower: (N, m) lower bounds of (4)/(5) [m].
-        upper: (N, m) upper bounds [m].
+        rho: (N,) rho(t - t_goal) of the first component [m] (the one rho(t) of a scalar funnel).
+        error: (N, m) e_X [m; rad].
+        lower: (N, m) lower bounds of (4)/(5) [m; rad].
+        upper: (N, m) upper bounds [m; rad].
         epsilon: (N, m) transformed errors [-].
         margin: recorded smallest distance to a bound [m].
         violation_count: the controller's entries into violation since it started [-].
@@ -56,9 +61,12 @@ class FunnelSeries:
         torque_limited: (N,) the torque limit acted.
         rate_limited: (N,) the torque-rate limit acted.
         feasible: (N,) 1, 0 or NaN (unknown).
-        goal: (N, m) X_d [m].
+        goal: (N, m) X_d [m; rad].
         mode: (N,) who commanded: 0 the law, 1 the safe hold, 2 nobody (v1 bags: 0).
         log_time_ns: (N,) receive times [ns].
+        rho_axes: (N, m) rho_i(t - t_goal) of each component [m; rad] (v1/v2 bags: rho on
+            every component).
+        label: the layout label recorded in the bag (empty when it had none).
     """
 
     t: FloatArray
@@ -78,11 +86,23 @@ class FunnelSeries:
     goal: FloatArray
     mode: NDArray[np.int64]
     log_time_ns: NDArray[np.int64]
+    rho_axes: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
+    label: str = ""
 
     @property
     def task_dim(self) -> int:
-        """Task dimension (3 for the paper's arm)."""
+        """Task dimension m (3 for the paper's arm, 6 for a pose)."""
         return int(self.error.shape[1])
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """The component names: x, y, z (and rx, ry, rz for a pose)."""
+        return component_labels("pose", self.task_dim)
+
+    @property
+    def units(self) -> tuple[str, ...]:
+        """The SI unit of each component: ``m``, or ``rad`` for a pose's orientation."""
+        return component_units(self.task_dim)
 
     def __len__(self) -> int:
         """The number of samples."""
@@ -133,16 +153,11 @@ def _deserialize(store: Typestore, msg: RawMessage) -> Any:
                            f"cannot be decoded: {type(exc).__name__}: {exc}") from None
 
 
-def _task_dimension(n: int) -> int:
-    for m in range(1, 7):
-        if layout.size(m) == n:
-            return m
-    raise BagReadError(f"{FUNNEL} arrays have {n} entries: not the {layout.LAYOUT_LABEL} layout "
-                       f"(expected {layout.size(3)} for a 3-D task)")
-
-
 def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
     """Stack the ``/ppc/funnel`` messages into arrays (see :mod:`diagnostics_layout`).
+
+    Layouts v3, v2 and v1 by their label (v2/v1: one rho, repeated on every component;
+    v1: mode 0); the task dimension from the arrays (v3: their ``task_dim``).
 
     Raises:
         BagReadError: no message, or arrays of another layout.
@@ -160,28 +175,30 @@ def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
     if label is not None and label not in layout.LABELS:
         raise BagReadError(f"{FUNNEL} layout label is {label!r}, expected one of "
                            f"{list(layout.LABELS)}")
-    if label is not None and label != layout.LAYOUT_LABEL:  # ppc_funnel_v1: no mode, the law's
-        rows = [np.append(r, float(layout.MODE_LAW)) for r in rows]
     n = rows[0].size
     if any(r.size != n for r in rows):
         raise BagReadError(f"{FUNNEL} arrays change length within the bag")
-    m = _task_dimension(n)
     data = np.vstack(rows)
-    s = layout.field_slices(m)
-    order = np.argsort(data[:, s["t"].start], kind="stable")
-    data = data[order]
+    try:
+        cols = layout.columns(data, label)
+    except ValueError as exc:
+        raise BagReadError(f"{FUNNEL}: {exc}") from None
+    order = np.argsort(cols["t"][:, 0], kind="stable")
 
     def col(name: str) -> FloatArray:
-        return np.ascontiguousarray(data[:, s[name]])
+        return np.ascontiguousarray(cols[name][order])
 
+    rho_axes = col("rho")
     return FunnelSeries(
-        t=col("t")[:, 0], t_goal=col("t_goal")[:, 0], rho=col("rho")[:, 0], error=col("error"),
-        lower=col("lower"), upper=col("upper"), epsilon=col("epsilon"), margin=col("margin")[:, 0],
-        violation_count=col("violation_count")[:, 0], violated=col("violated") > 0.5,
-        clamped=col("clamped")[:, 0] > 0.5, torque_limited=col("torque_limited")[:, 0] > 0.5,
+        t=col("t")[:, 0], t_goal=col("t_goal")[:, 0], rho=rho_axes[:, 0].copy(),
+        error=col("error"), lower=col("lower"), upper=col("upper"), epsilon=col("epsilon"),
+        margin=col("margin")[:, 0], violation_count=col("violation_count")[:, 0],
+        violated=col("violated") > 0.5, clamped=col("clamped")[:, 0] > 0.5,
+        torque_limited=col("torque_limited")[:, 0] > 0.5,
         rate_limited=col("rate_limited")[:, 0] > 0.5, feasible=col("feasible")[:, 0],
         goal=col("goal"), mode=col("mode")[:, 0].astype(np.int64),
-        log_time_ns=np.array([m_.log_time_ns for m_ in msgs], dtype=np.int64)[order])
+        log_time_ns=np.array([m_.log_time_ns for m_ in msgs], dtype=np.int64)[order],
+        rho_axes=rho_axes, label=label or "")
 
 
 def decode_joint_efforts(msgs: list[RawMessage]) -> TorqueSeries | None:

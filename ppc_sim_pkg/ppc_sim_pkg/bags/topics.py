@@ -8,9 +8,11 @@ topic               type                            frame      units / content
                                                                header.stamp = simulated time
 /torque_command     std_msgs/msg/Float64MultiArray  -          commanded torque [N m] per joint,
                                                                layout label ``joints``
-/goal_pose          geometry_msgs/msg/PoseStamped   base_link  X_d [m], identity orientation
+/goal_pose          geometry_msgs/msg/PoseStamped   base_link  X_d [m]; the goal orientation of a
+                                                               pose task, else identity
 /ppc/funnel         std_msgs/msg/Float64MultiArray  base_link  funnel diagnostics, layout
-                                                               ``ppc_funnel_v2`` (diagnostics_layout)
+                                                               ``ppc_funnel_v3`` (diagnostics_layout):
+                                                               [m], a pose's rx, ry, rz [rad]
 /clock              rosgraph_msgs/msg/Clock         -          simulated time of each state
 ==================  ==============================  =========  ========================================
 
