@@ -21,7 +21,8 @@ pure runners of :mod:`ppc_sim_pkg.core.runners` (re-exported here):
 The bag written (:func:`write_bag`, through :mod:`ppc_sim_pkg.bags`) holds the topics of a
 run (:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`) with log time = sim time: per sample one
 ``/joint_states`` (effort = the applied torque), ``/torque_command``, ``/ppc/funnel`` and
-``/clock``; ``/goal_pose`` once, at the start of the funnel.
+``/clock``; ``/goal_pose`` once, at the start of the funnel (in the preset's ``base_frame``,
+with the goal orientation of a pose task).
 
 Exit status: 0 after a run (a funnel violation is a result, printed), 2 for bad input (a
 params file that does not load, an existing bag without ``--overwrite``).
@@ -38,7 +39,7 @@ from pathlib import Path
 import numpy as np
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
-from ppc_controller_pkg.core.component_funnels import component_labels
+from ppc_controller_pkg.core.component_funnels import component_labels, component_units
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
 
 from ppc_sim_pkg.bags.output import check_output
@@ -60,8 +61,10 @@ def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
     Log time = sim time [ns]. Per sample k: /clock; /joint_states (stamp t_k, position,
     velocity, effort = the applied torque held over the period that ended at t_k, zero at
     k = 0, which is what ``SampledPlant.applied`` holds when the sim node publishes state k);
-    /torque_command (the torque answering sample k); /ppc/funnel (its diagnostics). Once,
-    at t = 0: /goal_pose (X_d in base_link). ``scenario`` is used for the metadata only.
+    /torque_command (the torque answering sample k); /ppc/funnel (its diagnostics, layout
+    ``ppc_funnel_v3``: 31 entries for a position task, 52 for a pose). Once, at t = 0:
+    /goal_pose (the goal position in ``base_frame`` and, for a pose, its orientation).
+    ``scenario`` gives the frame, the goal orientation and the metadata.
 
     Raises:
         BagWriteError: ``out_dir`` exists and ``overwrite`` is False.
@@ -76,7 +79,9 @@ def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
     with BagWriter(path, overwrite=overwrite) as bag:
         bag.add_ppc_topics()
         t_goal_ns = int(round(result.t_goal * 1e9))
-        bag.write(GOAL_POSE, t_goal_ns, pose_stamped_msg(t_goal_ns, result.goal[:3]))
+        bag.write(GOAL_POSE, t_goal_ns, pose_stamped_msg(
+            t_goal_ns, result.goal[:3], scenario.controller_node.base_frame,
+            orientation=scenario.goal_orientation or None))
         write = bag.write_raw
         for k in range(result.t.size):
             tk = int(result.t_ns[k])
@@ -134,13 +139,16 @@ def summary(result: RunResult, bag: Path | None) -> str:
     if first is None and result.funnel_held():
         lines.append("funnel: held at every sample")
     elif first is not None:
+        unit = component_units(result.x.shape[1])[first.axis]
         lines.append(f"funnel: LOST at t={first.t:.4f} s on axis {_labels(result)[first.axis]} "
-                     f"(e={first.error:.4g} m, bound {first.bound:.4g} m); "
+                     f"(e={first.error:.4g} {unit}, bound {first.bound:.4g} {unit}); "
                      f"{len(result.violation_events)} violation(s)")
     else:
         lines.append("funnel: LOST (a sample on a bound)")
     err = np.abs(result.final_error())
-    lines.append("final |e| [m; rad]: " + ", ".join(
+    if err.size == 6:  # a pose: the orientation components in degrees
+        err = np.concatenate([err[:3], np.degrees(err[3:])])
+    lines.append(f"final |e| [m; {'deg' if err.size == 6 else 'rad'}]: " + ", ".join(
         f"{a}={e:.3e}" for a, e in zip(_labels(result), err, strict=True)))
     applied = float(np.max(np.abs(result.tau_applied)))
     lines.append(f"peak |tau_cmd|: {result.peak_torque():.4g} N m, "

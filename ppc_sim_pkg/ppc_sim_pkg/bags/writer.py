@@ -264,19 +264,26 @@ def funnel_msg(row: ArrayLike) -> Any:
     return float64_array_msg(row, LAYOUT_LABEL)
 
 
-def pose_stamped_msg(t_ns: int, position_m: ArrayLike, frame_id: str = "base_link") -> Any:
-    """A ``geometry_msgs/msg/PoseStamped`` at ``position_m`` [m] in ``frame_id``, identity orientation.
+def pose_stamped_msg(t_ns: int, position_m: ArrayLike, frame_id: str = "base_link", *,
+                     orientation: ArrayLike | None = None) -> Any:
+    """A ``geometry_msgs/msg/PoseStamped`` at ``position_m`` [m] in ``frame_id``.
+
+    ``orientation`` is the quaternion (x, y, z, w) of a pose goal; default the identity.
 
     Raises:
-        BagWriteError: ``position_m`` does not have 3 entries.
+        BagWriteError: ``position_m`` does not have 3 entries or ``orientation`` not 4.
     """
     ts = jazzy_typestore().types
     p = _f64(position_m)
     if p.size != 3:
         raise BagWriteError(f"goal position {p.tolist()} must have 3 entries")
+    quat = _f64([0.0, 0.0, 0.0, 1.0] if orientation is None else orientation)
+    if quat.size != 4:
+        raise BagWriteError(f"goal orientation {quat.tolist()} must have 4 entries (x, y, z, w)")
     pose = ts["geometry_msgs/msg/Pose"](
         position=ts["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
-        orientation=ts["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+        orientation=ts["geometry_msgs/msg/Quaternion"](x=float(quat[0]), y=float(quat[1]),
+                                                       z=float(quat[2]), w=float(quat[3])))
     return ts["geometry_msgs/msg/PoseStamped"](header=_header(t_ns, frame_id), pose=pose)
 
 
