@@ -9,6 +9,11 @@ inside its bounds, 1 when one is not (the table says where and when), 2 for bad 
 controller's own counter, which counts every violation since the node started (before the
 recording too, and for every goal), is printed on its own line and does not change the
 verdict. A bag that does not hold the start of its run says so right below its title.
+
+A pose run (6 components) is printed with a unit column: the position components x, y, z in
+metres, the orientation components rx, ry, rz (the rotation vector to the goal orientation)
+in degrees, each against its own funnel, and one overall row per unit (``pos``, ``ori``). The
+JSON stays in SI units (metres, radians), with each component's ``unit``.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import math
 import sys
 from collections.abc import Sequence
 
-from .analysis.metrics import DISTURBANCE_WINDOW_S, RunMetrics, analyze_run
+from .analysis.metrics import DISTURBANCE_WINDOW_S, FunnelFit, RunMetrics, analyze_run
 from .analysis.run_data import RunData, load_run
 from .bags.errors import BagError
 
@@ -34,17 +39,75 @@ def _num(value: float | None, fmt: str = ".3g", unit: str = "") -> str:
     return f"{value:{fmt}}{unit}"
 
 
-def _time(value: float | None) -> str:
+def _time(value: float | None, *, applies: bool = True) -> str:
+    if not applies:
+        return "n/a"
     return "not settled" if value is None else f"{value:.3f}"
 
 
-def format_table(m: RunMetrics, *, title: str = "run") -> str:
-    """The human-readable report of one run's metrics (title, start of the bag, table, verdict)."""
+#: How a unit of the metrics is printed: (unit shown, factor from SI).
+DISPLAY_UNITS = {"m": ("m", 1.0), "rad": ("deg", math.degrees(1.0))}
+
+
+def _shown(value: float | None, unit: str) -> float | None:
+    """``value`` [SI ``unit``] in the printed unit (degrees for radians)."""
+    return None if value is None else value * DISPLAY_UNITS[unit][1]
+
+
+def _fit_text(fit: FunnelFit, unit: str) -> str:
+    shown, k = DISPLAY_UNITS[unit]
+    return f"rho_0 = {fit.rho_0 * k:.4g} {shown}, rho_inf = {fit.rho_inf * k:.4g} {shown}"
+
+
+def _pose_rows(m: RunMetrics) -> list[str]:
+    """The pose table: one row per component in its printed unit, one overall row per unit."""
+    goal = ", ".join(f"{v:.4g}" for v in m.goal[:3])
+    lines = [f"  {m.samples} funnel samples, t = {m.t_start:.3f} .. {m.t_end:.3f} s, goal "
+             f"position [{goal}] m (orientation: e = the rotation vector to the goal's) from "
+             f"t_goal = {m.t_goal:.3f} s"]
+    groups: dict[str, list[str]] = {}
+    for a in m.axes:
+        key = ("does not fit eq. 8 (rho_inf unknown)" if a.funnel_fit is None
+               else _fit_text(a.funnel_fit, a.unit))
+        groups.setdefault(key, []).append(a.axis)
+    text = "; ".join(f"{', '.join(names)}: {key}" for key, names in groups.items())
+    decays = [a.funnel_fit.decay_rate for a in m.axes if a.funnel_fit is not None]
+    decay = f"; l = {decays[0]:.4g} 1/s" if decays else ""
+    lines.append(f"  funnels (eq. 8 fit of each recorded rho_i): {text}{decay}")
+    bands = ", ".join(f"{a.axis} {_num(_shown(a.band, a.unit), '.4g')} {DISPLAY_UNITS[a.unit][0]}"
+                      for a in m.axes)
+    lines.append(f"  bands: {bands}; disturbance window "
+                 f"[{m.disturbance_window[0]:g}, {m.disturbance_window[1]:g}] s")
+    lines.append(f"  {'axis':<5}{'unit':<5}{'e(0)':>11}{'funnel':>9}{'1st viol [s]':>14}"
+                 f"{'min margin':>16}{'overshoot':>15}{'(%)':>8}{'t_2% [s]':>13}{'t_band [s]':>13}"
+                 f"{'e_ss':>12}{'e(end)':>12}{'dist. dev':>15}")
+    for a in m.axes:
+        u, k = DISPLAY_UNITS[a.unit]
+        lines.append(
+            f"  {a.axis:<5}{u:<5}{a.e0 * k:>11.4g}{'held' if a.funnel.held else 'VIOLATED':>9}"
+            f"{_num(a.funnel.first_violation_t, '.4f'):>14}{a.funnel.min_margin * k:>16.4g}"
+            f"{a.overshoot * k:>15.4g}{_num(a.overshoot_pct, '.2f'):>8}"
+            f"{_time(a.settling_2pct, applies=not a.starts_at_goal):>13}"
+            f"{_time(a.settling_band):>13}"
+            f"{a.steady_state_error * k:>12.4g}{a.final_error * k:>12.4g}"
+            f"{_num(_shown(a.disturbance_deviation, a.unit), '.4g'):>15}")
+    for g in m.groups:
+        u, k = DISPLAY_UNITS[g.unit]
+        lines.append(
+            f"  {g.name[:3]:<5}{u:<5}{'':>11}{'held' if g.funnel_held else 'VIOLATED':>9}"
+            f"{'':>14}{g.min_margin * k:>16.4g}{g.max_overshoot * k:>15.4g}{'':>8}"
+            f"{_time(g.settling_2pct):>13}{_time(g.settling_band):>13}"
+            f"{g.steady_state_error_norm * k:>12.4g}{g.final_error_norm * k:>12.4g}"
+            f"{_num(_shown(g.disturbance_deviation, g.unit), '.4g'):>15}")
+    lines.append("  (e_ss: mean of the last second; e(end): the last sample; pos/ori rows: their "
+                 "norms over x, y, z and rx, ry, rz (the rotation vector to the goal); times "
+                 "from t_goal; n/a: the component starts at its goal)")
+    return lines
+
+
+def _position_rows(m: RunMetrics) -> list[str]:
+    """The table of a position run (the paper's 3-D task), in metres."""
     lines: list[str] = []
-    state = "complete" if m.complete else f"INCOMPLETE ({m.note})"
-    lines.append(f"{title}: {m.bag} [{state}]")
-    for note in m.start_notes:
-        lines.append(f"  STARTS MID-RUN: {note}")
     goal = ", ".join(f"{v:.4g}" for v in m.goal)
     lines.append(f"  {m.samples} funnel samples, t = {m.t_start:.3f} .. {m.t_end:.3f} s, "
                  f"goal X_d = [{goal}] m from t_goal = {m.t_goal:.3f} s")
@@ -64,7 +127,8 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
         lines.append(
             f"  {a.axis:<5}{a.e0:>11.4g}{'held' if a.funnel.held else 'VIOLATED':>9}"
             f"{_num(a.funnel.first_violation_t, '.4f'):>14}{a.funnel.min_margin:>16.4g}"
-            f"{a.overshoot:>15.4g}{_num(a.overshoot_pct, '.2f'):>8}{_time(a.settling_2pct):>13}"
+            f"{a.overshoot:>15.4g}{_num(a.overshoot_pct, '.2f'):>8}"
+            f"{_time(a.settling_2pct, applies=not a.starts_at_goal):>13}"
             f"{_time(a.settling_band):>13}{a.steady_state_error:>12.4g}"
             f"{_num(a.disturbance_deviation, '.4g'):>15}")
     lines.append(
@@ -73,14 +137,39 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
         f"{'':>8}{_time(m.settling_2pct):>13}{_time(m.settling_band):>13}"
         f"{m.steady_state_error_norm:>12.4g}{_num(m.disturbance_deviation, '.4g'):>15}")
     lines.append("  (e_ss: mean of the last second; 'all' row: its norm; times from t_goal)")
+    return lines
+
+
+def _margins(m: RunMetrics) -> str:
+    """The smallest margin of each unit group, printed."""
+    if len(m.groups) < 2:
+        return f"{m.min_margin:.4g} m"
+    return ", ".join(f"{g.min_margin * DISPLAY_UNITS[g.unit][1]:.4g} {DISPLAY_UNITS[g.unit][0]} "
+                     f"({g.name})" for g in m.groups)
+
+
+def format_table(m: RunMetrics, *, title: str = "run") -> str:
+    """The human-readable report of one run's metrics (title, start of the bag, table, verdict).
+
+    A pose run (a component in radians) gets the unit column and degrees (see the module
+    docstring); a position run the table in metres.
+    """
+    lines: list[str] = []
+    state = "complete" if m.complete else f"INCOMPLETE ({m.note})"
+    lines.append(f"{title}: {m.bag} [{state}]")
+    for note in m.start_notes:
+        lines.append(f"  STARTS MID-RUN: {note}")
+    pose = any(a.unit != "m" for a in m.axes)
+    lines += _pose_rows(m) if pose else _position_rows(m)
     if m.joints:
-        lines.append(f"  {'joint':<10}{'peak |u| [N m]':>16}{'at t [s]':>10}{'RMS [N m]':>12}"
+        width = max(10, 2 + max(len(j.name) for j in m.joints))
+        lines.append(f"  {'joint':<{width}}{'peak |u| [N m]':>16}{'at t [s]':>10}{'RMS [N m]':>12}"
                      f"   torque from {m.torque_source}")
         for j in m.joints:
-            lines.append(f"  {j.name:<10}{j.peak:>16.4g}{j.peak_t:>10.3f}{j.rms:>12.4g}")
+            lines.append(f"  {j.name:<{width}}{j.peak:>16.4g}{j.peak_t:>10.3f}{j.rms:>12.4g}")
     if m.funnel_held:
         lines.append(f"  FUNNEL HELD on every axis at every sample ({m.samples} samples); "
-                     f"smallest margin {m.min_margin:.4g} m")
+                     f"smallest margin {_margins(m)}")
     else:
         bad = [f"{a.axis} from t = {_num(a.funnel.first_violation_t, '.4f')} s "
                f"({a.funnel.samples_outside} samples outside)" for a in m.axes if not a.funnel.held]
@@ -112,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a second run drawn dashed (e.g. the same run without disturbance)")
     p.add_argument("--band", type=float, default=None,
                    help="settling band [m] (default: rho_inf of the run, else 1 mm)")
+    p.add_argument("--angle-band", type=float, default=None, metavar="DEG",
+                   help="a pose's orientation settling band [deg] (default: rho_inf of each "
+                        "component, else 1 mrad)")
     p.add_argument("--disturbance-window", type=float, nargs=2, metavar=("T_A", "T_B"),
                    default=list(DISTURBANCE_WINDOW_S),
                    help="window [s] of the disturbance deviation (default 2 3)")
@@ -125,8 +217,11 @@ def run(argv: Sequence[str] | None = None) -> int:
     try:
         data = load_run(opts.bag)
         compare: RunData | None = load_run(opts.compare) if opts.compare else None
-        metrics = analyze_run(data, band=opts.band, disturbance_window=window)
-        cmetrics = (analyze_run(compare, band=opts.band, disturbance_window=window)
+        angle_band = None if opts.angle_band is None else math.radians(opts.angle_band)
+        metrics = analyze_run(data, band=opts.band, disturbance_window=window,
+                              angle_band=angle_band)
+        cmetrics = (analyze_run(compare, band=opts.band, disturbance_window=window,
+                                angle_band=angle_band)
                     if compare is not None else None)
     except (BagError, ValueError) as exc:
         print(f"ppc-analyze: error: {exc}", file=sys.stderr)

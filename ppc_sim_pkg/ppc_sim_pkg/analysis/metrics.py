@@ -1,6 +1,9 @@
 """Performance metrics of a recorded PPC run (pure numpy; no ROS, no plotting).
 
-Per task axis i (x, y, z of e_X = X - X_d, paper Section II) and overall:
+Per task component i (x, y, z of e_X = X - X_d, paper Section II; a pose adds rx, ry, rz, the
+rotation vector to the goal orientation) and overall. Values are SI: [m] for the position
+components, [rad] for the orientation ones (``AxisMetrics.unit``; ``ppc-analyze`` prints
+degrees); each component is judged against its own funnel (per-component rho_i):
 
 * **funnel held**: every sample in the bag strictly inside the bounds of (4)/(5),
   ``lower_i(t) < e_i(t) < upper_i(t)``, recomputed from the recorded e and bounds and OR-ed
@@ -9,15 +12,16 @@ Per task axis i (x, y, z of e_X = X - X_d, paper Section II) and overall:
   (``violation_count``: every entry into violation since the node started, all goals) is
   reported apart: at the first and the last sample of the bag, with a warning when it grew
   within the analysed samples while none of them shows a violation (samples missing);
-* **smallest margin** ``min_t min(upper_i - e_i, e_i - lower_i)`` [m] (<= 0: violated);
-* **overshoot** [m]: ``max(0, max_t(-sign(e_i(0)) e_i(t)))``, the largest excursion past the
+* **smallest margin** ``min_t min(upper_i - e_i, e_i - lower_i)`` [m; rad] (<= 0: violated);
+* **overshoot** [m; rad]: ``max(0, max_t(-sign(e_i(0)) e_i(t)))``, the largest excursion past the
   goal in the direction opposite to the initial error (eq. 4/5 allow at most M rho(t));
 * **settling time** [s since the funnel start t_goal]: the first sample from which
   ``|e_i| <= tol`` holds to the end, for tol = 2 % of ``|e_i(0)|`` and for an absolute band
-  (default rho_inf of the run, fitted from the recorded rho(t) by eq. 8, else 1 mm);
-  ``None`` when the run ends outside the tolerance;
-* **steady-state error** [m]: the mean of e_i over the last second of the run;
-* **disturbance deviation** [m]: ``max |e_i(t) - e_i(t_a)|`` for ``t_a <= t <= t_b``, the
+  (default rho_inf of that component, fitted from its recorded rho_i(t) by eq. 8, else 1 mm
+  or 1 mrad); ``None`` when the run ends outside the tolerance;
+* **steady-state error** [m; rad]: the mean of e_i over the last second of the run; the
+  **final error** e_i at the last sample;
+* **disturbance deviation** [m; rad]: ``max |e_i(t) - e_i(t_a)|`` for ``t_a <= t <= t_b``, the
   paper's pulse window (D(t) acts in 2 <= t <= 2.5 s; the window [2, 3] s includes the
   recovery); ``None`` when the run ends before t_a;
 * per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m];
@@ -25,6 +29,10 @@ Per task axis i (x, y, z of e_X = X - X_d, paper Section II) and overall:
   first funnel sample comes more than 1.5 sample periods after the start of its funnel
   (``t_goal``), or when the first joint state is later than 1.5 periods after t = 0 (the sim
   ran before the recording began); :attr:`RunMetrics.start_notes` says which.
+
+The overall numbers (``RunMetrics.min_margin``, ``max_overshoot``, ...) are over every
+component, as for the paper's 3-D task; :attr:`RunMetrics.groups` gives them per unit
+(``position`` [m]; with a pose ``orientation`` [rad]), which is what a pose should be read by.
 """
 
 from __future__ import annotations
@@ -36,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .run_data import AXES, RunData, TorqueSeries
+from .run_data import RunData, TorqueSeries
 
 FloatArray = NDArray[np.float64]
 
@@ -44,6 +52,11 @@ FloatArray = NDArray[np.float64]
 SETTLING_FRACTION = 0.02
 #: Band [m] used when rho_inf of the run cannot be recovered from the recorded rho(t).
 DEFAULT_BAND_M = 1e-3
+#: Band [rad] of an orientation component whose rho_inf cannot be recovered.
+DEFAULT_BAND_RAD = 1e-3
+#: A component with |e_i(0)| below this fraction of its funnel's start width starts at its
+#: goal: it has no relative metrics (overshoot in %, 2 % settling time).
+AT_GOAL_FRACTION = 1e-6
 #: The paper's disturbance window [s] (pulse 2..2.5 s plus the recovery to 3 s).
 DISTURBANCE_WINDOW_S = (2.0, 3.0)
 #: Length [s] of the end of the run averaged for the steady-state error.
@@ -73,7 +86,14 @@ class FunnelFit:
 
 @dataclass(frozen=True)
 class AxisMetrics:
-    """The metrics of one task-space error component (units [m], times [s])."""
+    """The metrics of one task-space error component (units ``unit``: [m] or [rad]; times [s]).
+
+    ``funnel_fit`` is the eq. (8) fit of this component's rho_i(t), ``band`` its settling
+    band, ``final_error`` e_i at the last sample. ``starts_at_goal``: |e_i(0)| is below
+    ``AT_GOAL_FRACTION`` of the funnel's start width (a pose's third angle, say), so the
+    metrics relative to e_i(0) (``overshoot_pct``, ``settling_2pct``) are None and left out
+    of the overall settling time.
+    """
 
     axis: str
     e0: float
@@ -85,6 +105,32 @@ class AxisMetrics:
     steady_state_error: float
     disturbance_deviation: float | None
     disturbance_deviation_t: float | None
+    unit: str = "m"
+    final_error: float = math.nan
+    band: float = math.nan
+    funnel_fit: FunnelFit | None = None
+    starts_at_goal: bool = False
+
+
+@dataclass(frozen=True)
+class GroupMetrics:
+    """The overall numbers of the components that share a unit (``position`` [m], ``orientation`` [rad]).
+
+    Settling times are the largest of the group (None when one has not settled); the norms
+    are Euclidean over the group's components.
+    """
+
+    name: str
+    unit: str
+    axes: tuple[str, ...]
+    funnel_held: bool
+    min_margin: float
+    max_overshoot: float
+    settling_2pct: float | None
+    settling_band: float | None
+    steady_state_error_norm: float
+    final_error_norm: float
+    disturbance_deviation: float | None
 
 
 @dataclass(frozen=True)
@@ -141,6 +187,12 @@ class RunMetrics:
     rate_limited_samples: int
     feasible: bool | None
     warnings: tuple[str, ...] = field(default_factory=tuple)
+    groups: tuple[GroupMetrics, ...] = field(default_factory=tuple)
+
+    @property
+    def task_dim(self) -> int:
+        """m, the number of task components analysed."""
+        return len(self.axes)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary (NaN and inf become ``None``)."""
@@ -319,25 +371,50 @@ def _counter_growth(counts: FloatArray) -> int:
     return int(finite[-1] - finite[0]) if finite.size else 0
 
 
+def _group(name: str, unit: str, axes: list[AxisMetrics]) -> GroupMetrics:
+    """The overall numbers of ``axes`` (components of one unit)."""
+    s2 = [a.settling_2pct for a in axes if not a.starts_at_goal]
+    sb = [a.settling_band for a in axes]
+    devs = [a.disturbance_deviation for a in axes if a.disturbance_deviation is not None]
+    return GroupMetrics(
+        name=name, unit=unit, axes=tuple(a.axis for a in axes),
+        funnel_held=all(a.funnel.held for a in axes),
+        min_margin=min(a.funnel.min_margin for a in axes),
+        max_overshoot=max(a.overshoot for a in axes),
+        settling_2pct=None if not s2 or any(v is None for v in s2) else max(
+            v for v in s2 if v is not None),
+        settling_band=None if any(v is None for v in sb) else max(v for v in sb if v is not None),
+        steady_state_error_norm=float(np.linalg.norm([a.steady_state_error for a in axes])),
+        final_error_norm=float(np.linalg.norm([a.final_error for a in axes])),
+        disturbance_deviation=max(devs) if devs else None)
+
+
 def analyze_run(run: RunData, *, band: float | None = None,
                 disturbance_window: tuple[float, float] = DISTURBANCE_WINDOW_S,
-                steady_window: float = STEADY_STATE_WINDOW_S) -> RunMetrics:
+                steady_window: float = STEADY_STATE_WINDOW_S,
+                angle_band: float | None = None) -> RunMetrics:
     """All metrics of one recorded run.
 
     The run is the samples of the first goal (those with the first sample's ``t_goal``); times
     of settling are measured from that ``t_goal``, the disturbance window is in sim time.
+    Each component is measured in its own unit ([m], or [rad] for a pose's orientation)
+    against its own funnel.
 
     Args:
         run: the decoded bag (:func:`~ppc_sim_pkg.analysis.run_data.load_run`).
-        band: absolute settling band [m] (> 0); default rho_inf of the run, else 1 mm.
+        band: absolute settling band [m] of the position components (> 0); default rho_inf
+            of each component's recorded funnel, else 1 mm.
         disturbance_window: ``(t_a, t_b)`` [s] of the disturbance-deviation metric.
         steady_window: length [s] of the end averaged for the steady-state error.
+        angle_band: the same [rad] for the orientation components of a pose; default their
+            rho_inf, else 1 mrad.
 
     Raises:
         ValueError: for a non-positive band or an empty window.
     """
-    if band is not None and not band > 0.0:
-        raise ValueError(f"band={band} must be > 0")
+    for name, value in (("band", band), ("angle_band", angle_band)):
+        if value is not None and not value > 0.0:
+            raise ValueError(f"{name}={value} must be > 0")
     if not disturbance_window[1] > disturbance_window[0]:
         raise ValueError(f"disturbance window {disturbance_window} must have t_b > t_a")
     f = run.funnel
@@ -359,28 +436,48 @@ def analyze_run(run: RunData, *, band: float | None = None,
             warnings.append(f"{gaps} gap(s) in the funnel samples (intervals > 1.5x the median "
                             f"{float(np.median(dt)) * 1e3:.3g} ms): missed or unrecorded cycles")
     start_notes = _start_notes(run, float(t[0]), t_goal, period)
-    fit = fit_funnel(t - t_goal, f.rho[seg])
-    if band is not None:
-        band_m, band_source = float(band), "given"
-    elif fit is not None:
-        band_m, band_source = fit.rho_inf, "rho_inf of the run (eq. 8 fit)"
-    else:
-        band_m, band_source = DEFAULT_BAND_M, "default 1 mm (rho_inf not recoverable)"
+    rho_axes = f.rho_axes if f.rho_axes.shape == f.error.shape else np.repeat(
+        f.rho[:, None], f.task_dim, axis=1)
+    fits: list[FunnelFit | None] = []
+    for i in range(f.task_dim):
+        same = i > 0 and np.array_equal(rho_axes[seg, i], rho_axes[seg, i - 1])
+        fits.append(fits[-1] if same else fit_funnel(t - t_goal, rho_axes[seg, i]))
+    fit = fits[0]
+    bands: list[tuple[float, str]] = []
+    for unit, axis_fit in zip(f.units, fits, strict=True):
+        given = band if unit == "m" else angle_band
+        if given is not None:
+            bands.append((float(given), "given"))
+        elif axis_fit is not None:
+            bands.append((axis_fit.rho_inf, "rho_inf of the run (eq. 8 fit)"))
+        elif unit == "m":
+            bands.append((DEFAULT_BAND_M, "default 1 mm (rho_inf not recoverable)"))
+        else:
+            bands.append((DEFAULT_BAND_RAD, "default 1 mrad (rho_inf not recoverable)"))
+    band_m, band_source = bands[0]
 
     axes: list[AxisMetrics] = []
-    for i in range(f.task_dim):
+    for i, (label, unit) in enumerate(zip(f.labels, f.units, strict=True)):
         e = f.error[seg, i]
         e0 = float(e[0])
+        width0 = float(f.upper[seg[0], i] - f.lower[seg[0], i])
+        at_goal = e0 == 0.0 or abs(e0) < AT_GOAL_FRACTION * width0
         check = funnel_check(t, e, f.lower[seg, i], f.upper[seg, i], flagged=f.violated[seg, i])
         os_m = overshoot(e, e0)
         dev, dev_t = disturbance_deviation(t, e, disturbance_window)
         axes.append(AxisMetrics(
-            axis=AXES[i] if i < len(AXES) else f"e{i}", e0=e0, funnel=check, overshoot=os_m,
-            overshoot_pct=100.0 * os_m / abs(e0) if e0 != 0.0 else None,
-            settling_2pct=settling_time(t, e, SETTLING_FRACTION * abs(e0), t0=t_goal),
-            settling_band=settling_time(t, e, band_m, t0=t_goal),
+            axis=label, e0=e0, funnel=check, overshoot=os_m,
+            overshoot_pct=None if at_goal else 100.0 * os_m / abs(e0),
+            settling_2pct=None if at_goal else settling_time(t, e, SETTLING_FRACTION * abs(e0),
+                                                             t0=t_goal),
+            settling_band=settling_time(t, e, bands[i][0], t0=t_goal),
             steady_state_error=steady_state_error(t, e, steady_window),
-            disturbance_deviation=dev, disturbance_deviation_t=dev_t))
+            disturbance_deviation=dev, disturbance_deviation_t=dev_t, unit=unit,
+            final_error=float(e[-1]), band=bands[i][0], funnel_fit=fits[i],
+            starts_at_goal=at_goal))
+    groups = tuple(_group(name, unit, [a for a in axes if a.unit == unit])
+                   for name, unit in (("position", "m"), ("orientation", "rad"))
+                   if any(a.unit == unit for a in axes))
     if t[-1] < disturbance_window[0]:
         warnings.append(f"run ends at {t[-1]:.3f} s, before the disturbance window "
                         f"[{disturbance_window[0]:g}, {disturbance_window[1]:g}] s")
@@ -407,7 +504,7 @@ def analyze_run(run: RunData, *, band: float | None = None,
         warnings.append(f"the controller counted {grew} violation(s) while the analysed samples "
                         "show none: samples are missing from the bag (see the gaps)")
     firsts = [a.funnel.first_violation_t for a in axes if a.funnel.first_violation_t is not None]
-    s2 = [a.settling_2pct for a in axes]
+    s2 = [a.settling_2pct for a in axes if not a.starts_at_goal]
     sb = [a.settling_band for a in axes]
     devs = [a.disturbance_deviation for a in axes if a.disturbance_deviation is not None]
     ss = np.array([a.steady_state_error for a in axes])
@@ -422,7 +519,8 @@ def analyze_run(run: RunData, *, band: float | None = None,
         first_violation_t=min(firsts) if firsts else None,
         min_margin=min(a.funnel.min_margin for a in axes),
         max_overshoot=max(a.overshoot for a in axes),
-        settling_2pct=None if any(v is None for v in s2) else max(v for v in s2 if v is not None),
+        settling_2pct=None if not s2 or any(v is None for v in s2) else max(
+            v for v in s2 if v is not None),
         settling_band=None if any(v is None for v in sb) else max(v for v in sb if v is not None),
         steady_state_error_norm=float(np.linalg.norm(ss)),
         disturbance_deviation=max(devs) if devs else None,
@@ -433,4 +531,4 @@ def analyze_run(run: RunData, *, band: float | None = None,
         torque_limited_samples=int(np.count_nonzero(f.torque_limited[seg])),
         rate_limited_samples=int(np.count_nonzero(f.rate_limited[seg])),
         feasible=None if feasible_known.size == 0 else bool(feasible_known[-1] > 0.5),
-        warnings=tuple(warnings))
+        warnings=tuple(warnings), groups=groups)

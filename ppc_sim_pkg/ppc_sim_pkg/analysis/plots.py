@@ -1,9 +1,12 @@
 """Figures of a recorded run in the style of the paper's Fig. 5-9 (PNG, matplotlib Agg).
 
-* ``errors.png`` (Fig. 5/6): each component e_i(t) [m] with its funnel bounds of (4)/(5), an
-  inset zooming on the disturbance window, violating samples marked.
+* ``errors.png`` (Fig. 5/6): each component e_i(t) with its funnel bounds of (4)/(5), an
+  inset zooming on the disturbance window, violating samples marked; position components
+  [m], a pose's orientation components rx, ry, rz (the rotation vector to the goal
+  orientation) [deg], each with its own funnel.
 * ``path.png`` (Fig. 7): the end-effector path x(t) = X_d + e_X(t) [m] in 3-D, with an inset
-  zoom near X_d.
+  zoom near X_d; for a pose, a second panel with the path of the rotation vector to the goal
+  [deg], which ends at the origin.
 * ``torques.png`` (Fig. 8/9): joint torques [N m], solid; a second run (``compare``, e.g.
   the same run without the disturbance) dashed; an inset on the early transient.
 """
@@ -20,12 +23,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.axes_grid1.inset_locator import inset_axes  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
 
 from .metrics import DISTURBANCE_WINDOW_S  # noqa: E402
-from .run_data import AXES, RunData  # noqa: E402
+from .run_data import RunData  # noqa: E402
 
 #: Length [s] of the early transient shown in the torque insets.
 EARLY_TRANSIENT_S = 0.5
+#: How a unit of the diagnostics is drawn: (unit on the axis, factor from SI).
+FloatArray = NDArray[np.float64]
+PLOT_UNITS = {"m": ("m", 1.0), "rad": ("deg", float(np.degrees(1.0)))}
 
 
 def _segment(run: RunData) -> np.ndarray:
@@ -35,26 +42,30 @@ def _segment(run: RunData) -> np.ndarray:
 
 def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
                 window: tuple[float, float] = DISTURBANCE_WINDOW_S) -> Path:
-    """Error components with their funnel bounds and a zoom on ``window`` (Fig. 5/6)."""
+    """Error components with their funnel bounds and a zoom on ``window`` (Fig. 5/6).
+
+    Position components in [m], a pose's orientation components in [deg].
+    """
     f = run.funnel
     seg = _segment(run)
     t = f.t[seg]
     fig, axs = plt.subplots(f.task_dim, 1, figsize=(8, 2.6 * f.task_dim), sharex=True)
     axs = np.atleast_1d(axs)
     for i, ax in enumerate(axs):
-        name = AXES[i] if i < len(AXES) else str(i)
-        e, lo, up = f.error[seg, i], f.lower[seg, i], f.upper[seg, i]
-        ax.plot(t, e, "b-", lw=1.2, label=f"$e_{{X_{name}}}$")
+        name = f.labels[i]
+        unit, k = PLOT_UNITS[f.units[i]]
+        e, lo, up = k * f.error[seg, i], k * f.lower[seg, i], k * f.upper[seg, i]
+        ax.plot(t, e, "b-", lw=1.2, label=f"$e_{{X_{{{name}}}}}$")
         ax.plot(t, up, "k--", lw=0.9, label="bounds")
         ax.plot(t, lo, "k--", lw=0.9)
-        if compare is not None:
+        if compare is not None and i < compare.funnel.task_dim:
             cseg = _segment(compare)
-            ax.plot(compare.funnel.t[cseg], compare.funnel.error[cseg, i], "b:", lw=1.0,
+            ax.plot(compare.funnel.t[cseg], k * compare.funnel.error[cseg, i], "b:", lw=1.0,
                     label="compare")
         bad = ~(np.minimum(up - e, e - lo) > 0.0) | f.violated[seg, i]
         if np.any(bad):
             ax.plot(t[bad], e[bad], "rx", ms=4, label="outside the funnel")
-        ax.set_ylabel(f"$e_{{X_{name}}}$ [m]")
+        ax.set_ylabel(f"$e_{{X_{{{name}}}}}$ [{unit}]")
         ax.grid(True, lw=0.3)
         sel = (t >= window[0]) & (t <= window[1])
         if np.count_nonzero(sel) > 1:
@@ -70,42 +81,69 @@ def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
             ins.set_title(f"{window[0]:g}-{window[1]:g} s", fontsize=6)
         ax.legend(loc="lower left", fontsize=7)
     axs[-1].set_xlabel("t [s]")
-    fig.suptitle("Position errors and performance bounds")
-    fig.subplots_adjust(left=0.12, right=0.97, top=0.93, bottom=0.08, hspace=0.15)
+    pose = "rad" in f.units
+    fig.suptitle("Pose errors and performance bounds (orientation: rotation vector to the goal)"
+                 if pose else "Position errors and performance bounds")
+    fig.subplots_adjust(left=0.12, right=0.97, top=1.0 - 0.07 * 3 / f.task_dim,
+                        bottom=0.08 * 3 / f.task_dim, hspace=0.15)
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
 
 
-def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Path:
-    """End-effector path x = X_d + e_X in 3-D with a zoom near X_d (Fig. 7)."""
-    f = run.funnel
-    seg = _segment(run)
-    x = f.goal[seg] + f.error[seg]
-    goal = f.goal[seg[0]]
-    fig = plt.figure(figsize=(11, 6))
-    ax: Any = fig.add_axes((0.0, 0.05, 0.6, 0.88), projection="3d")  # an Axes3D
-    ax.plot(x[:, 0], x[:, 1], x[:, 2], "b-", lw=1.3, label="end effector")
-    if compare is not None:
-        cseg = _segment(compare)
-        cx = compare.funnel.goal[cseg] + compare.funnel.error[cseg]
+def _path_panel(fig: Any, rect: tuple[float, float, float, float], x: FloatArray,
+                goal: FloatArray, cx: FloatArray | None, unit: str, what: str) -> None:
+    """One 3-D path (``x``, N x 3, in ``unit``) toward ``goal``, ``cx`` dashed, a zoom near it."""
+    left, bottom, width, height = rect
+    ax: Any = fig.add_axes((left, bottom, width * 0.62, height), projection="3d")  # an Axes3D
+    ax.plot(x[:, 0], x[:, 1], x[:, 2], "b-", lw=1.3, label=what)
+    if cx is not None:
         ax.plot(cx[:, 0], cx[:, 1], cx[:, 2], "g--", lw=1.0, label="compare")
     ax.scatter(*x[0], color="k", marker="o", label="X(0)")
     ax.scatter(*goal, color="r", marker="*", s=80, label="$X_d$")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
+    names = ("x", "y", "z") if unit == "m" else ("$r_x$", "$r_y$", "$r_z$")
+    ax.set_xlabel(f"{names[0]} [{unit}]")
+    ax.set_ylabel(f"{names[1]} [{unit}]")
+    ax.set_zlabel(f"{names[2]} [{unit}]")
     ax.legend(loc="upper left", fontsize=8)
     # Zoom: the samples within 5 % of the initial distance of X_d (at least the last 10 %).
     d = np.linalg.norm(x - goal, axis=1)
     near = d <= max(0.05 * float(d[0]), float(np.quantile(d, 0.1)))
     if np.count_nonzero(near) > 1:
-        ins: Any = fig.add_axes((0.6, 0.2, 0.38, 0.6), projection="3d")
+        ins: Any = fig.add_axes((left + width * 0.6, bottom + height * 0.17, width * 0.38,
+                                 height * 0.68), projection="3d")
         ins.plot(x[near, 0], x[near, 1], x[near, 2], "b-", lw=1.0)
         ins.scatter(*goal, color="r", marker="*", s=40)
         ins.tick_params(labelsize=5)
         ins.set_title("zoom near $X_d$", fontsize=8)
-    fig.suptitle("Robot end-point path in task space")
+
+
+def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Path:
+    """End-effector path x = X_d + e_X in 3-D with a zoom near X_d (Fig. 7).
+
+    For a pose a second panel draws the orientation's path: the rotation vector to the goal
+    orientation [deg] (e_X of rx, ry, rz), which ends at the origin.
+    """
+    f = run.funnel
+    seg = _segment(run)
+    x = f.goal[seg] + f.error[seg]
+    goal = f.goal[seg[0]]
+    cx = None
+    if compare is not None:
+        cseg = _segment(compare)
+        cx = compare.funnel.goal[cseg] + compare.funnel.error[cseg]
+    pose = "rad" in f.units
+    fig = plt.figure(figsize=(11, 12 if pose else 6))
+    top = (0.0, 0.52, 1.0, 0.44) if pose else (0.0, 0.05, 1.0, 0.88)
+    _path_panel(fig, top, x[:, :3], goal[:3], None if cx is None else cx[:, :3], "m",
+                "end effector")
+    if pose:
+        k = PLOT_UNITS["rad"][1]
+        _path_panel(fig, (0.0, 0.03, 1.0, 0.44), k * x[:, 3:6], k * goal[3:6],
+                    None if cx is None or cx.shape[1] < 6 else k * cx[:, 3:6], "deg",
+                    "orientation (rotation vector to the goal)")
+    fig.suptitle("Robot end-point path in task space" + (
+        " (top: position; bottom: orientation)" if pose else ""))
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
