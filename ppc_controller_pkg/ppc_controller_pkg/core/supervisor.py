@@ -53,7 +53,7 @@ keeps the verdict on the running set, rate and delay current, and refuses with
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,7 +67,7 @@ from .errors import GoalRejected, ParameterError
 from .event_summary import EventSummary
 from .feasibility_request import CheckRequest
 from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
-from .goal_admission import RETARGET_MARGIN, admission_config
+from .goal_admission import NOT_WIDENED, RETARGET_MARGIN, Widening, admission_config
 from .robot_model import RobotModel
 from .safe_hold import HoldGains, SafeHold
 from .sampled_feasibility import FeasibilityReport
@@ -115,7 +115,7 @@ class ControllerSupervisor:
         self._submit = submit_check
         self.mode = MODE_LAW
         self._hold: SafeHold | None = None
-        self._goal_floor = 0.0  # the running goal's widened rho_0 floor [m] (0: not widened)
+        self._goal_floor = NOT_WIDENED  # the running goal's widened rho_0 floors
         self._pending_goal: FloatArray | None = None
         self._last_stamp_ns: int | None = None
         self._last_t: float | None = None
@@ -297,7 +297,7 @@ class ControllerSupervisor:
                         else "the previous goal stays")
                 self._log("warning", f"goal {goal.tolist()} rejected at t={t:.6f} s: {exc}; {keep}")
             else:
-                widened = f", rho_0 widened to {config.rho_0:.4g} m" if floor > 0.0 else ""
+                widened = f", {floor.describe()}" if floor else ""
                 self._started_funnel(x, floor, holding=False)
                 self._admitted_log.record(self._now_ns, f"goal {goal.tolist()} m admitted at "
                                                         f"t={t:.6f} s from x="
@@ -308,10 +308,10 @@ class ControllerSupervisor:
                 return
         if not self.law.has_goal or restarted:
             self.law.set_goal(t, x, x, config=self.config)
-            self._started_funnel(x, 0.0, holding=True)
+            self._started_funnel(x, NOT_WIDENED, holding=True)
             self._log("info", f"holding position x={np.round(x, 6).tolist()} m from t={t:.6f} s")
 
-    def _started_funnel(self, x: FloatArray, floor: float, *, holding: bool) -> None:
+    def _started_funnel(self, x: FloatArray, floor: Widening, *, holding: bool) -> None:
         """A funnel started at ``x``: leave a fault, check it once goals settle.
 
         ``holding``: the funnel holds ``x`` itself (no goal yet, or none admissible).
@@ -357,10 +357,8 @@ class ControllerSupervisor:
             self.checks.changed(report, was_strict=was_strict)
 
     def _effective(self, config: ControllerConfig) -> ControllerConfig:
-        """``config`` with the running goal's widened rho_0 floor, if any."""
-        if self._goal_floor > config.rho_0:
-            return replace(config, rho_0=self._goal_floor)
-        return config
+        """``config`` with the running goal's widened rho_0 floors, if any."""
+        return self._goal_floor.apply(config)
 
     # --- the 100 Hz tick --------------------------------------------------------------------
     def on_tick(self, now_ns: int) -> None:
