@@ -254,14 +254,17 @@ class PrescribedPerformanceLaw:
         return np.array(components.rho(tf))
 
     def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike, *,
-                 config: ControllerConfig | None = None) -> None:
+                 config: ControllerConfig | None = None,
+                 integral: ArrayLike | None = None) -> None:
         """Restart the funnel at ``t`` toward ``x_goal`` from the position ``x_now``.
 
         The branch of eq. (7) is picked per axis from e(0) = x_now - x_goal. With M = 0, an
         axis with |e_i(0)| < zero_error_fraction * rho_0 gets the symmetric funnel (M = 1 on
         that axis), since a zero start error lies on a bound of (4)/(5) when M = 0. The value
         of the integral is kept. ``config``, when given, is taken with the goal (the new
-        funnel's parameter set, e.g. a wider rho_0 that admits this start error).
+        funnel's parameter set, e.g. a wider rho_0 that admits this start error). ``integral``,
+        when given, is the value the integral starts from instead (a pose goal re-centres the
+        orientation chart: ``PoseTask.start_funnel`` carries the integral into the new chart).
 
         Raises:
             GoalRejected: non-finite values, a wrong length, |e_i(0)| >= rho_0 on some axis,
@@ -272,7 +275,7 @@ class PrescribedPerformanceLaw:
             previous = self.config
             self._apply_config(config)
             try:
-                self.set_goal(t, x_goal, x_now)
+                self.set_goal(t, x_goal, x_now, integral=integral)
             except GoalRejected:
                 self._apply_config(previous)
                 raise
@@ -312,7 +315,9 @@ class PrescribedPerformanceLaw:
                 f"e_{_axis_label(axis, size)}(0)={e0[axis]:.6g} m lies on a bound of the M=0 funnel "
                 f"(zero_error_fraction={self.config.zero_error_fraction}); set "
                 f"zero_error_fraction > 0 or M > 0")
-        integral_now = self.integral(x_now)
+        integral_now = self.integral(x_now) if integral is None else np.array(integral, dtype=float)
+        if integral_now.shape != (size,) or not np.all(np.isfinite(integral_now)):
+            raise GoalRejected(f"integral {integral_now.tolist()} must be {size} finite numbers")
         self._goal = _Goal(x_goal=x_goal, t0=float(t), e0=e0, branch=branch,
                            overshoot_bounds=bounds, lower_n=lower_n, upper_n=upper_n)
         self._x_ref = x_now.copy()

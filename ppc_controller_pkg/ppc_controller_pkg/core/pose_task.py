@@ -14,17 +14,34 @@ the analytic Jacobian J_A = dX/dq (m x n). The law itself is the same for both.
 
   The goal of the law is X_d = (p_d, 0, 0, 0): the chart is centred on the goal
   (:meth:`PoseTask.set_goal`), so the orientation error is phi itself.
+
+A new goal with another orientation therefore changes the coordinates rx, ry, rz of every
+pose, the law's integral state included (accumulated in the old chart). Start the law's
+funnel toward a pose goal with :meth:`PoseTask.start_funnel`: it re-centres the chart and
+carries the integral I = integral of y (eq. 13) into the new chart as the same generalised
+force, so that the integral's torque J_A^T K_I I is the same just before and after the goal:
+
+    (K_I I)_rot,new = J_log,new^-T J_log,old^T (K_I I)_rot,old,   (K_I I)_pos unchanged
+
+(J_A's rotation rows are J_log R^T J_w, and R is the same at that instant). Reading the old
+integral in the new chart instead (``law.set_goal`` with the re-centred X) mixes the two
+charts: its rotation part jumps by about the change of goal orientation, a torque step of
+K_I times that angle.
 """
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import GoalRejected, ModelError
+
+if TYPE_CHECKING:
+    from .control_law import PrescribedPerformanceLaw
+    from .controller_config import ControllerConfig
 from .orientation import check_goal_rotation, rotation_vector, rotation_vector_rate
 from .robot_model import Kinematics, RobotModel
 
@@ -124,6 +141,53 @@ class PoseTask:
             check_goal_rotation(self.model.ee_placement(q_now)[0], rotation)
         self._set_center(rotation)
         return np.concatenate([p, np.zeros(3)])
+
+    def start_funnel(self, law: PrescribedPerformanceLaw, t: float, position: ArrayLike,
+                     rotation: ArrayLike, q_now: ArrayLike, *,
+                     config: ControllerConfig | None = None) -> FloatArray:
+        """Restart ``law``'s funnel at ``t`` toward the pose (``position``, ``rotation``).
+
+        Re-centres the chart on the goal (:meth:`set_goal`) and calls ``law.set_goal`` from
+        X(q_now) in the new chart. With a running goal, the integral is carried into the new
+        chart with its torque unchanged (module docstring), using the running set's K_I; the
+        first goal starts from the law's own (empty) integral.
+
+        Args:
+            law: the law of this task (6 components).
+            t: the goal's time [s].
+            position: p_d [m] in the base frame.
+            rotation: R_d (3 x 3) in the base frame.
+            q_now: the joints now [rad].
+            config: the parameter set taken with the goal (``law.set_goal``'s).
+
+        Returns:
+            The law's goal X_d = (p_d, 0, 0, 0).
+
+        Raises:
+            GoalRejected: from :meth:`set_goal` or ``law.set_goal``. Nothing changes then: the
+                chart stays centred on the previous goal, the law keeps its goal.
+        """
+        q = self.model._joints("q", q_now)
+        rotation_now, _ = self.model.ee_placement(q)
+        previous = self.center.copy()
+        force: FloatArray | None = None
+        jlog_old = np.eye(3)
+        if law.has_goal:
+            ki = np.asarray(law.config.ki, dtype=float)
+            force = ki * law.integral(self.point(q))  # K_I I, read in the chart it was built in
+            jlog_old = rotation_vector_rate(self._center_t @ rotation_now)
+        goal = self.set_goal(position, rotation, q)
+        carried: FloatArray | None = None
+        if force is not None:
+            jlog_new = rotation_vector_rate(self._center_t @ rotation_now)
+            force[3:] = np.linalg.solve(jlog_new.T, jlog_old.T @ force[3:])
+            carried = force / ki
+        try:
+            law.set_goal(t, goal, self.point(q), config=config, integral=carried)
+        except GoalRejected:
+            self._set_center(previous)
+            raise
+        return goal
 
     @staticmethod
     def _check_rotation(rotation: ArrayLike) -> None:
