@@ -14,7 +14,7 @@ torque_command (pub)   std_msgs/Float64MultiArray      joints      one torque pe
                                                                    joint_names order [N m],
                                                                    layout.dim[0].label "joints"
 ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagnostics, layout
-                                                                   ``ppc_funnel_v2`` (see
+                                                                   ``ppc_funnel_v3`` (see
                                                                    core/diagnostics_layout.py)
 =====================  ==============================  ==========  ==============================
 

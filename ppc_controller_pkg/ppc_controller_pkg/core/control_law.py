@@ -135,14 +135,17 @@ class PrescribedPerformanceLaw:
         return None if self._goal is None else self._goal.overshoot_bounds.copy()
 
     def set_goal(self, t: float, x_goal: ArrayLike, x_now: ArrayLike, *,
-                 config: ControllerConfig | None = None) -> None:
+                 config: ControllerConfig | None = None,
+                 integral: ArrayLike | None = None) -> None:
         """Restart the funnel at ``t`` toward ``x_goal`` from the position ``x_now``.
 
         The branch of eq. (7) is picked per axis from e(0) = x_now - x_goal. With M = 0, an
         axis with |e_i(0)| < zero_error_fraction * rho_0 gets the symmetric funnel (M = 1 on
         that axis), since a zero start error lies on a bound of (4)/(5) when M = 0. The value
         of the integral is kept. ``config``, when given, is taken with the goal (the new
-        funnel's parameter set, e.g. a wider rho_0 that admits this start error).
+        funnel's parameter set, e.g. a wider rho_0 that admits this start error). ``integral``,
+        when given, is the value the integral starts from instead (a pose goal re-centres the
+        orientation chart: ``PoseTask.start_funnel`` carries the integral into the new chart).
 
         Raises:
             GoalRejected: non-finite values, a wrong length, |e_i(0)| >= rho_0 on some axis,
@@ -153,13 +156,16 @@ class PrescribedPerformanceLaw:
             previous = self.config
             self._apply_config(config)
             try:
-                self.set_goal(t, x_goal, x_now)
+                self.set_goal(t, x_goal, x_now, integral=integral)
             except GoalRejected:
                 self._apply_config(previous)
                 raise
             return
         goal, x_ref = LawGoal.start(t, x_goal, x_now, self.config)
-        integral_now = self.integral(x_ref)
+        size = x_ref.size
+        integral_now = self.integral(x_ref) if integral is None else np.array(integral, dtype=float)
+        if integral_now.shape != (size,) or not np.all(np.isfinite(integral_now)):
+            raise GoalRejected(f"integral {integral_now.tolist()} must be {size} finite numbers")
         self._goal = goal
         self._x_ref = x_ref.copy()
         self.w = integral_now
