@@ -22,6 +22,11 @@ Roles (``bench_echo.py ROLE``):
   [ns, time.time_ns]: ``init`` (before rclpy.init), ``got`` (the message, null after
   ``--timeout``), ``end`` (after shutdown).
 
+* ``tick``: no ROS at all: one Python thread on 1 kHz deadlines with the sim's
+  ``sleep_until`` (timer slack 1 us, ``/dev/cpu_dma_latency`` held), the floor of wake-up
+  lateness this machine gives any thread; on SIGINT or SIGTERM it saves one row per tick,
+  (wake-up wall time [ns, time.time_ns], lateness [ns]), to ``--out`` (``numpy.save``).
+
 QoS: the nodes' own profiles (``ppc_controller_pkg.ros_glue.qos``). Both long-lived roles spin an
 EventsExecutor with ``spin_once``, as ``ppc_controller_pkg.ros_glue.node_runner`` does.
 """
@@ -229,11 +234,35 @@ def client(index: int, timeout: float) -> None:
     print(json.dumps(times), flush=True)
 
 
+def tick(out: str, rate_hz: float) -> None:
+    """The bare tick thread (see the module): until SIGINT or SIGTERM, then save the rows."""
+    import signal
+
+    import numpy as np
+    from ppc_controller_pkg.ros_glue.realtime_scheduling import set_timer_slack
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    set_timer_slack(1_000)
+    print(f"bench_tick: {hold_cpu_latency(0)}", flush=True)
+    period = round(1e9 / rate_hz)
+    rows: list[tuple[int, int]] = []
+    deadline = time.monotonic_ns() + period
+    while not stop.is_set():
+        now = sleep_until(deadline)
+        rows.append((time.time_ns(), now - deadline))
+        deadline += period
+        while deadline <= now:  # skip the deadlines passed, as the sim does
+            deadline += period
+    np.save(out, np.array(rows, dtype=np.int64).reshape(-1, 2))
+
+
 def main() -> None:
-    """Run one role: the drive, the echo, or a short-lived client."""
+    """Run one role: the drive, the echo, a short-lived client or the bare tick thread."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("role", choices=("drive", "echo", "client"))
+    parser.add_argument("role", choices=("drive", "echo", "client", "tick"))
+    parser.add_argument("--out", default="tick.npy", help="tick: where the rows go")
     parser.add_argument("--rate", type=float, default=1000.0, help="drive: [Hz]")
     parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
     parser.add_argument("--priority", type=int, default=0, help="drive: SCHED_FIFO of the tick")
@@ -245,6 +274,8 @@ def main() -> None:
         spin(lambda: Drive(args.rate, args.mode, args.priority, args.wait_for_subscribers))
     elif args.role == "echo":
         spin(Echo)
+    elif args.role == "tick":
+        tick(args.out, args.rate)
     else:
         client(args.index, args.timeout)
 

@@ -27,6 +27,10 @@ the floor of Python + rclpy + DDS on this machine. Each system goes through:
    Then (nodes only) the controller is killed (SIGKILL): the watchdog's reaction is the
    time from the last command to the first state with zero effort, against
    ``command_timeout``.
+   Beside phases 1 and 2, a process with no ROS at all runs one Python thread on the
+   same deadlines (``bench_echo.py tick``): its latest wake-up and its wake-ups more than
+   a period late in each window are the floor this machine gives any thread (it costs
+   about 2 % of a core).
 3. Lockstep (fresh processes, ``--lockstep-duration`` s simulated): the real-time factor
    from the source timestamps of the first and the last step's states; every stamp
    answered by exactly one command.
@@ -433,7 +437,7 @@ def quiet_phase(probe: Probe, system: System, procs: list[Proc], seconds: float)
     funnel = probe.at("funnel", w1, system.layouts)
     rate = tick_rate(first_per_stamp(probe.array("states")), w0, w1, system.period_ns)
     return {**loop_metrics(probe, w0, w1), **counted(system, probe, w0, w1), "load": [load0, load1()],
-            "rate_hz": rate,
+            "rate_hz": rate, "window": (w0, w1),
             "funnel_violations": None if funnel is None else funnel.get("violation_count"),
             "cpu": {p.name: (c1 - c0) / (m1 - m0) * 100 for p, c0, c1 in zip(procs, cpu0, cpu1, strict=True)},
             "scheduling": {p.name: p.scheduling() for p in procs}}
@@ -474,6 +478,7 @@ def clients_phase(probe: Probe, system: System, procs: list[Proc], count: int,
         return max(c[w][key] for c in clients for w in ("join", "leave"))
 
     return {**counted(system, probe, w0, w1), "load": [load0, load1()], "clients": clients,
+            "window": (w0, w1),
             "gap_max": worst("period_max"), "wait_max": worst("wait_max"),
             "answered": sum(c["got"] is not None for c in clients),
             "slowest_first_message_s": max(c["first_message_s"] or float("inf") for c in clients),
@@ -503,9 +508,24 @@ def watchdog_phase(probe: Probe, system: System, procs: list[Proc]) -> dict[str,
             "timeout_ms": timeout_s * 1e3}
 
 
+def tick_floor(rows: np.ndarray, window: tuple[int, int], period_ns: int) -> dict[str, float]:
+    """The bare tick thread's latest wake-up [ms] and wake-ups later than a period, in ``window``."""
+    late = rows[(rows[:, 0] >= window[0]) & (rows[:, 0] < window[1]), 1]
+    return {"max_ms": float(late.max()) * 1e-6 if late.size else float("nan"),
+            "over_period": int(np.sum(late > period_ns)), "ticks": int(late.size)}
+
+
 def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str, Any]:
-    """The realtime run of ``system``: first command, quiet, clients, watchdog phases."""
+    """The realtime run of ``system``: first command, quiet, clients, watchdog phases.
+
+    Beside it, from start to the end of the clients, the bare tick thread of
+    ``bench_echo.py tick``: what the machine gives a thread without ROS in the same windows.
+    """
     probe, procs = Probe(domain), []
+    floor_file = system.logs / f"{system.label.replace(' ', '_')}_tick.npy"
+    floor = Proc("tick", [sys.executable, str(SCRIPTS / "bench_echo.py"), "tick", "--out", str(floor_file),
+                          "--rate", f"{1e9 / system.period_ns:g}"], system.env, SCRIPTS,
+                 system.logs / f"{system.label.replace(' ', '_')}_tick.log")
     try:
         procs = system.start("realtime", probe)
         wait_until(lambda: min(len(probe.rows[k]) for k in ("states", "commands", "status")) > 0
@@ -514,10 +534,14 @@ def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str,
         sleep_alive(args.settle, procs)
         quiet = quiet_phase(probe, system, procs, args.duration)
         joins = clients_phase(probe, system, procs, args.clients, args.client_period)
+        floor.stop()
+        rows = np.load(floor_file)
+        quiet["tick_floor"] = tick_floor(rows, quiet["window"], system.period_ns)
+        joins["tick_floor"] = tick_floor(rows, joins["window"], system.period_ns)
         watchdog = watchdog_phase(probe, system, procs)
         return {"quiet": {**quiet, "first_command_ms": first}, "joins": joins, "watchdog": watchdog}
     finally:
-        stop_all(procs)
+        stop_all([*procs, floor])
         probe.close()
 
 
@@ -585,10 +609,16 @@ def rows(r: dict[str, Any], system: System) -> list[tuple[str, str, str, bool | 
         ("deadline misses", misses(q), "< 0.5 %", check(q["steps"], lambda n: q["misses"] < 0.005 * n)),
         ("funnel violations", f(q["funnel_violations"], ".0f"), "0 (held)",
          check(q["funnel_violations"], lambda v: v == 0)),
+        ("bare tick thread: latest wake-up [ms]", f(q["tick_floor"]["max_ms"]), "", None),
+        ("bare tick thread: > 1 period late", f"{q['tick_floor']['over_period']}/{q['tick_floor']['ticks']}",
+         "", None),
         ("load avg before/after quiet", "{} / {}".format(*q["load"]), "", None),
         ("joins: longest state gap [ms]", f(j["gap_max"]), "", None),
         ("joins: longest answer wait [ms]", f(j["wait_max"]), "", None),
         ("joins: longest stall [ms]", f(stall), f"<= {two:g}", check(stall, lambda v: v <= two)),
+        ("joins: bare tick thread latest [ms]", f(j["tick_floor"]["max_ms"]), "", None),
+        ("joins: bare tick > 1 period late", f"{j['tick_floor']['over_period']}/{j['tick_floor']['ticks']}",
+         "", None),
         ("joins: deadline misses", misses(j), "", None),
         ("joins: longest skip [periods]", f(j["max_skip"], ".0f"), "", None),
         ("max consecutive misses (status)", f(j["max_consecutive_misses"], ".0f"), "<= 1",
