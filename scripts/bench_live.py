@@ -524,7 +524,8 @@ def realtime(system: System, domain: int, args: argparse.Namespace) -> dict[str,
     probe, procs = Probe(domain), []
     floor_file = system.logs / f"{system.label.replace(' ', '_')}_tick.npy"
     floor = Proc("tick", [sys.executable, str(SCRIPTS / "bench_echo.py"), "tick", "--out", str(floor_file),
-                          "--rate", f"{1e9 / system.period_ns:g}"], system.env, SCRIPTS,
+                          "--rate", f"{1e9 / system.period_ns:g}"],
+                 {k: v for k, v in system.env.items() if k != "PYTHONPATH"}, SCRIPTS,  # this tree's
                  system.logs / f"{system.label.replace(' ', '_')}_tick.log")
     try:
         procs = system.start("realtime", probe)
