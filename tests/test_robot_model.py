@@ -213,3 +213,16 @@ def test_large_but_finite_angles_are_accepted(model: RobotModel) -> None:
     kin = model.kinematics(q, np.ones(3))
     assert np.all(np.isfinite(kin.x)) and np.all(np.isfinite(kin.jacobian))
     assert float(np.linalg.norm(kin.x)) <= 1.0 + 1e-9
+
+
+def test_a_model_without_end_effector_has_the_same_dynamics(model: RobotModel) -> None:
+    """``ee_frame=None`` (the sim's model): the root frame stands in, the dynamics are unchanged."""
+    bare = RobotModel(default_urdf_path(), ee_frame=None)
+    assert bare.ee_frame == "universe" and not bare.is_paper_arm and model.is_paper_arm
+    q, v = _random_states(7, 1)
+    tau = np.array([1.0, -2.0, 3.0])
+    np.testing.assert_array_equal(bare.forward_dynamics(q[0], v[0], tau),
+                                  model.forward_dynamics(q[0], v[0], tau))
+    np.testing.assert_array_equal(bare.ee_position(q[0]), np.zeros(3))
+    with pytest.raises(ModelError, match="needs initial_joint_positions"):
+        bare.inverse_kinematics(X0)

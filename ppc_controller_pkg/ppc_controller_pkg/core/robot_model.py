@@ -131,7 +131,8 @@ class RobotModel:
     Joint order is Pinocchio's (the URDF's chain order): see :attr:`joint_names`.
     """
 
-    def __init__(self, urdf_path: str | Path | None = None, *, ee_frame: str = DEFAULT_EE_FRAME,
+    def __init__(self, urdf_path: str | Path | None = None, *,
+                 ee_frame: str | None = DEFAULT_EE_FRAME,
                  robot_description: str | None = None,
                  joint_names: tuple[str, ...] | list[str] | None = None,
                  base_frame: str | None = None):
@@ -140,7 +141,9 @@ class RobotModel:
         Args:
             urdf_path: The URDF file or ``package://`` URI (None and no
                 ``robot_description``: the shipped 3-DOF arm, :func:`default_urdf_path`).
-            ee_frame: The end-effector frame, X is its placement in the base frame.
+            ee_frame: The end-effector frame, X is its placement in the base frame. None:
+                a model for its dynamics alone (the simulator's), whose end effector is
+                Pinocchio's root frame ``universe`` (X = 0, J = 0; no closed-form IK).
             robot_description: The URDF text itself (ROS's ``robot_description``); used
                 instead of a file when given (then ``urdf_path`` must be None).
             joint_names: The actuated joints, in the URDF's chain order; every other
@@ -176,12 +179,13 @@ class RobotModel:
         self.source = source
         self.model = self._select_joints(full, joint_names, source)
         self.data = self.model.createData()
-        if not self.model.existFrame(ee_frame):
-            raise ModelError(f"frame {ee_frame!r} is not in {source}")
+        frame = "universe" if ee_frame is None else ee_frame  # universe: Pinocchio's root
+        if not self.model.existFrame(frame):
+            raise ModelError(f"frame {frame!r} is not in {source}")
         if base_frame is not None:
             self._check_base_frame(base_frame, source)
-        self.ee_frame = ee_frame
-        self._ee_id = self.model.getFrameId(ee_frame)
+        self.ee_frame = frame
+        self._ee_id = self.model.getFrameId(frame)
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.nq = self.model.nq
         self.nv = self.model.nv
@@ -193,7 +197,8 @@ class RobotModel:
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
-        self._paper_arm = self.urdf_path is not None and self.urdf_path == default_urdf_path()
+        self._paper_arm = (ee_frame is not None and self.urdf_path is not None
+                           and self.urdf_path == default_urdf_path())
         if self._paper_arm:
             link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
             self._l2 = link_lengths[3]  # joint_2 -> joint_3
