@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ppc_controller_pkg.core.cdr import Float64ArrayEncoder
+from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import Scenario
 from ppc_sim_pkg.core.sim_config import SimConfig
@@ -307,3 +308,24 @@ def test_reset_goes_back_to_t0_with_zero_torque_held(model: RobotModel) -> None:
     assert loop.steps == 3, "the counters run on over a reset"
     tick(loop, 4 * MS)
     np.testing.assert_array_equal(loop.plant.applied, np.zeros(3))  # the clock kept running
+
+
+# --- the model -----------------------------------------------------------------------------
+def test_initial_joint_positions_need_one_entry_per_joint_of_the_model(model: RobotModel) -> None:
+    with pytest.raises(ParameterError) as refused:
+        SimLoop(SimConfig(initial_joint_positions=(0.0, 0.1)), model)
+    assert str(refused.value) == ("initial_joint_positions has 2 entries, must have 3 (one per "
+                                  "joint of ppc_arm.urdf: ['joint_1', 'joint_2', 'joint_3'])")
+
+
+def test_another_arm_runs_in_its_urdfs_joint_order() -> None:
+    config = SimConfig(robot_description_file="package://example-robot-data/robots/"
+                                              "ur_description/urdf/ur5_robot.urdf",
+                       initial_joint_positions=(0.0, -1.2, 1.6, -1.97, -1.5708, 0.0),
+                       mode="lockstep", disturbance="off")
+    loop = SimLoop(config, config.make_model())
+    assert loop.joint_names == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                                "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+    loop.published(0)
+    assert "must have 6 entries" in loop.torque_of(cmd(1.0, 2.0, 3.0))[1]
+    assert loop.command(MS, cmd(*[0.0] * 6)).publish and loop.plant.t_ns == MS

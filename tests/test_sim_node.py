@@ -127,3 +127,13 @@ def test_sim_parameters_declared_from_specs(lockstep_sim) -> None:
     assert not res.successful and "bogus" in res.reason
     assert env.probe.get_parameters("ppc_sim", ["disturbance"])["disturbance"] == ("string", "paper")
     assert sim.alive()
+
+
+def test_initial_joint_positions_of_another_length_stop_the_sim_with_the_lengths(
+        ros_env: RosEnv) -> None:
+    """One entry per joint of the loaded model, or no start: ``cannot start`` names both."""
+    sim = ros_env.start("sim_node", params_file=YAML,
+                        params={"mode": "lockstep", "initial_joint_positions": [0.1, 0.2]})
+    assert sim.wait(timeout=60) == 2
+    assert ("cannot start: initial_joint_positions has 2 entries, must have 3 (one per joint "
+            "of ppc_arm.urdf: ['joint_1', 'joint_2', 'joint_3'])") in sim.output()

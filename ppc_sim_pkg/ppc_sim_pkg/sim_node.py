@@ -1,9 +1,11 @@
-"""The simulated 3-DOF arm of the paper as a ROS 2 node (``ppc_sim``): an adapter of :class:`SimLoop`.
+"""The simulated arm as a ROS 2 node (``ppc_sim``): messages in, :class:`SimLoop`, messages out.
 
-Commands, clock, deadlines, watchdog, counters and log lines are
-:class:`~ppc_sim_pkg.core.sim_loop.SimLoop`; the dynamics
-:class:`~ppc_sim_pkg.core.plant.SampledPlant`, the offline runner's (a lockstep run
-reproduces it bit for bit).
+The arm: the URDF text ``robot_description`` (what robot_state_publisher publishes), else
+the file ``robot_description_file`` (a path or ``package://`` URI), else the paper's 3-DOF
+arm; ``joint_names`` selects its joints (empty: all movable), in the URDF's order. Commands,
+clock, deadlines, watchdog, counters and log lines are :class:`~ppc_sim_pkg.core.sim_loop.SimLoop`;
+the dynamics :class:`~ppc_sim_pkg.core.plant.SampledPlant`, the offline runner's (a lockstep
+run reproduces it bit for bit).
 
 Topics (relative names; QoS and layouts: ``ppc_msgs_notes/topics.md``; frame: joint space):
 
@@ -12,7 +14,7 @@ name               type                           units and content
 ================== ============================== ==============================================
 ``joint_states``   pub sensor_msgs/JointState     q [rad], qdot [rad/s], effort = the torque
                                                   applied over the period that ended [N m],
-                                                  stamp = simulated time; the URDF's joints
+                                                  stamp = simulated time; the model's joints
 ``torque_command`` sub std_msgs/Float64MultiArray one torque per joint of joint_states [N m]
 ``clock``          pub rosgraph_msgs/Clock        simulated time, while it has subscribers
 ``ppc/sim_status`` pub std_msgs/Float64MultiArray 10 Hz, :data:`SIM_STATUS_LABEL`, :data:`SIM_STATUS_FIELDS`
@@ -41,7 +43,6 @@ from typing import Any
 
 import numpy as np
 from ppc_controller_pkg.core.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
-from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.ros_glue.node_log import NodeLog
 from ppc_controller_pkg.ros_glue.node_runner import run_node
 from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription
@@ -80,12 +81,12 @@ class SimNode(Node):
         """Declare the parameters, load the arm, publish the state at t = 0 (or wait).
 
         Raises:
-            PpcError: a parameter or initial state the core refuses.
+            PpcError: a parameter, URDF or initial state the core refuses.
         """
         super().__init__(NODE_NAME, **kwargs)
         self.log = NodeLog(self)
         config = SimConfig.from_parameters(declare_section(self, SIM_SECTION))
-        self._loop = loop = SimLoop(config, RobotModel())
+        self._loop = loop = SimLoop(config, config.make_model())
         self.joint_names = loop.joint_names
         self._lock = threading.Lock()
         self._bridge = ParameterBridge(self, PARAMETER_SPECS, self._apply_parameters)
@@ -117,8 +118,9 @@ class SimNode(Node):
                 f"waiting for {config.wait_for_subscribers} subscriber(s) of joint_states "
                 f"before publishing the first state (wait_for_subscribers)")
         self.log.info(
-            f"ppc_sim: {config.mode} at {config.rate_hz:g} Hz, joints {self.joint_names}, "
-            f"q0={np.round(loop.plant.q, 6).tolist()} rad, disturbance={config.disturbance}")
+            f"ppc_sim: {config.mode} at {config.rate_hz:g} Hz, robot {loop.model.source}, "
+            f"joints {self.joint_names}, q0={np.round(loop.plant.q, 6).tolist()} rad, "
+            f"disturbance={config.disturbance}")
         self._tick_thread: threading.Thread | None = None
         if not loop.lockstep:  # it waits for the first command, then runs the clock
             sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)

@@ -34,7 +34,15 @@ from .controller_config import (
     ControllerParameters,
 )
 from .errors import ParameterError
-from .parameter_spec import ParameterSection, ParameterSet, double, double_array, integer, string
+from .parameter_spec import (
+    ParameterSection,
+    ParameterSet,
+    double,
+    double_array,
+    integer,
+    string,
+    string_array,
+)
 from .params_file import load_params_file
 
 if TYPE_CHECKING:
@@ -73,6 +81,19 @@ class SimConfig(ParameterSet):
         0.001, "Largest plant integration step [s]; each period is split into equal steps. "
         "Too large and the simulation is inaccurate.", minimum=1e-6, maximum=0.01,
         read_only=True)
+    robot_description_file: str = string(
+        "", "URDF of the simulated arm: a path or a package:// URI; empty = the paper's 3-DOF "
+        "arm shipped in ppc_controller_pkg. Give it the controller's robot_description_file: a "
+        "controller on another arm rejects every state.", read_only=True)
+    robot_description: str = string(
+        "", "The URDF text itself (what robot_state_publisher publishes); when non-empty it "
+        "is loaded instead of robot_description_file. A text that does not parse stops the "
+        "sim at start-up.", read_only=True)
+    joint_names: tuple[str, ...] = string_array(
+        (), "The simulated joints, in the URDF's chain order (the order of joint_states and "
+        "torque_command); every other movable joint (a gripper's fingers) is locked at the "
+        "point of its range nearest 0. Empty = every movable joint of the URDF.",
+        read_only=True)
     initial_position: tuple[float, ...] = double_array(
         (0.3, 0.35, 0.3), "Initial end-effector position X(0) [m] in base_link, solved by IK "
         "on the elbow branch; must be reachable.", read_only=True, length=3, entry="axis")
@@ -108,6 +129,27 @@ class SimConfig(ParameterSet):
         "on the default scheduler). DDS threads are never raised.", minimum=0, maximum=98,
         read_only=True)
 
+    def make_model(self) -> RobotModel:
+        """The simulated robot: ``robot_description``, else the file, else the paper's arm.
+
+        ``joint_names`` (empty: every movable joint) selects the joints. The sim integrates
+        the dynamics and needs no end effector: only the paper's arm (its URDF, however
+        named) keeps its ``ee_link``, for the IK of ``initial_position``.
+
+        Raises:
+            ModelError: a URDF that is not found or does not parse, an unknown joint name.
+        """
+        from .robot_model import RobotModel, default_urdf_path, resolve_urdf  # pinocchio
+
+        joints = self.joint_names or None
+        if self.robot_description:
+            return RobotModel(robot_description=self.robot_description, ee_frame=None,
+                              joint_names=joints)
+        file = self.robot_description_file
+        if not file or resolve_urdf(file).resolve() == default_urdf_path().resolve():
+            return RobotModel(joint_names=joints)
+        return RobotModel(file, ee_frame=None, joint_names=joints)
+
     def start_configuration(self, model: RobotModel) -> FloatArray:
         """q(0) [rad]: ``initial_joint_positions`` if given, else IK of ``initial_position``.
 
@@ -118,8 +160,9 @@ class SimConfig(ParameterSet):
         if self.initial_joint_positions:
             q0 = np.array(self.initial_joint_positions, dtype=float)
             if q0.size != model.nq:
-                raise ParameterError(f"initial_joint_positions has {q0.size} entries, the "
-                                     f"arm has {model.nq} joints")
+                raise ParameterError(
+                    f"initial_joint_positions has {q0.size} entries, must have {model.nq} "
+                    f"(one per joint of {model.source}: {list(model.joint_names)})")
             return q0
         return model.inverse_kinematics(np.array(self.initial_position), elbow=self.elbow)
 
