@@ -226,3 +226,10 @@ def test_a_model_without_end_effector_has_the_same_dynamics(model: RobotModel) -
     np.testing.assert_array_equal(bare.ee_position(q[0]), np.zeros(3))
     with pytest.raises(ModelError, match="needs initial_joint_positions"):
         bare.inverse_kinematics(X0)
+
+
+def test_the_papers_arm_with_a_joint_locked_has_no_closed_form_ik() -> None:
+    two = RobotModel(joint_names=("joint_1", "joint_2"))
+    assert two.joint_names == ("joint_1", "joint_2") and not two.is_paper_arm
+    with pytest.raises(ModelError, match="needs initial_joint_positions"):
+        two.inverse_kinematics(X0)

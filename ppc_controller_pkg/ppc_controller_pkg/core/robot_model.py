@@ -198,7 +198,8 @@ class RobotModel:
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
         self._paper_arm = (ee_frame is not None and self.urdf_path is not None
-                           and self.urdf_path == default_urdf_path())
+                           and self.urdf_path == default_urdf_path()
+                           and self.nv == full.nv)  # its closed-form IK needs every joint
         if self._paper_arm:
             link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
             self._l2 = link_lengths[3]  # joint_2 -> joint_3
