@@ -9,6 +9,8 @@
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/panda_pose_1khz.yaml
 ppc_sim:
   ros__parameters:
+    robot_description_file: package://example-robot-data/robots/panda_description/urdf/panda.urdf   # the controller's: one model for both nodes
+    joint_names: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6, panda_joint7]   # the fingers locked
     rate_hz: 1000.0
     mode: realtime
     integrator: rk4

@@ -8,6 +8,7 @@
 #   ros2 run ppc_controller_pkg controller_node --ros-args --params-file config/ur5_pose_1khz.yaml
 ppc_sim:
   ros__parameters:
+    robot_description_file: package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf   # the controller's: one model for both nodes
     rate_hz: 1000.0
     mode: realtime
     integrator: rk4

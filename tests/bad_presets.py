@@ -17,6 +17,9 @@ import yaml
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 BASE = CONFIG / "paper_t1_1khz.yaml"
 NODE_SECTIONS = ("ppc_controller", "ppc_sim")  # the sections a node reads (by its name)
+CROSS_SECTION = "preset"  # a rule between two sections: the offline loader's alone
+UR5 = "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+PAPER_JOINTS = "joints ['joint_1', 'joint_2', 'joint_3']"
 
 
 @dataclass(frozen=True)
@@ -24,7 +27,7 @@ class BadPreset:
     """``changes`` (section -> parameters) merged into the base preset; refused with ``message``."""
 
     name: str
-    section: str  # the section whose reader refuses it
+    section: str  # the section whose reader refuses it (CROSS_SECTION: no node's)
     changes: dict[str, dict[str, Any]] = field(default_factory=dict)
     message: str = ""
 
@@ -99,6 +102,19 @@ BAD_PRESETS: tuple[BadPreset, ...] = (
               "joint_names)"),
     BadPreset("wildcard_reaches_the_controller", "ppc_controller", {"/**": {"rate_hz": 500.0}},
               "ppc_controller: unknown parameter 'rate_hz'"),
+    BadPreset("sim_robot_not_the_controllers", CROSS_SECTION,
+              {"ppc_sim": {"robot_description_file": UR5}},
+              f"ppc_sim: the simulated robot ({UR5}, joints ['shoulder_pan_joint', "
+              "'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint', 'wrist_2_joint', "
+              "'wrist_3_joint']) is not the controlled one (ppc_controller: ppc_arm.urdf (the "
+              f"default), {PAPER_JOINTS}): give ppc_sim the controller's robot_description_file "
+              "and joint_names, so that both nodes load one model"),
+    BadPreset("sim_joints_not_the_controllers", CROSS_SECTION,
+              {"ppc_sim": {"joint_names": ["joint_1", "joint_2"]}},
+              "ppc_sim: the simulated robot (ppc_arm.urdf (the default), joints ['joint_1', "
+              "'joint_2']) is not the controlled one (ppc_controller: ppc_arm.urdf (the "
+              f"default), {PAPER_JOINTS}): give ppc_sim the controller's robot_description_file "
+              "and joint_names, so that both nodes load one model"),
     BadPreset("scenario_duration", "ppc_scenario", {"ppc_scenario": {"duration": 0.0}},
               "ppc_scenario: duration=0.0 must be > 0"),
     BadPreset("scenario_goal_length", "ppc_scenario",

@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bad_presets import BAD_PRESETS, CONFIG, BadPreset
+import yaml
+from bad_presets import BAD_PRESETS, CONFIG, CROSS_SECTION, UR5, BadPreset
 from ppc_controller_pkg.check import load_check_inputs
 from ppc_controller_pkg.check import main as check_main
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.preset import load_preset
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.robot_model import RobotModel, resolve_urdf
 from ppc_sim_pkg.core.scenario import load_scenario
 from ppc_sim_pkg.simulate import main as simulate_main
 
@@ -49,7 +50,8 @@ def test_every_loader_refuses_a_bad_preset_with_the_same_message(
 
 
 def test_the_table_covers_every_section_and_the_issue_case() -> None:
-    assert {c.section for c in BAD_PRESETS} == {"ppc_controller", "ppc_sim", "ppc_scenario"}
+    assert {c.section for c in BAD_PRESETS} == {"ppc_controller", "ppc_sim", "ppc_scenario",
+                                                 CROSS_SECTION}
     issue = next(c for c in BAD_PRESETS if c.name == "sim_rate_and_bogus_key")
     assert issue.changes == {"ppc_sim": {"rate_hz": 50000, "bogus_key": 1}}
 
@@ -108,3 +110,27 @@ def test_initial_joint_positions_give_the_start_of_the_check(tmp_path: Path) -> 
     _, _, x_start, _, _ = load_check_inputs(str(path), model)
     np.testing.assert_allclose(x_start, base.sim.initial_position, atol=1e-9)
     np.testing.assert_array_equal(load_scenario(path).initial_joint_positions(model), q0)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_a_shipped_presets_sim_loads_the_controllers_model(path: Path) -> None:
+    scenario = load_scenario(path)
+    sim_model, model = scenario.sim.make_model(), scenario.make_model()
+    assert sim_model.joint_names == model.joint_names == scenario.controller_node.joint_names
+    assert sim_model.source == model.source
+
+
+def test_the_same_robot_given_as_a_path_or_as_its_text_is_accepted(tmp_path: Path) -> None:
+    """One model is the same URDF text and joints, however the sim's section gives it."""
+    urdf = resolve_urdf(UR5)
+    raw = yaml.safe_load((CONFIG / "ur5_pose_1khz.yaml").read_text())
+    sim = raw["ppc_sim"]["ros__parameters"]
+    assert sim.pop("robot_description_file") == UR5
+    for name, value in (("robot_description_file", str(urdf)),
+                        ("robot_description", urdf.read_text())):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump({**raw, "ppc_sim": {"ros__parameters": {
+            **sim, name: value}}}))
+        preset = load_preset(path)
+        assert getattr(preset.sim, name) == value
+        assert preset.sim.make_model().joint_names == preset.controller_node.joint_names

@@ -137,3 +137,30 @@ def test_initial_joint_positions_of_another_length_stop_the_sim_with_the_lengths
     assert sim.wait(timeout=60) == 2
     assert ("cannot start: initial_joint_positions has 2 entries, must have 3 (one per joint "
             "of ppc_arm.urdf: ['joint_1', 'joint_2', 'joint_3'])") in sim.output()
+
+
+def test_a_sim_on_the_ur5_preset_publishes_the_urdfs_joints_in_order(ros_env: RosEnv) -> None:
+    """The preset's sim section loads the UR5: its six joints, q(0), and a step as offline."""
+    preset = CONFIG / "ur5_pose_1khz.yaml"
+    scenario = load_scenario(preset)
+    urdf = RobotModel(scenario.sim.robot_description_file)  # every movable joint, URDF order
+    assert len(urdf.joint_names) == 6
+    states = ros_env.probe.subscribe(JointState, "/joint_states")
+    cmd_pub = ros_env.probe.publisher(Float64MultiArray, "/torque_command",
+                                      ros_processes.RELIABLE)
+    sim = ros_env.start("sim_node", params_file=preset, params={"mode": "lockstep"})
+    sim.wait_for_output(r"robot ur5_robot\.urdf, joints \['shoulder_pan_joint'", timeout=60)
+    ros_env.probe.wait_for_subscribers(cmd_pub, timeout=60)
+    states.wait_count(1, timeout=30)
+    first = states.last()
+    assert list(first.name) == list(urdf.joint_names) == list(scenario.controller_node.joint_names)
+    np.testing.assert_array_equal(first.position, scenario.sim.initial_joint_positions)
+    tau = [1.0, -2.0, 3.0, -0.5, 0.25, 0.1]
+    start = len(states)
+    cmd_pub.publish(command(tau))
+    nxt = states.wait_for(lambda m: stamp_ns(m) == 1_000_000, timeout=10, start=start)
+    np.testing.assert_array_equal(nxt.effort, tau)
+    plant = scenario.make_plant(scenario.make_model())  # the offline runner's model and plant
+    plant.advance(np.array(tau))
+    np.testing.assert_array_equal(nxt.position, plant.q)
+    assert sim.alive()

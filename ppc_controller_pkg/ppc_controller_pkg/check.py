@@ -15,7 +15,8 @@ section (``initial_position`` or ``initial_joint_positions``, ``elbow``, ``rate_
 
 The robot and the task space come from the preset too (``robot_description_file``,
 ``ee_frame``, ``base_frame``, ``joint_names``, ``task_space``; a pose goal adds
-``ppc_scenario.goal_orientation``). The gain conditions of report 1 are evaluated on the
+``ppc_scenario.goal_orientation``); a preset whose ``ppc_sim`` section names another robot
+is refused (``load_preset``). The gain conditions of report 1 are evaluated on the
 paper's 3-D position task only (their N_X grid is 3-D); with another arm or a pose the
 report says so and the verdict is the sampled-data one.
 

@@ -8,7 +8,10 @@ file with ``--params-file`` and parse their section with the :class:`ParameterSe
 :data:`PRESET_SECTIONS` (``ros_parameters.declare_section``); the offline tools read the file
 with :func:`load_preset`, which parses every section with the same objects. A file that one
 of them refuses, every one refuses, with the same message (``ppc_sim: rate_hz=50000.0 must
-be <= 10000.0``).
+be <= 10000.0``). One rule ties two sections together and is the offline loader's alone,
+since each node reads its own section: the ``ppc_sim`` robot must be the ``ppc_controller``
+one (:func:`check_same_robot`), so that an offline run, which has one model, is what the two
+nodes run.
 
 The simulator's and the scenario's sets are declared here, in the controller package's
 core, because ``ppc-check`` (this package) reads them too and the simulator package depends
@@ -83,7 +86,8 @@ class SimConfig(ParameterSet):
         read_only=True)
     robot_description_file: str = string(
         "", "URDF of the simulated arm: a path or a package:// URI; empty = the paper's 3-DOF "
-        "arm shipped in ppc_controller_pkg. Give it the controller's robot_description_file: a "
+        "arm shipped in ppc_controller_pkg. Give it the controller's robot_description_file: "
+        "the offline tools refuse a preset whose two sections name different robots, and a "
         "controller on another arm rejects every state.", read_only=True)
     robot_description: str = string(
         "", "The URDF text itself (what robot_state_publisher publishes); when non-empty it "
@@ -238,11 +242,13 @@ def load_preset(path: str | Path) -> Preset:
     """Read and parse a preset: the one loader of ``ppc-simulate``, ``ppc-check`` and the demo.
 
     Sections of other nodes are ignored, as the nodes ignore them; a file with none of the
-    product's sections is refused (it is not a preset).
+    product's sections is refused (it is not a preset), and so is one whose two nodes would
+    load different robots (:func:`check_same_robot`).
 
     Raises:
         ParameterError: a missing or malformed file, or ``"<section>: <what is wrong>"``
             with the message the nodes give for the same file.
+        ModelError: a URDF of the preset that is not found or does not parse.
     """
     sections = load_params_file(path)
     names = [section.name for section in PRESET_SECTIONS]
@@ -253,5 +259,41 @@ def load_preset(path: str | Path) -> Preset:
         sections.get(CONTROLLER_SECTION.name, {}))
     sim = SIM_SECTION.parse(sections.get(SIM_SECTION.name, {}))
     scenario = SCENARIO_SECTION.parse(sections.get(SCENARIO_SECTION.name, {}))
+    check_same_robot(sim, controller.node)
     return Preset(controller=controller.law, controller_node=controller.node, sim=sim,
                   scenario=scenario, source=str(path))
+
+
+def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
+    """Refuse a preset whose simulated robot is not the controlled one.
+
+    Each node loads its robot from its own section (the sim: :meth:`SimConfig.make_model`;
+    the controller: its ``robot_description_file`` and ``joint_names``). They are one model
+    when the sim's URDF text is the controller's file's and the sim's joints are the
+    controller's ``joint_names``, in the same order. The offline tools then run that one
+    model (``Scenario.make_model``, ``ppc-check``); the nodes cannot check it, each reads
+    its own section only.
+
+    Raises:
+        ParameterError: naming both robots and what to set.
+        ModelError: a URDF that is not found or does not parse, an unknown joint name.
+    """
+    from .robot_model import default_urdf_path, resolve_urdf
+
+    model = sim.make_model()
+    if sim.robot_description:
+        sim_text, sim_label = sim.robot_description, "robot_description"
+    else:
+        assert model.urdf_path is not None  # loaded from a file
+        sim_text, sim_label = model.urdf_path.read_text(), sim.robot_description_file
+    controller_file = node.robot_description_file
+    path = resolve_urdf(controller_file) if controller_file else default_urdf_path()
+    if sim_text == path.read_text() and model.joint_names == node.joint_names:
+        return
+    default = f"{default_urdf_path().name} (the default)"
+    raise ParameterError(
+        f"ppc_sim: the simulated robot ({sim_label or default}, joints "
+        f"{list(model.joint_names)}) is not the controlled one (ppc_controller: "
+        f"{controller_file or default}, joints {list(node.joint_names)}): give ppc_sim the "
+        f"controller's robot_description_file and joint_names, so that both nodes load one "
+        f"model")

@@ -7,9 +7,12 @@ use too, so that all of them run (or refuse) exactly what the nodes run (or refu
 
 The robot and the task space come from the file too: the ``ppc_controller`` section's
 ``robot_description_file`` (a path or ``package://`` URI; empty = the paper's arm),
-``ee_frame``, ``base_frame`` and ``joint_names`` (:meth:`Scenario.make_model`; the sim and
-the controller use the same model), and its ``task_space`` (:meth:`Scenario.make_task`);
-a pose goal is ``ppc_scenario.goal_position`` with ``goal_orientation``.
+``ee_frame``, ``base_frame`` and ``joint_names`` (:meth:`Scenario.make_model`), and its
+``task_space`` (:meth:`Scenario.make_task`); a pose goal is ``ppc_scenario.goal_position``
+with ``goal_orientation``. The ``ppc_sim`` section names the same robot (its
+``robot_description_file`` or ``robot_description`` and ``joint_names``, what the sim node
+loads): :func:`load_scenario` refuses a preset whose two sections name different robots
+(``core.preset.check_same_robot``), so the one model of an offline run is both nodes'.
 """
 
 from __future__ import annotations
@@ -93,7 +96,7 @@ class Scenario:
                         source=self.source, goal_orientation=self.goal_orientation)
 
     def make_model(self) -> RobotModel:
-        """The robot of the preset (the controller's URDF, frames and joints).
+        """The robot of the preset (the controller's URDF, frames and joints; the sim's too).
 
         Raises:
             ModelError: a URDF that is not found, an unknown frame or joint name.
