@@ -27,8 +27,10 @@ States, clock and status are published as pre-serialised CDR bytes, commands tak
 Modes (``mode``) and threads: ``realtime``: a tick thread sleeps to absolute deadlines
 (SCHED_FIFO with ``realtime_priority`` > 0), takes the commands itself with DDS's reception
 times (``ros_glue.polled_subscription``: hidden node ``_ppc_sim_commands``, spun by no
-executor), integrates the period that ended and publishes the next state; the clock starts
-at the first valid command, the state at t = 0 is republished every 100 ms until then.
+executor), integrates the period that ended with the commands as ``actuation`` says
+(``core.actuation``) and publishes the next state; the clock starts at the first valid
+command, the state at t = 0 is republished every 100 ms until then; without a valid command
+for ``command_timeout`` the watchdog applies zero torque.
 ``lockstep``: the executor's subscription callback steps at each command answering the last
 state; the waiting state is republished every 100 ms. The executor thread runs services,
 parameters and timers; ``_lock`` guards the loop both threads use.

@@ -89,7 +89,7 @@ class SimStatus:
 
     Attributes:
         t: Simulated time of the current state [s].
-        steps: Periods integrated since start or reset [-].
+        steps: Periods integrated since start (a reset keeps every counter) [-].
         deadline_misses: Realtime periods without a command while commands flowed [-].
         watchdog_active: Whether the watchdog applies zero torque.
         rejected_commands: Commands refused (not a Float64MultiArray, wrong length, not
