@@ -8,7 +8,10 @@ file with ``--params-file`` and parse their section with the :class:`ParameterSe
 :data:`PRESET_SECTIONS` (``ros_parameters.declare_section``); the offline tools read the file
 with :func:`load_preset`, which parses every section with the same objects. A file that one
 of them refuses, every one refuses, with the same message (``ppc_sim: rate_hz=50000.0 must
-be <= 10000.0``).
+be <= 10000.0``). One rule ties two sections together and is the offline loader's alone,
+since each node reads its own section: the ``ppc_sim`` robot must be the ``ppc_controller``
+one (:func:`check_same_robot`), so that an offline run, which has one model, is what the two
+nodes run.
 
 The simulator's and the scenario's sets are declared here, in the controller package's
 core, because ``ppc-check`` (this package) reads them too and the simulator package depends
@@ -34,7 +37,15 @@ from .controller_config import (
     ControllerParameters,
 )
 from .errors import ParameterError
-from .parameter_spec import ParameterSection, ParameterSet, double, double_array, integer, string
+from .parameter_spec import (
+    ParameterSection,
+    ParameterSet,
+    double,
+    double_array,
+    integer,
+    string,
+    string_array,
+)
 from .params_file import load_params_file
 
 if TYPE_CHECKING:
@@ -73,6 +84,20 @@ class SimConfig(ParameterSet):
         0.001, "Largest plant integration step [s]; each period is split into equal steps. "
         "Too large and the simulation is inaccurate.", minimum=1e-6, maximum=0.01,
         read_only=True)
+    robot_description_file: str = string(
+        "", "URDF of the simulated arm: a path or a package:// URI; empty = the paper's 3-DOF "
+        "arm shipped in ppc_controller_pkg. Give it the controller's robot_description_file: "
+        "the offline tools refuse a preset whose two sections name different robots, and a "
+        "controller on another arm rejects every state.", read_only=True)
+    robot_description: str = string(
+        "", "The URDF text itself (what robot_state_publisher publishes); when non-empty it "
+        "is loaded instead of robot_description_file. A text that does not parse stops the "
+        "sim at start-up.", read_only=True)
+    joint_names: tuple[str, ...] = string_array(
+        (), "The simulated joints, in the URDF's chain order (the order of joint_states and "
+        "torque_command); every other movable joint (a gripper's fingers) is locked at the "
+        "point of its range nearest 0. Empty = every movable joint of the URDF.",
+        read_only=True)
     initial_position: tuple[float, ...] = double_array(
         (0.3, 0.35, 0.3), "Initial end-effector position X(0) [m] in base_link, solved by IK "
         "on the elbow branch; must be reachable.", read_only=True, length=3, entry="axis")
@@ -108,6 +133,27 @@ class SimConfig(ParameterSet):
         "on the default scheduler). DDS threads are never raised.", minimum=0, maximum=98,
         read_only=True)
 
+    def make_model(self) -> RobotModel:
+        """The simulated robot: ``robot_description``, else the file, else the paper's arm.
+
+        ``joint_names`` (empty: every movable joint) selects the joints. The sim integrates
+        the dynamics and needs no end effector: only the paper's arm (its URDF, however
+        named) keeps its ``ee_link``, for the IK of ``initial_position``.
+
+        Raises:
+            ModelError: a URDF that is not found or does not parse, an unknown joint name.
+        """
+        from .robot_model import RobotModel, default_urdf_path, resolve_urdf  # pinocchio
+
+        joints = self.joint_names or None
+        if self.robot_description:
+            return RobotModel(robot_description=self.robot_description, ee_frame=None,
+                              joint_names=joints)
+        file = self.robot_description_file
+        if not file or resolve_urdf(file).resolve() == default_urdf_path().resolve():
+            return RobotModel(joint_names=joints)
+        return RobotModel(file, ee_frame=None, joint_names=joints)
+
     def start_configuration(self, model: RobotModel) -> FloatArray:
         """q(0) [rad]: ``initial_joint_positions`` if given, else IK of ``initial_position``.
 
@@ -118,8 +164,9 @@ class SimConfig(ParameterSet):
         if self.initial_joint_positions:
             q0 = np.array(self.initial_joint_positions, dtype=float)
             if q0.size != model.nq:
-                raise ParameterError(f"initial_joint_positions has {q0.size} entries, the "
-                                     f"arm has {model.nq} joints")
+                raise ParameterError(
+                    f"initial_joint_positions has {q0.size} entries, must have {model.nq} "
+                    f"(one per joint of {model.source}: {list(model.joint_names)})")
             return q0
         return model.inverse_kinematics(np.array(self.initial_position), elbow=self.elbow)
 
@@ -195,11 +242,13 @@ def load_preset(path: str | Path) -> Preset:
     """Read and parse a preset: the one loader of ``ppc-simulate``, ``ppc-check`` and the demo.
 
     Sections of other nodes are ignored, as the nodes ignore them; a file with none of the
-    product's sections is refused (it is not a preset).
+    product's sections is refused (it is not a preset), and so is one whose two nodes would
+    load different robots (:func:`check_same_robot`).
 
     Raises:
         ParameterError: a missing or malformed file, or ``"<section>: <what is wrong>"``
             with the message the nodes give for the same file.
+        ModelError: a URDF of the preset that is not found or does not parse.
     """
     sections = load_params_file(path)
     names = [section.name for section in PRESET_SECTIONS]
@@ -210,5 +259,41 @@ def load_preset(path: str | Path) -> Preset:
         sections.get(CONTROLLER_SECTION.name, {}))
     sim = SIM_SECTION.parse(sections.get(SIM_SECTION.name, {}))
     scenario = SCENARIO_SECTION.parse(sections.get(SCENARIO_SECTION.name, {}))
+    check_same_robot(sim, controller.node)
     return Preset(controller=controller.law, controller_node=controller.node, sim=sim,
                   scenario=scenario, source=str(path))
+
+
+def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
+    """Refuse a preset whose simulated robot is not the controlled one.
+
+    Each node loads its robot from its own section (the sim: :meth:`SimConfig.make_model`;
+    the controller: its ``robot_description_file`` and ``joint_names``). They are one model
+    when the sim's URDF text is the controller's file's and the sim's joints are the
+    controller's ``joint_names``, in the same order. The offline tools then run that one
+    model (``Scenario.make_model``, ``ppc-check``); the nodes cannot check it, each reads
+    its own section only.
+
+    Raises:
+        ParameterError: naming both robots and what to set.
+        ModelError: a URDF that is not found or does not parse, an unknown joint name.
+    """
+    from .robot_model import default_urdf_path, resolve_urdf
+
+    model = sim.make_model()
+    if sim.robot_description:
+        sim_text, sim_label = sim.robot_description, "robot_description"
+    else:
+        assert model.urdf_path is not None  # loaded from a file
+        sim_text, sim_label = model.urdf_path.read_text(), sim.robot_description_file
+    controller_file = node.robot_description_file
+    path = resolve_urdf(controller_file) if controller_file else default_urdf_path()
+    if sim_text == path.read_text() and model.joint_names == node.joint_names:
+        return
+    default = f"{default_urdf_path().name} (the default)"
+    raise ParameterError(
+        f"ppc_sim: the simulated robot ({sim_label or default}, joints "
+        f"{list(model.joint_names)}) is not the controlled one (ppc_controller: "
+        f"{controller_file or default}, joints {list(node.joint_names)}): give ppc_sim the "
+        f"controller's robot_description_file and joint_names, so that both nodes load one "
+        f"model")
