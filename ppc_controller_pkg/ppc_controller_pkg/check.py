@@ -43,7 +43,7 @@ from ppc_controller_pkg.core.gain_conditions import GainConditionsReport, check_
 from ppc_controller_pkg.core.orientation import rotation_from_quaternion
 from ppc_controller_pkg.core.pose_task import PoseTask, make_task, solve_task_ik
 from ppc_controller_pkg.core.preset import Preset, load_preset
-from ppc_controller_pkg.core.redundancy import NullSpaceDamping
+from ppc_controller_pkg.core.redundancy import null_space_term
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport, assess
 
@@ -91,10 +91,9 @@ def assess_task_preset(preset: Preset, *, rate: float, delay: float) -> Feasibil
     if isinstance(task, PoseTask):
         goal = task.set_goal(goal, rotation_from_quaternion(preset.scenario.goal_orientation), q0)
     q_goal = solve_task_ik(task, goal, q0)
-    term = NullSpaceDamping(config.null_space_damping, config.null_space_stiffness)
-    null_space = term if term.active and model.nv > config.task_dim else None
     return assess(config, model, rate_hz=rate, x_goal=goal, q_goal=q_goal,
-                  delay_samples=delay, x_start=task.point(q0), task=task, null_space=null_space)
+                  delay_samples=delay, x_start=task.point(q0), task=task,
+                  null_space=null_space_term(config, model))
 
 
 def format_task_table(path: str, preset: Preset, feas: FeasibilityReport) -> str:

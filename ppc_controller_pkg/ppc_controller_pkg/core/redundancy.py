@@ -15,6 +15,14 @@ rate d [1/s] (about), and with k > 0 the self-motion is pulled back toward q_res
 configuration at the goal's arrival), so the elbow keeps its place against gravity. Tuning:
 d around the task's damping per unit mass, e.g. 5-20 1/s; k = d^2 / 4 is critically damped.
 With n = m the null space is {0} and tau_N = 0 (up to rounding).
+
+Computed per cycle as tau_N = J^T (Lambda J m) - H m with m = d qdot + k (q - q_rest) and
+Lambda J m the solution of (J H^-1 J^T) f = J m (a Cholesky solve of the m x m matrix): the
+same quantity as -N^T H m with the projector of :func:`null_space_projector`, without
+forming N (equal to rounding, ~1e-13 N m on the Panda; tests/test_redundancy.py).
+
+The term is built from a parameter set by :func:`null_space_term`: only for a redundant arm
+(n > m) with a gain > 0.
 """
 
 from __future__ import annotations
@@ -24,7 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack  # type: ignore[import-untyped]
 
+from .controller_config import ControllerConfig
 from .errors import ParameterError, StateRejected
 from .robot_model import RobotModel
 
@@ -88,13 +98,16 @@ class NullSpaceDamping:
         if jac.ndim != 2 or jac.shape[1] != model.nv or not np.all(np.isfinite(jac)):
             raise StateRejected(f"jacobian has shape {jac.shape}, must be (m, {model.nv}) "
                                 "and finite")
-        h = model.mass_matrix(q)
-        minv = model.mass_matrix_inverse(q)
+        h, minv = model.mass_matrix_and_inverse(q)
         motion = self.damping * v
         if self.stiffness > 0.0 and q_rest is not None:
             motion = motion + self.stiffness * (q - model._joints("q_rest", q_rest))
-        projector = null_space_projector(minv, jac)
-        out: FloatArray = -(projector.T @ (h @ motion))
+        # Lambda J m: (J H^-1 J^T) f = J m, symmetric positive definite unless J lost rank
+        _, force, info = lapack.dposv((jac @ minv) @ jac.T, jac @ motion)
+        if info != 0:
+            raise StateRejected("J H^-1 J^T is singular: the arm is at a kinematic singularity, "
+                                "its null space is not defined")
+        out: FloatArray = jac.T @ force - h @ motion
         return out
 
     def velocity(self, model: RobotModel, q: ArrayLike, qdot: ArrayLike,
@@ -105,3 +118,9 @@ class NullSpaceDamping:
         out: FloatArray = null_space_projector(model.mass_matrix_inverse(q), jac) @ model._joints(
             "qdot", qdot)
         return out
+
+
+def null_space_term(config: ControllerConfig, model: RobotModel) -> NullSpaceDamping | None:
+    """The homogeneous term of ``config`` on ``model``: None unless n > m and a gain is > 0."""
+    term = NullSpaceDamping(config.null_space_damping, config.null_space_stiffness)
+    return term if term.active and model.nv > config.task_dim else None

@@ -193,6 +193,7 @@ class RobotModel:
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
+        self._upper = np.triu(np.ones((self.nv, self.nv), dtype=bool))  # crba's triangle
         self._paper_arm = self.urdf_path is not None and self.urdf_path == default_urdf_path()
         if self._paper_arm:
             link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
@@ -339,6 +340,52 @@ class RobotModel:
         # product and is the cheaper way to reach it from Python.
         x: FloatArray = np.array(pin.updateFramePlacement(model, data, frame).translation)
         return Kinematics(x=x, xdot=jac.dot(qdot), jacobian=jac)
+
+    def mass_matrix_and_inverse(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(H(q), H(q)^-1) in one call: the redundancy term's per-cycle need.
+
+        The values of :meth:`mass_matrix` and :meth:`mass_matrix_inverse` (``crba`` and
+        ``computeMinverse``), each completed from its upper triangle by copying entries (no
+        arithmetic) through one cached mask instead of two ``np.triu`` calls.
+        """
+        q = self._joints("q", q)
+        model, data, upper = self.model, self.data, self._upper
+        h = pin.crba(model, data, q)
+        h_full: FloatArray = np.where(upper, h, h.T)
+        minv = pin.computeMinverse(model, data, q)
+        minv_full: FloatArray = np.where(upper, minv, minv.T)
+        return h_full, minv_full
+
+    def reach_sphere(self) -> tuple[FloatArray, float]:
+        """(c [m], r [m]): every position the end-effector frame can take has |X - c| <= r.
+
+        c is the origin of the first joint of the chain that carries ``ee_frame`` (fixed in
+        the base frame), r the sum of the distances between successive joint origins along
+        that chain, plus the frame's offset from its joint, plus each prismatic joint's
+        largest |q|. A necessary condition for reaching a position (the triangle
+        inequality), not a sufficient one: joint limits, the arm's own links and
+        self-collisions are not considered. r is inf with a joint that is neither revolute
+        nor prismatic (no such bound is known here).
+        """
+        model = self.model
+        frame = model.frames[self._ee_id]
+        radius = float(np.linalg.norm(frame.placement.translation))
+        joint = int(frame.parentJoint)
+        while joint > 0:
+            kind = model.joints[joint].shortname()
+            if kind.startswith("JointModelP"):  # prismatic: PX, PY, PZ, PrismaticUnaligned
+                idx = model.joints[joint].idx_q
+                radius += max(abs(float(model.lowerPositionLimit[idx])),
+                              abs(float(model.upperPositionLimit[idx])))
+            elif not kind.startswith("JointModelR"):  # not RX, RY, RZ, RevoluteUnaligned
+                radius = math.inf
+            parent = int(model.parents[joint])
+            if parent == 0:
+                centre: FloatArray = np.array(model.jointPlacements[joint].translation)
+                return centre, radius
+            radius += float(np.linalg.norm(model.jointPlacements[joint].translation))
+            joint = parent
+        return np.array(frame.placement.translation), 0.0  # a frame fixed to the base
 
     def task_space_inertia(self, q: ArrayLike) -> FloatArray:
         """H_X = (J H^-1 J^T)^-1 (Section III) [kg]."""

@@ -24,7 +24,7 @@ from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.orientation import rotation_from_quaternion
 from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask, make_task, solve_task_ik
 from ppc_controller_pkg.core.preset import Preset, ScenarioConfig, load_preset
-from ppc_controller_pkg.core.redundancy import NullSpaceDamping
+from ppc_controller_pkg.core.redundancy import NullSpaceDamping, null_space_term
 from ppc_controller_pkg.core.robot_model import RobotModel
 
 from .disturbance import Disturbance
@@ -131,9 +131,7 @@ class Scenario:
 
     def null_space(self, model: RobotModel) -> NullSpaceDamping | None:
         """The homogeneous term of a redundant arm (n > m) when its gains are set, else None."""
-        cfg = self.controller
-        term = NullSpaceDamping(cfg.null_space_damping, cfg.null_space_stiffness)
-        return term if term.active and model.nv > cfg.task_dim else None
+        return null_space_term(self.controller, model)
 
     def initial_joint_positions(self, model: RobotModel) -> FloatArray:
         """q(0) [rad]: ``initial_joint_positions`` if given, else IK of ``initial_position``.
