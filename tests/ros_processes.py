@@ -518,12 +518,17 @@ def ros_env(tmp_path: Path) -> Iterator[RosEnv]:
         probe.close()
 
 
-def goal_msg(goal: Iterable[float], frame: str = "base_link") -> PoseStamped:
-    """A ``/goal_pose`` message: the position ``goal`` [m] in ``frame``, identity rotation."""
+def goal_msg(goal: Iterable[float], frame: str = "base_link",
+             orientation: Iterable[float] = (0.0, 0.0, 0.0, 1.0)) -> PoseStamped:
+    """A ``/goal_pose`` message: the position ``goal`` [m] in ``frame``, the given orientation.
+
+    ``orientation`` is the quaternion (x, y, z, w), default the identity.
+    """
     msg = PoseStamped()
     msg.header.frame_id = frame
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
-    msg.pose.orientation.w = 1.0
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in orientation)
     return msg
 
 

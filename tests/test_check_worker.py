@@ -1,17 +1,22 @@
-"""The check process (check_worker): verdicts without blocking the caller, bursts coalesced."""
+"""The check process (check_worker): verdicts without blocking the caller, bursts coalesced, any arm."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from ppc_controller_pkg.check_worker import CheckWorker
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.feasibility_request import CheckRequest
+from ppc_controller_pkg.core.pose_task import PoseTask
+from ppc_sim_pkg.core.scenario import load_scenario
 
 pytestmark = pytest.mark.core
 
+CONFIG = Path(__file__).resolve().parent.parent / "config"
 GOAL = np.array([0.2, 0.25, 0.2])
 START = np.array([0.3, 0.35, 0.3])
 
@@ -67,5 +72,32 @@ def test_wait_keeps_other_answers_for_take_and_a_bad_request_is_reported() -> No
         worker.submit(far)
         result = worker.wait(3, 120.0, idle=lambda: None)
         assert result is not None and result[1] is None and "reach" in result[2].lower()
+    finally:
+        worker.stop()
+
+
+def test_the_child_checks_a_pose_goal_on_the_panda() -> None:
+    """The child builds the Panda as the controller does (fingers locked) and checks a pose goal."""
+    scenario = load_scenario(CONFIG / "panda_pose_1khz.yaml")
+    model = scenario.make_model()
+    node = scenario.controller_node
+    task, goal = scenario.make_task(model)
+    assert isinstance(task, PoseTask)
+    q0 = scenario.initial_joint_positions(model)
+    pose = CheckRequest(generation=1, config=scenario.controller, rate_hz=1000.0, delay=1.0,
+                        x_goal=goal, x_start=task.point(q0), elbow="up", reason="pose goal",
+                        goal_rotation=task.center, q_start=q0)
+    worker = CheckWorker(node.robot_description_file, node.ee_frame,
+                         joint_names=model.joint_names, base_frame=node.base_frame)
+    try:
+        assert worker.ready
+        worker.submit(pose)
+        result = worker.wait(1, 120.0, idle=lambda: None)
+        assert result is not None and result[1] is not None, result
+        assert result[1].feasible  # ppc-check's verdict on the preset at one period of delay
+        no_rotation = dataclasses.replace(pose, generation=2, goal_rotation=None)
+        worker.submit(no_rotation)
+        result = worker.wait(2, 120.0, idle=lambda: None)
+        assert result is not None and result[1] is None and "orientation" in result[2]
     finally:
         worker.stop()

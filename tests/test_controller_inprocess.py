@@ -8,14 +8,18 @@ What is shown: the declared parameters equal the YAML with their static types (d
 double arrays); every descriptor has a description, doubles carry their range; a torque
 answer equals the core law's torque for the same state to 1e-12 N m; ``torque_limit`` and
 ``torque_rate_limit`` act (torque clipped, the diagnostics flags set) and the answer still
-equals the core law with the same limits. Each test on a domain of
-``ros_processes.next_domain_id()``, discovery on the host only.
+equals the core law with the same limits. The pose presets (``panda_pose_1khz``,
+``ur5_pose_1khz``: another URDF, six task components, the Panda's null-space term) are
+answered as the offline loop's law answers the same states, to 1e-12 N m, after a pose goal
+with the preset's orientation. Each test on a domain of ``ros_processes.next_domain_id()``,
+discovery on the host only.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +39,7 @@ from ppc_controller_pkg.core.controller_config import (
 from ppc_controller_pkg.core.params_file import load_params_file
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.stamp_rate import RATE_WINDOW, StampRateEstimator
+from ppc_sim_pkg.core.closed_loop import ClosedLoop
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -92,9 +97,16 @@ class InProcess:
 
 @pytest.fixture
 def inproc() -> Iterator[InProcess]:
+    with in_process(YAML) as env:
+        yield env
+
+
+@contextmanager
+def in_process(params_file: str) -> Iterator[InProcess]:
+    """The controller node of ``params_file`` and a driver node, discovered, in a new Context."""
     context = Context()
     rclpy.init(context=context, domain_id=next_domain_id(),
-               args=["--ros-args", "--params-file", YAML])
+               args=["--ros-args", "--params-file", params_file])
     node = driver = executor = None
     try:
         node = ControllerNode(context=context)
@@ -341,3 +353,39 @@ def test_an_unchanged_value_is_no_change(inproc: InProcess) -> None:
     result = node.set_parameters_atomically([Parameter("k_eps", value=node.supervisor.config.k_eps)])
     assert result.successful
     assert node.supervisor.checks.generation == generation
+
+
+@pytest.mark.parametrize("preset", ["panda_pose_1khz.yaml", "ur5_pose_1khz.yaml"])
+def test_a_pose_preset_is_answered_as_the_offline_loop_answers(preset: str) -> None:
+    """Another arm and the pose task live: the torque is the offline closed loop's law's.
+
+    The preset's pose goal (position and quaternion) is sent before the first state, as the
+    offline run has it from t = 0: the node's answers equal ``ClosedLoop``'s law (its task,
+    goal and null-space term with q_rest = the first state) on moving states, and the
+    diagnostics carry six components with X_d = (p_d, 0, 0, 0).
+    """
+    yaml = str(CONFIG / preset)
+    scenario = load_scenario(yaml)
+    model = scenario.make_model()
+    q0 = scenario.initial_joint_positions(model)
+    loop = ClosedLoop.of(scenario, model, q0)
+    with in_process(yaml) as env:
+        assert env.node.model.joint_names == model.joint_names
+        env.goal_pub.publish(goal_msg(scenario.goal_position, frame=scenario.controller_node.base_frame,
+                                      orientation=scenario.goal_orientation))
+        env.spin_until(lambda: env.node.supervisor._pending_goal is not None, 20, "the goal")
+        loop.law.set_goal(0.0, loop.goal, loop.task.point(q0))
+        rng = np.random.default_rng(9)
+        q, v, t_ns = q0, np.zeros(model.nv), 0
+        for k in range(6):
+            tau, sample = env.exchange(t_ns, q, v)
+            kin = loop.task.kinematics(q, v)
+            out = loop.law.step(t_ns * 1e-9, 1e-3 if k else 0.0, kin.x, kin.xdot, kin.jacobian,
+                                homogeneous=loop.homogeneous(q, v, kin.jacobian))
+            np.testing.assert_allclose(tau, out.tau, atol=TAU_TOL, rtol=0)
+            assert sample.task_dim == 6
+            np.testing.assert_allclose(sample.error, out.error, atol=1e-15, rtol=0)
+            np.testing.assert_array_equal(sample.goal, loop.goal)
+            q = q + rng.normal(scale=1e-3, size=model.nv)
+            v = rng.normal(scale=0.05, size=model.nv)
+            t_ns += 1_000_000

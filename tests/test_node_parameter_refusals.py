@@ -106,11 +106,3 @@ def test_an_exponent_without_a_dot_is_read_alike(tmp_path: Path) -> None:
         finally:
             node.destroy_node()
     assert values["rho_inf"] == load_scenario(path).controller.rho_inf == 0.01
-
-
-@pytest.mark.parametrize("preset", ["panda_pose_1khz.yaml", "ur5_pose_1khz.yaml"])
-def test_the_live_controller_refuses_the_offline_only_pose_presets_with_a_reason(preset: str) -> None:
-    """The pose task and the other arms run offline; the node says so instead of failing later."""
-    with ros_context(CONFIG / preset) as context:
-        with pytest.raises(ParameterError, match="runs offline only in this version"):
-            NODES["ppc_controller"](context=context)

@@ -254,3 +254,15 @@ def test_reach_sphere_holds_every_configuration_and_is_tight(name: str) -> None:
         np.testing.assert_allclose(radius, 1.0, atol=1e-12)
         assert float(np.linalg.norm(arm.ee_position(np.zeros(3)) - centre)) == pytest.approx(1.0)
     assert max(distances) > 0.75 * radius, (max(distances), radius)
+
+
+def test_with_joints_takes_any_order_and_locks_the_others() -> None:
+    from ppc_controller_pkg.core.robot_model import ROBOTS
+    spec = ROBOTS["panda"]
+    panda = RobotModel.with_joints(spec.urdf, list(reversed(spec.joint_names)),
+                                   ee_frame=spec.ee_frame, base_frame=spec.base_frame)
+    assert panda.joint_names == spec.joint_names and panda.nv == 7  # chain order, fingers locked
+    paper = RobotModel.with_joints(None, ["joint_3", "joint_1", "joint_2"], base_frame="base_link")
+    assert paper.is_paper_arm and paper.joint_names == ("joint_1", "joint_2", "joint_3")
+    with pytest.raises(ModelError, match=r"joint_names \['elbow'\] are not movable joints"):
+        RobotModel.with_joints(None, ["joint_1", "elbow", "joint_3"])

@@ -1,7 +1,10 @@
 """The controller's supervisor without ROS.
 
 Goals, retargets, widened admission, the reaction to a lost funnel and the way back,
-coalesced checks, stale states, strict feasibility.
+coalesced checks, stale states, strict feasibility. In pose mode on the UR5 and the Panda
+(their presets): lockstep equals ppc-simulate, two pose goals converge in position and
+orientation, bad goals are refused with the reason, the null-space term damps the Panda's
+self-motion, log lines name components with their units, the check requests are answerable.
 
 Closed loops run the supervisor against the paper's plant (``SampledPlant``) at 1 kHz with the
 command applied one or more periods late, as a drive that applies commands on arrival does.
@@ -10,22 +13,32 @@ command applied one or more periods late, as a drive that applies commands on ar
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 import pytest
-from ppc_controller_pkg.core.controller_config import ControllerNodeConfig
+from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
 from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.feasibility_request import CheckRequest, run_check
 from ppc_controller_pkg.core.goal_admission import WIDEN_FACTOR
+from ppc_controller_pkg.core.orientation import (
+    quaternion_from_rotation,
+    rotation_angle,
+    rotation_from_quaternion,
+)
+from ppc_controller_pkg.core.pose_task import PoseTask
+from ppc_controller_pkg.core.redundancy import NullSpaceDamping
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.safe_hold import HoldGains, SafeHold
 from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport
 from ppc_controller_pkg.core.supervisor import NOTHING, ControllerSupervisor
+from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
 pytestmark = pytest.mark.core
@@ -54,6 +67,7 @@ class Harness:
         """A supervisor for ``scenario`` with node ``settings``, and the scenario's plant."""
         self.logs: list[tuple[str, str]] = []
         self.checks: list[CheckRequest] = []
+        settings = {"base_frame": scenario.controller_node.base_frame, **settings}
         self.sup = ControllerSupervisor(scenario.controller, ControllerNodeConfig(**settings), model,
                                         lambda level, text: self.logs.append((level, text)),
                                         self.checks.append)
@@ -69,10 +83,11 @@ class Harness:
         """Close the loop for ``periods`` at 1 kHz.
 
         The command of state k acts from period k + delay (zero torque before the first, and
-        while none is published, like the sim's watchdog). ``events`` maps a period index to
-        a callable run before its state.
+        while none is published, like the sim's watchdog); delay 0 is lockstep. ``events``
+        maps a period index to a callable run before its state.
         """
-        fifo: deque[np.ndarray] = deque([np.zeros(3)] * delay)
+        zero = np.zeros(self.model.nv)
+        fifo: deque[np.ndarray] = deque([zero] * delay)
         xs, modes, torques = [], [], []
         for k in range(periods):
             if events and k in events:
@@ -84,8 +99,8 @@ class Harness:
             xs.append(self.model.ee_position(self.plant.q))
             modes.append(decode(answer.diagnostics).mode if answer.diagnostics else -1)
             torques.append(answer.torque)
+            fifo.append(answer.torque if answer.torque is not None else zero)
             self.plant.advance(fifo.popleft())
-            fifo.append(answer.torque if answer.torque is not None else np.zeros(3))
         return {"x": np.array(xs), "mode": np.array(modes), "torque": torques}
 
 
@@ -306,3 +321,230 @@ def test_settings_refuse_bad_values() -> None:
         ControllerNodeConfig(hold_damping=0.0)
     with pytest.raises(ParameterError, match="state_timeout"):
         ControllerNodeConfig(state_timeout=-1.0)
+
+
+def test_position_mode_in_lockstep_is_the_offline_run_bit_for_bit(scenario: Scenario,
+                                                                   model: RobotModel) -> None:
+    """The paper's arm, the goal before the first state, commands in lockstep: ppc-simulate's torques."""
+    h = Harness(scenario, model)
+    run = h.run(1000, delay=0, events={0: goal_event(scenario.goal_position)})
+    ref = run_sampled(scenario.with_overrides(duration=1.0), model=model)
+    np.testing.assert_array_equal(np.array(run["torque"]), ref.tau_cmd)
+
+
+def test_position_mode_ignores_the_orientation(scenario: Scenario, model: RobotModel) -> None:
+    h = Harness(scenario, model)
+    h.run(2)
+    h.sup.on_goal(np.array(scenario.goal_position), "base_link", 2 * MS,
+                  orientation=np.array([np.nan, 0.0, 0.0, 0.0]))
+    h.run(1)
+    assert h.sup.rejected_goals == 0 and np.allclose(goal_of(h), scenario.goal_position)
+
+
+# --- pose mode: another arm, six components ----------------------------------------------
+POSE_PRESETS = ["ur5_pose_1khz", "panda_pose_1khz"]
+
+
+@pytest.fixture(scope="module", params=POSE_PRESETS)
+def pose(request: pytest.FixtureRequest) -> tuple[Scenario, RobotModel]:
+    """A pose preset (the UR5: n = m; the Panda: redundant) and its model."""
+    sc = load_scenario(CONFIG / f"{request.param}.yaml")
+    return sc, sc.make_model()
+
+
+@pytest.fixture(scope="module")
+def ur5() -> tuple[Scenario, RobotModel]:
+    sc = load_scenario(CONFIG / "ur5_pose_1khz.yaml")
+    return sc, sc.make_model()
+
+
+def pose_goal_event(position: Any, quaternion: Any, frame: str | None = None) -> Event:
+    def send(h: Harness) -> None:
+        h.sup.on_goal(np.array(position, dtype=float), frame or h.sup.settings.base_frame,
+                      h.plant.t_ns, orientation=None if quaternion is None
+                      else np.array(quaternion, dtype=float))
+    return send
+
+
+def pose_error(h: Harness, position: Any, quaternion: Any) -> tuple[float, float]:
+    """(|p - p_d| [m], the angle from R_d to R [rad]) of the plant now."""
+    rotation, p = h.model.ee_placement(h.plant.q)
+    goal_rotation = rotation_from_quaternion(quaternion)
+    return (float(np.linalg.norm(p - np.asarray(position))),
+            rotation_angle(goal_rotation.T @ rotation))
+
+
+def rotated(quaternion: Any, axis: list[float], degrees: float) -> list[float]:
+    """``quaternion`` turned by ``degrees`` about ``axis`` of the base frame, as (x, y, z, w)."""
+    turn = pin.exp3(np.radians(degrees) * np.asarray(axis, dtype=float) / np.linalg.norm(axis))
+    out: list[float] = quaternion_from_rotation(turn @ rotation_from_quaternion(quaternion)).tolist()
+    return out
+
+
+def test_pose_mode_in_lockstep_is_the_offline_run_bit_for_bit(
+        pose: tuple[Scenario, RobotModel]) -> None:
+    """The preset's pose goal before the first state, in lockstep: ppc-simulate's torques.
+
+    Task, chart, law and (Panda) null-space term with q_rest = the first state: the live
+    controller is the offline loop, sample for sample.
+    """
+    sc, model = pose
+    h = Harness(sc, model)
+    run = h.run(1000, delay=0, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
+    ref = run_sampled(sc.with_overrides(duration=1.0), model=model)
+    np.testing.assert_array_equal(np.array(run["torque"]), ref.tau_cmd)
+
+
+def test_pose_goals_converge_in_position_and_orientation(pose: tuple[Scenario, RobotModel]) -> None:
+    """The preset's goal (10 cm, 30 deg), then a second one (5 cm, 20 deg): both held and reached.
+
+    Commands one period late. Each pose goal restarts the funnel (no retarget in pose mode),
+    and after 3 s the arm is inside rho_inf on every component.
+    """
+    sc, model = pose
+    h = Harness(sc, model)
+    second_p = np.array(sc.goal_position) + [0.03, -0.03, 0.03]
+    second_q = rotated(sc.goal_orientation, [0.0, 1.0, 1.0], 20.0)
+    run = h.run(3000, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
+    position, angle = pose_error(h, sc.goal_position, sc.goal_orientation)
+    assert position < 0.005 and angle < 0.02, (position, angle)  # rho_inf: 5 mm, 0.02 rad
+    run2 = h.run(3000, events={0: pose_goal_event(second_p, second_q)})
+    assert law_goal_time(h) == pytest.approx(3.0) and h.sup.retargets == 0
+    np.testing.assert_array_equal(goal_of(h), [*second_p, 0.0, 0.0, 0.0])
+    position, angle = pose_error(h, second_p, second_q)
+    assert position < 0.005 and angle < 0.02, (position, angle)
+    assert not h.sup.law.violation_events
+    assert np.all(run["mode"] == MODE_LAW) and np.all(run2["mode"] == MODE_LAW)
+    first, second = h.lines("info", "admitted")
+    assert "30 deg from the goal orientation" in first
+    assert re.search(r"from p=\[.*\] m, (19|20)\.\d deg from the goal orientation", second), second
+
+
+def test_a_nearby_pose_goal_restarts_the_funnel(ur5: tuple[Scenario, RobotModel]) -> None:
+    sc, model = ur5
+    h = Harness(sc, model)
+    h.run(500, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
+    near = np.array(sc.goal_position) + [0.0, 0.0, 5e-4]
+    h.run(1, events={0: pose_goal_event(near, sc.goal_orientation)})
+    assert h.sup.retargets == 0 and law_goal_time(h) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("position, quaternion, frame, why", [
+    ([0.6, 0.1, 0.2], [np.nan, 0.0, 0.0, 1.0], None, "must be 4 finite numbers"),
+    ([0.6, 0.1, 0.2], [0.0, 0.0, 0.0, 0.0], None, "has norm 0"),
+    ([0.6, 0.1, 0.2], None, None, "needs an orientation"),
+    ([0.6, 0.1, 0.2], [1.0, 0.0], None, "must be 4 finite numbers"),
+    ([5.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], None, "out of reach"),
+    ([0.6, np.inf, 0.2], [0.0, 0.0, 0.0, 1.0], None, "3 finite numbers"),
+    ([0.6, 0.1, 0.2], [0.0, 0.0, 0.0, 1.0], "base_link", "must be base_frame='world'"),
+])
+def test_bad_pose_goals_are_refused_with_the_reason(
+        ur5: tuple[Scenario, RobotModel], position: list[float], quaternion: list[float] | None,
+        frame: str | None, why: str) -> None:
+    sc, model = ur5
+    h = Harness(sc, model)
+    h.run(3)
+    before, center = goal_of(h), h.sup.task.center.copy()  # type: ignore[union-attr]
+    h.run(1, events={0: pose_goal_event(position, quaternion, frame)})
+    assert h.sup.rejected_goals == 1
+    assert h.lines("warning", why), h.logs
+    np.testing.assert_array_equal(goal_of(h), before)
+    np.testing.assert_array_equal(h.sup.task.center, center)  # type: ignore[union-attr]
+
+
+def test_a_quaternion_of_any_length_is_normalised(ur5: tuple[Scenario, RobotModel]) -> None:
+    sc, model = ur5
+    h = Harness(sc, model)
+    h.run(1, events={0: pose_goal_event(sc.goal_position, 2.0 * np.array(sc.goal_orientation))})
+    assert h.sup.rejected_goals == 0
+    np.testing.assert_allclose(h.sup.task.center,  # type: ignore[union-attr]
+                               rotation_from_quaternion(sc.goal_orientation), atol=1e-12)
+
+
+def test_a_goal_half_a_turn_away_is_refused_at_admission(ur5: tuple[Scenario, RobotModel]) -> None:
+    """179 deg from where the tool points: the chart cannot start a funnel there; the hold stays."""
+    sc, model = ur5
+    h = Harness(sc, model)
+    h.run(2)
+    rotation, position = model.ee_placement(h.plant.q)
+    far = rotated(quaternion_from_rotation(rotation), [1.0, 0.0, 0.0], 179.0)
+    before = goal_of(h)
+    h.run(1, events={0: pose_goal_event(position, far)})
+    assert h.sup.rejected_goals == 1
+    assert h.lines("warning", "within 2.9 deg of 180 deg"), h.logs
+    np.testing.assert_array_equal(goal_of(h), before)
+
+
+def test_holding_before_a_goal_holds_the_pose(pose: tuple[Scenario, RobotModel]) -> None:
+    sc, model = pose
+    h = Harness(sc, model)
+    rotation, position = model.ee_placement(h.plant.q)
+    run = h.run(1000)
+    assert h.lines("info", "holding the pose")
+    np.testing.assert_array_equal(goal_of(h), [*position, 0.0, 0.0, 0.0])
+    p_err, angle = pose_error(h, position, quaternion_from_rotation(rotation))
+    assert p_err < 0.005 and angle < 0.02 and np.all(run["mode"] == MODE_LAW)
+
+
+def test_the_null_space_velocity_decays_on_the_panda() -> None:
+    """A self-motion of 0.5 rad/s while holding: damped by the term, growing without it.
+
+    Without the term nothing in the law acts on the self-motion and gravity's part the task
+    cannot see makes the elbow fall; with it (d = 20 1/s, k = 100 1/s^2, q_rest = the first
+    state) the motion dies out and the joints return to q_rest.
+    """
+    sc = load_scenario(CONFIG / "panda_pose_1khz.yaml")
+    model = sc.make_model()
+    q0 = sc.initial_joint_positions(model)
+    jac = PoseTask(model).jacobian(q0)
+    probe = NullSpaceDamping(1.0)  # only for N qdot
+    v0 = probe.velocity(model, q0, np.ones(7), jac)
+    v0 *= 0.5 / float(np.linalg.norm(v0))
+    final: dict[bool, tuple[float, float]] = {}
+    for on in (True, False):
+        controller = sc.controller if on else dataclasses.replace(
+            sc.controller, null_space_damping=0.0, null_space_stiffness=0.0)
+        h = Harness(dataclasses.replace(sc, controller=controller), model)
+        h.plant.v = v0.copy()
+        h.run(600)
+        self_motion = probe.velocity(model, h.plant.q, h.plant.v, PoseTask(model).jacobian(h.plant.q))
+        final[on] = (float(np.linalg.norm(self_motion)), float(np.linalg.norm(h.plant.q - q0)))
+        assert not h.sup.law.violation_events
+    assert final[True][0] < 0.02 and final[True][1] < 0.05, final  # [rad/s], [rad]
+    assert final[False][0] > 0.5 and final[False][1] > 0.5, final
+
+
+def test_a_lost_pose_funnel_names_the_component_with_its_unit(ur5: tuple[Scenario, RobotModel]) -> None:
+    """k_eps 300x the preset's at t = 2 s: the orientation leaves its funnel, said in rad."""
+    sc, model = ur5
+    h = Harness(sc, model)
+    h.run(3000, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation),
+                        2000: k_eps_event(300 * sc.controller.k_eps)})
+    (line,) = h.lines("error", "FUNNEL LOST")
+    assert re.search(r"e_r[xyz]=\S+ rad reached its bound \(\S+, \S+\) rad", line), line
+    assert h.sup.mode == MODE_HOLD
+
+
+def test_the_task_space_is_fixed_at_start_up(ur5: tuple[Scenario, RobotModel]) -> None:
+    sc, model = ur5
+    h = Harness(sc, model)
+    position = ControllerConfig.from_parameters({"task_space": "position"})
+    with pytest.raises(ParameterError, match="fixed at start-up"):
+        h.sup.change_parameters(position, h.sup.settings, lambda request: None)
+    assert h.sup.config == sc.controller
+
+
+def test_a_pose_check_request_is_answered_by_the_check_process_function(
+        pose: tuple[Scenario, RobotModel]) -> None:
+    """The tracker's start-up request in pose mode: the goal's chart, its orientation, q(0)."""
+    sc, model = pose
+    h = Harness(sc, model)
+    h.run(100, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
+    (request,) = h.checks
+    np.testing.assert_array_equal(request.x_goal, [*sc.goal_position, 0.0, 0.0, 0.0])
+    assert request.goal_rotation is not None and request.q_start is not None
+    np.testing.assert_array_equal(request.q_start, sc.initial_joint_positions(model))
+    report = run_check(model, request)
+    assert report.feasible, report.message()
+    h.sup.checks.on_verdict(request, report, "")
+    assert h.sup.checks.feasible is True

@@ -44,7 +44,8 @@ READY = "ready"  # the child's first message, once its imports and model are don
 CheckResult = tuple[CheckRequest, FeasibilityReport | None, str]
 
 
-def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
+def _serve(conn: Connection, urdf_path: str | None, ee_frame: str,
+           joint_names: tuple[str, ...] | None, base_frame: str | None) -> None:
     """The child's loop: one answer per request until None or the pipe closes."""
     try:  # never the parent's realtime priority (spawn inherits the policy), then nice
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -54,7 +55,8 @@ def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
         os.nice(WORKER_NICE)
     except OSError:
         pass
-    model = RobotModel(urdf_path, ee_frame=ee_frame)
+    model = RobotModel(urdf_path, ee_frame=ee_frame, joint_names=joint_names,
+                       base_frame=base_frame)
     try:
         conn.send(READY)
     except (OSError, ValueError):
@@ -79,16 +81,25 @@ def _serve(conn: Connection, urdf_path: str | None, ee_frame: str) -> None:
 class CheckWorker:
     """The child process that runs the checks, with its own ``RobotModel``."""
 
-    def __init__(self, urdf_path: str | Path | None, ee_frame: str):
+    def __init__(self, urdf_path: str | Path | None, ee_frame: str, *,
+                 joint_names: tuple[str, ...] | None = None, base_frame: str | None = None):
         """Start the child and wait (up to READY_TIMEOUT_S) until it has built its model.
+
+        The child builds ``RobotModel(urdf_path, ee_frame=..., joint_names=...,
+        base_frame=...)``: give the arguments the controller's model was built with, so that
+        both have the same joints (the others locked) in the same order.
 
         Args:
             urdf_path: the URDF of the arm (None: the shipped one).
             ee_frame: the end-effector frame.
+            joint_names: the actuated joints in the URDF's chain order (None: every movable
+                joint).
+            base_frame: the base frame, checked as the controller's model checks it.
 
         ``ready`` says whether the child reported :data:`READY` in time.
         """
-        self._args = (str(urdf_path) if urdf_path else None, ee_frame)
+        self._args = (str(urdf_path) if urdf_path else None, ee_frame,
+                      tuple(joint_names) if joint_names is not None else None, base_frame)
         self._ctx = multiprocessing.get_context("spawn")
         self._conn: Connection | None = None
         self._process: Any = None

@@ -8,8 +8,9 @@ name                   type                            frame       units / conte
 joint_states (sub)     sensor_msgs/JointState          joints      position [rad], velocity
                                                                    [rad/s], matched by name;
                                                                    header.stamp = time t [s]
-goal_pose (sub)        geometry_msgs/PoseStamped       base_frame  position X_d [m]; orientation
-                                                                   ignored (3-DOF arm)
+goal_pose (sub)        geometry_msgs/PoseStamped       base_frame  position p_d [m]; orientation
+                                                                   (x, y, z, w) with task_space
+                                                                   pose, else ignored
 torque_command (pub)   std_msgs/Float64MultiArray      joints      one torque per joint in
                                                                    joint_names order [N m],
                                                                    layout.dim[0].label "joints"
@@ -21,8 +22,11 @@ ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagno
 QoS: :mod:`ppc_controller_pkg.ros_glue.qos`. A goal is received only once the subscription is
 matched; publish after the controller is up (``ros2 topic pub`` does).
 
-This node only translates: joint states (matched by name, reordered to the model's joints),
-goals, parameters and the check process's answers go to
+Any arm: the URDF of ``robot_description_file`` (empty: the paper's 3-DOF arm) with the
+actuated joints ``joint_names`` (in command order; the URDF's other movable joints are
+locked), either task space (``task_space``: position or pose). This node only translates:
+joint states (matched by name, reordered to the model's joints), goals (position and
+orientation), parameters and the check process's answers go to
 :class:`~ppc_controller_pkg.core.supervisor.ControllerSupervisor`, which decides everything
 (goal admission, the reaction to a lost funnel, stale states, the sampled-data check, strict
 feasibility: see its docstring); its answers go out as messages and log lines.
@@ -68,7 +72,6 @@ from .core.controller_config import (
     ControllerNodeConfig,
     split_parameters,
 )
-from .core.errors import ParameterError
 from .core.feasibility_request import CheckRequest
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport
@@ -94,31 +97,21 @@ class ControllerNode(Node):
             kwargs: passed to :class:`rclpy.node.Node` (a test's isolated context).
 
         Raises:
-            ParameterError: a preset value its spec refuses, or joint names not the URDF's.
+            ParameterError: a preset value its spec refuses.
+            ModelError: a URDF, frame or joint name the model refuses (joint_names must be
+                movable joints of the URDF).
         """
         super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         self.log = NodeLog(self)
         law_values, node_values = split_parameters(declare_section(self, CONTROLLER_SECTION))
-        if law_values.get("task_space", "position") != "position":
-            raise ParameterError(
-                f"task_space={law_values['task_space']!r} runs offline only in this version "
-                f"(ppc-simulate, ppc-check); the live nodes run the position task of the "
-                f"paper's 3-DOF arm")
         self.joint_names: list[str] = list(node_values["joint_names"])
-        self.model = RobotModel(node_values["robot_description_file"] or None,
-                                ee_frame=node_values["ee_frame"])
-        if not self.model.is_paper_arm:
-            raise ParameterError(
-                f"{self.model.urdf_path.name} runs offline only in this version (ppc-simulate, "
-                f"ppc-check); the live nodes run the paper's 3-DOF arm")
-        if sorted(self.joint_names) != sorted(self.model.joint_names):
-            raise ParameterError(
-                f"joint_names={self.joint_names} must name the joints of "
-                f"{self.model.urdf_path.name}: {list(self.model.joint_names)}")
+        urdf, ee_frame = node_values["robot_description_file"] or None, node_values["ee_frame"]
+        self.model = RobotModel.with_joints(urdf, self.joint_names, ee_frame=ee_frame,
+                                            base_frame=node_values["base_frame"])
         self.n = len(self.joint_names)
         self._to_command = np.array([self.model.joint_names.index(j) for j in self.joint_names])
-        self._worker = CheckWorker(node_values["robot_description_file"] or None,
-                                   node_values["ee_frame"])
+        self._worker = CheckWorker(urdf, ee_frame, joint_names=self.model.joint_names,
+                                   base_frame=node_values["base_frame"])
         if not self._worker.ready:
             self.log.warning("the sampled-data check process did not start: feasibility "
                              "stays unknown until it does")
@@ -150,12 +143,15 @@ class ControllerNode(Node):
                            if priority > 0 else "default scheduling (realtime_priority 0)")
         self.log.info(hold_cpu_latency(0))  # idle CPUs poll: a state wakes this thread sooner
         config, settings = self.supervisor.config, self.supervisor.settings
+        funnel = (f"rho_0={config.rho_0} m, rho_inf={config.rho_inf} m"
+                  if config.component_funnels is None else
+                  f"rho_0={list(config.rho_0_per_axis)}, rho_inf={list(config.rho_inf_per_axis)}")
         self.log.info(
-            f"ppc_controller: {config.transformation}, rho_0={config.rho_0} m, "
-            f"rho_inf={config.rho_inf} m, l={config.decay_rate} 1/s, joints {self.joint_names}, "
-            f"goals in {settings.base_frame!r}, on_violation={settings.on_violation}, "
-            f"goal_admission={settings.goal_admission}, strict_feasibility="
-            f"{settings.strict_feasibility}, threads: {self.scheduling}")
+            f"ppc_controller: {self.model.source}, task_space={config.task_space}, "
+            f"{config.transformation}, {funnel}, l={config.decay_rate} 1/s, joints "
+            f"{self.joint_names}, goals in {settings.base_frame!r}, on_violation="
+            f"{settings.on_violation}, goal_admission={settings.goal_admission}, "
+            f"strict_feasibility={settings.strict_feasibility}, threads: {self.scheduling}")
 
     def destroy_node(self) -> None:
         """Stop the check process before the node goes."""
@@ -194,9 +190,10 @@ class ControllerNode(Node):
 
     # --- messages -----------------------------------------------------------------------
     def _on_goal(self, msg: PoseStamped) -> None:
-        p = msg.pose.position
+        p, o = msg.pose.position, msg.pose.orientation
         self.supervisor.on_goal(np.array([p.x, p.y, p.z], dtype=float), msg.header.frame_id,
-                                time.monotonic_ns())
+                                time.monotonic_ns(),
+                                orientation=np.array([o.x, o.y, o.z, o.w], dtype=float))
 
     def _state_arrays(self, data: bytes, now_ns: int) -> tuple[int, np.ndarray, np.ndarray] | None:
         """The stamp [ns], q [rad] and qdot [rad/s] of a JointState, in the model's order."""

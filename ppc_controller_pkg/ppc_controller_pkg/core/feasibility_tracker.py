@@ -16,7 +16,9 @@ check process (``check_worker``, through ``submit``) whenever they or the set ch
   feasible verdict or the setting is turned off; :attr:`readmit` then asks the supervisor to
   re-admit its goal. A live change is checked before it is taken (:meth:`strict_verdict`).
 
-What a check is about (goal, start, elbow) comes from the supervisor (``target``); times
+What a check is about (goal, start, elbow; with a pose task the goal's orientation, on
+another arm the start joints: :class:`~.feasibility_request.CheckTarget`) comes from the
+supervisor (``target``); times
 are arguments or :attr:`now_ns`, set by the supervisor at each event.
 """
 
@@ -28,14 +30,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .controller_config import ControllerConfig, ControllerNodeConfig
-from .feasibility_request import CheckRequest
+from .feasibility_request import CheckRequest, CheckTarget
 from .latency_window import LatencyWindow
 from .sampled_feasibility import FeasibilityReport
 from .stamp_rate import RATE_WINDOW, StampRateEstimator
 
 FloatArray = NDArray[np.float64]
 LogSink = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
-Target = Callable[[], "tuple[FloatArray, FloatArray, str] | None"]  # (X_d, X(0), elbow)
+Target = Callable[[], CheckTarget | None]  # what a check is about now, None without a goal
 VerdictOf = Callable[[CheckRequest], tuple[FeasibilityReport | None, str] | None]
 
 RATE_TOLERANCE = 0.05  # re-check when the state rate moves by more than this fraction [-]
@@ -69,7 +71,7 @@ class FeasibilityTracker:
             settings: the node's parameters (check_delay, strict_feasibility).
             log: where log lines go.
             submit: hands a request to the check process.
-            target: what a check is about now (X_d, X(0), elbow), or None without a goal.
+            target: what a check is about now, or None without a goal or a state.
             law_config: the set the law runs with.
         """
         self.settings = settings
@@ -190,11 +192,12 @@ class FeasibilityTracker:
         target = self._target()
         if self.rate_hz is None or target is None:
             return None
-        x_goal, x_start, elbow = target
         return CheckRequest(generation=self.generation + 1, config=config, rate_hz=self.rate_hz,
                             delay=self.check_delay_periods() if delay is None else delay,
-                            x_goal=np.array(x_goal, dtype=float),
-                            x_start=np.array(x_start, dtype=float), elbow=elbow, reason=reason)
+                            x_goal=np.array(target.x_goal, dtype=float),
+                            x_start=np.array(target.x_start, dtype=float), elbow=target.elbow,
+                            reason=reason, goal_rotation=target.goal_rotation,
+                            q_start=target.q_start)
 
     def request(self, reason: str) -> None:
         """Check the law's current set; the verdict is unknown until it answers."""

@@ -45,6 +45,8 @@ CHART_RADIUS = math.pi
 """|phi| at which the rotation-vector chart ends [rad]."""
 CHART_MARGIN = 0.05
 """How far inside CHART_RADIUS the orientation funnel's corner must stay [rad] (2.9 deg)."""
+MIN_GOAL_QUATERNION_NORM = 1e-6
+"""A live goal's quaternion shorter than this has no direction and is refused [-]."""
 
 
 def rotation_vector(rotation: ArrayLike) -> FloatArray:
@@ -78,6 +80,31 @@ def rotation_from_quaternion(quaternion: ArrayLike) -> FloatArray:
     if not 0.9 <= norm <= 1.1:
         raise GoalRejected(f"orientation {qv.tolist()} has norm {norm:.6g}: a unit quaternion "
                            "(x, y, z, w) is needed")
+    x, y, z, w = (qv / norm).tolist()
+    out: FloatArray = np.array(pin.Quaternion(w, x, y, z).toRotationMatrix())
+    return out
+
+
+def rotation_from_goal_quaternion(quaternion: ArrayLike) -> FloatArray:
+    """R of a live goal's quaternion (x, y, z, w), normalised (a ``/goal_pose`` orientation).
+
+    A goal message's quaternion is often not of unit length (typed by hand, rounded by a
+    tool): any finite one of norm >= :data:`MIN_GOAL_QUATERNION_NORM` is taken, divided by
+    its norm. (A preset's ``goal_orientation`` is held to a norm in [0.9, 1.1] instead,
+    :func:`rotation_from_quaternion`: a typo there is refused.)
+
+    Raises:
+        GoalRejected: not 4 finite numbers, or a norm below MIN_GOAL_QUATERNION_NORM (all
+            zeros: no orientation), with the values.
+    """
+    qv = np.asarray(quaternion, dtype=float)
+    if qv.shape != (4,) or not np.all(np.isfinite(qv)):
+        raise GoalRejected(f"orientation {qv.tolist()} must be 4 finite numbers (x, y, z, w)")
+    norm = float(np.linalg.norm(qv))
+    if not norm >= MIN_GOAL_QUATERNION_NORM:
+        raise GoalRejected(f"orientation {qv.tolist()} has norm {norm:.3g}, must be >= "
+                           f"{MIN_GOAL_QUATERNION_NORM:g}: a zero quaternion is no rotation "
+                           "(the identity is (0, 0, 0, 1))")
     x, y, z, w = (qv / norm).tolist()
     out: FloatArray = np.array(pin.Quaternion(w, x, y, z).toRotationMatrix())
     return out

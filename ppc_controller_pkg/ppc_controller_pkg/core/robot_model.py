@@ -201,6 +201,25 @@ class RobotModel:
             frame = self.model.frames[self._ee_id]
             self._l3 = float(np.linalg.norm(frame.placement.translation))
 
+    @classmethod
+    def with_joints(cls, urdf_path: str | Path | None, joint_names: tuple[str, ...] | list[str],
+                    *, ee_frame: str = DEFAULT_EE_FRAME,
+                    base_frame: str | None = None) -> RobotModel:
+        """The model whose actuated joints are ``joint_names``, given in any order.
+
+        A node's ``joint_names`` is its command order; the model's joints are in the URDF's
+        chain order (:attr:`joint_names`), every other movable joint locked as in the
+        constructor. The URDF is parsed twice (once to learn its chain order).
+
+        Raises:
+            ModelError: as the constructor: a name that is not a movable joint of the URDF
+                (the message names it and lists the movable joints), an unknown frame.
+        """
+        full = cls(urdf_path, ee_frame=ee_frame)
+        chain = [name for name in full.joint_names if name in joint_names]
+        chain += [name for name in joint_names if name not in full.joint_names]  # refused
+        return cls(urdf_path, ee_frame=ee_frame, joint_names=chain, base_frame=base_frame)
+
     @property
     def is_paper_arm(self) -> bool:
         """True for the shipped 3-DOF arm of the paper (its closed-form IK applies)."""
