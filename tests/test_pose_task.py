@@ -258,3 +258,16 @@ def test_position_task_is_the_models_kinematics() -> None:
     a, b = PositionTask(model).kinematics(q, v), model.kinematics(q, v)
     np.testing.assert_array_equal(a.jacobian, b.jacobian)
     np.testing.assert_array_equal(a.x, b.x)
+
+
+def test_a_live_goals_quaternion_is_normalised_and_a_zero_one_refused() -> None:
+    from ppc_controller_pkg.core.orientation import rotation_from_goal_quaternion
+    unit = [0.683115701, -0.683012172, 0.258548328, 0.000273205]
+    np.testing.assert_allclose(rotation_from_goal_quaternion(unit),
+                               rotation_from_goal_quaternion(3.0 * np.array(unit)), atol=1e-15)
+    np.testing.assert_allclose(rotation_from_goal_quaternion(unit), rotation_from_quaternion(unit),
+                               atol=1e-15)
+    for bad, why in (([0.0, 0.0, 0.0, 0.0], "norm 0"), ([np.nan, 0.0, 0.0, 1.0], "finite"),
+                     ([0.0, 0.0, 1.0], "4 finite numbers")):
+        with pytest.raises(GoalRejected, match=why):
+            rotation_from_goal_quaternion(bad)
