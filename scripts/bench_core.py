@@ -15,9 +15,12 @@ tottime).
 
 Then the per-step costs on the 3-, 6- and 7-DOF models side by side (``--models``: the
 paper's arm with its position task, the UR5 and the Panda with the pose task of their
-presets): the law, the task kinematics, the null-space term (7-DOF), one RK4 plant period,
-and the real-time factor of each preset's 10 s sampled run at one period of delay. Issue 11's
-targets on the 7-DOF arm: law <= 40 us median, one RK4 period <= 60 us.
+presets): the law, the task kinematics, the null-space term (7-DOF), the live controller's
+whole answer to one state (``ControllerSupervisor.on_state``: kinematics, law, null-space
+term, checks bookkeeping, diagnostics row; fed the preset's own sampled run in order, as in
+lockstep), one RK4 plant period, and the real-time factor of each preset's 10 s sampled run
+at one period of delay. Issue 11's targets on the 7-DOF arm: law <= 40 us median, one RK4
+period <= 60 us.
 
 Targets (from the brief): law <= 20 us median, RK4 step <= 25 us, sampled >= 20x real time
 without the bag and >= 10x with it, one check with its fixes <= 1 s (it delays the first
@@ -39,7 +42,9 @@ import numpy as np
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.sampled_feasibility import assess
+from ppc_controller_pkg.core.supervisor import ControllerSupervisor
 from ppc_sim_pkg.core.plant import PlantState
+from ppc_sim_pkg.core.runners import RunResult
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ppc_sim_pkg.simulate import run_continuous, run_sampled, write_bag
 
@@ -67,7 +72,7 @@ def _time_calls(fn: Callable[[int], object], calls: int, warmup: int = 200) -> t
 
 def bench_law(scenario: Scenario, model: RobotModel, calls: int) -> dict[str, tuple[float, float]]:
     """law.step on the states of a real sampled run, without and with the kinematics."""
-    ref = run_sampled(scenario.with_overrides(duration=max(calls, 2) / scenario.sim.rate_hz),
+    ref = run_sampled(scenario.with_overrides(duration=(max(calls, 2) + 200) / scenario.sim.rate_hz),
                       model=model)
     kins = [model.kinematics(ref.q[k], ref.v[k]) for k in range(ref.t.size)]
     n = ref.t.size
@@ -179,12 +184,34 @@ MODEL_PRESETS = (("3-DOF paper arm, position", "paper_t1_1khz.yaml"),
                  ("7-DOF Panda, pose", "panda_pose_1khz.yaml"))
 
 
+def _time_supervisor(scenario: Scenario, model: RobotModel, ref: RunResult,
+                     calls: int) -> tuple[float, float]:
+    """(median, p99) [us] of ``ControllerSupervisor.on_state`` on ``ref``'s states in order.
+
+    The preset's goal arrives before the first state (as in lockstep), so the states are
+    the ones the supervisor's own commands would produce; ``ref`` needs calls + 200 states.
+    """
+    sup = ControllerSupervisor(scenario.controller, scenario.controller_node, model,
+                               lambda level, text: None, lambda request: None)
+    orientation = np.array(scenario.goal_orientation) if scenario.goal_orientation else None
+    sup.on_goal(np.array(scenario.goal_position), scenario.controller_node.base_frame, 0,
+                orientation=orientation)
+    states = iter(range(ref.t.size))
+
+    def answer(_i: int) -> object:
+        k = next(states)
+        stamp = int(ref.t_ns[k])
+        return sup.on_state(stamp, ref.q[k], ref.v[k], stamp)
+
+    return _time_calls(answer, calls)
+
+
 def _bench_model(name: str, calls: int, *, runs: bool) -> tuple[dict[str, tuple[float, float]], str]:
     """The per-step costs of one preset's model and task, and its run's real-time factor."""
     scenario = load_scenario(ROOT / "config" / name)
     model = scenario.make_model()
     task, goal = scenario.make_task(model)
-    ref = run_sampled(scenario.with_overrides(duration=max(calls, 2) / scenario.sim.rate_hz),
+    ref = run_sampled(scenario.with_overrides(duration=(max(calls, 2) + 200) / scenario.sim.rate_hz),
                       model=model)
     n = ref.t.size
     kins = [task.kinematics(ref.q[k], ref.v[k]) for k in range(n)]
@@ -216,6 +243,7 @@ def _bench_model(name: str, calls: int, *, runs: bool) -> tuple[dict[str, tuple[
            "task kinematics": _time_calls(kinematics_only, calls)}
     if null_space is not None:
         out["null-space term"] = _time_calls(null_only, calls)
+    out["supervisor.on_state (the live answer)"] = _time_supervisor(scenario, model, ref, calls)
     out["plant RK4 period"] = _time_calls(lambda i: plant.advance(state, tau, period), calls)
     note = ""
     if runs:
