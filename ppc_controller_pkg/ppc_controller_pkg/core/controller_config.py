@@ -72,7 +72,8 @@ class ControllerConfig(ParameterSet):
         "and the rotation vector rx, ry, rz [rad] of the orientation error to the goal, 6 "
         "components). Every per-component array (Kp, Kv, KI, rho_0_per_axis, "
         "rho_inf_per_axis) has one entry per component; a set that changes it must change "
-        "them all.", choices=tuple(TASK_SPACES))
+        "them all. The controller node keeps the one it starts with (a live change is "
+        "refused: start it with the other preset).", choices=tuple(TASK_SPACES))
     kp: tuple[float, ...] = double_array(
         (170.0, 170.0, 170.0), "Diagonal task-space stiffness K_p [N/m; N m/rad for angles], "
         "one per task component (3: x,y,z; 6 with a pose), each > 0. Too low breaks "
