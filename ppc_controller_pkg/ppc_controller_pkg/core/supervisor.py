@@ -435,8 +435,8 @@ class ControllerSupervisor:
                 x_start, floor = self._start_funnel(t, q, x, goal)
             except GoalRejected as exc:
                 self.rejected_goals += 1
-                keep = ("holding position" if restarted or not self.law.has_goal
-                        else "the previous goal stays")
+                keep = (("holding position" if self._pose_task is None else "holding the pose")
+                        if restarted or not self.law.has_goal else "the previous goal stays")
                 self._log("warning", f"goal {goal.describe(unit=False)} rejected at "
                                      f"t={t:.6f} s: {exc}; {keep}")
             else:
