@@ -27,7 +27,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .controller_config import ControllerConfig, ControllerNodeConfig
 from .feasibility_request import CheckRequest, CheckTarget
@@ -35,7 +34,6 @@ from .latency_window import LatencyWindow
 from .sampled_feasibility import FeasibilityReport
 from .stamp_rate import RATE_WINDOW, StampRateEstimator
 
-FloatArray = NDArray[np.float64]
 LogSink = Callable[[str, str], None]  # (level: "info" | "warning" | "error", text)
 Target = Callable[[], CheckTarget | None]  # what a check is about now, None without a goal
 VerdictOf = Callable[[CheckRequest], tuple[FeasibilityReport | None, str] | None]
