@@ -143,6 +143,58 @@ def test_task_space_inertia_is_symmetric_positive_definite(model: RobotModel) ->
     np.testing.assert_allclose(hx, hx.T, rtol=0.0, atol=1e-12 * np.max(np.abs(hx)))
     assert np.all(np.linalg.eigvalsh(0.5 * (hx + hx.T)) > 0.0)
 
+def test_mass_matrix_and_inverse_are_the_two_methods_values() -> None:
+    from ppc_controller_pkg.core.robot_model import ROBOTS
+    spec = ROBOTS["panda"]
+    panda = RobotModel(spec.urdf, ee_frame=spec.ee_frame, joint_names=spec.joint_names,
+                       base_frame=spec.base_frame)
+    rng = np.random.default_rng(5)
+    for arm in (RobotModel(), panda):
+        for _ in range(20):
+            q = rng.uniform(-2.0, 2.0, arm.nv)
+            h, minv = arm.mass_matrix_and_inverse(q)
+            np.testing.assert_array_equal(h, arm.mass_matrix(q))
+            np.testing.assert_array_equal(minv, arm.mass_matrix_inverse(q))
+
+
+@pytest.mark.parametrize("name", ["paper", "panda", "ur5"])
+def test_reach_sphere_holds_every_configuration_and_is_tight(name: str) -> None:
+    """|X(q) - c| <= r for random q in the limits, and r is not absurdly loose.
+
+    Exact for the paper's arm (l2 + l3); the sum of link lengths is loose where offsets are
+    perpendicular to the links (UR5: r = 1.24 m, about 0.95 m reached by the samples).
+    """
+    from ppc_controller_pkg.core.robot_model import ROBOTS
+    if name == "paper":
+        arm = RobotModel()
+    else:
+        spec = ROBOTS[name]
+        arm = RobotModel(spec.urdf, ee_frame=spec.ee_frame, joint_names=spec.joint_names,
+                         base_frame=spec.base_frame)
+    centre, radius = arm.reach_sphere()
+    lo = np.maximum(arm.lower_limit, -math.pi)
+    hi = np.minimum(arm.upper_limit, math.pi)
+    rng = np.random.default_rng(11)
+    distances = [float(np.linalg.norm(arm.ee_position(rng.uniform(lo, hi)) - centre))
+                 for _ in range(2000)]
+    assert max(distances) <= radius + 1e-12
+    if name == "paper":  # the shoulder at the base, l2 + l3 = 1 m; stretched out it is reached
+        np.testing.assert_allclose(radius, 1.0, atol=1e-12)
+        assert float(np.linalg.norm(arm.ee_position(np.zeros(3)) - centre)) == pytest.approx(1.0)
+    assert max(distances) > 0.75 * radius, (max(distances), radius)
+
+
+def test_with_joints_takes_any_order_and_locks_the_others() -> None:
+    from ppc_controller_pkg.core.robot_model import ROBOTS
+    spec = ROBOTS["panda"]
+    panda = RobotModel.with_joints(spec.urdf, list(reversed(spec.joint_names)),
+                                   ee_frame=spec.ee_frame, base_frame=spec.base_frame)
+    assert panda.joint_names == spec.joint_names and panda.nv == 7  # chain order, fingers locked
+    paper = RobotModel.with_joints(None, ["joint_3", "joint_1", "joint_2"], base_frame="base_link")
+    assert paper.is_paper_arm and paper.joint_names == ("joint_1", "joint_2", "joint_3")
+    with pytest.raises(ModelError, match=r"joint_names \['elbow'\] are not movable joints"):
+        RobotModel.with_joints(None, ["joint_1", "elbow", "joint_3"])
+
 
 @pytest.mark.parametrize("elbow", ["up", "down"])
 def test_inverse_kinematics_reaches_the_papers_start(model: RobotModel, elbow: str) -> None:
@@ -214,55 +266,3 @@ def test_large_but_finite_angles_are_accepted(model: RobotModel) -> None:
     assert np.all(np.isfinite(kin.x)) and np.all(np.isfinite(kin.jacobian))
     assert float(np.linalg.norm(kin.x)) <= 1.0 + 1e-9
 
-
-def test_mass_matrix_and_inverse_are_the_two_methods_values() -> None:
-    from ppc_controller_pkg.core.robot_model import ROBOTS
-    spec = ROBOTS["panda"]
-    panda = RobotModel(spec.urdf, ee_frame=spec.ee_frame, joint_names=spec.joint_names,
-                       base_frame=spec.base_frame)
-    rng = np.random.default_rng(5)
-    for arm in (RobotModel(), panda):
-        for _ in range(20):
-            q = rng.uniform(-2.0, 2.0, arm.nv)
-            h, minv = arm.mass_matrix_and_inverse(q)
-            np.testing.assert_array_equal(h, arm.mass_matrix(q))
-            np.testing.assert_array_equal(minv, arm.mass_matrix_inverse(q))
-
-
-@pytest.mark.parametrize("name", ["paper", "panda", "ur5"])
-def test_reach_sphere_holds_every_configuration_and_is_tight(name: str) -> None:
-    """|X(q) - c| <= r for random q in the limits, and r is not absurdly loose.
-
-    Exact for the paper's arm (l2 + l3); the sum of link lengths is loose where offsets are
-    perpendicular to the links (UR5: r = 1.24 m, about 0.95 m reached by the samples).
-    """
-    from ppc_controller_pkg.core.robot_model import ROBOTS
-    if name == "paper":
-        arm = RobotModel()
-    else:
-        spec = ROBOTS[name]
-        arm = RobotModel(spec.urdf, ee_frame=spec.ee_frame, joint_names=spec.joint_names,
-                         base_frame=spec.base_frame)
-    centre, radius = arm.reach_sphere()
-    lo = np.maximum(arm.lower_limit, -math.pi)
-    hi = np.minimum(arm.upper_limit, math.pi)
-    rng = np.random.default_rng(11)
-    distances = [float(np.linalg.norm(arm.ee_position(rng.uniform(lo, hi)) - centre))
-                 for _ in range(2000)]
-    assert max(distances) <= radius + 1e-12
-    if name == "paper":  # the shoulder at the base, l2 + l3 = 1 m; stretched out it is reached
-        np.testing.assert_allclose(radius, 1.0, atol=1e-12)
-        assert float(np.linalg.norm(arm.ee_position(np.zeros(3)) - centre)) == pytest.approx(1.0)
-    assert max(distances) > 0.75 * radius, (max(distances), radius)
-
-
-def test_with_joints_takes_any_order_and_locks_the_others() -> None:
-    from ppc_controller_pkg.core.robot_model import ROBOTS
-    spec = ROBOTS["panda"]
-    panda = RobotModel.with_joints(spec.urdf, list(reversed(spec.joint_names)),
-                                   ee_frame=spec.ee_frame, base_frame=spec.base_frame)
-    assert panda.joint_names == spec.joint_names and panda.nv == 7  # chain order, fingers locked
-    paper = RobotModel.with_joints(None, ["joint_3", "joint_1", "joint_2"], base_frame="base_link")
-    assert paper.is_paper_arm and paper.joint_names == ("joint_1", "joint_2", "joint_3")
-    with pytest.raises(ModelError, match=r"joint_names \['elbow'\] are not movable joints"):
-        RobotModel.with_joints(None, ["joint_1", "elbow", "joint_3"])

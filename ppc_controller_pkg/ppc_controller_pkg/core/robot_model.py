@@ -189,11 +189,11 @@ class RobotModel:
             raise ModelError(f"{source} has joints with nq != nv (continuous or free joints): "
                              "only one-degree-of-freedom joints are supported")
         self._zero = np.zeros(self.nv)
+        self._upper = np.triu(np.ones((self.nv, self.nv), dtype=bool))  # crba's triangle
         self.effort_limit: FloatArray = np.array(self.model.effortLimit, dtype=float)
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
-        self._upper = np.triu(np.ones((self.nv, self.nv), dtype=bool))  # crba's triangle
         self._paper_arm = self.urdf_path is not None and self.urdf_path == default_urdf_path()
         if self._paper_arm:
             link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
