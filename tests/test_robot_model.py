@@ -265,4 +265,3 @@ def test_large_but_finite_angles_are_accepted(model: RobotModel) -> None:
     kin = model.kinematics(q, np.ones(3))
     assert np.all(np.isfinite(kin.x)) and np.all(np.isfinite(kin.jacobian))
     assert float(np.linalg.norm(kin.x)) <= 1.0 + 1e-9
-
