@@ -193,6 +193,7 @@ class RobotModel:
             raise ModelError(f"{source} has joints with nq != nv (continuous or free joints): "
                              "only one-degree-of-freedom joints are supported")
         self._zero = np.zeros(self.nv)
+        self._upper = np.triu(np.ones((self.nv, self.nv), dtype=bool))  # crba's triangle
         self.effort_limit: FloatArray = np.array(self.model.effortLimit, dtype=float)
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
@@ -205,6 +206,25 @@ class RobotModel:
             self._l2 = link_lengths[3]  # joint_2 -> joint_3
             frame = self.model.frames[self._ee_id]
             self._l3 = float(np.linalg.norm(frame.placement.translation))
+
+    @classmethod
+    def with_joints(cls, urdf_path: str | Path | None, joint_names: tuple[str, ...] | list[str],
+                    *, ee_frame: str = DEFAULT_EE_FRAME,
+                    base_frame: str | None = None) -> RobotModel:
+        """The model whose actuated joints are ``joint_names``, given in any order.
+
+        A node's ``joint_names`` is its command order; the model's joints are in the URDF's
+        chain order (:attr:`joint_names`), every other movable joint locked as in the
+        constructor. The URDF is parsed twice (once to learn its chain order).
+
+        Raises:
+            ModelError: as the constructor: a name that is not a movable joint of the URDF
+                (the message names it and lists the movable joints), an unknown frame.
+        """
+        full = cls(urdf_path, ee_frame=ee_frame)
+        chain = [name for name in full.joint_names if name in joint_names]
+        chain += [name for name in joint_names if name not in full.joint_names]  # refused
+        return cls(urdf_path, ee_frame=ee_frame, joint_names=chain, base_frame=base_frame)
 
     @property
     def is_paper_arm(self) -> bool:
@@ -345,6 +365,52 @@ class RobotModel:
         # product and is the cheaper way to reach it from Python.
         x: FloatArray = np.array(pin.updateFramePlacement(model, data, frame).translation)
         return Kinematics(x=x, xdot=jac.dot(qdot), jacobian=jac)
+
+    def mass_matrix_and_inverse(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(H(q), H(q)^-1) in one call: the redundancy term's per-cycle need.
+
+        The values of :meth:`mass_matrix` and :meth:`mass_matrix_inverse` (``crba`` and
+        ``computeMinverse``), each completed from its upper triangle by copying entries (no
+        arithmetic) through one cached mask instead of two ``np.triu`` calls.
+        """
+        q = self._joints("q", q)
+        model, data, upper = self.model, self.data, self._upper
+        h = pin.crba(model, data, q)
+        h_full: FloatArray = np.where(upper, h, h.T)
+        minv = pin.computeMinverse(model, data, q)
+        minv_full: FloatArray = np.where(upper, minv, minv.T)
+        return h_full, minv_full
+
+    def reach_sphere(self) -> tuple[FloatArray, float]:
+        """(c [m], r [m]): every position the end-effector frame can take has |X - c| <= r.
+
+        c is the origin of the first joint of the chain that carries ``ee_frame`` (fixed in
+        the base frame), r the sum of the distances between successive joint origins along
+        that chain, plus the frame's offset from its joint, plus each prismatic joint's
+        largest |q|. A necessary condition for reaching a position (the triangle
+        inequality), not a sufficient one: joint limits, the arm's own links and
+        self-collisions are not considered. r is inf with a joint that is neither revolute
+        nor prismatic (no such bound is known here).
+        """
+        model = self.model
+        frame = model.frames[self._ee_id]
+        radius = float(np.linalg.norm(frame.placement.translation))
+        joint = int(frame.parentJoint)
+        while joint > 0:
+            kind = model.joints[joint].shortname()
+            if kind.startswith("JointModelP"):  # prismatic: PX, PY, PZ, PrismaticUnaligned
+                idx = model.joints[joint].idx_q
+                radius += max(abs(float(model.lowerPositionLimit[idx])),
+                              abs(float(model.upperPositionLimit[idx])))
+            elif not kind.startswith("JointModelR"):  # not RX, RY, RZ, RevoluteUnaligned
+                radius = math.inf
+            parent = int(model.parents[joint])
+            if parent == 0:
+                centre: FloatArray = np.array(model.jointPlacements[joint].translation)
+                return centre, radius
+            radius += float(np.linalg.norm(model.jointPlacements[joint].translation))
+            joint = parent
+        return np.array(frame.placement.translation), 0.0  # a frame fixed to the base
 
     def task_space_inertia(self, q: ArrayLike) -> FloatArray:
         """H_X = (J H^-1 J^T)^-1 (Section III) [kg]."""
