@@ -10,6 +10,7 @@ PIP_VERSION := 26.3
 PKG_META := $(wildcard ppc_*/setup.py ppc_*/setup.cfg ppc_*/package.xml)
 
 CASE ?= t1
+ROBOT ?=
 DURATION ?= 10
 OUT ?= runs/demo
 PYTEST_ARGS ?=
@@ -30,7 +31,7 @@ $(STAMP): requirements.lock $(PKG_META)
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python scripts/demo.py --case $(CASE) --duration $(DURATION) --out $(OUT)
+	$(BIN)/python scripts/demo.py --case $(or $(ROBOT),$(CASE)) --duration $(DURATION) --out $(OUT)
 
 # The linters first, then the whole suite (PYTEST_ARGS: more pytest options, e.g. -m core).
 # A run in which no test ran fails (pytest's exit status 5, see tests/conftest.py).

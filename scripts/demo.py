@@ -4,22 +4,25 @@
 The three run as separate processes, each in its own session (a Ctrl-C of the demo stops
 them through the demo, in order).
 
-    scripts/demo.py [--case t1|t2] [--duration S] [--out DIR] [--mode realtime|lockstep]
-                    [--domain-id N]
+    scripts/demo.py [--case t1|t2|panda|ur5] [--duration S] [--out DIR]
+                    [--mode realtime|lockstep] [--domain-id N]
 
-(``make demo CASE=t2 DURATION=4``.) ``t1`` runs ``config/paper_t1_1khz.yaml``, ``t2``
-``config/paper_t2_1khz.yaml`` (rho_inf = 0.01 m, which a 1 kHz loop holds; the paper's exact
-rho_inf = 1e-4 m leaves the funnel at about 1.9 s when sampled at 1 kHz — pass ``--params``
-to see it reported).
+(``make demo CASE=t2 DURATION=4``, ``make demo ROBOT=panda``.) ``t1`` runs
+``config/paper_t1_1khz.yaml``, ``t2`` ``config/paper_t2_1khz.yaml`` (rho_inf = 0.01 m, which
+a 1 kHz loop holds; the paper's exact rho_inf = 1e-4 m leaves the funnel at about 1.9 s when
+sampled at 1 kHz — pass ``--params`` to see it reported); ``panda`` and ``ur5`` the pose
+task on a real arm (``config/panda_pose_1khz.yaml``, ``config/ur5_pose_1khz.yaml``: 6-D,
+the goal's orientation too).
 
 Steps, each bounded in time:
 
 1. ``ppc-record --subscribe-last /joint_states`` on a private ROS_DOMAIN_ID (discovery on
    localhost), writing ``DIR/bag``;
 2. ``controller_node --ros-args --params-file YAML``;
-3. the goal X_d of the YAML's ``ppc_scenario`` published on ``/goal_pose`` (reliable,
-   transient-local) and accepted by the controller *before* the sim starts, so the funnel
-   starts at the first state, t = 0 — the paper's scenario;
+3. the goal of the YAML's ``ppc_scenario`` (position, and orientation for a pose preset)
+   published on ``/goal_pose`` in the preset's ``base_frame`` (reliable, transient-local)
+   and accepted by the controller *before* the sim starts, so the funnel starts at the
+   first state, t = 0 — the paper's scenario;
 4. ``sim_node --ros-args --params-file YAML -p mode:=MODE -p wait_for_subscribers:=2`` until
    DURATION s of simulated time (progress from ``/ppc/sim_status``). The sim publishes its
    first state once the controller and the recorder subscribe to its joint states, and the
@@ -47,7 +50,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 BIN = REPO / ".venv" / "bin"
-CASES = {"t1": REPO / "config" / "paper_t1_1khz.yaml", "t2": REPO / "config" / "paper_t2_1khz.yaml"}
+CASES = {"t1": REPO / "config" / "paper_t1_1khz.yaml", "t2": REPO / "config" / "paper_t2_1khz.yaml",
+         "panda": REPO / "config" / "panda_pose_1khz.yaml", "ur5": REPO / "config" / "ur5_pose_1khz.yaml"}
 DEFAULT_DOMAIN_ID = 88  # private: away from the default 0 and the test suites' ranges
 
 START_TIMEOUT_S = 60.0  # [s] wall, for each process to come up / be discovered
@@ -162,14 +166,19 @@ class Watcher:
         return (all(n in names for n in nodes)
                 and self.goal_pub.get_subscription_count() >= len(endpoints))
 
-    def publish_goal(self, goal: tuple[float, float, float]) -> None:
-        """Publish X_d [m] in base_link (transient local: the controller gets it when it joins)."""
+    def publish_goal(self, position: tuple[float, ...], orientation: tuple[float, ...],
+                     frame: str) -> None:
+        """Publish the goal: position [m] and orientation (x, y, z, w; none: identity) in ``frame``.
+
+        Transient local: the controller gets it when it joins.
+        """
         from geometry_msgs.msg import PoseStamped
 
         msg = PoseStamped()
-        msg.header.frame_id = "base_link"
-        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = goal
-        msg.pose.orientation.w = 1.0
+        msg.header.frame_id = frame
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = position
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = orientation or (0.0, 0.0, 0.0, 1.0)
         self.goal_pub.publish(msg)
 
     def close(self) -> None:
@@ -210,7 +219,9 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
            else "deterministic: each step waits for its command; --mode realtime for the wall clock")
     print(f"demo: {params.name}, {duration:g} s of simulated time, sim mode {mode} ({how}), "
           f"ROS_DOMAIN_ID={domain_id}", flush=True)
-    print(f"demo: goal X_d = {list(goal)} m (ppc_scenario of {params.name})", flush=True)
+    turn = (f", orientation {list(scenario.goal_orientation)} (x, y, z, w)"
+            if scenario.goal_orientation else "")
+    print(f"demo: goal X_d = {list(goal)} m{turn} (ppc_scenario of {params.name})", flush=True)
     procs: list[Proc] = []
     watcher: Watcher | None = None
     status: list[float] = []
@@ -228,7 +239,7 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
         wait_until(lambda: watcher.goal_reaches("ppc_controller", "ppc_recorder"), START_TIMEOUT_S,
                    "the controller and the recorder on /goal_pose")
         print("  [2/5] controller up", flush=True)
-        watcher.publish_goal(goal)
+        watcher.publish_goal(goal, scenario.goal_orientation, scenario.controller_node.base_frame)
         ctrl.wait_for(r"goal .* accepted", START_TIMEOUT_S)
         print("  [3/5] goal accepted by the controller before the first state: funnel from t = 0",
               flush=True)
@@ -293,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
     """Parse the command line and run the demo; the exit code."""
     parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--case", choices=sorted(CASES), default="t1",
-                        help="t1: config/paper_t1_1khz.yaml, t2: config/paper_t2_1khz.yaml")
+                        help="t1: config/paper_t1_1khz.yaml, t2: config/paper_t2_1khz.yaml, panda: "
+                             "config/panda_pose_1khz.yaml, ur5: config/ur5_pose_1khz.yaml")
     parser.add_argument("--params", type=Path, default=None, help="another params YAML (overrides --case)")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     parser.add_argument("--out", type=Path, default=REPO / "runs" / "demo", help="output directory")

@@ -91,3 +91,33 @@ def test_demo_t1_three_seconds(tmp_path: Path) -> None:
     assert counts["/joint_states"] >= 2900 and counts["/goal_pose"] == 1
     assert_closed(out / "bag")
     assert_from_first_state(per_state_record(out / "bag"), lockstep=True)
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+def test_demo_of_a_real_arm_regulates_its_full_pose(tmp_path: Path, robot: str) -> None:
+    """``make demo ROBOT=panda`` (and ``ur5``), shortened: six components held, angles in deg.
+
+    The pose preset on its URDF (example-robot-data), both nodes and the recorder live
+    (lockstep), the goal with its orientation in the preset's base frame; the bag's table
+    has the three position and the three orientation components, every one held.
+    """
+    out = tmp_path / "demo"
+    watch = quiet_domain(("ppc_recorder", "ppc_controller", "ppc_sim", "ppc_demo"))
+    try:
+        res = run_demo("--case", robot, "--duration", "2", "--out", str(out),
+                       "--domain-id", str(watch.domain_id))
+    finally:
+        watch.look()
+        watch.close()
+    assert not watch.foreign, f"domain {watch.domain_id} shared with {sorted(watch.foreign)}"
+    assert res.returncode == 0, res.stdout + res.stderr
+    text = res.stdout
+    assert "orientation [" in text  # the goal's quaternion was published with its position
+    assert "FUNNEL HELD on every axis" in text
+    for axis, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("rx", "deg"), ("ry", "deg"), ("rz", "deg")):
+        row = next((ln for ln in text.splitlines() if ln.split()[:1] == [axis]), None)
+        assert row is not None, f"no row {axis} in:\n{text}"
+        assert row.split()[1] == unit and row.split()[3] == "held", row
+    assert "[complete]" in text
+    assert (out / "figures" / "errors.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert_closed(out / "bag")
