@@ -195,14 +195,19 @@ class Probe:
             i = int(np.searchsorted([r[0] for r in self.rows[key]], t_ns, side="right")) - 1
             return decode(self.raw[key][i], layouts) if i >= 0 else None
 
-    def goal(self, position: tuple[float, ...], frame: str = "base_link") -> None:
-        """Publish the goal ``position`` [m] in ``frame`` (transient local, as ros2 topic pub)."""
+    def goal(self, position: tuple[float, ...], frame: str = "base_link",
+             orientation: tuple[float, ...] = ()) -> None:
+        """Publish the goal (transient local, as ros2 topic pub).
+
+        ``position`` [m] and ``orientation`` (x, y, z, w; none: the identity) in ``frame``.
+        """
         pub = self.node.create_publisher(PoseStamped, "/goal_pose", LATCHED)
         wait_until(lambda: pub.get_subscription_count() > 0, 30, "the goal subscription")
         msg = PoseStamped()
         msg.header.frame_id = frame
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
-        msg.pose.orientation.w = 1.0
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = (float(v) for v in (orientation or (0.0, 0.0, 0.0, 1.0)))
         pub.publish(msg)
 
     def close(self) -> None:
@@ -311,7 +316,8 @@ class System:
             else:
                 ros = ["--ros-args", "--params-file", str(self.yaml)]
                 ctrl = run("controller", ["-m", "ppc_controller_pkg.controller_node", *ros])
-                probe.goal(self.scenario.goal_position)
+                probe.goal(self.scenario.goal_position, self.scenario.controller_node.base_frame,
+                           self.scenario.goal_orientation)
                 ctrl.wait_for_output("accepted", 60)
                 run("sim", ["-m", "ppc_sim_pkg.sim_node", *ros, "-p", f"mode:={mode}",
                             "-p", "wait_for_subscribers:=2"])  # the controller and the probe
