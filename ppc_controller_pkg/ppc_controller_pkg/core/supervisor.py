@@ -40,11 +40,7 @@ the wrong one; every pose goal restarts the funnel instead (with the admission r
 applied to the start error in the new chart). On a redundant arm (n > m) with null-space
 gains the homogeneous torque of :mod:`.redundancy` is added to the law's; its rest posture
 q_rest is the joints of the first state the controller sees (a reset of the sim does not
-change it). Reachability of a goal: the paper's arm by its closed-form IK (out of reach:
-refused); another arm only by :meth:`RobotModel.reach_sphere` (beyond the sum of its link
-lengths: refused), a necessary condition; a goal inside that sphere that the arm still
-cannot reach (joint limits, the inner workspace, an orientation the wrist cannot take) is
-admitted, and its funnel is lost where the arm stops: the fault reaction below holds it.
+change it). Reachability of a goal: :func:`.goal_intake.check_reach`.
 
 Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state.
 Position mode: close to the running goal (the error toward it inside the current funnel, with
@@ -56,15 +52,9 @@ start error needs it (``goal_admission: widen``, the default), at
 goal's check runs once goals have settled (``feasibility_tracker``); goal lines are logged
 one by one up to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
 
-A lost funnel is a fault (``on_violation``). At the first sample whose error reaches a bound
-of (4)/(5): ``hold`` (default) stops the law and commands :class:`~.safe_hold.SafeHold`
-toward the joint position of that sample; ``zero`` stops commanding (the drive's watchdog
-applies zero torque); ``continue`` keeps the law with its clamp (research). The fault is
-logged once and shown in the diagnostics (``mode``); it lasts until a goal is admitted
-(any goal: the funnel restarts from where the arm is, widened as needed, with the
-integral reset) or the sim is reset. Parameter changes during a fault are taken with that
-goal. The task space is fixed when the supervisor is built: a set with another
-``task_space`` is refused.
+A lost funnel is a fault (``on_violation``): :mod:`.fault_reaction`. Parameter changes
+during a fault are taken with the next goal. The task space is fixed when the supervisor is
+built: a set with another ``task_space`` is refused.
 
 Sampled-data feasibility: :class:`~.feasibility_tracker.FeasibilityTracker` (``checks``)
 keeps the verdict on the running set, rate and delay current, and refuses with
@@ -87,19 +77,19 @@ from .controller_config import ControllerConfig, ControllerNodeConfig
 from .diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
 from .errors import GoalRejected, ParameterError, StateRejected
 from .event_summary import EventSummary
+from .fault_reaction import FaultReaction
 from .feasibility_request import CheckRequest, CheckTarget
 from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
 from .goal_admission import NOT_WIDENED, RETARGET_MARGIN, Widening, admission_config
+from .goal_intake import Goal, as_received, read_goal
 from .orientation import (
     check_goal_rotation,
     quaternion_from_rotation,
-    rotation_from_goal_quaternion,
     rotation_vector,
 )
 from .pose_task import PoseTask, make_task
 from .redundancy import null_space_term
 from .robot_model import RobotModel
-from .safe_hold import HoldGains, SafeHold
 from .sampled_feasibility import FeasibilityReport
 
 FloatArray = NDArray[np.float64]
@@ -121,30 +111,6 @@ class Answer:
 
 
 NOTHING = Answer(None, None)
-
-
-@dataclass(frozen=True)
-class Goal:
-    """A goal as the supervisor keeps it until it is admitted.
-
-    Attributes:
-        position: p_d [m] in ``base_frame`` (in position mode X_d itself).
-        rotation: R_d (3 x 3) in ``base_frame`` in pose mode, else None.
-    """
-
-    position: FloatArray
-    rotation: FloatArray | None = None
-
-    def describe(self, *, unit: bool = True) -> str:
-        """``[x, y, z] m`` and in pose mode ``, orientation (x, y, z, w) [...]`` for a log line.
-
-        ``unit=False`` leaves the position's unit out (position mode only, as it always was).
-        """
-        text = f"{self.position.tolist()}" + (" m" if unit or self.rotation is not None else "")
-        if self.rotation is None:
-            return text
-        quaternion = np.round(quaternion_from_rotation(self.rotation), 6).tolist()
-        return f"{text}, orientation (x, y, z, w) {quaternion}"
 
 
 class ControllerSupervisor:
@@ -173,8 +139,7 @@ class ControllerSupervisor:
         self._units = component_units(config.task_dim)
         self._log = log
         self._submit = submit_check
-        self.mode = MODE_LAW
-        self._hold: SafeHold | None = None
+        self.fault = FaultReaction()
         self._goal_floor = NOT_WIDENED  # the running goal's widened rho_0 floors
         self._pending_goal: Goal | None = None
         self._last_stamp_ns: int | None = None
@@ -290,29 +255,20 @@ class ControllerSupervisor:
                          zip(self._labels, values.tolist(), self._units, strict=True))
 
     # --- faults -----------------------------------------------------------------------------
+    @property
+    def mode(self) -> int:
+        """Who commands: ``MODE_LAW``, ``MODE_HOLD`` or ``MODE_ZERO`` (:mod:`.fault_reaction`)."""
+        return self.fault.mode
+
     def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:
-        reaction = self.settings.on_violation
-        self.mode = MODE_HOLD if reaction == "hold" else MODE_ZERO
-        axis = int(np.argmax(out.violated))
-        label, unit = self._labels[axis], self._units[axis]
-        what = (f"holding the arm at q={np.round(q, 4).tolist()} rad (gravity compensation, "
-                f"joint stiffness {self.settings.hold_stiffness:g} 1/s^2, damping "
-                f"{self.settings.hold_damping:g} 1/s)" if reaction == "hold" else
-                "publishing no torque command (the drive's watchdog applies zero torque)")
-        self._hold = SafeHold(self.model, q, HoldGains(self.settings.hold_stiffness,
-                                                       self.settings.hold_damping))
-        self._log("error",
-                  f"FUNNEL LOST at t={out.t:.6f} s: e_{label}={out.error[axis]:.4g} {unit} "
-                  f"reached its bound ({out.lower[axis]:.4g}, {out.upper[axis]:.4g}) {unit}; "
-                  f"on_violation={reaction}: {what}. A new goal restarts the funnel from "
-                  f"where the arm is (ros2 topic pub --once /goal_pose ...)")
+        self._log("error", self.fault.enter(out, q, self.settings, self.model,
+                                            self._labels, self._units))
 
     def _fault_answer(self, t: float, q: FloatArray, v: FloatArray, x: FloatArray,
                       xdot: FloatArray, jacobian: FloatArray) -> Answer:
         out = self.law.evaluate(t, x, xdot, jacobian)
-        if self.mode == MODE_ZERO or self._hold is None:
-            return Answer(None, self._diagnostics(out, MODE_ZERO))
-        return Answer(self._hold.torque(q, v), self._diagnostics(out, MODE_HOLD))
+        torque = self.fault.torque(q, v)
+        return Answer(torque, self._diagnostics(out, MODE_ZERO if torque is None else MODE_HOLD))
 
     def _log_clamped(self, t: float, out: LawOutput) -> None:
         """A clamped sample (on_violation continue): counted, logged at most every 5 s."""
@@ -353,30 +309,17 @@ class ControllerSupervisor:
         """
         self._now_ns = self.checks.now_ns = now_ns
         pose = self._pose_task is not None
-        position = np.asarray(goal, dtype=float)
-        shown = (f"{position.tolist()}" if not pose else
-                 f"{position.tolist()} m, orientation (x, y, z, w) "
-                 f"{None if orientation is None else np.asarray(orientation).tolist()}")
         try:
-            if frame != self.settings.base_frame:
-                raise GoalRejected(f"frame_id={frame!r} must be base_frame="
-                                   f"{self.settings.base_frame!r} (no transforms are applied)")
-            if position.shape != (3,) or not np.all(np.isfinite(position)):
-                raise GoalRejected(f"goal {position.tolist()} must be 3 finite numbers")
-            rotation = None
-            if pose:
-                if orientation is None:
-                    raise GoalRejected("a pose goal needs an orientation (task_space pose)")
-                rotation = rotation_from_goal_quaternion(orientation)
-            self._check_reach(position)
+            self._pending_goal = read_goal(goal, orientation, frame, base_frame=self.settings.base_frame,
+                                           pose=pose, model=self.model)
         except GoalRejected as exc:
             self.rejected_goals += 1
-            self._rejected_goals_log.record(now_ns, f"goal {shown} rejected: {exc}")
+            self._rejected_goals_log.record(
+                now_ns, f"goal {as_received(goal, orientation, pose=pose)} rejected: {exc}")
             line = self._rejected_goals_log.line(now_ns)
             if line is not None:
                 self._log("warning", f"{line}; the previous goal stays")
             return
-        self._pending_goal = Goal(position, rotation)
         self._goals_log.record(now_ns, f"goal {self._pending_goal.describe()} in {frame!r} "
                                        f"accepted")
         line = self._goals_log.line(now_ns)
@@ -384,23 +327,6 @@ class ControllerSupervisor:
             self._log("info", f"{line}: the funnel starts at the next joint state")
         if self.checks.refusing:
             self.checks.request("new goal while refusing")
-
-    def _check_reach(self, position: FloatArray) -> None:
-        """Refuse a position the arm cannot reach (see the module docstring).
-
-        Raises:
-            GoalRejected: out of reach, with the reason.
-        """
-        if self.model.is_paper_arm:
-            self.model.inverse_kinematics(position)  # the closed form: exact
-            return
-        centre, radius = self.model.reach_sphere()
-        distance = float(np.linalg.norm(position - centre))
-        if distance > radius:
-            raise GoalRejected(
-                f"position {position.tolist()} is out of reach: {distance:.3f} m from the "
-                f"first joint at {np.round(centre, 3).tolist()}, the arm reaches at most "
-                f"{radius:.3f} m (the sum of its link lengths)")
 
     def _running_goal(self) -> Goal:
         """The running funnel's goal (pose mode: its position and the chart's centre)."""
@@ -511,8 +437,7 @@ class ControllerSupervisor:
         self._funnel_start_q = np.array(q, dtype=float)
         self._goal_floor = floor
         if self.mode != MODE_LAW:
-            self.mode = MODE_LAW
-            self._hold = None
+            self.fault.clear()
             self.law.w = np.zeros_like(self.law.w)  # the integral wound up during the fault
             self._log("info", "funnel restarted: the fault is over, the law commands again "
                               "(integral reset)")
