@@ -32,7 +32,8 @@ from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.pose_task import PoseTask
 from ppc_controller_pkg.core.preset import load_preset
-from ppc_controller_pkg.core.robot_model import ROBOTS, RobotModel, resolve_urdf
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.urdf_source import ROBOTS, resolve_urdf
 from presets import CONFIG
 
 pytestmark = pytest.mark.core

@@ -18,7 +18,8 @@ from ppc_controller_pkg.core.orientation import (
 )
 from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
 from ppc_controller_pkg.core.redundancy import NullSpaceDamping
-from ppc_controller_pkg.core.robot_model import ROBOTS, RobotModel, default_urdf_path
+from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.urdf_source import ROBOTS, default_urdf_path
 from ppc_sim_pkg.core.plant import Plant, PlantState
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import load_scenario

@@ -143,7 +143,8 @@ class SimConfig(ParameterSet):
         Raises:
             ModelError: a URDF that is not found or does not parse, an unknown joint name.
         """
-        from .robot_model import RobotModel, default_urdf_path, resolve_urdf  # pinocchio
+        from .robot_model import RobotModel  # pinocchio
+        from .urdf_source import default_urdf_path, resolve_urdf
 
         joints = self.joint_names or None
         if self.robot_description:
@@ -278,7 +279,7 @@ def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
         ParameterError: naming both robots and what to set.
         ModelError: a URDF that is not found or does not parse, an unknown joint name.
     """
-    from .robot_model import default_urdf_path, resolve_urdf
+    from .urdf_source import default_urdf_path, resolve_urdf
 
     model = sim.make_model()
     if sim.robot_description:

@@ -3,12 +3,12 @@
 The default is the paper's 3-DOF arm (Section IV, the URDF shipped in this package). Any
 other arm comes as ROS gives it: a URDF file (a path, or ``package://<pkg>/<path>``
 resolved through the ament index or the ``share`` folder of a cmeel prefix, where the
-``example-robot-data`` wheel installs its robots, :func:`resolve_urdf`) or the URDF text
+``example-robot-data`` wheel installs its robots, :func:`~.urdf_source.resolve_urdf`) or the URDF text
 itself (the ``robot_description`` string of robot_state_publisher and ros2_control).
 Joint names, their order (the URDF's chain order), position, velocity and effort limits
 come from the URDF; ``joint_names``, when given, selects the actuated joints and locks
 every other movable joint of the URDF (a gripper's fingers) at the point of its range
-nearest 0 (:data:`ROBOTS` names the two real arms of the presets).
+nearest 0 (:data:`~.urdf_source.ROBOTS` names the two real arms of the presets).
 
 Every rigid-body quantity comes from Pinocchio, none is derived by hand:
 H(q) (``crba``), C(q, qdot) (``computeCoriolisMatrix``), g(q) (``computeGeneralizedGravity``),
@@ -20,8 +20,6 @@ Positions and orientations are in the URDF's root frame (``base_frame``).
 from __future__ import annotations
 
 import math
-import site
-import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +28,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import GoalRejected, ModelError, StateRejected
+from .urdf_source import default_urdf_path, resolve_urdf
 
 FloatArray = NDArray[np.float64]
 
@@ -37,83 +36,6 @@ _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 DEFAULT_EE_FRAME = "ee_link"
 DEFAULT_BASE_FRAME = "base_link"
-
-
-def default_urdf_path() -> Path:
-    """The URDF shipped with the package (``ppc_controller_pkg/urdf/ppc_arm.urdf``)."""
-    return Path(__file__).resolve().parent.parent / "urdf" / "ppc_arm.urdf"
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """Where a known arm's URDF is and which of its frames and joints the presets use."""
-
-    urdf: str
-    ee_frame: str
-    base_frame: str
-    joint_names: tuple[str, ...]
-
-
-ROBOTS: dict[str, RobotSpec] = {
-    "panda": RobotSpec(
-        "package://example-robot-data/robots/panda_description/urdf/panda.urdf",
-        "panda_hand_tcp", "panda_link0", tuple(f"panda_joint{i}" for i in range(1, 8))),
-    "ur5": RobotSpec(
-        "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf",
-        "tool0", "world", ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
-                           "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")),
-}
-"""The real arms of the shipped presets: the Franka Panda (7 joints, its fingers locked) and
-the UR5 (6 joints), from the ``example-robot-data`` package."""
-
-
-def _share_folders() -> list[Path]:
-    """The ``share`` folders a ``package://`` URI may point into, ament index first."""
-    folders: list[Path] = []
-    roots = {sysconfig.get_paths()["purelib"], *site.getsitepackages()}
-    for root in sorted(roots):
-        folders.append(Path(root) / "cmeel.prefix" / "share")
-    return folders
-
-
-def resolve_urdf(location: str | Path) -> Path:
-    """The file of a URDF location: a path, or ``package://<package>/<path in its share>``.
-
-    A ``package://`` URI is looked up in the ament index (``ament_index_python``, when
-    installed) and then in the ``cmeel.prefix/share`` folder of each site-packages folder
-    (where the PyPI wheel ``example-robot-data`` installs its robots).
-
-    Raises:
-        ModelError: the file is not found (the message names every place searched).
-    """
-    text = str(location)
-    if not text.startswith("package://"):
-        path = Path(text)
-        if not path.is_file():
-            raise ModelError(f"URDF {path} not found")
-        return path
-    package, _, relative = text[len("package://"):].partition("/")
-    searched: list[str] = []
-    try:
-        from ament_index_python.packages import (  # type: ignore[import-not-found,unused-ignore]
-            PackageNotFoundError,
-            get_package_share_directory,
-        )
-        try:
-            candidate = Path(get_package_share_directory(package)) / relative
-            searched.append(str(candidate))
-            if candidate.is_file():
-                return candidate
-        except (PackageNotFoundError, OSError):  # not indexed, or no AMENT_PREFIX_PATH
-            searched.append(f"ament index: no package {package!r}")
-    except ImportError:  # pragma: no cover - ament_index_python is in the lock file
-        pass
-    for share in _share_folders():
-        candidate = share / package / relative
-        searched.append(str(candidate))
-        if candidate.is_file():
-            return candidate
-    raise ModelError(f"URDF {text} not found (searched: {'; '.join(searched)})")
 
 
 @dataclass(frozen=True)
