@@ -6,9 +6,9 @@ The README's steps, ``--runs`` times per preset, each run on its own ROS_DOMAIN_
 1. ``ros2 run ppc_sim_pkg sim_node --ros-args --params-file <preset>`` (realtime);
 2. ``ros2 run ppc_controller_pkg controller_node --ros-args --params-file <preset>``;
 3. ``ros2 run ppc_sim_pkg recorder -o <bag>`` (the PPC topics and ``/ppc/sim_status``);
-4. once the loop runs (the bag's recorder saw states), ``ros2 topic pub --once /goal_pose
-   ...`` with the preset's goal, a separate Python process that does what the CLI does
-   (init, a node, a default-QoS publisher, wait for the subscription to match, publish,
+4. once the loop runs (the bag's recorder saw states), ``ros2 topic pub --once -w 2
+   /goal_pose ...`` with the preset's goal, a separate Python process that does what the CLI
+   does (init, a node, a default-QoS publisher, wait for the two subscriptions, publish,
    linger 0.1 s, shut down: its start-up takes most of a core for about a second while the
    funnel starts);
 5. ``--duration`` s of wall time after the goal, then Ctrl-C to every process (recorder
@@ -45,7 +45,8 @@ REPO = Path(__file__).resolve().parent.parent
 DEFAULT_PRESETS = ("config/paper_t1_1khz.yaml", "config/paper_t2_1khz.yaml")
 TOPICS = ("/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock", "/ppc/sim_status")
 
-# What `ros2 topic pub --once /goal_pose geometry_msgs/msg/PoseStamped "{...}"` does.
+# What `ros2 topic pub --once -w 2 /goal_pose geometry_msgs/msg/PoseStamped "{...}"` does (the
+# README's command: -w 2 waits for the controller and the recorder).
 TOPIC_PUB_ONCE = """
 import sys, time, rclpy
 from geometry_msgs.msg import PoseStamped
@@ -53,7 +54,7 @@ rclpy.init()
 node = rclpy.create_node("_ros2cli_pub")
 pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
 deadline = time.monotonic() + 20
-while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+while pub.get_subscription_count() < 2 and time.monotonic() < deadline:  # -w 2
     time.sleep(0.01)
 msg = PoseStamped()
 msg.header.frame_id = "base_link"
