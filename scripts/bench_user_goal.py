@@ -81,11 +81,12 @@ def one_run(preset: Path, domain: int, duration: float, logs: Path, k: int) -> d
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "PYTHONPATH": f"{REPO}/ppc_controller_pkg:{REPO}/ppc_sim_pkg"}
     ros = ["--ros-args", "--params-file", str(preset)]
-    bag = logs / f"run{k}_bag"
+    tag = f"{preset.stem}_run{k}"
+    bag = logs / f"{tag}_bag"
     procs: list[Proc] = []
 
     def start(name: str, args: list[str]) -> Proc:
-        procs.append(Proc(name, [sys.executable, *args], env, REPO, logs / f"run{k}_{name}.log"))
+        procs.append(Proc(name, [sys.executable, *args], env, REPO, logs / f"{tag}_{name}.log"))
         return procs[-1]
     try:
         sim = start("sim", ["-m", "ppc_sim_pkg.sim_node", *ros])
