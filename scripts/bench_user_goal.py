@@ -14,8 +14,8 @@ The README's steps, ``--runs`` times per preset, each run on its own ROS_DOMAIN_
 5. ``--duration`` s of wall time after the goal, then Ctrl-C to every process (recorder
    last).
 
-The processes are this tree's sources (``python -m``, as ``ros2 run`` runs the console
-scripts). Per run, from the bag, as the user would see it with ``ppc-analyze``: whether the
+The processes are the sources of ``--tree`` (default this one; ``python -m``, as ``ros2 run``
+runs the console scripts). Per run, from the bag, as the user would see it with ``ppc-analyze``: whether the
 funnel held (``violation_count`` of the last ``/ppc/funnel`` sample, and whether ``mode``
 left 0), the sim's deadline misses, longest run of misses and longest skip
 (``/ppc/sim_status``), the largest error over the last second [m]; and the CPU of each node.
@@ -76,17 +76,18 @@ def status_rows(bag: Path) -> dict[str, float]:
     return dict(zip(SIM_STATUS_FIELDS, decode_float64_array(msgs[-1].data).tolist(), strict=False))
 
 
-def one_run(preset: Path, domain: int, duration: float, logs: Path, k: int) -> dict[str, float | str]:
-    """One run as the README's user does it; what the bag says about it."""
+def one_run(tree: Path, preset: Path, domain: int, duration: float, logs: Path,
+            k: int) -> dict[str, float | str]:
+    """One run of ``tree``'s nodes as the README's user does it; what the bag says about it."""
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-           "PYTHONPATH": f"{REPO}/ppc_controller_pkg:{REPO}/ppc_sim_pkg"}
+           "PYTHONPATH": f"{tree}/ppc_controller_pkg:{tree}/ppc_sim_pkg"}
     ros = ["--ros-args", "--params-file", str(preset)]
     tag = f"{preset.stem}_run{k}"
     bag = logs / f"{tag}_bag"
     procs: list[Proc] = []
 
     def start(name: str, args: list[str]) -> Proc:
-        procs.append(Proc(name, [sys.executable, *args], env, REPO, logs / f"{tag}_{name}.log"))
+        procs.append(Proc(name, [sys.executable, *args], env, tree, logs / f"{tag}_{name}.log"))
         return procs[-1]
     try:
         sim = start("sim", ["-m", "ppc_sim_pkg.sim_node", *ros])
@@ -138,14 +139,17 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--duration", type=float, default=8.0, help="after the goal, wall [s]")
     parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20)
+    parser.add_argument("--tree", type=Path, default=REPO,
+                        help="the checkout whose nodes run (e.g. a worktree of an older commit); "
+                             "the bags are analysed with this tree's code")
     args = parser.parse_args()
     logs = Path(tempfile.mkdtemp(prefix="bench_user_goal_"))
     print(f"logs and bags in {logs}; load avg {os.getloadavg()}")
     for preset in args.preset or DEFAULT_PRESETS:
-        path = (REPO / preset).resolve()
+        path = (args.tree / preset).resolve()
         held = 0
         for k in range(args.runs):
-            r = one_run(path, args.domain, args.duration, logs, k)
+            r = one_run(args.tree.resolve(), path, args.domain, args.duration, logs, k)
             held += r["held"] == "yes"
             print(f"{Path(preset).name} run {k}: held {r['held']}, violations {r['violations']:.0f}, "
                   f"mode max {r['mode']:.0f}, max|e| last 1 s {r['final_err']:.2e} m, misses "
