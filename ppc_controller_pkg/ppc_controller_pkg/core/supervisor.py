@@ -23,34 +23,21 @@ One command per state. A state's ``t`` is its stamp in seconds (``clock.ns_to_se
 ``dt`` the time since the previous answered stamp (0 on the first state and on the first
 after a goal). A state with the last answered stamp (a lockstep republication) is not
 answered again; a stamp that goes back (the sim was reset) re-admits the current goal at
-the new stamp (the funnel restarts). Before the first goal the controller holds the
-position it first sees: ``set_goal(t, x, x)`` (in pose mode the pose: position and
-orientation).
+the new stamp (the funnel restarts). Before the first goal the controller holds where the
+arm is when it first sees it.
 
-Any arm, either task space (``task_space``, :func:`~.pose_task.make_task`). The position
-task is :meth:`RobotModel.kinematics` itself, so the paper's 3-DOF case is computed exactly as
-it always was. In pose mode a goal is the position and the orientation of the
-``PoseStamped`` (its quaternion: finite, of non-zero norm, normalised;
-:func:`~.orientation.rotation_from_goal_quaternion`), X is (p, the rotation vector in a
-chart centred on the goal's orientation) and every funnel starts through
-:meth:`PoseTask.start_funnel`, which re-centres the chart and carries the integral into it
-(the torque of the integral is unchanged across a goal). There is no retarget in pose mode:
-``law.retarget`` keeps the running chart, so a goal with another orientation would be read in
-the wrong one; every pose goal restarts the funnel instead (with the admission rules below,
-applied to the start error in the new chart). On a redundant arm (n > m) with null-space
-gains the homogeneous torque of :mod:`.redundancy` is added to the law's; its rest posture
-q_rest is the joints of the first state the controller sees (a reset of the sim does not
-change it). Reachability of a goal: :func:`.goal_intake.check_reach`.
+Any arm, either task space (``task_space``, :func:`~.pose_task.make_task`); how a goal
+starts, retargets or holds a funnel in each (the pose task's chart, no retarget in pose
+mode) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
+homogeneous torque of :mod:`.redundancy` is added to the law's; its rest posture q_rest is
+the joints of the first state the controller sees (a reset of the sim does not change it).
+Reachability of a goal: :func:`.goal_intake.check_reach`.
 
-Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state.
-Position mode: close to the running goal (the error toward it inside the current funnel, with
-``RETARGET_MARGIN`` to spare; not while holding the start position) it only moves the
-funnel's goal: a goal stream neither
-restarts the funnel nor floods the log. Otherwise the funnel restarts, at rho_0 or, when the
-start error needs it (``goal_admission: widen``, the default), at
-``WIDEN_FACTOR * max_i |e_i(0)|``; ``goal_admission: strict`` refuses such a goal instead. A
-goal's check runs once goals have settled (``feasibility_tracker``); goal lines are logged
-one by one up to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
+Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state:
+it moves the running funnel's goal where the task space allows (not while holding the
+start), or the funnel restarts, at rho_0 or widened (``goal_admission``). A goal's check
+runs once goals have settled (``feasibility_tracker``); goal lines are logged one by one up
+to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
 
 A lost funnel is a fault (``on_violation``): :mod:`.fault_reaction`. Parameter changes
 during a fault are taken with the next goal. The task space is fixed when the supervisor is
@@ -80,17 +67,13 @@ from .event_summary import EventSummary
 from .fault_reaction import FaultReaction
 from .feasibility_request import CheckRequest, CheckTarget
 from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
-from .goal_admission import NOT_WIDENED, RETARGET_MARGIN, Widening, admission_config
+from .goal_admission import NOT_WIDENED, Widening
 from .goal_intake import Goal, as_received, read_goal
-from .orientation import (
-    check_goal_rotation,
-    quaternion_from_rotation,
-    rotation_vector,
-)
-from .pose_task import PoseTask, make_task
+from .pose_task import make_task
 from .redundancy import null_space_term
 from .robot_model import RobotModel
 from .sampled_feasibility import FeasibilityReport
+from .task_goals import make_task_goals
 
 FloatArray = NDArray[np.float64]
 
@@ -131,12 +114,12 @@ class ControllerSupervisor:
         self.settings = settings
         self.model = model
         self.task = make_task(config.task_space, model)
-        self._pose_task = self.task if isinstance(self.task, PoseTask) else None
         self.law = PrescribedPerformanceLaw(config)
         self._null_space = null_space_term(config, model)
         self._q_rest: FloatArray | None = None  # the null-space term's rest posture [rad]
         self._labels = component_labels(config.task_space, config.task_dim)
         self._units = component_units(config.task_dim)
+        self._goals = make_task_goals(self.task, self._labels, self._units)
         self._log = log
         self._submit = submit_check
         self.fault = FaultReaction()
@@ -195,10 +178,10 @@ class ControllerSupervisor:
             self._log("info", f"re-admitting the current goal at t={t:.6f} s")
         if restarted or checks.readmit:
             if self._pending_goal is None and self.law.goal is not None:
-                self._pending_goal = self._running_goal()
+                self._pending_goal = self._goals.running_goal(self.law)
             self._last_t = None
             restarted, checks.readmit = True, False
-        if self._admit(t, q, kin.x, restarted=restarted) and self._pose_task is not None:
+        if self._admit(t, q, kin.x, restarted=restarted) and self._goals.pose:
             kin = self.task.kinematics(q, v)  # the chart moved to the new goal's orientation
         checks.on_stamp(stamp_ns)
         dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
@@ -247,13 +230,6 @@ class ControllerSupervisor:
                                          goal=goal if goal is not None else out.error * np.nan,
                                          feasible=self.checks.feasible, mode=mode)
 
-    def _components(self, values: FloatArray) -> str:
-        """Task-space values for a log line: ``[...] m`` (position) or labelled with units."""
-        if self._pose_task is None:
-            return f"{values.tolist()} m"
-        return ", ".join(f"{label} {value:.4g} {unit}" for label, value, unit in
-                         zip(self._labels, values.tolist(), self._units, strict=True))
-
     # --- faults -----------------------------------------------------------------------------
     @property
     def mode(self) -> int:
@@ -272,11 +248,7 @@ class ControllerSupervisor:
 
     def _log_clamped(self, t: float, out: LawOutput) -> None:
         """A clamped sample (on_violation continue): counted, logged at most every 5 s."""
-        rho = (f"rho={out.rho:.3e} m" if out.rho_axes is None
-               else f"rho=({self._components(np.asarray(out.rho_axes, dtype=float))})")
-        error = (f"e={self._components(out.error)}" if self._pose_task is None
-                 else f"e=({self._components(out.error)})")
-        self._violation_log.record(self._now_ns, f"t={t:.6f} s, {error}, {rho}",
+        self._violation_log.record(self._now_ns, self._goals.sample(t, out),
                                    float(np.max(np.abs(out.error))))
         line = self._violation_log.line(self._now_ns)
         if line is None:
@@ -308,7 +280,7 @@ class ControllerSupervisor:
                 reason), ignored in position mode.
         """
         self._now_ns = self.checks.now_ns = now_ns
-        pose = self._pose_task is not None
+        pose = self._goals.pose
         try:
             self._pending_goal = read_goal(goal, orientation, frame, base_frame=self.settings.base_frame,
                                            pose=pose, model=self.model)
@@ -328,41 +300,29 @@ class ControllerSupervisor:
         if self.checks.refusing:
             self.checks.request("new goal while refusing")
 
-    def _running_goal(self) -> Goal:
-        """The running funnel's goal (pose mode: its position and the chart's centre)."""
-        goal = self.law.goal
-        assert goal is not None
-        if self._pose_task is None:
-            return Goal(goal)
-        return Goal(goal[:3].copy(), self._pose_task.center.copy())
-
     def _admit(self, t: float, q: FloatArray, x: FloatArray, *, restarted: bool) -> bool:
         """Take the pending goal at ``t``: retarget or restart the funnel.
 
         Without a goal (or when a restarted sim's state cannot admit the current one) the
-        funnel holds the pose at ``q`` (X = ``x`` in position mode).
+        funnel holds where the arm is (:meth:`TaskGoals.hold`).
 
         Returns:
-            True when a funnel started (in pose mode the chart may have moved).
+            True when a funnel started (the chart may have moved: ``TaskGoals.pose``).
         """
         goal, self._pending_goal = self._pending_goal, None
         if goal is not None:
-            if (self._pose_task is None and not restarted and self.mode == MODE_LAW
-                    and self.law.has_goal and not self._holding_position):
-                try:
-                    self.law.retarget(goal.position, margin=RETARGET_MARGIN)
-                except GoalRejected:
-                    pass  # too far for the running funnel: restart it below
-                else:
-                    self.retargets += 1
-                    self.checks.goal_changed()
-                    return False
+            if (not restarted and self.mode == MODE_LAW and self.law.has_goal
+                    and not self._holding_position and self._goals.retarget(self.law, goal)):
+                self.retargets += 1
+                self.checks.goal_changed()
+                return False
             try:
-                x_start, floor = self._start_funnel(t, q, x, goal)
+                x_start, floor = self._goals.start(self.law, t, q, x, goal, self.config,
+                                                   admission=self.settings.goal_admission)
             except GoalRejected as exc:
                 self.rejected_goals += 1
-                keep = (("holding position" if self._pose_task is None else "holding the pose")
-                        if restarted or not self.law.has_goal else "the previous goal stays")
+                keep = (self._goals.holding if restarted or not self.law.has_goal
+                        else "the previous goal stays")
                 self._log("warning", f"goal {goal.describe(unit=False)} rejected at "
                                      f"t={t:.6f} s: {exc}; {keep}")
             else:
@@ -370,60 +330,17 @@ class ControllerSupervisor:
                 self._started_funnel(x_start, q, floor, holding=False)
                 self._admitted_log.record(self._now_ns, f"goal {goal.describe()} admitted at "
                                                         f"t={t:.6f} s from "
-                                                        f"{self._where(x_start)}{widened}")
+                                                        f"{self._goals.where(x_start)}{widened}")
                 line = self._admitted_log.line(self._now_ns)
                 if line is not None:
                     self._log("info", line)
                 return True
         if not self.law.has_goal or restarted:
-            if self._pose_task is None:
-                self.law.set_goal(t, x, x, config=self.config)
-                x_hold = x
-            else:
-                rotation, position = self.model.ee_placement(q)
-                self._pose_task.start_funnel(self.law, t, position, rotation, q,
-                                             config=self.config)
-                x_hold = self.task.point(q)
+            x_hold = self._goals.hold(self.law, t, q, x, self.config)
             self._started_funnel(x_hold, q, NOT_WIDENED, holding=True)
-            self._log("info", f"holding {self._held(q, x_hold)} from t={t:.6f} s")
+            self._log("info", f"holding {self._goals.held(q, x_hold)} from t={t:.6f} s")
             return True
         return False
-
-    def _start_funnel(self, t: float, q: FloatArray, x: FloatArray,
-                      goal: Goal) -> tuple[FloatArray, Widening]:
-        """Restart the funnel at ``t`` toward ``goal`` from ``q``: (X(0) in its chart, floors).
-
-        Raises:
-            GoalRejected: the goal is not admissible from here (nothing changes then).
-        """
-        if self._pose_task is None or goal.rotation is None:
-            config, floor = admission_config(self.config, x - goal.position,
-                                             self.settings.goal_admission)
-            self.law.set_goal(t, goal.position, x, config=config)
-            return x, floor
-        rotation_now, position_now = self.model.ee_placement(q)
-        check_goal_rotation(rotation_now, goal.rotation)  # the chart: not near 180 deg
-        e0 = np.concatenate([position_now - goal.position,
-                             rotation_vector(goal.rotation.T @ rotation_now)])
-        config, floor = admission_config(self.config, e0, self.settings.goal_admission)
-        self._pose_task.start_funnel(self.law, t, goal.position, goal.rotation, q, config=config)
-        return self.task.point(q), floor
-
-    def _where(self, x: FloatArray) -> str:
-        """Where a funnel started, for a log line."""
-        if self._pose_task is None:
-            return f"x={np.round(x, 6).tolist()} m"
-        angle = float(np.degrees(np.linalg.norm(x[3:])))
-        return f"p={np.round(x[:3], 6).tolist()} m, {angle:.3g} deg from the goal orientation"
-
-    def _held(self, q: FloatArray, x: FloatArray) -> str:
-        """What the hold of the start holds, for a log line."""
-        if self._pose_task is None:
-            return f"position x={np.round(x, 6).tolist()} m"
-        rotation, _ = self.model.ee_placement(q)
-        quaternion = np.round(quaternion_from_rotation(rotation), 6).tolist()
-        return (f"the pose p={np.round(x[:3], 6).tolist()} m, orientation (x, y, z, w) "
-                f"{quaternion}")
 
     def _started_funnel(self, x: FloatArray, q: FloatArray, floor: Widening, *,
                         holding: bool) -> None:
@@ -501,25 +418,21 @@ class ControllerSupervisor:
         """What a check is about; None without a goal or a state.
 
         Toward the pending goal from here, or toward the current goal from where its funnel
-        started (from here while refusing: that is where it is re-admitted). In pose mode X
-        is read in the goal's chart (X_d = (p_d, 0, 0, 0)).
+        started (from here while refusing: that is where it is re-admitted), in the task
+        space's terms (:meth:`TaskGoals.check_target`).
         """
         if self._last_q is None or self._last_x is None:
             return None
         if self._pending_goal is not None:
             goal, x_start, q_start = self._pending_goal, self._last_x, self._last_q
         elif self.checks.refusing and self.law.goal is not None:
-            goal, x_start, q_start = self._running_goal(), self._last_x, self._last_q
+            goal, x_start, q_start = self._goals.running_goal(self.law), self._last_x, self._last_q
         elif (self.law.goal is not None and self._funnel_start_x is not None
               and self._funnel_start_q is not None):
-            goal, x_start, q_start = self._running_goal(), self._funnel_start_x, self._funnel_start_q
+            goal, x_start, q_start = (self._goals.running_goal(self.law), self._funnel_start_x,
+                                      self._funnel_start_q)
         else:
             return None
         # The paper's arm (its URDF's axes: q3 < 0 is elbow up); other arms use q_start instead.
         elbow = "up" if self._last_q.size < 3 or self._last_q[2] < 0.0 else "down"
-        if self._pose_task is None or goal.rotation is None:
-            return CheckTarget(goal.position, x_start, elbow, q_start=np.array(q_start))
-        rotation, position = self.model.ee_placement(q_start)
-        x_chart = np.concatenate([position, rotation_vector(goal.rotation.T @ rotation)])
-        return CheckTarget(np.concatenate([goal.position, np.zeros(3)]), x_chart, elbow,
-                           goal_rotation=goal.rotation, q_start=np.array(q_start))
+        return self._goals.check_target(goal, x_start, q_start, elbow)
