@@ -39,9 +39,10 @@ start), or the funnel restarts, at rho_0 or widened (``goal_admission``). A goal
 runs once goals have settled (``feasibility_tracker``); goal lines are logged one by one up
 to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
 
-A lost funnel is a fault (``on_violation``): :mod:`.fault_reaction`. Parameter changes
-during a fault are taken with the next goal. The task space is fixed when the supervisor is
-built: a set with another ``task_space`` is refused.
+A lost funnel is a fault (``on_violation``): :mod:`.fault_reaction`; with ``continue`` the
+clamped samples are summarised (:mod:`.clamp_report`). Parameter changes during a fault are
+taken with the next goal. The task space is fixed when the supervisor is built: a set with
+another ``task_space`` is refused.
 
 Sampled-data feasibility: :class:`~.feasibility_tracker.FeasibilityTracker` (``checks``)
 keeps the verdict on the running set, rate and delay current, and refuses with
@@ -57,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import diagnostics_layout
+from .clamp_report import ClampReport
 from .clock import ns_to_seconds
 from .component_funnels import component_labels, component_units
 from .control_law import LawOutput, PrescribedPerformanceLaw
@@ -139,7 +141,7 @@ class ControllerSupervisor:
         self._goals_log = EventSummary(burst=GOAL_LOG_BURST)  # goals accepted at arrival
         self._admitted_log = EventSummary(burst=GOAL_LOG_BURST)  # funnels started for a goal
         self._holding_position = False  # the running funnel holds where the arm was
-        self._violation_log = EventSummary()  # clamped samples (on_violation continue)
+        self._clamps = ClampReport(self._labels, self._units)
         self._null_space_log = EventSummary()  # states the null-space term could not answer
         self.checks = FeasibilityTracker(settings, log, submit_check, self._check_target,
                                          lambda: self.law.config)
@@ -196,8 +198,11 @@ class ControllerSupervisor:
         if out.violated.any() and self.settings.on_violation != "continue":
             self._enter_fault(out, q)
             return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
-        if out.clamped:
-            self._log_clamped(t, out)
+        if out.clamped:  # on_violation continue
+            line = self._clamps.record(self._now_ns, self._goals.sample(t, out), out,
+                                       self.law.violation_events)
+            if line is not None:
+                self._log("error", line)
         return Answer(out.tau, self._diagnostics(out, MODE_LAW))
 
     def _homogeneous(self, q: FloatArray, v: FloatArray, jacobian: FloatArray) -> FloatArray | None:
@@ -245,26 +250,6 @@ class ControllerSupervisor:
         out = self.law.evaluate(t, x, xdot, jacobian)
         torque = self.fault.torque(q, v)
         return Answer(torque, self._diagnostics(out, MODE_ZERO if torque is None else MODE_HOLD))
-
-    def _log_clamped(self, t: float, out: LawOutput) -> None:
-        """A clamped sample (on_violation continue): counted, logged at most every 5 s."""
-        self._violation_log.record(self._now_ns, self._goals.sample(t, out),
-                                   float(np.max(np.abs(out.error))))
-        line = self._violation_log.line(self._now_ns)
-        if line is None:
-            return
-        events = self.law.violation_events
-        last = events[-1] if events else None
-        detail = ""
-        if last is not None:
-            unit = self._units[last.axis]
-            detail = (f"; first exit of this episode on axis {self._labels[last.axis]} at "
-                      f"t={last.t:.6f} s (e={last.error:.3e} {unit}, bound {last.bound:.3e} "
-                      f"{unit})")
-        self._log("error",
-                  f"FUNNEL VIOLATION (clamped samples): {line}{detail}; {out.violation_count} "
-                  f"violation(s) so far; the normalised error is clamped, the torque stays "
-                  f"finite (on_violation=continue)")
 
     # --- goals ------------------------------------------------------------------------------
     def on_goal(self, goal: FloatArray, frame: str, now_ns: int, *,
