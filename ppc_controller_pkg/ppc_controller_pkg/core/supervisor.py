@@ -123,7 +123,6 @@ class ControllerSupervisor:
         self._units = component_units(config.task_dim)
         self._goals = make_task_goals(self.task, self._labels, self._units)
         self._log = log
-        self._submit = submit_check
         self.fault = FaultReaction()
         self._goal_floor = NOT_WIDENED  # the running goal's widened rho_0 floors
         self._pending_goal: Goal | None = None
