@@ -43,18 +43,26 @@ def run_demo(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
-def test_demo_t1_three_seconds(tmp_path: Path) -> None:
-    out = tmp_path / "demo"
+def demo_on_a_quiet_domain(case: str, duration: float, out: Path) -> str:
+    """The demo of ``case`` for ``duration`` s into ``out`` on a domain nobody else joined; its output.
+
+    Fails when the demo exits non-zero or another test run shared the domain.
+    """
     watch = quiet_domain(("ppc_recorder", "ppc_controller", "ppc_sim", "ppc_demo"))
     try:
-        res = run_demo("--case", "t1", "--duration", "3", "--out", str(out),
+        res = run_demo("--case", case, "--duration", f"{duration:g}", "--out", str(out),
                        "--domain-id", str(watch.domain_id))
     finally:
         watch.look()
         watch.close()
     assert not watch.foreign, f"domain {watch.domain_id} shared with {sorted(watch.foreign)}"
     assert res.returncode == 0, res.stdout + res.stderr
-    text = res.stdout
+    return res.stdout
+
+
+def test_demo_t1_three_seconds(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    text = demo_on_a_quiet_domain("t1", 3.0, out)
     assert "sim mode lockstep" in text or "sim mode realtime" in text
     assert "FUNNEL HELD on every axis" in text
     for axis in ("x", "y", "z"):
@@ -102,16 +110,7 @@ def test_demo_of_a_real_arm_regulates_its_full_pose(tmp_path: Path, robot: str) 
     has the three position and the three orientation components, every one held.
     """
     out = tmp_path / "demo"
-    watch = quiet_domain(("ppc_recorder", "ppc_controller", "ppc_sim", "ppc_demo"))
-    try:
-        res = run_demo("--case", robot, "--duration", "2", "--out", str(out),
-                       "--domain-id", str(watch.domain_id))
-    finally:
-        watch.look()
-        watch.close()
-    assert not watch.foreign, f"domain {watch.domain_id} shared with {sorted(watch.foreign)}"
-    assert res.returncode == 0, res.stdout + res.stderr
-    text = res.stdout
+    text = demo_on_a_quiet_domain(robot, 2.0, out)
     assert "orientation [" in text  # the goal's quaternion was published with its position
     assert "FUNNEL HELD on every axis" in text
     for axis, unit in (("x", "m"), ("y", "m"), ("z", "m"), ("rx", "deg"), ("ry", "deg"), ("rz", "deg")):
