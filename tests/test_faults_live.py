@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
+from host_freezes import judged_unless_the_host_froze
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ros_processes import LATCHED, RosEnv, Run, goal_msg
@@ -37,6 +38,7 @@ def ee_positions(states: list[JointState], model: RobotModel) -> tuple[np.ndarra
 
 
 @pytest.mark.flaky(reruns=1, reruns_delay=5)
+@judged_unless_the_host_froze
 def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_env: RosEnv) -> None:
     model = RobotModel()
     states = ros_env.probe.subscribe(JointState, "/joint_states")
@@ -78,6 +80,7 @@ def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_
 
 
 @pytest.mark.flaky(reruns=1, reruns_delay=5)
+@judged_unless_the_host_froze
 def test_a_1khz_goal_stream_keeps_the_funnel_and_converges(ros_env: RosEnv) -> None:
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(4.0)

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
+from host_freezes import judged_unless_the_host_froze
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.robot_model import RobotModel
@@ -258,6 +259,7 @@ def tick_rate(stamps_ns: np.ndarray, source_ns: np.ndarray, period: float) -> tu
 # ("R" in the progress line, the reason in the summary); none is hidden.
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
 @pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
+@judged_unless_the_host_froze
 def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -> None:
     """Realtime at 1 kHz, 10 s, each ``_1khz`` preset, commands applied on arrival.
 

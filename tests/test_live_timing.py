@@ -25,6 +25,7 @@ from typing import Any
 
 import pytest
 import ros_processes
+from host_freezes import judged_unless_the_host_froze
 from ppc_controller_pkg.core.params_file import load_params_file
 from ros_processes import CONFIG, RosEnv, Run
 
@@ -55,6 +56,7 @@ rclpy.try_shutdown()
 # half of these runs, which is why this test runs T1. pytest-rerunfailures prints every
 # failed attempt; none is hidden.
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
+@judged_unless_the_host_froze
 def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None:
     """Five `ros2 topic echo --once`-like clients, one after another, stall neither node.
 
@@ -82,6 +84,7 @@ def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv) -> None
 
 
 @pytest.mark.flaky(reruns=2, reruns_delay=5)  # a realtime run on the VM: see above
+@judged_unless_the_host_froze
 def test_twenty_live_k_eps_changes_keep_the_funnel(ros_env: RosEnv) -> None:
     """20 `ros2 param set /ppc_controller k_eps` during a run: every change taken, funnel held.
 
@@ -106,6 +109,7 @@ def _section(preset: str) -> dict[str, Any]:
     return dict(load_params_file(CONFIG / preset)["ppc_controller"])
 
 
+@judged_unless_the_host_froze
 def test_one_request_switches_t1_to_t2(ros_env: RosEnv) -> None:
     """`ros2 param load /ppc_controller config/paper_t2_1khz.yaml` switches a T1 run to T2.
 

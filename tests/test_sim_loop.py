@@ -146,23 +146,45 @@ def test_a_late_wake_up_skips_deadlines_and_says_so_in_the_log(model: RobotModel
 # --- the watchdog ------------------------------------------------------------------------
 def test_the_watchdog_engages_once_applies_zero_torque_and_releases(model: RobotModel) -> None:
     loop = realtime(model, command_timeout=0.005)
-    logs = [tick(loop, k * MS).log for k in range(1, 6)]  # 5 ms: not yet timed out
-    assert logs == [()] * 5
-    engaged = tick(loop, 6 * MS).log
+    # The state published at 1 ms is the first no command answers: it waits 5 ms at 6 ms.
+    logs = [tick(loop, k * MS).log for k in range(1, 7)]
+    assert logs == [()] * 6
+    engaged = tick(loop, 7 * MS).log
     assert engaged == (LogEvent("warning", "no valid torque command for 0.005 s "
                                            "(command_timeout): applying zero torque until "
                                            "commands return"),)
     np.testing.assert_array_equal(loop.plant.applied, np.zeros(3))
     misses = loop.deadline_misses
-    assert tick(loop, 7 * MS).log == ()  # once
+    assert tick(loop, 8 * MS).log == ()  # once
     assert loop.deadline_misses == misses, "the watchdog's periods are not misses"
-    assert loop.status(7 * MS).watchdog_active
-    loop.command(int(7.5 * MS), cmd(0.5, 0.5, 0.5))
-    assert tick(loop, 8 * MS).log == (LogEvent("info", "torque commands received: "
+    assert loop.status(8 * MS).watchdog_active
+    loop.command(int(8.5 * MS), cmd(0.5, 0.5, 0.5))
+    assert tick(loop, 9 * MS).log == (LogEvent("info", "torque commands received: "
                                                        "watchdog released"),)
     assert not loop.watchdog.active
-    tick(loop, 9 * MS)
+    tick(loop, 10 * MS)
     np.testing.assert_array_equal(loop.plant.applied, [0.5, 0.5, 0.5])
+
+
+def test_a_sim_the_host_froze_does_not_blame_the_controller(model: RobotModel) -> None:
+    """The tick wakes 100 ms late; the answer to its last state arrived in time: no watchdog.
+
+    (Seen on this VM: a thread of the sim frozen for 100 ms; counting the silence from the
+    last command engaged zero torque on waking, and gravity took the arm out of its funnel.)
+    """
+    loop = realtime(model, command_timeout=0.05)
+    tick(loop, 1 * MS)
+    loop.command(int(1.3 * MS), cmd(0.5, 0.5, 0.5))  # the answer, received while frozen
+    answer = tick(loop, 101 * MS)
+    assert not any("no valid torque command" in e.text for e in answer.log), answer.log
+    assert not loop.watchdog.active
+    np.testing.assert_array_equal(loop.timeline.held, [0.5, 0.5, 0.5])
+    # A controller that stays silent after that is still caught, 50 ms after the state.
+    for k in range(102, 152):
+        tick(loop, k * MS)
+    assert not loop.watchdog.active
+    assert any("no valid torque command" in e.text for e in tick(loop, 152 * MS).log)
+    assert loop.watchdog.active
 
 
 def test_a_live_command_timeout_reaches_the_watchdog(model: RobotModel) -> None:

@@ -118,8 +118,9 @@ class SimConfig(ParameterSet):
         "subscriptions (e.g. 2: the controller and a recorder), so that a recording starts "
         "at t = 0; 0 = at once.", minimum=0, maximum=100, read_only=True)
     command_timeout: float = double(
-        0.05, "Realtime watchdog [s]: with no valid command for this long the sim applies "
-        "zero torque until commands return.", minimum=1e-3, maximum=10.0)
+        0.05, "Realtime watchdog [s]: when a published state has had no valid command for "
+        "this long the sim applies zero torque until commands return (a sim that was "
+        "itself frozen blames no one).", minimum=1e-3, maximum=10.0)
     actuation: str = string(
         "on_arrival", "Realtime: on_arrival applies each command from the moment it "
         "arrives, as a drive does (the loop runs with its real latency); start_of_period "

@@ -65,7 +65,11 @@ class DeadlineTicker:
 
 
 class CommandWatchdog:
-    """Zero torque after ``timeout_s`` without a valid command, until commands return.
+    """Zero torque after ``timeout_s`` of silence, until commands return.
+
+    The sim counts the silence from the publication of the oldest state no command has
+    answered yet (:class:`~ppc_sim_pkg.core.sim_loop.SimLoop`), not from the last command:
+    a sim the host froze for 100 ms published nothing to answer meanwhile.
 
     Args:
         timeout_s: the longest time without a command [s], > 0.
@@ -78,6 +82,8 @@ class CommandWatchdog:
 
     def update(self, now_ns: int, last_command_ns: int | None) -> str | None:
         """Update :attr:`active` (zero torque applies) for ``now_ns``.
+
+        ``last_command_ns``: when the silence started [ns] (None: there never was a command).
 
         Returns:
             ``"engaged"`` or ``"released"`` when that changed, else None.

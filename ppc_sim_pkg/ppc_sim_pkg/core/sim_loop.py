@@ -150,6 +150,11 @@ class SimLoop:
         self.timeline = CommandTimeline(self.n, config.period_ns, actuation)
         self.awaiting = False  # a published state has not been answered yet
         self.last_command_ns: int | None = None  # arrival of the last valid command [ns]
+        # The publication of the oldest state no valid command has arrived after [ns]; None
+        # when every published state has been followed by one. The watchdog times this, not
+        # the last command: a sim that froze (the host stalled it) published nothing the
+        # controller could answer, and must not blame it for the silence.
+        self.unanswered_since_ns: int | None = None
         self.last_publish_ns = 0  # publication of the last state [ns]
         self._opening_ns: int | None = None  # a tick's next period, opened at publication
         self._late_ticks = EventSummary()
@@ -185,6 +190,8 @@ class SimLoop:
         """
         self.awaiting = True
         self.last_publish_ns = now_ns
+        if self.unanswered_since_ns is None:
+            self.unanswered_since_ns = now_ns
         if self._opening_ns is not None:
             self.timeline.start_period(self._opening_ns, now_ns)
             self._opening_ns = None
@@ -230,9 +237,15 @@ class SimLoop:
             self.awaiting = False
             self.ticker = DeadlineTicker(arrival_ns, self.config.period_ns)
             self.timeline.start_period(arrival_ns, arrival_ns)
-        self.last_command_ns = arrival_ns
+        self._answered(arrival_ns)
         self.timeline.command(arrival_ns, data)
         return _NOTHING
+
+    def _answered(self, arrival_ns: int) -> None:
+        """A valid command arrived: it answers every state published before it."""
+        self.last_command_ns = arrival_ns
+        if self.unanswered_since_ns is not None and arrival_ns >= self.unanswered_since_ns:
+            self.unanswered_since_ns = None
 
     def _rejected(self, arrival_ns: int, reason: str) -> SimAnswer:
         self.rejected_commands += 1
@@ -263,7 +276,8 @@ class SimLoop:
         """Realtime: the tick woke at ``woke_ns`` (its deadline or later); ``now_ns`` is now.
 
         The commands that arrived have been handed in. The watchdog is updated at
-        ``now_ns`` (zero torque after ``command_timeout`` without a valid command, counted
+        ``now_ns`` (zero torque once a published state has waited ``command_timeout`` for a
+        valid command, counted
         out of the misses), the period that ended is integrated, and the next one (the
         deadlines a late wake-up passed are skipped, and summarised for the log) opens at
         the publication of its start state.
@@ -279,7 +293,9 @@ class SimLoop:
                 woke_ns, f"realtime tick woke {tick.late_ns * 1e-6:.3f} ms late "
                          f"(skipped {tick.skipped} period(s))", float(tick.late_ns))
         log: list[LogEvent] = []
-        change = self.watchdog.update(now_ns, self.last_command_ns)
+        # Silent: a published state has waited command_timeout for a command (None: none waits).
+        waiting = now_ns if self.unanswered_since_ns is None else self.unanswered_since_ns
+        change = self.watchdog.update(now_ns, waiting)
         if change == "engaged":
             log.append(LogEvent("warning", f"no valid torque command for "
                                            f"{self.watchdog.timeout_s} s (command_timeout): "
