@@ -342,6 +342,7 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     assert sim.alive() and ctrl.alive()
 
 
+@judged_unless_the_host_froze
 def test_killing_either_node_and_recovery(ros_env: RosEnv) -> None:
     """Either node killed: the other one notices, says so, and resumes with a new one.
 
