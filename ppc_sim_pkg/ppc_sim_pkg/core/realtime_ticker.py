@@ -80,16 +80,16 @@ class CommandWatchdog:
         self.timeout_s = float(timeout_s)
         self.active = False
 
-    def update(self, now_ns: int, last_command_ns: int | None) -> str | None:
+    def update(self, now_ns: int, silent_since_ns: int | None) -> str | None:
         """Update :attr:`active` (zero torque applies) for ``now_ns``.
 
-        ``last_command_ns``: when the silence started [ns] (None: there never was a command).
+        ``silent_since_ns``: when the silence started [ns] (None: there never was a command).
 
         Returns:
             ``"engaged"`` or ``"released"`` when that changed, else None.
         """
-        timed_out = (last_command_ns is None
-                     or (now_ns - last_command_ns) * 1e-9 > self.timeout_s)
+        timed_out = (silent_since_ns is None
+                     or (now_ns - silent_since_ns) * 1e-9 > self.timeout_s)
         if timed_out == self.active:
             return None
         self.active = timed_out
