@@ -132,7 +132,9 @@ class ControllerNode(Node):
         self._index_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._state_decoder = JointStateDecoder()
         self._cmd_encoder = Float64ArrayEncoder("joints", self.n)
-        self._funnel_encoders: dict[int, Float64ArrayEncoder] = {}  # by diagnostics length
+        self._funnel_encoder = Float64ArrayEncoder(  # the task space is fixed at start-up
+            diagnostics_layout.LAYOUT_LABEL,
+            diagnostics_layout.size(self.supervisor.config.task_dim))
         # The thread that answers the states (this one: the executor spins here) on
         # SCHED_FIFO when permitted; the DDS threads are never raised (at realtime priority
         # without time slicing, a DDS thread busy with discovery kept the executor thread,
@@ -235,12 +237,7 @@ class ControllerNode(Node):
             self._cmd_pub.publish(self._cmd_encoder.encode(answer.torque[self._to_command]))
             self.supervisor.answered(arrival_ns, time.monotonic_ns())
         if answer.diagnostics is not None:
-            size = len(answer.diagnostics)
-            encoder = self._funnel_encoders.get(size)
-            if encoder is None:
-                encoder = Float64ArrayEncoder(diagnostics_layout.LAYOUT_LABEL, size)
-                self._funnel_encoders[size] = encoder
-            self._funnel_pub.publish(encoder.encode(answer.diagnostics))
+            self._funnel_pub.publish(self._funnel_encoder.encode(answer.diagnostics))
 
     def _on_tick(self) -> None:
         done = self._worker.take()
