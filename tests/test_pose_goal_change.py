@@ -8,7 +8,10 @@ its goal (the integral has learnt the gravity load), a second goal 20 deg and 3 
   rounding, where reading the old integral in the new chart (the mix) steps it by tens of
   N m (58 N m here), and the closed loop then holds the second funnel at every sample and
   converges (1 mm, 0.5 deg after 4 s; rho_inf is 5 mm, 1.15 deg);
-* a goal the chart or the law refuses changes nothing: the chart stays on the old goal.
+* a goal the chart or the law refuses changes nothing: the chart stays on the old goal;
+* a nearby goal (``PoseTask.retarget_funnel``, a goal stream) moves the chart and carries
+  the integral the same way but keeps the funnel's start, and a goal too far for the
+  running funnel is refused by it with nothing changed.
 """
 
 from __future__ import annotations
@@ -142,3 +145,37 @@ def test_the_law_starts_from_a_given_integral_and_refuses_an_absurd_one() -> Non
         with pytest.raises(GoalRejected, match="integral .* must be 3 finite numbers"):
             law.set_goal(1.0, goal + 0.01, x, integral=bad)
         assert law.goal_time == 0.0 and np.array_equal(law.integral(x), [0.1, -0.2, 0.3])
+
+
+def test_a_retarget_moves_the_chart_keeps_the_funnel_and_the_integrals_torque() -> None:
+    loop = _loop_after_two_seconds()
+    before, t_goal = loop.integral_torque(), loop.law.goal_time
+    t = ns_to_seconds(loop.plant.t_ns)
+    rotation = loop.task.center @ pin.exp3(np.radians(0.2) * np.array([0.0, 0.6, 0.8]))
+    position = np.array(loop.scenario.goal_position) + [0.0, 5e-4, 0.0]
+    loop.task.retarget_funnel(loop.law, t, position, rotation, loop.plant.q, margin=0.1)
+    np.testing.assert_allclose(loop.integral_torque(), before, rtol=0.0,
+                               atol=1e-9 * float(np.max(np.abs(before))))
+    assert loop.law.goal_time == t_goal  # the funnel was not restarted
+    np.testing.assert_array_equal(loop.task.center, rotation)
+    np.testing.assert_array_equal(loop.law.goal, np.concatenate([position, np.zeros(3)]))
+    assert all(loop.run(2000))
+
+
+def test_a_retarget_too_far_for_the_funnel_changes_nothing() -> None:
+    loop = _loop_after_two_seconds()
+    center, goal, t_goal, w = (loop.task.center.copy(), loop.law.goal, loop.law.goal_time,
+                               loop.law.w.copy())
+    t = ns_to_seconds(loop.plant.t_ns)
+    position, rotation = loop.second_goal()  # 20 deg: far outside rho(2 s)
+    with pytest.raises(GoalRejected, match=r"e_r[xyz]=.* rad toward the new goal is not inside"):
+        loop.task.retarget_funnel(loop.law, t, loop.scenario.goal_position, rotation,
+                                  loop.plant.q, margin=0.1)
+    with pytest.raises(GoalRejected, match=r"e_[xyz]=.* m toward the new goal is not inside"):
+        loop.task.retarget_funnel(loop.law, t, position, loop.task.center, loop.plant.q,
+                                  margin=0.1)
+    np.testing.assert_array_equal(loop.task.center, center)
+    np.testing.assert_array_equal(loop.law.goal, goal)
+    assert loop.law.goal_time == t_goal
+    np.testing.assert_array_equal(loop.law.w, w)
+    assert all(loop.run(200))

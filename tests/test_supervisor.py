@@ -398,8 +398,8 @@ def test_pose_mode_in_lockstep_is_the_offline_run_bit_for_bit(
 def test_pose_goals_converge_in_position_and_orientation(pose: tuple[Scenario, RobotModel]) -> None:
     """The preset's goal (10 cm, 30 deg), then a second one (5 cm, 20 deg): both held and reached.
 
-    Commands one period late. Each pose goal restarts the funnel (no retarget in pose mode),
-    and after 3 s the arm is inside rho_inf on every component.
+    Commands one period late. The second goal is too far for the running funnel, so it restarts
+    it, and after 3 s the arm is inside rho_inf on every component.
     """
     sc, model = pose
     h = Harness(sc, model)
@@ -420,13 +420,42 @@ def test_pose_goals_converge_in_position_and_orientation(pose: tuple[Scenario, R
     assert re.search(r"from p=\[.*\] m, (19|20)\.\d deg from the goal orientation", second), second
 
 
-def test_a_nearby_pose_goal_restarts_the_funnel(ur5: tuple[Scenario, RobotModel]) -> None:
+def test_a_nearby_pose_goal_moves_the_funnel_and_its_chart(ur5: tuple[Scenario, RobotModel]) -> None:
+    """0.5 mm and 0.05 deg from the running goal: the funnel keeps its start, the chart moves."""
     sc, model = ur5
     h = Harness(sc, model)
     h.run(500, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
     near = np.array(sc.goal_position) + [0.0, 0.0, 5e-4]
-    h.run(1, events={0: pose_goal_event(near, sc.goal_orientation)})
-    assert h.sup.retargets == 0 and law_goal_time(h) == pytest.approx(0.5)
+    turned = rotated(sc.goal_orientation, [1.0, 0.0, 0.0], 0.05)
+    h.run(1, events={0: pose_goal_event(near, turned)})
+    assert h.sup.retargets == 1 and law_goal_time(h) == pytest.approx(0.0)
+    np.testing.assert_array_equal(goal_of(h), [*near, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(h.sup.task.center,  # type: ignore[union-attr]
+                               rotation_from_quaternion(turned), atol=1e-12)
+
+
+def test_a_pose_goal_stream_moves_the_funnel_without_restarting_it(
+        pose: tuple[Scenario, RobotModel]) -> None:
+    """A 1 kHz pose stream, after convergence: 5 mm and 1.5 deg in 1 s, one goal per state
+    (a regulator lags a moving goal: about 0.3 deg per deg/s here, inside rho_inf).
+
+    Every goal retargets the funnel (its start time stays that of the first goal, so rho stays
+    at rho_inf instead of going back to rho_0 each goal), every sample stays inside it, and
+    the arm reaches the last pose. Commands one period late.
+    """
+    sc, model = pose
+    h = Harness(sc, model)
+    h.run(3000, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
+    p0 = np.array(sc.goal_position)
+    stream = {i: pose_goal_event(p0 + [0.0, 0.005 * (i + 1) / 1000, 0.0],
+                                 rotated(sc.goal_orientation, [0.0, 0.0, 1.0], 1.5 * (i + 1) / 1000))
+              for i in range(1000)}
+    run = h.run(3000, events=stream)
+    assert h.sup.retargets == 1000 and law_goal_time(h) == pytest.approx(0.0)
+    assert not h.sup.law.violation_events and np.all(run["mode"] == MODE_LAW)
+    position, angle = pose_error(h, p0 + [0.0, 0.005, 0.0],
+                                 rotated(sc.goal_orientation, [0.0, 0.0, 1.0], 1.5))
+    assert position < 0.005 and angle < 0.02, (position, angle)  # rho_inf: 5 mm, 0.02 rad
 
 
 @pytest.mark.parametrize("position, quaternion, frame, why", [

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from ppc_controller_pkg.core.component_funnels import component_labels, component_units
 from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
@@ -97,9 +98,9 @@ def test_a_nearby_position_goal_retargets_and_a_far_one_does_not(
                 admission="widen")
     law.step(0.0, 0.0, kin.x, kin.xdot, kin.jacobian)
     near = np.array(sc.goal_position) + [0.0, 0.0, 5e-4]
-    assert goals.retarget(law, Goal(near)) and law.goal_time == 0.0
+    assert goals.retarget(law, 0.001, q, Goal(near)) and law.goal_time == 0.0
     np.testing.assert_array_equal(_law_goal(law), near)
-    assert not goals.retarget(law, Goal(near + [0.15, 0.0, 0.0]))
+    assert not goals.retarget(law, 0.001, q, Goal(near + [0.15, 0.0, 0.0]))
     np.testing.assert_array_equal(_law_goal(law), near)  # nothing changed
 
 
@@ -175,16 +176,22 @@ def test_the_running_pose_goal_is_its_position_and_the_charts_centre(
     assert rotation_angle(running.rotation.T @ goal_rotation) < 1e-12
 
 
-def test_pose_goals_never_retarget(ur5: tuple[Scenario, RobotModel]) -> None:
+def test_a_nearby_pose_goal_retargets_and_a_far_one_does_not(
+        ur5: tuple[Scenario, RobotModel]) -> None:
     sc, model = ur5
     task = PoseTask(model)
     goals, law = PoseGoals(task, LABELS, UNITS), PrescribedPerformanceLaw(sc.controller)
     q = sc.initial_joint_positions(model)
     goal = _pose_goal(sc)
     goals.start(law, 0.0, q, task.point(q), goal, sc.controller, admission="widen")
+    near = Goal(goal.position + [0.0, 0.0, 5e-4], goal.rotation @ pin.exp3(np.array([0.0, 0.0, 1e-3])))
+    assert goals.retarget(law, 0.001, q, near) and law.goal_time == 0.0
+    np.testing.assert_array_equal(_law_goal(law), [*near.position, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(task.center, near.rotation)
     before, center = _law_goal(law), task.center.copy()
-    assert not goals.retarget(law, Goal(goal.position + [0.0, 0.0, 5e-4], goal.rotation))
-    np.testing.assert_array_equal(_law_goal(law), before)
+    far = Goal(near.position, near.rotation @ pin.exp3(np.array([0.0, np.radians(60.0), 0.0])))
+    assert not goals.retarget(law, 0.002, q, far)  # 60 deg: outside rho_0 = 0.6 rad
+    np.testing.assert_array_equal(_law_goal(law), before)  # nothing changed
     np.testing.assert_array_equal(task.center, center)
 
 

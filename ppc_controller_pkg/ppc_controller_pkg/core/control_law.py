@@ -195,6 +195,36 @@ class PrescribedPerformanceLaw:
         self._axes = goal.axes(self._x_ref, self.config)
         self._last_e = e_new.tolist()
 
+    def retarget_in_chart(self, t: float, x_goal: ArrayLike, x_now: ArrayLike, *,
+                          integral: ArrayLike, margin: float) -> None:
+        """Move the running funnel's goal to ``x_goal`` in new coordinates, without restarting.
+
+        A pose goal re-centres the orientation chart, so X and the integral change
+        coordinates with the goal: ``x_now`` is the state at ``t`` read in the new chart and
+        ``integral`` the integral carried into it (``PoseTask.retarget_funnel``). The
+        funnel's start time, branches and bounds are kept, as in :meth:`retarget`. Allowed
+        only while the error ``x_now - x_goal`` lies inside the funnel at ``t`` with
+        ``margin`` of each axis's interval width to spare.
+
+        Raises:
+            GoalRejected: no goal yet, non-finite or wrongly sized values, or an error
+                outside that margin. Nothing changes then.
+        """
+        goal = self._goal
+        if goal is None:
+            raise GoalRejected("no goal to retarget: call set_goal() first")
+        new, e_new = goal.chart_retarget_error(x_goal, x_now, t=t, margin=margin,
+                                               config=self.config)
+        carried = np.array(integral, dtype=float)
+        if carried.shape != new.shape or not np.all(np.isfinite(carried)):
+            raise GoalRejected(f"integral {carried.tolist()} must be {new.size} finite numbers")
+        goal.x_goal = new
+        self._x_ref = np.array(x_now, dtype=float)
+        self.w = carried
+        self._axes = goal.axes(self._x_ref, self.config)
+        self._last_e = e_new.tolist()
+        self._last_t = float(t)
+
     def integral(self, x: ArrayLike) -> FloatArray:
         """I = integral_0^t y dt (eq. 11) at position ``x``: (x - X_ref) + w."""
         if self.w.size == 0:

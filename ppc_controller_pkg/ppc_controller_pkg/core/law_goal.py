@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .component_funnels import component_labels
+from .component_funnels import component_labels, component_units
 from .controller_config import ControllerConfig
 from .errors import GoalRejected, ParameterError
 from .transformation import branch_from_initial_error, interval
@@ -194,18 +194,51 @@ class LawGoal:
             GoalRejected: a non-finite or wrongly sized goal, or a new error outside that
                 margin.
         """
+        new = self._new_goal(x_goal)
+        e_new = np.array(last_e) + (self.x_goal - new)
+        self._admit_error(e_new, last_t, margin, config)
+        return new, e_new
+
+    def chart_retarget_error(self, x_goal: ArrayLike, x_now: ArrayLike, *, t: float,
+                             margin: float, config: ControllerConfig
+                             ) -> tuple[FloatArray, FloatArray]:
+        """(the new goal, the error x_now - x_goal), if this funnel admits that error at ``t``.
+
+        For a goal whose coordinates are not those of the running one (a pose goal moves the
+        orientation chart): ``x_now`` is the state's X read in the new goal's chart, and the
+        error toward it must lie inside the funnel at ``t`` [s] with ``margin`` of each
+        axis's interval width to spare.
+
+        Raises:
+            GoalRejected: a non-finite or wrongly sized goal or state, or an error outside
+                that margin.
+        """
+        new = self._new_goal(x_goal)
+        x = np.array(x_now, dtype=float)
+        if x.shape != new.shape or not np.all(np.isfinite(x)):
+            raise GoalRejected(f"X {x.tolist()} must be {new.size} finite numbers")
+        e_new = x - new
+        self._admit_error(e_new, t, margin, config)
+        return new, e_new
+
+    def _new_goal(self, x_goal: ArrayLike) -> FloatArray:
         new = np.array(x_goal, dtype=float)
         if new.shape != self.x_goal.shape or not np.all(np.isfinite(new)):
             raise GoalRejected(f"goal {new.tolist()} must be {self.x_goal.size} finite numbers")
-        rho = rho_now(last_t - self.t0, config)
-        e_new = np.array(last_e) + (self.x_goal - new)
-        outside = first_outside(e_new, rho, self.lower_n, self.upper_n, margin)
+        return new
+
+    def _admit_error(self, e_new: FloatArray, t: float, margin: float,
+                     config: ControllerConfig) -> None:
+        """Raise GoalRejected unless ``e_new`` is inside the funnel at ``t`` with ``margin``."""
+        outside = first_outside(e_new, rho_now(t - self.t0, config), self.lower_n, self.upper_n,
+                                margin)
         if outside is not None:
             axis, lo, hi = outside
+            unit = component_units(e_new.size)[axis]
             raise GoalRejected(
-                f"e_{axis_label(axis, new.size)}={e_new[axis]:.6g} m toward the new goal is "
-                f"not inside the current funnel ({lo:.6g}, {hi:.6g}) m with {margin:.0%} to spare")
-        return new, e_new
+                f"e_{axis_label(axis, e_new.size)}={e_new[axis]:.6g} {unit} toward the new goal "
+                f"is not inside the current funnel ({lo:.6g}, {hi:.6g}) {unit} with "
+                f"{margin:.0%} to spare")
 
     def bounds_under(self, config: ControllerConfig, *, last_e: list[float], last_t: float
                      ) -> tuple[FloatArray, FloatArray, FloatArray]:

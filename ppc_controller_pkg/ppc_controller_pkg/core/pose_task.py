@@ -26,7 +26,9 @@ force, so that the integral's torque J_A^T K_I I is the same just before and aft
 (J_A's rotation rows are J_log R^T J_w, and R is the same at that instant). Reading the old
 integral in the new chart instead (``law.set_goal`` with the re-centred X) mixes the two
 charts: its rotation part jumps by about the change of goal orientation, a torque step of
-K_I times that angle.
+K_I times that angle. :meth:`PoseTask.retarget_funnel` moves the chart and carries the
+integral the same way but keeps the running funnel (its start time and bounds), for a goal
+whose error in its own chart lies well inside that funnel (a stream of goals).
 """
 
 from __future__ import annotations
@@ -168,26 +170,65 @@ class PoseTask:
                 chart stays centred on the previous goal, the law keeps its goal.
         """
         q = self.model._joints("q", q_now)
-        rotation_now, _ = self.model.ee_placement(q)
         previous = self.center.copy()
-        force: FloatArray | None = None
-        jlog_old = np.eye(3)
-        if law.has_goal:
-            ki = np.asarray(law.config.ki, dtype=float)
-            force = ki * law.integral(self.point(q))  # K_I I, read in the chart it was built in
-            jlog_old = rotation_vector_rate(self._center_t @ rotation_now)
+        held = self._integral_force(law, q) if law.has_goal else None
         goal = self.set_goal(position, rotation, q)
-        carried: FloatArray | None = None
-        if force is not None:
-            jlog_new = rotation_vector_rate(self._center_t @ rotation_now)
-            force[3:] = np.linalg.solve(jlog_new.T, jlog_old.T @ force[3:])
-            carried = force / ki
+        carried = None if held is None else self._carried_integral(law, held, q)
         try:
             law.set_goal(t, goal, self.point(q), config=config, integral=carried)
         except GoalRejected:
             self._set_center(previous)
             raise
         return goal
+
+    def retarget_funnel(self, law: PrescribedPerformanceLaw, t: float, position: ArrayLike,
+                        rotation: ArrayLike, q_now: ArrayLike, *, margin: float) -> FloatArray:
+        """Move ``law``'s running funnel to the pose (``position``, ``rotation``) at ``t``.
+
+        The chart is re-centred on the goal and the integral carried into it as in
+        :meth:`start_funnel`, but the funnel keeps its start time and bounds
+        (``law.retarget_in_chart``): allowed only while the error toward the goal, read in
+        its chart at ``q_now``, lies inside the running funnel with ``margin`` of each
+        component's interval to spare (a stream of goals, each close to the last).
+
+        Returns:
+            The law's goal X_d = (p_d, 0, 0, 0).
+
+        Raises:
+            GoalRejected: no running goal, a goal :meth:`set_goal` refuses, or an error
+                outside that margin. Nothing changes then.
+        """
+        q = self.model._joints("q", q_now)
+        if not law.has_goal:
+            raise GoalRejected("no goal to retarget: start a funnel first")
+        held = self._integral_force(law, q)
+        previous = self.center.copy()
+        goal = self.set_goal(position, rotation, q)
+        try:
+            law.retarget_in_chart(t, goal, self.point(q),
+                                  integral=self._carried_integral(law, held, q), margin=margin)
+        except GoalRejected:
+            self._set_center(previous)
+            raise
+        return goal
+
+    def _integral_force(self, law: PrescribedPerformanceLaw,
+                        q: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(K_I I in the current chart at ``q``, that chart's Jlog at ``q``): what to carry."""
+        rotation_now, _ = self.model.ee_placement(q)
+        force = np.asarray(law.config.ki, dtype=float) * law.integral(self.point(q))
+        return force, rotation_vector_rate(self._center_t @ rotation_now)
+
+    def _carried_integral(self, law: PrescribedPerformanceLaw,
+                          held: tuple[FloatArray, FloatArray], q: FloatArray) -> FloatArray:
+        """The integral, in the chart now centred, whose torque J_A^T K_I I is ``held``'s."""
+        force, jlog_old = held
+        rotation_now, _ = self.model.ee_placement(q)
+        jlog_new = rotation_vector_rate(self._center_t @ rotation_now)
+        force = force.copy()
+        force[3:] = np.linalg.solve(jlog_new.T, jlog_old.T @ force[3:])
+        out: FloatArray = force / np.asarray(law.config.ki, dtype=float)
+        return out
 
     @staticmethod
     def _check_rotation(rotation: ArrayLike) -> None:

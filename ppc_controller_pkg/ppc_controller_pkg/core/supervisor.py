@@ -27,8 +27,8 @@ the new stamp (the funnel restarts). Before the first goal the controller holds 
 arm is when it first sees it.
 
 Any arm, either task space (``task_space``, :func:`~.pose_task.make_task`); how a goal
-starts, retargets or holds a funnel in each (the pose task's chart, no retarget in pose
-mode) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
+starts, retargets or holds a funnel in each (the pose task's chart moves with every
+goal) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
 homogeneous torque of :mod:`.redundancy` is added to the law's; its rest posture q_rest is
 the joints of the first state the controller sees (a reset of the sim does not change it).
 Reachability of a goal: :func:`.goal_intake.check_reach`.
@@ -291,15 +291,17 @@ class ControllerSupervisor:
         funnel holds where the arm is (:meth:`TaskGoals.hold`).
 
         Returns:
-            True when a funnel started (the chart may have moved: ``TaskGoals.pose``).
+            True when a funnel started or a pose goal retargeted it (either may have moved
+            the chart: ``TaskGoals.pose``).
         """
         goal, self._pending_goal = self._pending_goal, None
         if goal is not None:
             if (not restarted and self.mode == MODE_LAW and self.law.has_goal
-                    and not self._holding_position and self._goals.retarget(self.law, goal)):
+                    and not self._holding_position
+                    and self._goals.retarget(self.law, t, q, goal)):
                 self.retargets += 1
                 self.checks.goal_changed()
-                return False
+                return self._goals.pose  # a pose retarget moved the chart
             try:
                 x_start, floor = self._goals.start(self.law, t, q, x, goal, self.config,
                                                    admission=self.settings.goal_admission)

@@ -15,13 +15,14 @@ the task-space part of the log lines. Two implementations:
 * :class:`PoseGoals` (``task_space: pose``): a goal is the position and the orientation of
   the ``PoseStamped`` (its quaternion: finite, of non-zero norm, normalised;
   :func:`~.orientation.rotation_from_goal_quaternion`), X is (p, the rotation vector in a
-  chart centred on the goal's orientation) and every funnel starts through
-  :meth:`PoseTask.start_funnel`, which re-centres the chart and carries the integral into it
-  (the torque of the integral is unchanged across a goal). There is no retarget:
-  ``law.retarget`` keeps the running chart, so a goal with another orientation would be
-  read in the wrong one; every pose goal restarts the funnel instead, with the admission
-  rules of :mod:`.goal_admission` applied to the start error in the new chart
-  (p - p_d, log(R_d^T R)); a start near 180 deg from the goal is refused
+  chart centred on the goal's orientation). Every goal re-centres the chart and carries
+  the integral into it (the torque of the integral is unchanged across a goal). A goal
+  close to the running one, its error (p - p_d, log(R_d^T R)) read in its own chart at
+  this state inside the running funnel with ``RETARGET_MARGIN`` to spare, moves the funnel
+  (:meth:`PoseTask.retarget_funnel`: start time and bounds kept), so a pose stream does not
+  restart the funnel at every goal; any other goal restarts it through
+  :meth:`PoseTask.start_funnel`, with the admission rules of :mod:`.goal_admission` applied
+  to the start error in the new chart; a start near 180 deg from the goal is refused
   (:func:`~.orientation.check_goal_rotation`). Before the first goal the funnel holds the
   pose the arm is at (position and orientation, the chart centred on it). A check is about
   X read in the goal's chart: X_d = (p_d, 0, 0, 0).
@@ -59,11 +60,13 @@ class TaskGoals(ABC):
     holding: str
 
     @abstractmethod
-    def retarget(self, law: PrescribedPerformanceLaw, goal: Goal) -> bool:
-        """Move the running funnel's goal to ``goal`` if it is close enough.
+    def retarget(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray,
+                 goal: Goal) -> bool:
+        """Move the running funnel's goal to ``goal`` at ``t`` (joints ``q``) if it is close enough.
 
         Returns:
-            True when the goal moved; False: the funnel must restart (nothing changed).
+            True when the goal moved (in the pose task the chart moved with it); False: the
+            funnel must restart (nothing changed).
         """
 
     @abstractmethod
@@ -135,7 +138,8 @@ class PositionGoals(TaskGoals):
     pose = False
     holding = "holding position"
 
-    def retarget(self, law: PrescribedPerformanceLaw, goal: Goal) -> bool:
+    def retarget(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray,
+                 goal: Goal) -> bool:
         """``law.retarget`` with ``RETARGET_MARGIN``; False where it refuses."""
         try:
             law.retarget(goal.position, margin=RETARGET_MARGIN)
@@ -186,7 +190,7 @@ class PositionGoals(TaskGoals):
 
 
 class PoseGoals(TaskGoals):
-    """Goals of the pose task: (p_d, R_d), X in the chart centred on R_d, no retarget.
+    """Goals of the pose task: (p_d, R_d), X in the chart centred on R_d.
 
     Args:
         task: the pose task (its chart moves with each goal).
@@ -204,9 +208,16 @@ class PoseGoals(TaskGoals):
         self._labels = tuple(labels)
         self._units = tuple(units)
 
-    def retarget(self, law: PrescribedPerformanceLaw, goal: Goal) -> bool:
-        """Never: ``law.retarget`` would keep the running chart (module docstring)."""
-        return False
+    def retarget(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray,
+                 goal: Goal) -> bool:
+        """:meth:`PoseTask.retarget_funnel` with ``RETARGET_MARGIN``; False where it refuses."""
+        assert goal.rotation is not None  # read_goal gives every pose goal its rotation
+        try:
+            self.task.retarget_funnel(law, t, goal.position, goal.rotation, q,
+                                      margin=RETARGET_MARGIN)
+        except GoalRejected:
+            return False  # too far for the running funnel, or near 180 deg: restart it
+        return True
 
     def start(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray, x: FloatArray,
               goal: Goal, config: ControllerConfig, *,
