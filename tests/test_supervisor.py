@@ -436,10 +436,10 @@ def test_a_nearby_pose_goal_moves_the_funnel_and_its_chart(ur5: tuple[Scenario, 
 
 def test_a_pose_goal_stream_moves_the_funnel_without_restarting_it(
         pose: tuple[Scenario, RobotModel]) -> None:
-    """A 1 kHz pose stream, after convergence: 5 mm and 1.5 deg in 1 s, one goal per state
-    (a regulator lags a moving goal: about 0.3 deg per deg/s here, inside rho_inf).
+    """A 1 kHz pose stream after convergence, 5 mm and 1.5 deg in 1 s: the funnel moves along.
 
-    Every goal retargets the funnel (its start time stays that of the first goal, so rho stays
+    One goal per state (a regulator lags a moving goal: about 0.3 deg per deg/s here, inside
+    rho_inf). Every goal retargets the funnel (its start time stays that of the first goal, so rho stays
     at rho_inf instead of going back to rho_0 each goal), every sample stays inside it, and
     the arm reaches the last pose. Commands one period late.
     """
