@@ -110,22 +110,32 @@ def funnel_names(fields: tuple[tuple[str, int], ...], m: int = 3) -> tuple[str, 
     return tuple(n for name, axes in fields for n in ([f"{name}{i}" for i in range(m)] if axes else [name]))
 
 
-def tree_layouts(tree: Path) -> dict[str, tuple[str, ...]]:
+def funnel_layout(fields: tuple[tuple[str, int], ...]) -> dict[int, tuple[str, ...]]:
+    """The flat names of a funnel layout by array length, for tasks of 1 to 6 components."""
+    return {len(names): names for names in (funnel_names(fields, m) for m in range(1, 7))}
+
+
+Layout = tuple[str, ...] | dict[int, tuple[str, ...]]  # field names, or names by array length
+
+
+def tree_layouts(tree: Path) -> dict[str, Layout]:
     """Status and funnel layouts by label: the known ones, then the tree's own."""
-    layouts = {**LAYOUTS, diagnostics_layout.LAYOUT_LABEL: funnel_names(diagnostics_layout.FIELDS)}
+    layouts: dict[str, Layout] = {**LAYOUTS,
+                                  diagnostics_layout.LAYOUT_LABEL: funnel_layout(diagnostics_layout.FIELDS)}
     sim = literal_constants(tree / "ppc_sim_pkg/ppc_sim_pkg/sim_node.py",
                             "SIM_STATUS_LABEL", "SIM_STATUS_FIELDS")
     funnel = literal_constants(tree / "ppc_controller_pkg/ppc_controller_pkg/core/diagnostics_layout.py",
                                "LAYOUT_LABEL", "FIELDS")
     layouts.update([(sim[0], tuple(sim[1]))] if sim else [])
-    layouts.update([(funnel[0], funnel_names(funnel[1]))] if funnel else [])
+    layouts.update([(funnel[0], funnel_layout(funnel[1]))] if funnel else [])
     return layouts
 
 
-def decode(raw: bytes, layouts: dict[str, tuple[str, ...]]) -> dict[str, float] | None:
-    """A serialized Float64MultiArray as {field: value} by its label; None if unknown."""
+def decode(raw: bytes, layouts: dict[str, Layout]) -> dict[str, float] | None:
+    """A serialized Float64MultiArray as {field: value} by its label (and length); None if unknown."""
     msg = deserialize_message(raw, Float64MultiArray)
-    fields = layouts.get(msg.layout.dim[0].label if msg.layout.dim else "", ())
+    layout = layouts.get(msg.layout.dim[0].label if msg.layout.dim else "", ())
+    fields = layout.get(len(msg.data), ()) if isinstance(layout, dict) else layout
     return dict(zip(fields, msg.data, strict=True)) if fields and len(fields) == len(msg.data) else None
 
 
@@ -189,7 +199,7 @@ class Probe:
         with self.lock:
             return np.array(self.rows[key], dtype=np.int64).reshape(-1, 3)
 
-    def at(self, key: str, t_ns: int, layouts: dict[str, tuple[str, ...]]) -> dict[str, float] | None:
+    def at(self, key: str, t_ns: int, layouts: dict[str, Layout]) -> dict[str, float] | None:
         """The last status or funnel message published at or before ``t_ns``, by field."""
         with self.lock:
             i = int(np.searchsorted([r[0] for r in self.rows[key]], t_ns, side="right")) - 1
