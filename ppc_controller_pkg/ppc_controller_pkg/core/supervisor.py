@@ -11,8 +11,10 @@ event (node calls)         what the supervisor does
 :meth:`answered`           the state's command is out: its answer time is measured
 :meth:`on_goal`            checks a goal (frame, finite, reachable; in pose mode its
                            orientation); it is admitted at the next state
+:meth:`reject_state`       a joint state the node could not translate: counted, logged
+                           (rate-limited), nothing sent
 :meth:`change_parameters`  validates and takes a whole parameter set, or raises
-:meth:`on_verdict`         takes the sampled-data check's answer
+``checks.on_verdict``      the sampled-data check's answer (:mod:`.feasibility_tracker`)
 :meth:`on_tick`            100 Hz: stale states, delayed checks, answer-time re-checks
 =========================  ===============================================================
 
