@@ -42,6 +42,18 @@ def _pose_goal(sc: Scenario) -> Goal:
     return Goal(np.array(sc.goal_position), rotation_from_quaternion(sc.goal_orientation))
 
 
+def _started_pose_funnel(ur5: tuple[Scenario, RobotModel]) -> tuple[
+        Scenario, PoseTask, PoseGoals, PrescribedPerformanceLaw, np.ndarray, Goal]:
+    """The UR5 preset's pose goal started at t = 0 from its start joints."""
+    sc, model = ur5
+    task = PoseTask(model)
+    goals, law = PoseGoals(task, LABELS, UNITS), PrescribedPerformanceLaw(sc.controller)
+    q = sc.initial_joint_positions(model)
+    goal = _pose_goal(sc)
+    goals.start(law, 0.0, q, task.point(q), goal, sc.controller, admission="widen")
+    return sc, task, goals, law, q, goal
+
+
 def _law_goal(law: PrescribedPerformanceLaw) -> np.ndarray:
     goal = law.goal
     assert goal is not None
@@ -163,12 +175,7 @@ def test_a_pose_check_reads_x_in_the_chart_the_funnel_starts_in(
 
 def test_the_running_pose_goal_is_its_position_and_the_charts_centre(
         ur5: tuple[Scenario, RobotModel]) -> None:
-    sc, model = ur5
-    task = PoseTask(model)
-    goals, law = PoseGoals(task, LABELS, UNITS), PrescribedPerformanceLaw(sc.controller)
-    q = sc.initial_joint_positions(model)
-    goal = _pose_goal(sc)
-    goals.start(law, 0.0, q, task.point(q), goal, sc.controller, admission="widen")
+    sc, task, goals, law, q, goal = _started_pose_funnel(ur5)
     running = goals.running_goal(law)
     np.testing.assert_array_equal(running.position, goal.position)
     assert running.rotation is not None and running.rotation is not task.center  # a copy
@@ -178,12 +185,7 @@ def test_the_running_pose_goal_is_its_position_and_the_charts_centre(
 
 def test_a_nearby_pose_goal_retargets_and_a_far_one_does_not(
         ur5: tuple[Scenario, RobotModel]) -> None:
-    sc, model = ur5
-    task = PoseTask(model)
-    goals, law = PoseGoals(task, LABELS, UNITS), PrescribedPerformanceLaw(sc.controller)
-    q = sc.initial_joint_positions(model)
-    goal = _pose_goal(sc)
-    goals.start(law, 0.0, q, task.point(q), goal, sc.controller, admission="widen")
+    sc, task, goals, law, q, goal = _started_pose_funnel(ur5)
     near = Goal(goal.position + [0.0, 0.0, 5e-4], goal.rotation @ pin.exp3(np.array([0.0, 0.0, 1e-3])))
     assert goals.retarget(law, 0.001, q, near) and law.goal_time == 0.0
     np.testing.assert_array_equal(_law_goal(law), [*near.position, 0.0, 0.0, 0.0])
