@@ -40,9 +40,13 @@ sequence numbers, so its own delays do not enter the numbers and the messages it
 counted. The 1-minute load average is printed before and after each phase (the targets are
 for a quiet machine). One ROS_DOMAIN_ID per run (``--domain``), discovery on the host.
 
+``--pin P A`` starts the state publisher (sim, drive) on CPU P and the answerer (controller,
+echo) on CPU A with ``taskset -c``, as ``ros2 run --prefix 'taskset -c A' ...`` would: each
+process keeps its CPU's caches instead of sharing them with the other.
+
     git worktree add /tmp/before <commit>
     .venv/bin/python scripts/bench_live.py --tree /tmp/before --tree . [--duration 20]
-                                           [--domain 80] [--json out.json]
+                                           [--domain 80] [--json out.json] [--pin 0 1]
 """
 
 from __future__ import annotations
@@ -277,7 +281,8 @@ class Proc:
 class System:
     """How to start one system (``tree`` None: the bare echo): its state publisher and answerer."""
 
-    def __init__(self, tree: Path | None, params: str, env: dict[str, str], logs: Path):
+    def __init__(self, tree: Path | None, params: str, env: dict[str, str], logs: Path,
+                 pin: tuple[int, int] | None = None):
         """Describe the system of ``tree`` (None: the bare echo).
 
         Args:
@@ -285,11 +290,14 @@ class System:
             params: The preset, relative to the tree unless absolute.
             env: The processes' environment (domain, discovery range).
             logs: Where the processes' logs go.
+            pin: (CPU of the state publisher, CPU of the answerer): each process is started
+                under ``taskset -c`` on its CPU (what ``ros2 run --prefix 'taskset -c N'``
+                does); None: the scheduler places them.
 
         Raises:
             RuntimeError: ``python -m`` would not run the tree's own node modules.
         """
-        self.tree, self.env, self.logs = tree, dict(env), logs
+        self.tree, self.env, self.logs, self.pin = tree, dict(env), logs, pin
         self.yaml = Path(params) if Path(params).is_absolute() else (tree or SCRIPTS.parent) / params
         self.scenario = load_scenario(str(self.yaml))
         self.period_ns = self.scenario.sim.period_ns
@@ -316,7 +324,10 @@ class System:
 
         def run(name: str, args: list[str]) -> Proc:
             log = self.logs / f"{self.label.replace(' ', '_')}_{mode}_{name}.log"
-            procs.append(Proc(name, [sys.executable, *args], self.env, self.cwd, log))
+            publisher = name in ("sim", "drive")
+            prefix = ([] if self.pin is None
+                      else ["taskset", "-c", str(self.pin[0] if publisher else self.pin[1])])
+            procs.append(Proc(name, [*prefix, sys.executable, *args], self.env, self.cwd, log))
             return procs[-1]
         try:
             if self.tree is None:
@@ -683,14 +694,20 @@ def main() -> int:
     parser.add_argument("--lockstep-duration", type=float, default=10.0, help="simulated [s]")
     parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20, help="ROS_DOMAIN_ID")
     parser.add_argument("--json", type=Path, help="write every number here")
+    parser.add_argument("--pin", type=int, nargs=2, metavar=("PUBLISHER_CPU", "ANSWERER_CPU"),
+                        help="start the sim (drive) and the controller (echo) under taskset -c")
     args = parser.parse_args()
     logs = Path(tempfile.mkdtemp(prefix="bench_live_"))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), PYTHONUNBUFFERED="1",
                RCUTILS_LOGGING_BUFFERED_STREAM="0")
-    systems = [System(t.resolve(), args.params, env, logs) for t in (args.tree or [SCRIPTS.parent])]
-    systems.append(System(None, args.params, env, logs))
+    pin = tuple(args.pin) if args.pin else None
+    systems = [System(t.resolve(), args.params, env, logs, pin)  # type: ignore[arg-type]
+               for t in (args.tree or [SCRIPTS.parent])]
+    systems.append(System(None, args.params, env, logs, pin))  # type: ignore[arg-type]
     print(f"domain {args.domain}, logs in {logs}, load avg {os.getloadavg()}")
+    if pin:
+        print(f"  pinned: state publisher on CPU {pin[0]}, answerer on CPU {pin[1]} (taskset -c)")
     for s in systems:
         print(f"  {s.label}: {', '.join(s.origins)}, {s.yaml}")
     results = []
