@@ -40,12 +40,12 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import GoalRejected, ModelError
+from .orientation import check_goal_rotation, rotation_vector, rotation_vector_rate
+from .robot_model import Kinematics, RobotModel
 
 if TYPE_CHECKING:
     from .control_law import PrescribedPerformanceLaw
     from .controller_config import ControllerConfig
-from .orientation import check_goal_rotation, rotation_vector, rotation_vector_rate
-from .robot_model import Kinematics, RobotModel
 
 FloatArray = NDArray[np.float64]
 
@@ -132,6 +132,12 @@ class PoseTask:
             GoalRejected: a non-finite position or rotation, or a start within
                 CHART_MARGIN of 180 deg from the goal (:func:`check_goal_rotation`).
         """
+        rotation_now = None if q_now is None else self.model.ee_placement(q_now)[0]
+        return self._centre_on(position, rotation, rotation_now)
+
+    def _centre_on(self, position: ArrayLike, rotation: ArrayLike,
+                   rotation_now: FloatArray | None) -> FloatArray:
+        """:meth:`set_goal` with the end-effector's orientation now given (None: unchecked)."""
         p = np.array(position, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise GoalRejected(f"goal position {p.tolist()} must be 3 finite numbers")
@@ -139,8 +145,8 @@ class PoseTask:
             self._check_rotation(rotation)
         except ModelError as exc:
             raise GoalRejected(f"goal orientation: {exc}") from None
-        if q_now is not None:
-            check_goal_rotation(self.model.ee_placement(q_now)[0], rotation)
+        if rotation_now is not None:
+            check_goal_rotation(rotation_now, rotation)
         self._set_center(rotation)
         return np.concatenate([p, np.zeros(3)])
 
@@ -169,13 +175,14 @@ class PoseTask:
             GoalRejected: from :meth:`set_goal` or ``law.set_goal``. Nothing changes then: the
                 chart stays centred on the previous goal, the law keeps its goal.
         """
-        q = self.model._joints("q", q_now)
+        rotation_now, position_now = self.model.ee_placement(q_now)
         previous = self.center.copy()
-        held = self._integral_force(law, q) if law.has_goal else None
-        goal = self.set_goal(position, rotation, q)
-        carried = None if held is None else self._carried_integral(law, held, q)
+        held = self._integral_force(law, rotation_now, position_now) if law.has_goal else None
+        goal = self._centre_on(position, rotation, rotation_now)
+        carried = None if held is None else self._carried_integral(law, held, rotation_now)
         try:
-            law.set_goal(t, goal, self.point(q), config=config, integral=carried)
+            law.set_goal(t, goal, self._point_at(rotation_now, position_now), config=config,
+                         integral=carried)
         except GoalRejected:
             self._set_center(previous)
             raise
@@ -198,32 +205,33 @@ class PoseTask:
             GoalRejected: no running goal, a goal :meth:`set_goal` refuses, or an error
                 outside that margin. Nothing changes then.
         """
-        q = self.model._joints("q", q_now)
+        rotation_now, position_now = self.model.ee_placement(q_now)
         if not law.has_goal:
             raise GoalRejected("no goal to retarget: start a funnel first")
-        held = self._integral_force(law, q)
+        held = self._integral_force(law, rotation_now, position_now)
         previous = self.center.copy()
-        goal = self.set_goal(position, rotation, q)
+        goal = self._centre_on(position, rotation, rotation_now)
         try:
-            law.retarget_in_chart(t, goal, self.point(q),
-                                  integral=self._carried_integral(law, held, q), margin=margin)
+            law.retarget_in_chart(t, goal, self._point_at(rotation_now, position_now),
+                                  integral=self._carried_integral(law, held, rotation_now),
+                                  margin=margin)
         except GoalRejected:
             self._set_center(previous)
             raise
         return goal
 
-    def _integral_force(self, law: PrescribedPerformanceLaw,
-                        q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(K_I I in the current chart at ``q``, that chart's Jlog at ``q``): what to carry."""
-        rotation_now, _ = self.model.ee_placement(q)
-        force = np.asarray(law.config.ki, dtype=float) * law.integral(self.point(q))
+    def _integral_force(self, law: PrescribedPerformanceLaw, rotation_now: FloatArray,
+                        position_now: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(K_I I in the current chart, that chart's Jlog) at the pose now: what to carry."""
+        point = self._point_at(rotation_now, position_now)
+        force = np.asarray(law.config.ki, dtype=float) * law.integral(point)
         return force, rotation_vector_rate(self._center_t @ rotation_now)
 
     def _carried_integral(self, law: PrescribedPerformanceLaw,
-                          held: tuple[FloatArray, FloatArray], q: FloatArray) -> FloatArray:
+                          held: tuple[FloatArray, FloatArray],
+                          rotation_now: FloatArray) -> FloatArray:
         """The integral, in the chart now centred, whose torque J_A^T K_I I is ``held``'s."""
         force, jlog_old = held
-        rotation_now, _ = self.model.ee_placement(q)
         jlog_new = rotation_vector_rate(self._center_t @ rotation_now)
         force = force.copy()
         force[3:] = np.linalg.solve(jlog_new.T, jlog_old.T @ force[3:])
@@ -255,8 +263,12 @@ class PoseTask:
 
     def point(self, q: ArrayLike) -> FloatArray:
         """X(q) = (p [m], log(R_c^T R(q)) [rad])."""
-        rotation, position = self.model.ee_placement(q)
-        return np.concatenate([position, rotation_vector(self._center_t @ rotation)])
+        return self._point_at(*self.model.ee_placement(q))
+
+    def _point_at(self, rotation: FloatArray, position: FloatArray) -> FloatArray:
+        """X of the end-effector pose (R, p) in the current chart."""
+        out: FloatArray = np.concatenate([position, rotation_vector(self._center_t @ rotation)])
+        return out
 
     def jacobian(self, q: ArrayLike) -> FloatArray:
         """J_A(q) (6 x n), see the module docstring."""
