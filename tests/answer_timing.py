@@ -18,12 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_processes import RELIABLE
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 TOPICS = {"states": ("/joint_states", JointState), "commands": ("/torque_command", Float64MultiArray)}
 
 
@@ -45,7 +43,7 @@ class AnswerProbe:
         self.node = rclpy.create_node("ppc_test_answer_probe", context=self.context)
         self._lock = threading.Lock()
         self._stamps: dict[str, list[int]] = {key: [] for key in TOPICS}
-        self._subs = {key: self.node.create_subscription(msg_type, topic, lambda _m: None, QOS)
+        self._subs = {key: self.node.create_subscription(msg_type, topic, lambda _m: None, RELIABLE)
                       for key, (topic, msg_type) in TOPICS.items()}
         self._running = True
         self._thread = threading.Thread(target=self._take, daemon=True)
