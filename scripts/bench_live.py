@@ -115,8 +115,9 @@ def funnel_names(fields: tuple[tuple[str, int], ...], m: int = 3) -> tuple[str, 
 
 
 def funnel_layout(fields: tuple[tuple[str, int], ...]) -> dict[int, tuple[str, ...]]:
-    """The flat names of a funnel layout by array length, for tasks of 1 to 6 components."""
-    return {len(names): names for names in (funnel_names(fields, m) for m in range(1, 7))}
+    """The flat names of a funnel layout by array length, for tasks of 1 to MAX_TASK_DIM components."""
+    return {len(names): names for names in (funnel_names(fields, m)
+                                            for m in range(1, diagnostics_layout.MAX_TASK_DIM + 1))}
 
 
 Layout = tuple[str, ...] | dict[int, tuple[str, ...]]  # field names, or names by array length
