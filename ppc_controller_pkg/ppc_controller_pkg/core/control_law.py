@@ -65,6 +65,18 @@ __all__ = ["LawOutput", "PrescribedPerformanceLaw", "ViolationEvent"]
 FloatArray = NDArray[np.float64]
 
 
+def _integral_value(value: ArrayLike, size: int) -> FloatArray:
+    """``value`` as the integral state of a goal with ``size`` components (a copy).
+
+    Raises:
+        GoalRejected: a wrong length, a NaN or an infinite entry.
+    """
+    out = np.array(value, dtype=float)
+    if out.shape != (size,) or not np.all(np.isfinite(out)):
+        raise GoalRejected(f"integral {out.tolist()} must be {size} finite numbers")
+    return out
+
+
 def _vector(name: str, value: ArrayLike, size: int) -> list[float]:
     """``value`` as ``size`` finite floats.
 
@@ -163,9 +175,7 @@ class PrescribedPerformanceLaw:
             return
         goal, x_ref = LawGoal.start(t, x_goal, x_now, self.config)
         size = x_ref.size
-        integral_now = self.integral(x_ref) if integral is None else np.array(integral, dtype=float)
-        if integral_now.shape != (size,) or not np.all(np.isfinite(integral_now)):
-            raise GoalRejected(f"integral {integral_now.tolist()} must be {size} finite numbers")
+        integral_now = _integral_value(self.integral(x_ref) if integral is None else integral, size)
         self._goal = goal
         self._x_ref = x_ref.copy()
         self.w = integral_now
@@ -215,9 +225,7 @@ class PrescribedPerformanceLaw:
             raise GoalRejected("no goal to retarget: call set_goal() first")
         new, e_new = goal.chart_retarget_error(x_goal, x_now, t=t, margin=margin,
                                                config=self.config)
-        carried = np.array(integral, dtype=float)
-        if carried.shape != new.shape or not np.all(np.isfinite(carried)):
-            raise GoalRejected(f"integral {carried.tolist()} must be {new.size} finite numbers")
+        carried = _integral_value(integral, new.size)
         goal.x_goal = new
         self._x_ref = np.array(x_now, dtype=float)
         self.w = carried
