@@ -12,6 +12,7 @@ import pytest
 from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.cdr import (
     CdrError,
+    Float64ArrayDecoder,
     Float64ArrayEncoder,
     JointStateDecoder,
     JointStateEncoder,
@@ -109,6 +110,41 @@ def test_float64_array_decoder_reads_what_the_typestore_wrote() -> None:
                                             little_endian=little))
             np.testing.assert_array_equal(decode_float64_array(raw), data)
     np.testing.assert_array_equal(decode_float64_array(Float64ArrayEncoder("j", 0).encode([])), [])
+
+
+def test_a_kept_shape_reads_each_message_as_a_fresh_decoder_would() -> None:
+    """The decoders keep the last message's shape: every change of it is read whole."""
+    rng = np.random.default_rng(7)
+    states = []
+    for frame_id, names, n_effort, big in [("", NAMES, 3, False), ("", NAMES, 3, False),
+                                            ("base", NAMES, 3, False), ("", NAMES, 0, False),
+                                            ("", ("joint_3", "joint_1", "joint_2"), 3, False),
+                                            ("", NAMES, 3, True), ("", NAMES, 3, False),
+                                            ("", ("joint_1", "joint_2"), 2, False)]:
+        p, v, e = rng.normal(size=(3, len(names)))
+        states.append(_typestore_joint_state(int(rng.integers(10**12)), names, list(p), list(v),
+                                             list(e[:n_effort]), frame_id, big_endian=big))
+    store = jazzy_typestore()
+    arrays = [bytes(store.serialize_cdr(float64_array_msg(rng.normal(size=size), label),
+                                        "std_msgs/msg/Float64MultiArray", little_endian=little))
+              for label, size, little in [("joints", 3, True), ("joints", 3, True),
+                                          ("jointz", 3, True), ("joints", 3, True),
+                                          ("joints", 3, False), ("tau", 3, True),
+                                          ("joints", 4, True), ("joints", 0, True),
+                                          ("joints", 3, True)]]
+    kept, kept_array = JointStateDecoder(), Float64ArrayDecoder()
+    for data in states + states[::-1]:
+        got, fresh = kept.decode(data), JointStateDecoder().decode(data)
+        assert (got.stamp_ns, got.names) == (fresh.stamp_ns, fresh.names)
+        for a, b in zip(got[2:], fresh[2:], strict=True):
+            np.testing.assert_array_equal(a, b)
+    for data in arrays + arrays[::-1]:
+        np.testing.assert_array_equal(kept_array.decode(data), decode_float64_array(data))
+    # The same shape but one byte short, or one more value: read whole, and refused or right.
+    with pytest.raises(CdrError, match="truncated"):
+        kept_array.decode(arrays[-1][:-1])
+    with pytest.raises(CdrError, match="truncated"):
+        kept.decode(states[0][:-1])
 
 
 @pytest.mark.parametrize("cut", [0, 3, 4, 8, 11, 20, 40, -9, -1])

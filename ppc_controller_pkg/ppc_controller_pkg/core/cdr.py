@@ -198,16 +198,21 @@ class DecodedJointState(NamedTuple):
 
 
 class JointStateDecoder:
-    """Reads ``sensor_msgs/msg/JointState`` bytes; the joint names of the last message are kept.
+    """Reads ``sensor_msgs/msg/JointState`` bytes; the shape of the last message is kept.
 
-    A publisher sends the same names in every message: when the bytes of the names are the
-    last message's, they are not decoded again.
+    A publisher sends the same frame, names and sequence lengths in every message: when
+    every byte of ``data`` but the stamp and the three sequences' values is the last
+    message's, only the stamp and the values are read (a few us instead of about 20 on the
+    per-period path); anything else is decoded whole and becomes the shape kept.
     """
 
     def __init__(self) -> None:
-        """No names seen yet."""
-        self._names_bytes = b""
+        """No message seen yet."""
+        self._length = -1
+        self._fixed: tuple[tuple[int, bytes], ...] = ()  # (offset, bytes) of the parts kept
         self._names: tuple[str, ...] = ()
+        self._values: tuple[tuple[int, int], ...] = ()  # (offset, count) of each sequence
+        self._order = "<"
 
     def decode(self, data: bytes) -> DecodedJointState:
         """The stamp [ns], names, position [rad], velocity [rad/s] and effort [N m] of ``data``.
@@ -215,34 +220,72 @@ class JointStateDecoder:
         Raises:
             CdrError: ``data`` is not a whole JointState.
         """
+        if len(data) == self._length and all(data[o:o + len(b)] == b for o, b in self._fixed):
+            order = self._order
+            sec, nanosec = _STAMP[order].unpack_from(data, HEADER_SIZE)
+            dtype = _F8[order]
+            (pp, pn), (vp, vn), (ep, en) = self._values
+            return DecodedJointState(
+                int(sec) * NS_PER_S + int(nanosec), self._names,
+                np.frombuffer(data, dtype=dtype, count=pn, offset=pp),
+                np.frombuffer(data, dtype=dtype, count=vn, offset=vp),
+                np.frombuffer(data, dtype=dtype, count=en, offset=ep))
+        return self._decode_whole(data)
+
+    def _decode_whole(self, data: bytes) -> DecodedJointState:
         r = _Reader(data, "joint state")
         stamp_ns = r.stamp_ns()
         r.skip_string("header.frame_id")
-        r.align(4)
-        names_start = HEADER_SIZE + r.pos
-        known = self._names_bytes
-        if known and data[names_start:names_start + len(known)] == known:
-            names = self._names
-            r.pos += len(known)
-        else:
-            count = r.u32("name")
-            if count > (len(data) - names_start) // 5:  # each name takes at least 5 bytes
-                raise CdrError(f"joint state: {count} names cannot fit in {len(data)} bytes")
-            names = tuple(r.string(f"name[{i}]") for i in range(count))
-            self._names_bytes = bytes(data[names_start:HEADER_SIZE + r.pos])
-            self._names = names
-        position = r.doubles("position")
-        velocity = r.doubles("velocity")
-        effort = r.doubles("effort")
-        return DecodedJointState(stamp_ns, names, position, velocity, effort)
+        count = r.u32("name")
+        if count > (len(data) - HEADER_SIZE - r.pos) // 5:  # each name takes at least 5 bytes
+            raise CdrError(f"joint state: {count} names cannot fit in {len(data)} bytes")
+        names = tuple(r.string(f"name[{i}]") for i in range(count))
+        fixed: list[tuple[int, bytes]] = [(0, bytes(data[:HEADER_SIZE]))]
+        values: list[tuple[int, int]] = []
+        arrays = []
+        start = HEADER_SIZE + 8  # the parts kept run from after the stamp to each sequence's data
+        for field in ("position", "velocity", "effort"):
+            arrays.append(r.doubles(field))
+            data_start = HEADER_SIZE + r.pos - 8 * arrays[-1].size
+            fixed.append((start, bytes(data[start:data_start])))
+            values.append((data_start, arrays[-1].size))
+            start = HEADER_SIZE + r.pos
+        self._length, self._fixed, self._names = len(data), tuple(fixed), names
+        self._values, self._order = (values[0], values[1], values[2]), r.order
+        return DecodedJointState(stamp_ns, names, arrays[0], arrays[1], arrays[2])
 
 
-def decode_float64_array(data: bytes) -> NDArray[np.float64]:
-    """The data of ``std_msgs/msg/Float64MultiArray`` bytes (the layout is read and not kept).
+class Float64ArrayDecoder:
+    """Reads ``std_msgs/msg/Float64MultiArray`` bytes; the layout of the last message is kept.
 
-    Raises:
-        CdrError: ``data`` is not a whole Float64MultiArray.
+    A publisher sends the same layout and length in every message: when the bytes before
+    the data are the last message's, the layout is not parsed again.
     """
+
+    def __init__(self) -> None:
+        """No message seen yet."""
+        self._length = -1
+        self._head = b""
+        self._count = 0
+        self._order = "<"
+
+    def decode(self, data: bytes) -> NDArray[np.float64]:
+        """The data of ``data`` (the layout is read and not returned).
+
+        Raises:
+            CdrError: ``data`` is not a whole Float64MultiArray.
+        """
+        head = self._head
+        if len(data) == self._length and data[:len(head)] == head:
+            return np.frombuffer(data, dtype=_F8[self._order], count=self._count,
+                                 offset=len(head))
+        values, r = _read_float64_array(data)
+        self._length, self._count, self._order = len(data), values.size, r.order
+        self._head = bytes(data[:HEADER_SIZE + r.pos - 8 * values.size])
+        return values
+
+
+def _read_float64_array(data: bytes) -> tuple[NDArray[np.float64], _Reader]:
     r = _Reader(data, "Float64MultiArray")
     dims = r.u32("layout.dim")
     if dims > (len(data) - HEADER_SIZE) // 13:  # a dimension takes at least 13 bytes
@@ -252,4 +295,13 @@ def decode_float64_array(data: bytes) -> NDArray[np.float64]:
         r.u32(f"layout.dim[{i}].size")
         r.u32(f"layout.dim[{i}].stride")
     r.u32("layout.data_offset")
-    return r.doubles("data")
+    return r.doubles("data"), r
+
+
+def decode_float64_array(data: bytes) -> NDArray[np.float64]:
+    """The data of ``std_msgs/msg/Float64MultiArray`` bytes (the layout is read and not kept).
+
+    Raises:
+        CdrError: ``data`` is not a whole Float64MultiArray.
+    """
+    return _read_float64_array(data)[0]
