@@ -76,6 +76,7 @@ class Plant:
         self._neg_limit: FloatArray = np.zeros(0)
         self._constants_key: tuple[float, int] = (math.nan, 0)
         empty = np.zeros(0)
+        self._ones = empty
         self._constants_value: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = (
             empty, empty, empty, empty)
 
@@ -161,11 +162,16 @@ class Plant:
         return q, v
 
     def _constants(self, h: float, n: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """(h/2, h, h/6, 2) as n-vectors, kept while h and n stay the same."""
+        """(h/2, h, h/6, 2) as n-vectors, kept while h and n stay the same.
+
+        A period split at a command's arrival has a new h in each piece: its vectors are
+        ones times each value (exactly the value, and cheaper than ``np.full``).
+        """
         if self._constants_key != (h, n):
+            ones = self._ones if self._ones.size == n else np.ones(n)
+            self._ones = ones
             self._constants_key = (h, n)
-            self._constants_value = (np.full(n, 0.5 * h), np.full(n, h), np.full(n, h / 6.0),
-                                     np.full(n, 2.0))
+            self._constants_value = (ones * (0.5 * h), ones * h, ones * (h / 6.0), ones * 2.0)
         return self._constants_value
 
 

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.cdr import CdrError, decode_float64_array
+from ppc_controller_pkg.core.cdr import CdrError, Float64ArrayDecoder
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.event_summary import EventSummary
 from ppc_controller_pkg.core.robot_model import RobotModel
@@ -159,6 +159,7 @@ class SimLoop:
         self._opening_ns: int | None = None  # a tick's next period, opened at publication
         self._late_ticks = EventSummary()
         self._rejected_log = EventSummary()
+        self._command_decoder = Float64ArrayDecoder()
 
     # --- parameters ---------------------------------------------------------------------
     def reconfigure(self, config: SimConfig) -> None:
@@ -202,13 +203,13 @@ class SimLoop:
         A command must decode, have one entry per joint and be finite.
         """
         try:
-            data = decode_float64_array(raw)
+            data = self._command_decoder.decode(raw)
         except CdrError as exc:
             return None, str(exc)
         if data.size != self.n:
             return None, (f"{data.tolist()}: must have {self.n} entries (one per joint "
                           f"{self.joint_names})")
-        if not np.all(np.isfinite(data)):
+        if not np.isfinite(data).all():
             return None, f"{data.tolist()}: every entry must be finite"
         return data, ""
 
@@ -323,7 +324,7 @@ class SimLoop:
         else:
             self.plant.advance_segments(segments)
         limit = self.model.effort_limit
-        if any(np.any(np.abs(tau) > limit) for _, tau in segments):
+        if any((np.abs(tau) > limit).any() for _, tau in segments):
             self.saturated += 1
         self.steps += 1
 
