@@ -221,7 +221,7 @@ class ControllerNode(Node):
             return None
         q = np.asarray(msg.position, dtype=float)[index]
         v = np.asarray(msg.velocity, dtype=float)[index]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        if not (np.isfinite(q).all() and np.isfinite(v).all()):
             self.supervisor.reject_state(f"joint state q={q.tolist()} v={v.tolist()} is not finite",
                                          now_ns)
             return None
