@@ -15,3 +15,7 @@ class BagWriteError(BagError):
 
 class BagReadError(BagError):
     """A bag that cannot be analysed: missing, not a bag, truncated, or without a needed topic."""
+
+
+class GoalSegmentError(BagReadError, ValueError):
+    """A goal segment the bag does not have (``ppc-analyze --goal N``), or a bag without any."""
