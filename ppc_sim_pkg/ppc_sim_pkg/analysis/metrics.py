@@ -1,34 +1,45 @@
 """Performance metrics of a recorded PPC run (pure numpy; no ROS, no plotting).
 
+The metrics are those of one goal segment of the bag (:mod:`.segments`: a run of samples of
+one ``t_goal``), by default the last one that started under the law (the user's goal after
+the controller's start hold), else the one ``goal=N`` names; every segment is listed
+(:attr:`RunMetrics.segments`) with its own funnel verdict, so a violation outside the
+analysed segment is reported too (:attr:`RunMetrics.violated_segments`, a warning).
+
 Per task component i (x, y, z of e_X = X - X_d, paper Section II; a pose adds rx, ry, rz, the
 rotation vector to the goal orientation) and overall. Values are SI: [m] for the position
 components, [rad] for the orientation ones (``AxisMetrics.unit``; ``ppc-analyze`` prints
 degrees); each component is judged against its own funnel (per-component rho_i):
 
-* **funnel held**: every sample in the bag strictly inside the bounds of (4)/(5),
-  ``lower_i(t) < e_i(t) < upper_i(t)``, recomputed from the recorded e and bounds and OR-ed
-  with each sample's own violation flags; the first violating sample's time and the number
-  of samples outside are reported. The verdict is the samples'. The controller's counter
-  (``violation_count``: every entry into violation since the node started, all goals) is
-  reported apart: at the first and the last sample of the bag, with a warning when it grew
-  within the analysed samples while none of them shows a violation (samples missing);
+* **funnel held**: every sample of the analysed segment strictly inside the bounds of
+  (4)/(5), ``lower_i(t) < e_i(t) < upper_i(t)``, recomputed from the recorded e and bounds and
+  OR-ed with each sample's own violation flags; the first violating sample's time and the
+  number of samples outside are reported. The verdict is the samples'. The controller's
+  counter (``violation_count``: every entry into violation since the node started, all
+  goals) is reported apart: at the first and the last sample of the bag, with a warning when
+  it grew within the analysed samples while none of them shows a violation (samples missing);
 * **smallest margin** ``min_t min(upper_i - e_i, e_i - lower_i)`` [m; rad] (<= 0: violated);
 * **overshoot** [m; rad]: ``max(0, max_t(-sign(e_i(0)) e_i(t)))``, the largest excursion past the
   goal in the direction opposite to the initial error (eq. 4/5 allow at most M rho(t));
-* **settling time** [s since the funnel start t_goal]: the first sample from which
-  ``|e_i| <= tol`` holds to the end, for tol = 2 % of ``|e_i(0)|`` and for an absolute band
-  (default rho_inf of that component, fitted from its recorded rho_i(t) by eq. 8, else 1 mm
-  or 1 mrad); ``None`` when the run ends outside the tolerance;
+* **settling time** [s since the analysed segment's funnel start t_goal]: the first sample
+  from which ``|e_i| <= tol`` holds to the end of the segment, for tol = 2 % of ``|e_i(0)|``
+  and for an absolute band (default rho_inf of that component, fitted from its recorded
+  rho_i(t) by eq. 8, else 1 mm or 1 mrad); ``None`` when the segment ends outside the
+  tolerance;
 * **steady-state error** [m; rad]: the mean of e_i over the last second of the run; the
   **final error** e_i at the last sample;
 * **disturbance deviation** [m; rad]: ``max |e_i(t) - e_i(t_a)|`` for ``t_a <= t <= t_b``, the
   paper's pulse window (D(t) acts in 2 <= t <= 2.5 s; the window [2, 3] s includes the
   recovery); ``None`` when the run ends before t_a;
-* per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m];
-* **start of the bag**: whether the bag holds the run from its start. It does not when the
-  first funnel sample comes more than 1.5 sample periods after the start of its funnel
-  (``t_goal``), or when the first joint state is later than 1.5 periods after t = 0 (the sim
-  ran before the recording began); :attr:`RunMetrics.start_notes` says which.
+* per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m], from the
+  analysed segment's first sample to the next segment's first (the end of the bag for the
+  last segment);
+* **start of the bag**: whether the bag holds the analysed segment from its start. It does
+  not when the segment's first funnel sample comes more than 1.5 sample periods after the
+  start of its funnel (``t_goal``), or, for the bag's first segment, when the first joint
+  state is later than 1.5 periods after t = 0 (the sim ran before the recording began; a
+  later segment follows another in the bag, so the bag holds its start);
+  :attr:`RunMetrics.start_notes` says which.
 
 The overall numbers (``RunMetrics.min_margin``, ``max_overshoot``, ...) are over every
 component, as for the paper's 3-D task; :attr:`RunMetrics.groups` gives them per unit
@@ -45,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .run_data import RunData
+from .segments import GoalSegment, goal_segments, next_start, select_segment
 from .signal_metrics import (  # re-exported: the single-signal metrics and their results
     DISTURBANCE_WINDOW_S,
     STEADY_STATE_WINDOW_S,
@@ -67,9 +79,11 @@ __all__ = [
     "DISTURBANCE_WINDOW_S",
     "SETTLING_FRACTION",
     "STEADY_STATE_WINDOW_S",
+    "VIOLATED_SEGMENTS_WARNED",
     "AxisMetrics",
     "FunnelCheck",
     "FunnelFit",
+    "GoalSegment",
     "GroupMetrics",
     "JointMetrics",
     "RunMetrics",
@@ -91,6 +105,9 @@ SETTLING_FRACTION = 0.02
 DEFAULT_BAND_M = 1e-3
 #: Band [rad] of an orientation component whose rho_inf cannot be recovered.
 DEFAULT_BAND_RAD = 1e-3
+#: The violated goal segments outside the analysed one that get a warning line each (the
+#: rest one line together).
+VIOLATED_SEGMENTS_WARNED = 5
 #: A component with |e_i(0)| below this fraction of its funnel's start width starts at its
 #: goal: it has no relative metrics (overshoot in %, 2 % settling time).
 AT_GOAL_FRACTION = 1e-6
@@ -149,10 +166,14 @@ class GroupMetrics:
 class RunMetrics:
     """Everything ``ppc-analyze`` reports about one run.
 
-    ``funnel_held`` is the verdict of the samples in the bag; ``lifetime_violation_count``
-    and ``violation_count_at_start`` are the controller's counter at the last and the first
-    recorded sample (all goals since the node started), reported apart from the verdict.
-    ``starts_mid_run`` says the bag lacks the start of the run, ``start_notes`` how.
+    The metrics are those of the goal segment ``analysed_segment`` (1-based index into
+    ``segments``, every goal segment of the bag). ``funnel_held`` is the verdict of its
+    samples; ``violated_segments`` lists every segment with a sample outside its funnel
+    (the analysed one included), :attr:`all_segments_held` is the verdict of the whole bag.
+    ``lifetime_violation_count`` and ``violation_count_at_start`` are the controller's
+    counter at the last and the first recorded sample (all goals since the node started),
+    reported apart from the verdict. ``starts_mid_run`` says the bag lacks the start of the
+    analysed segment, ``start_notes`` how.
     """
 
     bag: str
@@ -190,11 +211,19 @@ class RunMetrics:
     feasible: bool | None
     warnings: tuple[str, ...] = field(default_factory=tuple)
     groups: tuple[GroupMetrics, ...] = field(default_factory=tuple)
+    segments: tuple[GoalSegment, ...] = field(default_factory=tuple)
+    analysed_segment: int = 1
+    violated_segments: tuple[int, ...] = field(default_factory=tuple)
 
     @property
     def task_dim(self) -> int:
         """m, the number of task components analysed."""
         return len(self.axes)
+
+    @property
+    def all_segments_held(self) -> bool:
+        """Every sample of the bag, in every goal segment, inside its funnel (the exit code 0)."""
+        return self.funnel_held and not self.violated_segments
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary (NaN and inf become ``None``)."""
@@ -214,8 +243,13 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _start_notes(run: RunData, t_first: float, t_goal: float, period: float) -> tuple[str, ...]:
-    """Why the bag does not hold the run from its start (empty: it does)."""
+def _start_notes(run: RunData, t_first: float, t_goal: float, period: float, *,
+                 first_segment: bool = True) -> tuple[str, ...]:
+    """Why the bag does not hold the analysed segment from its start (empty: it does).
+
+    ``t_first`` and ``t_goal`` are the segment's; the note on the bag's first joint state is
+    made for the bag's first segment only (a later one follows another in the bag).
+    """
     if not period > 0.0:
         return ()
     notes: list[str] = []
@@ -223,10 +257,14 @@ def _start_notes(run: RunData, t_first: float, t_goal: float, period: float) -> 
         missing = int(round((t_first - t_goal) / period))
         notes.append(f"the first funnel sample is at t = {t_first:.3f} s but its funnel started at "
                      f"t_goal = {t_goal:.3f} s: about {missing} samples of this goal are not in the bag")
-    if run.first_state_t is not None and run.first_state_t > 1.5 * period:
+    if first_segment and run.first_state_t is not None and run.first_state_t > 1.5 * period:
         notes.append(f"the first joint state in the bag is at t = {run.first_state_t:.3f} s: the "
                      "sim ran before the recording began (its run starts at t = 0)")
     return tuple(notes)
+
+
+def _fmt_t(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.4f}"
 
 
 def _counter_ends(counts: FloatArray) -> tuple[int, int]:
@@ -264,13 +302,14 @@ def _group(name: str, unit: str, axes: list[AxisMetrics]) -> GroupMetrics:
 def analyze_run(run: RunData, *, band: float | None = None,
                 disturbance_window: tuple[float, float] = DISTURBANCE_WINDOW_S,
                 steady_window: float = STEADY_STATE_WINDOW_S,
-                angle_band: float | None = None) -> RunMetrics:
-    """All metrics of one recorded run.
+                angle_band: float | None = None, goal: int | None = None) -> RunMetrics:
+    """All metrics of one goal segment of a recorded run, and the list of all its segments.
 
-    The run is the samples of the first goal (those with the first sample's ``t_goal``); times
-    of settling are measured from that ``t_goal``, the disturbance window is in sim time.
-    Each component is measured in its own unit ([m], or [rad] for a pose's orientation)
-    against its own funnel.
+    The analysed samples are one goal segment (:func:`~.segments.select_segment`): by
+    default the last that started under the law, else the one ``goal`` names. Times of
+    settling are measured from that segment's ``t_goal``, the disturbance window is in sim
+    time. Each component is measured in its own unit ([m], or [rad] for a pose's
+    orientation) against its own funnel. A bag of one segment is analysed whole.
 
     Args:
         run: the decoded bag (:func:`~ppc_sim_pkg.analysis.run_data.load_run`).
@@ -280,9 +319,12 @@ def analyze_run(run: RunData, *, band: float | None = None,
         steady_window: length [s] of the end averaged for the steady-state error.
         angle_band: the same [rad] for the orientation components of a pose; default their
             rho_inf, else 1 mrad.
+        goal: the goal segment to analyse, 1-based in the order of the bag (-1: the last);
+            default: the last one that started under the law.
 
     Raises:
         ValueError: for a non-positive band or an empty window.
+        GoalSegmentError: ``goal`` names no segment of the bag (a ``ValueError`` too).
     """
     for name, value in (("band", band), ("angle_band", angle_band)):
         if value is not None and not value > 0.0:
@@ -293,11 +335,20 @@ def analyze_run(run: RunData, *, band: float | None = None,
     warnings: list[str] = []
     if run.note:
         warnings.append(run.note)
-    t_goal = float(f.t_goal[0])
-    seg = np.flatnonzero(f.t_goal == t_goal)
-    if seg.size < len(f):
-        warnings.append(f"{len(f) - seg.size} samples of later goals (t_goal != {t_goal:g} s) "
-                        "not analysed")
+    segments = goal_segments(f)
+    chosen = select_segment(segments, goal)
+    seg = np.arange(chosen.row_start, chosen.row_stop)
+    t_goal = chosen.t_goal
+    violated_segments = tuple(s.index for s in segments if not s.held)
+    others = [s for s in segments if s.index != chosen.index and not s.held]
+    for s in others[:VIOLATED_SEGMENTS_WARNED]:
+        warnings.append(
+            f"goal segment {s.index} (t_goal = {s.t_goal:.3f} s, commanded by {s.commanded_by}), "
+            f"not analysed, VIOLATED its funnel: {s.samples_outside} samples outside from "
+            f"t = {_fmt_t(s.first_violation_t)} s (ppc-analyze --goal {s.index} analyses it)")
+    if len(others) > VIOLATED_SEGMENTS_WARNED:
+        warnings.append(f"{len(others) - VIOLATED_SEGMENTS_WARNED} more goal segments, not analysed, "
+                        "VIOLATED their funnels (violated_segments in the JSON lists them all)")
     t = f.t[seg]
     gaps = 0
     period = float(np.median(np.diff(f.t))) if len(f) > 2 else 0.0
@@ -307,7 +358,8 @@ def analyze_run(run: RunData, *, band: float | None = None,
         if gaps:
             warnings.append(f"{gaps} gap(s) in the funnel samples (intervals > 1.5x the median "
                             f"{float(np.median(dt)) * 1e3:.3g} ms): missed or unrecorded cycles")
-    start_notes = _start_notes(run, float(t[0]), t_goal, period)
+    start_notes = _start_notes(run, float(t[0]), t_goal, period,
+                               first_segment=chosen.index == 1)
     rho_axes = f.rho_axes if f.rho_axes.shape == f.error.shape else np.repeat(
         f.rho[:, None], f.task_dim, axis=1)
     fits: list[FunnelFit | None] = []
@@ -359,7 +411,7 @@ def analyze_run(run: RunData, *, band: float | None = None,
     joints: tuple[JointMetrics, ...] = ()
     torque_source = "none"
     if run.torque is not None:
-        joints = torque_stats(run.torque, t_from=float(t[0]))
+        joints = torque_stats(run.torque, t_from=float(t[0]), t_to=next_start(segments, chosen))
         torque_source = run.torque.source
         t_dt = float(np.median(np.diff(t))) if t.size > 2 else 0.0
         if run.torque.t.size and run.torque.t[0] > t[0] + 1.5 * t_dt:
@@ -403,4 +455,5 @@ def analyze_run(run: RunData, *, band: float | None = None,
         torque_limited_samples=int(np.count_nonzero(f.torque_limited[seg])),
         rate_limited_samples=int(np.count_nonzero(f.rate_limited[seg])),
         feasible=None if feasible_known.size == 0 else bool(feasible_known[-1] > 0.5),
-        warnings=tuple(warnings), groups=groups)
+        warnings=tuple(warnings), groups=groups, segments=segments,
+        analysed_segment=chosen.index, violated_segments=violated_segments)

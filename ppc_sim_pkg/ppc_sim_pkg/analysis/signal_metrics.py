@@ -124,9 +124,10 @@ def disturbance_deviation(t: FloatArray, e: FloatArray,
     return float(dev[k]), float(t[sel[k]])
 
 
-def torque_stats(torque: TorqueSeries, *, t_from: float = -math.inf) -> tuple[JointMetrics, ...]:
-    """Peak |tau_j| and RMS tau_j [N m] per joint over samples at or after ``t_from``."""
-    sel = torque.t >= t_from
+def torque_stats(torque: TorqueSeries, *, t_from: float = -math.inf,
+                 t_to: float = math.inf) -> tuple[JointMetrics, ...]:
+    """Peak |tau_j| and RMS tau_j [N m] per joint over samples at or after ``t_from``, before ``t_to``."""
+    sel = (torque.t >= t_from) & (torque.t < t_to)
     t = torque.t[sel]
     tau = torque.tau[sel]
     out = []
