@@ -1,5 +1,10 @@
 """Figures of a recorded run in the style of the paper's Fig. 5-9 (PNG, matplotlib Agg).
 
+Each figure draws one goal segment of the run, the one the metrics analyse
+(:func:`~.segments.select_segment`: ``goal`` given, else the last segment that started under
+the law; :func:`plotted_segment`), and of a ``compare`` run the segment ``compare_goal``
+names, else its own default:
+
 * ``errors.png`` (Fig. 5/6): each component e_i(t) with its funnel bounds of (4)/(5), an
   inset zooming on the disturbance window, violating samples marked; position components
   [m], a pose's orientation components rx, ry, rz (the rotation vector to the goal
@@ -26,7 +31,8 @@ from mpl_toolkits.axes_grid1.inset_locator import inset_axes  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 from .metrics import DISTURBANCE_WINDOW_S  # noqa: E402
-from .run_data import RunData  # noqa: E402
+from .run_data import RunData, TorqueSeries  # noqa: E402
+from .segments import GoalSegment, goal_segments, next_start, select_segment  # noqa: E402
 
 #: Length [s] of the early transient shown in the torque insets.
 EARLY_TRANSIENT_S = 0.5
@@ -35,19 +41,46 @@ FloatArray = NDArray[np.float64]
 PLOT_UNITS = {"m": ("m", 1.0), "rad": ("deg", float(np.degrees(1.0)))}
 
 
-def _segment(run: RunData) -> np.ndarray:
-    f = run.funnel
-    return np.flatnonzero(f.t_goal == f.t_goal[0])
+def plotted_segment(run: RunData, goal: int | None = None) -> GoalSegment:
+    """The goal segment of ``run`` the figures draw: that of :func:`~.metrics.analyze_run`.
+
+    Raises:
+        GoalSegmentError: ``goal`` names no segment of the run.
+    """
+    return select_segment(goal_segments(run.funnel), goal)
+
+
+def _segment(run: RunData, goal: int | None) -> slice:
+    """The funnel rows of the drawn segment."""
+    return plotted_segment(run, goal).rows
+
+
+def _segment_torque(run: RunData, goal: int | None) -> TorqueSeries | None:
+    """The torques while the drawn segment ran, up to the next segment's first sample.
+
+    The first segment has the torques before its first sample too, so a run of one segment
+    has its whole torque record.
+    """
+    if run.torque is None:
+        return None
+    segments = goal_segments(run.funnel)
+    chosen = select_segment(segments, goal)
+    t_from = -np.inf if chosen.index == 1 else chosen.t_first
+    sel = (run.torque.t >= t_from) & (run.torque.t < next_start(segments, chosen))
+    tq = run.torque
+    return TorqueSeries(tq.t[sel], tq.tau[sel], tq.names, tq.source)
 
 
 def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
-                window: tuple[float, float] = DISTURBANCE_WINDOW_S) -> Path:
+                window: tuple[float, float] = DISTURBANCE_WINDOW_S, goal: int | None = None,
+                compare_goal: int | None = None) -> Path:
     """Error components with their funnel bounds and a zoom on ``window`` (Fig. 5/6).
 
-    Position components in [m], a pose's orientation components in [deg].
+    Position components in [m], a pose's orientation components in [deg]; the goal
+    segment ``goal`` of ``run`` and ``compare_goal`` of ``compare`` (see the module docstring).
     """
     f = run.funnel
-    seg = _segment(run)
+    seg = _segment(run, goal)
     t = f.t[seg]
     fig, axs = plt.subplots(f.task_dim, 1, figsize=(8, 2.6 * f.task_dim), sharex=True)
     axs = np.atleast_1d(axs)
@@ -59,7 +92,7 @@ def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
         ax.plot(t, up, "k--", lw=0.9, label="bounds")
         ax.plot(t, lo, "k--", lw=0.9)
         if compare is not None and i < compare.funnel.task_dim:
-            cseg = _segment(compare)
+            cseg = _segment(compare, compare_goal)
             ax.plot(compare.funnel.t[cseg], k * compare.funnel.error[cseg, i], "b:", lw=1.0,
                     label="compare")
         bad = ~(np.minimum(up - e, e - lo) > 0.0) | f.violated[seg, i]
@@ -118,28 +151,30 @@ def _path_panel(fig: Any, rect: tuple[float, float, float, float], x: FloatArray
         ins.set_title("zoom near $X_d$", fontsize=8)
 
 
-def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Path:
+def plot_path(run: RunData, out: Path, *, compare: RunData | None = None,
+              goal: int | None = None, compare_goal: int | None = None) -> Path:
     """End-effector path x = X_d + e_X in 3-D with a zoom near X_d (Fig. 7).
 
     For a pose a second panel draws the orientation's path: the rotation vector to the goal
-    orientation [deg] (e_X of rx, ry, rz), which ends at the origin.
+    orientation [deg] (e_X of rx, ry, rz), which ends at the origin. The goal segments as
+    in :func:`plot_errors`.
     """
     f = run.funnel
-    seg = _segment(run)
+    seg = _segment(run, goal)
     x = f.goal[seg] + f.error[seg]
-    goal = f.goal[seg[0]]
+    x_d = f.goal[seg.start]
     cx = None
     if compare is not None:
-        cseg = _segment(compare)
+        cseg = _segment(compare, compare_goal)
         cx = compare.funnel.goal[cseg] + compare.funnel.error[cseg]
     pose = "rad" in f.units
     fig = plt.figure(figsize=(11, 12 if pose else 6))
     top = (0.0, 0.52, 1.0, 0.44) if pose else (0.0, 0.05, 1.0, 0.88)
-    _path_panel(fig, top, x[:, :3], goal[:3], None if cx is None else cx[:, :3], "m",
+    _path_panel(fig, top, x[:, :3], x_d[:3], None if cx is None else cx[:, :3], "m",
                 "end effector")
     if pose:
         k = PLOT_UNITS["rad"][1]
-        _path_panel(fig, (0.0, 0.03, 1.0, 0.44), k * x[:, 3:6], k * goal[3:6],
+        _path_panel(fig, (0.0, 0.03, 1.0, 0.44), k * x[:, 3:6], k * x_d[3:6],
                     None if cx is None or cx.shape[1] < 6 else k * cx[:, 3:6], "deg",
                     "orientation (rotation vector to the goal)")
     fig.suptitle("Robot end-point path in task space" + (
@@ -149,31 +184,35 @@ def plot_path(run: RunData, out: Path, *, compare: RunData | None = None) -> Pat
     return out
 
 
-def plot_torques(run: RunData, out: Path, *, compare: RunData | None = None) -> Path | None:
+def plot_torques(run: RunData, out: Path, *, compare: RunData | None = None,
+                 goal: int | None = None, compare_goal: int | None = None) -> Path | None:
     """Joint torques, solid; ``compare`` dashed; inset on the early transient (Fig. 8/9).
 
-    Returns ``None`` (and draws nothing) when the run has no torque.
+    The torques while the goal segment ran (as in :func:`plot_errors`; the first segment
+    with the torques before it, the last with those after it). Returns ``None`` (and draws
+    nothing) when the run has no torque while that segment ran.
     """
-    if run.torque is None:
+    tq = _segment_torque(run, goal)
+    if tq is None or tq.t.size == 0:
         return None
-    tq = run.torque
+    ctq = None if compare is None else _segment_torque(compare, compare_goal)
     n = tq.tau.shape[1]
     fig, grid = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True, squeeze=False)
     axs = grid[:, 0]
     t0 = float(tq.t[0])
     for j, ax in enumerate(axs):
         ax.plot(tq.t, tq.tau[:, j], "b-", lw=1.1, label="run")
-        if compare is not None and compare.torque is not None and j < compare.torque.tau.shape[1]:
-            ax.plot(compare.torque.t, compare.torque.tau[:, j], "r--", lw=1.0, label="compare")
+        if ctq is not None and j < ctq.tau.shape[1]:
+            ax.plot(ctq.t, ctq.tau[:, j], "r--", lw=1.0, label="compare")
         ax.set_ylabel(f"$u_{j + 1}$ [N m]")
         ax.grid(True, lw=0.3)
         sel = tq.t <= t0 + EARLY_TRANSIENT_S
         if np.count_nonzero(sel) > 1:
             ins = inset_axes(ax, width="35%", height="45%", loc="upper right", borderpad=1.0)
             ins.plot(tq.t[sel], tq.tau[sel, j], "b-", lw=0.9)
-            if compare is not None and compare.torque is not None and j < compare.torque.tau.shape[1]:
-                csel = compare.torque.t <= t0 + EARLY_TRANSIENT_S
-                ins.plot(compare.torque.t[csel], compare.torque.tau[csel, j], "r--", lw=0.8)
+            if ctq is not None and j < ctq.tau.shape[1]:
+                csel = ctq.t <= t0 + EARLY_TRANSIENT_S
+                ins.plot(ctq.t[csel], ctq.tau[csel, j], "r--", lw=0.8)
             ins.tick_params(labelsize=6)
             ins.grid(True, lw=0.3)
         ax.legend(loc="lower left", fontsize=7)
@@ -186,13 +225,22 @@ def plot_torques(run: RunData, out: Path, *, compare: RunData | None = None) -> 
 
 
 def write_plots(run: RunData, out_dir: str | Path, *, compare: RunData | None = None,
-                window: tuple[float, float] = DISTURBANCE_WINDOW_S) -> list[Path]:
-    """Write ``errors.png``, ``path.png`` and ``torques.png`` into ``out_dir``; their paths."""
+                window: tuple[float, float] = DISTURBANCE_WINDOW_S, goal: int | None = None,
+                compare_goal: int | None = None) -> list[Path]:
+    """Write ``errors.png``, ``path.png`` and ``torques.png`` into ``out_dir``; their paths.
+
+    Of the goal segment ``goal`` of ``run`` (default: the metrics' default) and
+    ``compare_goal`` of ``compare`` (``ppc-analyze`` passes the analysed segments' numbers).
+
+    Raises:
+        GoalSegmentError: ``goal`` or ``compare_goal`` names no segment.
+    """
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-    paths = [plot_errors(run, d / "errors.png", compare=compare, window=window),
-             plot_path(run, d / "path.png", compare=compare)]
-    tq = plot_torques(run, d / "torques.png", compare=compare)
+    paths = [plot_errors(run, d / "errors.png", compare=compare, window=window, goal=goal,
+                         compare_goal=compare_goal),
+             plot_path(run, d / "path.png", compare=compare, goal=goal, compare_goal=compare_goal)]
+    tq = plot_torques(run, d / "torques.png", compare=compare, goal=goal, compare_goal=compare_goal)
     if tq is not None:
         paths.append(tq)
     return paths
