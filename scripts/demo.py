@@ -294,10 +294,10 @@ def run_demo(params: Path, duration: float, out: Path, mode: str, domain_id: int
         return 3
     metrics = analyze_run(run)
     print(format_table(metrics, title="recorded run"))
-    figures = write_plots(run, out / "figures")
+    figures = write_plots(run, out / "figures", goal=metrics.analysed_segment)
     print("figures: " + ", ".join(str(p) for p in figures))
     print(f"bag: {bag}  (ppc-analyze {bag} --plots DIR to redo the analysis); logs: {logs}")
-    return 0 if metrics.funnel_held else 1
+    return 0 if metrics.all_segments_held else 1
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,14 +1,24 @@
-"""``ppc-analyze BAG [--json] [--plots DIR] [--compare BAG2]``: the metrics of a recorded run.
+"""``ppc-analyze BAG [--json] [--plots DIR] [--compare BAG2] [--goal N]``: the metrics of a recorded run.
 
 Reads a bag of the live system (``ppc-record``) or of the offline runner (``ppc-simulate``)
 with :mod:`ppc_sim_pkg.analysis`, prints a table (or JSON) and writes the paper-style figures.
 
-The verdict is the samples': exit code 0 when every funnel sample in the bag is strictly
-inside its bounds, 1 when one is not (the table says where and when), 2 for bad input
-(missing path, bag without ``/ppc/funnel``, truncated bag: a one-line error on stderr). The
-controller's own counter, which counts every violation since the node started (before the
-recording too, and for every goal), is printed on its own line and does not change the
-verdict. A bag that does not hold the start of its run says so right below its title.
+A bag holds one or more goal segments (:mod:`ppc_sim_pkg.analysis.segments`: runs of samples
+of one funnel start ``t_goal``). The table, the JSON and the figures are those of one of
+them: by default the last that started under the law (the user's goal, not the hold of the
+start pose before it), ``--goal N`` another (1-based, -1 the last). With more than one
+segment the table lists them all, one line each, and marks the analysed one; the JSON has
+``segments`` and ``analysed_segment``. ``--compare`` analyses the same-numbered segment of
+the second bag when ``--goal`` is given and that bag has it, else its default segment.
+
+The verdict is the samples': exit code 0 when every funnel sample in the bag, in every goal
+segment, is strictly inside its bounds, 1 when one is not (the table says where and when; a
+violation in a segment that is not analysed is a warning naming it), 2 for bad input
+(missing path, bag without ``/ppc/funnel``, truncated bag, a ``--goal`` the bag does not
+have: a one-line error on stderr). The controller's own counter, which counts every
+violation since the node started (before the recording too, and for every goal), is
+printed on its own line and does not change the verdict. A bag that does not hold the
+start of the analysed segment says so right below its title.
 
 A pose run (6 components) is printed with a unit column: the position components x, y, z in
 metres, the orientation components rx, ry, rz (the rotation vector to the goal orientation)
@@ -26,6 +36,7 @@ from collections.abc import Sequence
 
 from .analysis.metrics import DISTURBANCE_WINDOW_S, FunnelFit, RunMetrics, analyze_run
 from .analysis.run_data import RunData, load_run
+from .analysis.segments import GoalSegment, default_segment, goal_segments, has_segment
 from .bags.errors import BagError
 
 EXIT_HELD = 0
@@ -140,6 +151,53 @@ def _position_rows(m: RunMetrics) -> list[str]:
     return lines
 
 
+#: Up to this many goal segments the table lists every one; beyond, the first and last few,
+#: the analysed one and the violated ones (the JSON lists all).
+SEGMENTS_LISTED = 20
+SEGMENTS_AT_ENDS = 5
+
+
+def _goal_text(seg: GoalSegment) -> str:
+    """A segment's goal position X_d [m] (a pose's orientation is not in the diagnostics)."""
+    values = seg.goal[:3]
+    if not all(math.isfinite(v) for v in values):
+        return "none"
+    moved = f" (moved {seg.goal_moves}x)" if seg.goal_moves else ""
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + f"] m{moved}"
+
+
+def _segment_rows(m: RunMetrics) -> list[str]:
+    """The list of the bag's goal segments, the analysed one marked (nothing for one segment)."""
+    if len(m.segments) < 2:
+        return []
+    how = ("the default: the last one that started under the law"
+           if default_segment(m.segments).index == m.analysed_segment else "chosen with --goal")
+    lines = [f"  {len(m.segments)} goal segments (runs of one t_goal); analysed: {m.analysed_segment} "
+             f"(*, {how}; --goal N for another)",
+             f"  {'':2}{'#':>4}{'t_goal [s]':>12}{'t [s]':>21}{'duration [s]':>14}{'samples':>9}"
+             f"  {'commanded':<14}{'funnel':<18}goal"]
+    shown = {s.index for s in m.segments[:SEGMENTS_AT_ENDS] + m.segments[-SEGMENTS_AT_ENDS:]}
+    shown |= {m.analysed_segment, *m.violated_segments}
+    if len(m.segments) <= SEGMENTS_LISTED:
+        shown = {s.index for s in m.segments}
+    skipped = 0
+    for s in m.segments:
+        if s.index not in shown:
+            skipped += 1
+            continue
+        if skipped:
+            lines.append(f"  {'':6}... {skipped} segment(s) not listed (--json lists all)")
+            skipped = 0
+        verdict = "held" if s.held else f"VIOLATED ({s.samples_outside})"
+        span = f"{s.t_first:.3f} .. {s.t_last:.3f}"
+        lines.append(f"  {'*' if s.index == m.analysed_segment else '':2}{s.index:>4}{s.t_goal:>12.3f}"
+                     f"{span:>21}{s.duration:>14.3f}{s.samples:>9}  {s.commanded_by:<14}{verdict:<18}"
+                     f"{_goal_text(s)}")
+    if skipped:
+        lines.append(f"  {'':6}... {skipped} segment(s) not listed (--json lists all)")
+    return lines
+
+
 def _margins(m: RunMetrics) -> str:
     """The smallest margin of each unit group, printed."""
     if len(m.groups) < 2:
@@ -159,6 +217,7 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
     lines.append(f"{title}: {m.bag} [{state}]")
     for note in m.start_notes:
         lines.append(f"  STARTS MID-RUN: {note}")
+    lines += _segment_rows(m)
     pose = any(a.unit != "m" for a in m.axes)
     lines += _pose_rows(m) if pose else _position_rows(m)
     if m.joints:
@@ -167,13 +226,22 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
                      f"   torque from {m.torque_source}")
         for j in m.joints:
             lines.append(f"  {j.name:<{width}}{j.peak:>16.4g}{j.peak_t:>10.3f}{j.rms:>12.4g}")
+    several = len(m.segments) > 1
     if m.funnel_held:
-        lines.append(f"  FUNNEL HELD on every axis at every sample ({m.samples} samples); "
+        of = f" of goal segment {m.analysed_segment}" if several else ""
+        lines.append(f"  FUNNEL HELD on every axis at every sample{of} ({m.samples} samples); "
                      f"smallest margin {_margins(m)}")
     else:
         bad = [f"{a.axis} from t = {_num(a.funnel.first_violation_t, '.4f')} s "
                f"({a.funnel.samples_outside} samples outside)" for a in m.axes if not a.funnel.held]
-        lines.append(f"  FUNNEL VIOLATED: {'; '.join(bad)}")
+        in_ = f" in goal segment {m.analysed_segment}" if several else ""
+        lines.append(f"  FUNNEL VIOLATED{in_}: {'; '.join(bad)}")
+    others = [str(i) for i in m.violated_segments if i != m.analysed_segment]
+    if others:
+        named = ", ".join(others[:SEGMENTS_LISTED]) + (
+            f", ... ({len(others)} in all)" if len(others) > SEGMENTS_LISTED else "")
+        lines.append(f"  FUNNEL VIOLATED in goal segment(s) {named}, not analysed (see the "
+                     "warnings): the bag's verdict is violated")
     lines.append(f"  controller's violation count (lifetime, all goals since the node started; not "
                  f"the verdict): {m.lifetime_violation_count} at the last sample, "
                  f"{m.violation_count_at_start} at the first")
@@ -192,8 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``ppc-analyze``."""
     p = argparse.ArgumentParser(
         prog="ppc-analyze",
-        description="Metrics and figures of a recorded PPC run. Exit 0: funnel held; "
-                    "1: funnel violated; 2: bad input.")
+        description="Metrics and figures of one goal segment of a recorded PPC run. Exit 0: "
+                    "funnel held at every sample of the bag; 1: funnel violated in some goal "
+                    "segment; 2: bad input.")
     p.add_argument("bag", help="bag directory (or .mcap file) with /ppc/funnel")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.add_argument("--plots", metavar="DIR", help="write errors.png, path.png, torques.png here")
@@ -207,6 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disturbance-window", type=float, nargs=2, metavar=("T_A", "T_B"),
                    default=list(DISTURBANCE_WINDOW_S),
                    help="window [s] of the disturbance deviation (default 2 3)")
+    p.add_argument("--goal", type=int, default=None, metavar="N",
+                   help="the goal segment to analyse and draw (a run of samples of one funnel "
+                        "start t_goal), 1-based as the table lists them, -1 the last (default: "
+                        "the last one that started under the law, i.e. the user's goal rather "
+                        "than the start hold before it); the --compare bag gets the same N when "
+                        "it has that segment, else its own default")
     return p
 
 
@@ -219,10 +294,12 @@ def run(argv: Sequence[str] | None = None) -> int:
         compare: RunData | None = load_run(opts.compare) if opts.compare else None
         angle_band = None if opts.angle_band is None else math.radians(opts.angle_band)
         metrics = analyze_run(data, band=opts.band, disturbance_window=window,
-                              angle_band=angle_band)
-        cmetrics = (analyze_run(compare, band=opts.band, disturbance_window=window,
-                                angle_band=angle_band)
-                    if compare is not None else None)
+                              angle_band=angle_band, goal=opts.goal)
+        cmetrics = None
+        if compare is not None:
+            same = opts.goal is not None and has_segment(goal_segments(compare.funnel), opts.goal)
+            cmetrics = analyze_run(compare, band=opts.band, disturbance_window=window,
+                                   angle_band=angle_band, goal=opts.goal if same else None)
     except (BagError, ValueError) as exc:
         print(f"ppc-analyze: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -238,9 +315,11 @@ def run(argv: Sequence[str] | None = None) -> int:
     if opts.plots:
         from .analysis.plots import write_plots
 
-        paths = write_plots(data, opts.plots, compare=compare, window=window)
+        paths = write_plots(data, opts.plots, compare=compare, window=window,
+                            goal=metrics.analysed_segment,
+                            compare_goal=None if cmetrics is None else cmetrics.analysed_segment)
         print("figures: " + ", ".join(str(p) for p in paths), file=sys.stderr if opts.json else sys.stdout)
-    return EXIT_HELD if metrics.funnel_held else EXIT_VIOLATED
+    return EXIT_HELD if metrics.all_segments_held else EXIT_VIOLATED
 
 
 def main(argv: Sequence[str] | None = None) -> None:
