@@ -3,8 +3,11 @@
 Bags with known signals are read back exactly; ``ppc-analyze`` prints, writes JSON and
 figures; its verdict is the samples' (the controller's lifetime count apart), a bag that
 starts mid-run says so in its first lines, republished states count once; bad input
-(missing path, no /ppc/funnel, truncated file) is a one-line error with exit code 2; a bag
-whose recorder died (no metadata.yaml, no footer) is read up to its last complete chunk.
+(missing path, no /ppc/funnel, truncated file, a --goal the bag lacks) is a one-line error
+with exit code 2; a bag whose recorder died (no metadata.yaml, no footer) is read up to its
+last complete chunk. A bag of several goal segments (the start hold, then the user's goal)
+is analysed and drawn at its last goal started by the law, or at --goal N, lists its
+segments, and exits 1 when any of them violated its funnel.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ DT = 1e-3  # [s] sample period of the synthetic runs
 
 def funnel_array(t: float, e: np.ndarray, rho: float, *, m_over: float = 0.0,
                  goal: np.ndarray | None = None, t_goal: float = 0.0,
-                 violated: np.ndarray | None = None, violation_count: int = 0) -> np.ndarray:
+                 violated: np.ndarray | None = None, violation_count: int = 0,
+                 mode: int = layout.MODE_LAW) -> np.ndarray:
     """One ``ppc_funnel_v3`` array for e(0) >= 0 on every axis: -M rho < e < rho (one rho)."""
     m = e.size
     s = layout.field_slices(m)
@@ -49,21 +53,30 @@ def funnel_array(t: float, e: np.ndarray, rho: float, *, m_over: float = 0.0,
     data[s["violated"]] = (violated if violated is not None else np.zeros(m)).astype(float)
     data[s["feasible"]] = np.nan
     data[s["goal"]] = goal if goal is not None else np.array([0.2, 0.25, 0.2])[:m]
+    data[s["mode"]] = mode
     return data
 
 
 def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray, *,
-                  tau: np.ndarray | None = None, m_over: float = 0.0, with_funnel: bool = True,
-                  chunk_every: int = 0, chunk_marks: list[int] | None = None, t_goal: float = 0.0,
-                  violation_count: np.ndarray | None = None, repeat_state_at: tuple[int, ...] = ()
-                  ) -> Path:
+                  tau: np.ndarray | None = None, m_over: float | np.ndarray = 0.0,
+                  with_funnel: bool = True,
+                  chunk_every: int = 0, chunk_marks: list[int] | None = None,
+                  t_goal: float | np.ndarray = 0.0, violation_count: np.ndarray | None = None,
+                  repeat_state_at: tuple[int, ...] = (), mode: np.ndarray | None = None,
+                  goal: np.ndarray | None = None) -> Path:
     """A bag like the system records: /ppc/funnel and /joint_states (effort = tau) at each t.
 
-    ``chunk_every`` > 0 closes the MCAP chunk after that many samples (as the recorder does
-    once a second) and appends the file size after each close to ``chunk_marks``. ``t_goal``
-    is the funnel's start, ``violation_count`` the controller's counter per sample, and the
-    states at the indices ``repeat_state_at`` are written twice (a waiting sim republished them).
+    ``m_over`` is M of the lower bound -M rho (one, or one per sample). ``chunk_every`` > 0
+    closes the MCAP chunk after that many samples (as the recorder does once a second) and
+    appends the file size after each close to ``chunk_marks``. ``t_goal`` is the funnel's
+    start (one for every sample, or one per sample: several goal segments),
+    ``violation_count`` the controller's counter per sample, ``mode`` who commanded per
+    sample (default the law), ``goal`` X_d per sample (N x m; default the paper's goal), and
+    the states at the indices ``repeat_state_at`` are written twice (a waiting sim
+    republished them).
     """
+    t_goals = np.broadcast_to(np.asarray(t_goal, dtype=float), t.shape)
+    m_overs = np.broadcast_to(np.asarray(m_over, dtype=float), t.shape)
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     with writer:
         funnel_c = (writer.add_connection("/ppc/funnel", "std_msgs/msg/Float64MultiArray", typestore=TS)
@@ -79,8 +92,11 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
         for k, tk in enumerate(t):
             t_ns = int(round(tk * 1e9))
             if funnel_c is not None:
-                arr = funnel_array(float(tk), error[k], float(rho[k]), m_over=m_over, t_goal=t_goal,
-                                   violation_count=0 if violation_count is None else int(violation_count[k]))
+                arr = funnel_array(float(tk), error[k], float(rho[k]), m_over=float(m_overs[k]),
+                                   t_goal=float(t_goals[k]),
+                                   violation_count=0 if violation_count is None else int(violation_count[k]),
+                                   mode=layout.MODE_LAW if mode is None else int(mode[k]),
+                                   goal=None if goal is None else goal[k])
                 msg = F64(layout=Layout(dim=[Dim(label=layout.LAYOUT_LABEL, size=arr.size,
                                                  stride=arr.size)], data_offset=0), data=arr)
                 writer.write(funnel_c, t_ns, TS.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
@@ -289,3 +305,225 @@ def test_a_lone_mcap_file_is_accepted(tmp_path: Path) -> None:
     bag = write_run_bag(tmp_path / "bag", t, e, rho)
     run = load_run(bag / "bag.mcap")
     assert run.complete and len(run.funnel) == t.size
+
+
+# -- goal segments ------------------------------------------------------------------------------
+START_POSE = np.array([0.3, 0.0, 0.4])  # [m] where the arm is when the controller starts
+
+
+def hold_then_goal(*, hold_s: float = 1.0, goal_s: float = 3.0) -> dict[str, np.ndarray]:
+    """The README's user flow: the controller's start hold, then the user's goal.
+
+    The hold: t_goal 0, e = 0, X_d = the start pose, the symmetric funnel (M = 1); the goal
+    from ``hold_s`` on: t_goal = hold_s, e decaying. Torque 5 N m on every joint during the
+    hold, 1 N m during the goal.
+    """
+    t = np.arange(0.0, hold_s + goal_s, DT)
+    hold = t < hold_s - DT / 2
+    t_goal = np.where(hold, 0.0, hold_s)
+    _, e_goal, _ = decaying_run(duration=goal_s)
+    e = np.zeros((t.size, 3))
+    e[~hold] = e_goal[: np.count_nonzero(~hold)]
+    goal = np.where(hold[:, None], START_POSE, np.array([0.2, 0.25, 0.2]))
+    return {"t": t, "error": e, "rho": rho_of(t - t_goal), "t_goal": t_goal,
+            "m_over": np.where(hold, 1.0, 0.0), "goal": goal,
+            "tau": np.where(hold[:, None], 5.0, 1.0) * np.ones((t.size, 3))}
+
+
+def write_segments_bag(path: Path, run: dict[str, np.ndarray], *, sel: slice = slice(None)) -> Path:
+    """``run`` (see :func:`hold_then_goal`) as a bag, the samples ``sel`` only."""
+    mode = run.get("mode")
+    return write_run_bag(path, run["t"][sel], run["error"][sel], run["rho"][sel],
+                         tau=run["tau"][sel], m_over=run["m_over"][sel], t_goal=run["t_goal"][sel],
+                         goal=run["goal"][sel], mode=None if mode is None else mode[sel])
+
+
+def test_goal_segments_are_the_runs_of_one_t_goal(tmp_path: Path) -> None:
+    from ppc_sim_pkg.analysis.segments import goal_segments, select_segment
+
+    run = hold_then_goal()
+    run["goal"][2000:, 0] = 0.21  # a retarget: X_d moves, the funnel (t_goal) stays
+    segs = goal_segments(load_run(write_segments_bag(tmp_path / "bag", run)).funnel)
+    assert [(s.index, s.row_start, s.row_stop, s.t_goal, s.samples) for s in segs] == [
+        (1, 0, 1000, 0.0, 1000), (2, 1000, 4000, 1.0, 3000)]
+    hold, goal = segs
+    assert hold.t_first == 0.0 and hold.t_last == pytest.approx(0.999)
+    assert goal.duration == pytest.approx(2.999) and hold.goal == tuple(START_POSE)
+    assert (hold.goal_moves, goal.goal_moves) == (0, 1)
+    assert hold.held and goal.held and hold.commanded_by == goal.commanded_by == "law"
+    assert select_segment(segs).index == 2  # the last one that started under the law
+    assert select_segment(segs, 1) is hold and select_segment(segs, -1) is goal
+    assert select_segment(segs, -2) is hold
+
+
+def test_a_start_hold_then_a_goal_analyses_the_goal_and_goal_1_the_hold(tmp_path: Path) -> None:
+    bag = write_segments_bag(tmp_path / "bag", hold_then_goal())
+    proc = run_cli(bag)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[1] == ("  2 goal segments (runs of one t_goal); analysed: 2 (*, the default: the last "
+                        "one that started under the law; --goal N for another)")
+    assert lines[3].split() == ["1", "0.000", "0.000", "..", "0.999", "0.999", "1000", "law", "held",
+                                "[0.3,", "0,", "0.4]", "m"]
+    assert lines[4].split() == ["*", "2", "1.000", "1.000", "..", "3.999", "2.999", "3000", "law",
+                                "held", "[0.2,", "0.25,", "0.2]", "m"]
+    assert "goal X_d = [0.2, 0.25, 0.2] m from t_goal = 1.000 s" in proc.stdout
+    assert "FUNNEL HELD on every axis at every sample of goal segment 2 (3000 samples)" in proc.stdout
+    assert "later goals" not in proc.stdout and "STARTS MID-RUN" not in proc.stdout
+    doc = json.loads(run_cli(bag, "--json").stdout)["run"]
+    assert doc["analysed_segment"] == 2 and doc["t_goal"] == 1.0 and doc["samples"] == 3000
+    assert doc["axes"][0]["e0"] == pytest.approx(0.1)
+    assert doc["axes"][0]["settling_2pct"] == pytest.approx(0.3 * np.log(50), abs=DT)  # from t_goal
+    assert doc["joints"][0]["peak"] == 1.0  # the torques of the goal, not the hold's 5 N m
+    assert doc["violated_segments"] == []
+    assert [(s["index"], s["t_goal"], s["samples"], s["mode"]) for s in doc["segments"]] == [
+        (1, 0.0, 1000, 0), (2, 1.0, 3000, 0)]
+    assert doc["segments"][0]["goal"] == pytest.approx(list(START_POSE))
+
+    for goal in ("1", "-2"):
+        proc = run_cli(bag, "--goal", goal)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        marked = [line.split()[1] for line in proc.stdout.splitlines() if line.startswith("  * ")]
+        assert marked == ["1"], proc.stdout
+        assert "analysed: 1 (*, chosen with --goal" in proc.stdout
+        assert "from t_goal = 0.000 s" in proc.stdout
+    doc = json.loads(run_cli(bag, "--goal", "1", "--json").stdout)["run"]
+    assert doc["analysed_segment"] == 1 and doc["samples"] == 1000 and doc["t_goal"] == 0.0
+    assert doc["axes"][0]["starts_at_goal"] is True  # the hold starts at its goal: e = 0
+    assert doc["joints"][0]["peak"] == 5.0  # the hold's torques, up to the goal's first sample
+    assert json.loads(run_cli(bag, "--goal", "-1", "--json").stdout)["run"]["analysed_segment"] == 2
+
+
+def test_a_recording_started_during_the_start_hold_does_not_make_the_goal_mid_run(
+        tmp_path: Path) -> None:
+    """The recorder started 0.5 s after the nodes: the hold is cut, the goal is whole."""
+    bag = write_segments_bag(tmp_path / "bag", hold_then_goal(), sel=slice(500, None))
+    proc = run_cli(bag)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "STARTS MID-RUN" not in proc.stdout
+    assert json.loads(run_cli(bag, "--json").stdout)["run"]["starts_mid_run"] is False
+    lines = run_cli(bag, "--goal", "1").stdout.splitlines()
+    assert lines[1].startswith("  STARTS MID-RUN: the first funnel sample is at t = 0.500 s but its "
+                               "funnel started at t_goal = 0.000 s: about 500 samples"), lines[:3]
+    assert lines[2].startswith("  STARTS MID-RUN: the first joint state in the bag is at t = 0.500 s")
+
+
+def lost_goal(*, hold_t_goal: bool) -> dict[str, np.ndarray]:
+    """A goal whose funnel is lost at 1.5 s (y jumps out), the safe hold (mode 1) after it.
+
+    ``hold_t_goal``: the hold reports a funnel start of its own at 2 s (a segment of its
+    own); else it keeps the lost goal's t_goal, as the controller does.
+    """
+    t, e, rho = decaying_run(duration=3.0)
+    e = e.copy()
+    e[t >= 1.5, 1] = 0.5
+    after = t >= 2.0 - DT / 2
+    t_goal = np.where(after, 2.0, 0.0) if hold_t_goal else np.zeros(t.size)
+    return {"t": t, "error": e, "rho": rho, "t_goal": t_goal, "m_over": np.zeros(t.size),
+            "goal": np.tile([0.2, 0.25, 0.2], (t.size, 1)), "tau": np.ones((t.size, 3)),
+            "mode": np.where(t >= 1.5 + DT, layout.MODE_HOLD, layout.MODE_LAW)}
+
+
+@pytest.mark.parametrize("hold_t_goal", [True, False])
+def test_a_lost_goal_then_its_hold_analyses_the_goal_and_exits_1(tmp_path: Path,
+                                                                 hold_t_goal: bool) -> None:
+    bag = write_segments_bag(tmp_path / "bag", lost_goal(hold_t_goal=hold_t_goal))
+    proc = run_cli(bag)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    doc = json.loads(run_cli(bag, "--json").stdout)["run"]
+    assert doc["analysed_segment"] == 1 and doc["t_goal"] == 0.0 and doc["funnel_held"] is False
+    if hold_t_goal:
+        assert "FUNNEL VIOLATED in goal segment 1: y from t = 1.5000 s (500 samples outside)" \
+            in proc.stdout
+        hold = [line for line in proc.stdout.splitlines() if line.split()[:2] == ["2", "2.000"]]
+        assert hold[0].split()[7:10] == ["hold", "VIOLATED", "(1000)"], hold
+        assert ("warning: goal segment 2 (t_goal = 2.000 s, commanded by hold), not analysed, "
+                "VIOLATED its funnel: 1000 samples outside from t = 2.0000 s") in proc.stdout
+        assert doc["violated_segments"] == [1, 2]
+    else:  # one segment: the table as before, the goal's entry shows the hold taking over
+        assert "FUNNEL VIOLATED: y from t = 1.5000 s (1500 samples outside)" in proc.stdout
+        assert "goal segments" not in proc.stdout
+        assert [(s["mode"], s["mode_end"]) for s in doc["segments"]] == [(0, 1)]
+        assert doc["violated_segments"] == [1]
+
+
+def test_a_violation_in_a_segment_not_analysed_is_reported_and_exits_1(tmp_path: Path) -> None:
+    """Goal A lost its funnel (then the hold), goal B held: B is analysed, A is not hidden."""
+    a = lost_goal(hold_t_goal=False)
+    b = hold_then_goal(hold_s=0.0, goal_s=2.0)  # a goal segment alone, t_goal = 0
+    t_b = b["t"] + 3.0
+    run = {k: np.concatenate([a[k], b[k]]) for k in ("error", "m_over", "goal", "tau")}
+    run.update(t=np.concatenate([a["t"], t_b]), rho=np.concatenate([a["rho"], rho_of(t_b - 3.0)]),
+               t_goal=np.concatenate([a["t_goal"], np.full(t_b.size, 3.0)]),
+               mode=np.concatenate([a["mode"], np.zeros(t_b.size, dtype=int)]))
+    bag = write_segments_bag(tmp_path / "bag", run)
+    proc = run_cli(bag)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    out = proc.stdout
+    assert "FUNNEL HELD on every axis at every sample of goal segment 2 (2000 samples)" in out
+    assert ("FUNNEL VIOLATED in goal segment(s) 1, not analysed (see the warnings): the bag's "
+            "verdict is violated") in out
+    assert ("warning: goal segment 1 (t_goal = 0.000 s, commanded by law -> hold), not analysed, "
+            "VIOLATED its funnel: 1500 samples outside from t = 1.5000 s "
+            "(ppc-analyze --goal 1 analyses it)") in out
+    first = [line for line in out.splitlines() if line.split()[:2] == ["1", "0.000"]]
+    assert first[0].split()[7:12] == ["law", "->", "hold", "VIOLATED", "(1500)"], first
+    doc = json.loads(run_cli(bag, "--json").stdout)["run"]
+    assert doc["funnel_held"] is True and doc["analysed_segment"] == 2
+    assert doc["violated_segments"] == [1]
+    assert run_cli(bag, "--json").returncode == 1
+
+
+@pytest.mark.parametrize("goal", ["5", "0", "-3"])
+def test_a_goal_the_bag_does_not_have_is_a_one_line_error(tmp_path: Path, goal: str) -> None:
+    bag = write_segments_bag(tmp_path / "bag", hold_then_goal(goal_s=1.0))
+    assert_one_line_error(run_cli(bag, "--goal", goal), f"goal segment {goal} does not exist",
+                          "the bag has 2 goal segments")
+
+
+def test_the_figures_draw_the_analysed_segment_of_each_bag(tmp_path: Path) -> None:
+    from ppc_sim_pkg.analysis.metrics import analyze_run
+    from ppc_sim_pkg.analysis.plots import plotted_segment
+
+    two = load_run(write_segments_bag(tmp_path / "two", hold_then_goal(goal_s=1.0)))
+    t, e, rho = decaying_run(duration=1.0)
+    one = load_run(write_run_bag(tmp_path / "one", t, e, rho))
+    assert plotted_segment(two).rows == slice(1000, 2000)
+    assert plotted_segment(two).index == analyze_run(two).analysed_segment == 2
+    assert plotted_segment(two, 1).rows == slice(0, 1000) == analyze_run(two, goal=1).segments[0].rows
+    assert plotted_segment(one).rows == slice(0, t.size)
+
+    # --goal 2 applies to the compare bag when it has a segment 2, else its default applies
+    doc = json.loads(run_cli(two.path, "--goal", "1", "--compare", two.path, "--json").stdout)
+    assert doc["run"]["analysed_segment"] == doc["compare"]["analysed_segment"] == 1
+    proc = run_cli(two.path, "--goal", "2", "--compare", one.path, "--json", "--plots",
+                   tmp_path / "plots")
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert (doc["run"]["analysed_segment"], doc["compare"]["analysed_segment"]) == (2, 1)
+    for name in ("errors.png", "path.png", "torques.png"):
+        assert (tmp_path / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
+def test_a_goal_stream_of_many_segments_is_listed_in_short(tmp_path: Path) -> None:
+    """30 funnel restarts of 0.1 s each, the 8th violated.
+
+    The table lists the first and the last five, the analysed and the violated one; the
+    JSON has them all.
+    """
+    t, e, rho = decaying_run(duration=3.0)
+    t_goal = t[np.arange(t.size) // 100 * 100]
+    e = e.copy()
+    e[(t >= 0.75) & (t < 0.8), 0] = 1.0  # segment 8 leaves its funnel
+    bag = write_run_bag(tmp_path / "bag", t, e, rho, t_goal=t_goal)
+    proc = run_cli(bag)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    listed = [int(line.replace("*", "").split()[0]) for line in proc.stdout.splitlines()
+              if line.startswith("  ") and len(line.split()) > 8 and line.split()[-1] == "m"
+              and ".." in line]
+    assert listed == [1, 2, 3, 4, 5, 8, 26, 27, 28, 29, 30], proc.stdout
+    assert proc.stdout.count("segment(s) not listed (--json lists all)") == 2
+    assert "FUNNEL VIOLATED in goal segment(s) 8, not analysed" in proc.stdout
+    doc = json.loads(run_cli(bag, "--json").stdout)["run"]
+    assert len(doc["segments"]) == 30 and doc["analysed_segment"] == 30
+    assert doc["violated_segments"] == [8]
