@@ -14,6 +14,7 @@ from ppc_controller_pkg.core.cdr import (
     CdrError,
     Float64ArrayDecoder,
     Float64ArrayEncoder,
+    Float64RowsEncoder,
     JointStateDecoder,
     JointStateEncoder,
     decode_float64_array,
@@ -45,6 +46,26 @@ def test_float64_array_encoder_matches_the_typestore_byte_for_byte(label: str, s
     ref = jazzy_typestore().serialize_cdr(float64_array_msg(data, label),
                                           "std_msgs/msg/Float64MultiArray")
     assert Float64ArrayEncoder(label, size).encode(data) == bytes(ref)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2, 10])
+@pytest.mark.parametrize("row_label", [diagnostics_layout.LAYOUT_LABEL, "ab"])
+def test_float64_rows_encoder_matches_the_typestore_byte_for_byte(k: int, row_label: str) -> None:
+    n = diagnostics_layout.size()
+    rows = np.random.default_rng(6).normal(size=(k, n))
+    ts = jazzy_typestore().types
+    dim = ts["std_msgs/msg/MultiArrayDimension"]
+    layout = ts["std_msgs/msg/MultiArrayLayout"](
+        dim=[dim(label=diagnostics_layout.BATCH_LABEL, size=k, stride=k * n),
+             dim(label=row_label, size=n, stride=n)], data_offset=0)
+    msg = ts["std_msgs/msg/Float64MultiArray"](layout=layout, data=rows.ravel())
+    ref = jazzy_typestore().serialize_cdr(msg, "std_msgs/msg/Float64MultiArray")
+    encoder = Float64RowsEncoder(diagnostics_layout.BATCH_LABEL, row_label, n)
+    assert encoder.encode(rows) == bytes(ref)
+    assert encoder.encode(rows) == bytes(ref), "the kept layout of k"
+    np.testing.assert_array_equal(decode_float64_array(encoder.encode(rows)), rows.ravel())
+    with pytest.raises(CdrError, match=r"rows have shape .*built for \(k, 31\)"):
+        encoder.encode(np.zeros((2, n + 1)))
 
 
 @pytest.mark.parametrize("t_ns", [0, 999_999_999, 10**9, 3 * 10**12 + 7])

@@ -87,6 +87,52 @@ class Float64ArrayEncoder:
         return self._head + arr.tobytes()
 
 
+class Float64RowsEncoder:
+    """CDR of ``std_msgs/msg/Float64MultiArray`` holding k rows of ``row_size`` values.
+
+    Two dimensions, row-major as the MultiArray convention has it: ``dim[0]`` =
+    (``rows_label``, k, k * row_size), ``dim[1]`` = (``row_label``, row_size, row_size). The
+    layout part of each k is built once.
+
+    Raises:
+        CdrError: ``row_size`` < 1.
+    """
+
+    def __init__(self, rows_label: str, row_label: str, row_size: int) -> None:
+        """Keep the labels; the layouts are built per k when first needed."""
+        if row_size < 1:
+            raise CdrError(f"row_size={row_size} must be >= 1")
+        self.row_size = row_size
+        self._labels = (rows_label, row_label)
+        self._heads: dict[int, bytes] = {}
+
+    def _head(self, k: int) -> bytes:
+        u32 = _U32["<"]
+        n = self.row_size
+        head = u32.pack(2)
+        for label, size, stride in ((self._labels[0], k, k * n), (self._labels[1], n, n)):
+            head += _pad(len(head), 4) + _cdr_string(label)
+            head += _pad(len(head), 4) + u32.pack(size) + u32.pack(stride)
+        head += u32.pack(0) + u32.pack(k * n)  # data_offset, the data's count
+        if k:
+            head += _pad(len(head), 8)
+        self._heads[k] = CDR_LE + head
+        return self._heads[k]
+
+    def encode(self, rows: ArrayLike) -> bytes:
+        """The message bytes of ``rows`` (k x ``row_size`` float64 values, k >= 0).
+
+        Raises:
+            CdrError: ``rows`` is not k rows of ``row_size`` values.
+        """
+        arr = np.ascontiguousarray(rows, dtype="<f8")
+        if arr.ndim != 2 or arr.shape[1] != self.row_size:
+            raise CdrError(f"rows have shape {arr.shape}, the encoder was built for (k, "
+                           f"{self.row_size})")
+        k = arr.shape[0]
+        return (self._heads.get(k) or self._head(k)) + arr.tobytes()
+
+
 class JointStateEncoder:
     """CDR of ``sensor_msgs/msg/JointState`` for fixed joint ``names`` (frame_id empty)."""
 
