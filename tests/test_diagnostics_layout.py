@@ -151,3 +151,26 @@ def test_the_interface_contract_documents_these_indices(m: int, column: int) -> 
     assert documented == expected
     assert f"**{layout.size(3)} for the position task**" in TOPICS_MD.read_text()
     assert f"**{layout.size(6)} for the pose task**" in TOPICS_MD.read_text()
+
+
+def test_a_message_holds_one_sample_or_k_of_them_row_major() -> None:
+    n = layout.size()
+    data = np.arange(3.0 * n)
+    label, rows = layout.message_rows(
+        [(layout.BATCH_LABEL, 3), (layout.LAYOUT_LABEL, n)], data)
+    assert label == layout.LAYOUT_LABEL and rows.shape == (3, n)
+    np.testing.assert_array_equal(rows[1], data[n:2 * n])
+    label, rows = layout.message_rows([(layout.LAYOUT_LABEL, n)], data[:n])
+    assert label == layout.LAYOUT_LABEL and rows.shape == (1, n)
+    assert layout.message_rows([], data[:n])[0] is None
+
+
+@pytest.mark.parametrize("dims, size, reason", [
+    ([("rows", 3), ("ppc_funnel_v3", 31)], 93, "dim\\[0\\] is 'rows'"),
+    ([("samples", 3), ("ppc_funnel_v3", 31)], 92, "3 x 31 samples holds 92 values"),
+    ([("samples", 1), ("a", 1), ("b", 31)], 31, "3 layout dimensions"),
+])
+def test_a_message_whose_layout_disagrees_is_refused_with_why(dims: list[tuple[str, int]], size: int,
+                                                              reason: str) -> None:
+    with pytest.raises(ValueError, match=reason):
+        layout.message_rows(dims, np.zeros(size))

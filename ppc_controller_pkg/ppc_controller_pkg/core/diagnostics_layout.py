@@ -1,8 +1,15 @@
 """The layout of the funnel diagnostics array published on ``/ppc/funnel``.
 
 The diagnostics travel as ``std_msgs/Float64MultiArray`` (no custom message package is
-needed to read them). ``layout.dim[0]`` is ``label="ppc_funnel_v3"``, ``size = stride = N``;
-``data`` holds the fields below in this order, for a task of m components (m = 3 for the
+needed to read them). A sample is N values; a message holds k of them (:func:`message_rows`):
+
+* the controller node's: two dimensions, row-major, ``dim[0]`` = (``"samples"``, k, k N) and
+  ``dim[1]`` = (``"ppc_funnel_v3"``, N, N); k is at most ``diagnostics_batch``
+  (:mod:`.diagnostics_batch` says when a message goes out);
+* ``ppc-simulate``'s bags and older recordings: one sample, ``dim[0]`` = (``"ppc_funnel_v3"``,
+  N, N).
+
+A sample holds the fields below in this order, for a task of m components (m = 3 for the
 position task, 6 for the pose task; a length ``m`` below is m entries, in the order of
 ``component_funnels.component_labels``: x, y, z, then rx, ry, rz), N = 10 + 7 m (31, 52):
 
@@ -46,6 +53,7 @@ The same module encodes (controller node, offline runner) and decodes (analysis)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,7 +83,34 @@ FIELDS_V1: tuple[tuple[str, int], ...] = FIELDS_V2[:-1]
 LAYOUTS: dict[str, tuple[tuple[str, int], ...]] = {
     "ppc_funnel_v3": FIELDS, "ppc_funnel_v2": FIELDS_V2, "ppc_funnel_v1": FIELDS_V1}
 MODE_LAW, MODE_HOLD, MODE_ZERO = 0, 1, 2  #: the values of ``mode``
+BATCH_LABEL = "samples"  #: ``layout.dim[0]`` of a message of several samples (the controller's)
 MAX_TASK_DIM = 6  #: the largest task a decoder looks for when it infers m from a length
+
+
+def message_rows(dims: Sequence[tuple[str, int]], data: ArrayLike) -> tuple[str | None, FloatArray]:
+    """The samples of one ``/ppc/funnel`` message: their layout label and rows (k x N).
+
+    ``dims`` is the message's ``layout.dim`` as (label, size) pairs. Two forms are read:
+    ``[("samples", k), (layout, N)]``, k samples row-major (the controller node), and one
+    dimension ``[(layout, N)]`` (or none), one sample (``ppc-simulate`` and older
+    recordings). The label is None when the message has none.
+
+    Raises:
+        ValueError: dimensions that disagree with the data's length, or two dimensions
+            whose first is not :data:`BATCH_LABEL`.
+    """
+    arr = np.asarray(data, dtype=float).ravel()
+    if len(dims) == 2:
+        (outer, k), (label, n) = dims
+        if outer != BATCH_LABEL:
+            raise ValueError(f"funnel message layout.dim[0] is {outer!r}: two dimensions must be "
+                             f"({BATCH_LABEL!r}, k) then (layout, N)")
+        if k * n != arr.size:
+            raise ValueError(f"funnel message of {k} x {n} samples holds {arr.size} values")
+        return label, arr.reshape(k, n)
+    if len(dims) > 2:
+        raise ValueError(f"funnel message has {len(dims)} layout dimensions, at most 2 are read")
+    return (dims[0][0] if dims else None), arr.reshape(1, -1)
 
 
 def _fields(label: str) -> tuple[tuple[str, int], ...]:
