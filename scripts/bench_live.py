@@ -137,11 +137,20 @@ def tree_layouts(tree: Path) -> dict[str, Layout]:
 
 
 def decode(raw: bytes, layouts: dict[str, Layout]) -> dict[str, float] | None:
-    """A serialized Float64MultiArray as {field: value} by its label (and length); None if unknown."""
+    """A serialized Float64MultiArray as {field: value} by its label (and length); None if unknown.
+
+    A message of several samples (the controller's funnel batches): its last sample.
+    """
     msg = deserialize_message(raw, Float64MultiArray)
-    layout = layouts.get(msg.layout.dim[0].label if msg.layout.dim else "", ())
-    fields = layout.get(len(msg.data), ()) if isinstance(layout, dict) else layout
-    return dict(zip(fields, msg.data, strict=True)) if fields and len(fields) == len(msg.data) else None
+    try:
+        label, rows = diagnostics_layout.message_rows([(d.label, d.size) for d in msg.layout.dim],
+                                                      msg.data)
+    except ValueError:
+        return None
+    data = rows[-1].tolist()
+    layout = layouts.get(label or "", ())
+    fields = layout.get(len(data), ()) if isinstance(layout, dict) else layout
+    return dict(zip(fields, data, strict=True)) if fields and len(fields) == len(data) else None
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:

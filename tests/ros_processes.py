@@ -342,6 +342,44 @@ class Recorder:
         wait_until(lambda: len(self) >= count, timeout, f"{count} messages on {self.topic}")
 
 
+def funnel_rows(msg: Any) -> np.ndarray:
+    """The samples (k x N) of one ``/ppc/funnel`` message (``diagnostics_layout.message_rows``)."""
+    _, rows = diagnostics_layout.message_rows([(d.label, d.size) for d in msg.layout.dim],
+                                              msg.data)
+    return rows
+
+
+@dataclass(frozen=True)
+class FunnelSampleMessage:
+    """One funnel sample as a message of one sample would carry it (``data``: its N values)."""
+
+    data: list[float]
+
+
+class FunnelSamples(Recorder):
+    """The controller's ``/ppc/funnel`` samples, one entry per sample, not per message.
+
+    A message holds several (``diagnostics_layout.message_rows``); each entry is a
+    :class:`FunnelSampleMessage` with the wall time its message arrived; ``batches`` counts
+    the messages and the samples each held.
+    """
+
+    def __init__(self, topic: str) -> None:
+        """No sample yet."""
+        super().__init__(topic)
+        self.batches: list[int] = []
+
+    def callback(self, msg: Any) -> None:
+        """Store each sample of ``msg`` (the subscription's callback)."""
+        now = time.monotonic()
+        rows = funnel_rows(msg)
+        with self.lock:
+            self.batches.append(rows.shape[0])
+            for row in rows.tolist():
+                self.messages.append(FunnelSampleMessage(row))
+                self.wall.append(now)
+
+
 class Probe:
     """A test node in an isolated context on ``domain_id``, spun in a background thread."""
 
@@ -369,6 +407,12 @@ class Probe:
         """Subscribe to ``topic``; the returned :class:`Recorder` collects its messages."""
         rec = Recorder(topic)
         self.node.create_subscription(msg_type, topic, rec.callback, qos)
+        return rec
+
+    def subscribe_funnel(self, topic: str = "/ppc/funnel", qos: QoSProfile = RELIABLE) -> FunnelSamples:
+        """Subscribe to the controller's funnel diagnostics, collected sample by sample."""
+        rec = FunnelSamples(topic)
+        self.node.create_subscription(Float64MultiArray, topic, rec.callback, qos)
         return rec
 
     def publisher(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE) -> Any:
@@ -540,7 +584,7 @@ class Run:
         self.yaml = str(CONFIG / preset)
         self.scenario = load_scenario(self.yaml)
         self.env = env
-        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+        self.funnel = env.probe.subscribe_funnel()
         self.status = env.probe.subscribe(Float64MultiArray, "/ppc/sim_status")
         self.ctrl = env.start("controller_node", params_file=self.yaml)
         pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)

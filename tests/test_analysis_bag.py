@@ -63,7 +63,7 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
                   chunk_every: int = 0, chunk_marks: list[int] | None = None,
                   t_goal: float | np.ndarray = 0.0, violation_count: np.ndarray | None = None,
                   repeat_state_at: tuple[int, ...] = (), mode: np.ndarray | None = None,
-                  goal: np.ndarray | None = None) -> Path:
+                  goal: np.ndarray | None = None, batch: int = 0) -> Path:
     """A bag like the system records: /ppc/funnel and /joint_states (effort = tau) at each t.
 
     ``m_over`` is M of the lower bound -M rho (one, or one per sample). ``chunk_every`` > 0
@@ -73,7 +73,9 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
     ``violation_count`` the controller's counter per sample, ``mode`` who commanded per
     sample (default the law), ``goal`` X_d per sample (N x m; default the paper's goal), and
     the states at the indices ``repeat_state_at`` are written twice (a waiting sim
-    republished them).
+    republished them). ``batch`` k > 0 writes the funnel samples k to a message as the
+    controller node sends them (two dimensions, ``samples`` then the layout; the last
+    message holds the rest), 0 one a message with one dimension (as ``ppc-simulate``).
     """
     t_goals = np.broadcast_to(np.asarray(t_goal, dtype=float), t.shape)
     m_overs = np.broadcast_to(np.asarray(m_over, dtype=float), t.shape)
@@ -89,6 +91,18 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
         Header = TS.types["std_msgs/msg/Header"]
         Time = TS.types["builtin_interfaces/msg/Time"]
         n_j = 3 if tau is None else tau.shape[1]
+        waiting: list[np.ndarray] = []
+
+        def write_batch(t_ns: int) -> None:
+            assert funnel_c is not None
+            rows = np.stack(waiting)
+            k, n = rows.shape
+            dims = [Dim(label=layout.BATCH_LABEL, size=k, stride=k * n),
+                    Dim(label=layout.LAYOUT_LABEL, size=n, stride=n)]
+            msg = F64(layout=Layout(dim=dims, data_offset=0), data=rows.ravel())
+            writer.write(funnel_c, t_ns, TS.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
+            waiting.clear()
+
         for k, tk in enumerate(t):
             t_ns = int(round(tk * 1e9))
             if funnel_c is not None:
@@ -97,9 +111,14 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
                                    violation_count=0 if violation_count is None else int(violation_count[k]),
                                    mode=layout.MODE_LAW if mode is None else int(mode[k]),
                                    goal=None if goal is None else goal[k])
-                msg = F64(layout=Layout(dim=[Dim(label=layout.LAYOUT_LABEL, size=arr.size,
-                                                 stride=arr.size)], data_offset=0), data=arr)
-                writer.write(funnel_c, t_ns, TS.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
+                if batch:
+                    waiting.append(arr)
+                    if len(waiting) == batch or k == t.size - 1:
+                        write_batch(t_ns)
+                else:
+                    msg = F64(layout=Layout(dim=[Dim(label=layout.LAYOUT_LABEL, size=arr.size,
+                                                     stride=arr.size)], data_offset=0), data=arr)
+                    writer.write(funnel_c, t_ns, TS.serialize_cdr(msg, "std_msgs/msg/Float64MultiArray"))
             eff = np.zeros(n_j) if tau is None else tau[k]
             js = JS(header=Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9),
                                   frame_id="base_link"),
@@ -237,6 +256,19 @@ def test_a_bag_that_starts_mid_run_says_so_in_its_first_lines(tmp_path: Path) ->
     # A goal admitted later in a run that the bag holds from t = 0: not mid-run.
     goal = write_run_bag(tmp_path / "goal", t[late], e[late], rho[late], t_goal=2.5)
     assert "the first funnel sample" not in run_cli(goal).stdout
+
+
+def test_batched_funnel_messages_read_as_one_sample_a_message(tmp_path: Path) -> None:
+    """The controller's batches (k samples a message) give the same run and the same report."""
+    t, e, rho = decaying_run(duration=2.0)
+    single = write_run_bag(tmp_path / "single", t, e, rho)
+    batched = write_run_bag(tmp_path / "batched", t, e, rho, batch=7)  # 2000 = 285 x 7 + 5
+    a, b = load_run(single), load_run(batched)
+    assert len(b.funnel) == t.size and b.counts["/ppc/funnel"] == 286
+    for name in ("t", "t_goal", "rho", "error", "lower", "upper", "margin", "mode", "goal"):
+        np.testing.assert_array_equal(getattr(a.funnel, name), getattr(b.funnel, name), err_msg=name)
+    one, many = (json.loads(run_cli(bag, "--json").stdout)["run"] for bag in (single, batched))
+    assert {k: v for k, v in one.items() if k != "bag"} == {k: v for k, v in many.items() if k != "bag"}
 
 
 def test_republished_states_are_counted_once(tmp_path: Path) -> None:

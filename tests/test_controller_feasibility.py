@@ -59,7 +59,7 @@ class StateStreamer:
         self.names = names
         self.pub = env.probe.publisher(JointState, "/joint_states", RELIABLE)
         self.cmds = env.probe.subscribe(Float64MultiArray, "/torque_command")
-        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+        self.funnel = env.probe.subscribe_funnel()
         self.answer_timeout = 0.05
         self.published = 0
         self._stop = threading.Event()

@@ -39,7 +39,7 @@ class FakeSim:
         self.names = names
         self.pub = env.probe.publisher(JointState, "/joint_states", ros_processes.RELIABLE)
         self.cmds = env.probe.subscribe(Float64MultiArray, "/torque_command")
-        self.funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+        self.funnel = env.probe.subscribe_funnel()
 
     def state(self, t_ns: int, *, names: list[str] | None = None, q=None, v=None) -> JointState:
         """The joint state stamped ``t_ns``; ``names``, ``q``, ``v`` replace the defaults."""

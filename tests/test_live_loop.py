@@ -90,7 +90,7 @@ def record_lockstep(env: RosEnv, yaml: str, duration: float):
     """Run the lockstep loop on ``yaml`` until ``duration`` [s] of simulated time."""
     scenario = load_scenario(yaml)
     states = env.probe.subscribe(JointState, "/joint_states")
-    funnel = env.probe.subscribe(Float64MultiArray, "/ppc/funnel")
+    funnel = env.probe.subscribe_funnel()
     ctrl, _ = start_controller_with_goal(env, yaml, scenario.goal_position)
     sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep", "wait_for_subscribers": 2})
     period = scenario.sim.period
@@ -274,9 +274,10 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     targets). Rates are stamps advanced (one period per tick) per second of the publisher's
     wall clock (DDS source timestamps, :class:`SourceTimes`), so a probe that lags under load
     neither lowers nor raises them. Over the whole window [0.5, 10] s the funnel is checked
-    on ``ppc/funnel``: the controller publishes one row per joint state it answers, stamped
-    with that state's time, which the probe receives from the start (it found the
-    controller before the sim started). The joint states themselves are checked over the
+    on ``ppc/funnel``: the controller publishes one row per joint state it answers (k rows a
+    message, each row with its message's source timestamp), stamped with that state's time,
+    which the probe receives from the start (it found the controller before the sim
+    started). The joint states themselves are checked over the
     part of the window the probe received (it may find the sim's publisher a second or two
     late).
     """
@@ -302,8 +303,10 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     wait_until(lambda: len(states) > 0 and stamp_ns(states.messages[-1]) >= duration * 1e9, 30,
                "the joint states up to 10 s")
 
-    rows_msgs, rows_src = funnel.snapshot()
-    rows = np.array([m.data for m in rows_msgs])
+    rows_msgs, batch_src = funnel.snapshot()
+    batches = [ros_processes.funnel_rows(m) for m in rows_msgs]  # a message holds k samples
+    rows = np.vstack(batches)
+    rows_src = np.repeat(batch_src, [b.shape[0] for b in batches], axis=0)
     in_window = (rows[:, 0] >= 0.5) & (rows[:, 0] <= duration)
     rate, wall_span = tick_rate(np.round(rows[in_window, 0] * 1e9), rows_src[in_window, 0], period)
     assert rows[in_window, 0][0] < 0.5 + 0.1, f"funnel rows from t={rows[in_window, 0][0]} s only"
@@ -358,7 +361,7 @@ def test_killing_either_node_and_recovery(ros_env: RosEnv) -> None:
     probe = ros_env.probe
     states = probe.subscribe(JointState, "/joint_states")
     cmds = probe.subscribe(Float64MultiArray, "/torque_command")
-    funnel = probe.subscribe(Float64MultiArray, "/ppc/funnel")
+    funnel = probe.subscribe_funnel()
     ctrl, goal_pub = start_controller_with_goal(ros_env, yaml, scenario.goal_position)
     sim = ros_env.start("sim_node", params_file=yaml, params={"mode": "realtime"})
 

@@ -154,10 +154,12 @@ def _deserialize(store: Typestore, msg: RawMessage) -> Any:
 
 
 def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
-    """Stack the ``/ppc/funnel`` messages into arrays (see :mod:`diagnostics_layout`).
+    """Stack the samples of the ``/ppc/funnel`` messages into arrays (see :mod:`diagnostics_layout`).
 
-    Layouts v3, v2 and v1 by their label (v2/v1: one rho, repeated on every component;
-    v1: mode 0); the task dimension from the arrays (v3: their ``task_dim``).
+    A message holds one sample or several (``layout.dim[0]`` ``samples``: the controller's
+    batches, :func:`~diagnostics_layout.message_rows`); the samples of a message share its
+    log time. Layouts v3, v2 and v1 by their label (v2/v1: one rho, repeated on every
+    component; v1: mode 0); the task dimension from the arrays (v3: their ``task_dim``).
 
     Raises:
         BagReadError: no message, or arrays of another layout.
@@ -166,15 +168,24 @@ def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
         raise BagReadError(f"no {FUNNEL} message in the bag")
     store = jazzy_typestore()
     rows: list[FloatArray] = []
+    log_times: list[int] = []
     label = None
     for msg in msgs:
         decoded = _deserialize(store, msg)
-        if label is None and decoded.layout.dim:
-            label = decoded.layout.dim[0].label
-        rows.append(np.asarray(decoded.data, dtype=float))
+        dims = [(d.label, int(d.size)) for d in decoded.layout.dim]
+        try:
+            row_label, block = layout.message_rows(dims, decoded.data)
+        except ValueError as exc:
+            raise BagReadError(f"{FUNNEL} message at log time {msg.log_time_ns} ns: {exc}") from None
+        if label is None:
+            label = row_label
+        rows.extend(block)
+        log_times.extend([msg.log_time_ns] * block.shape[0])
     if label is not None and label not in layout.LABELS:
         raise BagReadError(f"{FUNNEL} layout label is {label!r}, expected one of "
                            f"{list(layout.LABELS)}")
+    if not rows:
+        raise BagReadError(f"{FUNNEL} messages hold no sample")
     n = rows[0].size
     if any(r.size != n for r in rows):
         raise BagReadError(f"{FUNNEL} arrays change length within the bag")
@@ -197,7 +208,7 @@ def decode_funnel(msgs: list[RawMessage]) -> FunnelSeries:
         torque_limited=col("torque_limited")[:, 0] > 0.5,
         rate_limited=col("rate_limited")[:, 0] > 0.5, feasible=col("feasible")[:, 0],
         goal=col("goal"), mode=col("mode")[:, 0].astype(np.int64),
-        log_time_ns=np.array([m_.log_time_ns for m_ in msgs], dtype=np.int64)[order],
+        log_time_ns=np.array(log_times, dtype=np.int64)[order],
         rho_axes=rho_axes, label=label or "")
 
 
