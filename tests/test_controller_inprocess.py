@@ -44,7 +44,7 @@ from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from ros_processes import CONFIG, LATCHED, RELIABLE, goal_msg, next_domain_id
+from ros_processes import CONFIG, LATCHED, RELIABLE, funnel_rows, goal_msg, next_domain_id
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -56,6 +56,10 @@ _TYPES = {"double": Parameter.Type.DOUBLE, "double_array": Parameter.Type.DOUBLE
           "string": Parameter.Type.STRING, "string_array": Parameter.Type.STRING_ARRAY,
           "integer": Parameter.Type.INTEGER,
           "bool": Parameter.Type.BOOL}
+
+#: The fixture's ``diagnostics_batch``: each answer's funnel sample in its own message, so
+#: that :meth:`InProcess.exchange` gets it with the command.
+EXCHANGE_BATCH = 1
 
 
 @dataclass
@@ -70,6 +74,13 @@ class InProcess:
     goal_pub: Any
     cmds: list[list[float]] = field(default_factory=list)
     funnel: list[list[float]] = field(default_factory=list)
+    funnel_batches: list[int] = field(default_factory=list)  # samples per funnel message
+
+    def on_funnel(self, msg: Float64MultiArray) -> None:
+        """Keep each sample of a funnel message (it holds up to ``diagnostics_batch``)."""
+        rows = funnel_rows(msg)
+        self.funnel_batches.append(rows.shape[0])
+        self.funnel.extend(rows.tolist())
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
         """Spin the executor until ``predicate()``; fail naming ``what`` after ``timeout`` [s]."""
@@ -102,11 +113,16 @@ def inproc() -> Iterator[InProcess]:
 
 
 @contextmanager
-def in_process(params_file: str) -> Iterator[InProcess]:
-    """The controller node of ``params_file`` and a driver node, discovered, in a new Context."""
+def in_process(params_file: str, *, diagnostics_batch: int = EXCHANGE_BATCH) -> Iterator[InProcess]:
+    """The controller node of ``params_file`` and a driver node, discovered, in a new Context.
+
+    ``diagnostics_batch`` given on the command line (``-p``), by default
+    :data:`EXCHANGE_BATCH`.
+    """
     context = Context()
     rclpy.init(context=context, domain_id=next_domain_id(),
-               args=["--ros-args", "--params-file", params_file])
+               args=["--ros-args", "--params-file", params_file, "-p",
+                     f"diagnostics_batch:={diagnostics_batch}"])
     node = driver = executor = None
     try:
         node = ControllerNode(context=context)
@@ -120,7 +136,7 @@ def in_process(params_file: str) -> Iterator[InProcess]:
         driver.create_subscription(Float64MultiArray, "torque_command",
                                    lambda m: env.cmds.append(list(m.data)), RELIABLE)
         driver.create_subscription(Float64MultiArray, "ppc/funnel",
-                                   lambda m: env.funnel.append(list(m.data)), RELIABLE)
+                                   lambda m: env.on_funnel(m), RELIABLE)
         env.spin_until(lambda: env.state_pub.get_subscription_count() >= 1
                        and env.goal_pub.get_subscription_count() >= 1
                        and driver.count_publishers("torque_command") >= 1
@@ -152,7 +168,8 @@ def test_declared_parameters_equal_yaml(inproc: InProcess) -> None:
         assert param.type_ == _TYPES[spec.kind], f"{spec.name} is {param.type_}, not {spec.kind}"
         value = list(param.value) if isinstance(param.value, (list, tuple)) or hasattr(
             param.value, "tolist") else param.value
-        expected = section.get(spec.name, spec.default)
+        expected = (EXCHANGE_BATCH if spec.name == "diagnostics_batch"  # the fixture's -p
+                    else section.get(spec.name, spec.default))
         if spec.kind == "double":
             assert isinstance(value, float) and value == float(expected), spec.name
         elif spec.kind == "double_array":
@@ -389,3 +406,45 @@ def test_a_pose_preset_is_answered_as_the_offline_loop_answers(preset: str) -> N
             q = q + rng.normal(scale=1e-3, size=model.nv)
             v = rng.normal(scale=0.05, size=model.nv)
             t_ns += 1_000_000
+
+
+
+def test_funnel_samples_go_out_in_batches_none_lost_none_held_back() -> None:
+    """diagnostics_batch 10: every answer's sample once, in order, at most 10 a message.
+
+    States are sent in bursts (as a late sim catching up would); what waits at the end of a
+    burst goes out on the node's tick; a live change of the size applies to the next
+    messages. When each message goes out is core.diagnostics_batch's rule
+    (tests/test_diagnostics_batch.py).
+    """
+    with in_process(YAML, diagnostics_batch=10) as env:
+        node = env.node
+        assert node.get_parameter("diagnostics_batch").value == 10
+        _send_goal(env, np.array([0.3, 0.35, 0.3]))
+        q = node.model.inverse_kinematics(np.array([0.3, 0.3, 0.3]))
+        stamps: list[int] = []
+
+        def burst(count: int) -> None:
+            n = len(env.cmds)
+            for _ in range(count):
+                t_ns = (len(stamps) + 1) * 1_000_000
+                stamps.append(t_ns)
+                msg = JointState()
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
+                msg.name = list(node.model.joint_names)
+                msg.position = [float(x) for x in q]
+                msg.velocity = [0.0] * 3
+                env.state_pub.publish(msg)
+            env.spin_until(lambda: len(env.cmds) == n + count, 20, f"{count} answers")
+            env.spin_until(lambda: len(env.funnel) == len(stamps), 5, "every sample, by the tick")
+
+        for _ in range(3):  # 8 at a time: the state subscription keeps the last 10
+            burst(8)
+        assert max(env.funnel_batches) > 1 and max(env.funnel_batches) <= 10, env.funnel_batches
+        assert node.set_parameters([Parameter("diagnostics_batch", value=2)])[0].successful
+        mark = len(env.funnel_batches)
+        burst(8)
+        assert max(env.funnel_batches[mark:]) <= 2, env.funnel_batches
+        assert [round(r[0] * 1e9) for r in env.funnel] == stamps, "every sample once, in order"
+        assert not node.set_parameters([Parameter("diagnostics_batch", value=0)])[0].successful
+        assert node.get_parameter("diagnostics_batch").value == 2

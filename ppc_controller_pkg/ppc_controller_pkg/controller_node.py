@@ -14,8 +14,11 @@ goal_pose (sub)        geometry_msgs/PoseStamped       base_frame  position p_d 
 torque_command (pub)   std_msgs/Float64MultiArray      joints      one torque per joint in
                                                                    joint_names order [N m],
                                                                    layout.dim[0].label "joints"
-ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagnostics, layout
-                                                                   ``ppc_funnel_v3`` (see
+ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagnostics, one
+                                                                   ``ppc_funnel_v3`` sample per
+                                                                   state, up to
+                                                                   ``diagnostics_batch`` a
+                                                                   message (see
                                                                    core/diagnostics_layout.py)
 =====================  ==============================  ==========  ==============================
 
@@ -41,7 +44,10 @@ and the joint states arriving meanwhile are answered from here, so no period is 
 Messages: the per-period ones travel as CDR bytes (``core.cdr``): the joint states are taken
 raw and read into arrays, the commands and the diagnostics are published pre-serialised;
 the bytes are the ones the message objects would give, and a state that is not a whole
-JointState is refused like any other bad state (logged, not answered).
+JointState is refused like any other bad state (logged, not answered). The diagnostics go
+out ``diagnostics_batch`` samples a message (``core.diagnostics_batch`` says when; the 100 Hz
+tick sends what waited, and the node sends the rest when it stops, before its publishers'
+acks).
 
 Threads: one. The executor thread answers the states, serves parameters and goals and runs
 the 100 Hz timer; it stays on the default scheduler unless ``realtime_priority`` asks for
@@ -63,7 +69,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .check_worker import CheckWorker
 from .core import diagnostics_layout
-from .core.cdr import CdrError, Float64ArrayEncoder, JointStateDecoder
+from .core.cdr import CdrError, Float64ArrayEncoder, Float64RowsEncoder, JointStateDecoder
 from .core.controller_config import (
     CONTROLLER_SECTION,
     NODE_PARAMETER_SPECS,
@@ -72,6 +78,7 @@ from .core.controller_config import (
     ControllerNodeConfig,
     split_parameters,
 )
+from .core.diagnostics_batch import DiagnosticsBatch, Rows
 from .core.feasibility_request import CheckRequest
 from .core.robot_model import RobotModel
 from .core.sampled_feasibility import FeasibilityReport
@@ -85,6 +92,7 @@ from .ros_glue.ros_parameters import BatchParameterService, ParameterBridge, dec
 NODE_NAME = "ppc_controller"
 TICK_PERIOD_S = 0.01  # the supervisor's tick and the check process's poll [s, wall]
 STRICT_CHECK_TIMEOUT_S = 10.0  # strict: a live change waits this long for its verdict [s]
+FUNNEL_MAX_AGE_NS = 10_000_000  # a funnel sample goes out within this and a tick [ns, wall]
 
 
 class ControllerNode(Node):
@@ -132,9 +140,12 @@ class ControllerNode(Node):
         self._index_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._state_decoder = JointStateDecoder()
         self._cmd_encoder = Float64ArrayEncoder("joints", self.n)
-        self._funnel_encoder = Float64ArrayEncoder(  # the task space is fixed at start-up
-            diagnostics_layout.LAYOUT_LABEL,
-            diagnostics_layout.size(self.supervisor.config.task_dim))
+        task_dim = self.supervisor.config.task_dim  # the task space is fixed at start-up
+        self._funnel_encoder = Float64RowsEncoder(diagnostics_layout.BATCH_LABEL,
+                                                  diagnostics_layout.LAYOUT_LABEL,
+                                                  diagnostics_layout.size(task_dim))
+        self._funnel_batch = DiagnosticsBatch(self.supervisor.settings.diagnostics_batch,
+                                              FUNNEL_MAX_AGE_NS, task_dim)
         # The thread that answers the states (this one: the executor spins here) on
         # SCHED_FIFO when permitted; the DDS threads are never raised (at realtime priority
         # without time slicing, a DDS thread busy with discovery kept the executor thread,
@@ -155,6 +166,10 @@ class ControllerNode(Node):
             f"{settings.on_violation}, goal_admission={settings.goal_admission}, "
             f"strict_feasibility={settings.strict_feasibility}, threads: {self.scheduling}")
 
+    def flush_published(self) -> None:
+        """Publish the funnel samples still waiting for their batch (the node stops)."""
+        self._publish_funnel(self._funnel_batch.take())
+
     def destroy_node(self) -> None:
         """Stop the check process before the node goes."""
         self._worker.stop()
@@ -173,6 +188,8 @@ class ControllerNode(Node):
         settings = ControllerNodeConfig.from_parameters(
             {k: v for k, v in changes.items() if k in NODE_PARAMETER_SPECS}, base=sup.settings)
         sup.change_parameters(config, settings, self._strict_verdict)
+        if settings.diagnostics_batch != self._funnel_batch.size:
+            self._publish_funnel(self._funnel_batch.resize(settings.diagnostics_batch))
 
     def _strict_verdict(self, request: CheckRequest) -> tuple[FeasibilityReport | None, str] | None:
         """The check process's verdict on ``request`` (None: none in time).
@@ -237,13 +254,19 @@ class ControllerNode(Node):
             self._cmd_pub.publish(self._cmd_encoder.encode(answer.torque[self._to_command]))
             self.supervisor.answered(arrival_ns, time.monotonic_ns())
         if answer.diagnostics is not None:
-            self._funnel_pub.publish(self._funnel_encoder.encode(answer.diagnostics))
+            self._publish_funnel(self._funnel_batch.add(answer.diagnostics, arrival_ns))
+
+    def _publish_funnel(self, rows: Rows | None) -> None:
+        if rows is not None:
+            self._funnel_pub.publish(self._funnel_encoder.encode(rows))
 
     def _on_tick(self) -> None:
         done = self._worker.take()
         if done is not None:
             self.supervisor.checks.on_verdict(*done)
-        self.supervisor.on_tick(time.monotonic_ns())
+        now_ns = time.monotonic_ns()
+        self.supervisor.on_tick(now_ns)
+        self._publish_funnel(self._funnel_batch.due(now_ns))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -289,6 +289,11 @@ class ControllerNodeConfig(ParameterSet):
         "a user); 1-98 asks SCHED_FIFO at that priority for the thread that answers the "
         "joint states (a PREEMPT_RT machine with an rtprio limit; refused, the node says so). "
         "DDS threads are never raised.", minimum=0, maximum=98, read_only=True)
+    diagnostics_batch: int = integer(
+        10, "Funnel samples per ppc/funnel message (1: one message per joint state). A new "
+        "funnel, a change of who commands and a new violation go out at once; no sample "
+        "waits more than 20 ms, and the node sends what is left when it stops.", minimum=1,
+        maximum=100)
 
 
 PARAMETERS: tuple[ParameterSpec, ...] = ControllerConfig.specs()

@@ -14,7 +14,8 @@ Stopping. SIGINT and SIGTERM are requests to stop (:class:`StopSignals`), never 
   or, for a node that takes in what others still deliver (:class:`Draining`: the recorder,
   whose publishers are stopping too under ``ros2 launch``), once it says it is drained, at
   most :data:`DRAIN_TIMEOUT_S` later. A node with threads of its own that publish stops
-  them (:class:`PublishingThreads`). Then
+  them (:class:`PublishingThreads`); a node that publishes in batches sends what waits
+  (:class:`Batching`). Then
   the node lets its subscribers have what it published: each reliable publisher waits
   until its matched readers acknowledged every sample (:func:`deliver_published`, at most
   :data:`ACK_TIMEOUT_S` in all), so a recorder that lags behind loses nothing when the node
@@ -80,6 +81,14 @@ class PublishingThreads(Protocol):
 
     def stop_publishing(self) -> None:
         """Stop the node's threads that publish; nothing is published after this returns."""
+
+
+@runtime_checkable
+class Batching(Protocol):
+    """A node that publishes samples in batches (the controller's funnel), flushed before the acks."""
+
+    def flush_published(self) -> None:
+        """Publish every sample still waiting for its batch."""
 
 
 class StopSignals:
@@ -164,6 +173,8 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
                 executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
         if isinstance(node, PublishingThreads):
             node.stop_publishing()
+        if isinstance(node, Batching):
+            node.flush_published()
         if not deliver_published(node):
             node.get_logger().warning(
                 f"shutting down with published samples some subscriber had not acknowledged "
