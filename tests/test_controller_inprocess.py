@@ -39,6 +39,7 @@ from ppc_controller_pkg.core.controller_config import (
 from ppc_controller_pkg.core.params_file import load_params_file
 from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_controller_pkg.core.stamp_rate import RATE_WINDOW, StampRateEstimator
+from ppc_controller_pkg.ros_glue.node_runner import Batching
 from ppc_sim_pkg.core.closed_loop import ClosedLoop
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
@@ -409,6 +410,15 @@ def test_a_pose_preset_is_answered_as_the_offline_loop_answers(preset: str) -> N
 
 
 
+def _state_msg(t_ns: int, names: list[str], q: np.ndarray) -> JointState:
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
+    msg.name = list(names)
+    msg.position = [float(x) for x in q]
+    msg.velocity = [0.0] * len(names)
+    return msg
+
+
 def test_funnel_samples_go_out_in_batches_none_lost_none_held_back() -> None:
     """diagnostics_batch 10: every answer's sample once, in order, at most 10 a message.
 
@@ -429,14 +439,11 @@ def test_funnel_samples_go_out_in_batches_none_lost_none_held_back() -> None:
             for _ in range(count):
                 t_ns = (len(stamps) + 1) * 1_000_000
                 stamps.append(t_ns)
-                msg = JointState()
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
-                msg.name = list(node.model.joint_names)
-                msg.position = [float(x) for x in q]
-                msg.velocity = [0.0] * 3
-                env.state_pub.publish(msg)
+                env.state_pub.publish(_state_msg(t_ns, node.model.joint_names, q))
             env.spin_until(lambda: len(env.cmds) == n + count, 20, f"{count} answers")
             env.spin_until(lambda: len(env.funnel) == len(stamps), 5, "every sample, by the tick")
+
+        assert isinstance(node, Batching), "node_runner flushes the node before the acks"
 
         for _ in range(3):  # 8 at a time: the state subscription keeps the last 10
             burst(8)
@@ -445,6 +452,14 @@ def test_funnel_samples_go_out_in_batches_none_lost_none_held_back() -> None:
         mark = len(env.funnel_batches)
         burst(8)
         assert max(env.funnel_batches[mark:]) <= 2, env.funnel_batches
+        assert node.set_parameters([Parameter("diagnostics_batch", value=100)])[0].successful
+        n = len(env.cmds)
+        stamps.append(stamps[-1] + 1_000_000)
+        env.state_pub.publish(_state_msg(stamps[-1], node.model.joint_names, q))
+        env.spin_until(lambda: len(env.cmds) > n, 20, "the answer")
+        node.flush_published()  # what run_node does when the node stops
+        assert len(node._funnel_batch) == 0
+        env.spin_until(lambda: len(env.funnel) == len(stamps), 5, "the flushed sample")
         assert [round(r[0] * 1e9) for r in env.funnel] == stamps, "every sample once, in order"
         assert not node.set_parameters([Parameter("diagnostics_batch", value=0)])[0].successful
-        assert node.get_parameter("diagnostics_batch").value == 2
+        assert node.get_parameter("diagnostics_batch").value == 100
