@@ -153,6 +153,14 @@ def decode(raw: bytes, layouts: dict[str, Layout]) -> dict[str, float] | None:
     return dict(zip(fields, data, strict=True)) if fields and len(fields) == len(data) else None
 
 
+def positive_int(text: str) -> int:
+    """An argparse type: an int >= 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
     """Poll ``predicate`` every 20 ms; TimeoutError naming ``what`` after ``timeout`` [s]."""
     deadline = time.monotonic() + timeout
@@ -699,7 +707,7 @@ def main() -> int:
     parser.add_argument("--params", default="config/paper_t2_1khz.yaml", help="relative to each tree")
     parser.add_argument("--duration", type=float, default=20.0, help="quiet realtime window [s]")
     parser.add_argument("--settle", type=float, default=1.0, help="realtime, before measuring [s]")
-    parser.add_argument("--clients", type=int, default=5)
+    parser.add_argument("--clients", type=positive_int, default=5, help="clients that join (>= 1)")
     parser.add_argument("--client-period", type=float, default=2.0, help="[s] between client starts")
     parser.add_argument("--lockstep-duration", type=float, default=10.0, help="simulated [s]")
     parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20, help="ROS_DOMAIN_ID")
