@@ -95,7 +95,7 @@ class NullSpaceDamping:
         q = model._joints("q", q)
         v = model._joints("qdot", qdot)
         jac = np.asarray(jacobian, dtype=float)
-        if jac.ndim != 2 or jac.shape[1] != model.nv or not np.all(np.isfinite(jac)):
+        if jac.ndim != 2 or jac.shape[1] != model.nv or not np.isfinite(jac).all():
             raise StateRejected(f"jacobian has shape {jac.shape}, must be (m, {model.nv}) "
                                 "and finite")
         h, minv = model.mass_matrix_and_inverse(q)
