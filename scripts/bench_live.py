@@ -44,9 +44,14 @@ for a quiet machine). One ROS_DOMAIN_ID per run (``--domain``), discovery on the
 echo) on CPU A with ``taskset -c``, as ``ros2 run --prefix 'taskset -c A' ...`` would: each
 process keeps its CPU's caches instead of sharing them with the other.
 
+``--rounds N`` measures every system N times, rotating which goes first (on this VM the
+system measured first often comes out a few points worse), prints each round's table, then
+the median and range of every number over the rounds.
+
     git worktree add /tmp/before <commit>
     .venv/bin/python scripts/bench_live.py --tree /tmp/before --tree . [--duration 20]
                                            [--domain 80] [--json out.json] [--pin 0 1]
+                                           [--rounds 3]
 """
 
 from __future__ import annotations
@@ -698,6 +703,42 @@ def print_table(results: list[tuple[System, dict[str, Any]]]) -> None:
         line(name, [col[i] for col in cells], target)
 
 
+def headline_number(cell: str) -> float | None:
+    """The number a table cell stands for: the percentage of ``a/b (x%)``, else its first number.
+
+    None for a cell of words (a scheduling policy, ``n/a``).
+    """
+    if re.search(r"[A-Za-z]{2,}", cell):
+        return None
+    share = re.search(r"\(([-0-9.]+)%\)", cell)
+    first = share or re.search(r"[-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?", cell)
+    return float(first.group(1 if share else 0)) if first else None
+
+
+def print_summary(rounds: list[list[tuple[System, dict[str, Any]]]]) -> None:
+    """Per metric and system: the median over the rounds and [min, max]; n/a where none had one."""
+    labels = [s.label for s, _ in rounds[0]]
+    values: dict[str, dict[str, list[float]]] = {}
+    names: list[str] = []
+    for results in rounds:
+        for s, r in results:
+            for name, cell, _, _ in rows(r, s):
+                if name not in values:
+                    values[name] = {}
+                    names.append(name)
+                number = headline_number(cell)
+                if number is not None:
+                    values[name].setdefault(s.label, []).append(number)
+    print(f"\nover {len(rounds)} rounds, who went first rotating: median [min, max]")
+    cells = {name: [(f"{np.median(v):.4g} [{min(v):.4g}, {max(v):.4g}]"
+                     if (v := values[name].get(label)) else "n/a") for label in labels]
+             for name in names}
+    widths = [max(len(label), *(len(cells[n][i]) for n in names)) for i, label in enumerate(labels)]
+    print(f"{'metric':34s} " + " ".join(f"{label:>{w}s}" for label, w in zip(labels, widths, strict=True)))
+    for name in names:
+        print(f"{name:34s} " + " ".join(f"{c:>{w}s}" for c, w in zip(cells[name], widths, strict=True)))
+
+
 def main() -> int:
     """Measure each ``--tree`` and the bare echo; 1 if a system could not be measured."""
     parser = argparse.ArgumentParser(description=__doc__,
@@ -712,6 +753,10 @@ def main() -> int:
     parser.add_argument("--lockstep-duration", type=float, default=10.0, help="simulated [s]")
     parser.add_argument("--domain", type=int, default=60 + os.getpid() % 20, help="ROS_DOMAIN_ID")
     parser.add_argument("--json", type=Path, help="write every number here")
+    parser.add_argument("--rounds", type=positive_int, default=1,
+                        help="measure every system this many times, rotating who goes first, and "
+                             "print the median and range of each number (the system measured "
+                             "first often comes out worse here)")
     parser.add_argument("--pin", type=int, nargs=2, metavar=("PUBLISHER_CPU", "ANSWERER_CPU"),
                         help="start the sim (drive) and the controller (echo) under taskset -c")
     args = parser.parse_args()
@@ -728,21 +773,33 @@ def main() -> int:
         print(f"  pinned: state publisher on CPU {pin[0]}, answerer on CPU {pin[1]} (taskset -c)")
     for s in systems:
         print(f"  {s.label}: {', '.join(s.origins)}, {s.yaml}")
-    results = []
-    for s in systems:
-        print(f"measuring {s.label} ...", flush=True)
-        try:
-            results.append((s, {"realtime": realtime(s, args.domain, args),
-                                "lockstep": lockstep(s, args.domain, args)}))
-        except (RuntimeError, TimeoutError) as exc:
-            print(f"  {s.label} FAILED: {exc}", flush=True)
-    print(f"\nlive loop benchmark, {os.cpu_count()} cores, load avg {os.getloadavg()} at the end; "
-          f"the targets are for a quiet machine")
-    if results:
-        print_table(results)
+    rounds: list[list[tuple[System, dict[str, Any]]]] = []
+    failed = False
+    for k in range(args.rounds):
+        order = systems[k % len(systems):] + systems[:k % len(systems)]  # who goes first rotates
+        results = []
+        for s in order:
+            print(f"measuring {s.label}{f' (round {k + 1} of {args.rounds})' if args.rounds > 1 else ''}"
+                  " ...", flush=True)
+            try:
+                results.append((s, {"realtime": realtime(s, args.domain, args),
+                                    "lockstep": lockstep(s, args.domain, args)}))
+            except (RuntimeError, TimeoutError) as exc:
+                print(f"  {s.label} FAILED: {exc}", flush=True)
+                failed = True
+        results.sort(key=lambda sr: systems.index(sr[0]))
+        print(f"\nlive loop benchmark{f', round {k + 1}' if args.rounds > 1 else ''}, "
+              f"{os.cpu_count()} cores, load avg {os.getloadavg()} at the end; the targets are for "
+              f"a quiet machine")
+        if results:
+            print_table(results)
+        rounds.append(results)
+    if args.rounds > 1:
+        print_summary(rounds)
     if args.json:
-        args.json.write_text(json.dumps({s.label: r for s, r in results}, indent=1, default=str))
-    return 0 if len(results) == len(systems) else 1
+        doc = [{s.label: r for s, r in results} for results in rounds]
+        args.json.write_text(json.dumps(doc[0] if args.rounds == 1 else doc, indent=1, default=str))
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
