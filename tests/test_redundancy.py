@@ -83,6 +83,25 @@ def test_torque_is_the_projector_form_along_the_presets_closed_loop(
     assert worst <= TOL, worst
 
 
+def test_checked_inputs_give_the_same_torque_bit_for_bit(panda: RobotModel) -> None:
+    """The supervisor's path (inputs known good, not checked again) is the same arithmetic."""
+    task = PoseTask(panda)
+    term = NullSpaceDamping(20.0, 100.0)
+    rng = np.random.default_rng(11)
+    q_rest = np.array([0.0, -0.4, 0.0, -2.2, 0.0, 1.8, 0.785])
+    for _ in range(20):
+        q = q_rest + rng.uniform(-0.4, 0.4, 7)
+        v = rng.uniform(-1.0, 1.0, 7)
+        jac = task.jacobian(q)
+        np.testing.assert_array_equal(term.torque(panda, q, v, jac, q_rest, checked=True),
+                                      term.torque(panda, q, v, jac, q_rest))
+        for fast, full in zip(panda.mass_matrix_and_inverse(q, checked=True),
+                              panda.mass_matrix_and_inverse(q), strict=True):
+            np.testing.assert_array_equal(fast, full)
+    with pytest.raises(StateRejected, match="q_rest"):  # unchecked, a bad rest is refused
+        term.torque(panda, q_rest, np.zeros(7), task.jacobian(q_rest), q_rest * np.nan)
+
+
 def test_a_jacobian_without_full_rank_is_refused(panda: RobotModel) -> None:
     jac = PoseTask(panda).jacobian(np.zeros(7))
     jac[5] = 0.0  # a task row the arm cannot move: J H^-1 J^T is singular

@@ -24,7 +24,7 @@ import pinocchio as pin
 import pytest
 from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
 from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
-from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.errors import ParameterError, StateRejected
 from ppc_controller_pkg.core.feasibility_request import CheckRequest, run_check
 from ppc_controller_pkg.core.goal_admission import WIDEN_FACTOR
 from ppc_controller_pkg.core.orientation import (
@@ -393,6 +393,19 @@ def test_pose_mode_in_lockstep_is_the_offline_run_bit_for_bit(
     run = h.run(1000, delay=0, events={0: pose_goal_event(sc.goal_position, sc.goal_orientation)})
     ref = run_sampled(sc.with_overrides(duration=1.0), model=model)
     np.testing.assert_array_equal(np.array(run["torque"]), ref.tau_cmd)
+
+
+def test_a_non_finite_first_state_is_refused_and_not_taken_as_the_rest_posture(
+        pose: tuple[Scenario, RobotModel]) -> None:
+    """The null-space term uses q_rest as checked: only a state with finite joints becomes it."""
+    sc, model = pose
+    h = Harness(sc, model)
+    q0 = sc.initial_joint_positions(model)
+    with pytest.raises(StateRejected, match="finite"):
+        h.sup.on_state(0, q0 * np.nan, np.zeros(model.nv), 0)
+    assert h.sup._q_rest is None
+    h.sup.on_state(0, q0, np.zeros(model.nv), 0)
+    np.testing.assert_array_equal(h.sup._q_rest, q0)
 
 
 def test_pose_goals_converge_in_position_and_orientation(pose: tuple[Scenario, RobotModel]) -> None:

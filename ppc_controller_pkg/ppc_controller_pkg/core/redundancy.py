@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -86,22 +87,32 @@ class NullSpaceDamping:
         return self.damping > 0.0 or self.stiffness > 0.0
 
     def torque(self, model: RobotModel, q: ArrayLike, qdot: ArrayLike, jacobian: ArrayLike,
-               q_rest: ArrayLike | None = None) -> FloatArray:
+               q_rest: ArrayLike | None = None, *, checked: bool = False) -> FloatArray:
         """tau_N [N m] at the state (q, qdot) with the task Jacobian ``jacobian`` (m x n).
+
+        ``checked``: the inputs are known good (float arrays, one finite entry per joint in
+        q, qdot and q_rest, a finite m x n Jacobian): the supervisor's, whose task
+        kinematics checked the state and built the Jacobian from it. They are then used as
+        given, without being checked a second time on the control path (the same torque).
 
         Raises:
             StateRejected: a wrong shape, a non-finite input, or a singular J H^-1 J^T.
         """
-        q = model._joints("q", q)
-        v = model._joints("qdot", qdot)
-        jac = np.asarray(jacobian, dtype=float)
-        if jac.ndim != 2 or jac.shape[1] != model.nv or not np.isfinite(jac).all():
-            raise StateRejected(f"jacobian has shape {jac.shape}, must be (m, {model.nv}) "
-                                "and finite")
-        h, minv = model.mass_matrix_and_inverse(q)
+        if checked:
+            q, v, jac, rest = (cast(FloatArray, q), cast(FloatArray, qdot),
+                               cast(FloatArray, jacobian), cast("FloatArray | None", q_rest))
+        else:
+            q = model._joints("q", q)
+            v = model._joints("qdot", qdot)
+            jac = np.asarray(jacobian, dtype=float)
+            if jac.ndim != 2 or jac.shape[1] != model.nv or not np.isfinite(jac).all():
+                raise StateRejected(f"jacobian has shape {jac.shape}, must be (m, {model.nv}) "
+                                    "and finite")
+            rest = None if q_rest is None else model._joints("q_rest", q_rest)
+        h, minv = model.mass_matrix_and_inverse(q, checked=True)
         motion = self.damping * v
-        if self.stiffness > 0.0 and q_rest is not None:
-            motion = motion + self.stiffness * (q - model._joints("q_rest", q_rest))
+        if self.stiffness > 0.0 and rest is not None:
+            motion = motion + self.stiffness * (q - rest)
         # Lambda J m: (J H^-1 J^T) f = J m, symmetric positive definite unless J lost rank
         _, force, info = lapack.dposv((jac @ minv) @ jac.T, jac @ motion)
         if info != 0:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -288,14 +289,16 @@ class RobotModel:
         x: FloatArray = np.array(pin.updateFramePlacement(model, data, frame).translation)
         return Kinematics(x=x, xdot=jac.dot(qdot), jacobian=jac)
 
-    def mass_matrix_and_inverse(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    def mass_matrix_and_inverse(self, q: ArrayLike, *,
+                                checked: bool = False) -> tuple[FloatArray, FloatArray]:
         """(H(q), H(q)^-1) in one call: the redundancy term's per-cycle need.
 
         The values of :meth:`mass_matrix` and :meth:`mass_matrix_inverse` (``crba`` and
         ``computeMinverse``), each completed from its upper triangle by copying entries (no
-        arithmetic) through one cached mask instead of two ``np.triu`` calls.
+        arithmetic) through one cached mask instead of two ``np.triu`` calls. ``checked``:
+        ``q`` is already a float array of one finite entry per joint (not checked again).
         """
-        q = self._joints("q", q)
+        q = cast(FloatArray, q) if checked else self._joints("q", q)
         model, data, upper = self.model, self.data, self._upper
         h = pin.crba(model, data, q)
         h_full: FloatArray = np.where(upper, h, h.T)

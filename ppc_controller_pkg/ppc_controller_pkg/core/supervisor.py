@@ -153,11 +153,15 @@ class ControllerSupervisor:
 
     # --- states -----------------------------------------------------------------------------
     def on_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
-        """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``."""
+        """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``.
+
+        ``q`` and ``v`` are float arrays (the node's and the runners' are); the task
+        kinematics checks that each has one finite entry per joint.
+        """
         self._now_ns = self.checks.now_ns = now_ns
         self._last_state_ns = now_ns
-        if self._q_rest is None:
-            self._q_rest = np.array(q, dtype=float)  # the first state: the rest posture
+        if self._q_rest is None:  # the first state: the rest posture (checked: it is used so)
+            self._q_rest = np.array(self.model._joints("q", q), dtype=float)
         if self.stale:
             self.stale = False
             self._log("info", "joint states are back: commanding again")
@@ -210,7 +214,10 @@ class ControllerSupervisor:
         """The null-space torque [N m]; None (and a logged line) where it is not defined."""
         assert self._null_space is not None
         try:
-            return self._null_space.torque(self.model, q, v, jacobian, self._q_rest)
+            # checked: the task kinematics took q and v (one finite entry per joint) and
+            # built the Jacobian from them; q_rest is a state of the same kind.
+            return self._null_space.torque(self.model, q, v, jacobian, self._q_rest,
+                                           checked=True)
         except StateRejected as exc:  # J lost rank: the law alone answers this state
             self._null_space_log.record(self._now_ns, f"{exc}")
             line = self._null_space_log.line(self._now_ns)
