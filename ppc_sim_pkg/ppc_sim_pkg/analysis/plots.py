@@ -81,6 +81,7 @@ def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
     """
     f = run.funnel
     seg = _segment(run, goal)
+    cseg = None if compare is None else _segment(compare, compare_goal)
     t = f.t[seg]
     fig, axs = plt.subplots(f.task_dim, 1, figsize=(8, 2.6 * f.task_dim), sharex=True)
     axs = np.atleast_1d(axs)
@@ -91,8 +92,7 @@ def plot_errors(run: RunData, out: Path, *, compare: RunData | None = None,
         ax.plot(t, e, "b-", lw=1.2, label=f"$e_{{X_{{{name}}}}}$")
         ax.plot(t, up, "k--", lw=0.9, label="bounds")
         ax.plot(t, lo, "k--", lw=0.9)
-        if compare is not None and i < compare.funnel.task_dim:
-            cseg = _segment(compare, compare_goal)
+        if compare is not None and cseg is not None and i < compare.funnel.task_dim:
             ax.plot(compare.funnel.t[cseg], k * compare.funnel.error[cseg, i], "b:", lw=1.0,
                     label="compare")
         bad = ~(np.minimum(up - e, e - lo) > 0.0) | f.violated[seg, i]
