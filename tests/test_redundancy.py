@@ -95,9 +95,8 @@ def test_checked_inputs_give_the_same_torque_bit_for_bit(panda: RobotModel) -> N
         jac = task.jacobian(q)
         np.testing.assert_array_equal(term.torque(panda, q, v, jac, q_rest, checked=True),
                                       term.torque(panda, q, v, jac, q_rest))
-        for fast, full in zip(panda.mass_matrix_and_inverse(q, checked=True),
-                              panda.mass_matrix_and_inverse(q), strict=True):
-            np.testing.assert_array_equal(fast, full)
+        np.testing.assert_array_equal(panda.mass_matrix_upper(q, checked=True),
+                                      panda.mass_matrix_upper(q))
     with pytest.raises(StateRejected, match="q_rest"):  # unchecked, a bad rest is refused
         term.torque(panda, q_rest, np.zeros(7), task.jacobian(q_rest), q_rest * np.nan)
 

@@ -144,7 +144,8 @@ def test_task_space_inertia_is_symmetric_positive_definite(model: RobotModel) ->
     np.testing.assert_allclose(hx, hx.T, rtol=0.0, atol=1e-12 * np.max(np.abs(hx)))
     assert np.all(np.linalg.eigvalsh(0.5 * (hx + hx.T)) > 0.0)
 
-def test_mass_matrix_and_inverse_are_the_two_methods_values() -> None:
+def test_mass_matrix_upper_is_the_upper_triangle_of_the_mass_matrix() -> None:
+    """What LAPACK and BLAS read of it (``lower=0``) is H's upper triangle, bit for bit."""
     from ppc_controller_pkg.core.urdf_source import ROBOTS
     spec = ROBOTS["panda"]
     panda = RobotModel(spec.urdf, ee_frame=spec.ee_frame, joint_names=spec.joint_names,
@@ -153,9 +154,10 @@ def test_mass_matrix_and_inverse_are_the_two_methods_values() -> None:
     for arm in (RobotModel(), panda):
         for _ in range(20):
             q = rng.uniform(-2.0, 2.0, arm.nv)
-            h, minv = arm.mass_matrix_and_inverse(q)
-            np.testing.assert_array_equal(h, arm.mass_matrix(q))
-            np.testing.assert_array_equal(minv, arm.mass_matrix_inverse(q))
+            upper = arm.mass_matrix_upper(q)
+            np.testing.assert_array_equal(np.triu(upper), np.triu(arm.mass_matrix(q)))
+    with pytest.raises(StateRejected, match="finite"):
+        panda.mass_matrix_upper(np.full(7, np.nan))
 
 
 @pytest.mark.parametrize("name", ["paper", "panda", "ur5"])

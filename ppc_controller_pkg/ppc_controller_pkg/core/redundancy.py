@@ -19,7 +19,9 @@ With n = m the null space is {0} and tau_N = 0 (up to rounding).
 Computed per cycle as tau_N = J^T (Lambda J m) - H m with m = d qdot + k (q - q_rest) and
 Lambda J m the solution of (J H^-1 J^T) f = J m (a Cholesky solve of the m x m matrix): the
 same quantity as -N^T H m with the projector of :func:`null_space_projector`, without
-forming N (equal to rounding, ~1e-13 N m on the Panda; tests/test_redundancy.py).
+forming N or H^-1 (equal to rounding, ~1e-13 N m on the Panda; tests/test_redundancy.py).
+H^-1 J^T comes from the Cholesky factor of H, and H m from BLAS ``dsymv``: both read the
+upper triangle that ``crba`` fills, so H is never completed into a symmetric copy.
 
 The term is built from a parameter set by :func:`null_space_term`: only for a redundant arm
 (n > m) with a gain > 0.
@@ -33,7 +35,7 @@ from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack  # type: ignore[import-untyped]
+from scipy.linalg import blas, lapack  # type: ignore[import-untyped]
 
 from .controller_config import ControllerConfig
 from .errors import ParameterError, StateRejected
@@ -109,16 +111,20 @@ class NullSpaceDamping:
                 raise StateRejected(f"jacobian has shape {jac.shape}, must be (m, {model.nv}) "
                                     "and finite")
             rest = None if q_rest is None else model._joints("q_rest", q_rest)
-        h, minv = model.mass_matrix_and_inverse(q, checked=True)
+        h = model.mass_matrix_upper(q, checked=True)  # LAPACK and BLAS read its upper triangle
         motion = self.damping * v
         if self.stiffness > 0.0 and rest is not None:
             motion = motion + self.stiffness * (q - rest)
+        factor, info = lapack.dpotrf(h, lower=0, clean=0)  # H = U^T U
+        if info != 0:
+            raise StateRejected(f"the mass matrix is not positive definite at q={q.tolist()}")
+        hinv_jt, _ = lapack.dpotrs(factor, jac.T, lower=0)  # H^-1 J^T (n x m)
         # Lambda J m: (J H^-1 J^T) f = J m, symmetric positive definite unless J lost rank
-        _, force, info = lapack.dposv((jac @ minv) @ jac.T, jac @ motion)
+        _, force, info = lapack.dposv(jac.dot(hinv_jt), jac.dot(motion))
         if info != 0:
             raise StateRejected("J H^-1 J^T is singular: the arm is at a kinematic singularity, "
                                 "its null space is not defined")
-        out: FloatArray = jac.T @ force - h @ motion
+        out: FloatArray = jac.T.dot(force) - blas.dsymv(1.0, h, motion, lower=0)
         return out
 
     def velocity(self, model: RobotModel, q: ArrayLike, qdot: ArrayLike,

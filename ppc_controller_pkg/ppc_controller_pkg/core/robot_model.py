@@ -116,7 +116,6 @@ class RobotModel:
             raise ModelError(f"{source} has joints with nq != nv (continuous or free joints): "
                              "only one-degree-of-freedom joints are supported")
         self._zero = np.zeros(self.nv)
-        self._upper = np.triu(np.ones((self.nv, self.nv), dtype=bool))  # crba's triangle
         self.effort_limit: FloatArray = np.array(self.model.effortLimit, dtype=float)
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
@@ -289,22 +288,18 @@ class RobotModel:
         x: FloatArray = np.array(pin.updateFramePlacement(model, data, frame).translation)
         return Kinematics(x=x, xdot=jac.dot(qdot), jacobian=jac)
 
-    def mass_matrix_and_inverse(self, q: ArrayLike, *,
-                                checked: bool = False) -> tuple[FloatArray, FloatArray]:
-        """(H(q), H(q)^-1) in one call: the redundancy term's per-cycle need.
+    def mass_matrix_upper(self, q: ArrayLike, *, checked: bool = False) -> FloatArray:
+        """H(q) with only its upper triangle defined: ``crba``'s own array, not completed.
 
-        The values of :meth:`mass_matrix` and :meth:`mass_matrix_inverse` (``crba`` and
-        ``computeMinverse``), each completed from its upper triangle by copying entries (no
-        arithmetic) through one cached mask instead of two ``np.triu`` calls. ``checked``:
+        For LAPACK and BLAS calls that read one triangle of a symmetric matrix (``dpotrf``,
+        ``dsymv`` with ``lower=0``): the redundancy term's per-cycle need, without the copy
+        that :meth:`mass_matrix` makes symmetric. The strictly lower part holds whatever
+        Pinocchio left there (a fresh array: later calls do not change it). ``checked``:
         ``q`` is already a float array of one finite entry per joint (not checked again).
         """
         q = cast(FloatArray, q) if checked else self._joints("q", q)
-        model, data, upper = self.model, self.data, self._upper
-        h = pin.crba(model, data, q)
-        h_full: FloatArray = np.where(upper, h, h.T)
-        minv = pin.computeMinverse(model, data, q)
-        minv_full: FloatArray = np.where(upper, minv, minv.T)
-        return h_full, minv_full
+        h: FloatArray = pin.crba(self.model, self.data, q)
+        return h
 
     def reach_sphere(self) -> tuple[FloatArray, float]:
         """(c [m], r [m]): every position the end-effector frame can take has |X - c| <= r.
