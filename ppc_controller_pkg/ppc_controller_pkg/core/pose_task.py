@@ -250,15 +250,14 @@ class PoseTask:
         model = self.model
         q_arr = model._joints("q", q)
         v_arr = model._joints("qdot", qdot)
-        jac6 = pin.computeFrameJacobian(model.model, model.data, q_arr, model._ee_id,
-                                        _WORLD_ALIGNED)
+        # computeFrameJacobian returns a fresh array: its angular rows become J_A's in place.
+        jac: FloatArray = pin.computeFrameJacobian(model.model, model.data, q_arr, model._ee_id,
+                                                   _WORLD_ALIGNED)
         placement = pin.updateFramePlacement(model.model, model.data, model._ee_id)
         rotation = placement.rotation
-        relative = self._center_t @ rotation
-        jac = np.empty_like(jac6)
-        jac[:3] = jac6[:3]
-        jac[3:] = pin.Jlog3(relative) @ (rotation.T @ jac6[3:])
-        x = np.concatenate([placement.translation, pin.log3(relative)])
+        relative = self._center_t.dot(rotation)  # (ndarray.dot: a third of @'s call cost)
+        jac[3:] = pin.Jlog3(relative).dot(rotation.T.dot(jac[3:]))
+        x = np.concatenate((placement.translation, pin.log3(relative)))
         return Kinematics(x=x, xdot=jac.dot(v_arr), jacobian=jac)
 
     def point(self, q: ArrayLike) -> FloatArray:
