@@ -71,23 +71,25 @@ def law_terms(axes: tuple[AxisConstants, ...], transformation: ErrorTransformati
     violated: list[bool] = []
     clamped = False
     margin = math.inf
-    for i, (ax, xi, vi, wi) in enumerate(zip(axes, xs, vs, ws, strict=True)):
+    # Each axis's constants unpacked at once (a NamedTuple's attribute reads cost more).
+    for i, ((goal, ref, branch, m, lo_n, hi_n, lo_c, hi_c, kp, kv, ki), xi, vi, wi) in enumerate(
+            zip(axes, xs, vs, ws, strict=True)):
         if rhos is not None:
             rho = rhos[i]
-        e = xi - ax.goal
+        e = xi - goal
         xn = e / rho
-        violated.append(not ax.lower < xn < ax.upper)
-        if xn < ax.lower_c:
-            xc, clamped = ax.lower_c, True
-        elif xn > ax.upper_c:
-            xc, clamped = ax.upper_c, True
+        violated.append(not lo_n < xn < hi_n)
+        if xn < lo_c:
+            xc, clamped = lo_c, True
+        elif xn > hi_c:
+            xc, clamped = hi_c, True
         else:
             xc = xn
-        eps, slope = pair(xc, ax.branch, ax.overshoot_bound)
+        eps, slope = pair(xc, branch, m)
         dtx = slope / rho  # eq. (12)
-        integral = (xi - ax.ref) + wi
-        force.append(-(ax.kp * e + ax.kv * vi + ax.ki * integral + k_eps * dtx * eps))
-        lo, hi = ax.lower * rho, ax.upper * rho
+        integral = (xi - ref) + wi
+        force.append(-(kp * e + kv * vi + ki * integral + k_eps * dtx * eps))
+        lo, hi = lo_n * rho, hi_n * rho
         margin = min(margin, e - lo, hi - e)
         error.append(e)
         lower.append(lo)
