@@ -24,7 +24,7 @@ import pinocchio as pin
 import pytest
 from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
 from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
-from ppc_controller_pkg.core.errors import ParameterError, StateRejected
+from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.feasibility_request import CheckRequest, run_check
 from ppc_controller_pkg.core.goal_admission import WIDEN_FACTOR
 from ppc_controller_pkg.core.orientation import (
@@ -395,14 +395,35 @@ def test_pose_mode_in_lockstep_is_the_offline_run_bit_for_bit(
     np.testing.assert_array_equal(np.array(run["torque"]), ref.tau_cmd)
 
 
+def test_a_state_that_overflows_the_law_is_rejected_and_the_next_one_answered(
+        pose: tuple[Scenario, RobotModel], scenario: Scenario, model: RobotModel) -> None:
+    """Finite joint velocities so large that J qdot overflows: logged and counted, no command.
+
+    The node passes such a state on (it is finite); the supervisor rejects it like one the
+    node could not translate, and keeps answering (it used to raise out of the node's
+    callback).
+    """
+    for sc, arm in (pose, (scenario, model)):
+        h = Harness(sc, arm)
+        q0 = sc.initial_joint_positions(arm)
+        zero = np.zeros(arm.nv)
+        assert h.sup.on_state(0, q0, zero, 0).torque is not None
+        with np.errstate(over="ignore", invalid="ignore"):  # numpy's overflow warnings
+            assert h.sup.on_state(MS, q0, np.full(arm.nv, 1.7e308), MS) is NOTHING
+        assert h.sup.rejected_states == 1
+        assert h.lines("warning", "joint state rejected, no command sent")
+        later = h.sup.on_state(2 * MS, q0, zero, 2 * MS)
+        assert later.torque is not None and np.all(np.isfinite(later.torque))
+
+
 def test_a_non_finite_first_state_is_refused_and_not_taken_as_the_rest_posture(
         pose: tuple[Scenario, RobotModel]) -> None:
     """The null-space term uses q_rest as checked: only a state with finite joints becomes it."""
     sc, model = pose
     h = Harness(sc, model)
     q0 = sc.initial_joint_positions(model)
-    with pytest.raises(StateRejected, match="finite"):
-        h.sup.on_state(0, q0 * np.nan, np.zeros(model.nv), 0)
+    assert h.sup.on_state(0, q0 * np.nan, np.zeros(model.nv), 0) is NOTHING
+    assert h.sup.rejected_states == 1 and h.lines("warning", "must be finite")
     assert h.sup._q_rest is None
     h.sup.on_state(0, q0, np.zeros(model.nv), 0)
     np.testing.assert_array_equal(h.sup._q_rest, q0)

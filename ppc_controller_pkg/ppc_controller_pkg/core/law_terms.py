@@ -106,7 +106,7 @@ def law_terms(axes: tuple[AxisConstants, ...], transformation: ErrorTransformati
                                 f"{tau.shape} (one per joint)")
         tau = tau + extra
     if not all(map(math.isfinite, tau.tolist())):
-        raise StateRejected(f"torque {tau.tolist()} is not finite: the jacobian "
-                            f"{jac.tolist()} must be finite")
+        raise StateRejected(f"torque {tau.tolist()} is not finite: X, Xdot and the jacobian "
+                            f"{jac.tolist()} must be finite and small enough not to overflow")
     return LawTerms(tau, rho if rhos is None else rhos[0], error, lower, upper, epsilon,
                     violated, clamped, margin, rhos)

@@ -156,8 +156,19 @@ class ControllerSupervisor:
         """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``.
 
         ``q`` and ``v`` are float arrays (the node's and the runners' are); the task
-        kinematics checks that each has one finite entry per joint.
+        kinematics checks that each has one finite entry per joint. A state it cannot answer
+        (not one finite entry per joint, or so large that the kinematics or the torque
+        overflow) is rejected as :meth:`reject_state` does: counted, logged, nothing sent.
+        The law's state does not change then; the stamp counts as seen (the next state's dt
+        runs from it).
         """
+        try:
+            return self._answer_state(stamp_ns, q, v, now_ns)
+        except StateRejected as exc:
+            self.reject_state(f"{exc}", now_ns)
+            return NOTHING
+
+    def _answer_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
         self._now_ns = self.checks.now_ns = now_ns
         self._last_state_ns = now_ns
         if self._q_rest is None:  # the first state: the rest posture (checked: it is used so)
