@@ -311,6 +311,32 @@ def test_a_lower_bound_reached_exactly_is_a_violation() -> None:
     assert np.all(np.isfinite(out.tau)) and out.tau[1] > 0.0  # pushed back up into the funnel
 
 
+
+@pytest.mark.parametrize("clamp_margin", [1e-9, 1e-3, 0.25])  # the schema's range and default
+def test_a_violated_sample_is_always_clamped(clamp_margin: float) -> None:
+    """The supervisor asks ``violated.any()`` only of clamped samples: violated implies clamped.
+
+    The clamp bounds lie strictly inside the interval even at the smallest clamp_margin, so a
+    normalised error on or beyond a bound is always beyond a clamp bound.
+    """
+    zero = np.zeros(3)
+    rng = np.random.default_rng(3)
+    for config in CONFIGS:
+        law = PrescribedPerformanceLaw(replace(config, clamp_margin=clamp_margin))
+        law.set_goal(0.0, zero, np.array([0.1, 0.1, 0.1]))
+        rho = rho_by_hand(config, 0.0)
+        assert law._goal is not None
+        lower, upper = law._goal.lower_n * rho, law._goal.upper_n * rho  # the bounds [m]
+        violated = 0
+        for k in range(200):
+            # errors on the bounds exactly, one ulp either side, and around them
+            x = np.where(rng.random(3) < 0.5, lower, upper)
+            x = x + rng.choice([0.0, 1.0, -1.0]) * np.spacing(x) * rng.integers(0, 3, 3)
+            x = x + rng.choice([0.0, 1e-12, -1e-12, 1e-3, -1e-3], 3)
+            out = law.evaluate(0.0, x, zero, np.eye(3))
+            assert out.clamped or not out.violated.any(), (k, x.tolist(), out.violated)
+            violated += bool(out.violated.any())
+        assert 50 < violated < 200  # both kinds of sample were tried
 def test_xdot_of_1e9_gives_a_finite_torque() -> None:
     law = PrescribedPerformanceLaw(T1_CFG)
     law.set_goal(0.0, GOAL, X0)

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -320,12 +321,18 @@ class PrescribedPerformanceLaw:
                             violation_count=len(self.violation_events))
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
-             jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None) -> LawOutput:
+             jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None,
+             checked: bool = False) -> LawOutput:
         """One sampled cycle: advance the integral by ``dt`` [s] to ``t``, then eq. (11).
 
         ``homogeneous``, when given, is the homogeneous (null-space) torque [N m] of a
         redundant arm (``core.redundancy.NullSpaceDamping.torque``); it is added to
         J^T F before the torque and rate limits.
+
+        ``checked``: ``x`` and ``xdot`` are known good, float arrays of one finite entry per
+        task component (the task kinematics computed them from a checked state): they are
+        not checked again (the same arithmetic). The Jacobian and the torque are checked
+        either way.
 
         ``dt`` is the time since the previous step (0 on the first one after a goal); the
         integral is advanced with the rectangle rule on the current sample,
@@ -344,7 +351,10 @@ class PrescribedPerformanceLaw:
         if not (math.isfinite(t) and math.isfinite(dt) and dt >= 0.0):
             raise StateRejected(f"t={t} must be finite and dt={dt} finite and >= 0")
         axes = self._axes
-        xs, vs = _vector("x", x, len(axes)), _vector("xdot", xdot, len(axes))
+        if checked:
+            xs, vs = cast(FloatArray, x).tolist(), cast(FloatArray, xdot).tolist()
+        else:
+            xs, vs = _vector("x", x, len(axes)), _vector("xdot", xdot, len(axes))
         ws: list[float] = self.w.tolist()
         components = self._components
         if components is None:

@@ -27,9 +27,15 @@ class ViolationEvent:
     bound: float  # the bound it reached [m]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class LawOutput:
-    """One evaluation of the law: the torque and the funnel diagnostics of that sample."""
+    """One evaluation of the law: the torque and the funnel diagnostics of that sample.
+
+    A value: read it, do not change it (``dataclasses.replace`` makes a changed copy). It is
+    not declared frozen because one is built per control cycle, and a frozen dataclass's
+    ``__init__`` sets each of its 14 fields through ``object.__setattr__``: 3.4 us more per
+    cycle, measured (4.4 against 0.95 us).
+    """
 
     t: float  # [s], the time of the state answered
     tau: FloatArray  # [N m], one per joint

@@ -210,8 +210,11 @@ class ControllerSupervisor:
             return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
         homogeneous = (None if self._null_space is None
                        else self._homogeneous(q, v, kin.jacobian))
-        out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous)
-        if out.violated.any() and self.settings.on_violation != "continue":
+        out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous,
+                            checked=True)  # the task kinematics checked q, v and made x, xdot
+        # (violated implies clamped: the clamp bounds lie strictly inside the interval, so
+        # the common unclamped sample skips the array's any())
+        if out.clamped and out.violated.any() and self.settings.on_violation != "continue":
             self._enter_fault(out, q)
             return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
         if out.clamped:  # on_violation continue
