@@ -324,8 +324,10 @@ class SimLoop:
         else:
             self.plant.advance_segments(segments)
         limit = self.model.effort_limit
-        if any((np.abs(tau) > limit).any() for _, tau in segments):
-            self.saturated += 1
+        for _, tau in segments:  # (count_nonzero: a C call, ndarray.any goes through Python)
+            if np.count_nonzero(np.abs(tau) > limit):
+                self.saturated += 1
+                break
         self.steps += 1
 
     def republish_due(self, now_ns: int) -> bool:
