@@ -1,4 +1,4 @@
-"""ament_python packaging of ppc_controller_pkg (core, node, ppc-check, the presets of config/)."""
+"""ament_python packaging of ppc_controller_pkg (the pure core, the controller node, the presets)."""
 
 from glob import glob
 
@@ -27,7 +27,6 @@ setup(
     entry_points={
         "console_scripts": [
             "controller_node = ppc_controller_pkg.controller_node:main",
-            "ppc-check = ppc_controller_pkg.check:main",
         ],
     },
 )

@@ -39,10 +39,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.sampled_feasibility import assess
-from ppc_controller_pkg.core.supervisor import ControllerSupervisor
+from ppc_controller_pkg.core.check.sampled_feasibility import assess
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.supervisor import ControllerSupervisor
 from ppc_sim_pkg.core.plant import PlantState
 from ppc_sim_pkg.core.runners import RunResult
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario

@@ -18,10 +18,10 @@ import dataclasses
 from collections import deque
 
 import numpy as np
-from ppc_controller_pkg.core.controller_config import ControllerNodeConfig
-from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, decode
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.supervisor import ControllerSupervisor
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
+from ppc_controller_pkg.core.supervision.supervisor import ControllerSupervisor
+from ppc_controller_pkg.core.wire.diagnostics_layout import MODE_HOLD, decode
 from ppc_sim_pkg.core.scenario import load_scenario
 
 

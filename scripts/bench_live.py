@@ -76,7 +76,7 @@ import bench_echo
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
@@ -134,7 +134,7 @@ def tree_layouts(tree: Path) -> dict[str, Layout]:
                                   diagnostics_layout.LAYOUT_LABEL: funnel_layout(diagnostics_layout.FIELDS)}
     sim = literal_constants(tree / "ppc_sim_pkg/ppc_sim_pkg/sim_node.py",
                             "SIM_STATUS_LABEL", "SIM_STATUS_FIELDS")
-    funnel = literal_constants(tree / "ppc_controller_pkg/ppc_controller_pkg/core/diagnostics_layout.py",
+    funnel = literal_constants(tree / "ppc_controller_pkg/ppc_controller_pkg/core/wire/diagnostics_layout.py",
                                "LAYOUT_LABEL", "FIELDS")
     layouts.update([(sim[0], tuple(sim[1]))] if sim else [])
     layouts.update([(funnel[0], funnel_layout(funnel[1]))] if funnel else [])

@@ -40,7 +40,7 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
     """Publish the four per-state topics at RATE_HZ to a ppc-record process; print its CPU and counts."""
     import rclpy
     from builtin_interfaces.msg import Time
-    from ppc_controller_pkg.core import diagnostics_layout as layout
+    from ppc_controller_pkg.core.wire import diagnostics_layout as layout
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_live import Proc, stop_all, wait_until
-from ppc_controller_pkg.core.cdr import decode_float64_array
+from ppc_controller_pkg.core.wire.cdr import decode_float64_array
 from ppc_sim_pkg.analysis.run_data import load_run
 from ppc_sim_pkg.bags.reader import read_bag
 from ppc_sim_pkg.core.scenario import load_scenario

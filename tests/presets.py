@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ppc_controller_pkg.core.controller_config import ControllerConfig
-from ppc_controller_pkg.core.preset import load_preset
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_sim_pkg.core.preset import load_preset
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 PRESETS = ("paper_t1", "paper_t2", "paper_t1_1khz", "paper_t2_1khz")

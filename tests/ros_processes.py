@@ -44,7 +44,7 @@ import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
-from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_sim_pkg.core.scenario import load_scenario
 from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS
 from rcl_interfaces.msg import Parameter as ParameterMsg

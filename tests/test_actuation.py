@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.event_summary import EventSummary
+from ppc_controller_pkg.core.supervision.event_summary import EventSummary
 from ppc_sim_pkg.core.actuation import CommandTimeline
 
 pytestmark = pytest.mark.core

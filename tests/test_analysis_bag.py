@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core import diagnostics_layout as layout
+from ppc_controller_pkg.core.wire import diagnostics_layout as layout
 from ppc_sim_pkg.analysis import BagError, load_run
 from ppc_sim_pkg.bags.typestore import jazzy_typestore
 from rosbags.rosbag2 import StoragePlugin, Writer

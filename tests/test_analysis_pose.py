@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core import diagnostics_layout as layout
-from ppc_controller_pkg.core.orientation import rotation_from_quaternion
+from ppc_controller_pkg.core.model.orientation import rotation_from_quaternion
+from ppc_controller_pkg.core.wire import diagnostics_layout as layout
 from ppc_sim_pkg.analysis import analyze_run, load_run
 from ppc_sim_pkg.analysis.plots import write_plots
 from ppc_sim_pkg.analyze import format_table

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
-from ppc_controller_pkg.core import diagnostics_layout
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_sim_pkg.bags.errors import BagWriteError
 from ppc_sim_pkg.bags.qos import DEFAULT_QOS
 from ppc_sim_pkg.bags.topics import PPC_TOPICS, TORQUE_LABEL

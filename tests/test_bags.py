@@ -13,7 +13,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from ppc_controller_pkg.core.cdr import JointStateEncoder, encode_clock
+from ppc_controller_pkg.core.wire.cdr import JointStateEncoder, encode_clock
 from ppc_sim_pkg.bags.cdr import stamp_ns_of
 from ppc_sim_pkg.bags.errors import BagError, BagReadError, BagWriteError
 from ppc_sim_pkg.bags.output import check_output, is_bag_directory, prepare_output

@@ -9,8 +9,8 @@ import struct
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.cdr import (
+from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire.cdr import (
     CdrError,
     Float64ArrayDecoder,
     Float64ArrayEncoder,

@@ -1,4 +1,4 @@
-"""Tests of the ``ppc-check`` command line (ppc_controller_pkg/check.py): table, JSON, exit codes."""
+"""Tests of the ``ppc-check`` command line (ppc_sim_pkg/check.py): table, JSON, exit codes."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from ppc_controller_pkg.check import main
+from ppc_sim_pkg.check import main
 
 pytestmark = pytest.mark.core
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ppc_controller_pkg.check_worker import CheckWorker
-from ppc_controller_pkg.core.controller_config import ControllerConfig
-from ppc_controller_pkg.core.feasibility_request import CheckRequest
-from ppc_controller_pkg.core.pose_task import PoseTask
+from ppc_controller_pkg.core.check.feasibility_request import CheckRequest
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.pose_task import PoseTask
 from ppc_sim_pkg.core.scenario import load_scenario
 
 pytestmark = pytest.mark.core

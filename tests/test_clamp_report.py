@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.clamp_report import ClampReport
-from ppc_controller_pkg.core.component_funnels import component_labels, component_units
-from ppc_controller_pkg.core.control_law import LawOutput, PrescribedPerformanceLaw
-from ppc_controller_pkg.core.law_output import ViolationEvent
-from ppc_controller_pkg.core.pose_task import PoseTask
+from ppc_controller_pkg.core.law.component_funnels import component_labels, component_units
+from ppc_controller_pkg.core.law.control_law import LawOutput, PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.law_output import ViolationEvent
+from ppc_controller_pkg.core.model.pose_task import PoseTask
+from ppc_controller_pkg.core.supervision.clamp_report import ClampReport
 from ppc_sim_pkg.core.scenario import load_scenario
 
 pytestmark = pytest.mark.core

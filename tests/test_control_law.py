@@ -7,10 +7,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.control_law import LawOutput, PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import GoalRejected, ParameterError, StateRejected
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.law.control_law import LawOutput, PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.plant import Plant, SampledPlant
 
 pytestmark = pytest.mark.core

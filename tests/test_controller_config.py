@@ -8,19 +8,21 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from ppc_controller_pkg.core.controller_config import (
-    CONTROLLER_SECTION,
-    NODE_PARAMETER_SPECS,
-    NODE_PARAMETERS,
+from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.law.controller_config import (
     PARAMETER_SPECS,
     PARAMETERS,
     TASK_DIM,
     ControllerConfig,
+)
+from ppc_controller_pkg.core.schema.params_file import load_params_file
+from ppc_controller_pkg.core.supervision.node_config import (
+    CONTROLLER_SECTION,
+    NODE_PARAMETER_SPECS,
+    NODE_PARAMETERS,
     ControllerNodeConfig,
     split_parameters,
 )
-from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.params_file import load_params_file
 
 pytestmark = pytest.mark.core
 

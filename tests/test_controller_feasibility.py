@@ -29,8 +29,8 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_sim_pkg.core.scenario import load_scenario
 from ros_processes import CONFIG, LATCHED, RELIABLE, NodeProcess, RosEnv, wait_until
 from sensor_msgs.msg import JointState

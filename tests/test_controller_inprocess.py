@@ -28,17 +28,13 @@ import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.controller_node import ControllerNode
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import (
-    NODE_PARAMETERS,
-    PARAMETERS,
-    ControllerConfig,
-    split_parameters,
-)
-from ppc_controller_pkg.core.params_file import load_params_file
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.stamp_rate import RATE_WINDOW, StampRateEstimator
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import PARAMETERS, ControllerConfig
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.schema.params_file import load_params_file
+from ppc_controller_pkg.core.supervision.node_config import NODE_PARAMETERS, split_parameters
+from ppc_controller_pkg.core.supervision.stamp_rate import RATE_WINDOW, StampRateEstimator
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.node_runner import Batching
 from ppc_sim_pkg.core.closed_loop import ClosedLoop
 from ppc_sim_pkg.core.scenario import load_scenario

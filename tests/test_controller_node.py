@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg

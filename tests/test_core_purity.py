@@ -1,4 +1,7 @@
-"""The core is pure: it imports and runs without rclpy, and no core source mentions ROS."""
+"""The core is pure and its rooms import one way (``ppc_controller_pkg/core/__init__.py``).
+
+It imports and runs without rclpy, and no core source mentions ROS.
+"""
 
 from __future__ import annotations
 
@@ -20,13 +23,60 @@ CORE_DIRS = {
 FORBIDDEN_ROOTS = ("rclpy", "rosidl_runtime_py", "rosbags", "launch", "launch_ros")
 
 
+#: The controller core's rooms, each allowed to import the ones before it ("" is the core's
+#: own modules: errors, clock).
+ROOMS = ("", "schema", "law", "model", "check", "wire", "supervision")
+ALLOWED = {room: set(ROOMS[:i + 1]) for i, room in enumerate(ROOMS)}
+
+
 def _core_modules() -> list[tuple[str, Path]]:
     out = []
     for package, directory in CORE_DIRS.items():
-        for path in sorted(directory.glob("*.py")):
-            name = package if path.stem == "__init__" else f"{package}.{path.stem}"
-            out.append((name, path))
+        for path in sorted(directory.rglob("*.py")):
+            parts = list(path.relative_to(directory).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out.append((".".join([package, *parts]), path))
     return out
+
+
+def _room(module: str) -> str | None:
+    """The room of a ``ppc_controller_pkg.core`` module ("" for the core's own), else None."""
+    prefix = "ppc_controller_pkg.core"
+    if module != prefix and not module.startswith(prefix + "."):
+        return None
+    rest = module[len(prefix) + 1:].split(".") if module != prefix else []
+    return rest[0] if len(rest) > 1 else ""
+
+
+def _imported_core_modules(name: str, path: Path) -> list[str]:
+    """Every ``ppc_controller_pkg.core`` module a source imports (relative ones resolved)."""
+    package = name if path.stem == "__init__" else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.ImportFrom):
+            base = package.split(".")
+            if node.level:
+                base = base[:len(base) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            out.append(module)
+            out += [f"{module}.{alias.name}" for alias in node.names]  # from room import module
+        elif isinstance(node, ast.Import):
+            out += [alias.name for alias in node.names]
+    return [m for m in out if _room(m) is not None and (
+        m.count(".") >= 3 or m in ("ppc_controller_pkg.core.errors", "ppc_controller_pkg.core.clock"))]
+
+
+def _upward_imports(name: str, path: Path) -> list[str]:
+    room = _room(name)
+    if room is None:
+        return []
+    if path.stem == "__init__" and room == "" and name != "ppc_controller_pkg.core":
+        room = name.rsplit(".", 1)[1]  # a room's own __init__
+    return sorted({m for m in _imported_core_modules(name, path)
+                   if _room(m) not in ALLOWED[room] and _room(m) != room})
 
 
 def _is_forbidden(module: str) -> bool:
@@ -36,7 +86,7 @@ def _is_forbidden(module: str) -> bool:
 
 def test_there_are_core_modules_to_check() -> None:
     names = {name for name, _ in _core_modules()}
-    assert {"ppc_controller_pkg.core.control_law", "ppc_controller_pkg.core.robot_model",
+    assert {"ppc_controller_pkg.core.law.control_law", "ppc_controller_pkg.core.model.robot_model",
             "ppc_sim_pkg.core.plant", "ppc_sim_pkg.core.disturbance"} <= names
 
 
@@ -53,6 +103,33 @@ def test_no_core_source_imports_ros(name: str, path: Path) -> None:
             imported += [a.value for a in node.args if isinstance(a, ast.Constant)
                          and isinstance(a.value, str)]
     assert not [m for m in imported if _is_forbidden(m)], f"{name} imports ROS"
+
+
+CONTROLLER_CORE = [(n, p) for n, p in _core_modules() if _room(n) is not None]
+
+
+def test_every_module_of_the_controller_core_is_in_a_room() -> None:
+    rooms = {_room(n) for n, _ in CONTROLLER_CORE}
+    assert rooms == set(ROOMS), f"rooms found {sorted(rooms)}, drawn {list(ROOMS)}"
+    loose = [n for n, _ in CONTROLLER_CORE if _room(n) == "" and n not in (
+        "ppc_controller_pkg.core", "ppc_controller_pkg.core.errors", "ppc_controller_pkg.core.clock")
+        and n.count(".") == 2]
+    assert not loose, f"modules outside a room: {loose}"
+
+
+@pytest.mark.parametrize(("name", "path"), CONTROLLER_CORE, ids=[n for n, _ in CONTROLLER_CORE])
+def test_rooms_import_only_the_rooms_before_them(name: str, path: Path) -> None:
+    assert not _upward_imports(name, path), f"{name} imports against the arrows"
+
+
+def test_the_room_check_can_fail(tmp_path: Path) -> None:
+    source = tmp_path / "linearised_loop.py"
+    source.write_text("from ..supervision.supervisor import ControllerSupervisor\n"
+                      "from ..law import funnel\n")
+    upward = _upward_imports("ppc_controller_pkg.core.check.linearised_loop", source)
+    assert upward == ["ppc_controller_pkg.core.supervision.supervisor"]
+    assert _room("ppc_controller_pkg.core.law.funnel") == "law"
+    assert _room("ppc_controller_pkg.core.errors") == ""
 
 
 def test_the_source_check_can_fail() -> None:
@@ -83,9 +160,9 @@ def test_every_core_module_imports_and_runs_with_ros_unimportable() -> None:
             importlib.import_module(name)
         # And the core works: one law step on the paper's arm, one plant period.
         import numpy as np
-        from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-        from ppc_controller_pkg.core.controller_config import ControllerConfig
-        from ppc_controller_pkg.core.robot_model import RobotModel
+        from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+        from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+        from ppc_controller_pkg.core.model.robot_model import RobotModel
         from ppc_sim_pkg.core.scenario import Scenario
         model = RobotModel()
         plant = Scenario().make_plant(model)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport, assess
+from ppc_controller_pkg.core.check.sampled_feasibility import FeasibilityReport, assess
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.runners import RunResult, run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 

@@ -8,8 +8,8 @@ older than ``max_age_ns`` once the node's tick asks; what waits goes out before 
 from __future__ import annotations
 
 import pytest
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.diagnostics_batch import DiagnosticsBatch
+from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire.diagnostics_batch import DiagnosticsBatch
 
 pytestmark = pytest.mark.core
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core import diagnostics_layout as layout
-from ppc_controller_pkg.core.control_law import LawOutput, PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
+from ppc_controller_pkg.core.law.control_law import LawOutput, PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.wire import diagnostics_layout as layout
 
 pytestmark = pytest.mark.core
 

@@ -18,8 +18,8 @@ import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
 from host_freezes import judged_unless_the_host_froze
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ros_processes import LATCHED, RosEnv, Run, goal_msg
 from sensor_msgs.msg import JointState
 

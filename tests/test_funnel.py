@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.funnel import PerformanceFunnel
+from ppc_controller_pkg.core.law.funnel import PerformanceFunnel
 
 pytestmark = pytest.mark.core
 

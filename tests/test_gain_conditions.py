@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ppc_controller_pkg.core.check.gain_conditions import check_gain_conditions, neighbourhood_box
 from ppc_controller_pkg.core.errors import GoalRejected, ParameterError
-from ppc_controller_pkg.core.gain_conditions import check_gain_conditions, neighbourhood_box
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from presets import preset_config
 
 pytestmark = pytest.mark.core

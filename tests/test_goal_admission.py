@@ -15,16 +15,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import GoalRejected
-from ppc_controller_pkg.core.goal_admission import (
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.goal_admission import (
     NOT_WIDENED,
     WIDEN_FACTOR,
     Widening,
     admission_config,
 )
-from ppc_controller_pkg.core.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import load_scenario
 from test_supervisor import Harness, goal_event, goal_of
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.latency_window import LatencyWindow
+from ppc_controller_pkg.core.supervision.latency_window import LatencyWindow
 
 pytestmark = pytest.mark.core
 

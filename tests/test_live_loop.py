@@ -20,9 +20,9 @@ import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
 from host_freezes import judged_unless_the_host_froze
-from ppc_controller_pkg.core import diagnostics_layout
 from ppc_controller_pkg.core.clock import ns_to_seconds
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg, wait_until
@@ -42,7 +42,7 @@ def reference_sampled(scenario: Scenario, model: RobotModel) -> tuple[np.ndarray
     Written out here so that the live run is checked against the specification itself as
     well as against the runner.
     """
-    from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
+    from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
 
     plant = scenario.make_plant(model)
     law = PrescribedPerformanceLaw(scenario.controller)

@@ -34,7 +34,7 @@ import pytest
 import ros_processes
 from answer_timing import AnswerProbe, late_answers
 from host_freezes import MachineWatch, judged_unless_the_host_froze
-from ppc_controller_pkg.core.params_file import load_params_file
+from ppc_controller_pkg.core.schema.params_file import load_params_file
 from ros_processes import CONFIG, RosEnv, Run
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

@@ -20,12 +20,13 @@ import pytest
 import rclpy
 from bad_presets import BAD_PRESETS, CONFIG, NODE_SECTIONS, BadPreset
 from ppc_controller_pkg.controller_node import ControllerNode
-from ppc_controller_pkg.core.controller_config import CONTROLLER_SECTION
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.parameter_spec import ParameterSection
-from ppc_controller_pkg.core.preset import SIM_SECTION, load_preset
+from ppc_controller_pkg.core.schema.parameter_spec import ParameterSection
+from ppc_controller_pkg.core.supervision.node_config import CONTROLLER_SECTION
 from ppc_controller_pkg.ros_glue.ros_parameters import declare_section
+from ppc_sim_pkg.core.preset import load_preset
 from ppc_sim_pkg.core.scenario import load_scenario
+from ppc_sim_pkg.core.sim_config import SIM_SECTION
 from ppc_sim_pkg.sim_node import SimNode
 from rclpy.context import Context
 from rclpy.node import Node

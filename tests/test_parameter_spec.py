@@ -7,9 +7,9 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import pytest
-from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.parameter_spec import (
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.schema.parameter_spec import (
     ParameterSection,
     ParameterSet,
     ParameterSpec,
@@ -20,8 +20,9 @@ from ppc_controller_pkg.core.parameter_spec import (
     string,
     string_array,
 )
-from ppc_controller_pkg.core.preset import ScenarioConfig, SimConfig
+from ppc_sim_pkg.core.preset import ScenarioConfig
 from ppc_sim_pkg.core.scenario import Scenario
+from ppc_sim_pkg.core.sim_config import SimConfig
 
 pytestmark = pytest.mark.core
 

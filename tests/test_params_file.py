@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.params_file import load_params_file, node_section
+from ppc_controller_pkg.core.schema.params_file import load_params_file, node_section
 
 pytestmark = pytest.mark.core
 

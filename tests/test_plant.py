@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.disturbance import Disturbance
 from ppc_sim_pkg.core.plant import Plant, PlantState, SampledPlant
 

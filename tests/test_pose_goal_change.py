@@ -23,10 +23,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from ppc_controller_pkg.core.clock import ns_to_seconds
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.errors import GoalRejected
-from ppc_controller_pkg.core.pose_task import PoseTask
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.model.pose_task import PoseTask
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.plant import SampledPlant
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 

@@ -28,12 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import pytest
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
-from ppc_controller_pkg.core.pose_task import PoseTask
-from ppc_controller_pkg.core.preset import load_preset
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.urdf_source import ROBOTS, resolve_urdf
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.pose_task import PoseTask
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.model.urdf_source import ROBOTS, resolve_urdf
+from ppc_sim_pkg.core.preset import load_preset
 from presets import CONFIG
 
 pytestmark = pytest.mark.core

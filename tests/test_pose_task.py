@@ -8,18 +8,18 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
 from ppc_controller_pkg.core.errors import GoalRejected, ModelError, ParameterError
-from ppc_controller_pkg.core.orientation import (
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.orientation import (
     check_goal_rotation,
     quaternion_from_rotation,
     rotation_from_quaternion,
 )
-from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
-from ppc_controller_pkg.core.redundancy import NullSpaceDamping
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.urdf_source import ROBOTS, default_urdf_path
+from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask
+from ppc_controller_pkg.core.model.redundancy import NullSpaceDamping
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.model.urdf_source import ROBOTS, default_urdf_path
 from ppc_sim_pkg.core.plant import Plant, PlantState
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import load_scenario
@@ -262,7 +262,7 @@ def test_position_task_is_the_models_kinematics() -> None:
 
 
 def test_a_live_goals_quaternion_is_normalised_and_a_zero_one_refused() -> None:
-    from ppc_controller_pkg.core.orientation import rotation_from_goal_quaternion
+    from ppc_controller_pkg.core.model.orientation import rotation_from_goal_quaternion
     unit = [0.683115701, -0.683012172, 0.258548328, 0.000273205]
     np.testing.assert_allclose(rotation_from_goal_quaternion(unit),
                                rotation_from_goal_quaternion(3.0 * np.array(unit)), atol=1e-15)

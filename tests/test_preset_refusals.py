@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 import yaml
 from bad_presets import BAD_PRESETS, CONFIG, CROSS_SECTION, UR5, BadPreset
-from ppc_controller_pkg.check import load_check_inputs
-from ppc_controller_pkg.check import main as check_main
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.preset import load_preset
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.urdf_source import resolve_urdf
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.model.urdf_source import resolve_urdf
+from ppc_sim_pkg.check import load_check_inputs
+from ppc_sim_pkg.check import main as check_main
+from ppc_sim_pkg.core.preset import load_preset
 from ppc_sim_pkg.core.scenario import load_scenario
 from ppc_sim_pkg.simulate import main as simulate_main
 

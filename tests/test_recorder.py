@@ -34,7 +34,7 @@ from geometry_msgs.msg import PoseStamped
 from host_freezes import judged_unless_the_host_froze
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from ppc_controller_pkg.core import diagnostics_layout as layout
+from ppc_controller_pkg.core.wire import diagnostics_layout as layout
 from ppc_sim_pkg.analysis import load_run
 from ppc_sim_pkg.bags.reader import has_mcap_footer
 from ppc_sim_pkg.bags.republication import CUSTOM_DATA_KEY

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ppc_controller_pkg.core.errors import StateRejected
-from ppc_controller_pkg.core.pose_task import PoseTask
-from ppc_controller_pkg.core.redundancy import (
+from ppc_controller_pkg.core.model.pose_task import PoseTask
+from ppc_controller_pkg.core.model.redundancy import (
     NullSpaceDamping,
     null_space_projector,
     null_space_term,
 )
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 

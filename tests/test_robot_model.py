@@ -9,8 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from ppc_controller_pkg.core.errors import GoalRejected, ModelError, StateRejected
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.urdf_source import default_urdf_path
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.model.urdf_source import default_urdf_path
 
 pytestmark = pytest.mark.core
 
@@ -146,7 +146,7 @@ def test_task_space_inertia_is_symmetric_positive_definite(model: RobotModel) ->
 
 def test_mass_matrix_upper_is_the_upper_triangle_of_the_mass_matrix() -> None:
     """What LAPACK and BLAS read of it (``lower=0``) is H's upper triangle, bit for bit."""
-    from ppc_controller_pkg.core.urdf_source import ROBOTS
+    from ppc_controller_pkg.core.model.urdf_source import ROBOTS
     spec = ROBOTS["panda"]
     panda = RobotModel(spec.urdf, ee_frame=spec.ee_frame, joint_names=spec.joint_names,
                        base_frame=spec.base_frame)
@@ -167,7 +167,7 @@ def test_reach_sphere_holds_every_configuration_and_is_tight(name: str) -> None:
     Exact for the paper's arm (l2 + l3); the sum of link lengths is loose where offsets are
     perpendicular to the links (UR5: r = 1.24 m, about 0.95 m reached by the samples).
     """
-    from ppc_controller_pkg.core.urdf_source import ROBOTS
+    from ppc_controller_pkg.core.model.urdf_source import ROBOTS
     if name == "paper":
         arm = RobotModel()
     else:
@@ -188,7 +188,7 @@ def test_reach_sphere_holds_every_configuration_and_is_tight(name: str) -> None:
 
 
 def test_with_joints_takes_any_order_and_locks_the_others() -> None:
-    from ppc_controller_pkg.core.urdf_source import ROBOTS
+    from ppc_controller_pkg.core.model.urdf_source import ROBOTS
     spec = ROBOTS["panda"]
     panda = RobotModel.with_joints(spec.urdf, list(reversed(spec.joint_names)),
                                    ee_frame=spec.ee_frame, base_frame=spec.base_frame)

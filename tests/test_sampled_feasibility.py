@@ -14,14 +14,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.controller_config import ControllerConfig
+from ppc_controller_pkg.core.check.linearised_loop import (
+    LinearisedLoop,
+    balance_point,
+    transformed_stiffness,
+)
+from ppc_controller_pkg.core.check.sampled_feasibility import MAX_RATE_HZ, assess
+from ppc_controller_pkg.core.check.zoh_map import expm_small
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.linearised_loop import LinearisedLoop, balance_point, transformed_stiffness
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.sampled_feasibility import MAX_RATE_HZ, assess
-from ppc_controller_pkg.core.transformation import T1, T2, ErrorTransformation
-from ppc_controller_pkg.core.zoh_map import expm_small
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.law.transformation import T1, T2, ErrorTransformation
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from presets import preset_config
 from scipy.linalg import expm  # type: ignore[import-untyped]  # scipy ships no stubs
 

@@ -36,7 +36,7 @@ from launch_standins import (
     start_launched,
 )
 from ppc_controller_pkg.check_worker import CheckRequest, CheckWorker
-from ppc_controller_pkg.core.controller_config import ControllerConfig
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
 from ros_processes import CONFIG, NodeProcess, RosEnv
 from std_msgs.msg import Float64MultiArray
 

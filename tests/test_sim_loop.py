@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ppc_controller_pkg.core.cdr import Float64ArrayEncoder
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder
 from ppc_sim_pkg.core.scenario import Scenario
 from ppc_sim_pkg.core.sim_config import SimConfig
 from ppc_sim_pkg.core.sim_loop import REPUBLISH_PERIOD_S, LogEvent, SimAnswer, SimLoop

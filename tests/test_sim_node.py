@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import ros_processes
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import load_scenario
 from ros_processes import CONFIG, RosEnv
 from sensor_msgs.msg import JointState

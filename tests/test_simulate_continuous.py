@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ppc_sim_pkg.simulate import RunResult, main, run_continuous, run_sampled, write_bag
 from rosbags.rosbag2 import Reader

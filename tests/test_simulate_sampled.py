@@ -15,8 +15,8 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_sim_pkg.bags import PPC_TOPICS, jazzy_typestore
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ppc_sim_pkg.core.sim_config import SimConfig

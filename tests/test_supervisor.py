@@ -22,22 +22,23 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 import pytest
-from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
-from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
+from ppc_controller_pkg.core.check.feasibility_request import CheckRequest, run_check
+from ppc_controller_pkg.core.check.sampled_feasibility import FeasibilityReport
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.feasibility_request import CheckRequest, run_check
-from ppc_controller_pkg.core.goal_admission import WIDEN_FACTOR
-from ppc_controller_pkg.core.orientation import (
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.orientation import (
     quaternion_from_rotation,
     rotation_angle,
     rotation_from_quaternion,
 )
-from ppc_controller_pkg.core.pose_task import PoseTask
-from ppc_controller_pkg.core.redundancy import NullSpaceDamping
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.safe_hold import HoldGains, SafeHold
-from ppc_controller_pkg.core.sampled_feasibility import FeasibilityReport
-from ppc_controller_pkg.core.supervisor import NOTHING, ControllerSupervisor
+from ppc_controller_pkg.core.model.pose_task import PoseTask
+from ppc_controller_pkg.core.model.redundancy import NullSpaceDamping
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.goal_admission import WIDEN_FACTOR
+from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
+from ppc_controller_pkg.core.supervision.safe_hold import HoldGains, SafeHold
+from ppc_controller_pkg.core.supervision.supervisor import NOTHING, ControllerSupervisor
+from ppc_controller_pkg.core.wire.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 

@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from ppc_controller_pkg.core.component_funnels import component_labels, component_units
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
 from ppc_controller_pkg.core.errors import GoalRejected
-from ppc_controller_pkg.core.goal_intake import Goal
-from ppc_controller_pkg.core.orientation import rotation_angle, rotation_from_quaternion
-from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.task_goals import PoseGoals, PositionGoals, make_task_goals
+from ppc_controller_pkg.core.law.component_funnels import component_labels, component_units
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.model.orientation import rotation_angle, rotation_from_quaternion
+from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.goal_intake import Goal
+from ppc_controller_pkg.core.supervision.task_goals import PoseGoals, PositionGoals, make_task_goals
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
 pytestmark = pytest.mark.core

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.transformation import (
+from ppc_controller_pkg.core.law.transformation import (
     T1,
     T2,
     ErrorTransformation,

@@ -32,9 +32,9 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from .core.feasibility_request import CheckRequest, run_check
-from .core.robot_model import RobotModel
-from .core.sampled_feasibility import FeasibilityReport
+from .core.check.feasibility_request import CheckRequest, run_check
+from .core.check.sampled_feasibility import FeasibilityReport
+from .core.model.robot_model import RobotModel
 
 WORKER_NICE = 10  # the child's nice increment: it yields the CPU to the control loop
 STOP_TIMEOUT_S = 2.0  # stop() waits this long for the child, then terminates it [s]

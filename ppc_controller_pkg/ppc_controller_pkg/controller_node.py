@@ -30,7 +30,7 @@ actuated joints ``joint_names`` (in command order; the URDF's other movable join
 locked), either task space (``task_space``: position or pose). This node only translates:
 joint states (matched by name, reordered to the model's joints), goals (position and
 orientation), parameters and the check process's answers go to
-:class:`~ppc_controller_pkg.core.supervisor.ControllerSupervisor`, which decides everything
+:class:`~ppc_controller_pkg.core.supervision.supervisor.ControllerSupervisor`, which decides everything
 (goal admission, the reaction to a lost funnel, stale states, the sampled-data check, strict
 feasibility: see its docstring); its answers go out as messages and log lines.
 
@@ -68,21 +68,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .check_worker import CheckWorker
-from .core import diagnostics_layout
-from .core.cdr import CdrError, Float64ArrayEncoder, Float64RowsEncoder, JointStateDecoder
-from .core.controller_config import (
+from .core.check.feasibility_request import CheckRequest
+from .core.check.sampled_feasibility import FeasibilityReport
+from .core.law.controller_config import PARAMETER_SPECS, ControllerConfig
+from .core.model.robot_model import RobotModel
+from .core.supervision.node_config import (
     CONTROLLER_SECTION,
     NODE_PARAMETER_SPECS,
-    PARAMETER_SPECS,
-    ControllerConfig,
     ControllerNodeConfig,
     split_parameters,
 )
-from .core.diagnostics_batch import DiagnosticsBatch, Rows
-from .core.feasibility_request import CheckRequest
-from .core.robot_model import RobotModel
-from .core.sampled_feasibility import FeasibilityReport
-from .core.supervisor import ControllerSupervisor
+from .core.supervision.supervisor import ControllerSupervisor
+from .core.wire import diagnostics_layout
+from .core.wire.cdr import CdrError, Float64ArrayEncoder, Float64RowsEncoder, JointStateDecoder
+from .core.wire.diagnostics_batch import DiagnosticsBatch, Rows
 from .ros_glue.node_log import NodeLog
 from .ros_glue.node_runner import run_node
 from .ros_glue.qos import COMMAND_PUB_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS

@@ -22,7 +22,7 @@ name               type                           units and content
 ================== ============================== ==============================================
 
 States, clock and status are published as pre-serialised CDR bytes, commands taken raw
-(``ppc_controller_pkg.core.cdr``).
+(``ppc_controller_pkg.core.wire.cdr``).
 
 Modes (``mode``) and threads: ``realtime``: a tick thread sleeps to absolute deadlines
 (SCHED_FIFO with ``realtime_priority`` > 0), takes the commands itself with DDS's reception
@@ -44,7 +44,7 @@ import time
 from typing import Any
 
 import numpy as np
-from ppc_controller_pkg.core.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
 from ppc_controller_pkg.ros_glue.node_log import NodeLog
 from ppc_controller_pkg.ros_glue.node_runner import run_node
 from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription

@@ -37,15 +37,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from ppc_controller_pkg.core import diagnostics_layout
-from ppc_controller_pkg.core.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
-from ppc_controller_pkg.core.cli_options import add_delay_option, add_params_option
-from ppc_controller_pkg.core.component_funnels import component_labels, component_units
 from ppc_controller_pkg.core.errors import ParameterError, PpcError
+from ppc_controller_pkg.core.law.component_funnels import component_labels, component_units
+from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
 
 from ppc_sim_pkg.bags.output import check_output
 from ppc_sim_pkg.bags.topics import CLOCK, FUNNEL, GOAL_POSE, JOINT_STATES, TORQUE_COMMAND, TORQUE_LABEL
 from ppc_sim_pkg.bags.writer import BagWriter, pose_stamped_msg
+from ppc_sim_pkg.cli_options import add_delay_option, add_params_option
 from ppc_sim_pkg.core.runners import RunResult, run_continuous, run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 

@@ -11,7 +11,7 @@ function, file and line), so the console format, ``--log-level`` and the log fil
 unchanged, for about 10 us.
 
 Repeated events are not throttled here: summarise them with
-:class:`~ppc_controller_pkg.core.event_summary.EventSummary` and log the summary line.
+:class:`~ppc_controller_pkg.core.supervision.event_summary.EventSummary` and log the summary line.
 """
 
 from __future__ import annotations

@@ -60,7 +60,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
 
 from ..core.errors import ParameterError
-from ..core.parameter_spec import ParameterSection, ParameterSpec
+from ..core.schema.parameter_spec import ParameterSection, ParameterSpec
 from .node_log import NodeLog
 
 _TYPES: dict[str, Parameter.Type] = {

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core import diagnostics_layout as layout
-from ppc_controller_pkg.core.component_funnels import component_labels, component_units
+from ppc_controller_pkg.core.law.component_funnels import component_labels, component_units
+from ppc_controller_pkg.core.wire import diagnostics_layout as layout
 from rosbags.typesys.store import Typestore
 
 from ..bags.cdr import stamp_ns_of

@@ -1,7 +1,7 @@
 """The goal segments of a recorded run and which one is analysed (pure numpy; no ROS).
 
 A **goal segment** is a maximal run of consecutive funnel samples with the same ``t_goal``
-(the start of the funnel, :mod:`ppc_controller_pkg.core.diagnostics_layout`): one funnel,
+(the start of the funnel, :mod:`ppc_controller_pkg.core.wire.diagnostics_layout`): one funnel,
 from the goal that started it to the next start. A goal that only moves the running funnel
 (a retarget) keeps its ``t_goal`` and so its segment; a lost funnel keeps it too (the safe
 hold, ``mode`` 1, or nobody, ``mode`` 2, reports the law of the lost goal), until a goal is
@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
+from ppc_controller_pkg.core.wire.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
 
 from ..bags.errors import GoalSegmentError
 from .run_data import FunnelSeries

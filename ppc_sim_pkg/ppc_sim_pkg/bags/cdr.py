@@ -2,7 +2,7 @@
 
 :func:`stamp_of` reads the stamp bytes (and :func:`stamp_ns_of` its value) out of a stamped
 message (see :mod:`ppc_sim_pkg.bags.topics`). The messages themselves are encoded from arrays
-by :mod:`ppc_controller_pkg.core.cdr` (the offline runner's hot path, written with
+by :mod:`ppc_controller_pkg.core.wire.cdr` (the offline runner's hot path, written with
 :meth:`~ppc_sim_pkg.bags.writer.BagWriter.write_raw`).
 """
 
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import struct
 
-from ppc_controller_pkg.core.cdr import HEADER_SIZE
 from ppc_controller_pkg.core.clock import NS_PER_S
+from ppc_controller_pkg.core.wire.cdr import HEADER_SIZE
 
 from .errors import BagReadError
 

@@ -27,7 +27,7 @@ from typing import Any, Final, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from ppc_controller_pkg.core.clock import ns_to_stamp
-from ppc_controller_pkg.core.diagnostics_layout import LAYOUT_LABEL
+from ppc_controller_pkg.core.wire.diagnostics_layout import LAYOUT_LABEL
 from rosbags.interfaces import Connection, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import McapWriter

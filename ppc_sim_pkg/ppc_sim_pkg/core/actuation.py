@@ -32,8 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.latency_window import LatencyWindow
-from ppc_controller_pkg.core.preset import ACTUATION_MODELS  # the names a preset may use
+from ppc_controller_pkg.core.supervision.latency_window import LatencyWindow
+
+from ppc_sim_pkg.core.sim_config import ACTUATION_MODELS  # the names a preset may use
 
 FloatArray = NDArray[np.float64]
 

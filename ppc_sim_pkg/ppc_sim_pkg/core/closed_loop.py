@@ -2,10 +2,10 @@
 
 Both runners of :mod:`.runners` (sampled and continuous) close the loop of a
 :class:`~.scenario.Scenario` with the same pieces: a fresh
-:class:`~ppc_controller_pkg.core.control_law.PrescribedPerformanceLaw` of the scenario's
+:class:`~ppc_controller_pkg.core.law.control_law.PrescribedPerformanceLaw` of the scenario's
 parameter set, its task space and goal X_d (:meth:`Scenario.make_task`), and for a redundant
 arm (n > m) with null-space gains the homogeneous torque of
-:mod:`ppc_controller_pkg.core.redundancy`, which holds the start posture q_rest = q(0).
+:mod:`ppc_controller_pkg.core.model.redundancy`, which holds the start posture q_rest = q(0).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.control_law import PrescribedPerformanceLaw
-from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
-from ppc_controller_pkg.core.redundancy import NullSpaceDamping
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask
+from ppc_controller_pkg.core.model.redundancy import NullSpaceDamping
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 
 from .scenario import Scenario
 

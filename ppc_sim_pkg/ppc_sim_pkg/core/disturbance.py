@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.preset import DISTURBANCE_PROFILES  # the names a preset may use
+
+from ppc_sim_pkg.core.sim_config import DISTURBANCE_PROFILES  # the names a preset may use
 
 FloatArray = NDArray[np.float64]
 

@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.preset import INTEGRATORS
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+
+from ppc_sim_pkg.core.sim_config import INTEGRATORS
 
 from .disturbance import Disturbance
 

@@ -19,7 +19,7 @@ Both return a :class:`RunResult`; writing it as a bag and the command line are i
 
 The robot, the task space (position or pose) and the goal come from the scenario
 (:meth:`Scenario.make_model`, :meth:`Scenario.make_task`); a redundant arm (n > m) with
-null-space gains gets the homogeneous torque of :mod:`ppc_controller_pkg.core.redundancy`
+null-space gains gets the homogeneous torque of :mod:`ppc_controller_pkg.core.model.redundancy`
 added to the law's, with q_rest = q(0).
 """
 
@@ -31,14 +31,14 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-import ppc_controller_pkg.core.diagnostics_layout as diagnostics_layout
+import ppc_controller_pkg.core.wire.diagnostics_layout as diagnostics_layout
 from numpy.typing import NDArray
+from ppc_controller_pkg.core.check.sampled_feasibility import MAX_DELAY_SAMPLES, assess
 from ppc_controller_pkg.core.clock import ns_to_seconds
-from ppc_controller_pkg.core.control_law import ViolationEvent
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask
-from ppc_controller_pkg.core.robot_model import RobotModel
-from ppc_controller_pkg.core.sampled_feasibility import MAX_DELAY_SAMPLES, assess
+from ppc_controller_pkg.core.law.control_law import ViolationEvent
+from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
 from .closed_loop import ClosedLoop

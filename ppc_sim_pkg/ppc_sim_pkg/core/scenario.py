@@ -2,7 +2,7 @@
 
 The same file is given to both nodes with ``--params-file``; ``ppc-simulate``, the demo and
 the tests read it with :func:`load_scenario`, which parses it with
-:func:`ppc_controller_pkg.core.preset.load_preset`, the parser the nodes and ``ppc-check``
+:func:`ppc_sim_pkg.core.preset.load_preset`, the parser the nodes and ``ppc-check``
 use too, so that all of them run (or refuse) exactly what the nodes run (or refuse).
 
 The robot and the task space come from the file too: the ``ppc_controller`` section's
@@ -22,13 +22,15 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.controller_config import ControllerConfig, ControllerNodeConfig
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.orientation import rotation_from_quaternion
-from ppc_controller_pkg.core.pose_task import PoseTask, PositionTask, make_task, solve_task_ik
-from ppc_controller_pkg.core.preset import Preset, ScenarioConfig, load_preset
-from ppc_controller_pkg.core.redundancy import NullSpaceDamping, null_space_term
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
+from ppc_controller_pkg.core.model.orientation import rotation_from_quaternion
+from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask, make_task, solve_task_ik
+from ppc_controller_pkg.core.model.redundancy import NullSpaceDamping, null_space_term
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
+
+from ppc_sim_pkg.core.preset import Preset, ScenarioConfig, load_preset
 
 from .disturbance import Disturbance
 from .plant import Plant, SampledPlant
@@ -42,7 +44,7 @@ class Scenario:
     """Everything a run needs: the sim and controller parameter sets, the goal, the duration.
 
     ``goal_position`` and ``duration`` are checked as the ``ppc_scenario`` section's
-    parameters (:class:`~ppc_controller_pkg.core.preset.ScenarioConfig`), with its defaults.
+    parameters (:class:`~ppc_sim_pkg.core.preset.ScenarioConfig`), with its defaults.
     """
 
     sim: SimConfig = field(default_factory=SimConfig)

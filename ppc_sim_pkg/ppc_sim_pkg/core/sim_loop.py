@@ -34,10 +34,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.cdr import CdrError, Float64ArrayDecoder
 from ppc_controller_pkg.core.errors import ParameterError
-from ppc_controller_pkg.core.event_summary import EventSummary
-from ppc_controller_pkg.core.robot_model import RobotModel
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.event_summary import EventSummary
+from ppc_controller_pkg.core.wire.cdr import CdrError, Float64ArrayDecoder
 
 from .actuation import CommandTimeline
 from .disturbance import Disturbance

@@ -1,0 +1,448 @@
+"""What the controller does with each event, without ROS: the controller node's state machine.
+
+The node translates messages and parameters and calls one method per event; everything
+else is decided here, so a unit test drives it with plain numbers:
+
+=========================  ===============================================================
+event (node calls)         what the supervisor does
+=========================  ===============================================================
+:meth:`on_state`           answers a joint state: the torque to publish (or none) and the
+                           ``ppc/funnel`` diagnostics row (or none)
+:meth:`answered`           the state's command is out: its answer time is measured
+:meth:`on_goal`            checks a goal (frame, finite, reachable; in pose mode its
+                           orientation); it is admitted at the next state
+:meth:`reject_state`       a joint state the node could not translate: counted, logged
+                           (rate-limited), nothing sent
+:meth:`change_parameters`  validates and takes a whole parameter set, or raises
+``checks.on_verdict``      the sampled-data check's answer (:mod:`.feasibility_tracker`)
+:meth:`on_tick`            100 Hz: stale states, delayed checks, answer-time re-checks
+=========================  ===============================================================
+
+Out: the return values, the check requests (``submit_check``) and log lines (``log``,
+``(level, text)``); times are arguments (``*_ns``, one monotonic wall clock).
+
+One command per state. A state's ``t`` is its stamp in seconds (``clock.ns_to_seconds``),
+``dt`` the time since the previous answered stamp (0 on the first state and on the first
+after a goal). A state with the last answered stamp (a lockstep republication) is not
+answered again; a stamp that goes back (the sim was reset) re-admits the current goal at
+the new stamp (the funnel restarts). Before the first goal the controller holds where the
+arm is when it first sees it.
+
+Any arm, either task space (``task_space``, :func:`~.pose_task.make_task`); how a goal
+starts, retargets or holds a funnel in each (the pose task's chart moves with every
+goal) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
+homogeneous torque of :mod:`.redundancy` is added to the law's; its rest posture q_rest is
+the joints of the first state the controller sees (a reset of the sim does not change it).
+Reachability of a goal: :func:`.goal_intake.check_reach`.
+
+Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state:
+it moves the running funnel's goal where the task space allows (not while holding the
+start), or the funnel restarts, at rho_0 or widened (``goal_admission``). A goal's check
+runs once goals have settled (``feasibility_tracker``); goal lines are logged one by one up
+to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
+
+A lost funnel is a fault (``on_violation``): :mod:`.fault_reaction`; with ``continue`` the
+clamped samples are summarised (:mod:`.clamp_report`). Parameter changes during a fault are
+taken with the next goal. The task space is fixed when the supervisor is built: a set with
+another ``task_space`` is refused.
+
+Sampled-data feasibility: :class:`~.feasibility_tracker.FeasibilityTracker` (``checks``)
+keeps the verdict on the running set, rate and delay current, and refuses with
+``strict_feasibility``; the supervisor tells it what changed and what a check is about.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..check.feasibility_request import CheckRequest, CheckTarget
+from ..check.sampled_feasibility import FeasibilityReport
+from ..clock import ns_to_seconds
+from ..errors import GoalRejected, ParameterError, StateRejected
+from ..law.component_funnels import component_labels, component_units
+from ..law.control_law import LawOutput, PrescribedPerformanceLaw
+from ..law.controller_config import ControllerConfig
+from ..model.pose_task import make_task
+from ..model.redundancy import null_space_term
+from ..model.robot_model import RobotModel
+from ..wire import diagnostics_layout
+from ..wire.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
+from .clamp_report import ClampReport
+from .event_summary import EventSummary
+from .fault_reaction import FaultReaction
+from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
+from .goal_admission import NOT_WIDENED, Widening
+from .goal_intake import Goal, as_received, read_goal
+from .node_config import ControllerNodeConfig
+from .task_goals import make_task_goals
+
+FloatArray = NDArray[np.float64]
+
+GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summarised
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What to publish for one joint state; None: publish nothing on that topic.
+
+    Attributes:
+        torque: the command in model joint order [N m].
+        diagnostics: the ``ppc/funnel`` row (``diagnostics_layout``).
+    """
+
+    torque: FloatArray | None
+    diagnostics: list[float] | None
+
+
+NOTHING = Answer(None, None)
+
+
+class ControllerSupervisor:
+    """The controller's state machine (see the module docstring).
+
+    Args:
+        config: the law's parameter set (its ``task_space`` is the supervisor's for good).
+        settings: the node's own parameters (supervision: timeouts, the check, the reaction).
+        model: the robot model (kinematics, inverse kinematics, the hold's dynamics).
+        log: where log lines go.
+        submit_check: hands a sampled-data check to the check process.
+    """
+
+    def __init__(self, config: ControllerConfig, settings: ControllerNodeConfig,
+                 model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None]):
+        """Start with no goal, no state and no verdict (see the class docstring)."""
+        self.config = config
+        self.settings = settings
+        self.model = model
+        self.task = make_task(config.task_space, model)
+        self.law = PrescribedPerformanceLaw(config)
+        self._null_space = null_space_term(config, model)
+        self._q_rest: FloatArray | None = None  # the null-space term's rest posture [rad]
+        self._labels = component_labels(config.task_space, config.task_dim)
+        self._units = component_units(config.task_dim)
+        self._goals = make_task_goals(self.task, self._labels, self._units)
+        self._log = log
+        self.fault = FaultReaction()
+        self._goal_floor = NOT_WIDENED  # the running goal's widened rho_0 floors
+        self._pending_goal: Goal | None = None
+        self._last_stamp_ns: int | None = None
+        self._last_t: float | None = None
+        self._first_after_goal = True
+        self._last_state_ns: int | None = None
+        self._now_ns = 0
+        self.stale = False
+        self.rejected_states = 0
+        self.rejected_goals = 0
+        self.retargets = 0
+        self._rejected_states_log = EventSummary()
+        self._rejected_goals_log = EventSummary(burst=GOAL_LOG_BURST)
+        self._goals_log = EventSummary(burst=GOAL_LOG_BURST)  # goals accepted at arrival
+        self._admitted_log = EventSummary(burst=GOAL_LOG_BURST)  # funnels started for a goal
+        self._holding_position = False  # the running funnel holds where the arm was
+        self._clamps = ClampReport(self._labels, self._units)
+        self._null_space_log = EventSummary()  # states the null-space term could not answer
+        self.checks = FeasibilityTracker(settings, log, submit_check, self._check_target,
+                                         lambda: self.law.config)
+        self._last_q: FloatArray | None = None
+        self._last_x: FloatArray | None = None
+        self._funnel_start_x: FloatArray | None = None
+        self._funnel_start_q: FloatArray | None = None
+
+    # --- states -----------------------------------------------------------------------------
+    def on_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
+        """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``.
+
+        ``q`` and ``v`` are float arrays (the node's and the runners' are); the task
+        kinematics checks that each has one finite entry per joint. A state it cannot answer
+        (not one finite entry per joint, or so large that the kinematics or the torque
+        overflow) is rejected as :meth:`reject_state` does: counted, logged, nothing sent.
+        The law's state does not change then; the stamp counts as seen (the next state's dt
+        runs from it).
+        """
+        try:
+            return self._answer_state(stamp_ns, q, v, now_ns)
+        except StateRejected as exc:
+            self.reject_state(f"{exc}", now_ns)
+            return NOTHING
+
+    def _answer_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
+        self._now_ns = self.checks.now_ns = now_ns
+        self._last_state_ns = now_ns
+        if self._q_rest is None:  # the first state: the rest posture (checked: it is used so)
+            self._q_rest = np.array(self.model._joints("q", q), dtype=float)
+        if self.stale:
+            self.stale = False
+            self._log("info", "joint states are back: commanding again")
+        checks = self.checks
+        if checks.refusing:
+            self._last_q, self._last_x = q, self.model.ee_position(q)
+            checks.on_stamp(stamp_ns)
+            checks.log_refusal()
+            return NOTHING
+        if stamp_ns == self._last_stamp_ns:
+            return NOTHING  # a republication of the state already answered
+        t = ns_to_seconds(stamp_ns)
+        kin = self.task.kinematics(q, v)
+        self._last_q, self._last_x = q, kin.x
+        restarted = self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns
+        if restarted:
+            self._log("warning", f"joint-state stamp went back from {self._last_t:.6f} s to "
+                                 f"{t:.6f} s (sim restarted or reset): re-admitting the current "
+                                 f"goal at t={t:.6f} s")
+        elif checks.readmit:
+            self._log("info", f"re-admitting the current goal at t={t:.6f} s")
+        if restarted or checks.readmit:
+            if self._pending_goal is None and self.law.goal is not None:
+                self._pending_goal = self._goals.running_goal(self.law)
+            self._last_t = None
+            restarted, checks.readmit = True, False
+        if self._admit(t, q, kin.x, restarted=restarted) and self._goals.pose:
+            kin = self.task.kinematics(q, v)  # the chart moved to the new goal's orientation
+        checks.on_stamp(stamp_ns)
+        dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
+        self._first_after_goal = False
+        self._last_stamp_ns = stamp_ns
+        self._last_t = t
+        if self.mode != MODE_LAW:
+            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
+        homogeneous = (None if self._null_space is None
+                       else self._homogeneous(q, v, kin.jacobian))
+        out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous,
+                            checked=True)  # the task kinematics checked q, v and made x, xdot
+        # (violated implies clamped: the clamp bounds lie strictly inside the interval, so
+        # the common unclamped sample skips the array's any())
+        if out.clamped and out.violated.any() and self.settings.on_violation != "continue":
+            self._enter_fault(out, q)
+            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
+        if out.clamped:  # on_violation continue
+            line = self._clamps.record(self._now_ns, self._goals.sample(t, out), out,
+                                       self.law.violation_events)
+            if line is not None:
+                self._log("error", line)
+        return Answer(out.tau, self._diagnostics(out, MODE_LAW))
+
+    def _homogeneous(self, q: FloatArray, v: FloatArray, jacobian: FloatArray) -> FloatArray | None:
+        """The null-space torque [N m]; None (and a logged line) where it is not defined."""
+        assert self._null_space is not None
+        try:
+            # checked: the task kinematics took q and v (one finite entry per joint) and
+            # built the Jacobian from them; q_rest is a state of the same kind.
+            return self._null_space.torque(self.model, q, v, jacobian, self._q_rest,
+                                           checked=True)
+        except StateRejected as exc:  # J lost rank: the law alone answers this state
+            self._null_space_log.record(self._now_ns, f"{exc}")
+            line = self._null_space_log.line(self._now_ns)
+            if line is not None:
+                self._log("warning", f"null-space term left out: {line}")
+            return None
+
+    def answered(self, arrival_ns: int, published_ns: int) -> None:
+        """A state that arrived at ``arrival_ns`` was answered at ``published_ns``."""
+        self.checks.answered(arrival_ns, published_ns)
+
+    def reject_state(self, reason: str, now_ns: int) -> None:
+        """A joint state the node could not translate (names, lengths, non-finite values)."""
+        self.rejected_states += 1
+        self._rejected_states_log.record(now_ns, reason)
+        line = self._rejected_states_log.line(now_ns)
+        if line is not None:
+            self._log("warning", f"joint state rejected, no command sent: {line}")
+
+    def _diagnostics(self, out: LawOutput, mode: int) -> list[float]:
+        goal = self.law.goal
+        return diagnostics_layout.encode(out, t_goal=self.law.goal_time or 0.0,
+                                         goal=goal if goal is not None else out.error * np.nan,
+                                         feasible=self.checks.feasible, mode=mode)
+
+    # --- faults -----------------------------------------------------------------------------
+    @property
+    def mode(self) -> int:
+        """Who commands: ``MODE_LAW``, ``MODE_HOLD`` or ``MODE_ZERO`` (:mod:`.fault_reaction`)."""
+        return self.fault.mode
+
+    def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:
+        self._log("error", self.fault.enter(out, q, self.settings, self.model,
+                                            self._labels, self._units))
+
+    def _fault_answer(self, t: float, q: FloatArray, v: FloatArray, x: FloatArray,
+                      xdot: FloatArray, jacobian: FloatArray) -> Answer:
+        out = self.law.evaluate(t, x, xdot, jacobian)
+        torque = self.fault.torque(q, v)
+        return Answer(torque, self._diagnostics(out, MODE_ZERO if torque is None else MODE_HOLD))
+
+    # --- goals ------------------------------------------------------------------------------
+    def on_goal(self, goal: FloatArray, frame: str, now_ns: int, *,
+                orientation: FloatArray | None = None) -> None:
+        """A goal in ``frame`` arrived: checked now, admitted at the next state.
+
+        Args:
+            goal: the position p_d [m] (in position mode X_d).
+            frame: the goal's frame; it must be ``base_frame``.
+            now_ns: the arrival time [ns].
+            orientation: the goal's quaternion (x, y, z, w), the ``PoseStamped``'s; used in
+                pose mode (finite, non-zero norm, normalised; refused otherwise with the
+                reason), ignored in position mode.
+        """
+        self._now_ns = self.checks.now_ns = now_ns
+        pose = self._goals.pose
+        try:
+            self._pending_goal = read_goal(goal, orientation, frame, base_frame=self.settings.base_frame,
+                                           pose=pose, model=self.model)
+        except GoalRejected as exc:
+            self.rejected_goals += 1
+            self._rejected_goals_log.record(
+                now_ns, f"goal {as_received(goal, orientation, pose=pose)} rejected: {exc}")
+            line = self._rejected_goals_log.line(now_ns)
+            if line is not None:
+                self._log("warning", f"{line}; the previous goal stays")
+            return
+        self._goals_log.record(now_ns, f"goal {self._pending_goal.describe()} in {frame!r} "
+                                       f"accepted")
+        line = self._goals_log.line(now_ns)
+        if line is not None:
+            self._log("info", f"{line}: the funnel starts at the next joint state")
+        if self.checks.refusing:
+            self.checks.request("new goal while refusing")
+
+    def _admit(self, t: float, q: FloatArray, x: FloatArray, *, restarted: bool) -> bool:
+        """Take the pending goal at ``t``: retarget or restart the funnel.
+
+        Without a goal (or when a restarted sim's state cannot admit the current one) the
+        funnel holds where the arm is (:meth:`TaskGoals.hold`).
+
+        Returns:
+            True when a funnel started or a pose goal retargeted it (either may have moved
+            the chart: ``TaskGoals.pose``).
+        """
+        goal, self._pending_goal = self._pending_goal, None
+        if goal is not None:
+            if (not restarted and self.mode == MODE_LAW and self.law.has_goal
+                    and not self._holding_position
+                    and self._goals.retarget(self.law, t, q, goal)):
+                self.retargets += 1
+                self.checks.goal_changed()
+                return self._goals.pose  # a pose retarget moved the chart
+            try:
+                x_start, floor = self._goals.start(self.law, t, q, x, goal, self.config,
+                                                   admission=self.settings.goal_admission)
+            except GoalRejected as exc:
+                self.rejected_goals += 1
+                keep = (self._goals.holding if restarted or not self.law.has_goal
+                        else "the previous goal stays")
+                self._log("warning", f"goal {goal.describe(unit=False)} rejected at "
+                                     f"t={t:.6f} s: {exc}; {keep}")
+            else:
+                widened = f", {floor.describe()}" if floor else ""
+                self._started_funnel(x_start, q, floor, holding=False)
+                self._admitted_log.record(self._now_ns, f"goal {goal.describe()} admitted at "
+                                                        f"t={t:.6f} s from "
+                                                        f"{self._goals.where(x_start)}{widened}")
+                line = self._admitted_log.line(self._now_ns)
+                if line is not None:
+                    self._log("info", line)
+                return True
+        if not self.law.has_goal or restarted:
+            x_hold = self._goals.hold(self.law, t, q, x, self.config)
+            self._started_funnel(x_hold, q, NOT_WIDENED, holding=True)
+            self._log("info", f"holding {self._goals.held(q, x_hold)} from t={t:.6f} s")
+            return True
+        return False
+
+    def _started_funnel(self, x: FloatArray, q: FloatArray, floor: Widening, *,
+                        holding: bool) -> None:
+        """A funnel started at X = ``x`` (joints ``q``): leave a fault, check it once goals settle.
+
+        ``holding``: the funnel holds ``x`` itself (no goal yet, or none admissible).
+        """
+        self._first_after_goal = True
+        self._holding_position = holding
+        self._funnel_start_x = np.array(x, dtype=float)
+        self._funnel_start_q = np.array(q, dtype=float)
+        self._goal_floor = floor
+        if self.mode != MODE_LAW:
+            self.fault.clear()
+            self.law.w = np.zeros_like(self.law.w)  # the integral wound up during the fault
+            self._log("info", "funnel restarted: the fault is over, the law commands again "
+                              "(integral reset)")
+        self.checks.goal_changed()
+
+    # --- parameters -------------------------------------------------------------------------
+    def change_parameters(self, config: ControllerConfig, settings: ControllerNodeConfig,
+                          verdict_of: VerdictOf) -> None:
+        """Take a validated parameter set as a whole (between two states), or raise.
+
+        With ``strict_feasibility`` a set that changes the verdict is checked first
+        (``verdict_of`` answers the request, or None when no verdict came). The null-space
+        gains take effect at the next state.
+
+        Raises:
+            ParameterError: another ``task_space`` than the running one, the current error
+                would lie outside the new funnel, or strict feasibility refuses the set.
+                Nothing changes then.
+        """
+        if config.task_space != self.config.task_space:
+            raise ParameterError(
+                f"task_space={config.task_space!r}: the controller runs "
+                f"task_space={self.config.task_space!r}, fixed at start-up (start the node "
+                f"with the other preset)")
+        law_changed = config != self.config
+        affects_verdict = (law_changed or settings.strict_feasibility != self.settings.strict_feasibility
+                           or settings.check_delay != self.settings.check_delay)
+        report: FeasibilityReport | None = None
+        if settings.strict_feasibility and affects_verdict:
+            report = self.checks.strict_verdict(self._effective(config), settings, verdict_of)
+            if report is not None and not report.feasible:
+                raise ParameterError(f"strict_feasibility: {report.message()}")
+        if law_changed and self.mode == MODE_LAW:
+            self.law.reconfigure(self._effective(config))  # raises ParameterError: no change
+        self.config = config
+        self._null_space = null_space_term(config, self.model)
+        was_strict = self.settings.strict_feasibility
+        self.settings = self.checks.settings = settings
+        if affects_verdict:
+            self.checks.changed(report, was_strict=was_strict)
+
+    def _effective(self, config: ControllerConfig) -> ControllerConfig:
+        """``config`` with the running goal's widened rho_0 floors, if any."""
+        return self._goal_floor.apply(config)
+
+    # --- the 100 Hz tick --------------------------------------------------------------------
+    def on_tick(self, now_ns: int) -> None:
+        """Stale states, a goal check once goals settled, a re-check if answers got slower."""
+        self._now_ns = now_ns
+        self.checks.on_tick(now_ns, running=self.mode == MODE_LAW)
+        if self.stale or self._last_state_ns is None:
+            return
+        silent_s = (now_ns - self._last_state_ns) * 1e-9
+        if silent_s > self.settings.state_timeout:
+            self.stale = True
+            self._log("warning", f"no joint state for {silent_s:.3f} s (state_timeout="
+                                 f"{self.settings.state_timeout} s): stopped commanding until "
+                                 f"states return")
+
+    def _check_target(self) -> CheckTarget | None:
+        """What a check is about; None without a goal or a state.
+
+        Toward the pending goal from here, or toward the current goal from where its funnel
+        started (from here while refusing: that is where it is re-admitted), in the task
+        space's terms (:meth:`TaskGoals.check_target`).
+        """
+        if self._last_q is None or self._last_x is None:
+            return None
+        if self._pending_goal is not None:
+            goal, x_start, q_start = self._pending_goal, self._last_x, self._last_q
+        elif self.checks.refusing and self.law.goal is not None:
+            goal, x_start, q_start = self._goals.running_goal(self.law), self._last_x, self._last_q
+        elif (self.law.goal is not None and self._funnel_start_x is not None
+              and self._funnel_start_q is not None):
+            goal, x_start, q_start = (self._goals.running_goal(self.law), self._funnel_start_x,
+                                      self._funnel_start_q)
+        else:
+            return None
+        # The paper's arm (its URDF's axes: q3 < 0 is elbow up); other arms use q_start instead.
+        elbow = "up" if self._last_q.size < 3 or self._last_q[2] < 0.0 else "down"
+        return self._goals.check_target(goal, x_start, q_start, elbow)
