@@ -118,7 +118,7 @@ def test_console_script_exit_codes() -> None:
     """The installed entry point, as a process (generous time-out: the machine is shared)."""
     exe = shutil.which("ppc-check", path=str(Path(sys.executable).parent))
     if exe is None:
-        pytest.skip("ppc-check console script not installed in this environment")
+        pytest.fail("ppc-check console script not installed in this environment (make venv installs it)")
     ok = subprocess.run([exe, "--params", str(CONFIG / "paper_t2_1khz.yaml"), "--json"],
                         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0 and json.loads(ok.stdout)["sampled"]["feasible"] is True

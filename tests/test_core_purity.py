@@ -45,8 +45,8 @@ def _room(module: str) -> str | None:
     prefix = "ppc_controller_pkg.core"
     if module != prefix and not module.startswith(prefix + "."):
         return None
-    rest = module[len(prefix) + 1:].split(".") if module != prefix else []
-    return rest[0] if len(rest) > 1 else ""
+    first = module[len(prefix) + 1:].split(".")[0] if module != prefix else ""
+    return first if first in ROOMS else ""
 
 
 def _imported_core_modules(name: str, path: Path) -> list[str]:
@@ -62,19 +62,18 @@ def _imported_core_modules(name: str, path: Path) -> list[str]:
             else:
                 module = node.module or ""
             out.append(module)
-            out += [f"{module}.{alias.name}" for alias in node.names]  # from room import module
+            if module == "ppc_controller_pkg.core" or (
+                    module.startswith("ppc_controller_pkg.core.") and module.count(".") == 2):
+                out += [f"{module}.{alias.name}" for alias in node.names]  # from room import mod
         elif isinstance(node, ast.Import):
             out += [alias.name for alias in node.names]
-    return [m for m in out if _room(m) is not None and (
-        m.count(".") >= 3 or m in ("ppc_controller_pkg.core.errors", "ppc_controller_pkg.core.clock"))]
+    return [m for m in out if _room(m) is not None]
 
 
 def _upward_imports(name: str, path: Path) -> list[str]:
     room = _room(name)
     if room is None:
         return []
-    if path.stem == "__init__" and room == "" and name != "ppc_controller_pkg.core":
-        room = name.rsplit(".", 1)[1]  # a room's own __init__
     return sorted({m for m in _imported_core_modules(name, path)
                    if _room(m) not in ALLOWED[room] and _room(m) != room})
 
@@ -109,7 +108,7 @@ CONTROLLER_CORE = [(n, p) for n, p in _core_modules() if _room(n) is not None]
 
 
 def test_every_module_of_the_controller_core_is_in_a_room() -> None:
-    rooms = {_room(n) for n, _ in CONTROLLER_CORE}
+    rooms = {room for n, _ in CONTROLLER_CORE if (room := _room(n)) is not None}
     assert rooms == set(ROOMS), f"rooms found {sorted(rooms)}, drawn {list(ROOMS)}"
     loose = [n for n, _ in CONTROLLER_CORE if _room(n) == "" and n not in (
         "ppc_controller_pkg.core", "ppc_controller_pkg.core.errors", "ppc_controller_pkg.core.clock")

@@ -18,6 +18,11 @@ from dataclasses import dataclass
 from ..errors import ParameterError
 from .funnel import PerformanceFunnel
 
+CHART_RADIUS = math.pi
+"""|phi| at which the rotation-vector chart of the pose task's angles ends [rad]."""
+CHART_MARGIN = 0.05
+"""How far inside CHART_RADIUS the orientation funnel's corner must stay [rad] (2.9 deg)."""
+
 
 @dataclass(frozen=True)
 class ComponentFunnels:
@@ -106,3 +111,21 @@ def component_labels(task_space: str, size: int) -> tuple[str, ...]:
 def component_units(size: int) -> tuple[str, ...]:
     """The SI unit of each task component: ``m``, and ``rad`` for rx, ry, rz of a pose (m = 6)."""
     return tuple("rad" if size == 6 and i >= 3 else "m" for i in range(size))
+
+
+def check_orientation_funnel(rho_0_angles: tuple[float, ...] | list[float]) -> None:
+    """Refuse angle funnels whose corner leaves the chart of the rotation vector.
+
+    The rotation vector is unique only below pi (``model.orientation``), so every error inside
+    the funnel must lie inside that ball: the funnel's corner below CHART_RADIUS - CHART_MARGIN.
+
+    Raises:
+        ParameterError: when sqrt(sum rho_0,r^2) >= pi - CHART_MARGIN, naming the values.
+    """
+    corner = math.sqrt(sum(r * r for r in rho_0_angles))
+    limit = CHART_RADIUS - CHART_MARGIN
+    if not corner < limit:
+        raise ParameterError(
+            f"rho_0 of rx, ry, rz = {list(rho_0_angles)} rad reaches |phi| = {corner:.4g} rad "
+            f"at its corner, must be < {limit:.4g} rad: the rotation vector is unique only "
+            f"below pi, so the funnel must fit inside that ball")

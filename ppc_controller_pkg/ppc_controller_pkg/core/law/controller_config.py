@@ -27,7 +27,7 @@ from ..schema.parameter_spec import (
     double_array,
     string,
 )
-from .component_funnels import ComponentFunnels, component_labels
+from .component_funnels import ComponentFunnels, check_orientation_funnel, component_labels
 from .funnel import PerformanceFunnel
 from .transformation import TRANSFORMATIONS, make_transformation
 
@@ -202,7 +202,6 @@ class ControllerConfig(ParameterSet):
             raise ParameterError(f"beta={self.beta} must be > 0 with T2 (eq. 14)")
         funnels = self.component_funnels  # eq. (8) per component, the message names it
         if self.task_space == "pose" and funnels is not None:
-            from ..model.orientation import check_orientation_funnel
             check_orientation_funnel(funnels.rho_0[3:6])
 
     @property

@@ -37,14 +37,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import GoalRejected, ParameterError
+from ..errors import GoalRejected
+from ..law.component_funnels import CHART_MARGIN, CHART_RADIUS
 
 FloatArray = NDArray[np.float64]
 
-CHART_RADIUS = math.pi
-"""|phi| at which the rotation-vector chart ends [rad]."""
-CHART_MARGIN = 0.05
-"""How far inside CHART_RADIUS the orientation funnel's corner must stay [rad] (2.9 deg)."""
 MIN_GOAL_QUATERNION_NORM = 1e-6
 """A live goal's quaternion shorter than this has no direction and is refused [-]."""
 
@@ -117,21 +114,6 @@ def quaternion_from_rotation(rotation: ArrayLike) -> FloatArray:
     out = out if out[3] >= 0.0 else -out
     result: FloatArray = out / np.linalg.norm(out)
     return result
-
-
-def check_orientation_funnel(rho_0_angles: tuple[float, ...] | list[float]) -> None:
-    """Refuse angle funnels whose corner leaves the chart (see the module docstring).
-
-    Raises:
-        ParameterError: when sqrt(sum rho_0,r^2) >= pi - CHART_MARGIN, naming the values.
-    """
-    corner = math.sqrt(sum(r * r for r in rho_0_angles))
-    limit = CHART_RADIUS - CHART_MARGIN
-    if not corner < limit:
-        raise ParameterError(
-            f"rho_0 of rx, ry, rz = {list(rho_0_angles)} rad reaches |phi| = {corner:.4g} rad "
-            f"at its corner, must be < {limit:.4g} rad: the rotation vector is unique only "
-            f"below pi, so the funnel must fit inside that ball")
 
 
 def check_goal_rotation(rotation_now: ArrayLike, rotation_goal: ArrayLike) -> float:

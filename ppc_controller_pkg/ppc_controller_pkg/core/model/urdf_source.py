@@ -18,7 +18,7 @@ from ..errors import ModelError
 
 def default_urdf_path() -> Path:
     """The URDF shipped with the package (``ppc_controller_pkg/urdf/ppc_arm.urdf``)."""
-    return Path(__file__).resolve().parent.parent / "urdf" / "ppc_arm.urdf"
+    return Path(__file__).resolve().parents[2] / "urdf" / "ppc_arm.urdf"
 
 
 @dataclass(frozen=True)
