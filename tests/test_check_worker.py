@@ -12,6 +12,7 @@ from ppc_controller_pkg.check_worker import CheckWorker
 from ppc_controller_pkg.core.check.feasibility_request import CheckRequest
 from ppc_controller_pkg.core.law.controller_config import ControllerConfig
 from ppc_controller_pkg.core.model.pose_task import PoseTask
+from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_sim_pkg.core.scenario import load_scenario
 
 pytestmark = pytest.mark.core
@@ -19,12 +20,13 @@ pytestmark = pytest.mark.core
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 GOAL = np.array([0.2, 0.25, 0.2])
 START = np.array([0.3, 0.35, 0.3])
+Q_START = RobotModel().inverse_kinematics(START)  # the elbow-up branch
 
 
 def request(generation: int, k_eps: float = 0.05) -> CheckRequest:
     cfg = ControllerConfig.from_parameters({"k_eps": k_eps})
     return CheckRequest(generation=generation, config=cfg, rate_hz=1000.0, delay=1.0,
-                        x_goal=GOAL, x_start=START, elbow="up", reason="test")
+                        x_goal=GOAL, x_start=START, q_start=Q_START, reason="test")
 
 
 def answers(worker: CheckWorker, last: int, timeout: float = 120.0) -> list[int]:
@@ -67,8 +69,8 @@ def test_wait_keeps_other_answers_for_take_and_a_bad_request_is_reported() -> No
         stashed = worker.take()
         assert stashed is not None and stashed[0].generation == 1
         far = CheckRequest(generation=3, config=ControllerConfig(), rate_hz=1000.0, delay=1.0,
-                           x_goal=np.array([5.0, 5.0, 5.0]), x_start=START, elbow="up",
-                           reason="unreachable")
+                           x_goal=np.array([5.0, 5.0, 5.0]), x_start=START,
+                           q_start=Q_START, reason="unreachable")
         worker.submit(far)
         result = worker.wait(3, 120.0, idle=lambda: None)
         assert result is not None and result[1] is None and "reach" in result[2].lower()
@@ -85,8 +87,8 @@ def test_the_child_checks_a_pose_goal_on_the_panda() -> None:
     assert isinstance(task, PoseTask)
     q0 = scenario.initial_joint_positions(model)
     pose = CheckRequest(generation=1, config=scenario.controller, rate_hz=1000.0, delay=1.0,
-                        x_goal=goal, x_start=task.point(q0), elbow="up", reason="pose goal",
-                        goal_rotation=task.center, q_start=q0)
+                        x_goal=goal, x_start=task.point(q0), q_start=q0, reason="pose goal",
+                        goal_rotation=task.center)
     worker = CheckWorker(node.robot_description_file, node.ee_frame,
                          joint_names=model.joint_names, base_frame=node.base_frame)
     try:

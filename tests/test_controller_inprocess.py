@@ -36,7 +36,6 @@ from ppc_controller_pkg.core.supervision.node_config import NODE_PARAMETERS, spl
 from ppc_controller_pkg.core.supervision.stamp_rate import RATE_WINDOW, StampRateEstimator
 from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.node_runner import Batching
-from ppc_sim_pkg.core.closed_loop import ClosedLoop
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -374,32 +373,39 @@ def test_a_pose_preset_is_answered_as_the_offline_loop_answers(preset: str) -> N
     """Another arm and the pose task live: the torque is the offline closed loop's law's.
 
     The preset's pose goal (position and quaternion) is sent before the first state, as the
-    offline run has it from t = 0: the node's answers equal ``ClosedLoop``'s law (its task,
-    goal and null-space term with q_rest = the first state) on moving states, and the
-    diagnostics carry six components with X_d = (p_d, 0, 0, 0).
+    offline run has it from t = 0: the node's answers equal a law built here, apart from the
+    supervisor, from the scenario (its task and goal ``Scenario.make_task``, its null-space
+    term with q_rest = the first state) on moving states, and the diagnostics carry six
+    components with X_d = (p_d, 0, 0, 0).
     """
     yaml = str(CONFIG / preset)
     scenario = load_scenario(yaml)
     model = scenario.make_model()
     q0 = scenario.initial_joint_positions(model)
-    loop = ClosedLoop.of(scenario, model, q0)
+    law = PrescribedPerformanceLaw(scenario.controller)
+    task, goal = scenario.make_task(model)
+    null_space = scenario.null_space(model)
+
+    def homogeneous(q: np.ndarray, v: np.ndarray, jacobian: np.ndarray) -> np.ndarray | None:
+        return None if null_space is None else null_space.torque(model, q, v, jacobian, q0)
+
     with in_process(yaml) as env:
         assert env.node.model.joint_names == model.joint_names
         env.goal_pub.publish(goal_msg(scenario.goal_position, frame=scenario.controller_node.base_frame,
                                       orientation=scenario.goal_orientation))
         env.spin_until(lambda: env.node.supervisor._pending_goal is not None, 20, "the goal")
-        loop.law.set_goal(0.0, loop.goal, loop.task.point(q0))
+        law.set_goal(0.0, goal, task.point(q0))
         rng = np.random.default_rng(9)
         q, v, t_ns = q0, np.zeros(model.nv), 0
         for k in range(6):
             tau, sample = env.exchange(t_ns, q, v)
-            kin = loop.task.kinematics(q, v)
-            out = loop.law.step(t_ns * 1e-9, 1e-3 if k else 0.0, kin.x, kin.xdot, kin.jacobian,
-                                homogeneous=loop.homogeneous(q, v, kin.jacobian))
+            kin = task.kinematics(q, v)
+            out = law.step(t_ns * 1e-9, 1e-3 if k else 0.0, kin.x, kin.xdot, kin.jacobian,
+                           homogeneous=homogeneous(q, v, kin.jacobian))
             np.testing.assert_allclose(tau, out.tau, atol=TAU_TOL, rtol=0)
             assert sample.task_dim == 6
             np.testing.assert_allclose(sample.error, out.error, atol=1e-15, rtol=0)
-            np.testing.assert_array_equal(sample.goal, loop.goal)
+            np.testing.assert_array_equal(sample.goal, goal)
             q = q + rng.normal(scale=1e-3, size=model.nv)
             v = rng.normal(scale=0.05, size=model.nv)
             t_ns += 1_000_000

@@ -10,6 +10,7 @@ publish one state per tick; its rate and deadline misses are printed, and measur
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import threading
 import warnings
@@ -21,9 +22,11 @@ import ros_processes
 from geometry_msgs.msg import PoseStamped
 from host_freezes import judged_unless_the_host_froze
 from ppc_controller_pkg.core.clock import ns_to_seconds
+from ppc_controller_pkg.core.law.controller_config import ControllerConfig
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
+from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg, wait_until
 from sensor_msgs.msg import JointState
@@ -75,23 +78,27 @@ def offline_runs(scenario: Scenario, model: RobotModel) -> dict[str, tuple]:
     return runs
 
 
-def start_controller_with_goal(env: RosEnv, yaml: str, goal: tuple[float, float, float],
-                               params: dict | None = None):
+def start_controller_with_goal(env: RosEnv, yaml: str, goal: tuple[float, ...],
+                               params: dict | None = None, *,
+                               orientation: tuple[float, ...] | None = None):
     """Controller up, goal published on the topic and accepted (pending) before any state."""
     ctrl = env.start("controller_node", params_file=yaml, params=params)
     pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
     env.probe.wait_for_subscribers(pub, timeout=60)
-    pub.publish(goal_msg(goal))
-    ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
+    frame = load_scenario(yaml).controller_node.base_frame
+    pub.publish(goal_msg(goal, frame=frame, orientation=orientation or (0.0, 0.0, 0.0, 1.0)))
+    ctrl.wait_for_output(rf"goal \[.*\] m.* in '{frame}' accepted", timeout=30)
     return ctrl, pub
 
 
-def record_lockstep(env: RosEnv, yaml: str, duration: float):
+def record_lockstep(env: RosEnv, yaml: str, duration: float, *,
+                    controller_params: dict[str, Any] | None = None):
     """Run the lockstep loop on ``yaml`` until ``duration`` [s] of simulated time."""
     scenario = load_scenario(yaml)
     states = env.probe.subscribe(JointState, "/joint_states")
     funnel = env.probe.subscribe_funnel()
-    ctrl, _ = start_controller_with_goal(env, yaml, scenario.goal_position)
+    ctrl, _ = start_controller_with_goal(env, yaml, scenario.goal_position, params=controller_params,
+                                         orientation=scenario.goal_orientation or None)
     sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep", "wait_for_subscribers": 2})
     period = scenario.sim.period
     funnel.wait_for(lambda m: m.data[0] >= duration - 0.5 * period, timeout=180,
@@ -148,48 +155,62 @@ def test_lockstep_matches_offline_and_holds_funnel(ros_env: RosEnv, preset: str)
     assert sim.alive() and ctrl.alive()
 
 
-def test_paper_t1_violation_reported_live_as_offline(ros_env: RosEnv) -> None:
-    """The exact paper T1 preset (rho_inf=1e-4) leaves the funnel at 1 kHz, live as offline.
+LOST_FUNNEL_CASES = {
+    # The paper's exact T1 preset (rho_inf = 1e-4 m) leaves its funnel at 1 kHz at 1.877 s.
+    "paper_t1": ("paper_t1.yaml", None, 2.5, (1.7, 2.0)),
+    # The Panda's pose preset with a position funnel of 0.1 mm (l = 5 1/s): lost at 1.80 s.
+    "panda_tight": ("panda_pose_1khz.yaml",
+                    {"rho_inf_per_axis": [1e-4, 1e-4, 1e-4, 0.02, 0.02, 0.02], "l": 5.0}, 2.3,
+                    (1.7, 1.9)),
+}
 
-    Live reports the violation at the same time and axis as the offline runner, holds the arm
-    from that sample on, and both nodes keep running.
+
+@pytest.mark.parametrize("case", list(LOST_FUNNEL_CASES))
+def test_lockstep_equals_offline_through_a_lost_funnel(ros_env: RosEnv, case: str) -> None:
+    """A lockstep run that loses its funnel is ``ppc-simulate``'s run, sample for sample.
+
+    The controller node and ``run_sampled`` drive the same supervisor: the same sample
+    leaves the funnel, both hold the arm from that sample on (``on_violation: hold``), and
+    every joint state (positions, velocities, and the efforts, which are the commands the
+    sim applied over the period before) and every funnel row (the feasible flag aside: the
+    check process answers in wall time) is bit for bit the offline run's, before and after
+    the violation. Both nodes keep running.
     """
-    duration = 2.5
-    yaml = str(CONFIG / "paper_t1.yaml")
-    scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration)
-    model = RobotModel()
-    rows, stamps, x_states = live_arrays(scenario, states, funnel, duration, model)
-    runs = offline_runs(scenario.with_overrides(duration=duration), model)
-    counts = rows[:, SLICES["violation_count"]][:, 0]
-    k = int(np.argmax(counts > 0))
-    assert counts[k] > 0, "the live loop reported no violation"
-    violated = rows[k, SLICES["violated"]] > 0.5
-    finite = np.delete(rows, SLICES["feasible"], axis=1)  # feasible is NaN = unknown
-    assert np.all(np.isfinite(finite)), "diagnostics must stay finite after the violation"
-    for name, (t_ns, x_off, events) in runs.items():
-        first = events[0]
-        assert 1.7 < first.t < 2.0, f"{name}: first violation at {first.t} s (expected ~1.88 s)"
-        assert rows[k, 0] == first.t, f"live first violation at {rows[k, 0]} s, {name} at {first.t} s"
-        assert violated[first.axis] and int(np.argmax(violated)) == first.axis
-        before = t_ns * 1e-9 < first.t
-        x_live = rows[:, SLICES["error"]] + rows[:, SLICES["goal"]]
-        assert np.max(np.abs(x_live[before] - x_off[before])) <= MATCH_TOL_M
-        print(f"paper_t1: first violation live t={rows[k, 0]} s axis {int(np.argmax(violated))}, "
-              f"{name} t={first.t} s axis {first.axis}")
-    # the default reaction (on_violation: hold): said once, and the safe hold from that sample on
-    ctrl.wait_for_output(r"FUNNEL LOST at t=1\.8", timeout=10)
-    assert ctrl.output().count("FUNNEL LOST") == 1
-    mode = rows[:, SLICES["mode"]][:, 0]
+    preset, overrides, duration, (t_lo, t_hi) = LOST_FUNNEL_CASES[case]
+    yaml = str(CONFIG / preset)
+    scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration,
+                                                          controller_params=overrides)
+    if overrides:
+        scenario = dataclasses.replace(scenario, controller=ControllerConfig.from_parameters(
+            overrides, base=scenario.controller))
+    model = scenario.make_model()
+    rows, stamps, _ = live_arrays(scenario, states, funnel, duration, model)
+    offline = run_sampled(scenario.with_overrides(duration=duration), model=model, checks=False)
+    first = offline.first_violation()
+    assert first is not None and t_lo < first.t < t_hi, f"offline first violation {first}"
+    k = int(round(first.t * scenario.sim.rate_hz))
+    slices = diagnostics_layout.field_slices(scenario.controller.task_dim)
+    keep = np.ones(rows.shape[1], dtype=bool)
+    keep[slices["feasible"]] = False
+    np.testing.assert_array_equal(rows[:, keep], offline.funnel[:, keep])
+    mode = rows[:, slices["mode"]][:, 0]
     assert np.all(mode[:k] == diagnostics_layout.MODE_LAW)
-    assert np.all(mode[k:] == diagnostics_layout.MODE_HOLD)
-
-    # both keep running and answer after the violation
-    n_before = len(states)
-    states.wait_count(n_before + 50, timeout=30)
-    params = ros_env.probe.get_parameters("ppc_controller", ["rho_inf", "transformation"])
-    assert params["rho_inf"] == ("double", 1e-4)
+    assert np.all(mode[k:] == diagnostics_layout.MODE_HOLD), "the live loop holds from that sample"
+    by_stamp = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m for m in states.snapshot()}
+    index = np.searchsorted(offline.t_ns, stamps)
+    after = 0
+    for stamp, i in zip(stamps, index, strict=True):
+        msg = by_stamp[int(stamp)]
+        np.testing.assert_array_equal(msg.position, offline.q[i], err_msg=f"q at {stamp} ns")
+        np.testing.assert_array_equal(msg.velocity, offline.v[i], err_msg=f"v at {stamp} ns")
+        applied = offline.tau_applied[i - 1] if i else np.zeros(model.nv)
+        np.testing.assert_array_equal(msg.effort, applied, err_msg=f"command before {stamp} ns")
+        after += i > k
+    assert after > 100, f"only {after} live states after the violation to compare"
+    ctrl.wait_for_output(r"FUNNEL LOST at t=1\.[78]", timeout=10)
+    assert ctrl.output().count("FUNNEL LOST") == 1
     n_funnel = len(funnel)
-    funnel.wait_count(n_funnel + 50, timeout=30)
+    funnel.wait_count(n_funnel + 50, timeout=30)  # both keep running and answering
     assert sim.alive() and ctrl.alive()
 
 

@@ -250,7 +250,8 @@ def test_pose_presets_hold_the_funnel_with_one_period_of_delay(name: str) -> Non
     assert result.all_finite()
     assert float(np.max(np.abs(result.error[-1, :3]))) < 0.005  # [m], inside rho_inf
     assert float(np.max(np.abs(result.error[-1, 3:]))) < 0.05  # [rad]
-    assert result.funnel[0, -8] == 1.0  # the sampled-data verdict: feasible
+    assert result.funnel[-1, -8] == 1.0  # the controller's sampled-data verdict: feasible
+    assert result.verdict is not None and ": feasible, holds" in result.verdict
 
 
 def test_position_task_is_the_models_kinematics() -> None:

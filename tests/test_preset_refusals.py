@@ -4,7 +4,7 @@ A bad file is refused by each loader with the same message (tests/bad_presets.py
 table), a good one accepted by each.
 
 The loaders: ``load_scenario`` (``ppc-simulate``, the demo, the tests), ``ppc-check``'s
-``load_check_inputs``, and the two command lines, whose one line on stderr carries the
+``load_check_request``, and the two command lines, whose one line on stderr carries the
 message. The nodes' side of the same table is tests/test_node_parameter_refusals.py.
 """
 
@@ -19,7 +19,7 @@ from bad_presets import BAD_PRESETS, CONFIG, CROSS_SECTION, UR5, BadPreset
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.model.urdf_source import resolve_urdf
-from ppc_sim_pkg.check import load_check_inputs
+from ppc_sim_pkg.check import load_check_request
 from ppc_sim_pkg.check import main as check_main
 from ppc_sim_pkg.core.preset import load_preset
 from ppc_sim_pkg.core.scenario import load_scenario
@@ -42,7 +42,7 @@ def test_every_loader_refuses_a_bad_preset_with_the_same_message(
     path = case.write(tmp_path)
     assert _message(load_scenario, path) == case.message
     assert _message(load_preset, path) == case.message
-    assert _message(load_check_inputs, path) == case.message
+    assert _message(load_check_request, path) == case.message
     assert check_main(["--params", str(path)]) == 2
     assert capsys.readouterr().err == f"ppc-check: error: {case.message}\n"
     assert simulate_main(["--params", str(path), "--out", str(tmp_path / "bag")]) == 2
@@ -67,17 +67,17 @@ def test_the_base_of_the_table_is_accepted(tmp_path: Path) -> None:
 def test_every_loader_reads_a_shipped_preset_alike(path: Path) -> None:
     preset = load_preset(path)
     scenario = load_scenario(path)
-    config, x_goal, x_start, elbow, rate = load_check_inputs(str(path))
-    assert scenario.controller == preset.controller == config
+    _, model, request = load_check_request(str(path))
+    assert scenario.controller == preset.controller
+    assert request.config.rho_inf == scenario.controller.rho_inf  # no widening needed
     assert scenario.sim == preset.sim and scenario.controller_node == preset.controller_node
-    np.testing.assert_array_equal(x_goal, scenario.goal_position)
-    if scenario.sim.initial_joint_positions:  # X(0) is the position of the joints given
-        model = scenario.make_model()
-        np.testing.assert_array_equal(
-            x_start, model.ee_position(scenario.initial_joint_positions(model)))
-    else:
-        np.testing.assert_array_equal(x_start, scenario.sim.initial_position)
-    assert (elbow, rate) == (scenario.sim.elbow, scenario.sim.rate_hz)
+    np.testing.assert_array_equal(request.x_goal[:3], scenario.goal_position)
+    q0 = scenario.initial_joint_positions(model)
+    np.testing.assert_array_equal(request.q_start, q0)  # the sim's start: its joints or IK
+    np.testing.assert_allclose(request.x_start[:3], model.ee_position(q0), atol=1e-12)
+    if not scenario.sim.initial_joint_positions:
+        np.testing.assert_allclose(request.x_start, scenario.sim.initial_position, atol=1e-9)
+    assert request.rate_hz == scenario.sim.rate_hz
 
 
 def test_an_exponent_without_a_dot_is_a_number_as_for_the_nodes(tmp_path: Path) -> None:
@@ -87,14 +87,14 @@ def test_an_exponent_without_a_dot_is_a_number_as_for_the_nodes(tmp_path: Path) 
                     .replace("rho_inf: 0.01", "rho_inf: 1e-2"))
     assert "rho_inf: 1e-2" in path.read_text()
     assert load_scenario(path).controller.rho_inf == 0.01
-    assert load_check_inputs(str(path))[0].rho_inf == 0.01
+    assert load_check_request(str(path))[2].config.rho_inf == 0.01
 
 
 def test_a_file_with_no_section_of_the_product_is_not_a_preset(tmp_path: Path) -> None:
     path = tmp_path / "other.yaml"
     path.write_text("someone_else:\n  ros__parameters:\n    rate_hz: 1.0\n")
     message = _message(load_scenario, path)
-    assert message == _message(load_check_inputs, path)
+    assert message == _message(load_check_request, path)
     assert "has none of the sections ['ppc_controller', 'ppc_sim', 'ppc_scenario']" in message
 
 
@@ -108,7 +108,7 @@ def test_initial_joint_positions_give_the_start_of_the_check(tmp_path: Path) -> 
     path.write_text(text.replace("initial_joint_positions: []",
                                  f"initial_joint_positions: {q0.tolist()}"))
     assert path.read_text() != text
-    _, _, x_start, _, _ = load_check_inputs(str(path), model)
+    x_start = load_check_request(str(path))[2].x_start
     np.testing.assert_allclose(x_start, base.sim.initial_position, atol=1e-9)
     np.testing.assert_array_equal(load_scenario(path).initial_joint_positions(model), q0)
 

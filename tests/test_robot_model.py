@@ -194,7 +194,7 @@ def test_with_joints_takes_any_order_and_locks_the_others() -> None:
                                    ee_frame=spec.ee_frame, base_frame=spec.base_frame)
     assert panda.joint_names == spec.joint_names and panda.nv == 7  # chain order, fingers locked
     paper = RobotModel.with_joints(None, ["joint_3", "joint_1", "joint_2"], base_frame="base_link")
-    assert paper.is_paper_arm and paper.joint_names == ("joint_1", "joint_2", "joint_3")
+    assert paper.ik.closed_form and paper.joint_names == ("joint_1", "joint_2", "joint_3")
     with pytest.raises(ModelError, match=r"joint_names \['elbow'\] are not movable joints"):
         RobotModel.with_joints(None, ["joint_1", "elbow", "joint_3"])
 
@@ -273,7 +273,7 @@ def test_large_but_finite_angles_are_accepted(model: RobotModel) -> None:
 def test_a_model_without_end_effector_has_the_same_dynamics(model: RobotModel) -> None:
     """``ee_frame=None`` (the sim's model): the root frame stands in, the dynamics are unchanged."""
     bare = RobotModel(default_urdf_path(), ee_frame=None)
-    assert bare.ee_frame == "universe" and not bare.is_paper_arm and model.is_paper_arm
+    assert bare.ee_frame == "universe" and not bare.ik.closed_form and model.ik.closed_form
     q, v = _random_states(7, 1)
     tau = np.array([1.0, -2.0, 3.0])
     np.testing.assert_array_equal(bare.forward_dynamics(q[0], v[0], tau),
@@ -285,6 +285,6 @@ def test_a_model_without_end_effector_has_the_same_dynamics(model: RobotModel) -
 
 def test_the_papers_arm_with_a_joint_locked_has_no_closed_form_ik() -> None:
     two = RobotModel(joint_names=("joint_1", "joint_2"))
-    assert two.joint_names == ("joint_1", "joint_2") and not two.is_paper_arm
+    assert two.joint_names == ("joint_1", "joint_2") and not two.ik.closed_form
     with pytest.raises(ModelError, match="needs initial_joint_positions"):
         two.inverse_kinematics(X0)

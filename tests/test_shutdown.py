@@ -145,7 +145,8 @@ def test_a_running_check_survives_the_terminals_sigint() -> None:
         cfg = ControllerConfig.from_parameters({"k_eps": 0.05})
         request = CheckRequest(generation=1, config=cfg, rate_hz=1000.0, delay=1.0,
                                x_goal=np.array([0.2, 0.25, 0.2]), x_start=np.array([0.3, 0.35, 0.3]),
-                               elbow="up", reason="test")
+                               q_start=np.array([0.86217005, 1.56536343, -1.97686418]),  # IK, elbow up
+                               reason="test")
         worker.submit(request)
         os.kill(worker._process.pid, signal.SIGINT)  # noqa: SLF001 - the child's pid
         result = worker.wait(1, 120.0, lambda: None)

@@ -49,15 +49,21 @@ def runs(model: RobotModel) -> dict[str, RunResult]:
 def _check_complete(result: RunResult, *, feasible: bool) -> None:
     """All N = 10000 samples at t_k = k ms, finite, with the node's diagnostics in every row.
 
-    Saturation is the plant's, and the sampled-data verdict (the one the controller node
-    publishes) is in every row.
+    Saturation is the plant's, and the sampled-data verdict is the controller node's: unknown
+    (NaN) until its first check has answered, then in every row.
     """
     assert result.mode == "sampled@1000Hz"
     assert result.t.size == 10_000 and result.q.shape == (10_000, 3)
     np.testing.assert_array_equal(result.t_ns, np.arange(10_000) * 1_000_000)
     assert result.t[-1] == pytest.approx(9.999, abs=1e-12)
     assert result.all_finite()
-    assert np.all(np.isfinite(result.tau_cmd)) and np.all(np.isfinite(result.funnel[:, :-4]))
+    at = diagnostics_layout.field_slices()["feasible"]
+    assert np.all(np.isfinite(result.tau_cmd))
+    assert np.all(np.isfinite(np.delete(result.funnel, at, axis=1)))
+    assert result.commanded.all()
+    verdicts = result.funnel[:, at][:, 0]
+    known = np.flatnonzero(np.isfinite(verdicts))
+    assert known.size and known[0] < 300 and np.all(np.diff(known) == 1)  # once known, kept
     np.testing.assert_array_equal(result.tau_applied, np.clip(result.tau_cmd, -100.0, 100.0))
     sample = diagnostics_layout.decode(result.funnel[1234])
     assert sample.t == result.t[1234] and sample.feasible is feasible

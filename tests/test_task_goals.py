@@ -120,9 +120,9 @@ def test_a_position_check_is_about_x_itself(paper: tuple[Scenario, RobotModel]) 
     sc, model = paper
     q = sc.initial_joint_positions(model)
     x = model.ee_position(q)
-    target = PositionGoals().check_target(Goal(np.array(sc.goal_position)), x, q, "up")
+    target = PositionGoals().check_target(Goal(np.array(sc.goal_position)), x, q)
     np.testing.assert_array_equal(target.x_goal, sc.goal_position)
-    assert target.x_start is x and target.goal_rotation is None and target.elbow == "up"
+    assert target.x_start is x and target.goal_rotation is None
     np.testing.assert_array_equal(target.q_start, q)
 
 
@@ -162,7 +162,7 @@ def test_a_pose_check_reads_x_in_the_chart_the_funnel_starts_in(
     goals.hold(law, 0.0, q, task.point(q), sc.controller)
     goal = _pose_goal(sc)
     x_old_chart = task.point(q)
-    target = goals.check_target(goal, x_old_chart, q, "up")
+    target = goals.check_target(goal, x_old_chart, q)
     np.testing.assert_array_equal(target.x_goal, [*sc.goal_position, 0.0, 0.0, 0.0])
     assert target.goal_rotation is goal.rotation
     x_start, floor = goals.start(law, 0.5, q, x_old_chart, goal, sc.controller, admission="widen")

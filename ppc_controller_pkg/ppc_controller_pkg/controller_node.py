@@ -78,7 +78,7 @@ from .core.supervision.node_config import (
     ControllerNodeConfig,
     split_parameters,
 )
-from .core.supervision.supervisor import ControllerSupervisor
+from .core.supervision.supervisor import TICK_PERIOD_NS, ControllerSupervisor
 from .core.wire import diagnostics_layout
 from .core.wire.cdr import CdrError, Float64ArrayEncoder, Float64RowsEncoder, JointStateDecoder
 from .core.wire.diagnostics_batch import DiagnosticsBatch, Rows
@@ -89,7 +89,7 @@ from .ros_glue.realtime_scheduling import hold_cpu_latency, raise_thread_priorit
 from .ros_glue.ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
 NODE_NAME = "ppc_controller"
-TICK_PERIOD_S = 0.01  # the supervisor's tick and the check process's poll [s, wall]
+TICK_PERIOD_S = TICK_PERIOD_NS * 1e-9  # the supervisor's tick and the check process's poll [s]
 STRICT_CHECK_TIMEOUT_S = 10.0  # strict: a live change waits this long for its verdict [s]
 FUNNEL_MAX_AGE_NS = 10_000_000  # a funnel sample goes out within this and a tick [ns, wall]
 
@@ -136,7 +136,6 @@ class ControllerNode(Node):
                                                    STATE_SUB_QOS, raw=True)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS)
         self.create_timer(TICK_PERIOD_S, self._on_tick)
-        self._index_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._state_decoder = JointStateDecoder()
         self._cmd_encoder = Float64ArrayEncoder("joints", self.n)
         task_dim = self.supervisor.config.task_dim  # the task space is fixed at start-up
@@ -213,42 +212,15 @@ class ControllerNode(Node):
                                 time.monotonic_ns(),
                                 orientation=np.array([o.x, o.y, o.z, o.w], dtype=float))
 
-    def _state_arrays(self, data: bytes, now_ns: int) -> tuple[int, np.ndarray, np.ndarray] | None:
-        """The stamp [ns], q [rad] and qdot [rad/s] of a JointState, in the model's order."""
+    def _on_state(self, data: bytes) -> None:
+        arrival_ns = time.monotonic_ns()
         try:
             msg = self._state_decoder.decode(data)
         except CdrError as exc:
-            self.supervisor.reject_state(f"{exc}", now_ns)
-            return None
-        names = msg.names
-        index = self._index_cache.get(names)
-        if index is None:
-            missing = [j for j in self.model.joint_names if j not in names]
-            if missing:
-                self.supervisor.reject_state(f"joint state {list(names)} lacks joint(s) {missing}",
-                                             now_ns)
-                return None
-            index = np.array([names.index(j) for j in self.model.joint_names])
-            self._index_cache[names] = index
-        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-            self.supervisor.reject_state(
-                f"joint state has {len(names)} names but {len(msg.position)} positions and "
-                f"{len(msg.velocity)} velocities (all must match)", now_ns)
-            return None
-        q = np.asarray(msg.position, dtype=float)[index]
-        v = np.asarray(msg.velocity, dtype=float)[index]
-        if not (np.isfinite(q).all() and np.isfinite(v).all()):
-            self.supervisor.reject_state(f"joint state q={q.tolist()} v={v.tolist()} is not finite",
-                                         now_ns)
-            return None
-        return msg.stamp_ns, q, v
-
-    def _on_state(self, data: bytes) -> None:
-        arrival_ns = time.monotonic_ns()
-        arrays = self._state_arrays(data, arrival_ns)
-        if arrays is None:
+            self.supervisor.reject_state(f"{exc}", arrival_ns)
             return
-        answer = self.supervisor.on_state(*arrays, arrival_ns)
+        answer = self.supervisor.on_joint_state(msg.stamp_ns, msg.names, msg.position,
+                                                msg.velocity, arrival_ns)
         if answer.torque is not None:
             self._cmd_pub.publish(self._cmd_encoder.encode(answer.torque[self._to_command]))
             self.supervisor.answered(arrival_ns, time.monotonic_ns())

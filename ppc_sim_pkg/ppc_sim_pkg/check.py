@@ -2,23 +2,18 @@
 
     ppc-check --params FILE [--rate HZ] [--delay PERIODS] [--json]
 
-Reads a preset with :func:`ppc_sim_pkg.core.preset.load_preset`, the parser of
+Reads a preset with :func:`ppc_sim_pkg.core.scenario.load_scenario`, the parser of
 ``ppc-simulate``, the demo and the nodes (a file one of them refuses, this refuses with the
-same message): the ``ppc_controller`` section (the law's parameters), the ``ppc_sim``
-section (``initial_position`` or ``initial_joint_positions``, ``elbow``, ``rate_hz``) and
-``ppc_scenario.goal_position``; a missing section is its defaults. It prints two reports:
+same message), and builds the check the controller node makes when the preset's goal is
+admitted at the sim's start (:meth:`OfflineController.check_request`: the node's own
+supervisor, so its target, branch and widening are the node's). It prints two reports:
 
 1. the paper's sufficient gain conditions (24), (25), (28), (29), (30) over N_X / N_q
-   (:mod:`ppc_controller_pkg.core.check.gain_conditions`), continuous time;
+   (:mod:`ppc_controller_pkg.core.check.gain_conditions`), continuous time; evaluated on the
+   position task of an arm with a closed-form inverse kinematics (their N_X grid is 3-D, the
+   paper's arm); otherwise the report says so;
 2. the sampled-data verdict at the rate and command delay (in periods, fractions
    allowed; :mod:`ppc_controller_pkg.core.check.sampled_feasibility`), with the fixes.
-
-The robot and the task space come from the preset too (``robot_description_file``,
-``ee_frame``, ``base_frame``, ``joint_names``, ``task_space``; a pose goal adds
-``ppc_scenario.goal_orientation``); a preset whose ``ppc_sim`` section names another robot
-is refused (``load_preset``). The gain conditions of report 1 are evaluated on the
-paper's 3-D position task only (their N_X grid is 3-D); with another arm or a pose the
-report says so and the verdict is the sampled-data one.
 
 Exit status: 0 when the set is feasible at the rate, 1 when it is not, 2 for a bad file
 (one line on stderr naming the problem). The default rate is the preset's
@@ -33,76 +28,45 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
-import numpy as np
+from ppc_controller_pkg.core.check.feasibility_request import CheckRequest, run_check
 from ppc_controller_pkg.core.check.gain_conditions import (
     GainConditionsReport,
     check_gain_conditions,
 )
-from ppc_controller_pkg.core.check.sampled_feasibility import FeasibilityReport, assess
+from ppc_controller_pkg.core.check.sampled_feasibility import FeasibilityReport
 from ppc_controller_pkg.core.errors import PpcError
-from ppc_controller_pkg.core.law.controller_config import ControllerConfig
-from ppc_controller_pkg.core.model.orientation import rotation_from_quaternion
-from ppc_controller_pkg.core.model.pose_task import PoseTask, make_task, solve_task_ik
-from ppc_controller_pkg.core.model.redundancy import null_space_term
+from ppc_controller_pkg.core.model.inverse_kinematics import ClosedFormArmIK
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 
 from ppc_sim_pkg.cli_options import add_delay_option, add_params_option
-from ppc_sim_pkg.core.preset import Preset, load_preset
+from ppc_sim_pkg.core.offline_controller import OfflineController
+from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
 SAFETY = 1.25  # factor applied to each boundary in the suggested fixes
 
 
-def load_check_inputs(path: str, model: RobotModel | None = None
-                      ) -> tuple[ControllerConfig, np.ndarray, np.ndarray, str, float]:
-    """(config, x_goal, x_start, elbow, rate_hz) of a preset.
-
-    ``x_start`` is X(0) of the sim: the position of ``initial_joint_positions`` when the
-    preset gives them (on ``model``, default the shipped arm), else ``initial_position``.
+def load_check_request(path: str | Path, *, rate_hz: float | None = None,
+                       delay: float = 0.0) -> tuple[Scenario, RobotModel, CheckRequest]:
+    """(scenario, model, request) of the check of a preset at ``rate_hz`` (default: its own).
 
     Raises:
-        PpcError: naming the offending value (missing file, unknown parameter, broken rule).
+        PpcError: naming the offending value (missing file, unknown parameter, broken rule,
+            a goal the supervisor refuses).
     """
-    preset = load_preset(path)
-    sim = preset.sim
-    x_goal = np.array(preset.scenario.goal_position, dtype=float)
-    if sim.initial_joint_positions:
-        model = model if model is not None else preset_model(preset)
-        x_start = model.ee_position(sim.start_configuration(model))
-    else:
-        x_start = np.array(sim.initial_position, dtype=float)
-    return preset.controller, x_goal, x_start, sim.elbow, sim.rate_hz
+    scenario = load_scenario(path)
+    model = scenario.make_model()
+    rate = scenario.sim.rate_hz if rate_hz is None else rate_hz
+    request = OfflineController(scenario, model, checks=False).check_request(rate_hz=rate,
+                                                                             delay=delay)
+    return scenario, model, request
 
 
-def preset_model(preset: Preset) -> RobotModel:
-    """The robot of a preset (its ``ppc_controller`` URDF, frames and joints)."""
-    node = preset.controller_node
-    return RobotModel(node.robot_description_file or None, ee_frame=node.ee_frame,
-                      joint_names=node.joint_names, base_frame=node.base_frame)
-
-
-def assess_task_preset(preset: Preset, *, rate: float, delay: float) -> FeasibilityReport:
-    """The sampled-data verdict of a preset on another arm or a pose task.
-
-    q_goal is found by Newton steps from the start configuration (its branch).
-    """
-    model = preset_model(preset)
-    config = preset.controller
-    task = make_task(config.task_space, model)
-    q0 = preset.sim.start_configuration(model)
-    goal = np.array(preset.scenario.goal_position, dtype=float)
-    if isinstance(task, PoseTask):
-        goal = task.set_goal(goal, rotation_from_quaternion(preset.scenario.goal_orientation), q0)
-    q_goal = solve_task_ik(task, goal, q0)
-    return assess(config, model, rate_hz=rate, x_goal=goal, q_goal=q_goal,
-                  delay_samples=delay, x_start=task.point(q0), task=task,
-                  null_space=null_space_term(config, model))
-
-
-def format_task_table(path: str, preset: Preset, feas: FeasibilityReport) -> str:
+def format_task_table(path: str, scenario: Scenario, feas: FeasibilityReport) -> str:
     """The report of a preset on another arm or a pose task (the sampled-data verdict)."""
-    node, law = preset.controller_node, preset.controller
+    node, law = scenario.controller_node, scenario.controller
     lines = [f"ppc-check {path}", "",
              f"Robot {node.robot_description_file or 'ppc_arm.urdf'} ({len(node.joint_names)} "
              f"joints), task_space={law.task_space} ({law.task_dim} components)",
@@ -167,10 +131,13 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def as_json(path: str, gains: GainConditionsReport, feas: FeasibilityReport) -> dict[str, Any]:
-    """Both reports as plain JSON types (inf as the string "inf")."""
-    g = asdict(gains)
-    g["conditions"] = [{**asdict(c), "margin": c.margin} for c in gains.conditions]
+def as_json(path: str, gains: GainConditionsReport | None,
+            feas: FeasibilityReport) -> dict[str, Any]:
+    """Both reports as plain JSON types (inf as the string "inf"; no gain conditions: null)."""
+    g: dict[str, Any] | None = None
+    if gains is not None:
+        g = asdict(gains)
+        g["conditions"] = [{**asdict(c), "margin": c.margin} for c in gains.conditions]
     f = asdict(feas)
     f["margin"] = feas.margin
     f["message"] = feas.message(safety=SAFETY)
@@ -196,32 +163,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``ppc-check``; returns the exit status (0, 1 or 2)."""
     args = _parser().parse_args(argv)
     try:
-        preset = load_preset(args.params)
-        node = preset.controller_node
-        if node.robot_description_file or preset.controller.task_space != "position":
-            rate = preset.sim.rate_hz if args.rate is None else args.rate
-            task_feas = assess_task_preset(preset, rate=rate, delay=args.delay)
-            if args.json:
-                out = _jsonable({"params": args.params, "gain_conditions": None,
-                                 "sampled": {**asdict(task_feas), "margin": task_feas.margin,
-                                             "message": task_feas.message(safety=SAFETY)}})
-                print(json.dumps(out, indent=2))
-            else:
-                print(format_task_table(args.params, preset, task_feas))
-            return 0 if task_feas.feasible else 1
-        model = RobotModel()
-        config, x_goal, x_start, elbow, rate = load_check_inputs(args.params, model)
-        if args.rate is not None:
-            rate = args.rate
-        q_goal = model.inverse_kinematics(x_goal, elbow=elbow)
-        gains = check_gain_conditions(config, model, x_goal=x_goal, x_start=x_start, elbow=elbow)
-        feas = assess(config, model, rate_hz=rate, x_goal=x_goal, q_goal=q_goal,
-                      delay_samples=args.delay, x_start=x_start)
+        scenario, model, request = load_check_request(args.params, rate_hz=args.rate,
+                                                      delay=args.delay)
+        feas = run_check(model, request, with_fixes=True)
+        gains = None
+        if model.ik.closed_form and scenario.controller.task_space == "position":
+            q0 = scenario.initial_joint_positions(model)
+            gains = check_gain_conditions(scenario.controller, model,
+                                          x_goal=request.x_goal, x_start=request.x_start,
+                                          elbow=ClosedFormArmIK.branch_of(q0))
     except (PpcError, ValueError, OSError) as exc:
         print(f"ppc-check: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     if args.json:
         print(json.dumps(as_json(args.params, gains, feas), indent=2))
+    elif gains is None:
+        print(format_task_table(args.params, scenario, feas))
     else:
         print(format_table(args.params, gains, feas))
     return 0 if feas.feasible else 1

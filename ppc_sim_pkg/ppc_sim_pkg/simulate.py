@@ -127,12 +127,9 @@ def summary(result: RunResult, bag: Path | None) -> str:
     if delay > 0.0:
         lines.append(f"command delay: {delay:g} period(s), the answer to state k applies from "
                      f"t_k + {delay:g} T (zero torque before the first)")
-    if result.t.size:
-        verdict = result.funnel[0, diagnostics_layout.field_slices(result.x.shape[1])["feasible"]][0]
-        if not math.isnan(verdict):
-            lines.append("sampled-data check: " + (
-                "can hold the funnel at this rate" if verdict > 0.5 else
-                "CANNOT hold the funnel at this rate (ppc-check --params FILE names the fix)"))
+    if result.verdict is not None:
+        lines.append(f"sampled-data check (the controller's, at the measured delay): "
+                     f"{result.verdict}")
     first = result.first_violation()
     if first is None and result.funnel_held():
         lines.append("funnel: held at every sample")

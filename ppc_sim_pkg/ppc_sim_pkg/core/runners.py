@@ -1,47 +1,51 @@
 """The offline closed-loop runners, pure: sampled as the nodes run, or in continuous time.
 
-Two modes, one closed loop (the arm of Section IV under the law of eq. 11-14):
+Both drive the controller node's own supervisor (:mod:`.offline_controller`), so the goal's
+admission, the reaction to a lost funnel (the safe hold of ``on_violation: hold``), the
+null-space term and the checks are the node's, and an offline run is the live one:
 
 * **sampled** (:func:`run_sampled`): exactly what the sim node and the controller node do in
-  lockstep. At control cycle k the state is at t_k = k * period_ns (integer ns); the law answers it
-  with ``law.step(t_k, dt_k, ...)`` and the plant integrates one period with that torque
-  held (zero-order hold). A lockstep bag and this run agree sample for sample. With a
-  command delay (``delay`` periods, fractions allowed) the answer to state j takes effect
-  at t_j + delay T, as a drive that applies each command when it arrives.
+  lockstep. At control cycle k the state is at t_k = k * period_ns (integer ns); the
+  supervisor answers it and the plant integrates one period with that torque held
+  (zero-order hold). A lockstep run of the nodes and this run agree sample for sample, also
+  after the funnel is lost. With a command delay (``delay`` periods, fractions allowed) the
+  answer to state j takes effect at t_j + delay T, as a drive that applies each command when
+  it arrives. A state the supervisor does not answer (``on_violation: zero``, a refusal)
+  leaves the last command applied until the realtime sim's watchdog would act
+  (``command_timeout`` after the last command's arrival: zero torque); a lockstep sim would
+  wait instead.
 * **continuous** (:func:`run_continuous`): the paper's setting. The law sits inside the ODE
   with state (q, v, w), w = integral of k(t) e_X dt (eq. 13-14), solved by an implicit
-  SciPy solver and recorded at a fixed sample rate. The funnel guarantee of the paper holds
-  here; a sampled loop can lose it when rho_inf is small for the rate (a violation is
-  reported, never hidden).
+  SciPy solver and recorded at a fixed sample rate; the supervisor answers each recorded
+  sample (the law evaluated with the ODE's w) and, when one leaves the funnel, the rest of
+  the run is integrated with the torque of its new mode (the hold). The funnel guarantee of
+  the paper holds here; a sampled loop can lose it when rho_inf is small for the rate (a
+  violation is reported, never hidden).
 
 Both return a :class:`RunResult`; writing it as a bag and the command line are in
-:mod:`ppc_sim_pkg.simulate`.
-
-The robot, the task space (position or pose) and the goal come from the scenario
-(:meth:`Scenario.make_model`, :meth:`Scenario.make_task`); a redundant arm (n > m) with
-null-space gains gets the homogeneous torque of :mod:`ppc_controller_pkg.core.model.redundancy`
-added to the law's, with q_rest = q(0).
+:mod:`ppc_sim_pkg.simulate`. The robot, the task space (position or pose) and the goal come
+from the scenario (:meth:`Scenario.make_model`).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import ppc_controller_pkg.core.wire.diagnostics_layout as diagnostics_layout
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.check.sampled_feasibility import MAX_DELAY_SAMPLES, assess
+from ppc_controller_pkg.core.check.sampled_feasibility import MAX_DELAY_SAMPLES
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.law.control_law import ViolationEvent
-from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask
 from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.supervisor import Answer
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
-from .closed_loop import ClosedLoop
+from .offline_controller import OfflineController
 from .scenario import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -62,7 +66,8 @@ class RunResult:
             periods) or ``"continuous"``.
         t: sample times [s], (N,); ``t_ns`` the same in integer ns.
         q, v: joint positions [rad] and velocities [rad/s] at t[k], (N, n).
-        tau_cmd: the torque the law answered sample k with [N m], (N, n).
+        tau_cmd: the torque the supervisor answered sample k with [N m], (N, n); NaN where
+            it published none (``commanded`` is False there).
         tau_applied: the torque the actuators delivered over the period that starts at t[k]
             (saturated, no disturbance; its time-weighted mean when the torque changes inside
             the period) [N m], (N, n). Without a delay: tau_cmd[k] saturated.
@@ -75,6 +80,9 @@ class RunResult:
         joint_names: joint order of q, v and the torques.
         wall_time: wall-clock time of the run [s] (without writing a bag).
         info: solver statistics (continuous) or sample counts (sampled).
+        commanded: per sample, whether a command was published, (N,).
+        log: the supervisor's log lines, (level, text), as the node would log them.
+        verdict: the last sampled-data verdict's message, None when none came.
     """
 
     mode: str
@@ -92,6 +100,9 @@ class RunResult:
     joint_names: tuple[str, ...]
     wall_time: float
     info: dict[str, Any] = field(default_factory=dict)
+    commanded: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    log: list[tuple[str, str]] = field(default_factory=list)
+    verdict: str | None = None
 
     # --- views of the diagnostics ---------------------------------------------------------
     def _column(self, name: str) -> FloatArray:
@@ -146,18 +157,21 @@ class RunResult:
         return out
 
     def peak_torque(self) -> float:
-        """max_k,j |tau_cmd| [N m]."""
-        return float(np.max(np.abs(self.tau_cmd)))
+        """max_k,j |tau_cmd| over the commanded samples [N m] (0 without any)."""
+        commanded = self.tau_cmd[self.commanded] if self.commanded.size else self.tau_cmd
+        return float(np.max(np.abs(commanded))) if commanded.size else 0.0
 
     def all_finite(self) -> bool:
         """True when no array of the result holds NaN or inf.
 
-        The feasible flag is NaN by design and is left out.
+        The feasible flag is NaN by design (unknown) and is left out, and so are the
+        commands of samples that published none.
         """
         fin = diagnostics_layout.field_slices(self.x.shape[1])["feasible"]
         keep = np.ones(self.funnel.shape[1], dtype=bool)
         keep[fin] = False
-        arrays = (self.t, self.q, self.v, self.tau_cmd, self.tau_applied, self.x,
+        tau_cmd = self.tau_cmd[self.commanded] if self.commanded.size else self.tau_cmd
+        arrays = (self.t, self.q, self.v, tau_cmd, self.tau_applied, self.x,
                   self.funnel[:, keep])
         return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
@@ -174,19 +188,6 @@ def sample_count(scenario: Scenario, rate_hz: float | None = None) -> int:
         raise ParameterError(f"duration={scenario.duration} s at {rate} Hz gives {n} samples, "
                              "must give >= 2")
     return int(n)
-
-
-def _verdict(scenario: Scenario, model: RobotModel, task: PositionTask | PoseTask,
-             goal: FloatArray, x0: FloatArray, delay: float) -> bool:
-    """The sampled-data verdict of :func:`assess` for this run (what the node publishes)."""
-    if isinstance(task, PositionTask) and model.is_paper_arm:
-        # The paper's arm: q_goal by its closed-form IK (elbow up), as it always was.
-        return assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
-                      x_start=x0, delay_samples=delay, with_fixes=False).feasible
-    q_goal = scenario.goal_configuration(model, task, goal)
-    return assess(scenario.controller, model, rate_hz=scenario.sim.rate_hz, x_goal=goal,
-                  q_goal=q_goal, x_start=x0, delay_samples=delay, with_fixes=False, task=task,
-                  null_space=scenario.null_space(model)).feasible
 
 
 def _empty(n: int, width: int) -> FloatArray:
@@ -214,33 +215,89 @@ def delay_segments(delay: float, period_ns: int) -> tuple[int, int]:
     return int(d), int(offset)
 
 
+class _Drive:
+    """What the drive applies from the commands that arrived: the sim's actuation, offline.
+
+    Each command acts from its arrival; a state without a command leaves the last one
+    applied; with no command for ``timeout_ns`` since the last one's arrival the watchdog
+    applies zero torque (``command_timeout``; 0: never, as a forward command controller).
+    """
+
+    def __init__(self, joints: int, period_ns: int, delay: float, timeout_s: float):
+        self.d, self.offset_ns = delay_segments(delay, period_ns)
+        self.period_ns = period_ns
+        self.timeout_ns = round(timeout_s * 1e9)
+        self.zero = np.zeros(joints)
+        self.applied = self.zero  # the command acting at the start of the next period
+        self._commands: list[FloatArray | None] = []
+        self._last_arrival_ns: int | None = None
+
+    def pieces(self, k: int, command: FloatArray | None) -> list[tuple[int, FloatArray]]:
+        """The torque pieces of period k, the command of state k given (None: none)."""
+        self._commands.append(command)
+        j = k - self.d  # the state whose command arrives in this period
+        arriving = self._commands[j] if j >= 0 else None
+        start_ns = k * self.period_ns
+        if arriving is not None and self.offset_ns == 0:
+            self._arrived(arriving, start_ns)
+        if self._watchdog(start_ns):
+            self.applied = self.zero
+        out = [(0, self.applied)]
+        if self.offset_ns > 0:  # (split even when nothing arrives: the same integration)
+            if arriving is not None:
+                self._arrived(arriving, start_ns + self.offset_ns)
+            out.append((self.offset_ns, self.applied))
+        return out
+
+    def _arrived(self, command: FloatArray, at_ns: int) -> None:
+        self.applied = command
+        self._last_arrival_ns = at_ns
+
+    def _watchdog(self, now_ns: int) -> bool:
+        last = self._last_arrival_ns
+        return (self.timeout_ns > 0 and last is not None
+                and now_ns - last >= self.timeout_ns + self.period_ns)
+
+
+def _row(answer: Answer, width: int, t: float) -> FloatArray:
+    """The diagnostics row of an answer; NaN (but t and mode) where none was published."""
+    if answer.diagnostics is not None:
+        return np.asarray(answer.diagnostics, dtype=float)
+    row = np.full(width, np.nan)
+    row[0] = t
+    return row
+
+
 def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
-                delay: float = 0.0) -> RunResult:
+                delay: float = 0.0, checks: bool = True) -> RunResult:
     """The sampled loop exactly as the sim and controller nodes run it in lockstep.
 
-    The goal is admitted at the first state (t = 0): ``law.set_goal(t0, X_d, X(0))``. Then
-    for k = 0..N-1 (N = round(duration * rate_hz)): t_k = ns_to_seconds(k * period_ns);
-    X, Xdot, J = model.kinematics(q, v); ``out = law.step(t_k, dt_k, X, Xdot, J)`` (eq. 11,
-    integral by the rectangle rule) with dt_0 = 0, dt_k = t_k - t_{k-1}; the plant then
-    integrates [t_k, t_k+1] with out.tau held (RK4 substeps, actuator saturation, D(t)).
+    The scenario's goal reaches the supervisor before the first state (t = 0), which admits
+    it there. Then for k = 0..N-1 (N = round(duration * rate_hz)): the supervisor answers the
+    state at t_k = k * period_ns (:meth:`OfflineController.answer`: the law's step, or after a
+    lost funnel the hold), and the plant integrates [t_k, t_k+1] with the command held (RK4
+    substeps, actuator saturation, D(t)).
 
     With a command delay the command u_j computed from state j takes effect at
     t_j + delay T (T the period), as a drive that applies each command when it arrives:
     with delay = d + f (d whole periods, 0 <= f < 1) period k holds u_{k-d-1} on [0, fT)
     and u_{k-d} on [fT, T) (f = 0: u_{k-d} the whole period), through
     :meth:`SampledPlant.advance_segments`, fT rounded to integer ns. Before the first
-    command takes effect the drive applies zero torque (u_j = 0 for j < 0), as the sim
-    node does before its first command. The sampled-data verdict in the diagnostics is
-    :func:`assess` at the same delay.
+    command takes effect the drive applies zero torque, as the sim node does before its
+    first command; a state left unanswered keeps the last command applied (see the module
+    docstring). The supervisor measures each answer ``delay`` periods late, as the node
+    would, and its checks are answered at once (``checks``).
 
     Args:
         scenario: the loaded scenario (its ``sim.rate_hz`` is the control rate [Hz]).
-        model: the robot model; default the shipped URDF.
+        model: the robot model; default the scenario's.
         delay: the command delay [periods, fractions allowed], in [0, 10]; 0 (default) is
             lockstep, bit-identical to the nodes in lockstep.
+        checks: answer the supervisor's sampled-data checks (the verdict in the diagnostics;
+            False: unknown, and the run is faster).
 
     Returns:
-        The :class:`RunResult`; the run always completes all N samples (bound policy).
+        The :class:`RunResult`; the run always completes all N samples.
 
     Raises:
         ParameterError: for a delay out of range.
@@ -248,57 +305,62 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     model = model if model is not None else scenario.make_model()
     n = sample_count(scenario)
     plant = scenario.make_plant(model)
-    d, offset_ns = delay_segments(delay, plant.period_ns)
-    delayed = d > 0 or offset_ns > 0
-    loop = ClosedLoop.of(scenario, model, plant.q)
-    law, task, goal, kinematics = loop.law, loop.task, loop.goal, loop.task.kinematics
-    nj, task_dim = model.nv, goal.size
+    period_ns = plant.period_ns
+    drive = _Drive(model.nv, period_ns, delay, scenario.sim.command_timeout)
+    delayed = drive.d > 0 or drive.offset_ns > 0
+    controller = OfflineController(scenario, model, answer_delay_ns=round(delay * period_ns),
+                                   checks=checks)
+    supervisor = controller.supervisor
+    nj, task_dim = model.nv, supervisor.config.task_dim
+    width = diagnostics_layout.size(task_dim)
     t = np.empty(n)
     t_ns = np.empty(n, dtype=np.int64)
     q, v, tau_cmd, tau_applied = (_empty(n, nj) for _ in range(4))
-    x = _empty(n, task_dim)
-    funnel = _empty(n, diagnostics_layout.size(task_dim))
-    zero = np.zeros(nj)
+    commanded = np.zeros(n, dtype=bool)
+    funnel = _empty(n, width)
+    slices = diagnostics_layout.field_slices(task_dim)
+    error_at, goal_at = slices["error"], slices["goal"]
 
-    x0 = kinematics(plant.q, plant.v).x
-    # The verdict the controller node publishes: can this set hold its funnel at this rate?
-    feasible = _verdict(scenario, model, task, goal, x0, float(delay) if delayed else 0)
     wall0 = time.perf_counter()
-    t0 = ns_to_seconds(plant.t_ns)
-    law.set_goal(t0, goal, x0)
-    t_goal = float(law.goal_time if law.goal_time is not None else t0)
-    t_prev = t0
+    controller.send_goal()
     for k in range(n):
-        tk = ns_to_seconds(plant.t_ns)
-        dt = 0.0 if k == 0 else tk - t_prev
-        kin = kinematics(plant.q, plant.v)
-        out = law.step(tk, dt, kin.x, kin.xdot, kin.jacobian,
-                       homogeneous=loop.homogeneous(plant.q, plant.v, kin.jacobian))
-        t[k], t_ns[k] = tk, plant.t_ns
-        q[k], v[k], x[k] = plant.q, plant.v, kin.x
-        tau_cmd[k] = out.tau
-        funnel[k] = diagnostics_layout.encode(out, t_goal=t_goal, goal=goal, feasible=feasible)
-        if not delayed:
-            plant.advance(out.tau)
+        tk_ns = plant.t_ns
+        tk = ns_to_seconds(tk_ns)
+        answer = controller.answer(tk_ns, plant.q, plant.v)
+        t[k], t_ns[k] = tk, tk_ns
+        q[k], v[k] = plant.q, plant.v
+        funnel[k] = _row(answer, width, tk)
+        if answer.torque is not None:
+            tau_cmd[k], commanded[k] = answer.torque, True
         else:
-            now = tau_cmd[k - d] if k >= d else zero
-            if offset_ns == 0:
-                plant.advance(now)
-            else:
-                late = tau_cmd[k - d - 1] if k >= d + 1 else zero
-                plant.advance_segments([(0, late), (offset_ns, now)])
+            tau_cmd[k] = np.nan
+        pieces = drive.pieces(k, answer.torque)
+        if len(pieces) == 1:
+            plant.advance(pieces[0][1])
+        else:
+            plant.advance_segments(pieces)
         tau_applied[k] = plant.applied
-        t_prev = tk
+        if answer.diagnostics is None:
+            funnel[k, error_at] = supervisor.task.kinematics(q[k], v[k]).x
+            funnel[k, goal_at] = 0.0
     wall = time.perf_counter() - wall0
+    x = funnel[:, error_at] + funnel[:, goal_at]
     rate = scenario.sim.rate_hz
     mode = f"sampled@{rate:g}Hz" if not delayed else f"sampled@{rate:g}Hz,delay={delay:g}"
+    law = supervisor.law
     return RunResult(mode=mode, t=t, t_ns=t_ns, q=q, v=v, tau_cmd=tau_cmd, tau_applied=tau_applied,
-                     x=x, funnel=funnel, violation_events=list(law.violation_events), goal=goal,
-                     t_goal=t_goal, joint_names=model.joint_names, wall_time=wall,
-                     info={"samples": n, "period_ns": plant.period_ns,
-                           "substeps": plant.plant.substeps(plant.period_ns * 1e-9),
-                           "delay_periods": float(delay), "delay_whole_periods": d,
-                           "delay_offset_ns": offset_ns})
+                     x=x, funnel=funnel, violation_events=list(law.violation_events),
+                     goal=_goal(supervisor.law.goal, task_dim), t_goal=float(law.goal_time or 0.0),
+                     joint_names=model.joint_names, wall_time=wall,
+                     info={"samples": n, "period_ns": period_ns,
+                           "substeps": plant.plant.substeps(period_ns * 1e-9),
+                           "delay_periods": float(delay), "delay_whole_periods": drive.d,
+                           "delay_offset_ns": drive.offset_ns},
+                     commanded=commanded, log=controller.log, verdict=controller.verdict())
+
+
+def _goal(goal: FloatArray | None, task_dim: int) -> FloatArray:
+    return np.full(task_dim, np.nan) if goal is None else goal
 
 
 def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
@@ -315,7 +377,9 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
         vdot = ABA(q, v, sat(u(t, q, v, w)) + D(t))            (eq. 1, u from eq. 11)
         wdot = k(t) e_X(q)                                      (eq. 13-14)
 
-    with the same actuator saturation and disturbance as the sampled plant. The closed loop
+    with the same actuator saturation and disturbance as the sampled plant; u is the
+    supervisor's command in its current mode (:meth:`ControllerSupervisor.continuous_torque`:
+    the law while it commands, the hold after a lost funnel, w then frozen). The closed loop
     is stiff once rho(t) is small: the transformed-error spring k_eps dT^2/rho^2 reaches
     ~1e9 N/m at rho_inf = 1e-4 m (modes near 8e4 rad/s, damping ratios near 0.004), so an
     implicit solver is used. Radau (L-stable, order 5) with a finite-difference Jacobian
@@ -325,13 +389,15 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     larger rho_inf.
 
     The state is recorded at t_k = ns_to_seconds(k * period_ns), k = 0..N-1 (the sampled
-    run's times, N = round(duration * sample_rate_hz)) from the solver's dense output, the
-    law evaluated there and its violations bookkept with ``law.record``; a violation
-    between two recorded samples is not seen.
+    run's times, N = round(duration * sample_rate_hz)) from the solver's dense output, and
+    the supervisor answers each recorded sample in order (the scenario's goal admitted at
+    t = 0; the law evaluated with the ODE's w, its violations bookkept). A violation between
+    two recorded samples is not seen; when the supervisor's mode changes at a sample (the
+    funnel lost), the ODE is solved again from that sample with the new mode's torque.
 
     Args:
         scenario: the loaded scenario (its ``sim.rate_hz`` is not used).
-        model: the robot model; default the shipped URDF.
+        model: the robot model; default the scenario's.
         sample_rate_hz: the recording rate [Hz], > 0.
         method: a SciPy implicit method: ``"Radau"``, ``"BDF"`` or ``"LSODA"``.
         rtol: relative tolerance [-], in (0, 1).
@@ -358,53 +424,77 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
     period_ns = round(1e9 / sample_rate_hz)
     sampled = scenario.make_plant(model)
     plant = sampled.plant
-    loop = ClosedLoop.of(scenario, model, sampled.q)
-    law, goal, kinematics, homogeneous = loop.law, loop.goal, loop.task.kinematics, loop.homogeneous
-    nj, task_dim = model.nv, goal.size
+    controller = OfflineController(scenario, model, checks=False)
+    supervisor = controller.supervisor
+    nj, task_dim = model.nv, supervisor.config.task_dim
+    width = diagnostics_layout.size(task_dim)
+    slices = diagnostics_layout.field_slices(task_dim)
+    zero = np.zeros(nj)
 
     wall0 = time.perf_counter()
-    kin0 = kinematics(sampled.q, sampled.v)
-    law.set_goal(0.0, goal, kin0.x)
-    t_goal = 0.0
-    y0 = np.concatenate([sampled.q, sampled.v, law.w])
-    counter = {"rhs": 0}
-
-    def rhs(t: float, y: FloatArray) -> FloatArray:
-        counter["rhs"] += 1
-        qy, vy, wy = y[:nj], y[nj:2 * nj], y[2 * nj:]
-        kin = kinematics(qy, vy)
-        out = law.limit_torque(law.evaluate(t, kin.x, kin.xdot, kin.jacobian, wy,
-                                            homogeneous=homogeneous(qy, vy, kin.jacobian)))
-        acc = plant.acceleration(qy, vy, plant.applied_torque(out.tau), t)
-        return np.concatenate([vy, acc, law.integral_rate(t, kin.x)])
-
+    controller.send_goal()
     t_ns = np.arange(n, dtype=np.int64) * period_ns
     t = np.array([ns_to_seconds(int(k)) for k in t_ns])
-    sol = solve_ivp(rhs, (0.0, float(t[-1])), y0, method=method, t_eval=t, rtol=rtol,
-                    atol=atol, max_step=max_step, first_step=first_step)
-    if not sol.success or sol.y.shape[1] != n:
-        raise RuntimeError(f"continuous run failed at t={sol.t[-1] if sol.t.size else 0.0:.6g} s: "
-                           f"{sol.message}")
-    ys = sol.y.T
+    tau_cmd, tau_applied, funnel = _empty(n, nj), _empty(n, nj), _empty(n, width)
+    commanded = np.zeros(n, dtype=bool)
+    counter = {"rhs": 0, "nfev": 0, "njev": 0, "nlu": 0, "segments": 0}
+
+    def rhs(tr: float, y: FloatArray) -> FloatArray:
+        counter["rhs"] += 1
+        qy, vy, wy = y[:nj], y[nj:2 * nj], y[2 * nj:]
+        tau = supervisor.continuous_torque(tr, qy, vy, wy)
+        acc = plant.acceleration(qy, vy, plant.applied_torque(zero if tau is None else tau), tr)
+        return np.concatenate([vy, acc, supervisor.integral_rate(tr, qy)])
+
+    # The first sample admits the goal (the integral starts at the law's w there).
+    first = controller.answer(0, sampled.q, sampled.v, integral=None)
+    y0 = np.concatenate([sampled.q, sampled.v, supervisor.law.w])
+    ys = np.empty((n, y0.size))
+    ys[0] = y0
+    answers: list[Answer] = [first]
+    k = 0
+    while k < n - 1:
+        counter["segments"] += 1
+        mode = supervisor.state
+        sol = solve_ivp(rhs, (float(t[k]), float(t[-1])), ys[k], method=method,
+                        t_eval=t[k:], rtol=rtol, atol=atol, max_step=max_step,
+                        first_step=first_step)
+        if not sol.success or sol.y.shape[1] != n - k:
+            raise RuntimeError(f"continuous run failed at t={sol.t[-1] if sol.t.size else 0.0:.6g} "
+                               f"s: {sol.message}")
+        for key in ("nfev", "njev", "nlu"):
+            counter[key] += int(getattr(sol, key))
+        segment = sol.y.T
+        for i in range(1, segment.shape[0]):
+            k += 1
+            ys[k] = segment[i]
+            answers.append(controller.answer(int(t_ns[k]), segment[i, :nj], segment[i, nj:2 * nj],
+                                             integral=segment[i, 2 * nj:]))
+            if supervisor.state is not mode:
+                break  # the rest is solved again with the new mode's torque
     q, v = ys[:, :nj].copy(), ys[:, nj:2 * nj].copy()
-    tau_cmd, tau_applied = _empty(n, nj), _empty(n, nj)
-    x = _empty(n, task_dim)
-    funnel = _empty(n, diagnostics_layout.size(task_dim))
-    for k in range(n):
-        kin = kinematics(q[k], v[k])
-        out = law.limit_torque(law.evaluate(float(t[k]), kin.x, kin.xdot, kin.jacobian,
-                                            ys[k, 2 * nj:],
-                                            homogeneous=homogeneous(q[k], v[k], kin.jacobian)))
-        law.record(out)
-        out = replace(out, violation_count=len(law.violation_events))
-        x[k], tau_cmd[k] = kin.x, out.tau
-        tau_applied[k] = plant.applied_torque(out.tau)
-        funnel[k] = diagnostics_layout.encode(out, t_goal=t_goal, goal=goal, feasible=None)
+    for k, answer in enumerate(answers):
+        funnel[k] = _row(answer, width, float(t[k]))
+        tau = answer.torque
+        if tau is not None:
+            tau_cmd[k], commanded[k] = tau, True
+        else:
+            tau_cmd[k] = np.nan
+        tau_applied[k] = plant.applied_torque(zero if tau is None else tau)
+        if answer.diagnostics is None:
+            funnel[k, slices["error"]] = supervisor.task.kinematics(q[k], v[k]).x
+            funnel[k, slices["goal"]] = 0.0
+    funnel[:, slices["feasible"]] = np.nan  # no sampled-data verdict in continuous time
+    x = funnel[:, slices["error"]] + funnel[:, slices["goal"]]
     wall = time.perf_counter() - wall0
+    law = supervisor.law
     return RunResult(mode="continuous", t=t, t_ns=t_ns, q=q, v=v, tau_cmd=tau_cmd,
                      tau_applied=tau_applied, x=x, funnel=funnel,
-                     violation_events=list(law.violation_events), goal=goal, t_goal=t_goal,
+                     violation_events=list(law.violation_events),
+                     goal=_goal(law.goal, task_dim), t_goal=float(law.goal_time or 0.0),
                      joint_names=model.joint_names, wall_time=wall,
                      info={"samples": n, "method": method, "rtol": rtol, "atol": atol,
-                           "max_step": max_step, "nfev": int(sol.nfev), "njev": int(sol.njev),
-                           "nlu": int(sol.nlu), "rhs_calls": counter["rhs"]})
+                           "max_step": max_step, "nfev": counter["nfev"],
+                           "njev": counter["njev"], "nlu": counter["nlu"],
+                           "rhs_calls": counter["rhs"], "segments": counter["segments"]},
+                     commanded=commanded, log=controller.log, verdict=None)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.law.controller_config import ControllerConfig
 from ppc_controller_pkg.core.model.orientation import rotation_from_quaternion
-from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask, make_task, solve_task_ik
+from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask, make_task
 from ppc_controller_pkg.core.model.redundancy import NullSpaceDamping, null_space_term
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
@@ -122,17 +122,6 @@ class Scenario:
             goal = task.set_goal(position, rotation, self.initial_joint_positions(model))
             return task, goal
         return task, position
-
-    def goal_configuration(self, model: RobotModel, task: PositionTask | PoseTask,
-                           goal: FloatArray) -> FloatArray:
-        """Joint angles at the goal: IK of the paper's arm, else Newton from q(0).
-
-        Raises:
-            ModelError: the goal is not reachable from q(0).
-        """
-        if isinstance(task, PositionTask) and model.nv == 3 and not self.sim.initial_joint_positions:
-            return model.inverse_kinematics(goal, elbow=self.sim.elbow)
-        return solve_task_ik(task, goal, self.initial_joint_positions(model))
 
     def null_space(self, model: RobotModel) -> NullSpaceDamping | None:
         """The homogeneous term of a redundant arm (n > m) when its gains are set, else None."""

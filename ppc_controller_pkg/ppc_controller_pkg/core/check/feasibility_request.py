@@ -1,15 +1,14 @@
 """One request for the sampled-data check and how it is answered (``assess``), without ROS.
 
-The controller's supervisor says what a check is about (:class:`CheckTarget`), its
-feasibility tracker makes the requests (:class:`CheckRequest`); the check process
-(``check_worker``) answers them with :func:`run_check`, on any arm and task space:
-
-* the paper's 3-DOF arm with the position task: q_goal by the arm's closed-form IK on the
-  elbow branch of the current joints (as it always was);
-* any other arm, or the pose task: q_goal by Newton steps from the joints where the funnel
-  starts (:func:`~.pose_task.solve_task_ik`, so it keeps their elbow and wrist branch), the
-  task's chart centred on the goal's orientation, and the null-space term of a redundant arm
-  (:func:`~.redundancy.null_space_term`), as ``ppc-check`` does for such a preset.
+The controller's supervisor says what a check is about (:class:`CheckTarget`, built by its
+task space's goals: ``supervision.task_goals``), its feasibility tracker makes the requests
+(:class:`CheckRequest`); the check process (``check_worker``), the offline runners and
+``ppc-check`` answer them with :func:`run_check`, on any arm and task space: q_goal is the
+model's inverse kinematics at the goal on the branch of the joints where the funnel starts
+(``RobotModel.ik.goal_configuration``: the paper's arm in closed form, any other by Newton
+steps), the task's chart centred on the goal's orientation, and the null-space term of a
+redundant arm (:func:`~ppc_controller_pkg.core.model.redundancy.null_space_term`). This is
+the one place the check's inputs are built.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..law.controller_config import ControllerConfig
-from ..model.pose_task import PoseTask, make_task, solve_task_ik
+from ..model.pose_task import PoseTask, make_task
 from ..model.redundancy import null_space_term
 from ..model.robot_model import RobotModel
 from .sampled_feasibility import FeasibilityReport, assess
@@ -35,16 +34,14 @@ class CheckTarget:
         x_goal: X_d in the base frame: p_d [m], and with a pose task (0, 0, 0) [rad] (the
             chart is centred on the goal's orientation).
         x_start: X(0) in that chart [m; rad].
-        elbow: the elbow branch of the current joints, "up" or "down" (the paper's arm).
+        q_start: the joints [rad] at X(0): the branch the goal's joints are sought on.
         goal_rotation: R_d (3 x 3) with a pose task, else None.
-        q_start: the joints [rad] at X(0), the IK seed on other arms; None: not known.
     """
 
     x_goal: np.ndarray
     x_start: np.ndarray
-    elbow: str
+    q_start: np.ndarray
     goal_rotation: np.ndarray | None = None
-    q_start: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -59,10 +56,9 @@ class CheckRequest:
         delay: The command delay [periods].
         x_goal: X_d in the base frame [m; rad] (:class:`CheckTarget`).
         x_start: The funnel's start X(0) [m; rad].
-        elbow: The elbow branch of the current joint position, "up" or "down".
+        q_start: The joints at X(0) [rad]: the branch of the goal's joints.
         reason: Why the check runs (a goal, a parameter change), for the log line.
         goal_rotation: R_d with a pose task, else None.
-        q_start: The joints at X(0) [rad] (the IK seed on arms without a closed form).
     """
 
     generation: int
@@ -71,19 +67,37 @@ class CheckRequest:
     delay: float
     x_goal: np.ndarray
     x_start: np.ndarray
-    elbow: str  # "up" or "down"
+    q_start: np.ndarray
     reason: str
     goal_rotation: np.ndarray | None = None
-    q_start: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, target: CheckTarget, config: ControllerConfig, *, rate_hz: float, delay: float,
+           reason: str, generation: int = 0) -> CheckRequest:
+        """The request to check ``config`` toward ``target`` at ``rate_hz`` and ``delay``."""
+        return cls(generation=generation, config=config, rate_hz=rate_hz, delay=delay,
+                   x_goal=np.array(target.x_goal, dtype=float),
+                   x_start=np.array(target.x_start, dtype=float),
+                   q_start=np.array(target.q_start, dtype=float), reason=reason,
+                   goal_rotation=target.goal_rotation)
 
 
-def _task_inputs(model: RobotModel, request: CheckRequest) -> dict[str, Any]:
-    """q_goal, the task and the null-space term of a request off the paper's position case.
+def run_check(model: RobotModel, request: CheckRequest, *,
+              with_fixes: bool | None = None) -> FeasibilityReport:
+    """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
+
+    Args:
+        model: The robot model (Pinocchio).
+        request: What to check.
+        with_fixes: True: always search the fixes (``ppc-check``, about three times the
+            cost); None: only for an infeasible set.
+
+    Returns:
+        The report; with its fixes when the set is infeasible.
 
     Raises:
-        ParameterError: a pose request without the goal's orientation, or any request
-            without the start joints.
-        ModelError: no joint configuration reaches the goal from the start joints.
+        PpcError: a goal the IK cannot reach from the start joints, a pose request without
+            the goal's orientation, a rate or delay out of range.
     """
     config = request.config
     task = make_task(config.task_space, model)
@@ -91,35 +105,14 @@ def _task_inputs(model: RobotModel, request: CheckRequest) -> dict[str, Any]:
         if request.goal_rotation is None:
             raise ParameterError("a check of the pose task needs the goal's orientation")
         task.set_goal(request.x_goal[:3], request.goal_rotation)
-    if request.q_start is None:
-        raise ParameterError(f"a check on {model.source} needs the start joints (the IK seed)")
-    q_goal = solve_task_ik(task, request.x_goal, request.q_start)
-    return dict(q_goal=q_goal, task=task, null_space=null_space_term(config, model))
-
-
-def run_check(model: RobotModel, request: CheckRequest) -> FeasibilityReport:
-    """``assess`` for one request: the verdict first, the fixes only when it is infeasible.
-
-    Args:
-        model: The check process's robot model (Pinocchio).
-        request: What to check.
-
-    Returns:
-        The report; with its fixes when the set is infeasible.
-
-    Raises:
-        PpcError: a goal the IK cannot reach (on that branch, or from the start joints), a
-            rate or delay out of range.
-    """
-    if model.is_paper_arm and request.config.task_space == "position":
-        task_inputs: dict[str, Any] = dict(
-            q_goal=model.inverse_kinematics(request.x_goal, elbow=request.elbow))
-    else:
-        task_inputs = _task_inputs(model, request)
+    pose = isinstance(task, PoseTask)
+    q_goal = model.ik.goal_configuration(task, request.x_goal, request.q_start,
+                                         position_task=not pose)
     kwargs: dict[str, Any] = dict(rate_hz=request.rate_hz, x_goal=request.x_goal,
                                   x_start=request.x_start, delay_samples=request.delay,
-                                  **task_inputs)
-    report = assess(request.config, model, with_fixes=False, **kwargs)
-    if not report.feasible:
-        report = assess(request.config, model, with_fixes=True, **kwargs)
+                                  q_goal=q_goal, task=task if pose else None,  # None: position
+                                  null_space=null_space_term(config, model))
+    report = assess(config, model, with_fixes=bool(with_fixes), **kwargs)
+    if not report.feasible and not with_fixes:
+        report = assess(config, model, with_fixes=True, **kwargs)
     return report

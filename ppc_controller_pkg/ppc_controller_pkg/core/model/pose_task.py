@@ -289,26 +289,3 @@ def make_task(task_space: str, model: RobotModel) -> PositionTask | PoseTask:
     if task_space == "pose":
         return PoseTask(model)
     raise ModelError(f"task_space={task_space!r} must be 'position' or 'pose'")
-
-
-def solve_task_ik(task: PositionTask | PoseTask, x_target: ArrayLike, q_seed: ArrayLike, *,
-                  tol: float = 1e-12, max_iterations: int = 100) -> FloatArray:
-    """Joint angles with X(q) = ``x_target``, by Newton steps with the pseudo-inverse from ``q_seed``.
-
-    For n > m the step is the minimum-norm one, so the solution stays near ``q_seed`` (its
-    elbow and wrist branch).
-
-    Raises:
-        ModelError: no convergence (out of reach, or a singularity on the way).
-    """
-    target = np.asarray(x_target, dtype=float)
-    q = np.array(q_seed, dtype=float)
-    for _ in range(max_iterations):
-        err = task.point(q) - target
-        if float(np.max(np.abs(err))) < tol:
-            return q
-        q = q - np.linalg.pinv(task.jacobian(q)) @ err
-    if float(np.max(np.abs(task.point(q) - target))) < 1e-9:
-        return q
-    raise ModelError(f"no joint configuration reaches X = {target.tolist()} from "
-                     f"{np.asarray(q_seed).tolist()}")

@@ -28,7 +28,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import GoalRejected, ModelError, StateRejected
+from ..errors import ModelError, StateRejected
+from .inverse_kinematics import ClosedFormArmIK, InverseKinematics, NumericIK
 from .urdf_source import default_urdf_path, resolve_urdf
 
 FloatArray = NDArray[np.float64]
@@ -120,14 +121,20 @@ class RobotModel:
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
-        self._paper_arm = (ee_frame is not None and self.urdf_path is not None
-                           and self.urdf_path == default_urdf_path()
-                           and self.nv == full.nv)  # its closed-form IK needs every joint
-        if self._paper_arm:
-            link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
-            self._l2 = link_lengths[3]  # joint_2 -> joint_3
-            frame = self.model.frames[self._ee_id]
-            self._l3 = float(np.linalg.norm(frame.placement.translation))
+        paper_arm = (ee_frame is not None and self.urdf_path is not None
+                     and self.urdf_path == default_urdf_path()
+                     and self.nv == full.nv)  # its closed form needs every joint
+        self.ik: InverseKinematics = self._inverse_kinematics(paper_arm)
+
+    def _inverse_kinematics(self, paper_arm: bool) -> InverseKinematics:
+        """The IK strategy: the paper's arm in closed form, any other arm by Newton steps."""
+        reach = self.reach_sphere()
+        if not paper_arm:
+            return NumericIK(reach, self.source)
+        link_lengths = [float(np.linalg.norm(p.translation)) for p in self.model.jointPlacements]
+        l3 = float(np.linalg.norm(self.model.frames[self._ee_id].placement.translation))
+        return ClosedFormArmIK(reach, self.source, (link_lengths[3], l3),  # joint_2 -> joint_3
+                               self.ee_position, self.ee_jacobian)
 
     @classmethod
     def with_joints(cls, urdf_path: str | Path | None, joint_names: tuple[str, ...] | list[str],
@@ -147,11 +154,6 @@ class RobotModel:
         chain = [name for name in full.joint_names if name in joint_names]
         chain += [name for name in joint_names if name not in full.joint_names]  # refused
         return cls(urdf_path, ee_frame=ee_frame, joint_names=chain, base_frame=base_frame)
-
-    @property
-    def is_paper_arm(self) -> bool:
-        """True for the shipped 3-DOF arm of the paper (its closed-form IK applies)."""
-        return self._paper_arm
 
     @staticmethod
     def _select_joints(full: pin.Model, joint_names: tuple[str, ...] | list[str] | None,
@@ -341,42 +343,12 @@ class RobotModel:
         return np.linalg.inv(jac @ minv @ jac.T)
 
     # --- inverse kinematics -------------------------------------------------------------
-    def inverse_kinematics(self, x: FloatArray, *, elbow: str = "up", tol: float = 1e-12,
-                           max_iterations: int = 50) -> FloatArray:
-        """Joint angles with f(q) = ``x``, on the chosen elbow branch.
-
-        ``elbow="up"`` puts the elbow above the shoulder-tip line (q3 < 0 with the URDF's
-        axes), ``"down"`` below it (q3 > 0); q1 = atan2(y, x) faces the target. A closed-form
-        seed from the link lengths is refined by Newton steps on Pinocchio's f(q) and J(q).
+    def inverse_kinematics(self, x: FloatArray, *, elbow: str = "up") -> FloatArray:
+        """Joint angles with f(q) = ``x`` on the elbow branch ``elbow`` (``ik.position``).
 
         Raises:
-            GoalRejected: when ``x`` is out of reach or not finite.
+            GoalRejected: ``x`` out of reach or not finite.
+            ModelError: an arm without a closed form (the paper's arm has one), an unknown
+                branch.
         """
-        x = np.asarray(x, dtype=float)
-        if x.shape != (3,) or not np.all(np.isfinite(x)):
-            raise GoalRejected(f"IK target {x.tolist()} must be 3 finite numbers")
-        if elbow not in ("up", "down"):
-            raise ModelError(f"elbow={elbow!r} must be 'up' or 'down'")
-        if not self._paper_arm:
-            raise ModelError(f"inverse_kinematics of a position is the closed form of the "
-                             f"paper's 3-DOF arm; {self.source} needs initial_joint_positions")
-        l2, l3 = self._l2, self._l3
-        r = math.hypot(x[0], x[1])
-        d2 = r * r + x[2] * x[2]
-        c3 = (d2 - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
-        if not -1.0 < c3 < 1.0 or r < 1e-6:
-            raise GoalRejected(
-                f"position {x.tolist()} is outside the reachable workspace "
-                f"({abs(l2 - l3):.3f} m < |x| < {l2 + l3:.3f} m, off the joint_1 axis)")
-        q3 = math.acos(c3) * (-1.0 if elbow == "up" else 1.0)
-        # Positive q2, q3 raise the links (axes -y); q3 < 0 bends the forearm down.
-        q2 = math.atan2(x[2], r) - math.atan2(l3 * math.sin(q3), l2 + l3 * math.cos(q3))
-        q = np.array([math.atan2(x[1], x[0]), q2, q3])
-        for _ in range(max_iterations):
-            err = self.ee_position(q) - x
-            if float(np.max(np.abs(err))) < tol:
-                return q
-            q = q - np.linalg.solve(self.ee_jacobian(q), err)
-        if float(np.max(np.abs(self.ee_position(q) - x))) < 1e-9:
-            return q
-        raise ModelError(f"IK for {x.tolist()} did not converge")
+        return self.ik.position(x, branch=elbow)

@@ -13,20 +13,20 @@ check process (``check_worker``, through ``submit``) whenever they or the set ch
   for ``GOAL_CHECK_SETTLE_NS`` (a goal stream is checked once, not per goal), a rate or delay
   change; a verdict for a request that has since been superseded is dropped;
 * ``strict_feasibility``: an infeasible verdict sets :attr:`refusing` (no command) until a
-  feasible verdict or the setting is turned off; :attr:`readmit` then asks the supervisor to
-  re-admit its goal. A live change is checked before it is taken (:meth:`strict_verdict`).
+  feasible verdict or the setting is turned off; each change is told to the supervisor
+  (``on_refusal``), whose mode follows it. A live change is checked before it is taken
+  (:meth:`strict_verdict`).
 
-What a check is about (goal, start, elbow; with a pose task the goal's orientation, on
-another arm the start joints: :class:`~.feasibility_request.CheckTarget`) comes from the
-supervisor (``target``); times
-are arguments or :attr:`now_ns`, set by the supervisor at each event.
+What a check is about (goal, start joints; with a pose task the goal's orientation:
+:class:`~ppc_controller_pkg.core.check.feasibility_request.CheckTarget`) comes from the
+supervisor (``target``), and so does the set to check (``law_config``: the set the
+supervisor holds, which during a fault is the next funnel's); times are arguments or
+:attr:`now_ns`, set by the supervisor at each event.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-
-import numpy as np
 
 from ..check.feasibility_request import CheckRequest, CheckTarget
 from ..check.sampled_feasibility import FeasibilityReport
@@ -56,14 +56,14 @@ class FeasibilityTracker:
         feasible: the verdict (True, False) or None while unknown.
         last_report: the last verdict's report.
         refusing: strict_feasibility stopped the commands.
-        readmit: the supervisor re-admits its goal at the next state (after a refusal).
         generation: the number of the latest request; older answers are dropped.
         now_ns: the time of the supervisor's current event [ns].
     """
 
     def __init__(self, settings: ControllerNodeConfig, log: LogSink,
                  submit: Callable[[CheckRequest], None], target: Target,
-                 law_config: Callable[[], ControllerConfig]):
+                 law_config: Callable[[], ControllerConfig],
+                 on_refusal: Callable[[bool, str], None] = lambda refusing, why: None):
         """Start with no rate and no verdict.
 
         Args:
@@ -71,20 +71,21 @@ class FeasibilityTracker:
             log: where log lines go.
             submit: hands a request to the check process.
             target: what a check is about now, or None without a goal or a state.
-            law_config: the set the law runs with.
+            law_config: the set to check: the supervisor's (with a goal's widening).
+            on_refusal: told (refusing, why) each time :attr:`refusing` changes.
         """
         self.settings = settings
         self._log = log
         self._submit = submit
         self._target = target
         self._law_config = law_config
+        self._on_refusal = on_refusal
         self._rate_estimator = StampRateEstimator()
         self._answer_times = LatencyWindow()
         self.rate_hz: float | None = None
         self.feasible: bool | None = None
         self.last_report: FeasibilityReport | None = None
         self.refusing = False
-        self.readmit = False
         self.generation = 0
         self.now_ns = 0
         self._refusal_log_ns: int | None = None
@@ -191,12 +192,9 @@ class FeasibilityTracker:
         target = self._target()
         if self.rate_hz is None or target is None:
             return None
-        return CheckRequest(generation=self.generation + 1, config=config, rate_hz=self.rate_hz,
-                            delay=self.check_delay_periods() if delay is None else delay,
-                            x_goal=np.array(target.x_goal, dtype=float),
-                            x_start=np.array(target.x_start, dtype=float), elbow=target.elbow,
-                            reason=reason, goal_rotation=target.goal_rotation,
-                            q_start=target.q_start)
+        return CheckRequest.of(target, config, rate_hz=self.rate_hz,
+                               delay=self.check_delay_periods() if delay is None else delay,
+                               reason=reason, generation=self.generation + 1)
 
     def request(self, reason: str) -> None:
         """Check the law's current set; the verdict is unknown until it answers."""
@@ -275,8 +273,10 @@ class FeasibilityTracker:
                                f"({reason}): {report.message()}. No torque is published until "
                                f"a feasible set is given (e.g. ros2 param set /ppc_controller "
                                f"rho_inf <value>) or strict_feasibility is set to false")
-            self.refusing = True
             self._refusal_log_ns = self.now_ns
+            if not self.refusing:
+                self.refusing = True
+                self._on_refusal(True, reason)
         else:
             if self.refusing:  # strict_feasibility was turned off with this change
                 self._resume("strict_feasibility is false: commanding with the infeasible set")
@@ -286,5 +286,5 @@ class FeasibilityTracker:
 
     def _resume(self, why: str) -> None:
         self.refusing = False
-        self.readmit = True
+        self._on_refusal(False, why)
         self._log("info", f"{why}; the goal is re-admitted at the next joint state")

@@ -7,11 +7,11 @@ in pose mode the quaternion finite and of non-zero norm (normalised,
 :func:`~.orientation.rotation_from_goal_quaternion`; in position mode it is ignored); and
 the position within reach (:func:`check_reach`).
 
-Reachability: the paper's arm by its closed-form IK (out of reach: refused); another arm only
-by :meth:`RobotModel.reach_sphere` (beyond the sum of its link lengths: refused), a necessary
-condition. A goal inside that sphere that the arm still cannot reach (joint limits, the
-inner workspace, an orientation the wrist cannot take) is admitted, and its funnel is lost
-where the arm stops: the supervisor's fault reaction holds it.
+Reachability is the model's inverse kinematics' to say (``RobotModel.ik.check_reach``): exact
+for the paper's arm (its closed form), a necessary condition for any other (within the sum
+of its link lengths). A goal the arm still cannot reach (joint limits, the inner workspace,
+an orientation the wrist cannot take) is admitted, and its funnel is lost where the arm
+stops: the supervisor's fault reaction holds it.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def read_goal(position: ArrayLike, orientation: ArrayLike | None, frame: str, *,
         frame: the message's ``header.frame_id``.
         base_frame: the controller's ``base_frame``.
         pose: the task space is the pose.
-        model: the robot model (reach).
+        model: the robot model (its inverse kinematics says what it reaches).
 
     Raises:
         GoalRejected: the first rule the goal breaks, with the reason.
@@ -78,7 +78,7 @@ def read_goal(position: ArrayLike, orientation: ArrayLike | None, frame: str, *,
         if orientation is None:
             raise GoalRejected("a pose goal needs an orientation (task_space pose)")
         rotation = rotation_from_goal_quaternion(orientation)
-    check_reach(model, p)
+    model.ik.check_reach(p)
     return Goal(p, rotation)
 
 
@@ -89,21 +89,3 @@ def as_received(position: ArrayLike, orientation: ArrayLike | None, *, pose: boo
         return f"{p}"
     q = None if orientation is None else np.asarray(orientation).tolist()
     return f"{p} m, orientation (x, y, z, w) {q}"
-
-
-def check_reach(model: RobotModel, position: FloatArray) -> None:
-    """Refuse a position the arm cannot reach (see the module docstring).
-
-    Raises:
-        GoalRejected: out of reach, with the reason.
-    """
-    if model.is_paper_arm:
-        model.inverse_kinematics(position)  # the closed form: exact
-        return
-    centre, radius = model.reach_sphere()
-    distance = float(np.linalg.norm(position - centre))
-    if distance > radius:
-        raise GoalRejected(
-            f"position {position.tolist()} is out of reach: {distance:.3f} m from the "
-            f"first joint at {np.round(centre, 3).tolist()}, the arm reaches at most "
-            f"{radius:.3f} m (the sum of its link lengths)")

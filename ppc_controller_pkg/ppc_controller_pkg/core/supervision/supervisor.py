@@ -1,17 +1,21 @@
-"""What the controller does with each event, without ROS: the controller node's state machine.
+"""What the controller does with each event, without ROS: the controller's state machine.
 
-The node translates messages and parameters and calls one method per event; everything
-else is decided here, so a unit test drives it with plain numbers:
+The node and the offline runners translate their inputs and call one method per event;
+everything else is decided here, so the live loop and ``ppc-simulate`` run the same
+supervisor, faults included, and a unit test drives it with plain numbers:
 
 =========================  ===============================================================
-event (node calls)         what the supervisor does
+event (caller calls)       what the supervisor does
 =========================  ===============================================================
-:meth:`on_state`           answers a joint state: the torque to publish (or none) and the
-                           ``ppc/funnel`` diagnostics row (or none)
+:meth:`on_joint_state`     a joint state as it arrives (names, positions, velocities):
+                           matched to the model's joints (:mod:`.joint_state_intake`),
+                           then :meth:`on_state`
+:meth:`on_state`           answers a joint state in model order: the torque to publish (or
+                           none) and the ``ppc/funnel`` diagnostics row (or none)
 :meth:`answered`           the state's command is out: its answer time is measured
 :meth:`on_goal`            checks a goal (frame, finite, reachable; in pose mode its
                            orientation); it is admitted at the next state
-:meth:`reject_state`       a joint state the node could not translate: counted, logged
+:meth:`reject_state`       a joint state the caller could not translate: counted, logged
                            (rate-limited), nothing sent
 :meth:`change_parameters`  validates and takes a whole parameter set, or raises
 ``checks.on_verdict``      the sampled-data check's answer (:mod:`.feasibility_tracker`)
@@ -19,21 +23,32 @@ event (node calls)         what the supervisor does
 =========================  ===============================================================
 
 Out: the return values, the check requests (``submit_check``) and log lines (``log``,
-``(level, text)``); times are arguments (``*_ns``, one monotonic wall clock).
+``(level, text)``); times are arguments (``*_ns``, one monotonic clock: the wall clock in the
+node, simulated time offline).
+
+Modes. Who commands is :attr:`state`, a :class:`~.modes.Mode`; every move is an
+:class:`~.modes.Event` looked up in :data:`~.modes.TRANSITIONS` (``ppc_msgs_notes/supervisor.md``
+draws the diagram). In short: the first state admits the pending goal (``TRACKING``) or
+holds where the arm is (``HOLDING_START``); a lost funnel is a fault (``on_violation``:
+``FAULT_HOLD`` commands the safe hold of :mod:`.fault_reaction`, ``FAULT_ZERO`` nothing;
+``continue`` keeps the law with its clamp, :mod:`.clamp_report`) until a goal is admitted;
+``strict_feasibility`` refuses an infeasible set (``REFUSING``). A return from a refusal or
+a reset of the sim (the stamp went back) goes through ``WAITING``: the next state re-admits
+the current goal, so its funnel restarts from where the arm is. Silence (no state for
+``state_timeout``) is said in the log; it is no mode, since every command answers a state.
 
 One command per state. A state's ``t`` is its stamp in seconds (``clock.ns_to_seconds``),
 ``dt`` the time since the previous answered stamp (0 on the first state and on the first
-after a goal). A state with the last answered stamp (a lockstep republication) is not
-answered again; a stamp that goes back (the sim was reset) re-admits the current goal at
-the new stamp (the funnel restarts). Before the first goal the controller holds where the
-arm is when it first sees it.
+after a funnel start). A state with the last answered stamp (a lockstep republication) is
+not answered again.
 
-Any arm, either task space (``task_space``, :func:`~.pose_task.make_task`); how a goal
-starts, retargets or holds a funnel in each (the pose task's chart moves with every
-goal) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
-homogeneous torque of :mod:`.redundancy` is added to the law's; its rest posture q_rest is
-the joints of the first state the controller sees (a reset of the sim does not change it).
-Reachability of a goal: :func:`.goal_intake.check_reach`.
+Any arm, either task space (``task_space``, :func:`~ppc_controller_pkg.core.model.pose_task.make_task`);
+how a goal starts, retargets or holds a funnel in each (the pose task's chart moves with
+every goal) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
+homogeneous torque of :mod:`~ppc_controller_pkg.core.model.redundancy` is added to the
+law's; its rest posture q_rest is the joints of the first state the supervisor sees (a reset
+of the sim does not change it). Reachability of a goal: the model's inverse kinematics
+(``RobotModel.ik``).
 
 Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state:
 it moves the running funnel's goal where the task space allows (not while holding the
@@ -41,20 +56,17 @@ start), or the funnel restarts, at rho_0 or widened (``goal_admission``). A goal
 runs once goals have settled (``feasibility_tracker``); goal lines are logged one by one up
 to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
 
-A lost funnel is a fault (``on_violation``): :mod:`.fault_reaction`; with ``continue`` the
-clamped samples are summarised (:mod:`.clamp_report`). Parameter changes during a fault are
-taken with the next goal. The task space is fixed when the supervisor is built: a set with
-another ``task_space`` is refused.
-
-Sampled-data feasibility: :class:`~.feasibility_tracker.FeasibilityTracker` (``checks``)
-keeps the verdict on the running set, rate and delay current, and refuses with
-``strict_feasibility``; the supervisor tells it what changed and what a check is about.
+Parameters. A set is validated and taken whole (:meth:`change_parameters`); while the law
+does not command (a fault, a refusal, silence) it is taken with the next funnel, and every
+check is of the set the supervisor holds, never of the one the law last ran. The task space
+is fixed when the supervisor is built: a set with another ``task_space`` is refused.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,19 +82,25 @@ from ..model.pose_task import make_task
 from ..model.redundancy import null_space_term
 from ..model.robot_model import RobotModel
 from ..wire import diagnostics_layout
-from ..wire.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
 from .clamp_report import ClampReport
 from .event_summary import EventSummary
 from .fault_reaction import FaultReaction
 from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
 from .goal_admission import NOT_WIDENED, Widening
 from .goal_intake import Goal, as_received, read_goal
+from .joint_state_intake import JointStateIntake
+from .modes import Event, Mode, commands, next_mode, wire_mode
 from .node_config import ControllerNodeConfig
 from .task_goals import make_task_goals
 
 FloatArray = NDArray[np.float64]
 
 GOAL_LOG_BURST = 5  # goal lines logged one by one per 5 s; the rest are summarised
+TRANSITIONS_KEPT = 64  # moves kept in ControllerSupervisor.transitions
+TICK_PERIOD_NS = 10_000_000  # the period of on_tick [ns]: 100 Hz (the node's timer, the runners')
+
+_LAW_MODES = (Mode.HOLDING_START, Mode.TRACKING)
+_FAULT_MODES = (Mode.FAULT_HOLD, Mode.FAULT_ZERO)
 
 
 @dataclass(frozen=True)
@@ -109,7 +127,8 @@ class ControllerSupervisor:
         settings: the node's own parameters (supervision: timeouts, the check, the reaction).
         model: the robot model (kinematics, inverse kinematics, the hold's dynamics).
         log: where log lines go.
-        submit_check: hands a sampled-data check to the check process.
+        submit_check: hands a sampled-data check to whoever answers it (the check process,
+            or the offline runner), who hands the verdict to ``checks.on_verdict``.
     """
 
     def __init__(self, config: ControllerConfig, settings: ControllerNodeConfig,
@@ -118,8 +137,12 @@ class ControllerSupervisor:
         self.config = config
         self.settings = settings
         self.model = model
+        self.state = Mode.WAITING
+        #: The last moves (from, event, to), newest last.
+        self.transitions: deque[tuple[Mode, Event, Mode]] = deque(maxlen=TRANSITIONS_KEPT)
         self.task = make_task(config.task_space, model)
         self.law = PrescribedPerformanceLaw(config)
+        self.intake = JointStateIntake(model.joint_names)
         self._null_space = null_space_term(config, model)
         self._q_rest: FloatArray | None = None  # the null-space term's rest posture [rad]
         self._labels = component_labels(config.task_space, config.task_dim)
@@ -134,7 +157,8 @@ class ControllerSupervisor:
         self._first_after_goal = True
         self._last_state_ns: int | None = None
         self._now_ns = 0
-        self.stale = False
+        self._silent = False  # no joint state for state_timeout (in any mode)
+        self._after_fault = False  # a fault ended without a funnel yet: clear it at the next
         self.rejected_states = 0
         self.rejected_goals = 0
         self.retargets = 0
@@ -142,43 +166,115 @@ class ControllerSupervisor:
         self._rejected_goals_log = EventSummary(burst=GOAL_LOG_BURST)
         self._goals_log = EventSummary(burst=GOAL_LOG_BURST)  # goals accepted at arrival
         self._admitted_log = EventSummary(burst=GOAL_LOG_BURST)  # funnels started for a goal
-        self._holding_position = False  # the running funnel holds where the arm was
         self._clamps = ClampReport(self._labels, self._units)
         self._null_space_log = EventSummary()  # states the null-space term could not answer
-        self.checks = FeasibilityTracker(settings, log, submit_check, self._check_target,
-                                         lambda: self.law.config)
+        self.checks = FeasibilityTracker(settings, log, submit_check, self.check_target,
+                                         lambda: self._effective(self.config),
+                                         self._refusal_changed)
         self._last_q: FloatArray | None = None
         self._last_x: FloatArray | None = None
         self._funnel_start_x: FloatArray | None = None
         self._funnel_start_q: FloatArray | None = None
 
+    # --- the state machine ------------------------------------------------------------------
+    def _go(self, event: Event) -> Mode:
+        """Move by ``event`` (:data:`~.modes.TRANSITIONS`); the new mode.
+
+        A fault ends only when a funnel starts (the hold commands until then; a reset or a
+        refusal on the way keeps that the next funnel starts with the integral reset).
+        """
+        new = next_mode(self.state, event)
+        if self.state in _FAULT_MODES and new not in _FAULT_MODES:
+            self._after_fault = True
+        self.transitions.append((self.state, event, new))
+        self.state = new
+        return new
+
+    @property
+    def mode(self) -> int:
+        """Who commands, as the diagnostics say it: ``MODE_LAW``, ``MODE_HOLD`` or ``MODE_ZERO``."""
+        return wire_mode(self.state)
+
+    @property
+    def stale(self) -> bool:
+        """No joint state has arrived for ``state_timeout``."""
+        return self._silent
+
     # --- states -----------------------------------------------------------------------------
-    def on_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
+    def on_joint_state(self, stamp_ns: int, names: tuple[str, ...],
+                       position: Sequence[float] | FloatArray,
+                       velocity: Sequence[float] | FloatArray, now_ns: int) -> Answer:
+        """Answer a joint state as it arrives (:mod:`.joint_state_intake`, then :meth:`on_state`).
+
+        A state the intake refuses (a missing joint, arrays of other lengths than the names,
+        a value that is not finite) is rejected: counted, logged, nothing sent.
+        """
+        try:
+            q, v = self.intake.arrays(names, position, velocity)
+        except StateRejected as exc:
+            self.reject_state(f"{exc}", now_ns)
+            return NOTHING
+        return self.on_state(stamp_ns, q, v, now_ns)
+
+    def on_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int, *,
+                 integral: FloatArray | None = None) -> Answer:
         """Answer the joint state (q [rad], v [rad/s] in model order) stamped ``stamp_ns``.
 
-        ``q`` and ``v`` are float arrays (the node's and the runners' are); the task
+        ``q`` and ``v`` are float arrays (the intake's and the runners' are); the task
         kinematics checks that each has one finite entry per joint. A state it cannot answer
         (not one finite entry per joint, or so large that the kinematics or the torque
         overflow) is rejected as :meth:`reject_state` does: counted, logged, nothing sent.
         The law's state does not change then; the stamp counts as seen (the next state's dt
         runs from it).
+
+        ``integral``: the continuous-time runner's integral state w (its ODE integrates it):
+        the law is evaluated at this state with it (eq. 11, the torque limit applied) instead
+        of stepped, and its violations are bookkept as a step does.
         """
         try:
-            return self._answer_state(stamp_ns, q, v, now_ns)
+            return self._answer_state(stamp_ns, q, v, now_ns, integral)
         except StateRejected as exc:
             self.reject_state(f"{exc}", now_ns)
             return NOTHING
 
-    def _answer_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int) -> Answer:
+    def continuous_torque(self, t: float, q: FloatArray, v: FloatArray,
+                          integral: FloatArray) -> FloatArray | None:
+        """The command at time ``t`` [s] and state (q, v) in the current mode; pure.
+
+        For the continuous-time runner's ODE between two answered states: the law of eq.
+        (11) with the integral state ``integral`` (torque limit applied) while the law
+        commands, the hold's torque in ``FAULT_HOLD``, None when nothing is commanded.
+        """
+        if self.state in _FAULT_MODES:
+            return self.fault.torque(q, v)
+        if self.state not in _LAW_MODES:
+            return None
+        kin = self.task.kinematics(q, v)
+        homogeneous = (None if self._null_space is None
+                       else self._homogeneous(q, v, kin.jacobian))
+        return self.law.limit_torque(self.law.evaluate(t, kin.x, kin.xdot, kin.jacobian, integral,
+                                                       homogeneous=homogeneous)).tau
+
+    def integral_rate(self, t: float, q: FloatArray) -> FloatArray:
+        """dw/dt at time ``t`` [s] and joints ``q`` in the current mode (the continuous runner's).
+
+        k(t) e_X (eq. 13-14) while the law commands; zero otherwise (the integral is frozen).
+        """
+        if self.state not in _LAW_MODES:
+            return np.zeros_like(self.law.w)
+        return self.law.integral_rate(t, self.task.kinematics(q, np.zeros_like(q)).x)
+
+    def _answer_state(self, stamp_ns: int, q: FloatArray, v: FloatArray, now_ns: int,
+                      integral: FloatArray | None) -> Answer:
         self._now_ns = self.checks.now_ns = now_ns
         self._last_state_ns = now_ns
         if self._q_rest is None:  # the first state: the rest posture (checked: it is used so)
             self._q_rest = np.array(self.model._joints("q", q), dtype=float)
-        if self.stale:
-            self.stale = False
-            self._log("info", "joint states are back: commanding again")
+        if self._silent:
+            self._silent = False
+            self._log("info", f"joint states are back ({self.state.value})")
         checks = self.checks
-        if checks.refusing:
+        if self.state is Mode.REFUSING:
             self._last_q, self._last_x = q, self.model.ee_position(q)
             checks.on_stamp(stamp_ns)
             checks.log_refusal()
@@ -188,42 +284,49 @@ class ControllerSupervisor:
         t = ns_to_seconds(stamp_ns)
         kin = self.task.kinematics(q, v)
         self._last_q, self._last_x = q, kin.x
-        restarted = self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns
-        if restarted:
+        if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:
             self._log("warning", f"joint-state stamp went back from {self._last_t:.6f} s to "
                                  f"{t:.6f} s (sim restarted or reset): re-admitting the current "
                                  f"goal at t={t:.6f} s")
-        elif checks.readmit:
+            self._go(Event.SIM_RESET)
+            self._readmit_current_goal()
+        elif self.state is Mode.WAITING and self._last_t is not None:
             self._log("info", f"re-admitting the current goal at t={t:.6f} s")
-        if restarted or checks.readmit:
-            if self._pending_goal is None and self.law.goal is not None:
-                self._pending_goal = self._goals.running_goal(self.law)
-            self._last_t = None
-            restarted, checks.readmit = True, False
-        if self._admit(t, q, kin.x, restarted=restarted) and self._goals.pose:
+        if self._admit(t, q, kin.x) and self._goals.pose:
             kin = self.task.kinematics(q, v)  # the chart moved to the new goal's orientation
         checks.on_stamp(stamp_ns)
         dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
         self._first_after_goal = False
         self._last_stamp_ns = stamp_ns
         self._last_t = t
-        if self.mode != MODE_LAW:
-            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
+        if self.state in _FAULT_MODES:
+            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian, integral)
         homogeneous = (None if self._null_space is None
                        else self._homogeneous(q, v, kin.jacobian))
-        out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous,
-                            checked=True)  # the task kinematics checked q, v and made x, xdot
+        if integral is None:
+            out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous,
+                                checked=True)  # the task kinematics checked q, v: x, xdot
+        else:
+            out = self.law.limit_torque(self.law.evaluate(t, kin.x, kin.xdot, kin.jacobian,
+                                                          integral, homogeneous=homogeneous))
+            self.law.record(out)
+            out = replace(out, violation_count=len(self.law.violation_events))
         # (violated implies clamped: the clamp bounds lie strictly inside the interval, so
         # the common unclamped sample skips the array's any())
         if out.clamped and out.violated.any() and self.settings.on_violation != "continue":
             self._enter_fault(out, q)
-            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian)
+            return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian, integral)
         if out.clamped:  # on_violation continue
             line = self._clamps.record(self._now_ns, self._goals.sample(t, out), out,
                                        self.law.violation_events)
             if line is not None:
                 self._log("error", line)
-        return Answer(out.tau, self._diagnostics(out, MODE_LAW))
+        return Answer(out.tau, self._diagnostics(out))
+
+    def _readmit_current_goal(self) -> None:
+        """The next state re-admits the running goal (unless a newer goal is pending)."""
+        if self._pending_goal is None and self.law.goal is not None:
+            self._pending_goal = self._goals.running_goal(self.law)
 
     def _homogeneous(self, q: FloatArray, v: FloatArray, jacobian: FloatArray) -> FloatArray | None:
         """The null-space torque [N m]; None (and a logged line) where it is not defined."""
@@ -245,34 +348,32 @@ class ControllerSupervisor:
         self.checks.answered(arrival_ns, published_ns)
 
     def reject_state(self, reason: str, now_ns: int) -> None:
-        """A joint state the node could not translate (names, lengths, non-finite values)."""
+        """A joint state the caller could not translate (bytes, names, lengths, values)."""
         self.rejected_states += 1
         self._rejected_states_log.record(now_ns, reason)
         line = self._rejected_states_log.line(now_ns)
         if line is not None:
             self._log("warning", f"joint state rejected, no command sent: {line}")
 
-    def _diagnostics(self, out: LawOutput, mode: int) -> list[float]:
+    def _diagnostics(self, out: LawOutput) -> list[float]:
         goal = self.law.goal
         return diagnostics_layout.encode(out, t_goal=self.law.goal_time or 0.0,
                                          goal=goal if goal is not None else out.error * np.nan,
-                                         feasible=self.checks.feasible, mode=mode)
+                                         feasible=self.checks.feasible, mode=self.mode)
 
     # --- faults -----------------------------------------------------------------------------
-    @property
-    def mode(self) -> int:
-        """Who commands: ``MODE_LAW``, ``MODE_HOLD`` or ``MODE_ZERO`` (:mod:`.fault_reaction`)."""
-        return self.fault.mode
-
     def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:
+        lost = (Event.FUNNEL_LOST_HOLD if self.settings.on_violation == "hold"
+                else Event.FUNNEL_LOST_ZERO)
+        self._go(lost)
         self._log("error", self.fault.enter(out, q, self.settings, self.model,
                                             self._labels, self._units))
 
     def _fault_answer(self, t: float, q: FloatArray, v: FloatArray, x: FloatArray,
-                      xdot: FloatArray, jacobian: FloatArray) -> Answer:
-        out = self.law.evaluate(t, x, xdot, jacobian)
-        torque = self.fault.torque(q, v)
-        return Answer(torque, self._diagnostics(out, MODE_ZERO if torque is None else MODE_HOLD))
+                      xdot: FloatArray, jacobian: FloatArray,
+                      integral: FloatArray | None = None) -> Answer:
+        out = self.law.evaluate(t, x, xdot, jacobian, integral)
+        return Answer(self.fault.torque(q, v), self._diagnostics(out))
 
     # --- goals ------------------------------------------------------------------------------
     def on_goal(self, goal: FloatArray, frame: str, now_ns: int, *,
@@ -305,24 +406,23 @@ class ControllerSupervisor:
         line = self._goals_log.line(now_ns)
         if line is not None:
             self._log("info", f"{line}: the funnel starts at the next joint state")
-        if self.checks.refusing:
+        if self.state is Mode.REFUSING:
             self.checks.request("new goal while refusing")
 
-    def _admit(self, t: float, q: FloatArray, x: FloatArray, *, restarted: bool) -> bool:
+    def _admit(self, t: float, q: FloatArray, x: FloatArray) -> bool:
         """Take the pending goal at ``t``: retarget or restart the funnel.
 
-        Without a goal (or when a restarted sim's state cannot admit the current one) the
-        funnel holds where the arm is (:meth:`TaskGoals.hold`).
+        In ``WAITING`` without an admissible goal the funnel holds where the arm is
+        (:meth:`TaskGoals.hold`).
 
         Returns:
             True when a funnel started or a pose goal retargeted it (either may have moved
             the chart: ``TaskGoals.pose``).
         """
         goal, self._pending_goal = self._pending_goal, None
+        waiting = self.state is Mode.WAITING
         if goal is not None:
-            if (not restarted and self.mode == MODE_LAW and self.law.has_goal
-                    and not self._holding_position
-                    and self._goals.retarget(self.law, t, q, goal)):
+            if (self.state is Mode.TRACKING and self._goals.retarget(self.law, t, q, goal)):
                 self.retargets += 1
                 self.checks.goal_changed()
                 return self._goals.pose  # a pose retarget moved the chart
@@ -331,13 +431,12 @@ class ControllerSupervisor:
                                                    admission=self.settings.goal_admission)
             except GoalRejected as exc:
                 self.rejected_goals += 1
-                keep = (self._goals.holding if restarted or not self.law.has_goal
-                        else "the previous goal stays")
+                keep = self._goals.holding if waiting else "the previous goal stays"
                 self._log("warning", f"goal {goal.describe(unit=False)} rejected at "
                                      f"t={t:.6f} s: {exc}; {keep}")
             else:
                 widened = f", {floor.describe()}" if floor else ""
-                self._started_funnel(x_start, q, floor, holding=False)
+                self._started_funnel(x_start, q, floor, Event.GOAL_ADMITTED)
                 self._admitted_log.record(self._now_ns, f"goal {goal.describe()} admitted at "
                                                         f"t={t:.6f} s from "
                                                         f"{self._goals.where(x_start)}{widened}")
@@ -345,29 +444,27 @@ class ControllerSupervisor:
                 if line is not None:
                     self._log("info", line)
                 return True
-        if not self.law.has_goal or restarted:
+        if waiting:
             x_hold = self._goals.hold(self.law, t, q, x, self.config)
-            self._started_funnel(x_hold, q, NOT_WIDENED, holding=True)
+            self._started_funnel(x_hold, q, NOT_WIDENED, Event.HOLD_STARTED)
             self._log("info", f"holding {self._goals.held(q, x_hold)} from t={t:.6f} s")
             return True
         return False
 
-    def _started_funnel(self, x: FloatArray, q: FloatArray, floor: Widening, *,
-                        holding: bool) -> None:
-        """A funnel started at X = ``x`` (joints ``q``): leave a fault, check it once goals settle.
-
-        ``holding``: the funnel holds ``x`` itself (no goal yet, or none admissible).
-        """
+    def _started_funnel(self, x: FloatArray, q: FloatArray, floor: Widening,
+                        event: Event) -> None:
+        """A funnel started at X = ``x`` (joints ``q``): leave a fault, check it once goals settle."""
         self._first_after_goal = True
-        self._holding_position = holding
         self._funnel_start_x = np.array(x, dtype=float)
         self._funnel_start_q = np.array(q, dtype=float)
         self._goal_floor = floor
-        if self.mode != MODE_LAW:
+        if self._after_fault or self.state in _FAULT_MODES:
+            self._after_fault = False
             self.fault.clear()
             self.law.w = np.zeros_like(self.law.w)  # the integral wound up during the fault
             self._log("info", "funnel restarted: the fault is over, the law commands again "
                               "(integral reset)")
+        self._go(event)
         self.checks.goal_changed()
 
     # --- parameters -------------------------------------------------------------------------
@@ -376,8 +473,9 @@ class ControllerSupervisor:
         """Take a validated parameter set as a whole (between two states), or raise.
 
         With ``strict_feasibility`` a set that changes the verdict is checked first
-        (``verdict_of`` answers the request, or None when no verdict came). The null-space
-        gains take effect at the next state.
+        (``verdict_of`` answers the request, or None when no verdict came). While the law
+        commands it takes the set at once; otherwise the set is the next funnel's. The
+        null-space gains take effect at the next state.
 
         Raises:
             ParameterError: another ``task_space`` than the running one, the current error
@@ -397,7 +495,7 @@ class ControllerSupervisor:
             report = self.checks.strict_verdict(self._effective(config), settings, verdict_of)
             if report is not None and not report.feasible:
                 raise ParameterError(f"strict_feasibility: {report.message()}")
-        if law_changed and self.mode == MODE_LAW:
+        if law_changed and self.state in _LAW_MODES:
             self.law.reconfigure(self._effective(config))  # raises ParameterError: no change
         self.config = config
         self._null_space = null_space_term(config, self.model)
@@ -410,21 +508,35 @@ class ControllerSupervisor:
         """``config`` with the running goal's widened rho_0 floors, if any."""
         return self._goal_floor.apply(config)
 
+    @property
+    def effective_config(self) -> ControllerConfig:
+        """The set the running goal's funnel has, or the next funnel starts with (widened)."""
+        return self._effective(self.config)
+
+    def _refusal_changed(self, refusing: bool, why: str) -> None:
+        """The check tracker starts or stops refusing the set (``strict_feasibility``)."""
+        if refusing:
+            self._go(Event.SET_REFUSED)
+            return
+        self._go(Event.SET_ACCEPTED)
+        self._readmit_current_goal()
+
     # --- the 100 Hz tick --------------------------------------------------------------------
     def on_tick(self, now_ns: int) -> None:
         """Stale states, a goal check once goals settled, a re-check if answers got slower."""
         self._now_ns = now_ns
-        self.checks.on_tick(now_ns, running=self.mode == MODE_LAW)
-        if self.stale or self._last_state_ns is None:
+        self.checks.on_tick(now_ns, running=self.state in _LAW_MODES)
+        if self._silent or self._last_state_ns is None:
             return
         silent_s = (now_ns - self._last_state_ns) * 1e-9
         if silent_s > self.settings.state_timeout:
-            self.stale = True
+            self._silent = True
+            what = ("stopped commanding until states return" if commands(self.state)
+                    else f"{self.state.value}, nothing commanded")
             self._log("warning", f"no joint state for {silent_s:.3f} s (state_timeout="
-                                 f"{self.settings.state_timeout} s): stopped commanding until "
-                                 f"states return")
+                                 f"{self.settings.state_timeout} s): {what}")
 
-    def _check_target(self) -> CheckTarget | None:
+    def check_target(self) -> CheckTarget | None:
         """What a check is about; None without a goal or a state.
 
         Toward the pending goal from here, or toward the current goal from where its funnel
@@ -435,7 +547,7 @@ class ControllerSupervisor:
             return None
         if self._pending_goal is not None:
             goal, x_start, q_start = self._pending_goal, self._last_x, self._last_q
-        elif self.checks.refusing and self.law.goal is not None:
+        elif self.state is Mode.REFUSING and self.law.goal is not None:
             goal, x_start, q_start = self._goals.running_goal(self.law), self._last_x, self._last_q
         elif (self.law.goal is not None and self._funnel_start_x is not None
               and self._funnel_start_q is not None):
@@ -443,6 +555,4 @@ class ControllerSupervisor:
                                       self._funnel_start_q)
         else:
             return None
-        # The paper's arm (its URDF's axes: q3 < 0 is elbow up); other arms use q_start instead.
-        elbow = "up" if self._last_q.size < 3 or self._last_q[2] < 0.0 else "down"
-        return self._goals.check_target(goal, x_start, q_start, elbow)
+        return self._goals.check_target(goal, x_start, q_start)

@@ -105,8 +105,7 @@ class TaskGoals(ABC):
         """The goal of ``law``'s running funnel (it has one)."""
 
     @abstractmethod
-    def check_target(self, goal: Goal, x_start: FloatArray, q_start: FloatArray,
-                     elbow: str) -> CheckTarget:
+    def check_target(self, goal: Goal, x_start: FloatArray, q_start: FloatArray) -> CheckTarget:
         """What a check of ``goal`` from X = ``x_start`` (joints ``q_start``) is about."""
 
     @abstractmethod
@@ -167,10 +166,9 @@ class PositionGoals(TaskGoals):
         assert goal is not None
         return Goal(goal)
 
-    def check_target(self, goal: Goal, x_start: FloatArray, q_start: FloatArray,
-                     elbow: str) -> CheckTarget:
+    def check_target(self, goal: Goal, x_start: FloatArray, q_start: FloatArray) -> CheckTarget:
         """X_d = p_d from X(0) = ``x_start``."""
-        return CheckTarget(goal.position, x_start, elbow, q_start=np.array(q_start))
+        return CheckTarget(goal.position, x_start, np.array(q_start, dtype=float))
 
     def where(self, x: FloatArray) -> str:
         """``x=[...] m``."""
@@ -249,14 +247,13 @@ class PoseGoals(TaskGoals):
         assert goal is not None
         return Goal(goal[:3].copy(), self.task.center.copy())
 
-    def check_target(self, goal: Goal, x_start: FloatArray, q_start: FloatArray,
-                     elbow: str) -> CheckTarget:
+    def check_target(self, goal: Goal, x_start: FloatArray, q_start: FloatArray) -> CheckTarget:
         """X_d = (p_d, 0, 0, 0) from X(q_start) read in the goal's chart."""
         assert goal.rotation is not None  # read_goal gives every pose goal its rotation
         rotation, position = self.model.ee_placement(q_start)
         x_chart = np.concatenate([position, rotation_vector(goal.rotation.T @ rotation)])
-        return CheckTarget(np.concatenate([goal.position, np.zeros(3)]), x_chart, elbow,
-                           goal_rotation=goal.rotation, q_start=np.array(q_start))
+        return CheckTarget(np.concatenate([goal.position, np.zeros(3)]), x_chart,
+                           np.array(q_start, dtype=float), goal_rotation=goal.rotation)
 
     def where(self, x: FloatArray) -> str:
         """``p=[...] m, <angle> deg from the goal orientation``."""

@@ -1,0 +1,245 @@
+"""The supervisor's state machine, transition by transition, driven through its own events.
+
+Each entry of :data:`~ppc_controller_pkg.core.supervision.modes.TRANSITIONS` is taken by a
+scenario below that brings a real supervisor (the paper's arm, ``paper_t1_1khz``) into the
+move's mode with the events the node would hand it (joint states, goals, verdicts), fires
+the move's event, and checks the move in ``supervisor.transitions`` and what the mode
+commands. A meta-test keeps the list of scenarios equal to the table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ppc_controller_pkg.core.check.feasibility_request import run_check
+from ppc_controller_pkg.core.check.sampled_feasibility import FeasibilityReport
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.modes import (
+    TRANSITIONS,
+    Event,
+    IllegalTransition,
+    Mode,
+    commands,
+    next_mode,
+)
+from ppc_controller_pkg.core.supervision.supervisor import ControllerSupervisor
+from ppc_sim_pkg.core.offline_controller import OfflineController
+from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+
+pytestmark = pytest.mark.core
+
+CONFIG = Path(__file__).resolve().parent.parent / "config"
+MS = 1_000_000
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return load_scenario(CONFIG / "paper_t1_1khz.yaml")
+
+
+@pytest.fixture(scope="module")
+def model() -> RobotModel:
+    return RobotModel()
+
+
+@pytest.fixture(scope="module")
+def verdicts(scenario: Scenario, model: RobotModel) -> dict[bool, FeasibilityReport]:
+    """A real feasible report of the preset, and the same report said infeasible."""
+    request = OfflineController(scenario, model, checks=False).check_request(rate_hz=1000.0,
+                                                                           delay=1.0)
+    feasible = run_check(model, request)
+    assert feasible.feasible
+    return {True: feasible, False: dataclasses.replace(feasible, feasible=False)}
+
+
+class Drive:
+    """A supervisor fed joint states by hand: the arm at rest, or moved to a given place."""
+
+    def __init__(self, scenario: Scenario, model: RobotModel, **settings: object):
+        """A supervisor of ``scenario`` with these node ``settings``, at q(0)."""
+        self.scenario, self.model = scenario, model
+        node = dataclasses.replace(scenario.controller_node, **settings)  # type: ignore[arg-type]
+        self.sup = ControllerSupervisor(scenario.controller, node, model,
+                                        lambda level, text: None, lambda request: None)
+        self.q0 = scenario.initial_joint_positions(model)
+        self.k = 0
+
+    def state(self, q: np.ndarray | None = None, *, stamp_ns: int | None = None) -> None:
+        """The next state (period k), at q(0) at rest unless ``q`` is given."""
+        t_ns = self.k * MS if stamp_ns is None else stamp_ns
+        self.last_answer = self.sup.on_state(t_ns, self.q0 if q is None else q,
+                                             np.zeros(self.model.nv), t_ns)
+        self.k += 1
+
+    def goal(self, position: list[float] | np.ndarray | None = None) -> None:
+        """A goal arrives (default: the scenario's)."""
+        goal = self.scenario.goal_position if position is None else position
+        self.sup.on_goal(np.array(goal, dtype=float), "base_link", self.k * MS)
+
+    def far(self) -> np.ndarray:
+        """Joints 0.3 rad from q(0) on every axis: far outside any funnel around it."""
+        return self.q0 + 0.3
+
+    def moves(self) -> list[tuple[Mode, Event, Mode]]:
+        """The supervisor's moves so far."""
+        return list(self.sup.transitions)
+
+
+Setup = Callable[[Drive, dict[bool, FeasibilityReport]], None]
+
+
+def _waiting(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    assert d.sup.state is Mode.WAITING
+
+
+def _holding(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.state()
+    d.state()  # (a second stamp: a later state at stamp 0 is a reset)
+    assert d.sup.state is Mode.HOLDING_START
+
+
+def _tracking(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.goal()
+    d.state()
+    d.state()  # (a second stamp: a later state at stamp 0 is a reset)
+    assert d.sup.state is Mode.TRACKING
+
+
+def _fault(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    _tracking(d, v)
+    d.state(d.far())
+    assert d.sup.state in (Mode.FAULT_HOLD, Mode.FAULT_ZERO)
+
+
+def _refusing(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    _tracking(d, v)
+    d.sup.checks.take_verdict(v[False], "test")
+    assert d.sup.state is Mode.REFUSING
+
+
+def _waiting_after_refusal(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    _refusing(d, v)
+    d.sup.checks.take_verdict(v[True], "test")
+    assert d.sup.state is Mode.WAITING
+
+
+Fire = Callable[[Drive, dict[bool, FeasibilityReport]], None]
+
+
+def _admit_goal(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.goal(np.array(d.scenario.goal_position) - [0.0, 0.0, 0.25])  # a restart, not a retarget
+    d.state()
+
+
+def _first_state(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.state()
+
+
+def _goal_then_state(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.goal()
+    d.state()
+
+
+def _lose_funnel(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.state(d.far())
+
+
+def _reset(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.state(stamp_ns=0)
+
+
+def _refuse(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.sup.checks.take_verdict(v[False], "test")
+
+
+def _accept(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.sup.checks.take_verdict(v[True], "test")
+
+
+# (mode, event) -> (settings, setup into the mode, the event)
+SCENARIOS: dict[tuple[Mode, Event], tuple[dict[str, object], Setup, Fire]] = {
+    (Mode.WAITING, Event.GOAL_ADMITTED): ({}, _waiting, _goal_then_state),
+    (Mode.WAITING, Event.HOLD_STARTED): ({}, _waiting, _first_state),
+    (Mode.WAITING, Event.SET_REFUSED): ({"strict_feasibility": True}, _waiting_after_refusal,
+                                        _refuse),
+    (Mode.WAITING, Event.SIM_RESET): ({"strict_feasibility": True}, _waiting_after_refusal,
+                                      _reset),
+    (Mode.HOLDING_START, Event.GOAL_ADMITTED): ({}, _holding, _admit_goal),
+    (Mode.TRACKING, Event.GOAL_ADMITTED): ({}, _tracking, _admit_goal),
+    (Mode.FAULT_HOLD, Event.GOAL_ADMITTED): ({}, _fault, _admit_goal),
+    (Mode.FAULT_ZERO, Event.GOAL_ADMITTED): ({"on_violation": "zero"}, _fault, _admit_goal),
+    (Mode.HOLDING_START, Event.FUNNEL_LOST_HOLD): ({}, _holding, _lose_funnel),
+    (Mode.TRACKING, Event.FUNNEL_LOST_HOLD): ({}, _tracking, _lose_funnel),
+    (Mode.HOLDING_START, Event.FUNNEL_LOST_ZERO): ({"on_violation": "zero"}, _holding,
+                                                   _lose_funnel),
+    (Mode.TRACKING, Event.FUNNEL_LOST_ZERO): ({"on_violation": "zero"}, _tracking, _lose_funnel),
+    (Mode.HOLDING_START, Event.SIM_RESET): ({}, _holding, _reset),
+    (Mode.TRACKING, Event.SIM_RESET): ({}, _tracking, _reset),
+    (Mode.FAULT_HOLD, Event.SIM_RESET): ({}, _fault, _reset),
+    (Mode.FAULT_ZERO, Event.SIM_RESET): ({"on_violation": "zero"}, _fault, _reset),
+    (Mode.HOLDING_START, Event.SET_REFUSED): ({"strict_feasibility": True}, _holding, _refuse),
+    (Mode.TRACKING, Event.SET_REFUSED): ({"strict_feasibility": True}, _tracking, _refuse),
+    (Mode.FAULT_HOLD, Event.SET_REFUSED): ({"strict_feasibility": True}, _fault, _refuse),
+    (Mode.FAULT_ZERO, Event.SET_REFUSED): ({"strict_feasibility": True, "on_violation": "zero"},
+                                           _fault, _refuse),
+    (Mode.REFUSING, Event.SET_ACCEPTED): ({"strict_feasibility": True}, _refusing, _accept),
+}
+
+
+def test_every_transition_has_a_scenario() -> None:
+    assert set(SCENARIOS) == set(TRANSITIONS)
+
+
+@pytest.mark.parametrize("move", list(SCENARIOS), ids=lambda m: f"{m[0].name}-{m[1].name}")
+def test_each_transition_is_taken_through_the_supervisors_events(
+        scenario: Scenario, model: RobotModel, verdicts: dict[bool, FeasibilityReport],
+        move: tuple[Mode, Event]) -> None:
+    settings, setup, fire = SCENARIOS[move]
+    d = Drive(scenario, model, **settings)
+    setup(d, verdicts)
+    before = len(d.moves())
+    fire(d, verdicts)
+    taken = d.moves()[before:]
+    expected = (move[0], move[1], TRANSITIONS[move])
+    assert taken and taken[0] == expected, f"moves after the event: {taken}"
+    if taken[-1][2] is d.sup.state and len(taken) == 1:  # the move ended where the event led
+        answer = d.last_answer if move[1] not in (Event.SET_REFUSED, Event.SET_ACCEPTED) else None
+        if answer is not None:
+            assert (answer.torque is not None) == commands(d.sup.state)
+
+
+def test_a_move_from_waiting_reaches_a_commanding_mode_at_the_same_state(
+        scenario: Scenario, model: RobotModel) -> None:
+    """A reset passes through WAITING: the same state re-admits the goal and is answered."""
+    d = Drive(scenario, model)
+    _tracking(d, {})
+    d.state()
+    d.state(stamp_ns=0)
+    assert d.moves()[-2:] == [(Mode.TRACKING, Event.SIM_RESET, Mode.WAITING),
+                              (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)]
+    assert d.last_answer.torque is not None
+
+
+def test_a_fault_ends_with_the_integral_reset_whichever_way_it_is_left(
+        scenario: Scenario, model: RobotModel) -> None:
+    d = Drive(scenario, model)
+    _fault(d, {})
+    d.sup.law.w = np.full_like(d.sup.law.w, 0.5)  # wound up
+    _reset(d, {})
+    assert d.moves()[-1] == (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)
+    np.testing.assert_array_equal(d.sup.law.w, np.zeros_like(d.sup.law.w))
+
+
+def test_a_move_the_table_does_not_have_is_refused() -> None:
+    assert next_mode(Mode.TRACKING, Event.FUNNEL_LOST_HOLD) is Mode.FAULT_HOLD
+    with pytest.raises(IllegalTransition, match="SET_ACCEPTED is not a move from TRACKING"):
+        next_mode(Mode.TRACKING, Event.SET_ACCEPTED)
+
+
+def test_the_commanding_modes() -> None:
+    assert {m for m in Mode if commands(m)} == {Mode.HOLDING_START, Mode.TRACKING,
+                                                Mode.FAULT_HOLD}
