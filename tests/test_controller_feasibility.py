@@ -189,22 +189,23 @@ def test_strict_refuses_paper_set_at_startup(feas_env: FeasEnv) -> None:
     _assert_commands_before_the_verdict(sim)  # until the first verdict it commands (see docs)
     m = ctrl.wait_for_output(
         r"ERROR.*strict_feasibility: refusing to command with this set \([^)]*\): T1 "
-        r"rho_inf=0\.0001 m.*INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*No torque is published",
-        timeout=VERDICT_TIMEOUT_S)
+        r"rho_inf=0\.0001 m.*INFEASIBLE.*fix: rho_inf >= [0-9.]+ m.*The law does not command "
+        r"\(inactive_command=hold at every state\)", timeout=VERDICT_TIMEOUT_S)
     print(m.group(0))
-    sim.answer_timeout = 0.002  # nothing answers now: keep the stamps coming at 1 kHz
     mark = sim.published  # every state from here on was published after the refusal
     sim.wait_published(mark + 300)
-    # everything answered before the refusal has arrived once commands and samples pair up
-    wait_until(lambda: len(sim.cmds) == len(sim.funnel), 30, "commands and samples to pair up")
-    answered = len(sim.cmds)
-    sim.wait_published(sim.published + 300)
-    wait_until(lambda: len(sim.cmds) == len(sim.funnel), 30, "commands and samples to pair up")
-    assert len(sim.cmds) == answered, "no torque may be published while refusing"
+    # Never silence: every state is answered with the standing command. At rest (v = 0) at the
+    # joints it holds, the safe hold is gravity compensation alone, g(q) from Pinocchio.
+    gravity = RobotModel().gravity(sim.q)
+    late = [np.array(c.data) for c in sim.cmds.snapshot()[-200:]]
+    assert len(late) == 200
+    for command in late:
+        np.testing.assert_allclose(command, gravity, rtol=1e-9, atol=1e-9)
     latest = max(s.t for s in sim.samples())
     assert latest < mark * PERIOD_NS * 1e-9, (
-        f"a state published after the refusal (from t={mark * 1e-3:.3f} s) was answered "
-        f"(t={latest:.3f} s)")
+        f"the law answered a state published after the refusal (from t={mark * 1e-3:.3f} s) "
+        f"(a funnel sample at t={latest:.3f} s)")
+    answered = len(sim.cmds)
     assert ctrl.alive()
     # a feasible set ends the refusal (ros2 param set /ppc_controller rho_inf 0.03: one period
     # late, the check's fix is rho_inf >= 0.0202 m)

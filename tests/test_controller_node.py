@@ -64,7 +64,9 @@ def controller(ros_env: RosEnv):
     scenario = load_scenario(YAML)
     model = RobotModel()
     q0 = scenario.initial_joint_positions(model)
-    ctrl = ros_env.start("controller_node", params_file=YAML)
+    # The fake sim publishes a state only at each exchange: a long state_timeout keeps the
+    # controller's final command (sent once when states stop) out of the exchanges.
+    ctrl = ros_env.start("controller_node", params_file=YAML, params={"state_timeout": 60.0})
     sim = FakeSim(ros_env, q0, list(model.joint_names))
     goal_pub = ros_env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
     ros_env.probe.wait_for_subscribers(goal_pub, timeout=60)

@@ -183,7 +183,7 @@ def test_a_nearby_goal_retargets_without_restarting_the_funnel(scenario: Scenari
 
 def test_a_far_goal_widens_rho_0_and_strict_admission_refuses_it(
         scenario: Scenario, model: RobotModel) -> None:
-    far = np.array(scenario.goal_position) - [0.0, 0.0, 0.25]  # |e_z(0)| = 0.35 m > rho_0
+    far = np.array(scenario.goal_position) - [0.0, 0.0, 0.15]  # |e_z(0)| = 0.25 m > rho_0
     for admission in ("widen", "strict"):
         h = Harness(scenario, model, goal_admission=admission)
         start = model.ee_position(h.plant.q)
@@ -240,17 +240,19 @@ def test_a_lost_funnel_holds_the_arm_within_2_cm_and_a_goal_brings_it_back(
     assert len(h.sup.law.violation_events) == 1  # no violation on the way back
 
 
-def test_zero_stops_commanding_and_continue_keeps_the_law(scenario: Scenario, model: RobotModel) -> None:
-    for reaction, mode in (("zero", MODE_ZERO), ("continue", MODE_LAW)):
-        h = Harness(scenario, model, on_violation=reaction)
+def test_zero_commands_zero_torque_and_continue_keeps_the_law(scenario: Scenario,
+                                                             model: RobotModel) -> None:
+    """inactive_command zero sends zeros after a lost funnel (never silence); continue the law."""
+    for settings, mode in (({"inactive_command": "zero"}, MODE_ZERO),
+                           ({"on_violation": "continue"}, MODE_LAW)):
+        h = Harness(scenario, model, **settings)
         run = h.run(3200, events={0: goal_event(scenario.goal_position), 3000: k_eps_event(0.5)})
-        assert h.sup.law.violation_events, reaction
+        assert h.sup.law.violation_events, settings
         after = run["mode"][int(h.sup.law.violation_events[0].t * 1000) + 1:]
-        assert np.all(after == mode), reaction
-        if reaction == "zero":
-            assert all(tau is None for tau in run["torque"][-50:])
-        else:
-            assert all(tau is not None for tau in run["torque"])
+        assert np.all(after == mode), settings
+        assert all(tau is not None for tau in run["torque"])
+        if mode == MODE_ZERO:
+            assert all(not np.any(tau) for tau in run["torque"][-50:])
 
 
 def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(

@@ -26,7 +26,7 @@ from ppc_controller_pkg.core.supervision.modes import (
     commands,
     next_mode,
 )
-from ppc_controller_pkg.core.supervision.supervisor import ControllerSupervisor
+from ppc_controller_pkg.core.supervision.supervisor import Answer, ControllerSupervisor
 from ppc_sim_pkg.core.offline_controller import OfflineController
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
@@ -60,13 +60,16 @@ class Drive:
     """A supervisor fed joint states by hand: the arm at rest, or moved to a given place."""
 
     def __init__(self, scenario: Scenario, model: RobotModel, **settings: object):
-        """A supervisor of ``scenario`` with these node ``settings``, at q(0)."""
+        """A supervisor of ``scenario`` with these node ``settings`` (``active`` too), at q(0)."""
         self.scenario, self.model = scenario, model
+        active = bool(settings.pop("active", True))
         node = dataclasses.replace(scenario.controller_node, **settings)  # type: ignore[arg-type]
         self.sup = ControllerSupervisor(scenario.controller, node, model,
-                                        lambda level, text: None, lambda request: None)
+                                        lambda level, text: None, lambda request: None,
+                                        active=active)
         self.q0 = scenario.initial_joint_positions(model)
         self.k = 0
+        self.last_answer: Answer | None = None
 
     def state(self, q: np.ndarray | None = None, *, stamp_ns: int | None = None) -> None:
         """The next state (period k), at q(0) at rest unless ``q`` is given."""
@@ -112,7 +115,19 @@ def _tracking(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
 def _fault(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
     _tracking(d, v)
     d.state(d.far())
-    assert d.sup.state in (Mode.FAULT_HOLD, Mode.FAULT_ZERO)
+    assert d.sup.state is Mode.FAULT
+
+
+def _inactive(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.sup.deactivate() if d.sup.state is not Mode.INACTIVE else None
+    assert d.sup.state is Mode.INACTIVE
+
+
+def _recovering(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    _tracking(d, v)
+    d.sup.recover()
+    d.state()
+    assert d.sup.state is Mode.RECOVERING
 
 
 def _refusing(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
@@ -131,7 +146,8 @@ Fire = Callable[[Drive, dict[bool, FeasibilityReport]], None]
 
 
 def _admit_goal(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
-    d.goal(np.array(d.scenario.goal_position) - [0.0, 0.0, 0.25])  # a restart, not a retarget
+    # A restart (outside the running funnel, not a retarget), widened 1.56 times: no recovery.
+    d.goal(np.array(d.scenario.goal_position) - [0.0, 0.0, 0.15])
     d.state()
 
 
@@ -160,33 +176,59 @@ def _accept(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
     d.sup.checks.take_verdict(v[True], "test")
 
 
+def _activate(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.sup.activate()
+
+
+def _deactivate(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.sup.deactivate()
+
+
+def _recover(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    d.sup.recover()
+    d.state()
+
+
+def _arrive(d: Drive, v: dict[bool, FeasibilityReport]) -> None:
+    """States at the safe posture (q(0), at rest) until the move has ended."""
+    for _ in range(1000):
+        d.state()
+        if d.sup.state is not Mode.RECOVERING:
+            return
+
+
 # (mode, event) -> (settings, setup into the mode, the event)
+STRICT: dict[str, object] = {"strict_feasibility": True}
+SETUPS: dict[Mode, tuple[dict[str, object], Setup]] = {
+    Mode.WAITING: ({}, _waiting), Mode.HOLDING_START: ({}, _holding),
+    Mode.TRACKING: ({}, _tracking), Mode.FAULT: ({}, _fault), Mode.RECOVERING: ({}, _recovering),
+    Mode.REFUSING: (STRICT, _refusing),
+}
 SCENARIOS: dict[tuple[Mode, Event], tuple[dict[str, object], Setup, Fire]] = {
+    (Mode.INACTIVE, Event.ACTIVATE): ({"active": False}, _inactive, _activate),
+    **{(mode, Event.DEACTIVATE): (settings, setup, _deactivate)
+       for mode, (settings, setup) in SETUPS.items()},
     (Mode.WAITING, Event.GOAL_ADMITTED): ({}, _waiting, _goal_then_state),
     (Mode.WAITING, Event.HOLD_STARTED): ({}, _waiting, _first_state),
-    (Mode.WAITING, Event.SET_REFUSED): ({"strict_feasibility": True}, _waiting_after_refusal,
-                                        _refuse),
-    (Mode.WAITING, Event.SIM_RESET): ({"strict_feasibility": True}, _waiting_after_refusal,
-                                      _reset),
-    (Mode.HOLDING_START, Event.GOAL_ADMITTED): ({}, _holding, _admit_goal),
-    (Mode.TRACKING, Event.GOAL_ADMITTED): ({}, _tracking, _admit_goal),
-    (Mode.FAULT_HOLD, Event.GOAL_ADMITTED): ({}, _fault, _admit_goal),
-    (Mode.FAULT_ZERO, Event.GOAL_ADMITTED): ({"on_violation": "zero"}, _fault, _admit_goal),
-    (Mode.HOLDING_START, Event.FUNNEL_LOST_HOLD): ({}, _holding, _lose_funnel),
-    (Mode.TRACKING, Event.FUNNEL_LOST_HOLD): ({}, _tracking, _lose_funnel),
-    (Mode.HOLDING_START, Event.FUNNEL_LOST_ZERO): ({"on_violation": "zero"}, _holding,
-                                                   _lose_funnel),
-    (Mode.TRACKING, Event.FUNNEL_LOST_ZERO): ({"on_violation": "zero"}, _tracking, _lose_funnel),
-    (Mode.HOLDING_START, Event.SIM_RESET): ({}, _holding, _reset),
-    (Mode.TRACKING, Event.SIM_RESET): ({}, _tracking, _reset),
-    (Mode.FAULT_HOLD, Event.SIM_RESET): ({}, _fault, _reset),
-    (Mode.FAULT_ZERO, Event.SIM_RESET): ({"on_violation": "zero"}, _fault, _reset),
-    (Mode.HOLDING_START, Event.SET_REFUSED): ({"strict_feasibility": True}, _holding, _refuse),
-    (Mode.TRACKING, Event.SET_REFUSED): ({"strict_feasibility": True}, _tracking, _refuse),
-    (Mode.FAULT_HOLD, Event.SET_REFUSED): ({"strict_feasibility": True}, _fault, _refuse),
-    (Mode.FAULT_ZERO, Event.SET_REFUSED): ({"strict_feasibility": True, "on_violation": "zero"},
-                                           _fault, _refuse),
-    (Mode.REFUSING, Event.SET_ACCEPTED): ({"strict_feasibility": True}, _refusing, _accept),
+    (Mode.WAITING, Event.SET_REFUSED): (STRICT, _waiting_after_refusal, _refuse),
+    (Mode.WAITING, Event.SIM_RESET): (STRICT, _waiting_after_refusal, _reset),
+    **{(mode, Event.GOAL_ADMITTED): ({}, setup, _admit_goal)
+       for mode, setup in ((Mode.HOLDING_START, _holding), (Mode.TRACKING, _tracking),
+                           (Mode.FAULT, _fault))},
+    **{(mode, Event.RECOVERY_STARTED): ({}, setup, _recover)
+       for mode, setup in ((Mode.WAITING, _waiting), (Mode.HOLDING_START, _holding),
+                           (Mode.TRACKING, _tracking), (Mode.FAULT, _fault))},
+    (Mode.RECOVERING, Event.RECOVERED): ({}, _recovering, _arrive),
+    (Mode.RECOVERING, Event.RECOVERY_STARTED): ({}, _recovering, _goal_then_state),
+    (Mode.HOLDING_START, Event.FUNNEL_LOST): ({}, _holding, _lose_funnel),
+    (Mode.TRACKING, Event.FUNNEL_LOST): ({}, _tracking, _lose_funnel),
+    **{(mode, Event.SIM_RESET): ({}, setup, _reset)
+       for mode, setup in ((Mode.HOLDING_START, _holding), (Mode.TRACKING, _tracking),
+                           (Mode.FAULT, _fault), (Mode.RECOVERING, _recovering))},
+    **{(mode, Event.SET_REFUSED): (STRICT, setup, _refuse)
+       for mode, setup in ((Mode.HOLDING_START, _holding), (Mode.TRACKING, _tracking),
+                           (Mode.FAULT, _fault), (Mode.RECOVERING, _recovering))},
+    (Mode.REFUSING, Event.SET_ACCEPTED): (STRICT, _refusing, _accept),
 }
 
 
@@ -208,7 +250,7 @@ def test_each_transition_is_taken_through_the_supervisors_events(
     assert taken and taken[0] == expected, f"moves after the event: {taken}"
     if taken[-1][2] is d.sup.state and len(taken) == 1:  # the move ended where the event led
         answer = d.last_answer if move[1] not in (Event.SET_REFUSED, Event.SET_ACCEPTED) else None
-        if answer is not None:
+        if answer is not None and move[1] not in (Event.ACTIVATE, Event.DEACTIVATE):
             assert (answer.torque is not None) == commands(d.sup.state)
 
 
@@ -221,7 +263,18 @@ def test_a_move_from_waiting_reaches_a_commanding_mode_at_the_same_state(
     d.state(stamp_ns=0)
     assert d.moves()[-2:] == [(Mode.TRACKING, Event.SIM_RESET, Mode.WAITING),
                               (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)]
-    assert d.last_answer.torque is not None
+    assert d.last_answer is not None and d.last_answer.torque is not None
+
+
+def test_the_standing_command_is_sent_in_every_mode_where_the_law_does_not_command(
+        scenario: Scenario, model: RobotModel, verdicts: dict[bool, FeasibilityReport]) -> None:
+    """Inactive, after a lost funnel, while refusing: a torque at every state, never silence."""
+    for settings, setup in (({"active": False}, _inactive), ({}, _fault), (STRICT, _refusing)):
+        d = Drive(scenario, model, **settings)
+        setup(d, verdicts)
+        d.state()
+        assert d.last_answer is not None and d.last_answer.torque is not None
+        assert np.all(np.isfinite(d.last_answer.torque))
 
 
 def test_a_fault_ends_with_the_integral_reset_whichever_way_it_is_left(
@@ -235,11 +288,10 @@ def test_a_fault_ends_with_the_integral_reset_whichever_way_it_is_left(
 
 
 def test_a_move_the_table_does_not_have_is_refused() -> None:
-    assert next_mode(Mode.TRACKING, Event.FUNNEL_LOST_HOLD) is Mode.FAULT_HOLD
+    assert next_mode(Mode.TRACKING, Event.FUNNEL_LOST) is Mode.FAULT
     with pytest.raises(IllegalTransition, match="SET_ACCEPTED is not a move from TRACKING"):
         next_mode(Mode.TRACKING, Event.SET_ACCEPTED)
 
 
 def test_the_commanding_modes() -> None:
-    assert {m for m in Mode if commands(m)} == {Mode.HOLDING_START, Mode.TRACKING,
-                                                Mode.FAULT_HOLD}
+    assert {m for m in Mode if not commands(m)} == {Mode.WAITING}

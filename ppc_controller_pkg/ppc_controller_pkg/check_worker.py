@@ -45,7 +45,8 @@ CheckResult = tuple[CheckRequest, FeasibilityReport | None, str]
 
 
 def _serve(conn: Connection, urdf_path: str | None, ee_frame: str,
-           joint_names: tuple[str, ...] | None, base_frame: str | None) -> None:
+           joint_names: tuple[str, ...] | None, base_frame: str | None,
+           robot_description: str | None = None) -> None:
     """The child's loop: one answer per request until None or the pipe closes."""
     try:  # never the parent's realtime priority (spawn inherits the policy), then nice
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
@@ -56,7 +57,7 @@ def _serve(conn: Connection, urdf_path: str | None, ee_frame: str,
     except OSError:
         pass
     model = RobotModel(urdf_path, ee_frame=ee_frame, joint_names=joint_names,
-                       base_frame=base_frame)
+                       base_frame=base_frame, robot_description=robot_description)
     try:
         conn.send(READY)
     except (OSError, ValueError):
@@ -82,7 +83,8 @@ class CheckWorker:
     """The child process that runs the checks, with its own ``RobotModel``."""
 
     def __init__(self, urdf_path: str | Path | None, ee_frame: str, *,
-                 joint_names: tuple[str, ...] | None = None, base_frame: str | None = None):
+                 joint_names: tuple[str, ...] | None = None, base_frame: str | None = None,
+                 robot_description: str | None = None):
         """Start the child and wait (up to READY_TIMEOUT_S) until it has built its model.
 
         The child builds ``RobotModel(urdf_path, ee_frame=..., joint_names=...,
@@ -95,11 +97,13 @@ class CheckWorker:
             joint_names: the actuated joints in the URDF's chain order (None: every movable
                 joint).
             base_frame: the base frame, checked as the controller's model checks it.
+            robot_description: the URDF text instead of a file (then ``urdf_path`` is None).
 
         ``ready`` says whether the child reported :data:`READY` in time.
         """
         self._args = (str(urdf_path) if urdf_path else None, ee_frame,
-                      tuple(joint_names) if joint_names is not None else None, base_frame)
+                      tuple(joint_names) if joint_names is not None else None, base_frame,
+                      robot_description)
         self._ctx = multiprocessing.get_context("spawn")
         self._conn: Connection | None = None
         self._process: Any = None

@@ -15,7 +15,8 @@ Stopping. SIGINT and SIGTERM are requests to stop (:class:`StopSignals`), never 
   whose publishers are stopping too under ``ros2 launch``), once it says it is drained, at
   most :data:`DRAIN_TIMEOUT_S` later. A node with threads of its own that publish stops
   them (:class:`PublishingThreads`); a node that publishes in batches sends what waits
-  (:class:`Batching`). Then
+  (:class:`Batching`); a node that must leave a command standing sends it
+  (:class:`FinalCommand`: the controller's final command). Then
   the node lets its subscribers have what it published: each reliable publisher waits
   until its matched readers acknowledged every sample (:func:`deliver_published`, at most
   :data:`ACK_TIMEOUT_S` in all), so a recorder that lags behind loses nothing when the node
@@ -81,6 +82,14 @@ class PublishingThreads(Protocol):
 
     def stop_publishing(self) -> None:
         """Stop the node's threads that publish; nothing is published after this returns."""
+
+
+@runtime_checkable
+class FinalCommand(Protocol):
+    """A node that leaves a defined command standing before it goes (the controller's)."""
+
+    def send_final_command(self, why: str) -> None:
+        """Publish the last command, once, and let its readers have it."""
 
 
 @runtime_checkable
@@ -175,6 +184,8 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
             node.stop_publishing()
         if isinstance(node, Batching):
             node.flush_published()
+        if isinstance(node, FinalCommand):
+            node.send_final_command(stop.first.name if stop.first is not None else "shutdown")
         if not deliver_published(node):
             node.get_logger().warning(
                 f"shutting down with published samples some subscriber had not acknowledged "

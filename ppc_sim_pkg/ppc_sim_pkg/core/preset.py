@@ -126,9 +126,11 @@ def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
     """Refuse a preset whose simulated robot is not the controlled one.
 
     Each node loads its robot from its own section (the sim: :meth:`SimConfig.make_model`;
-    the controller: its ``robot_description_file`` and ``joint_names``). They are one model
-    when the sim's URDF text is the controller's file's and the sim's joints are the
-    controller's ``joint_names``, in the same order. The offline tools then run that one
+    the controller: its ``robot_description`` or ``robot_description_file``, and
+    ``joint_names``). They are one model when the sim's URDF text is the controller's and
+    the sim's joints are the controller's ``joint_names`` (in any order: each node orders
+    its own messages). A controller that reads the ``/robot_description`` topic (both
+    empty) is not compared. The offline tools then run that one
     model (``Scenario.make_model``, ``ppc-check``); the nodes cannot check it, each reads
     its own section only.
 
@@ -136,8 +138,14 @@ def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
         ParameterError: naming both robots and what to set.
         ModelError: a URDF that is not found or does not parse, an unknown joint name.
     """
-    from ppc_controller_pkg.core.model.urdf_source import default_urdf_path, resolve_urdf
+    from ppc_controller_pkg.core.model.urdf_source import (
+        DEFAULT_URDF_URI,
+        default_urdf_path,
+        resolve_urdf,
+    )
 
+    if not node.robot_description and not node.robot_description_file:
+        return  # the controller reads /robot_description live: nothing to compare offline
     model = sim.make_model()
     if sim.robot_description:
         sim_text, sim_label = sim.robot_description, "robot_description"
@@ -145,13 +153,18 @@ def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
         assert model.urdf_path is not None  # loaded from a file
         sim_text, sim_label = model.urdf_path.read_text(), sim.robot_description_file
     controller_file = node.robot_description_file
-    path = resolve_urdf(controller_file) if controller_file else default_urdf_path()
-    if sim_text == path.read_text() and model.joint_names == node.joint_names:
+    controller_text = (node.robot_description if node.robot_description
+                       else resolve_urdf(controller_file).read_text())
+    if sim_text == controller_text and set(model.joint_names) == set(node.joint_names):
         return
     default = f"{default_urdf_path().name} (the default)"
+    if node.robot_description:
+        controller_file = "robot_description"
+    elif controller_file == DEFAULT_URDF_URI:
+        controller_file = default
     raise ParameterError(
         f"ppc_sim: the simulated robot ({sim_label or default}, joints "
         f"{list(model.joint_names)}) is not the controlled one (ppc_controller: "
-        f"{controller_file or default}, joints {list(node.joint_names)}): give ppc_sim the "
+        f"{controller_file}, joints {list(node.joint_names)}): give ppc_sim the "
         f"controller's robot_description_file and joint_names, so that both nodes load one "
         f"model")

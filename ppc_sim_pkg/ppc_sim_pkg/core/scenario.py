@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.errors import ParameterError
+from ppc_controller_pkg.core.errors import ModelError, ParameterError
 from ppc_controller_pkg.core.law.controller_config import ControllerConfig
 from ppc_controller_pkg.core.model.orientation import rotation_from_quaternion
 from ppc_controller_pkg.core.model.pose_task import PoseTask, PositionTask, make_task
@@ -100,12 +100,25 @@ class Scenario:
     def make_model(self) -> RobotModel:
         """The robot of the preset (the controller's URDF, frames and joints; the sim's too).
 
+        The controller's ``robot_description`` text when set, else its
+        ``robot_description_file``; its joints in the URDF's order.
+
         Raises:
-            ModelError: a URDF that is not found, an unknown frame or joint name.
+            ModelError: a URDF that is not found, an unknown frame or joint name, or none at
+                all (the controller set to read the ``robot_description`` topic, which an
+                offline run does not have).
         """
         node = self.controller_node
-        return RobotModel(node.robot_description_file or None, ee_frame=node.ee_frame,
-                          joint_names=node.joint_names, base_frame=node.base_frame)
+        if node.robot_description:
+            return RobotModel.with_joints(None, node.joint_names, ee_frame=node.ee_frame,
+                                          base_frame=node.base_frame,
+                                          robot_description=node.robot_description)
+        if not node.robot_description_file:
+            raise ModelError("ppc_controller: robot_description_file is empty (the arm comes "
+                             "from the /robot_description topic live): an offline run needs "
+                             "the URDF, as robot_description or robot_description_file")
+        return RobotModel.with_joints(node.robot_description_file, node.joint_names,
+                                      ee_frame=node.ee_frame, base_frame=node.base_frame)
 
     def make_task(self, model: RobotModel) -> tuple[PositionTask | PoseTask, FloatArray]:
         """(the task space, the law's goal X_d) of this scenario on ``model``.

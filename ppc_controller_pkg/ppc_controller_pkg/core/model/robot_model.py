@@ -86,6 +86,7 @@ class RobotModel:
         if robot_description is not None:
             self.urdf_path: Path | None = None
             source = "robot_description"
+            text = robot_description
             try:
                 full = pin.buildModelFromXML(robot_description)
             except (RuntimeError, ValueError) as exc:
@@ -96,11 +97,14 @@ class RobotModel:
                 raise ModelError(f"URDF {path} not found")
             self.urdf_path = path
             source = path.name
+            text = path.read_text()
             try:
                 full = pin.buildModelFromUrdf(str(path))
             except (RuntimeError, ValueError) as exc:
                 raise ModelError(f"URDF {path} does not parse: {exc}") from None
         self.source = source
+        self.urdf_text = text
+        self.urdf_joint_count = int(full.nv)  # every movable joint of the URDF, locked or not
         self.model = self._select_joints(full, joint_names, source)
         self.data = self.model.createData()
         frame = "universe" if ee_frame is None else ee_frame  # universe: Pinocchio's root
@@ -121,9 +125,8 @@ class RobotModel:
         self.lower_limit: FloatArray = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper_limit: FloatArray = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limit: FloatArray = np.array(self.model.velocityLimit, dtype=float)
-        paper_arm = (ee_frame is not None and self.urdf_path is not None
-                     and self.urdf_path == default_urdf_path()
-                     and self.nv == full.nv)  # its closed form needs every joint
+        paper_arm = (ee_frame is not None and self.nv == full.nv  # its closed form: every joint
+                     and text == default_urdf_path().read_text())
         self.ik: InverseKinematics = self._inverse_kinematics(paper_arm)
 
     def _inverse_kinematics(self, paper_arm: bool) -> InverseKinematics:
@@ -138,22 +141,23 @@ class RobotModel:
 
     @classmethod
     def with_joints(cls, urdf_path: str | Path | None, joint_names: tuple[str, ...] | list[str],
-                    *, ee_frame: str = DEFAULT_EE_FRAME,
-                    base_frame: str | None = None) -> RobotModel:
+                    *, ee_frame: str = DEFAULT_EE_FRAME, base_frame: str | None = None,
+                    robot_description: str | None = None) -> RobotModel:
         """The model whose actuated joints are ``joint_names``, given in any order.
 
-        A node's ``joint_names`` is its command order; the model's joints are in the URDF's
-        chain order (:attr:`joint_names`), every other movable joint locked as in the
-        constructor. The URDF is parsed twice (once to learn its chain order).
+        The model's joints are in the URDF's chain order (:attr:`joint_names`), every other
+        movable joint locked as in the constructor. The URDF is parsed twice (once to learn
+        its chain order). ``robot_description``: the URDF text instead of a file.
 
         Raises:
             ModelError: as the constructor: a name that is not a movable joint of the URDF
                 (the message names it and lists the movable joints), an unknown frame.
         """
-        full = cls(urdf_path, ee_frame=ee_frame)
+        full = cls(urdf_path, ee_frame=ee_frame, robot_description=robot_description)
         chain = [name for name in full.joint_names if name in joint_names]
         chain += [name for name in joint_names if name not in full.joint_names]  # refused
-        return cls(urdf_path, ee_frame=ee_frame, joint_names=chain, base_frame=base_frame)
+        return cls(urdf_path, ee_frame=ee_frame, joint_names=chain, base_frame=base_frame,
+                   robot_description=robot_description)
 
     @staticmethod
     def _select_joints(full: pin.Model, joint_names: tuple[str, ...] | list[str] | None,

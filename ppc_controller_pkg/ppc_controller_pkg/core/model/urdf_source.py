@@ -15,6 +15,9 @@ from pathlib import Path
 
 from ..errors import ModelError
 
+DEFAULT_URDF_URI = "package://ppc_controller_pkg/urdf/ppc_arm.urdf"
+"""The paper's 3-DOF arm (Section IV), shipped in this package."""
+
 
 def default_urdf_path() -> Path:
     """The URDF shipped with the package (``ppc_controller_pkg/urdf/ppc_arm.urdf``)."""
@@ -84,6 +87,11 @@ def resolve_urdf(location: str | Path) -> Path:
         pass
     for share in _share_folders():
         candidate = share / package / relative
+        searched.append(str(candidate))
+        if candidate.is_file():
+            return candidate
+    if package == "ppc_controller_pkg":  # this package, not installed by colcon: its own folder
+        candidate = Path(__file__).resolve().parents[2] / relative
         searched.append(str(candidate))
         if candidate.is_file():
             return candidate

@@ -111,7 +111,7 @@ class FeasibilityTracker:
         if self._refusal_log_ns is None or self.now_ns - self._refusal_log_ns >= REFUSAL_LOG_NS:
             self._refusal_log_ns = self.now_ns
             self._log("error", "strict_feasibility: still refusing to command with this set "
-                               "(no torque published): "
+                               f"(inactive_command={self.settings.inactive_command}): "
                                f"{self.last_report.message() if self.last_report else ''}")
 
     def goal_changed(self) -> None:
@@ -270,9 +270,11 @@ class FeasibilityTracker:
             return
         if self.settings.strict_feasibility:
             self._log("error", f"strict_feasibility: refusing to command with this set "
-                               f"({reason}): {report.message()}. No torque is published until "
-                               f"a feasible set is given (e.g. ros2 param set /ppc_controller "
-                               f"rho_inf <value>) or strict_feasibility is set to false")
+                               f"({reason}): {report.message()}. The law does not command "
+                               f"(inactive_command={self.settings.inactive_command} at every "
+                               f"state) until a feasible set is given (e.g. ros2 param set "
+                               f"/ppc_controller rho_inf <value>) or strict_feasibility is set "
+                               f"to false")
             self._refusal_log_ns = self.now_ns
             if not self.refusing:
                 self.refusing = True

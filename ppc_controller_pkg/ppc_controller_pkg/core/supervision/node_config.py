@@ -18,6 +18,7 @@ from typing import Any
 
 from ..errors import ParameterError
 from ..law.controller_config import PARAMETER_SPECS, PARAMETERS, ControllerConfig
+from ..model.urdf_source import DEFAULT_URDF_URI
 from ..schema.parameter_spec import (
     ROS_NODE_PARAMETERS,
     ParameterSection,
@@ -25,11 +26,13 @@ from ..schema.parameter_spec import (
     ParameterSpec,
     boolean,
     double,
+    double_array,
     integer,
     string,
     string_array,
     unknown_parameter_message,
 )
+from .modes import STANDING_COMMANDS
 
 __all__ = ["CONTROLLER_SECTION", "NODE_PARAMETERS", "NODE_PARAMETER_SPECS", "ControllerNodeConfig",
            "ControllerParameters", "split_parameters"]
@@ -45,14 +48,44 @@ class ControllerNodeConfig(ParameterSet):
     ee_frame: str = string("ee_link", "The URDF frame whose position is regulated.",
                            read_only=True)
     joint_names: tuple[str, ...] = string_array(
-        ("joint_1", "joint_2", "joint_3"), "Joints in command order, distinct; they must be "
-        "the URDF's joints. Joint states are matched by these names, a state missing one is "
-        "rejected.", read_only=True)
+        ("joint_1", "joint_2", "joint_3"), "The actuated joints, distinct; they must be movable "
+        "joints of the URDF (its other movable joints are locked). Joint states are matched by "
+        "these names (any order, extra joints ignored); a state missing one is rejected.",
+        read_only=True)
+    command_joint_names: tuple[str, ...] = string_array(
+        (), "The order of the torque_command array, as the effort controller's joints "
+        "parameter: the joint_names in another order; a wrong order commands the wrong "
+        "joints. Empty: the actuated joints in the URDF's order.", read_only=True)
+    robot_description: str = string(
+        "", "The URDF text (what robot_state_publisher is given); when set it is the arm, "
+        "before robot_description_file.", read_only=True)
     robot_description_file: str = string(
-        "", "URDF of the arm; empty = the one shipped in ppc_controller_pkg.", read_only=True)
+        DEFAULT_URDF_URI, "URDF of the arm: a path or package:// URI (default: the paper's "
+        "arm, shipped in ppc_controller_pkg); empty: the robot_description topic, as "
+        "robot_state_publisher publishes it, waited for at configure.", read_only=True)
+    robot_description_timeout: float = double(
+        5.0, "How long configure waits for the robot_description topic [s] before it fails "
+        "(the node stays unconfigured and says why).", minimum=0.0, maximum=600.0,
+        read_only=True)
+    autostart: bool = boolean(
+        True, "Configure and activate at start (ros2 run behaves as a plain node). false: "
+        "the node waits unconfigured for ros2 lifecycle set /ppc_controller configure, then "
+        "activate.", read_only=True)
+    inactive_command: str = string(
+        "hold", "What the controller commands when the law does not (inactive, a lost "
+        "funnel, a refusal) at every state, for robots whose command interface keeps the last "
+        "value: hold (the safe hold: gravity compensation and a joint-space spring and damper "
+        "toward where it began; final command g(q)), gravity (g(q) alone), zero. A wrong "
+        "choice lets a robot that keeps its last torque fall or drift.",
+        choices=STANDING_COMMANDS)
+    gravity_compensated_by_robot: bool = boolean(
+        False, "The robot's drives add g(q) themselves (a Franka): g(q) is removed from the "
+        "hold, from gravity and from the final command. Wrong either way the arm gets g(q) "
+        "twice or not at all.")
     state_timeout: float = double(
-        0.1, "With no joint state for this long [s] the controller stops commanding and says "
-        "so; it resumes when states return.", minimum=1e-3, maximum=60.0)
+        0.1, "With no joint state for this long [s] the controller sends its final command "
+        "once (inactive_command) and says so; every mode goes on when states return.",
+        minimum=1e-3, maximum=60.0)
     strict_feasibility: bool = boolean(
         False, "Refuse a parameter set that the sampled-data check finds unable to hold its "
         "funnel at the state rate (default: accept it with a warning).")
@@ -63,11 +96,10 @@ class ControllerNodeConfig(ParameterSet):
         "only for lockstep, and too small a value hides a funnel that the live loop cannot "
         "hold.", minimum=0.0, maximum=10.0)
     on_violation: str = string(
-        "hold", "What a lost funnel does (the first sample whose error reaches a bound): hold "
-        "(stop the law, command gravity compensation and a joint-space spring and damper "
-        "toward where the arm is, until a new goal), zero (stop commanding: the drive's "
-        "watchdog applies zero torque) or continue (keep the law with its clamp; research "
-        "only).", choices=("hold", "continue", "zero"))
+        "stop", "What a lost funnel does (the first sample whose error reaches a bound): stop "
+        "(the law stops and inactive_command is sent at every state until a goal is admitted) "
+        "or continue (keep the law with its clamp; research only: the guarantee is gone).",
+        choices=("stop", "continue"))
     goal_admission: str = string(
         "widen", "A goal whose start error is not inside the funnel: widen (restart the funnel "
         "at rho_0 = max(rho_0, 1.25 max|e_i(0)|), or per component with rho_0_per_axis, so one "
@@ -81,6 +113,18 @@ class ControllerNodeConfig(ParameterSet):
         120.0, "The hold's joint damping d [1/s], > 0 (120 with k = 1600: 40 rad/s, damping "
         "ratio 1.5; the damping is what stops an arm that left its funnel fast).",
         minimum=1e-3, maximum=1e4)
+    safe_posture: tuple[float, ...] = double_array(
+        (), "The joint posture a recovery moves the arm to [rad], one per joint in the URDF's "
+        "order, before a goal whose funnel cannot start from where the arm is (a joint past "
+        "its limits, too far from the goal, near a singularity); empty: the first posture the "
+        "controller saw.", entry="joint")
+    recovery_speed: float = double(
+        0.5, "The largest joint speed of a recovery's move [rad/s]; too fast and the hold's "
+        "gains cannot follow it.", minimum=1e-3, maximum=10.0)
+    recovery_widening: float = double(
+        2.0, "A goal whose start error needs rho_0 widened beyond this multiple of rho_0 is "
+        "reached through a recovery (a joint-space move to safe_posture first) instead of a "
+        "funnel that wide.", minimum=1.0, maximum=100.0)
     realtime_priority: int = integer(
         0, "0 keeps the node on the default scheduler (what an ordinary Linux machine gives "
         "a user); 1-98 asks SCHED_FIFO at that priority for the thread that answers the "

@@ -8,7 +8,7 @@ supervisor, faults included, and a unit test drives it with plain numbers:
 event (caller calls)       what the supervisor does
 =========================  ===============================================================
 :meth:`on_joint_state`     a joint state as it arrives (names, positions, velocities):
-                           matched to the model's joints (:mod:`.joint_state_intake`),
+                           matched to the model's joints (:mod:`.joint_order`),
                            then :meth:`on_state`
 :meth:`on_state`           answers a joint state in model order: the torque to publish (or
                            none) and the ``ppc/funnel`` diagnostics row (or none)
@@ -84,13 +84,16 @@ from ..model.robot_model import RobotModel
 from ..wire import diagnostics_layout
 from .clamp_report import ClampReport
 from .event_summary import EventSummary
-from .fault_reaction import FaultReaction
+from .fault_reaction import lost_funnel_line
 from .feasibility_tracker import FeasibilityTracker, LogSink, VerdictOf
-from .goal_admission import NOT_WIDENED, Widening
+from .goal_admission import NOT_WIDENED, Widening, admission_config
 from .goal_intake import Goal, as_received, read_goal
-from .joint_state_intake import JointStateIntake
-from .modes import Event, Mode, commands, next_mode, wire_mode
+from .joint_order import JointStateIntake
+from .modes import Event, Mode, next_mode, standing, wire_mode
 from .node_config import ControllerNodeConfig
+from .recovery import JointMove, why_recover, widening_ratio
+from .safe_hold import HoldGains
+from .standing_command import StandingCommand
 from .task_goals import make_task_goals
 
 FloatArray = NDArray[np.float64]
@@ -100,7 +103,6 @@ TRANSITIONS_KEPT = 64  # moves kept in ControllerSupervisor.transitions
 TICK_PERIOD_NS = 10_000_000  # the period of on_tick [ns]: 100 Hz (the node's timer, the runners')
 
 _LAW_MODES = (Mode.HOLDING_START, Mode.TRACKING)
-_FAULT_MODES = (Mode.FAULT_HOLD, Mode.FAULT_ZERO)
 
 
 @dataclass(frozen=True)
@@ -132,12 +134,17 @@ class ControllerSupervisor:
     """
 
     def __init__(self, config: ControllerConfig, settings: ControllerNodeConfig,
-                 model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None]):
-        """Start with no goal, no state and no verdict (see the class docstring)."""
+                 model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None],
+                 *, active: bool = True):
+        """Start with no goal, no state and no verdict (see the class docstring).
+
+        ``active``: start active (``WAITING``: the first state holds the arm or admits the
+        pending goal); False: ``INACTIVE`` until :meth:`activate` (the lifecycle node).
+        """
         self.config = config
         self.settings = settings
         self.model = model
-        self.state = Mode.WAITING
+        self.state = Mode.WAITING if active else Mode.INACTIVE
         #: The last moves (from, event, to), newest last.
         self.transitions: deque[tuple[Mode, Event, Mode]] = deque(maxlen=TRANSITIONS_KEPT)
         self.task = make_task(config.task_space, model)
@@ -149,7 +156,7 @@ class ControllerSupervisor:
         self._units = component_units(config.task_dim)
         self._goals = make_task_goals(self.task, self._labels, self._units)
         self._log = log
-        self.fault = FaultReaction()
+        self.standing = StandingCommand(model, settings)
         self._goal_floor = NOT_WIDENED  # the running goal's widened rho_0 floors
         self._pending_goal: Goal | None = None
         self._last_stamp_ns: int | None = None
@@ -175,6 +182,11 @@ class ControllerSupervisor:
         self._last_x: FloatArray | None = None
         self._funnel_start_x: FloatArray | None = None
         self._funnel_start_q: FloatArray | None = None
+        self._move: JointMove | None = None  # a recovery's joint-space move
+        self._recovery_goal: Goal | None = None  # the goal admitted once the move is done
+        self._recover_asked = False  # ~/recover: a move at the next state, no goal after it
+        self._recovered = False  # the last move ended here: admit its goal without another
+        check_safe_posture(settings, model)
 
     # --- the state machine ------------------------------------------------------------------
     def _go(self, event: Event) -> Mode:
@@ -184,16 +196,44 @@ class ControllerSupervisor:
         refusal on the way keeps that the next funnel starts with the integral reset).
         """
         new = next_mode(self.state, event)
-        if self.state in _FAULT_MODES and new not in _FAULT_MODES:
+        if self.state is Mode.FAULT and new is not Mode.FAULT:
             self._after_fault = True
+        if standing(new) and not standing(self.state):
+            self.standing = StandingCommand(self.model, self.settings)  # anchored anew
         self.transitions.append((self.state, event, new))
         self.state = new
         return new
 
     @property
     def mode(self) -> int:
-        """Who commands, as the diagnostics say it: ``MODE_LAW``, ``MODE_HOLD`` or ``MODE_ZERO``."""
-        return wire_mode(self.state)
+        """Who commands, as the diagnostics say it (``MODE_LAW``, ``MODE_HOLD``, ...)."""
+        return wire_mode(self.state, self.settings.inactive_command)
+
+    # --- the lifecycle ----------------------------------------------------------------------
+    def activate(self) -> None:
+        """The node is activated: the next state holds where the arm is, goals from then on."""
+        self._pending_goal = None
+        self._last_stamp_ns = None
+        self._go(Event.ACTIVATE)
+        self._log("info", "active: the next joint state holds the arm where it is; goals are "
+                          "taken from now on")
+        if self.checks.refusing:  # strict_feasibility refused the set while inactive
+            self._go(Event.SET_REFUSED)
+
+    def deactivate(self) -> None:
+        """The node is deactivated: the law stops, the standing command at every state."""
+        self._pending_goal = None
+        self._go(Event.DEACTIVATE)
+        self._log("info", f"inactive: the law stopped; inactive_command="
+                          f"{self.settings.inactive_command} at every joint state")
+
+    def final_command(self) -> FloatArray | None:
+        """The command to leave standing when states stop or the node exits [N m].
+
+        g(q) at the last state (``inactive_command`` hold or gravity; zero with zero or
+        when the robot adds g itself); None before the first state.
+        """
+        return None if self._last_q is None else self.standing.final(self._last_q)
 
     @property
     def stale(self) -> bool:
@@ -204,7 +244,7 @@ class ControllerSupervisor:
     def on_joint_state(self, stamp_ns: int, names: tuple[str, ...],
                        position: Sequence[float] | FloatArray,
                        velocity: Sequence[float] | FloatArray, now_ns: int) -> Answer:
-        """Answer a joint state as it arrives (:mod:`.joint_state_intake`, then :meth:`on_state`).
+        """Answer a joint state as it arrives (:mod:`.joint_order`, then :meth:`on_state`).
 
         A state the intake refuses (a missing joint, arrays of other lengths than the names,
         a value that is not finite) is rejected: counted, logged, nothing sent.
@@ -245,8 +285,10 @@ class ControllerSupervisor:
         (11) with the integral state ``integral`` (torque limit applied) while the law
         commands, the hold's torque in ``FAULT_HOLD``, None when nothing is commanded.
         """
-        if self.state in _FAULT_MODES:
-            return self.fault.torque(q, v)
+        if standing(self.state):
+            return self.standing.torque(q, v)
+        if self.state is Mode.RECOVERING and self._move is not None:
+            return self._move.torque(t, q, v)
         if self.state not in _LAW_MODES:
             return None
         kin = self.task.kinematics(q, v)
@@ -274,11 +316,12 @@ class ControllerSupervisor:
             self._silent = False
             self._log("info", f"joint states are back ({self.state.value})")
         checks = self.checks
-        if self.state is Mode.REFUSING:
+        if self.state in (Mode.INACTIVE, Mode.REFUSING):
             self._last_q, self._last_x = q, self.model.ee_position(q)
             checks.on_stamp(stamp_ns)
-            checks.log_refusal()
-            return NOTHING
+            if self.state is Mode.REFUSING:
+                checks.log_refusal()
+            return Answer(self.standing.torque(q, v), None)
         if stamp_ns == self._last_stamp_ns:
             return NOTHING  # a republication of the state already answered
         t = ns_to_seconds(stamp_ns)
@@ -290,8 +333,16 @@ class ControllerSupervisor:
                                  f"goal at t={t:.6f} s")
             self._go(Event.SIM_RESET)
             self._readmit_current_goal()
-        elif self.state is Mode.WAITING and self._last_t is not None:
+        elif self.state is Mode.WAITING and self._last_t is not None and not self._recovered:
             self._log("info", f"re-admitting the current goal at t={t:.6f} s")
+        if self._recover_asked:
+            self._recover_asked = False
+            self._start_recovery(t, q, None, "asked for (~/recover)")
+        if self.state is Mode.RECOVERING and not self._recovery_step(t, q, v):
+            checks.on_stamp(stamp_ns)
+            self._last_stamp_ns, self._last_t = stamp_ns, t
+            assert self._move is not None
+            return Answer(self._move.torque(t, q, v), None)
         if self._admit(t, q, kin.x) and self._goals.pose:
             kin = self.task.kinematics(q, v)  # the chart moved to the new goal's orientation
         checks.on_stamp(stamp_ns)
@@ -299,7 +350,7 @@ class ControllerSupervisor:
         self._first_after_goal = False
         self._last_stamp_ns = stamp_ns
         self._last_t = t
-        if self.state in _FAULT_MODES:
+        if self.state is Mode.FAULT:
             return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian, integral)
         homogeneous = (None if self._null_space is None
                        else self._homogeneous(q, v, kin.jacobian))
@@ -363,17 +414,15 @@ class ControllerSupervisor:
 
     # --- faults -----------------------------------------------------------------------------
     def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:
-        lost = (Event.FUNNEL_LOST_HOLD if self.settings.on_violation == "hold"
-                else Event.FUNNEL_LOST_ZERO)
-        self._go(lost)
-        self._log("error", self.fault.enter(out, q, self.settings, self.model,
-                                            self._labels, self._units))
+        self._go(Event.FUNNEL_LOST)
+        self.standing.begin(q)  # the hold holds the joints of the violating sample
+        self._log("error", lost_funnel_line(out, q, self.settings, self._labels, self._units))
 
     def _fault_answer(self, t: float, q: FloatArray, v: FloatArray, x: FloatArray,
                       xdot: FloatArray, jacobian: FloatArray,
                       integral: FloatArray | None = None) -> Answer:
         out = self.law.evaluate(t, x, xdot, jacobian, integral)
-        return Answer(self.fault.torque(q, v), self._diagnostics(out))
+        return Answer(self.standing.torque(q, v), self._diagnostics(out))
 
     # --- goals ------------------------------------------------------------------------------
     def on_goal(self, goal: FloatArray, frame: str, now_ns: int, *,
@@ -390,16 +439,15 @@ class ControllerSupervisor:
         """
         self._now_ns = self.checks.now_ns = now_ns
         pose = self._goals.pose
+        if self.state is Mode.INACTIVE:
+            self._refuse_goal(goal, orientation, now_ns, "the controller is inactive: activate it "
+                              "first (ros2 lifecycle set /ppc_controller activate)")
+            return
         try:
             self._pending_goal = read_goal(goal, orientation, frame, base_frame=self.settings.base_frame,
                                            pose=pose, model=self.model)
         except GoalRejected as exc:
-            self.rejected_goals += 1
-            self._rejected_goals_log.record(
-                now_ns, f"goal {as_received(goal, orientation, pose=pose)} rejected: {exc}")
-            line = self._rejected_goals_log.line(now_ns)
-            if line is not None:
-                self._log("warning", f"{line}; the previous goal stays")
+            self._refuse_goal(goal, orientation, now_ns, f"{exc}")
             return
         self._goals_log.record(now_ns, f"goal {self._pending_goal.describe()} in {frame!r} "
                                        f"accepted")
@@ -408,6 +456,16 @@ class ControllerSupervisor:
             self._log("info", f"{line}: the funnel starts at the next joint state")
         if self.state is Mode.REFUSING:
             self.checks.request("new goal while refusing")
+
+    def _refuse_goal(self, goal: FloatArray, orientation: FloatArray | None, now_ns: int,
+                     reason: str) -> None:
+        self.rejected_goals += 1
+        self._rejected_goals_log.record(
+            now_ns, f"goal {as_received(goal, orientation, pose=self._goals.pose)} rejected: "
+                    f"{reason}")
+        line = self._rejected_goals_log.line(now_ns)
+        if line is not None:
+            self._log("warning", f"{line}; the previous goal stays")
 
     def _admit(self, t: float, q: FloatArray, x: FloatArray) -> bool:
         """Take the pending goal at ``t``: retarget or restart the funnel.
@@ -421,11 +479,16 @@ class ControllerSupervisor:
         """
         goal, self._pending_goal = self._pending_goal, None
         waiting = self.state is Mode.WAITING
+        recovered, self._recovered = self._recovered, False
         if goal is not None:
             if (self.state is Mode.TRACKING and self._goals.retarget(self.law, t, q, goal)):
                 self.retargets += 1
                 self.checks.goal_changed()
                 return self._goals.pose  # a pose retarget moved the chart
+            reason = None if recovered else self._recovery_reason(q, x, goal)
+            if reason is not None:
+                self._start_recovery(t, q, goal, reason)
+                return False
             try:
                 x_start, floor = self._goals.start(self.law, t, q, x, goal, self.config,
                                                    admission=self.settings.goal_admission)
@@ -451,6 +514,70 @@ class ControllerSupervisor:
             return True
         return False
 
+    # --- recovery ---------------------------------------------------------------------------
+    def recover(self) -> str:
+        """``~/recover``: at the next state, a joint-space move to the safe posture, then a hold.
+
+        Returns:
+            What happens, for the service's answer.
+
+        Raises:
+            GoalRejected: inactive or refusing (nothing changes then).
+        """
+        if self.state in (Mode.INACTIVE, Mode.REFUSING):
+            raise GoalRejected(f"cannot recover while {self.state.value}: activate the "
+                               f"controller, or give a feasible set, first")
+        self._recover_asked = True
+        return "a joint-space move to the safe posture starts at the next joint state"
+
+    def _safe_posture(self) -> FloatArray:
+        posture = self.settings.safe_posture
+        if posture:
+            return np.array(posture, dtype=float)
+        assert self._q_rest is not None  # set at the first state
+        return self._q_rest
+
+    def _recovery_reason(self, q: FloatArray, x: FloatArray, goal: Goal) -> str | None:
+        """Why the funnel toward ``goal`` must not start at ``q`` (:func:`why_recover`)."""
+        try:
+            e0 = self._goals.start_error(q, x, goal)
+            start, _ = admission_config(self.config, e0, self.settings.goal_admission)
+        except GoalRejected:
+            return None  # refused by the admission itself, with its reason
+        funnels = self.config.component_funnels
+        ratio = (widening_ratio(start.rho_0, self.config.rho_0) if funnels is None else
+                 widening_ratio(start.rho_0_per_axis, self.config.rho_0_per_axis))
+        zero = np.zeros_like(q)
+        return why_recover(self.model, q, self.task.kinematics(q, zero).jacobian,
+                           widening=ratio, max_widening=self.settings.recovery_widening,
+                           safe_jacobian=self.task.kinematics(self._safe_posture(), zero).jacobian)
+
+    def _start_recovery(self, t: float, q: FloatArray, goal: Goal | None, reason: str) -> None:
+        s = self.settings
+        self._move = JointMove(self.model, q, self._safe_posture(), t, speed=s.recovery_speed,
+                               gains=HoldGains(s.hold_stiffness, s.hold_damping))
+        self._recovery_goal = goal
+        self._go(Event.RECOVERY_STARTED)
+        what = f"goal {goal.describe()}" if goal is not None else "the hold of the safe posture"
+        self._log("warning", f"recovery at t={t:.6f} s: {reason}; {self._move.describe()}, then "
+                             f"{what}")
+
+    def _recovery_step(self, t: float, q: FloatArray, v: FloatArray) -> bool:
+        """One state of a recovery: True when it ended here (its goal is admitted now)."""
+        move = self._move
+        assert move is not None
+        if self._pending_goal is not None:  # a newer goal: the move goes on, toward it after
+            self._recovery_goal, self._pending_goal = self._pending_goal, None
+            self._go(Event.RECOVERY_STARTED)
+        if not move.done(t, q, v):
+            return False
+        self._move = None
+        self._go(Event.RECOVERED)
+        self._pending_goal, self._recovery_goal = self._recovery_goal, None
+        self._recovered = True
+        self._log("info", f"recovery done at t={t:.6f} s: the arm is at the safe posture")
+        return True
+
     def _started_funnel(self, x: FloatArray, q: FloatArray, floor: Widening,
                         event: Event) -> None:
         """A funnel started at X = ``x`` (joints ``q``): leave a fault, check it once goals settle."""
@@ -458,9 +585,8 @@ class ControllerSupervisor:
         self._funnel_start_x = np.array(x, dtype=float)
         self._funnel_start_q = np.array(q, dtype=float)
         self._goal_floor = floor
-        if self._after_fault or self.state in _FAULT_MODES:
+        if self._after_fault or self.state is Mode.FAULT:
             self._after_fault = False
-            self.fault.clear()
             self.law.w = np.zeros_like(self.law.w)  # the integral wound up during the fault
             self._log("info", "funnel restarted: the fault is over, the law commands again "
                               "(integral reset)")
@@ -487,6 +613,7 @@ class ControllerSupervisor:
                 f"task_space={config.task_space!r}: the controller runs "
                 f"task_space={self.config.task_space!r}, fixed at start-up (start the node "
                 f"with the other preset)")
+        check_safe_posture(settings, self.model)
         law_changed = config != self.config
         affects_verdict = (law_changed or settings.strict_feasibility != self.settings.strict_feasibility
                            or settings.check_delay != self.settings.check_delay)
@@ -500,7 +627,7 @@ class ControllerSupervisor:
         self.config = config
         self._null_space = null_space_term(config, self.model)
         was_strict = self.settings.strict_feasibility
-        self.settings = self.checks.settings = settings
+        self.settings = self.checks.settings = self.standing.settings = settings
         if affects_verdict:
             self.checks.changed(report, was_strict=was_strict)
 
@@ -516,25 +643,37 @@ class ControllerSupervisor:
     def _refusal_changed(self, refusing: bool, why: str) -> None:
         """The check tracker starts or stops refusing the set (``strict_feasibility``)."""
         if refusing:
-            self._go(Event.SET_REFUSED)
+            if self.state is not Mode.INACTIVE:  # (inactive: the standing command anyway)
+                self._go(Event.SET_REFUSED)
+            return
+        if self.state is not Mode.REFUSING:
             return
         self._go(Event.SET_ACCEPTED)
         self._readmit_current_goal()
 
     # --- the 100 Hz tick --------------------------------------------------------------------
-    def on_tick(self, now_ns: int) -> None:
-        """Stale states, a goal check once goals settled, a re-check if answers got slower."""
+    def on_tick(self, now_ns: int) -> FloatArray | None:
+        """Stale states, a goal check once goals settled, a re-check if answers got slower.
+
+        Returns:
+            The final command to publish once when states have just stopped for
+            ``state_timeout`` (:meth:`final_command`), else None.
+        """
         self._now_ns = now_ns
         self.checks.on_tick(now_ns, running=self.state in _LAW_MODES)
         if self._silent or self._last_state_ns is None:
-            return
+            return None
         silent_s = (now_ns - self._last_state_ns) * 1e-9
-        if silent_s > self.settings.state_timeout:
-            self._silent = True
-            what = ("stopped commanding until states return" if commands(self.state)
-                    else f"{self.state.value}, nothing commanded")
-            self._log("warning", f"no joint state for {silent_s:.3f} s (state_timeout="
-                                 f"{self.settings.state_timeout} s): {what}")
+        if silent_s <= self.settings.state_timeout:
+            return None
+        self._silent = True
+        final = self.final_command()
+        what = ("gravity compensation g(q) at the last state" if final is not None
+                and np.any(final) else "zero torque")
+        self._log("warning", f"no joint state for {silent_s:.3f} s (state_timeout="
+                             f"{self.settings.state_timeout} s): final command sent once "
+                             f"({what}); {self.state.value} goes on when states return")
+        return final
 
     def check_target(self) -> CheckTarget | None:
         """What a check is about; None without a goal or a state.
@@ -556,3 +695,15 @@ class ControllerSupervisor:
         else:
             return None
         return self._goals.check_target(goal, x_start, q_start)
+
+
+def check_safe_posture(settings: ControllerNodeConfig, model: RobotModel) -> None:
+    """Refuse a ``safe_posture`` that is not one finite entry per joint (empty: the start).
+
+    Raises:
+        ParameterError: naming the length and the joints.
+    """
+    posture = settings.safe_posture
+    if posture and len(posture) != model.nv:
+        raise ParameterError(f"safe_posture has {len(posture)} entries, must have {model.nv} "
+                             f"(one per joint {list(model.joint_names)}) or 0 (the start posture)")

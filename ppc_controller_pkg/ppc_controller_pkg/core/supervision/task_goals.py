@@ -92,6 +92,14 @@ class TaskGoals(ABC):
         """
 
     @abstractmethod
+    def start_error(self, q: FloatArray, x: FloatArray, goal: Goal) -> FloatArray:
+        """e(0) = X - X_d of a funnel toward ``goal`` started at the joints ``q`` (X = ``x``).
+
+        Raises:
+            GoalRejected: a pose start near 180 deg from the goal (no chart there).
+        """
+
+    @abstractmethod
     def hold(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray, x: FloatArray,
              config: ControllerConfig) -> FloatArray:
         """Restart ``law``'s funnel at ``t`` holding where the arm is (joints ``q``, X = ``x``).
@@ -150,9 +158,14 @@ class PositionGoals(TaskGoals):
               goal: Goal, config: ControllerConfig, *,
               admission: str) -> tuple[FloatArray, Widening]:
         """``law.set_goal(t, p_d, x)``, widened for e(0) = x - p_d (:meth:`TaskGoals.start`)."""
-        start_config, floor = admission_config(config, x - goal.position, admission)
+        start_config, floor = admission_config(config, self.start_error(q, x, goal), admission)
         law.set_goal(t, goal.position, x, config=start_config)
         return x, floor
+
+    def start_error(self, q: FloatArray, x: FloatArray, goal: Goal) -> FloatArray:
+        """X - p_d."""
+        out: FloatArray = x - goal.position
+        return out
 
     def hold(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray, x: FloatArray,
              config: ControllerConfig) -> FloatArray:
@@ -226,13 +239,21 @@ class PoseGoals(TaskGoals):
             GoalRejected: also a start within CHART_MARGIN of 180 deg from R_d.
         """
         assert goal.rotation is not None  # read_goal gives every pose goal its rotation
-        rotation_now, position_now = self.model.ee_placement(q)
-        check_goal_rotation(rotation_now, goal.rotation)  # the chart: not near 180 deg
-        e0 = np.concatenate([position_now - goal.position,
-                             rotation_vector(goal.rotation.T @ rotation_now)])
-        start_config, floor = admission_config(config, e0, admission)
+        start_config, floor = admission_config(config, self.start_error(q, x, goal), admission)
         self.task.start_funnel(law, t, goal.position, goal.rotation, q, config=start_config)
         return self.task.point(q), floor
+
+    def start_error(self, q: FloatArray, x: FloatArray, goal: Goal) -> FloatArray:
+        """(p - p_d, log(R_d^T R)) in the goal's chart.
+
+        Raises:
+            GoalRejected: a start within CHART_MARGIN of 180 deg from R_d.
+        """
+        assert goal.rotation is not None  # read_goal gives every pose goal its rotation
+        rotation_now, position_now = self.model.ee_placement(q)
+        check_goal_rotation(rotation_now, goal.rotation)  # the chart: not near 180 deg
+        return np.concatenate([position_now - goal.position,
+                               rotation_vector(goal.rotation.T @ rotation_now)])
 
     def hold(self, law: PrescribedPerformanceLaw, t: float, q: FloatArray, x: FloatArray,
              config: ControllerConfig) -> FloatArray:

@@ -34,8 +34,10 @@ rate_limited          1       1 when the torque-rate limit acted (funnel guarant
 feasible              1       sampled-data verdict at the state rate: 1, 0, or NaN unknown
 goal                  m       X_d in base_frame [m; rad] (a pose: (p_d, 0, 0, 0), the
                               chart is centred on the goal orientation)
-mode                  1       who commands: 0 the law, 1 the safe hold after a lost
-                              funnel, 2 nobody (on_violation zero: no torque published)
+mode                  1       who commands: 0 the law, 1 the safe hold (after a lost
+                              funnel, while inactive or refusing with inactive_command
+                              hold, or a recovery's joint-space move), 2 zero torque
+                              (inactive_command zero), 3 gravity compensation alone
 ====================  ======  =====================================================
 
 Units: the position components in metres, the orientation components (a pose task's rx,
@@ -82,7 +84,7 @@ FIELDS_V2: tuple[tuple[str, int], ...] = (
 FIELDS_V1: tuple[tuple[str, int], ...] = FIELDS_V2[:-1]
 LAYOUTS: dict[str, tuple[tuple[str, int], ...]] = {
     "ppc_funnel_v3": FIELDS, "ppc_funnel_v2": FIELDS_V2, "ppc_funnel_v1": FIELDS_V1}
-MODE_LAW, MODE_HOLD, MODE_ZERO = 0, 1, 2  #: the values of ``mode``
+MODE_LAW, MODE_HOLD, MODE_ZERO, MODE_GRAVITY = 0, 1, 2, 3  #: ``mode``: the law, the safe hold, zero, g(q)
 BATCH_LABEL = "samples"  #: ``layout.dim[0]`` of a message of several samples (the controller's)
 MAX_TASK_DIM = 6  #: the largest task a decoder looks for when it infers m from a length
 
