@@ -11,6 +11,11 @@
   selected (a ``-m`` or ``-k`` that matches no test), and this file gives a run whose every
   selected test was skipped the same exit status, with a line saying why. ``--collect-only``
   is left alone.
+* A realtime test excused by a host freeze (``realtime_excuse``: only its timing claims
+  failed, each with a freeze witnessed just before it, on its last attempt) is reported as
+  skipped with the reason and does not count as a test that ran. Every run ends with one
+  line ``excused: N (test ids)``; more than ``realtime_excuse.MAX_EXCUSED`` excused tests
+  fail the run (exit status 1), with a line saying why.
 * Tests that took more than 30 s without ``pytest.mark.slow`` are listed at the end (a note
   for whoever tiers them, not a failure).
 """
@@ -22,6 +27,7 @@ import importlib
 from pathlib import Path
 
 import pytest
+from realtime_excuse import EXCUSE_PROPERTY, MAX_EXCUSED
 from tiers import ROS_TIERS, TierError, module_tier
 
 SLOW_S = 30.0  # a test over this [s, wall] should carry pytest.mark.slow (reported, not asserted)
@@ -92,11 +98,12 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 class RunRecord:
-    """What the session ran: the tests that reached their call phase, and the long ones."""
+    """What the session ran: the tests that reached their call phase, the excused, the long ones."""
 
     def __init__(self) -> None:
         """Start with nothing run."""
         self.called = 0
+        self.excused: list[str] = []  # node ids of the tests excused by a host freeze
         self.unmarked_slow: list[tuple[str, float]] = []
         self.none_ran = False
 
@@ -105,8 +112,12 @@ RUN = RunRecord()
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
-    """Count the tests that ran (a call phase) and note long ones without ``slow``."""
-    if report.when != "call":
+    """Count the tests that ran (a call phase) and the excused; note long ones without ``slow``."""
+    outcome: str = report.outcome  # pytest-rerunfailures adds "rerun": an attempt, not the result
+    if report.when != "call" or outcome == "rerun":
+        return
+    if any(name == EXCUSE_PROPERTY for name, _ in report.user_properties):
+        RUN.excused.append(report.nodeid)
         return
     RUN.called += 1
     if report.duration > SLOW_S and "slow" not in report.keywords:
@@ -114,7 +125,11 @@ def pytest_runtest_logreport(report: pytest.TestReport) -> None:
 
 
 def pytest_sessionfinish(session: pytest.Session, exitstatus: int | pytest.ExitCode) -> None:
-    """Give a run in which no test ran (nothing selected, or all skipped) exit status 5."""
+    """Fail a run with too many excused tests; give one in which no test ran exit status 5."""
+    if len(RUN.excused) > MAX_EXCUSED and exitstatus in (pytest.ExitCode.OK,
+                                                      pytest.ExitCode.NO_TESTS_COLLECTED):
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+        return
     empty = (pytest.ExitCode.OK, pytest.ExitCode.NO_TESTS_COLLECTED)
     if exitstatus in empty and RUN.called == 0 and not session.config.option.collectonly:
         RUN.none_ran = True
@@ -122,7 +137,14 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int | pytest.ExitC
 
 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
-    """Say why a run in which no test ran failed, and list long tests without ``slow``."""
+    """Say how many tests were excused, why a run failed for want of tests, the long ones."""
+    n = len(RUN.excused)
+    terminalreporter.write_line(f"excused: {n}" + (f" ({', '.join(RUN.excused)})" if n else ""),
+                                red=n > MAX_EXCUSED, yellow=0 < n <= MAX_EXCUSED)
+    if n > MAX_EXCUSED:
+        terminalreporter.write_line(
+            f"more than {MAX_EXCUSED} tests excused by host freezes: their realtime claims were "
+            f"not verified on this machine: exit status 1", red=True)
     if RUN.none_ran:
         terminalreporter.write_line(
             "no test ran (none selected, or every selected test skipped: the reasons are "

@@ -54,6 +54,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from realtime_excuse import claim, wall_ns_of_monotonic
 from std_msgs.msg import Float64MultiArray
 
 REPO = Path(__file__).resolve().parent.parent
@@ -605,16 +606,24 @@ class Run:
         return np.array([m.data for m in self.funnel.snapshot()])
 
     def assert_funnel_held(self, what: str) -> np.ndarray:
-        """Every sample so far inside the funnel, none counted as a violation; the rows."""
-        rows = self.rows()
+        """Every sample so far inside the funnel, none counted as a violation; the rows.
+
+        Both are timing claims (``realtime_excuse.claim``) at the receive time of the first
+        sample outside, or of the first that counts a violation.
+        """
+        with self.funnel.lock:
+            rows = np.array([m.data for m in self.funnel.messages])
+            received = np.array(self.funnel.wall)
         err = rows[:, _FUNNEL_SLICES["error"]]
         inside = (err > rows[:, _FUNNEL_SLICES["lower"]]) & (err < rows[:, _FUNNEL_SLICES["upper"]])
         bad = ~inside.all(axis=1)
-        assert not bad.any(), (
-            f"{what}: {np.count_nonzero(bad)} samples left the funnel, the first at "
-            f"t={rows[bad, 0][0]:.3f} s")
         # the controller counts every sample it computed, also any the probe did not receive
-        assert rows[-1, _FUNNEL_SLICES["violation_count"]][0] == 0, f"{what}: violations counted"
+        counted = rows[:, _FUNNEL_SLICES["violation_count"]][:, 0] > 0
+        for failed, message in ((bad, f"{what}: {np.count_nonzero(bad)} samples left the funnel"),
+                                (counted, f"{what}: violations counted")):
+            first = int(np.argmax(failed))
+            claim(not failed.any(), f"{message}, the first at t={rows[first, 0]:.3f} s",
+                  at_wall_ns=wall_ns_of_monotonic(float(received[first])))
         return rows
 
     def last_status(self) -> dict[str, float]:

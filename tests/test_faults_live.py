@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
-from host_freezes import judged_unless_the_host_froze
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.wire import diagnostics_layout
+from realtime_excuse import claim, timing_excused_if_the_host_froze, wall_ns_of_monotonic
 from ros_processes import LATCHED, RosEnv, Run, goal_msg
 from sensor_msgs.msg import JointState
 
@@ -38,7 +38,7 @@ def ee_positions(states: list[JointState], model: RobotModel) -> tuple[np.ndarra
 
 
 @pytest.mark.flaky(reruns=1, reruns_delay=5)
-@judged_unless_the_host_froze
+@timing_excused_if_the_host_froze
 def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_env: RosEnv) -> None:
     model = RobotModel()
     states = ros_env.probe.subscribe(JointState, "/joint_states")
@@ -55,10 +55,15 @@ def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_
     rows = run.rows()
     after = rows[rows[:, 0] >= t_fault]
     assert np.all(after[:, MODE] == diagnostics_layout.MODE_HOLD), "the hold lasts until a goal"
-    t, x = ee_positions(states.snapshot(), model)
+    with states.lock:
+        received = np.array(states.wall)
+        t, x = ee_positions(list(states.messages), model)
     x_fault = x[np.searchsorted(t, t_fault)]
     excursion = np.linalg.norm(x[t >= t_fault] - x_fault, axis=1)
-    assert excursion.max() < 0.02, f"the arm moved {excursion.max():.4f} m after the fault"
+    # timing: a frozen controller leaves the arm to the sim's watchdog (zero torque)
+    first_out = int(np.argmax(excursion >= 0.02))
+    claim(excursion.max() < 0.02, f"the arm moved {excursion.max():.4f} m after the fault",
+          at_wall_ns=wall_ns_of_monotonic(float(received[t >= t_fault][first_out])))
     assert run.ctrl.output()[mark:].count("FUNNEL LOST") == 1
     # the way back: the preset's k_eps (taken during the hold), then one goal
     assert ros_env.probe.set_parameters("ppc_controller", {"k_eps": run.scenario.controller.k_eps}
@@ -69,18 +74,26 @@ def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_
     back = run.funnel.wait_for(lambda m: m.data[MODE] == diagnostics_layout.MODE_LAW
                                and m.data[0] > t_fault, timeout=60, what="the law again")
     run.until(back.data[0] + 4.0)
-    rows = run.rows()
-    late = rows[rows[:, 0] >= back.data[0]]
-    assert np.all(late[:, MODE] == diagnostics_layout.MODE_LAW)
-    assert late[-1, SLICES["violation_count"]][0] == rows[rows[:, 0] < back.data[0]][-1,
-                                                                                   SLICES["violation_count"]][0]
+    with run.funnel.lock:
+        rows = np.array([m.data for m in run.funnel.messages])
+        received = np.array(run.funnel.wall)
+    is_late = rows[:, 0] >= back.data[0]
+    late, late_received = rows[is_late], received[is_late]
+    # timing: the funnel held after the way back (a lost funnel holds the arm again)
+    not_law = late[:, MODE] != diagnostics_layout.MODE_LAW
+    claim(not not_law.any(), f"{np.count_nonzero(not_law)} samples not under the law after the goal",
+          at_wall_ns=wall_ns_of_monotonic(float(late_received[int(np.argmax(not_law))])))
+    counted_before = rows[~is_late][-1, SLICES["violation_count"]][0]
+    new_violation = late[:, SLICES["violation_count"]][:, 0] != counted_before
+    claim(not new_violation.any(), "violations counted after the goal",
+          at_wall_ns=wall_ns_of_monotonic(float(late_received[int(np.argmax(new_violation))])))
     final_error = np.abs(late[-1, SLICES["error"]]).max()
     assert final_error < run.scenario.controller.rho_inf
     run.assert_alive()
 
 
 @pytest.mark.flaky(reruns=1, reruns_delay=5)
-@judged_unless_the_host_froze
+@timing_excused_if_the_host_froze
 def test_a_1khz_goal_stream_keeps_the_funnel_and_converges(ros_env: RosEnv) -> None:
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(4.0)

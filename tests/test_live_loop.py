@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 import warnings
 from typing import Any
 
@@ -19,12 +20,12 @@ import numpy as np
 import pytest
 import ros_processes
 from geometry_msgs.msg import PoseStamped
-from host_freezes import judged_unless_the_host_froze
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from realtime_excuse import claim, timing_excused_if_the_host_froze
 from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -259,7 +260,7 @@ def tick_rate(stamps_ns: np.ndarray, source_ns: np.ndarray, period: float) -> tu
 # ("R" in the progress line, the reason in the summary); none is hidden.
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
 @pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
-@judged_unless_the_host_froze
+@timing_excused_if_the_host_froze
 def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -> None:
     """Realtime at 1 kHz, 10 s, each ``_1khz`` preset, commands applied on arrival.
 
@@ -300,6 +301,7 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     wait_until(lambda: len(funnel) > 0 and funnel.messages[-1].data[0] >= duration, 120,
                "10 s of realtime run")
     status_now = status.wait_for(lambda m: m.data[0] >= duration, timeout=10)
+    status_at_ns = time.time_ns()  # received just before (a bound on its wall time)
     wait_until(lambda: len(states) > 0 and stamp_ns(states.messages[-1]) >= duration * 1e9, 30,
                "the joint states up to 10 s")
 
@@ -323,21 +325,27 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     ticks = round((stamps[seen][-1] - stamps[seen][0]) * 1e-9 / period)
     assert published == ticks, f"{published} states published in {ticks} ticks (one each)"
 
-    rows = rows[rows[:, 0] <= duration]
+    # timing claims at the source time of the failing sample (the funnel, the end accuracy)
+    in_run = rows[:, 0] <= duration
+    rows, rows_src = rows[in_run], rows_src[in_run]
     err = rows[:, SLICES["error"]]
-    inside = (err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])
-    assert np.all(inside), f"{np.count_nonzero(~inside.all(axis=1))} realtime samples left the funnel"
+    outside = ~((err > rows[:, SLICES["lower"]]) & (err < rows[:, SLICES["upper"]])).all(axis=1)
+    claim(not outside.any(), f"{np.count_nonzero(outside)} realtime samples left the funnel",
+          at_wall_ns=int(rows_src[np.argmax(outside), 0]))
     # the controller counts every sample it computed, including any the probe did not receive
-    assert rows[-1, SLICES["violation_count"]][0] == 0
+    counted = rows[:, SLICES["violation_count"]][:, 0] > 0
+    claim(not counted.any(), "violations counted", at_wall_ns=int(rows_src[np.argmax(counted), 0]))
     end_error = float(np.max(np.abs(err[-1])))
     end_bound = {"paper_t1_1khz.yaml": 1e-2, "paper_t2_1khz.yaml": 7e-4}[preset]
-    assert end_error < end_bound, f"end error {end_error:.3e} m must be < {end_bound} m"
+    claim(end_error < end_bound, f"end error {end_error:.3e} m must be < {end_bound} m",
+          at_wall_ns=int(rows_src[-1, 0]))
 
     t_s, steps, misses = status_now.data[0], status_now.data[1], status_now.data[2]
     # one period integrated per tick: steps follow simulated time (a late tick skips wall-clock
     # deadlines, not periods)
     assert steps >= 0.99 * t_s * 1000, f"{steps:.0f} periods integrated by t={t_s:.3f} s"
-    assert status_now.data[3] == 0.0, "watchdog must not be active while the controller runs"
+    claim(status_now.data[3] == 0.0, "watchdog must not be active while the controller runs",
+          at_wall_ns=status_at_ns)
     print(f"realtime: loop rate {rate:.2f} Hz over {wall_span:.3f} s, joint-state rate "
           f"{state_rate:.2f} Hz over {state_span:.3f} s, {misses:.0f} misses / {steps:.0f} "
           f"ticks, end error {end_error:.3e} m at t={t_s:.3f} s; sim tick {sim_log.group(1)}, "
@@ -345,7 +353,6 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     assert sim.alive() and ctrl.alive()
 
 
-@judged_unless_the_host_froze
 def test_killing_either_node_and_recovery(ros_env: RosEnv) -> None:
     """Either node killed: the other one notices, says so, and resumes with a new one.
 

@@ -10,12 +10,12 @@ the loop's real latency. What is shown, for the shipped ``_1khz`` presets:
   for ``command_timeout``, 50 periods; the 333 ms freezes of Fast DDS's shared-memory
   transport were 333), and no state waits for its answer more than ``STALL_PERIODS``
   periods (its command written that long after it, DDS source timestamps) unless the
-  machine ran a plain thread more than a period late at that time too: a process without
-  ROS pinned to each CPU (``host_freezes.MachineWatch``) says when. The issue's bound is
-  one period late (an answer within two periods); this VM does not give it: while a client
-  starts (it takes most of a core for its imports) a few states wait 2-3.3 ms (8 of 9833 in
-  one run) while the pinned threads ran on time, so those are printed (how many, the
-  longest, how many the machine accounted for), not asserted. ``scripts/bench_live.py``
+  machine ran a thread more than a period late at that time too: a process without ROS
+  pinned to each CPU at a priority above the nodes' (``host_freezes.MachineWatch``) says
+  when. The issue's bound is one period late (an answer within two periods); this VM does
+  not give it: while a client starts (it takes most of a core for its imports) a few states
+  wait 2-3.3 ms (8 of 9833 in one run) while the pinned threads ran on time, so those are
+  printed (how many, the longest, how many the machine accounted for), not asserted. ``scripts/bench_live.py``
   measures the stalls (joins: longest stall, max consecutive misses, longest skip);
 * 20 live ``k_eps`` changes between two feasible values keep the funnel;
 * one ``set_parameters`` request with a whole T2 section (what ``ros2 param load`` sends)
@@ -26,6 +26,7 @@ Assertions are on behaviour (funnel, answers, watchdog); waits are bounded and g
 
 from __future__ import annotations
 
+import re
 import time
 from typing import Any
 
@@ -33,8 +34,9 @@ import numpy as np
 import pytest
 import ros_processes
 from answer_timing import AnswerProbe, late_answers
-from host_freezes import MachineWatch, judged_unless_the_host_froze
+from host_freezes import Watch
 from ppc_controller_pkg.core.schema.params_file import load_params_file
+from realtime_excuse import claim, timing_excused_if_the_host_froze
 from ros_processes import CONFIG, RosEnv, Run
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -69,14 +71,15 @@ rclpy.try_shutdown()
 # half of these runs, which is why this test runs T1. pytest-rerunfailures prints every
 # failed attempt; none is hidden.
 @pytest.mark.flaky(reruns=2, reruns_delay=5)
-@judged_unless_the_host_froze
-def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv,
-                                                         machine: MachineWatch) -> None:
+@timing_excused_if_the_host_froze
+def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv, machine: Watch) -> None:
     """Five `ros2 topic echo --once`-like clients, one after another, stall neither node.
 
     During a paper_t1_1khz run each gets a joint state, the funnel holds, the sim's watchdog
-    never acts, and every state answered more than one period late was answered so while
-    the machine also ran a plain thread more than a period late.
+    never acts, and no state waits more than ``STALL_PERIODS`` periods for its answer unless
+    the machine also ran the watch more than a period late then. The stall check is a plain
+    assertion: it already leaves out, state by state, the late answers the watch accounts
+    for, so a freeze elsewhere in the run does not excuse it.
     """
     answers = AnswerProbe(ros_env.domain_id)
     try:
@@ -105,23 +108,26 @@ def test_five_clients_joining_and_leaving_stall_nothing(ros_env: RosEnv,
     print(f"five clients: {run.summary()}, sim's longest freeze {status['max_skip']:.0f} "
           f"periods; {len(late)} of {joined} states answered more than one period late "
           f"(longest {max((a.wait_ms for a in late), default=0.0):.1f} ms), {len(own)} of them "
-          f"while every CPU ran a plain thread on time (longest "
+          f"while the watch ran on time on every CPU (longest "
           f"{max((a.wait_ms for a in own), default=0.0):.1f} ms)")
     stalls = [a for a in own if a.wait_ms > STALL_PERIODS * PERIOD_NS * 1e-6]
     assert not stalls, (
         f"{len(stalls)} state(s) waited more than {STALL_PERIODS} periods for their answer while "
-        f"every CPU ran a plain thread on time: "
+        f"the watch ran on time on every CPU: "
         + ", ".join(f"{a.wait_ms:.1f} ms" for a in stalls[:10]))
     # A joining process used to freeze a node for 333 ms (Fast DDS's shared-memory health
-    # check), which silenced the controller for longer than command_timeout.
-    assert WATCHDOG_LINE not in run.sim.output()[mark:], (
-        f"the sim's watchdog acted while the clients joined ({run.summary()})")
+    # check), which silenced the controller for longer than command_timeout. A timing claim at
+    # the wall time of the sim's log line (a host freeze of 50 ms does the same by design).
+    acted = re.search(rf"\[(\d+\.\d+)\] \[[^]]*\]: {WATCHDOG_LINE}", run.sim.output()[mark:])
+    assert acted or WATCHDOG_LINE not in run.sim.output()[mark:], "the watchdog line has no time"
+    claim(acted is None, f"the sim's watchdog acted while the clients joined ({run.summary()})",
+          at_wall_ns=int(float(acted.group(1)) * 1e9) if acted else 0)
     assert status["watchdog_active"] == 0.0
     run.assert_alive()
 
 
 @pytest.mark.flaky(reruns=2, reruns_delay=5)  # a realtime run on the VM: see above
-@judged_unless_the_host_froze
+@timing_excused_if_the_host_froze
 def test_twenty_live_k_eps_changes_keep_the_funnel(ros_env: RosEnv) -> None:
     """20 `ros2 param set /ppc_controller k_eps` during a run: every change taken, funnel held.
 
@@ -146,7 +152,8 @@ def _section(preset: str) -> dict[str, Any]:
     return dict(load_params_file(CONFIG / preset)["ppc_controller"])
 
 
-@judged_unless_the_host_froze
+@pytest.mark.flaky(reruns=2, reruns_delay=5)  # a realtime run on the VM: see above
+@timing_excused_if_the_host_froze
 def test_one_request_switches_t1_to_t2(ros_env: RosEnv) -> None:
     """`ros2 param load /ppc_controller config/paper_t2_1khz.yaml` switches a T1 run to T2.
 

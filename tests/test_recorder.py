@@ -31,7 +31,6 @@ import ros_processes
 import yaml
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
-from host_freezes import judged_unless_the_host_froze
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from ppc_controller_pkg.core.wire import diagnostics_layout as layout
@@ -167,7 +166,6 @@ def stop(rec: NodeProcess, sig: int = signal.SIGINT, timeout: float = 30.0) -> i
     return rec.proc.wait(timeout=timeout)
 
 
-@judged_unless_the_host_froze
 def test_records_every_message_at_1khz(ros_env: RosEnv, tmp_path: Path) -> None:
     rec, bag, streams = start_recording(ros_env, tmp_path)
     streams.publish_goal()

@@ -115,7 +115,7 @@ def test_needs_a_node() -> None:
 def run_pytest(tmp_path: Path, modules: dict[str, str], *args: str,
                block_rclpy: bool = False) -> subprocess.CompletedProcess[str]:
     """Run pytest in ``tmp_path`` on ``modules`` (name -> source) with this conftest.py."""
-    for name in ("conftest.py", "tiers.py"):
+    for name in ("conftest.py", "tiers.py", "realtime_excuse.py", "host_freezes.py"):  # and its imports
         shutil.copy(TESTS / name, tmp_path / name)
     shutil.copy(TESTS.parent / "pytest.ini", tmp_path / "pytest.ini")
     for name, source in modules.items():
