@@ -9,7 +9,8 @@ A realtime test makes two kinds of checks:
   machine runs them on time. A failed claim raises :class:`TimingClaimFailed` (an
   AssertionError) at the wall time of its failing sample; inside a test wrapped by
   :func:`timing_excused_if_the_host_froze` it is recorded and the test runs on, so that every
-  functional check after it is still made, and fails at its end.
+  functional check after it is still made, and fails at its end; inside :func:`premise`
+  (what the rest of the test depends on) a failed claim ends the test at once.
 
 A test wrapped by :func:`timing_excused_if_the_host_froze` is excused (reported as skipped,
 the reason saying what failed, when, and what the witness saw) only when all of these hold:
@@ -29,10 +30,11 @@ not verified. ``tests/README.md`` states the rule for readers.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -98,6 +100,22 @@ def claim(condition: bool | Any, message: str, *, at_wall_ns: int) -> None:
     _recording[-1].append(failure)
 
 
+@contextlib.contextmanager
+def premise() -> Iterator[None]:
+    """Timing claims the rest of the test depends on: a failed one ends the test at once.
+
+    Outside a wrapped test every claim fails at once anyway. The checks after a failed
+    premise are not made, so the test is not verified; it is judged as its claims.
+
+    Raises:
+        TimingClaimFailed: A claim inside the block failed.
+    """
+    made = len(_recording[-1]) if _recording else 0
+    yield
+    if _recording and len(_recording[-1]) > made:
+        raise _recording[-1][made]
+
+
 def wall_ns_of_monotonic(monotonic_s: float) -> int:
     """The wall time [ns, ``time.time_ns``] of a ``time.monotonic()`` reading of this process."""
     return time.time_ns() - int((time.monotonic() - monotonic_s) * 1e9)
@@ -132,8 +150,8 @@ def judge(failures: list[TimingClaimFailed], seen: host_freezes.Witnessed, *, at
     if unwitnessed:
         return Verdict(None, (
             f"not excusable: no host freeze witnessed in the window {window} of "
-            f"{len(unwitnessed)} of {len(failures)} failed timing claim(s) (witness: "
-            f"{seen.scheduling or 'unknown scheduling'})"))
+            f"{len(unwitnessed)} of {len(failures)} failed timing claim(s); "
+            f"{witness_summary(seen)}"))
     if attempt <= reruns:
         return Verdict(None, (
             f"excusable (a host freeze in the window of each failed claim) but attempt "
@@ -146,6 +164,13 @@ def judge(failures: list[TimingClaimFailed], seen: host_freezes.Witnessed, *, at
     return Verdict(f"{EXCUSE_PREFIX} attempt {attempt} of {reruns + 1}, every failure a timing "
                    f"claim with a host freeze witnessed within {window} of its failing sample "
                    f"({seen.scheduling}): {what}"[:2000], "")
+
+
+def witness_summary(seen: host_freezes.Witnessed) -> str:
+    """What the witness saw over a whole attempt, for a failure's notes."""
+    freezes = seen.freezes_between(0, 2**63 - 1)
+    return (f"the witness ({seen.scheduling or 'unknown scheduling'}) saw {len(freezes)} host "
+            f"freeze(s) in the attempt" + (f": {', '.join(freezes[:5])}" if freezes else ""))
 
 
 def start_witness() -> host_freezes.Watch:
@@ -194,10 +219,14 @@ def timing_excused_if_the_host_froze(test: F) -> F:
         try:
             try:
                 result = test(*args, **kwargs)
-            except BaseException as failure:
-                for claimed in failures:  # the timing claims that failed before it
-                    failure.add_note(f"also failed: {claimed}")
-                raise
+            except Exception as failure:
+                if not any(failure is claimed for claimed in failures):
+                    for claimed in failures:  # the timing claims that failed before it
+                        failure.add_note(f"also failed: {claimed}")
+                    failure.add_note(f"not excusable: not a timing claim; "
+                                     f"{witness_summary(watch.stop())}")
+                    raise
+                result = None  # a failed premise: judged with the other claims
         finally:
             _recording.pop()
             seen = watch.stop()

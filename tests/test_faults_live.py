@@ -19,7 +19,7 @@ import ros_processes
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.wire import diagnostics_layout
-from realtime_excuse import claim, timing_excused_if_the_host_froze, wall_ns_of_monotonic
+from realtime_excuse import claim, premise, timing_excused_if_the_host_froze, wall_ns_of_monotonic
 from ros_processes import LATCHED, RosEnv, Run, goal_msg
 from sensor_msgs.msg import JointState
 
@@ -44,6 +44,8 @@ def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_
     states = ros_env.probe.subscribe(JointState, "/joint_states")
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(3.0)
+    with premise():  # the live change acts on a running funnel
+        run.assert_funnel_held("up to the live change")
     mark = len(run.ctrl.output())
     result = ros_env.probe.set_parameters("ppc_controller", {"k_eps": 0.5})
     assert result[0].successful, result[0].reason  # non-strict: taken, with a warning
@@ -97,6 +99,8 @@ def test_an_infeasible_live_change_ends_in_a_hold_and_a_goal_brings_it_back(ros_
 def test_a_1khz_goal_stream_keeps_the_funnel_and_converges(ros_env: RosEnv) -> None:
     run = Run(ros_env, "paper_t1_1khz.yaml")
     run.until(4.0)
+    with premise():  # the stream retargets a running funnel
+        run.assert_funnel_held("before the goal stream")
     start = np.array(run.scenario.goal_position)
     end = start + [0.0, 0.05, 0.0]
     pub = ros_env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)

@@ -10,6 +10,8 @@ the failing sample of every timing claim is at ``NOW``. Checked:
   test without reruns;
 * the control case: a timing claim with a freeze in its window fails on its first attempt
   (so that it is rerun) and is excused on its last, reported as skipped with the reason;
+  steal time alone is a witness; a failed premise ends its test (the checks after it are
+  not made) and is judged as a claim;
 * an excused test does not count as run (a run of excused tests only exits 5), every run
   prints ``excused: N (ids)``, ``excused: 0`` too, and three excused tests fail the run;
 * :func:`realtime_excuse.judge` and the window on their own, and :func:`claim` outside a
@@ -133,6 +135,14 @@ def test_two_claims_one_without_a_freeze_in_its_window(freeze_in_window):
     claim(False, "the funnel was left", at_wall_ns=NOW + 10 * S)
 
 
+@pytest.mark.flaky(reruns=1)
+@excusable
+def test_a_premise_without_a_freeze_in_its_window(freeze_long_before):
+    with rx.premise():
+        claim(False, "the funnel was left before the fault", at_wall_ns=NOW)
+    raise AssertionError("NEVER REACHED after a failed premise")
+
+
 @excusable
 def test_wrapped_without_reruns(freeze_in_window):
     pass
@@ -147,7 +157,8 @@ NOT_EXCUSED = ["test_functional_failure_with_a_freeze",
                "test_timeout_with_a_freeze",
                "test_timing_with_a_freeze_outside_its_window",
                "test_timing_with_a_late_wake_up_at_default_priority",
-               "test_two_claims_one_without_a_freeze_in_its_window"]
+               "test_two_claims_one_without_a_freeze_in_its_window",
+               "test_a_premise_without_a_freeze_in_its_window"]
 
 
 # A plugin of the synthetic runs: the failure of each attempt that is rerun, which pytest
@@ -209,19 +220,40 @@ def test_only_timing_claims_with_a_witnessed_freeze_are_excused_and_only_when_re
         result.stdout.fnmatch_lines([f"test_synthetic.py::{name} RERUN*",
                                      f"test_synthetic.py::{name} FAILED*"])
     assert out.count("FUNCTIONAL:") >= 3  # each functional failure reported as itself
+    assert "NEVER REACHED" not in out
+    assert out.count("not excusable: not a timing claim; the witness (replayed SCHED_FIFO 99) "
+                     "saw 1 host freeze(s) in the attempt: cpu 0 woke 100 ms late") >= 3
     assert "not excusable: no host freeze witnessed" in out
     result.stdout.fnmatch_lines(["*test_wrapped_without_reruns*needs @pytest.mark.flaky(reruns=N)*"])
     assert excused_line(result) == "excused: 1 (test_synthetic.py::test_timing_with_a_freeze_in_its_window)"
 
 
-def test_steal_time_alone_witnesses_a_freeze_and_an_excused_test_with_a_pass_is_green(
+PREMISE = '''
+
+@pytest.mark.flaky(reruns=1)
+@excusable
+def test_premise(freeze_in_window):
+    with rx.premise():
+        claim(False, "the funnel was left before the fault", at_wall_ns=NOW)
+    raise AssertionError("NEVER REACHED after a failed premise")
+
+
+def test_plain_pass():
+    pass
+'''
+
+
+def test_steal_witnesses_a_freeze_a_failed_premise_ends_the_test_and_two_excused_are_green(
         pytester: pytest.Pytester, monkeypatch: pytest.MonkeyPatch) -> None:
     result = run(pytester, monkeypatch, HEADER + excused_test("test_excused", "steal_in_window")
-                 + "\n\ndef test_plain_pass():\n    pass\n")
-    assert outcomes(result) == dict(passed=1, skipped=1, rerun=1)
+                 + PREMISE)
+    assert outcomes(result) == dict(passed=1, skipped=2, rerun=2)
     assert result.ret == pytest.ExitCode.OK
-    assert "cpu 1 stolen 60 ms" in result.stdout.str()
-    assert excused_line(result) == "excused: 1 (test_synthetic.py::test_excused)"
+    out = result.stdout.str()
+    assert "cpu 1 stolen 60 ms" in out and "the funnel was left before the fault" in out
+    assert "NEVER REACHED" not in out
+    assert excused_line(result) == ("excused: 2 (test_synthetic.py::test_excused, "
+                                    "test_synthetic.py::test_premise)")
 
 
 def test_an_excused_test_does_not_count_as_run(pytester: pytest.Pytester,
