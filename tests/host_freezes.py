@@ -164,6 +164,19 @@ class Witnessed:
         return seen
 
 
+    def worst(self) -> str:
+        """The longest wake-up lateness and the most steal within STEAL_SPAN_S, in words."""
+        late = max((w.late_ms for w in self.late), default=0.0)
+        steal = 0.0
+        for cpu in {s.cpu for s in self.steal}:
+            mine = sorted((s for s in self.steal if s.cpu == cpu), key=lambda s: s.from_ns)
+            for i, first in enumerate(mine):
+                steal = max(steal, sum(s.steal_ms for s in mine[i:]
+                                       if s.to_ns - first.from_ns <= STEAL_SPAN_S * 1e9))
+        return (f"longest wake-up {late:.1f} ms late, most steal {steal:.0f} ms within "
+                f"{STEAL_SPAN_S:g} s")
+
+
 class Watch:
     """What a test is given as its ``machine``: :meth:`stop`, then ask the :class:`Witnessed`."""
 

@@ -170,7 +170,8 @@ def witness_summary(seen: host_freezes.Witnessed) -> str:
     """What the witness saw over a whole attempt, for a failure's notes."""
     freezes = seen.freezes_between(0, 2**63 - 1)
     return (f"the witness ({seen.scheduling or 'unknown scheduling'}) saw {len(freezes)} host "
-            f"freeze(s) in the attempt" + (f": {', '.join(freezes[:5])}" if freezes else ""))
+            f"freeze(s) in the attempt" + (f": {', '.join(freezes[:5])}" if freezes else "")
+            + f" ({seen.worst()})")
 
 
 def start_witness() -> host_freezes.Watch:

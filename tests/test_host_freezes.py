@@ -87,6 +87,14 @@ def test_a_late_wake_up_is_a_freeze_only_at_sched_fifo_and_in_the_window() -> No
     assert short.late_between(T - S, T, late_ms=1.0) == short.late  # what a test may ask
 
 
+def test_the_worst_lateness_and_steal_are_summarised() -> None:
+    seen = Witnessed(late=[LateWakeUp(0, T, 3.5), LateWakeUp(1, T, 7.25)],
+                     steal=[sample(0, 0.0, 0.1, 10), sample(0, 0.1, 0.2, 20),
+                            sample(0, 1.0, 1.1, 20), sample(1, 0.0, 0.1, 20)])
+    assert seen.worst() == f"longest wake-up 7.2 ms late, most steal 30 ms within {STEAL_SPAN_S:g} s"
+    assert Witnessed().worst().startswith("longest wake-up 0.0 ms late, most steal 0 ms")
+
+
 def test_steal_is_a_witness_whatever_the_watch_priority() -> None:
     seen = Witnessed(steal=[sample(0, -0.3, -0.2, STEAL_MS)], fifo=False)
     assert seen.freezes_between(T - S, T) and not seen.freezes_between(T - S // 10, T)
