@@ -15,7 +15,8 @@ A realtime test makes two kinds of checks:
 A test wrapped by :func:`timing_excused_if_the_host_froze` is excused (reported as skipped,
 the reason saying what failed, when, and what the witness saw) only when all of these hold:
 
-1. it ran to its end, and every failure is a timing claim (any other exception fails it);
+1. it ran to its end (or to a failed premise), and every failure is a timing claim (any
+   other exception fails it);
 2. for every failed claim, the witness (:mod:`host_freezes`) saw a freeze in the window
    [t - :data:`WINDOW_BEFORE_S`, t + :data:`WINDOW_AFTER_S`] around the claim's failing
    sample at wall time t;
@@ -42,9 +43,9 @@ import host_freezes
 import pytest
 
 #: How long before a failing sample a witnessed freeze may have caused it [s]: a freeze of
-#: the controller engages the sim's watchdog after 50 ms, and the arm, without torque, leaves
-#: its funnel or its hold within about a second of that; longer before, the loop had
-#: recovered.
+#: the controller engages the sim's watchdog after 50 ms; 2 s leaves the arm, without torque,
+#: time to leave its funnel or its hold after that, and is short enough that a freeze early
+#: in a 10 s run does not excuse a failure at its end.
 WINDOW_BEFORE_S = 2.0
 #: How long after a failing sample's time a freeze may start and still count [s]: the
 #: sample's time is a DDS source timestamp or a probe's receive time, a few ms off the
