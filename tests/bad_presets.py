@@ -1,4 +1,8 @@
-"""A table of bad presets and the one message every loader and node must refuse each with.
+"""Tables of bad presets: refused with one message, or taken with the same warnings.
+
+BAD_PRESETS: the message every loader and node refuses each with. IGNORED_NAMES: presets
+with names their sections do not have, which every loader and node takes with the same
+warnings.
 
 Each is the shipped ``paper_t1_1khz`` preset with one section changed.
 
@@ -33,23 +37,52 @@ class BadPreset:
 
     def write(self, directory: Path) -> Path:
         """The preset as a file in ``directory``."""
-        raw = yaml.safe_load(BASE.read_text())
-        for section, params in self.changes.items():
-            raw.setdefault(section, {"ros__parameters": {}})["ros__parameters"].update(params)
-        path = directory / f"{self.name}.yaml"
-        path.write_text(yaml.safe_dump(raw, sort_keys=False))
-        return path
+        return write_changed(self.name, self.changes, directory)
+
+
+@dataclass(frozen=True)
+class IgnoredNames:
+    """``changes`` merged into the base preset: accepted, with ``warnings``.
+
+    ``warnings`` are the offline loader's, one per section with names it does not have, in
+    section order; a node logs the one of its own section (``"ppc_sim: ignoring ..."``).
+    """
+
+    name: str
+    changes: dict[str, dict[str, Any]] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    def write(self, directory: Path) -> Path:
+        """The preset as a file in ``directory``."""
+        return write_changed(self.name, self.changes, directory)
+
+    def node_warnings(self, section: str) -> list[str]:
+        """The warnings the node of ``section`` logs (its own section's)."""
+        return [w for w in self.warnings if w.startswith(f"{section}: ")]
+
+
+def write_changed(name: str, changes: dict[str, dict[str, Any]], directory: Path) -> Path:
+    """The base preset with ``changes`` (section -> parameters) merged, as ``<name>.yaml``.
+
+    A ``/**`` section goes first, as in a launch file: the node sections below it override
+    its keys (rcl merges in file order).
+    """
+    raw = yaml.safe_load(BASE.read_text())
+    if "/**" in changes:
+        raw = {"/**": {"ros__parameters": {}}, **raw}
+    for section, params in changes.items():
+        raw.setdefault(section, {"ros__parameters": {}})["ros__parameters"].update(params)
+    path = directory / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
 
 
 BAD_PRESETS: tuple[BadPreset, ...] = (
+    # an unknown name is ignored (IGNORED_NAMES), the bad value beside it still refused
     BadPreset("sim_rate_and_bogus_key", "ppc_sim", {"ppc_sim": {"rate_hz": 50000, "bogus_key": 1}},
-              "ppc_sim: unknown parameter 'bogus_key'"),
-    BadPreset("sim_bogus_key", "ppc_sim", {"ppc_sim": {"bogus_key": 1}},
-              "ppc_sim: unknown parameter 'bogus_key'"),
+              "ppc_sim: rate_hz=50000.0 must be <= 10000.0"),
     BadPreset("sim_rate_out_of_range", "ppc_sim", {"ppc_sim": {"rate_hz": 50000}},
               "ppc_sim: rate_hz=50000.0 must be <= 10000.0"),
-    BadPreset("sim_typo", "ppc_sim", {"ppc_sim": {"rate_hzz": 500.0}},
-              "ppc_sim: unknown parameter 'rate_hzz' (did you mean 'rate_hz'?)"),
     BadPreset("sim_mode", "ppc_sim", {"ppc_sim": {"mode": "fast"}},
               "ppc_sim: mode='fast' must be one of ['realtime', 'lockstep']"),
     BadPreset("sim_integrator_step", "ppc_sim", {"ppc_sim": {"integrator_step": 0.5}},
@@ -66,8 +99,9 @@ BAD_PRESETS: tuple[BadPreset, ...] = (
     BadPreset("controller_rho_inf_above_rho_0", "ppc_controller",
               {"ppc_controller": {"rho_inf": 0.3}},
               "ppc_controller: rho_inf=0.3 must be < rho_0=0.2 (eq. 8)"),
-    BadPreset("controller_unknown", "ppc_controller", {"ppc_controller": {"Kd": [1.0, 1.0, 1.0]}},
-              "ppc_controller: unknown parameter 'Kd'"),
+    BadPreset("controller_typo_and_bad_value", "ppc_controller",
+              {"ppc_controller": {"Kd": [1.0, 1.0, 1.0], "Kv": [60.0, 0.0, 60.0]}},
+              "ppc_controller: Kv[1]=0.0 must be > 0 (positive definite gain)"),
     BadPreset("controller_t2_needs_m", "ppc_controller",
               {"ppc_controller": {"transformation": "T2", "beta": 0.1, "M": 0.0}},
               "ppc_controller: M=0.0 must be > 0 with T2 (eq. 10 divides by M)"),
@@ -100,8 +134,6 @@ BAD_PRESETS: tuple[BadPreset, ...] = (
               {"ppc_controller": {"torque_limit": [5.0, 5.0]}},
               "ppc_controller: torque_limit has 2 entries, must have 3 (one per joint of "
               "joint_names)"),
-    BadPreset("wildcard_reaches_the_controller", "ppc_controller", {"/**": {"rate_hz": 500.0}},
-              "ppc_controller: unknown parameter 'rate_hz'"),
     BadPreset("sim_robot_not_the_controllers", CROSS_SECTION,
               {"ppc_sim": {"robot_description_file": UR5}},
               f"ppc_sim: the simulated robot ({UR5}, joints ['shoulder_pan_joint', "
@@ -120,6 +152,26 @@ BAD_PRESETS: tuple[BadPreset, ...] = (
     BadPreset("scenario_goal_length", "ppc_scenario",
               {"ppc_scenario": {"goal_position": [0.2, 0.25]}},
               "ppc_scenario: goal_position has 2 entries, must have 3 (one per axis)"),
-    BadPreset("scenario_unknown", "ppc_scenario", {"ppc_scenario": {"goal": [0.2, 0.25, 0.2]}},
-              "ppc_scenario: unknown parameter 'goal'"),
 )
+
+IGNORED_NAMES: tuple[IgnoredNames, ...] = (
+    IgnoredNames("sim_bogus_key", {"ppc_sim": {"bogus_key": 1}},
+                 ("ppc_sim: ignoring unknown parameter 'bogus_key'",)),
+    IgnoredNames("sim_typo", {"ppc_sim": {"rate_hzz": 500.0}},
+                 ("ppc_sim: ignoring unknown parameter 'rate_hzz' (did you mean 'rate_hz'?)",)),
+    IgnoredNames("controller_unknown", {"ppc_controller": {"Kd": [1.0, 1.0, 1.0]}},
+                 ("ppc_controller: ignoring unknown parameter 'Kd'",)),
+    IgnoredNames("scenario_unknown", {"ppc_scenario": {"goal": [0.2, 0.25, 0.2]}},
+                 ("ppc_scenario: ignoring unknown parameter 'goal'",)),
+    # a /** section reaches every section: rate_hz is the sim's (its own section's value
+    # overrides it), the other sections warn
+    IgnoredNames("wildcard_reaches_every_section", {"/**": {"rate_hz": 500.0}},
+                 ("ppc_controller: ignoring unknown parameter 'rate_hz'",
+                  "ppc_scenario: ignoring unknown parameter 'rate_hz'")),
+    # the usual launch file: /** with use_sim_time, another node's section, a stray key
+    IgnoredNames("launch_pattern",
+                 {"/**": {"use_sim_time": False}, "some_other_node": {"rate_hz": 3.0},
+                  "ppc_controller": {"bogus_key": 1, "Kd": [1.0, 1.0, 1.0]}},
+                 ("ppc_controller: ignoring unknown parameters 'bogus_key', 'Kd'",)),
+)
+"""Presets with names their sections do not have: every loader and node takes them."""

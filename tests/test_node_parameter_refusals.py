@@ -5,8 +5,12 @@ Each bad preset of tests/bad_presets.py whose bad section is a node's (``ppc_sim
 ``rclpy`` context: the constructor refuses it with a :class:`ParameterError` whose message is
 the one ``load_scenario`` and ``ppc-check`` give (tests/test_preset_refusals.py), which
 ``node_runner`` logs as ``cannot start: <message>``. (``ppc_scenario`` is no node's section:
-only the offline tools read it.) The shipped presets are declared with the values the
-offline loader reads, and with descriptors built from the same specs.
+only the offline tools read it.) A preset with names a node's section does not have (a
+``/**`` key for another node, a typo, the usual launch file with ``/**: use_sim_time`` and
+other nodes' sections) starts the node, which logs the offline loader's warning for its
+section, once, and declares the values the offline loader reads. The shipped presets are
+declared with the values the offline loader reads, and with descriptors built from the same
+specs.
 """
 
 from __future__ import annotations
@@ -18,10 +22,11 @@ from typing import Any
 
 import pytest
 import rclpy
-from bad_presets import BAD_PRESETS, CONFIG, NODE_SECTIONS, BadPreset
+from bad_presets import BAD_PRESETS, CONFIG, IGNORED_NAMES, NODE_SECTIONS, BadPreset, IgnoredNames
 from ppc_controller_pkg.controller_node import ControllerNode
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.schema.parameter_spec import ParameterSection
+from ppc_controller_pkg.core.schema.params_file import load_params_file
 from ppc_controller_pkg.core.supervision.node_config import CONTROLLER_SECTION
 from ppc_controller_pkg.ros_glue.ros_parameters import declare_section
 from ppc_sim_pkg.core.preset import load_preset
@@ -66,6 +71,85 @@ def test_the_node_refuses_a_bad_preset_as_the_loaders_do(case: BadPreset, tmp_pa
         with pytest.raises(ParameterError) as refused:
             NODES[case.section](context=context)
     assert str(refused.value) == str(offline.value) == case.message
+
+
+def _logged_warnings(err: str, section: str) -> list[str]:
+    """The node's ``<section>: ignoring ...`` warnings in its console output."""
+    mark = f"{section}: ignoring "
+    return [line[line.index(mark):] for line in err.splitlines() if mark in line]
+
+
+def _expected_values(preset: Path, section: str) -> dict[str, Any]:
+    parsed = load_preset(preset)
+    if section == "ppc_controller":
+        return {**parsed.controller.to_parameters(), **parsed.controller_node.to_parameters()}
+    return parsed.sim.to_parameters()
+
+
+@pytest.mark.parametrize("case", IGNORED_NAMES, ids=lambda c: c.name)
+@pytest.mark.parametrize("section", NODE_SECTIONS)
+def test_a_node_ignores_unknown_names_with_the_loaders_warning(
+        case: IgnoredNames, section: str, tmp_path: Path,
+        capfd: pytest.CaptureFixture[str]) -> None:
+    path = case.write(tmp_path)
+    expected = _expected_values(path, section)
+    assert expected == _expected_values(CONFIG / "paper_t1_1khz.yaml", section)  # ignored
+    capfd.readouterr()
+    with ros_context(path) as context:
+        node = rclpy.create_node(section, context=context)
+        try:
+            assert declare_section(node, SECTIONS[section]) == expected
+            for name in SECTIONS[section].unknown_names(load_params_file(path)[section]):
+                assert not node.has_parameter(name)
+        finally:
+            node.destroy_node()
+    assert _logged_warnings(capfd.readouterr().err, section) == case.node_warnings(section)
+
+
+def test_the_usual_launch_file_starts_both_nodes_with_one_warning(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    """``/**: use_sim_time: false``, another node's section and an unknown key: both start."""
+    case = next(c for c in IGNORED_NAMES if c.name == "launch_pattern")
+    path = case.write(tmp_path)
+    text = path.read_text()
+    assert "/**:" in text and "some_other_node:" in text and "bogus_key" in text
+    lockstep = tmp_path / "lockstep.yaml"  # the sim node without its realtime tick thread
+    lockstep.write_text(text.replace("mode: realtime", "mode: lockstep"))
+    capfd.readouterr()
+    for section, params_file in (("ppc_controller", path), ("ppc_sim", lockstep)):
+        with ros_context(params_file) as context:
+            node = NODES[section](context=context)
+            try:
+                assert node.get_parameter("use_sim_time").value is False
+                for name, value in _expected_values(path, section).items():
+                    if name != "mode":  # an empty array is declared typed and unset
+                        got = node.get_parameter_or(name).value
+                        got = list(got or []) if isinstance(value, list) else got
+                        assert got == value, name
+                assert not node.has_parameter("bogus_key")
+            finally:
+                node.destroy_node()
+        err = capfd.readouterr().err
+        assert _logged_warnings(err, section) == case.node_warnings(section), err[-3000:]
+    assert case.node_warnings("ppc_controller") == [
+        "ppc_controller: ignoring unknown parameters 'bogus_key', 'Kd'"]
+    assert case.node_warnings("ppc_sim") == []
+
+
+def test_a_wildcard_below_the_nodes_section_wins_for_node_and_loader(tmp_path: Path) -> None:
+    """A node's overrides merge in file order (rcl); the offline loader reads them alike."""
+    path = tmp_path / "late_wildcard.yaml"
+    path.write_text((CONFIG / "paper_t1_1khz.yaml").read_text()
+                    + "/**:\n  ros__parameters:\n    rate_hz: 500.0\n    k_eps: 0.06\n")
+    preset = load_preset(path)
+    assert (preset.sim.rate_hz, preset.controller.k_eps) == (500.0, 0.06)
+    for section in NODE_SECTIONS:
+        with ros_context(path) as context:
+            node = rclpy.create_node(section, context=context)
+            try:
+                assert declare_section(node, SECTIONS[section]) == _expected_values(path, section)
+            finally:
+                node.destroy_node()
 
 
 @pytest.mark.parametrize("preset", sorted(CONFIG.glob("*.yaml")), ids=lambda p: p.stem)

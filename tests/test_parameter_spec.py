@@ -155,6 +155,22 @@ def test_a_section_refuses_unknown_names_and_prefixes_its_messages() -> None:
         SECTION.parse({"Gain": 20.0}, name="my_node")
 
 
+def test_a_section_ignores_unknown_names_with_one_warning_when_asked() -> None:
+    """With ``unknown``: one warning naming every unknown name; the known values still checked."""
+    warned: list[str] = []
+    assert SECTION.parse({"Gian": 1.0, "Gain": 2, "zz": 1, "use_sim_time": True},
+                         unknown=warned.append) == Example(gain=2.0)
+    assert warned == ["example: ignoring unknown parameters 'Gian' (did you mean 'Gain'?), 'zz'"]
+    assert SECTION.unknown_names({"Gian": 1.0, "Gain": 2, "use_sim_time": True}) == ["Gian"]
+    warned.clear()
+    assert SECTION.parse({"Gain": 2}, unknown=warned.append) == Example(gain=2.0)
+    assert warned == []  # nothing unknown, nothing said
+    with pytest.raises(ParameterError) as exc:
+        SECTION.parse({"bogus": 1, "Gain": 20.0}, name="my_node", unknown=warned.append)
+    assert str(exc.value) == "my_node: Gain=20.0 must be <= 10.0"
+    assert warned == ["my_node: ignoring unknown parameter 'bogus'"]
+
+
 def test_rclpy_s_own_parameters_pass_a_section() -> None:
     """use_sim_time is declared by rclpy on every node; a preset may set it."""
     assert SECTION.parse({"use_sim_time": True, "start_type_description_service": False,

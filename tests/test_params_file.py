@@ -45,6 +45,22 @@ def test_leading_slash_and_wildcard_sections(tmp_path: Path) -> None:
                         "ppc_sim": {"use_sim_time": False}, "empty": {"use_sim_time": True}}
 
 
+def test_a_later_section_overrides_an_earlier_one_as_rcl_does(tmp_path: Path) -> None:
+    """A node's overrides merge in file order (rcl): a ``/**`` below its section wins.
+
+    (tests/test_node_parameter_refusals.py gives such a file to a node: it declares what
+    this loader reads.)
+    """
+    early = tmp_path / "early.yaml"
+    early.write_text("/**:\n  ros__parameters:\n    x: 1\n    y: 1\n"
+                     "ppc_sim:\n  ros__parameters:\n    y: 2\n")
+    assert load_params_file(early) == {"ppc_sim": {"x": 1, "y": 2}}
+    late = tmp_path / "late.yaml"
+    late.write_text("ppc_sim:\n  ros__parameters:\n    x: 2\n    y: 2\n"
+                    "/**:\n  ros__parameters:\n    y: 3\n")
+    assert load_params_file(late) == {"ppc_sim": {"x": 2, "y": 3}}
+
+
 def test_a_missing_file_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match=r"params file .*missing\.yaml not found"):
         load_params_file(tmp_path / "missing.yaml")

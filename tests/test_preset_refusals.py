@@ -1,7 +1,9 @@
 """One parser for every way a preset is read offline.
 
 A bad file is refused by each loader with the same message (tests/bad_presets.py holds the
-table), a good one accepted by each.
+table), a good one accepted by each, and one with names its sections do not have accepted by
+each with the same warnings (one per section, logged), its values those of the file without
+those names.
 
 The loaders: ``load_scenario`` (``ppc-simulate``, the demo, the tests), ``ppc-check``'s
 ``load_check_inputs``, and the two command lines, whose one line on stderr carries the
@@ -10,12 +12,23 @@ message. The nodes' side of the same table is tests/test_node_parameter_refusals
 
 from __future__ import annotations
 
+import logging
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from bad_presets import BAD_PRESETS, CONFIG, CROSS_SECTION, UR5, BadPreset
+from bad_presets import (
+    BAD_PRESETS,
+    CONFIG,
+    CROSS_SECTION,
+    IGNORED_NAMES,
+    UR5,
+    BadPreset,
+    IgnoredNames,
+)
 from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.model.urdf_source import resolve_urdf
@@ -55,6 +68,53 @@ def test_the_table_covers_every_section_and_the_issue_case() -> None:
                                                  CROSS_SECTION}
     issue = next(c for c in BAD_PRESETS if c.name == "sim_rate_and_bogus_key")
     assert issue.changes == {"ppc_sim": {"rate_hz": 50000, "bogus_key": 1}}
+    assert "bogus_key" not in issue.message  # ignored; the bad value beside it refused
+    assert {w.split(":")[0] for c in IGNORED_NAMES for w in c.warnings} == {
+        "ppc_controller", "ppc_sim", "ppc_scenario"}
+
+
+def _warnings(caplog: pytest.LogCaptureFixture) -> list[str]:
+    """The preset loader's warnings logged since the last call, emptied."""
+    out = [r.getMessage() for r in caplog.records if r.name == "ppc_sim_pkg.core.preset"]
+    caplog.clear()
+    return out
+
+
+@pytest.mark.parametrize("case", IGNORED_NAMES, ids=lambda c: c.name)
+def test_every_loader_takes_unknown_names_with_the_same_warnings(
+        case: IgnoredNames, tmp_path: Path, caplog: pytest.LogCaptureFixture,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """An unknown name is ignored, with one warning per section, as the nodes ignore it."""
+    caplog.set_level(logging.WARNING, logger="ppc_sim_pkg.core.preset")
+    path = case.write(tmp_path)
+    expected = [f"{path}: {w}" for w in case.warnings]
+    base = load_scenario(CONFIG / "paper_t1_1khz.yaml")
+    _warnings(caplog)
+    preset = load_preset(path)
+    assert (preset.ignored, _warnings(caplog)) == (case.warnings, expected)
+    scenario = load_scenario(path)
+    assert _warnings(caplog) == expected
+    assert (scenario.controller, scenario.controller_node, scenario.sim, scenario.goal_position,
+            scenario.duration) == (base.controller, base.controller_node, base.sim,
+                                   base.goal_position, base.duration)
+    assert load_check_inputs(str(path))[0] == base.controller
+    assert _warnings(caplog) == expected
+    assert check_main(["--params", str(path)]) == 0
+    assert _warnings(caplog) == expected, "ppc-check reads the file once"
+    out = tmp_path / "bag"
+    assert simulate_main(["--params", str(path), "--out", str(out), "--duration", "0.05"]) == 0
+    assert _warnings(caplog) == expected
+    capsys.readouterr()
+
+
+def test_a_command_line_prints_each_warning_once(tmp_path: Path) -> None:
+    """Without logging configured, ppc-check prints the warning alone on stderr, once."""
+    case = next(c for c in IGNORED_NAMES if c.name == "launch_pattern")
+    path = case.write(tmp_path)
+    run = subprocess.run([sys.executable, "-m", "ppc_sim_pkg.check", "--params", str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.splitlines() == [f"{path}: {case.warnings[0]}"]
 
 
 def test_the_base_of_the_table_is_accepted(tmp_path: Path) -> None:

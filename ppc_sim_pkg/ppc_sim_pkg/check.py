@@ -54,9 +54,9 @@ from ppc_sim_pkg.core.preset import Preset, load_preset
 SAFETY = 1.25  # factor applied to each boundary in the suggested fixes
 
 
-def load_check_inputs(path: str, model: RobotModel | None = None
+def load_check_inputs(path: str | Preset, model: RobotModel | None = None
                       ) -> tuple[ControllerConfig, np.ndarray, np.ndarray, str, float]:
-    """(config, x_goal, x_start, elbow, rate_hz) of a preset.
+    """(config, x_goal, x_start, elbow, rate_hz) of a preset (a file, or one read already).
 
     ``x_start`` is X(0) of the sim: the position of ``initial_joint_positions`` when the
     preset gives them (on ``model``, default the shipped arm), else ``initial_position``.
@@ -64,7 +64,7 @@ def load_check_inputs(path: str, model: RobotModel | None = None
     Raises:
         PpcError: naming the offending value (missing file, unknown parameter, broken rule).
     """
-    preset = load_preset(path)
+    preset = path if isinstance(path, Preset) else load_preset(path)
     sim = preset.sim
     x_goal = np.array(preset.scenario.goal_position, dtype=float)
     if sim.initial_joint_positions:
@@ -210,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(format_task_table(args.params, preset, task_feas))
             return 0 if task_feas.feasible else 1
         model = RobotModel()
-        config, x_goal, x_start, elbow, rate = load_check_inputs(args.params, model)
+        config, x_goal, x_start, elbow, rate = load_check_inputs(preset, model)
         if args.rate is not None:
             rate = args.rate
         q_goal = model.inverse_kinematics(x_goal, elbow=elbow)

@@ -15,8 +15,12 @@ set (``core/controller_config.py`` for the controller, ``core/preset.py`` for th
 Start-up. :func:`declare_section` parses the node's parameter overrides (``--params-file``,
 ``-p``) with the core's :class:`ParameterSection` before declaring anything, so a preset the
 offline tools refuse (``load_preset``: ``ppc-check``, ``ppc-simulate``, the demo) the node
-refuses too, with the same :class:`ParameterError` message (an unknown name, a value out of
-its range, a broken rule of the paper), which ``node_runner`` logs as one fatal line.
+refuses too, with the same :class:`ParameterError` message (a value out of its range, a
+broken rule of the paper), which ``node_runner`` logs as one fatal line. A key the node does
+not have (a ``/**:`` section's key for another node, a typo; rcl hands the node its own
+section and ``/**`` only) is ignored with one warning naming every such key, the warning
+the offline tools print: ``[WARN] [..] [ppc_controller]: ppc_controller: ignoring unknown
+parameters 'bogus_key', 'Kd'``. ``use_sim_time`` and rclpy's other own parameters are known.
 
 Integers for doubles. ``ros2 param set /ppc_controller k_eps 1`` sends an INTEGER. A
 pre-set callback turns an integer (or integer array) given for a double (or double array)
@@ -159,8 +163,8 @@ def declare_from_specs(node: Node, specs: Iterable[ParameterSpec], *,
     Each override is checked with its spec first (``spec.parse``), so a value the core
     refuses is refused here with the core's message, prefixed by the node's name. An integer
     override for a double parameter is taken as that double; an empty list in a params file
-    is taken as an empty array. :func:`declare_section` also refuses unknown names and
-    checks the rules that tie parameters together.
+    is taken as an empty array. :func:`declare_section` also checks the rules that tie
+    parameters together (and ignores, with a warning, names the section does not know).
 
     ``checked``: the overrides were parsed as a whole section already (:func:`declare_section`,
     whose lengths follow the set, e.g. six gains for a pose task), so they are not checked one
@@ -200,9 +204,13 @@ def declare_from_specs(node: Node, specs: Iterable[ParameterSpec], *,
 def declare_section(node: Node, section: ParameterSection[Any]) -> dict[str, Any]:
     """Parse the node's overrides as its params-file section, then declare its parameters.
 
-    The overrides go through ``section.parse`` (unknown names, each value, the rules that tie
-    values together), the parser ``core.preset.load_preset`` applies to the same section of
-    the same file, so the node and the offline tools refuse a preset alike.
+    The overrides go through ``section.parse`` (each value, the rules that tie values
+    together), the parser ``core.preset.load_preset`` applies to the same section of the same
+    file, so the node and the offline tools refuse a preset alike. An override that is no
+    parameter of the section (a ``/**`` key meant for another node, a typo) is ignored with
+    one warning naming every such key, the warning the offline tools print
+    (``"ppc_controller: ignoring unknown parameter 'Kd'"``); rclpy keeps it as an override
+    that nothing declares.
 
     Returns:
         The declared values by name, as plain Python values.
@@ -212,7 +220,8 @@ def declare_section(node: Node, section: ParameterSection[Any]) -> dict[str, Any
     """
     specs = {spec.name: spec for spec in section.specs}
     overrides = _overrides(node, specs)
-    section.parse({name: plain_value(p) for name, p in overrides.items()}, name=node.get_name())
+    section.parse({name: plain_value(p) for name, p in overrides.items()}, name=node.get_name(),
+                  unknown=NodeLog(node).warning)
     return declare_from_specs(node, section.specs, checked=True)
 
 

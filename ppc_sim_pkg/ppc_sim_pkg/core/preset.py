@@ -8,10 +8,12 @@ file with ``--params-file`` and parse their section with the :class:`ParameterSe
 :data:`PRESET_SECTIONS` (``ros_parameters.declare_section``); the offline tools read the file
 with :func:`load_preset`, which parses every section with the same objects. A file that one
 of them refuses, every one refuses, with the same message (``ppc_sim: rate_hz=50000.0 must
-be <= 10000.0``). One rule ties two sections together and is the offline loader's alone,
-since each node reads its own section: the ``ppc_sim`` robot must be the ``ppc_controller``
-one (:func:`check_same_robot`), so that an offline run, which has one model, is what the two
-nodes run.
+be <= 10000.0``), and a name its section does not know (``ppc_sim: ignoring unknown
+parameter 'rate_hzz' (did you mean 'rate_hz'?)``) each ignores with the same warning, as a
+ROS node ignores an override it never declares. One rule ties two sections together and is
+the offline loader's alone, since each node reads its own section: the ``ppc_sim`` robot
+must be the ``ppc_controller`` one (:func:`check_same_robot`), so that an offline run, which
+has one model, is what the two nodes run.
 
 The ``ppc_sim`` section is :mod:`ppc_sim_pkg.core.sim_config`'s, the ``ppc_controller``
 section the controller package's (``node_config.CONTROLLER_SECTION``); this module adds the
@@ -20,6 +22,7 @@ section the controller package's (``node_config.CONTROLLER_SECTION``); this modu
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +43,8 @@ from ppc_controller_pkg.core.supervision.node_config import (
 )
 
 from .sim_config import SIM_SECTION, SimConfig
+
+_LOG = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -87,6 +92,8 @@ class Preset:
         sim: the simulator's set (``ppc_sim``).
         scenario: the goal and the duration (``ppc_scenario``).
         source: the file it was read from.
+        ignored: the warnings about the names the file's sections have and no section
+            knows, one per section (``"ppc_sim: ignoring unknown parameter 'bogus_key'"``).
     """
 
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -94,6 +101,7 @@ class Preset:
     sim: SimConfig = field(default_factory=SimConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
     source: str = "built-in defaults"
+    ignored: tuple[str, ...] = ()
 
 
 def load_preset(path: str | Path) -> Preset:
@@ -101,7 +109,10 @@ def load_preset(path: str | Path) -> Preset:
 
     Sections of other nodes are ignored, as the nodes ignore them; a file with none of the
     product's sections is refused (it is not a preset), and so is one whose two nodes would
-    load different robots (:func:`check_same_robot`).
+    load different robots (:func:`check_same_robot`). A name a section does not know is
+    ignored with one warning per section, logged (``logging``: printed on stderr when the
+    program configures no logging) and kept in :attr:`Preset.ignored`; the nodes log the
+    same warning for their own section.
 
     Raises:
         ParameterError: a missing or malformed file, or ``"<section>: <what is wrong>"``
@@ -113,13 +124,19 @@ def load_preset(path: str | Path) -> Preset:
     if not any(name in sections for name in names):
         raise ParameterError(f"params file {path} has none of the sections {names}: it is "
                              f"not a preset")
+    ignored: list[str] = []
+
+    def warn(message: str) -> None:
+        ignored.append(message)
+        _LOG.warning("%s: %s", path, message)
+
     controller: ControllerParameters = CONTROLLER_SECTION.parse(
-        sections.get(CONTROLLER_SECTION.name, {}))
-    sim = SIM_SECTION.parse(sections.get(SIM_SECTION.name, {}))
-    scenario = SCENARIO_SECTION.parse(sections.get(SCENARIO_SECTION.name, {}))
+        sections.get(CONTROLLER_SECTION.name, {}), unknown=warn)
+    sim = SIM_SECTION.parse(sections.get(SIM_SECTION.name, {}), unknown=warn)
+    scenario = SCENARIO_SECTION.parse(sections.get(SCENARIO_SECTION.name, {}), unknown=warn)
     check_same_robot(sim, controller.node)
     return Preset(controller=controller.law, controller_node=controller.node, sim=sim,
-                  scenario=scenario, source=str(path))
+                  scenario=scenario, source=str(path), ignored=tuple(ignored))
 
 
 def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:

@@ -20,10 +20,13 @@ written once and the specs are read from the fields (:meth:`ParameterSet.specs`)
   parameters refuse a bad value with the same message (``k_eps=1e+12 must be <= 1e9``).
   Then :meth:`ParameterSet.check_rules` checks the rules that tie fields together.
 * :class:`ParameterSection` is one node section of a params file (``ppc_controller``,
-  ``ppc_sim``, ``ppc_scenario``): it refuses unknown names and builds the section's sets.
-  The offline loader (``core.preset.load_preset``) and the nodes
+  ``ppc_sim``, ``ppc_scenario``): it builds the section's sets and, given an ``unknown``
+  callback, ignores the names it does not know with one warning naming them, as a ROS node
+  ignores an override it never declares (a ``/**`` section's keys for other nodes, a
+  shared file's). The offline loader (``core.preset.load_preset``) and the nodes
   (``ros_parameters.declare_section``) both parse a section with it, so a file that one
-  refuses every one refuses, with the same message, prefixed by the section's name.
+  refuses every one refuses, with the same message, prefixed by the section's name, and
+  a file that one warns about every one warns about, with the same warning.
 
 Kinds are the ROS parameter types: ``double``, ``double_array``, ``integer``, ``string``,
 ``string_array``, ``bool``. An integer is taken for a double (``k_eps: 1``); NaN and
@@ -343,28 +346,42 @@ class ParameterSection(Generic[_T]):
     specs: tuple[ParameterSpec, ...]
     build: Callable[[dict[str, Any]], _T]
 
-    def parse(self, values: Mapping[str, Any], *, name: str | None = None) -> _T:
+    def parse(self, values: Mapping[str, Any], *, name: str | None = None,
+              unknown: Callable[[str], None] | None = None) -> _T:
         """Check every value of the section and build its sets.
 
-        Unknown names are refused (the ROS node parameters of :data:`ROS_NODE_PARAMETERS`
-        are checked by type and not passed on).
+        The ROS node parameters of :data:`ROS_NODE_PARAMETERS` are checked by type and not
+        passed on. A name the section does not know is refused, or, with ``unknown``,
+        ignored: ``unknown`` is called once with the warning that names every ignored name
+        (``"ppc_sim: ignoring unknown parameter 'rate_hzz' (did you mean 'rate_hz'?)"``,
+        see :meth:`unknown_names`) and the known values are parsed as if it were not there.
 
         Args:
             values: the section's parameters, name -> value.
             name: the section's name in the messages (default: :attr:`name`).
+            unknown: takes the warning about the ignored names (None: they are refused).
 
         Raises:
             ParameterError: ``"<section>: <what is wrong>"``.
         """
         ros = {spec.name: spec for spec in ROS_NODE_PARAMETERS}
         own = {spec.name for spec in self.specs}
+        label = name or self.name
+        strange = self.unknown_names(values)
+        if strange and unknown is not None:
+            unknown(f"{label}: ignoring {unknown_parameter_message(strange, sorted(own))}")
         try:
-            unknown = [key for key in values if key not in own and key not in ros]
-            if unknown:
-                raise ParameterError(unknown_parameter_message(unknown, sorted(own)))
+            if strange and unknown is None:
+                raise ParameterError(unknown_parameter_message(strange, sorted(own)))
             for key, value in values.items():
                 if key in ros:
                     ros[key].parse(value)
             return self.build({key: value for key, value in values.items() if key in own})
         except ParameterError as exc:
-            raise ParameterError(f"{name or self.name}: {exc}") from None
+            raise ParameterError(f"{label}: {exc}") from None
+
+    def unknown_names(self, values: Iterable[str]) -> list[str]:
+        """The names of ``values`` that are neither the section's nor rclpy's own, in order."""
+        ros = {spec.name for spec in ROS_NODE_PARAMETERS}
+        own = {spec.name for spec in self.specs}
+        return [key for key in values if key not in own and key not in ros]

@@ -43,7 +43,8 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """Map each node name of a ROS 2 params file to its ``ros__parameters`` dict.
 
     A leading ``/`` of a node name is dropped; a ``/**`` wildcard section is merged
-    under every named node, as the ROS parser does.
+    into every named node in file order, as rcl merges a node's overrides: a key of a
+    section below another overrides that section's (a ``/**`` after ``ppc_sim`` wins).
 
     Raises:
         ParameterError: when the file is missing or is not a ROS 2 params file.
@@ -57,16 +58,21 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         raise ParameterError(f"params file {p} is not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
         raise ParameterError(f"params file {p} must map node names to ros__parameters")
-    sections: dict[str, dict[str, Any]] = {}
+    in_order: list[tuple[str, dict[str, Any]]] = []
     for node, body in raw.items():
         if not isinstance(body, dict) or "ros__parameters" not in body:
             raise ParameterError(f"section {node!r} of {p} has no ros__parameters")
         params = body["ros__parameters"] or {}
         if not isinstance(params, dict):
             raise ParameterError(f"ros__parameters of {node!r} in {p} must be a mapping")
-        sections[str(node).lstrip("/")] = _flatten(params)
-    wildcard = sections.pop("**", {})
-    return {name: {**wildcard, **params} for name, params in sections.items()}
+        in_order.append((str(node).lstrip("/"), _flatten(params)))
+    sections: dict[str, dict[str, Any]] = {}
+    for name in (n for n, _ in in_order if n != "**"):
+        sections[name] = {}
+        for node, params in in_order:
+            if node in ("**", name):
+                sections[name].update(params)
+    return sections
 
 
 def node_section(path: str | Path, node: str) -> dict[str, Any]:
