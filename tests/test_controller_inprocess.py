@@ -334,9 +334,9 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
     """What `ros2 param load` sends, the whole T1 file in one request, switches T2 to T1.
 
     One SetParameters request with the whole file switches the T2 node to T1 (one at a time,
-    M = 0 is refused under T2); the read-only base_frame in the file is answered as rclpy
-    answers it; a request with one bad value still sets the good ones and refuses the bad
-    one with its reason.
+    M = 0 is refused under T2); the read-only base_frame in the file, unchanged, is no
+    change; another section's key is ignored; a request with one bad value changes nothing
+    and refuses every parameter with the reason (tests/test_parameter_sets.py has the rest).
     """
     node = inproc.node
     section = {k: (float(v) if isinstance(v, int) and not isinstance(v, bool) else v)
@@ -345,10 +345,10 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
     req, resp = _set_request(section)
     results = node._parameter_service._set_parameters_callback(req, resp).results
     by_name = dict(zip(section, results, strict=True))
-    assert not by_name["base_frame"].successful and "read-only" in by_name["base_frame"].reason
-    assert not by_name["goal_position"].successful  # undeclared: refused, as rclpy does
-    assert all(r.successful for name, r in by_name.items()
-               if name not in ("base_frame", "goal_position")), [
+    assert by_name["base_frame"].successful and by_name["base_frame"].reason == "unchanged"
+    assert not by_name["goal_position"].successful  # undeclared: ignored
+    assert "ignored" in by_name["goal_position"].reason
+    assert all(r.successful for name, r in by_name.items() if name != "goal_position"), [
         (n, r.reason) for n, r in by_name.items() if not r.successful]
     assert node.supervisor.config.transformation == "T1"
     assert node.supervisor.config.overshoot_bound == 0.0
@@ -356,8 +356,10 @@ def test_one_set_parameters_request_is_one_set(inproc: InProcess) -> None:
 
     req, resp = _set_request({"k_eps": 0.1, "rho_inf": -1.0})
     ok, bad = node._parameter_service._set_parameters_callback(req, resp).results
-    assert ok.successful and not bad.successful and "rho_inf" in bad.reason
-    assert node.supervisor.config.k_eps == 0.1 and node.supervisor.config.rho_inf == section["rho_inf"]
+    assert not ok.successful and not bad.successful and ok.reason == bad.reason
+    assert "rho_inf" in bad.reason and "nothing changed" in bad.reason
+    assert node.supervisor.config.k_eps == section["k_eps"]
+    assert node.supervisor.config.rho_inf == section["rho_inf"]
 
 
 def test_an_unchanged_value_is_no_change(inproc: InProcess) -> None:

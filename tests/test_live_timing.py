@@ -158,8 +158,8 @@ def test_one_request_switches_t1_to_t2(ros_env: RosEnv) -> None:
     section = _section("paper_t2_1khz.yaml")
     results = dict(zip(section, ros_env.probe.set_parameters("ppc_controller", section),
                        strict=True))
-    # base_frame is read-only: refused as rclpy refuses it (ros2 param load prints that line)
-    assert not results.pop("base_frame").successful
+    # base_frame is read-only and unchanged: no change (ros2 param load prints "unchanged")
+    assert results.pop("base_frame").reason == "unchanged"
     assert all(r.successful for r in results.values()), {n: r.reason for n, r in results.items()}
     got = ros_env.probe.get_parameters("ppc_controller", list(section))
     assert got["transformation"] == ("string", "T2")

@@ -25,25 +25,62 @@ parameters 'bogus_key', 'Kd'``. ``use_sim_time`` and rclpy's other own parameter
 Integers for doubles. ``ros2 param set /ppc_controller k_eps 1`` sends an INTEGER. A
 pre-set callback turns an integer (or integer array) given for a double (or double array)
 parameter into that double before rclpy's type check, so the stored value is a double and
-the parameter keeps its static type. A params file with ``k_eps: 1`` is handled the same way
-at declaration. NaN and infinity are refused (by the range for scalars, by the core for all).
+the parameter keeps its static type; an empty array of any type (``ros2 param load`` sends
+``[]`` as an empty bool array) is an empty array of the parameter's type. A params file with
+``k_eps: 1`` is handled the same way at declaration. NaN and infinity are refused (by the
+range for scalars, by the core for all).
 
-One request, one set. rclpy's ``~/set_parameters`` service (what ``ros2 param set`` and
-``ros2 param load`` call) applies the parameters of a request one at a time, each validated
-against the others' current values, so a file that switches T1 to T2 (``transformation``,
-``M`` and ``beta`` together) is refused at its first line. :class:`BatchParameterService`
-answers that service by trying the whole request as one atomic set first; only when that
-set is refused does it fall back to rclpy's one-at-a-time semantics (each parameter taken or
-refused with its own reason), so a request with one bad value still sets the good ones.
+One request, one set, whole or not at all. rclpy's ``~/set_parameters`` service applies a
+request's parameters one at a time, each validated against the others' current values: a
+file that switches T1 to T2 (``transformation``, ``M`` and ``beta`` together) is refused at
+its first line, and a file refused as a whole would be applied in part.
+:class:`BatchParameterService` answers ``~/set_parameters`` with :func:`set_as_one_set`
+instead: the request's declared parameters are validated as one new set against the
+current values of the others and taken whole, or nothing changes. A value equal to the
+current one is no change, for a read-only parameter too, so a node's own dump loads back;
+a read-only parameter given another value refuses the request. A name the node does not
+declare is answered ``successful=False`` with ``not a parameter of /ppc_controller:
+ignored`` and changes nothing else: neither the set's fate nor its values. (The controller
+serves this; the sim node keeps rclpy's services.)
+
+What a user sees with the ROS 2 Jazzy command line (``ros2cli``'s ``ros2param``, read in
+its sources and tried by hand):
+
+* ``ros2 param load /ppc_controller FILE`` reads FILE with
+  ``parameter_dict_from_yaml_file(FILE, use_wildcard=True)`` and no target node: it sends,
+  in one ``set_parameters`` request, the keys of EVERY section of the file (``/**`` first,
+  then the node sections in an order that changes from run to run; a key in two sections
+  is sent once, with the value of the section read last), prints one line per key with the
+  result's reason and exits 0 whatever the node answers.
+* A preset on a T1 controller, ``ros2 param load /ppc_controller
+  config/paper_t2_1khz.yaml``, prints on stdout ``Set parameter transformation successful``
+  for each changed parameter and ``Set parameter rho_0 successful: unchanged`` for each
+  unchanged one, and on stderr ``Set parameter rate_hz failed: not a parameter of
+  /ppc_controller: ignored`` for each key of the ``ppc_sim`` and ``ppc_scenario`` sections.
+* A refused file prints on stderr, for each of the node's keys, ``Set parameter Kp failed:
+  refused with the whole request, nothing changed: <why>``, e.g. ``rho_inf=0.3 must be <
+  rho_0=0.2 (eq. 8)``, ``with these parameters the current error e_x=-0.00014 m is outside
+  the funnel (-0, 0.01) m ...`` or ``base_frame is read-only (set at start-up): 'world' is
+  not its value 'base_link'``.
+* ``ros2 param dump /ppc_controller`` lists every declared parameter (``use_sim_time`` and
+  the read-only ones included); ``ros2 param load`` of that dump, its keys in any order, is
+  taken whole (every line ``successful``, with ``: unchanged`` where it is) or refused
+  whole.
+* ``ros2 param set /ppc_controller beta 0.1`` is a request of one parameter, validated
+  against the others' current values: ``Setting parameter failed: beta=0.1 must be 0 with
+  T1 (eq. 14)`` (a request of one has no prefix). ``~/set_parameters_atomically`` answers
+  the same in one result, and refuses a request with an undeclared name (it promises every
+  parameter or none).
 
 Live changes. :class:`ParameterBridge` registers an on-set callback that checks each
 changed value with its spec (``ParameterSpec.parse``, the check of start-up and of the
-offline loaders) and hands the whole set of changes to a node-supplied ``apply(changes)``
-function; that function validates
-through the core (e.g. ``ControllerConfig.from_parameters(changes, base=current)``) and
-raises :class:`~ppc_controller_pkg.core.errors.PpcError` (or ``ValueError``) to refuse. The
-callback then answers ``successful=False`` with the error's message as the reason and logs
-it; nothing is changed.
+offline loaders: type, range, entries; not an array's length, which follows the set, e.g.
+six gains for a pose task) and hands the whole set of changes to a node-supplied
+``apply(changes)`` function; that function validates through the core, lengths included
+(e.g. ``ControllerConfig.from_parameters(changes, base=current)``) and raises
+:class:`~ppc_controller_pkg.core.errors.PpcError` (or ``ValueError``) to refuse. The callback
+then answers ``successful=False`` with the error's message as the reason and logs it;
+nothing is changed.
 """
 
 from __future__ import annotations
@@ -58,7 +95,6 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_service import ParameterService
@@ -122,18 +158,34 @@ def _default_value(spec: ParameterSpec) -> Any:
     return value
 
 
-def coerce_parameter(param: Parameter, spec: ParameterSpec | None) -> Parameter:
-    """``param`` with an integer (array) given for a double (array) turned into that double.
+_ARRAYS = (Parameter.Type.BYTE_ARRAY, Parameter.Type.BOOL_ARRAY, Parameter.Type.INTEGER_ARRAY,
+           Parameter.Type.DOUBLE_ARRAY, Parameter.Type.STRING_ARRAY)
 
-    Any other parameter is returned unchanged (rclpy's type check then refuses a wrong type).
+
+def coerce_to_type(param: Parameter, type_: Parameter.Type) -> Parameter:
+    """``param`` as a parameter of type ``type_`` where only its spelling differs.
+
+    An integer given for a double (``k_eps: 1``) is that double, an integer array given for a
+    double array those doubles, and an empty array of any type is an empty array of
+    ``type_`` (``ros2 param load`` and ``ros2 param set ... "[]"`` send ``[]`` as an empty
+    bool array). Any other parameter is returned unchanged (rclpy's type check then refuses
+    a wrong type).
     """
+    if type_ == Parameter.Type.DOUBLE and param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    if type_ == Parameter.Type.DOUBLE_ARRAY and param.type_ == Parameter.Type.INTEGER_ARRAY:
+        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
+    if (type_ in (Parameter.Type.DOUBLE_ARRAY, Parameter.Type.STRING_ARRAY)
+            and param.type_ in _ARRAYS and param.type_ != type_ and len(param.value) == 0):
+        return Parameter(param.name, type_, [])
+    return param
+
+
+def coerce_parameter(param: Parameter, spec: ParameterSpec | None) -> Parameter:
+    """``param`` coerced to its spec's type (:func:`coerce_to_type`); unchanged without spec."""
     if spec is None:
         return param
-    if spec.kind == "double" and param.type_ == Parameter.Type.INTEGER:
-        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
-    if spec.kind == "double_array" and param.type_ == Parameter.Type.INTEGER_ARRAY:
-        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
-    return param
+    return coerce_to_type(param, _TYPES[spec.kind])
 
 
 def _overrides(node: Node, specs: Mapping[str, ParameterSpec]) -> dict[str, Parameter]:
@@ -240,40 +292,123 @@ def changes_of(params: Iterable[Parameter]) -> dict[str, Any]:
 
 
 class BatchParameterService(ParameterService):
-    """The node's parameter services, with ``~/set_parameters`` taking a request as one set.
+    """The node's parameter services, each request taken as one set, whole or not at all.
 
     Create the node with ``start_parameter_services=False`` and then this service on it.
+    ``~/set_parameters`` answers with :func:`set_as_one_set`; ``~/set_parameters_atomically``
+    with the same, as one result, and refuses a request with an undeclared name (it promises
+    every parameter or none). The other services are rclpy's.
     """
 
     def _set_parameters_callback(self, request: Any, response: Any) -> Any:
         node = self._get_node()
         params = [Parameter.from_parameter_msg(p) for p in request.parameters]
-        # Read-only and undeclared parameters (a whole file carries base_frame, and
-        # `ros2 param load` also sends the file's other sections) are answered as rclpy
-        # answers them, one by one; the others are tried as one set.
-        writable = [i for i, p in enumerate(params) if _is_writable(node, p.name)]
-        if len(writable) > 1:
-            try:
-                result = node.set_parameters_atomically([params[i] for i in writable])
-            except ParameterNotDeclaredException:
-                result = SetParametersResult(successful=False)
-            if result.successful:
-                results = []
-                for i, param in enumerate(params):
-                    if i in writable:
-                        results.append(SetParametersResult(successful=True))
-                        continue
-                    try:
-                        results.append(node.set_parameters_atomically([param]))
-                    except ParameterNotDeclaredException as exc:
-                        results.append(SetParametersResult(successful=False, reason=str(exc)))
-                response.results = results
-                return response
-        return super()._set_parameters_callback(request, response)
+        response.results = set_as_one_set(node, params)
+        return response
+
+    def _set_parameters_atomically_callback(self, request: Any, response: Any) -> Any:
+        node = self._get_node()
+        params = [Parameter.from_parameter_msg(p) for p in request.parameters]
+        undeclared = [p.name for p in params if not node.has_parameter(p.name)]
+        if undeclared:
+            response.result = SetParametersResult(
+                successful=False, reason=f"not parameters of {node.get_fully_qualified_name()}: "
+                f"{undeclared}; nothing changed")
+            return response
+        results = set_as_one_set(node, params)
+        refused = [r for r in results if not r.successful]
+        response.result = refused[0] if refused else SetParametersResult(successful=True)
+        return response
 
 
-def _is_writable(node: Node, name: str) -> bool:
-    return bool(node.has_parameter(name) and not node.describe_parameter(name).read_only)
+def set_as_one_set(node: Node, params: list[Parameter]) -> list[SetParametersResult]:
+    """Take one ``set_parameters`` request as one set, whole or not at all; one result each.
+
+    The request's declared parameters are one set: each is coerced to its declared type
+    (:func:`coerce_to_type`); a value equal to the current one is no change, a read-only one
+    included (a ``ros2 param dump`` holds them all); the others are set with one
+    ``node.set_parameters_atomically`` call, which applies the descriptors and the on-set
+    callbacks (the core's validation of the whole new set, :class:`ParameterBridge`). Nothing
+    is ever applied in part.
+
+    Results, in the request's order:
+
+    * set taken: each changed parameter ``successful`` (no reason), each unchanged one
+      ``successful`` with the reason ``"unchanged"``;
+    * set refused (a read-only parameter given another value, a value of the wrong type, a
+      name given twice with two values, or the node's validation): each declared parameter
+      ``successful=False`` with the reason, prefixed, when the request holds more than one,
+      by ``"refused with the whole request, nothing changed: "``;
+    * a name the node does not declare (another section of the preset): ``successful=False``
+      with the reason ``"not a parameter of /<node>: ignored"``, whatever the set's fate;
+      it neither fails nor changes the set.
+
+    Returns:
+        One ``SetParametersResult`` per parameter of ``params``.
+    """
+    ignored = f"not a parameter of {node.get_fully_qualified_name()}: ignored"
+    undeclared = [p.name for p in params if not node.has_parameter(p.name)]
+    wanted: dict[str, Parameter] = {}
+    refusal = ""
+    for param in (p for p in params if p.name not in undeclared):
+        descriptor = node.describe_parameter(param.name)
+        param = coerce_to_type(param, Parameter.Type(descriptor.type))
+        if param.name in wanted and not _same(wanted[param.name], param):
+            refusal = refusal or (f"{param.name} is given twice: {_shown(wanted[param.name])} "
+                                  f"and {_shown(param)}")
+        wanted[param.name] = param
+    changed: list[Parameter] = []
+    for name, param in wanted.items():
+        current = node.get_parameter(name)
+        if _same(current, param):
+            continue
+        descriptor = node.describe_parameter(name)
+        if descriptor.read_only:
+            refusal = refusal or (f"{name} is read-only (set at start-up): {_shown(param)} is "
+                                  f"not its value {_shown(current)}")
+        elif not descriptor.dynamic_typing and param.type_.value != descriptor.type:
+            given = ("given no value" if param.type_ == Parameter.Type.NOT_SET
+                     else f"={_shown(param)} is {_kind(param.type_)}")
+            refusal = refusal or (f"{name}{given}, must be "
+                                  f"{_kind(Parameter.Type(descriptor.type))}")
+        changed.append(param)
+    if refusal:  # found here, before any callback: logged here
+        NodeLog(node).warning(f"parameter request refused: {refusal}")
+    elif changed:  # the on-set callback logs its own refusal
+        result = node.set_parameters_atomically(changed)
+        if not result.successful:
+            refusal = result.reason or "refused by the node"
+    if refusal and len(wanted) > 1:
+        refusal = f"refused with the whole request, nothing changed: {refusal}"
+    unchanged = set(wanted) - {p.name for p in changed}
+    if undeclared:
+        NodeLog(node).info(f"parameter request: ignored {undeclared}, not parameters of this "
+                           "node")
+    results = []
+    for param in params:
+        if param.name in undeclared:
+            results.append(SetParametersResult(successful=False, reason=ignored))
+        elif refusal:
+            results.append(SetParametersResult(successful=False, reason=refusal))
+        elif param.name in unchanged:
+            results.append(SetParametersResult(successful=True, reason="unchanged"))
+        else:
+            results.append(SetParametersResult(successful=True))
+    return results
+
+
+def _same(a: Parameter, b: Parameter) -> bool:
+    """Whether two parameters hold the same value of the same type."""
+    return bool(a.type_ == b.type_ and plain_value(a) == plain_value(b))
+
+
+def _shown(param: Parameter) -> str:
+    return repr(plain_value(param))
+
+
+def _kind(type_: Parameter.Type) -> str:
+    word = type_.name.lower().replace("_", " ")
+    return f"an {word}" if word[0] in "aeiou" else f"a {word}"
 
 
 class ParameterBridge:
@@ -307,10 +442,10 @@ class ParameterBridge:
         if not changes:  # every value equals the current one: nothing to check or log
             return SetParametersResult(successful=True)
         try:
-            for name, value in changes.items():  # each value: its spec's type and range
-                spec = self._specs.get(name)
-                if spec is not None:
-                    spec.parse(value)
+            for name, value in changes.items():  # each value: its spec's type and range;
+                spec = self._specs.get(name)      # a length follows the set (the task space:
+                if spec is not None:              # 6 gains for a pose), apply() checks it
+                    spec.parse(value, length=len(value) if isinstance(value, list) else None)
             self._apply(changes)
         except ValueError as exc:  # ParameterError, GoalRejected are ValueErrors
             return self._refuse(str(exc))
@@ -324,5 +459,6 @@ class ParameterBridge:
 
 __all__ = [
     "BatchParameterService", "ParameterBridge", "ParameterType", "changes_of",
-    "coerce_parameter", "declare_from_specs", "declare_section", "descriptor_for", "plain_value",
+    "coerce_parameter", "coerce_to_type", "declare_from_specs", "declare_section",
+    "descriptor_for", "plain_value", "set_as_one_set",
 ]
