@@ -84,7 +84,6 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     cases = {
         "missing.yaml": None,
         "notyaml.yaml": "ppc_controller: [\n",
-        "unknown.yaml": "ppc_controller:\n  ros__parameters:\n    Kq: [1.0]\n",
         "rule.yaml": "ppc_controller:\n  ros__parameters:\n    rho_inf: 0.5\n",
         "notapreset.yaml": "someone_else:\n  ros__parameters:\n    rate_hz: 1000.0\n",
         "simrange.yaml": "ppc_sim:\n  ros__parameters:\n    rate_hz: 50000\n",
@@ -100,6 +99,18 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         assert err.startswith("ppc-check: error:") and "\n" not in err, (name, err)
     assert main(["--params", str(CONFIG / "paper_t1.yaml"), "--rate", "0"]) == 2
     assert "rate_hz=0.0" in capsys.readouterr().err
+
+
+def test_an_unknown_name_is_a_warning_not_a_bad_input(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """As for the nodes: ignored with one warning (tests/test_preset_refusals.py has the rest)."""
+    p = tmp_path / "unknown.yaml"
+    p.write_text("ppc_controller:\n  ros__parameters:\n    Kq: [1.0]\n")
+    assert main(["--params", str(p)]) == 0
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{p}: ppc_controller: ignoring unknown parameter 'Kq'"]
+    capsys.readouterr()
 
 
 def test_a_missing_section_is_its_defaults(tmp_path: Path, capsys: pytest.CaptureFixture[str]
