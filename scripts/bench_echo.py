@@ -40,13 +40,14 @@ import threading
 import time
 
 import rclpy
+from ppc_controller_pkg.core.wire import interface as wire
 from ppc_controller_pkg.ros_glue.qos import (
     COMMAND_PUB_QOS,
     COMMAND_SUB_QOS,
     STATE_PUB_QOS,
     STATE_SUB_QOS,
     STATUS_QOS,
-    reliable,
+    profile,
 )
 from ppc_controller_pkg.ros_glue.realtime_scheduling import (
     hold_cpu_latency,
@@ -87,9 +88,10 @@ class Drive(Node):
         self._thread: threading.Thread | None = None
         self._msg = JointState(name=list(JOINTS), position=[0.1, 0.2, 0.3],
                                velocity=[0.0, 0.0, 0.0], effort=[0.0, 0.0, 0.0])
-        self._pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
-        self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
-        self.create_subscription(Float64MultiArray, "torque_command", self._on_command, COMMAND_SUB_QOS)
+        self._pub = self.create_publisher(JointState, wire.JOINT_STATES.name, STATE_PUB_QOS)
+        self._status_pub = self.create_publisher(Float64MultiArray, wire.SIM_STATUS_TOPIC.name, STATUS_QOS)
+        self.create_subscription(Float64MultiArray, wire.TORQUE_COMMAND.name, self._on_command,
+                                 COMMAND_SUB_QOS)
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(0.1, self._publish_status)
         self._latency = hold_cpu_latency(0)  # both modes, as the nodes
@@ -180,9 +182,9 @@ class Echo(Node):
         """Answer each new stamp on joint_states with one command on torque_command."""
         super().__init__("bench_echo")
         self._last_stamp: tuple[int, int] | None = None
-        self._dim = [MultiArrayDimension(label="joints", size=3, stride=3)]
-        self._pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_PUB_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, STATE_SUB_QOS)
+        self._dim = [MultiArrayDimension(label=wire.TORQUE_LAYOUT.label, size=3, stride=3)]
+        self._pub = self.create_publisher(Float64MultiArray, wire.TORQUE_COMMAND.name, COMMAND_PUB_QOS)
+        self.create_subscription(JointState, wire.JOINT_STATES.name, self._on_state, STATE_SUB_QOS)
 
     def _on_state(self, msg: JointState) -> None:
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -222,7 +224,9 @@ def client(index: int, timeout: float) -> None:
     rclpy.init()
     node = rclpy.create_node(f"bench_client_{index}")
     got = threading.Event()
-    node.create_subscription(JointState, "/joint_states", lambda _m: got.set(), reliable(10))
+    # ros2 topic echo's default QoS: reliable, volatile, keep-last 10
+    node.create_subscription(JointState, wire.JOINT_STATES.absolute, lambda _m: got.set(),
+                             profile(wire.reliable(10)))
     deadline = time.monotonic() + timeout
     while not got.is_set() and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)

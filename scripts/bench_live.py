@@ -77,25 +77,27 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire import interface as wire
+from ppc_controller_pkg.ros_glue.qos import profile, publisher_profile
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 SCRIPTS = Path(__file__).resolve().parent
 CLK_TCK = os.sysconf("SC_CLK_TCK")
-PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,  # 20 s at 1 kHz
-                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+PROBE_QOS = profile(wire.reliable(20000))  # 20 s at 1 kHz
+LATCHED = publisher_profile(wire.GOAL_POSE, wire.DEMO_NODE)  # the goal as the demo sends it
 V1 = ("t", "steps", "deadline_misses", "watchdog_active", "rejected_commands", "saturated")
-LAYOUTS = {  # label -> field names; a tree's own sim_node.py and diagnostics_layout.py are added
+# label -> field names: the old status layout, the echo's, this checkout's (the interface's);
+# a tree whose sim_node.py still holds its layout as literals (before the interface module)
+# and its diagnostics_layout.py replace them.
+LAYOUTS = {
     "ppc_sim_status_v1": V1,
-    "ppc_sim_status_v2": (*V1, "latency_p50", "latency_p99", "latency_max", "max_consecutive_misses"),
     bench_echo.STATUS_LABEL: bench_echo.STATUS_FIELDS,
+    wire.SIM_STATUS.label: wire.SIM_STATUS_FIELDS,
 }
 WINDOW_TAIL_NS = 500_000_000  # a client's windows reach this far past its message / exit [ns]
 
@@ -183,8 +185,10 @@ class Probe:
     messages in :attr:`raw`.
     """
 
-    TOPICS = {"states": ("/joint_states", JointState), "commands": ("/torque_command", Float64MultiArray),
-              "status": ("/ppc/sim_status", Float64MultiArray), "funnel": ("/ppc/funnel", Float64MultiArray)}
+    TOPICS = {"states": (wire.JOINT_STATES.absolute, JointState),
+              "commands": (wire.TORQUE_COMMAND.absolute, Float64MultiArray),
+              "status": (wire.SIM_STATUS_TOPIC.absolute, Float64MultiArray),
+              "funnel": (wire.FUNNEL.absolute, Float64MultiArray)}
 
     def __init__(self, domain: int):
         """Subscribe to :attr:`TOPICS` on ``domain`` and start taking messages."""
@@ -238,7 +242,7 @@ class Probe:
 
         ``position`` [m] and ``orientation`` (x, y, z, w; none: the identity) in ``frame``.
         """
-        pub = self.node.create_publisher(PoseStamped, "/goal_pose", LATCHED)
+        pub = self.node.create_publisher(PoseStamped, wire.GOAL_POSE.absolute, LATCHED)
         wait_until(lambda: pub.get_subscription_count() > 0, 30, "the goal subscription")
         msg = PoseStamped()
         msg.header.frame_id = frame

@@ -41,8 +41,9 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
     import rclpy
     from builtin_interfaces.msg import Time
     from ppc_controller_pkg.core.wire import diagnostics_layout as layout
+    from ppc_controller_pkg.core.wire import interface as wire
+    from ppc_controller_pkg.ros_glue.qos import publisher_profile
     from rclpy.context import Context
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -56,11 +57,15 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
     rclpy.init(context=ctx, domain_id=domain_id)
     node = rclpy.create_node("bench_publisher", context=ctx)
     try:
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        pubs = {"/ppc/funnel": node.create_publisher(Float64MultiArray, "/ppc/funnel", qos),
-                "/joint_states": node.create_publisher(JointState, "/joint_states", qos),
-                "/torque_command": node.create_publisher(Float64MultiArray, "/torque_command", qos),
-                "/clock": node.create_publisher(Clock, "/clock", qos)}
+        # each topic offered as the nodes offer it (the interface's publisher QoS)
+        stand_ins = ((wire.FUNNEL, wire.CONTROLLER_NODE, Float64MultiArray),
+                     (wire.JOINT_STATES, wire.SIM_NODE, JointState),
+                     (wire.TORQUE_COMMAND, wire.CONTROLLER_NODE, Float64MultiArray),
+                     (wire.CLOCK, wire.SIM_NODE, Clock))
+        pubs = {t.absolute: node.create_publisher(msg_type, t.absolute, publisher_profile(t, by))
+                for t, by, msg_type in stand_ins}
+        funnel_topic, states_topic = wire.FUNNEL.absolute, wire.JOINT_STATES.absolute
+        command_topic, clock_topic = wire.TORQUE_COMMAND.absolute, wire.CLOCK.absolute
         deadline = time.monotonic() + 60.0
         while any(p.get_subscription_count() < 1 for p in pubs.values()):
             if time.monotonic() > deadline or rec.poll() is not None:
@@ -78,10 +83,10 @@ def bench_recorder(seconds: float, domain_id: int, tmp: Path) -> None:
         for k in range(n):
             stamp = Time(sec=k // 1000, nanosec=(k % 1000) * 1_000_000)
             js.header.stamp = stamp
-            pubs["/ppc/funnel"].publish(funnel)
-            pubs["/joint_states"].publish(js)
-            pubs["/torque_command"].publish(cmd)
-            pubs["/clock"].publish(Clock(clock=stamp))
+            pubs[funnel_topic].publish(funnel)
+            pubs[states_topic].publish(js)
+            pubs[command_topic].publish(cmd)
+            pubs[clock_topic].publish(Clock(clock=stamp))
             delay = t0 + (k + 1) / RATE_HZ - time.monotonic()
             if delay > 0:
                 time.sleep(delay)

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_live import Proc, stop_all, wait_until
+from ppc_controller_pkg.core.wire import interface as wire
 from ppc_controller_pkg.core.wire.cdr import decode_float64_array
 from ppc_sim_pkg.analysis.run_data import load_run
 from ppc_sim_pkg.bags.reader import read_bag
@@ -43,7 +44,7 @@ from ppc_sim_pkg.core.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_PRESETS = ("config/paper_t1_1khz.yaml", "config/paper_t2_1khz.yaml")
-TOPICS = ("/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock", "/ppc/sim_status")
+TOPICS = (*(t.absolute for t in wire.RUN_TOPICS), wire.SIM_STATUS_TOPIC.absolute)
 
 # What `ros2 topic pub --once -w 2 /goal_pose geometry_msgs/msg/PoseStamped "{...}"` does (the
 # README's command: -w 2 waits for the controller and the recorder).
@@ -69,11 +70,11 @@ rclpy.shutdown()
 
 def status_rows(bag: Path) -> dict[str, float]:
     """The last ``/ppc/sim_status`` sample of the bag, by field name (empty without one)."""
-    from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS  # imports rclpy: only here
-    msgs = read_bag(bag, ["/ppc/sim_status"]).messages.get("/ppc/sim_status", [])
+    topic = wire.SIM_STATUS_TOPIC.absolute
+    msgs = read_bag(bag, [topic]).messages.get(topic, [])
     if not msgs:
         return {}
-    return dict(zip(SIM_STATUS_FIELDS, decode_float64_array(msgs[-1].data).tolist(), strict=False))
+    return dict(zip(wire.SIM_STATUS_FIELDS, decode_float64_array(msgs[-1].data).tolist(), strict=False))
 
 
 def one_run(tree: Path, preset: Path, domain: int, duration: float, logs: Path,

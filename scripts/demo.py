@@ -113,26 +113,27 @@ class Watcher:
     def __init__(self, domain_id: int) -> None:
         """Join ``domain_id`` with a goal publisher and a sim-status subscription."""
         import rclpy
+        from ppc_controller_pkg.core.wire import interface as wire
+        from ppc_controller_pkg.ros_glue.qos import publisher_profile, subscriber_profile
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Float64MultiArray
 
         self._rclpy = rclpy
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("ppc_demo", context=self.context)
+        self.node = rclpy.create_node(wire.DEMO_NODE, context=self.context)
         self.status: list[float] = []
         self.lock = threading.Lock()
-        self.node.create_subscription(Float64MultiArray, "/ppc/sim_status", self._on_status,
-                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        status = wire.SIM_STATUS_TOPIC
+        self.node.create_subscription(Float64MultiArray, status.absolute, self._on_status,
+                                      subscriber_profile(status, wire.DEMO_NODE))
         from geometry_msgs.msg import PoseStamped
 
+        self.goal_topic = wire.GOAL_POSE.absolute
         self.goal_pub = self.node.create_publisher(
-            PoseStamped, "/goal_pose",
-            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            PoseStamped, self.goal_topic, publisher_profile(wire.GOAL_POSE, wire.DEMO_NODE))
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._run = True
@@ -161,7 +162,7 @@ class Watcher:
         Counting matches alone is not enough: a recorder that adapts its subscription to the
         publisher's QoS holds two for a moment, which made two without the controller.
         """
-        endpoints = self.node.get_subscriptions_info_by_topic("/goal_pose")
+        endpoints = self.node.get_subscriptions_info_by_topic(self.goal_topic)
         names = {e.node_name for e in endpoints}
         return (all(n in names for n in nodes)
                 and self.goal_pub.get_subscription_count() >= len(endpoints))

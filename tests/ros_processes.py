@@ -45,15 +45,16 @@ import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire import interface as wire
+from ppc_controller_pkg.ros_glue.qos import profile, publisher_profile
 from ppc_sim_pkg.core.scenario import load_scenario
-from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from std_msgs.msg import Float64MultiArray
 
 REPO = Path(__file__).resolve().parent.parent
@@ -66,15 +67,13 @@ DOMAINS_HELD = 4  # claims a process keeps (the newest); a test uses one or two 
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""Probe subscriptions: reliable, deep enough that a lagging probe loses nothing."""
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Goal publisher QoS: transient-local, which also matches the controller's volatile goal subscription."""
+RELIABLE = profile(wire.reliable(1000))
+"""Probe subscriptions: reliable, volatile, deep enough that a lagging probe loses nothing."""
+LATCHED = publisher_profile(wire.GOAL_POSE, wire.DEMO_NODE)
+"""Goal publisher QoS: the demo's (transient local, keep-last 1), which also matches the
+controller's volatile goal subscription."""
 _FUNNEL_SLICES = diagnostics_layout.field_slices()  # the columns of /ppc/funnel
-_SIM_STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}  # of /ppc/sim_status
+_SIM_STATUS = {name: i for i, name in enumerate(wire.SIM_STATUS_FIELDS)}  # of /ppc/sim_status
 
 _counter = itertools.count((os.getpid() * 7) % len(DOMAIN_RANGE))
 _held: collections.deque[tuple[int, int]] = collections.deque()  # (domain id, lock fd)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 from mcap_ros2.reader import read_ros2_messages
-from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire import diagnostics_layout, interface
 from ppc_sim_pkg.bags.errors import BagWriteError
 from ppc_sim_pkg.bags.qos import DEFAULT_QOS
 from ppc_sim_pkg.bags.topics import PPC_TOPICS, TORQUE_LABEL
@@ -95,8 +95,12 @@ def test_metadata_is_jazzy_v9_mcap_with_qos(tmp_path: Path) -> None:
         meta = topic["topic_metadata"]
         assert meta["type_description_hash"].startswith("RIHS01_")
         (qos,) = meta["offered_qos_profiles"]  # v9: a list, not a YAML string
+        # what the nodes of a live run offer: the interface's publisher QoS
+        (offered,) = next(t.offered() for t in interface.RUN_TOPICS if t.absolute == meta["name"])
         assert (qos["reliability"], qos["durability"], qos["history"], qos["depth"]) == \
-            ("reliable", "volatile", "keep_last", 10)
+            (offered.reliability, offered.durability, "keep_last", offered.depth), meta["name"]
+        if meta["name"] == "/torque_command":
+            assert (qos["durability"], qos["depth"]) == ("transient_local", 1000)
 
 
 def test_mcap_ros2_decodes_the_bag(tmp_path: Path) -> None:

@@ -35,10 +35,11 @@ from host_freezes import judged_unless_the_host_froze
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from ppc_controller_pkg.core.wire import diagnostics_layout as layout
+from ppc_controller_pkg.core.wire import interface as wire
+from ppc_controller_pkg.ros_glue.qos import publisher_profile
 from ppc_sim_pkg.analysis import load_run
 from ppc_sim_pkg.bags.reader import has_mcap_footer
 from ppc_sim_pkg.bags.republication import CUSTOM_DATA_KEY
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_processes import VENV_BIN, NodeProcess, Probe, RosEnv, wait_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -285,9 +286,8 @@ def test_a_republished_state_is_written_once_and_counted(ros_env: RosEnv, tmp_pa
 
 def test_transient_local_publishers_hand_over_what_they_kept(ros_env: RosEnv, tmp_path: Path) -> None:
     """As the controller's funnel: rows published before the recorder matched are in the bag."""
-    kept = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    funnel = ros_env.probe.publisher(Float64MultiArray, "/ppc/funnel", kept)
+    kept = publisher_profile(wire.FUNNEL, wire.CONTROLLER_NODE)
+    funnel = ros_env.probe.publisher(Float64MultiArray, wire.FUNNEL.absolute, kept)
     for k in range(100):
         arr = funnel_array(k / RATE_HZ, 0.1 * np.ones(3), 0.2)
         funnel.publish(Float64MultiArray(data=arr.tolist()))

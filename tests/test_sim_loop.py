@@ -7,10 +7,8 @@ chooses, in milliseconds of wall time and no DDS.
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +22,6 @@ from ppc_sim_pkg.core.sim_loop import REPUBLISH_PERIOD_S, LogEvent, SimAnswer, S
 pytestmark = pytest.mark.core
 
 MS = 1_000_000  # [ns]
-SIM_NODE = Path(__file__).resolve().parent.parent / "ppc_sim_pkg" / "ppc_sim_pkg" / "sim_node.py"
 
 
 @pytest.fixture(scope="module")
@@ -288,16 +285,6 @@ def test_the_waiting_state_is_republished_after_a_quiet_period(model: RobotModel
 
 
 # --- status and reset --------------------------------------------------------------------
-def test_the_status_fields_are_the_nodes_layout_in_order() -> None:
-    """The node sends SimStatus in the order of its SIM_STATUS_FIELDS (read from its source)."""
-    body = ast.parse(SIM_NODE.read_text()).body
-    literal = next(node.value for node in body if isinstance(node, ast.Assign)
-                   and any(isinstance(t, ast.Name) and t.id == "SIM_STATUS_FIELDS"
-                           for t in node.targets))
-    from ppc_sim_pkg.core.sim_loop import SimStatus
-    assert tuple(f.name for f in dataclasses.fields(SimStatus)) == ast.literal_eval(literal)
-
-
 def test_the_status_carries_the_counters(model: RobotModel) -> None:
     loop = realtime(model, first_ns=0)
     tick(loop, MS)

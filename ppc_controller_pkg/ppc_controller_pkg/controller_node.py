@@ -1,29 +1,9 @@
 """The task-space PID controller with prescribed performance as a ROS 2 node (``ppc_controller``).
 
-Topics (names relative, so they remap the ROS way):
-
-=====================  ==============================  ==========  ==============================
-name                   type                            frame       units / content
-=====================  ==============================  ==========  ==============================
-joint_states (sub)     sensor_msgs/JointState          joints      position [rad], velocity
-                                                                   [rad/s], matched by name;
-                                                                   header.stamp = time t [s]
-goal_pose (sub)        geometry_msgs/PoseStamped       base_frame  position p_d [m]; orientation
-                                                                   (x, y, z, w) with task_space
-                                                                   pose, else ignored
-torque_command (pub)   std_msgs/Float64MultiArray      joints      one torque per joint in
-                                                                   joint_names order [N m],
-                                                                   layout.dim[0].label "joints"
-ppc/funnel (pub)       std_msgs/Float64MultiArray      base_frame  funnel diagnostics, one
-                                                                   ``ppc_funnel_v3`` sample per
-                                                                   state, up to
-                                                                   ``diagnostics_batch`` a
-                                                                   message (see
-                                                                   core/diagnostics_layout.py)
-=====================  ==============================  ==========  ==============================
-
-QoS: :mod:`ppc_controller_pkg.ros_glue.qos`. A goal is received only once the subscription is
-matched; publish after the controller is up (``ros2 topic pub`` does).
+Topics (``joint_states``, ``goal_pose`` in; ``torque_command``, ``ppc/funnel`` out): names,
+types, QoS, frames, units and layouts are :mod:`.core.wire.interface`, documented in
+``ppc_msgs_notes/topics.md``. A goal is received only once the subscription is matched;
+publish after the controller is up (``ros2 topic pub`` does).
 
 Any arm: the URDF of ``robot_description_file`` (empty: the paper's 3-DOF arm) with the
 actuated joints ``joint_names`` (in command order; the URDF's other movable joints are
@@ -34,18 +14,19 @@ orientation), parameters and the check process's answers go to
 (goal admission, the reaction to a lost funnel, stale states, the sampled-data check, strict
 feasibility: see its docstring); its answers go out as messages and log lines.
 
-Parameters are declared from ``core.controller_config`` (law and node specs). One
+Parameters are declared from ``core.law.controller_config`` and
+``core.supervision.node_config`` (law and node specs). One
 ``~/set_parameters`` request is one set (``ros_parameters.BatchParameterService``), so
 ``ros2 param load /ppc_controller config/paper_t2_1khz.yaml`` switches a T1 controller to T2;
 a value equal to the current one is no change. The sampled-data checks run in a child
 process (``check_worker``); with ``strict_feasibility`` a live change waits for its verdict
 and the joint states arriving meanwhile are answered from here, so no period is lost.
 
-Messages: the per-period ones travel as CDR bytes (``core.cdr``): the joint states are taken
+Messages: the per-period ones travel as CDR bytes (``core.wire.cdr``): the joint states are taken
 raw and read into arrays, the commands and the diagnostics are published pre-serialised;
 the bytes are the ones the message objects would give, and a state that is not a whole
 JointState is refused like any other bad state (logged, not answered). The diagnostics go
-out ``diagnostics_batch`` samples a message (``core.diagnostics_batch`` says when; the 100 Hz
+out ``diagnostics_batch`` samples a message (``core.wire.diagnostics_batch`` says when; the 100 Hz
 tick sends what waited, and the node sends the rest when it stops, before its publishers'
 acks).
 

@@ -2,15 +2,17 @@
 
     ppc-record [TOPIC ... | --all] [-o DIR] [--overwrite] [--subscribe-last TOPIC] [--ros-args ...]
 
-Without topics it records the topics of a run (:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`:
-names, types, frames and units are there); ``--all`` records every topic of the graph,
+Without topics it records the topics of a run (:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`;
+types, publishers, QoS and units: ``ppc_msgs_notes/topics.md``, generated from
+:mod:`ppc_controller_pkg.core.wire.interface`); ``--all`` records every topic of the graph,
 rediscovered every :data:`DISCOVERY_PERIOD_S`. The bag is written by
 :class:`~ppc_sim_pkg.bags.writer.BagWriter`:
 
 * the raw CDR bytes of each message as the subscription received it (``raw=True``: no
   deserialisation here), with the Jazzy message definition and type hash of its type;
 * log time = receive time on the node clock [ns] (system time unless ``use_sim_time``);
-* the QoS profiles the publishers offer (``get_publishers_info_by_topic``) in the metadata;
+* the QoS profiles the publishers offer (``get_publishers_info_by_topic``) in the metadata
+  (with the interface's depth for the nodes' publishers: DDS does not report it);
 * a republished state (the stamp of the previous message of a stamped topic) is written once
   and counted (:mod:`ppc_sim_pkg.bags.republication`; the count goes into ``metadata.yaml``).
 
@@ -54,9 +56,10 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from ppc_controller_pkg.core.wire.interface import RECORDER_DEPTH, QosSpec
 from ppc_controller_pkg.ros_glue.node_runner import run_node
+from ppc_controller_pkg.ros_glue.qos import profile
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 
 from .bags.errors import BagError
@@ -68,9 +71,8 @@ from .bags.writer import BagWriter
 
 NODE_NAME = "ppc_recorder"
 
-#: Subscription queue depth [messages]: 1 s at 1 kHz, so a stall of the callback thread
-#: shorter than a second loses nothing.
-QUEUE_DEPTH = 1000
+#: Subscription queue depth [messages] (the interface's: 1 s at 1 kHz).
+QUEUE_DEPTH = RECORDER_DEPTH
 
 #: Period [s] of closing the pending MCAP chunk and flushing it to the file.
 FLUSH_PERIOD_S = 1.0
@@ -190,10 +192,8 @@ class RecorderNode(Node):
         if msgtype not in self.bag.typestore.types:
             self._skip(topic, f"type {msgtype} is not in the Jazzy typestore (no definition for the bag)")
             return
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
-            reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
+        qos = profile(QosSpec("best_effort" if best_effort else "reliable",
+                              "transient_local" if transient_local else "volatile", QUEUE_DEPTH))
         old = self.subscriptions_by_topic.pop(topic, None)
         if old is not None:
             self.destroy_subscription(old)
@@ -282,7 +282,7 @@ class RecorderNode(Node):
     def add_connection(self, topic: str, msgtype: str) -> None:
         """Add ``topic`` to the bag with its publishers' offered QoS (at discovery or first message)."""
         infos = self.get_publishers_info_by_topic(topic)
-        self.bag.add_topic(topic, msgtype, qos=[offered_qos(i) for i in infos] or None)
+        self.bag.add_topic(topic, msgtype, qos=[offered_qos(i, topic) for i in infos] or None)
 
     # -- the end ----------------------------------------------------------------------------
     def counts(self) -> dict[str, int]:

@@ -7,19 +7,9 @@ clock, deadlines, watchdog, counters and log lines are :class:`~ppc_sim_pkg.core
 the dynamics :class:`~ppc_sim_pkg.core.plant.SampledPlant`, the offline runner's (a lockstep
 run reproduces it bit for bit).
 
-Topics (relative names; QoS and layouts: ``ppc_msgs_notes/topics.md``; frame: joint space):
-
-================== ============================== ==============================================
-name               type                           units and content
-================== ============================== ==============================================
-``joint_states``   pub sensor_msgs/JointState     q [rad], qdot [rad/s], effort = the torque
-                                                  applied over the period that ended [N m],
-                                                  stamp = simulated time; the model's joints
-``torque_command`` sub std_msgs/Float64MultiArray one torque per joint of joint_states [N m]
-``clock``          pub rosgraph_msgs/Clock        simulated time, while it has subscribers
-``ppc/sim_status`` pub std_msgs/Float64MultiArray 10 Hz, :data:`SIM_STATUS_LABEL`, :data:`SIM_STATUS_FIELDS`
-``~/reset``        srv std_srvs/Trigger           back to the initial state at t = 0
-================== ============================== ==============================================
+Topics and services (``joint_states``, ``clock``, ``ppc/sim_status`` out; ``torque_command`` in;
+``~/reset``): names, types, QoS, units and layouts are
+:mod:`ppc_controller_pkg.core.wire.interface`, documented in ``ppc_msgs_notes/topics.md``.
 
 States, clock and status are published as pre-serialised CDR bytes, commands taken raw
 (``ppc_controller_pkg.core.wire.cdr``).
@@ -45,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_controller_pkg.core.wire.interface import SIM_STATUS
 from ppc_controller_pkg.ros_glue.node_log import NodeLog
 from ppc_controller_pkg.ros_glue.node_runner import run_node
 from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription
@@ -67,11 +58,10 @@ from .core.sim_config import PARAMETER_SPECS, SIM_SECTION, SimConfig
 from .core.sim_loop import REPUBLISH_PERIOD_S, SimAnswer, SimLoop
 
 NODE_NAME = "ppc_sim"
-SIM_STATUS_LABEL = "ppc_sim_status_v2"
-SIM_STATUS_FIELDS = ("t", "steps", "deadline_misses", "watchdog_active", "rejected_commands",
-                     "saturated", "latency_p50", "latency_p99", "latency_max",
-                     "max_consecutive_misses", "skipped_periods", "max_skip")
-"""The ``ppc/sim_status`` array: the fields of :class:`~ppc_sim_pkg.core.sim_loop.SimStatus`."""
+SIM_STATUS_LABEL = SIM_STATUS.label
+SIM_STATUS_FIELDS = SIM_STATUS.field_names
+"""The ``ppc/sim_status`` array (the interface's): the fields of
+:class:`~ppc_sim_pkg.core.sim_loop.SimStatus` of these names, in this order."""
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
 GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
 

@@ -1,10 +1,13 @@
-"""The offered QoS profiles written into a bag's ``metadata.yaml`` and MCAP channels.
+"""The QoS profiles written into a bag's ``metadata.yaml`` and MCAP channels, and the recorder's.
 
 A bag records, for each topic, the QoS its publishers offered, so that ``ros2 bag play``
-offers the same. ``ppc-simulate`` writes what the nodes offer by default (:data:`DEFAULT_QOS`:
-reliable, volatile, keep-last 10); the recorder writes what each live publisher offers
-(:func:`offered_qos` of ``Node.get_publishers_info_by_topic``), and subscribes as they
-offer (:func:`recording_qos`). Nothing here imports rclpy:
+offers the same. ``ppc-simulate`` writes what the nodes of a live run offer
+(:func:`run_topic_qos`, from :mod:`ppc_controller_pkg.core.wire.interface`); the recorder
+writes what each live publisher offers (:func:`offered_qos` of
+``Node.get_publishers_info_by_topic``), and subscribes as they offer (:func:`recording_qos`,
+the interface's rule). DDS discovery does not carry a writer's history: rmw reports it
+unknown with depth 0, and for a publisher the interface knows (its node and topic) the
+recorder writes the interface's keep-last depth instead. Nothing here imports rclpy:
 rclpy's policy enums carry the rmw values, which are the values of rosbags' enums.
 """
 
@@ -13,6 +16,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from ppc_controller_pkg.core.wire import interface
+from ppc_controller_pkg.core.wire.interface import QosSpec
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from .errors import BagWriteError
@@ -47,12 +52,64 @@ def default_qos(depth: int = 10) -> Qos:
 DEFAULT_QOS: Qos = default_qos(10)
 
 
-def offered_qos(endpoint: Any) -> Qos:
-    """The rosbags QoS of one publisher, from its rclpy ``TopicEndpointInfo``."""
+def bag_qos(spec: QosSpec) -> Qos:
+    """The rosbags QoS of an interface QoS: keep-last ``spec.depth``, its policies, defaults else."""
+    return Qos(history=QosHistory.KEEP_LAST, depth=spec.depth,
+               reliability=(QosReliability.RELIABLE if spec.reliability == "reliable"
+                            else QosReliability.BEST_EFFORT),
+               durability=(QosDurability.TRANSIENT_LOCAL if spec.durability == "transient_local"
+                           else QosDurability.VOLATILE),
+               deadline=INFINITE, lifespan=INFINITE, liveliness=QosLiveliness.AUTOMATIC,
+               liveliness_lease_duration=INFINITE, avoid_ros_namespace_conventions=False)
+
+
+def run_topic_qos(name: str) -> list[Qos]:
+    """The QoS the nodes of a live run offer on the run topic ``name`` (``/joint_states``).
+
+    Raises:
+        BagWriteError: ``name`` is not a topic of a run, or none of our nodes publishes it.
+    """
+    for topic in interface.RUN_TOPICS:
+        if topic.absolute == name and topic.offered():
+            return [bag_qos(q) for q in topic.offered()]
+    raise BagWriteError(f"topic {name!r} is not published by a node of a run "
+                        f"(run topics: {[t.absolute for t in interface.RUN_TOPICS]})")
+
+
+def _resolved(namespace: str, name: str) -> str:
+    return namespace.rstrip("/") + "/" + name
+
+
+def interface_offer(topic: str, node_name: str, node_namespace: str = "/") -> QosSpec | None:
+    """The QoS the interface gives the publisher ``node_name`` of the resolved ``topic``.
+
+    ``node_namespace`` resolves the interface's relative names. None when the node is not one
+    of the interface's publishers of that topic (or the interface leaves its QoS to a user).
+    """
+    for t in interface.TOPICS:
+        if _resolved(node_namespace, t.name) != topic:
+            continue
+        for e in t.publishers:
+            if e.node == node_name:
+                return e.qos
+    return None
+
+
+def offered_qos(endpoint: Any, topic: str | None = None) -> Qos:
+    """The rosbags QoS of one publisher, from its rclpy ``TopicEndpointInfo``.
+
+    DDS reports a remote writer's history as unknown (depth 0); when ``topic`` and the
+    endpoint's node name one of the interface's publishers, its keep-last depth is written.
+    """
     p = endpoint.qos_profile
+    history, depth = QosHistory(int(p.history)), int(p.depth)
+    if topic is not None and history == QosHistory.UNKNOWN:
+        known = interface_offer(topic, str(endpoint.node_name), str(endpoint.node_namespace))
+        if known is not None:
+            history, depth = QosHistory.KEEP_LAST, known.depth
     return Qos(
-        history=QosHistory(int(p.history)),
-        depth=int(p.depth),
+        history=history,
+        depth=depth,
         reliability=QosReliability(int(p.reliability)),
         durability=QosDurability(int(p.durability)),
         deadline=qos_time(p.deadline.nanoseconds),
@@ -63,23 +120,24 @@ def offered_qos(endpoint: Any) -> Qos:
     )
 
 
-def offers_best_effort_only(endpoint: Any) -> bool:
-    """True when a publisher offers best effort, to which only a best-effort reader matches."""
-    return bool(int(endpoint.qos_profile.reliability) == QosReliability.BEST_EFFORT.value)
+def endpoint_spec(endpoint: Any) -> QosSpec:
+    """The reliability and durability one publisher offers, as interface data.
 
-
-def offers_transient_local(endpoint: Any) -> bool:
-    """True when a publisher keeps its history for late-joining transient-local readers."""
-    return bool(int(endpoint.qos_profile.durability) == QosDurability.TRANSIENT_LOCAL.value)
+    The depth is 1: DDS does not report a remote writer's.
+    """
+    p = endpoint.qos_profile
+    best_effort = int(p.reliability) == QosReliability.BEST_EFFORT.value
+    transient = int(p.durability) == QosDurability.TRANSIENT_LOCAL.value
+    return QosSpec("best_effort" if best_effort else "reliable",
+                   "transient_local" if transient else "volatile", 1)
 
 
 def recording_qos(endpoints: Sequence[Any]) -> tuple[bool, bool]:
     """(best effort, transient local) of a subscription that records these publishers.
 
-    As ``ros2 bag record`` adapts: reliable unless a publisher offers only best effort (a
-    reliable reader would not match it); transient local when every publisher offers it, so
-    that a writer that matched the reader late still hands over the samples it kept (a
-    transient-local reader would not match a volatile writer).
+    The interface's rule (:func:`ppc_controller_pkg.core.wire.interface.recording_qos`), as
+    ``ros2 bag record`` adapts: reliable unless a publisher offers only best effort,
+    transient local when every publisher offers it.
     """
-    return (any(offers_best_effort_only(e) for e in endpoints),
-            bool(endpoints) and all(offers_transient_local(e) for e in endpoints))
+    qos = interface.recording_qos([endpoint_spec(e) for e in endpoints])
+    return qos.reliability == "best_effort", qos.durability == "transient_local"

@@ -3,10 +3,12 @@
 A bag written here is a rosbag2 directory in format version 9 (:data:`BAG_VERSION`) with
 MCAP storage (Jazzy's default), the message definitions of the Jazzy typestore embedded as
 MCAP schemas, and the offered QoS profiles (:mod:`ppc_sim_pkg.bags.qos`) in ``metadata.yaml``
-and in each MCAP channel. ``ros2 bag info``, ``ros2 bag play``, rosbags and the ``mcap``
-packages all read it. The log time of every message is given in nanoseconds by the caller
-(simulated time for ``ppc-simulate``, receive time for the recorder). The topics of a run are
-:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`; where a bag may be created is
+and in each MCAP channel: for the topics of a run (:meth:`BagWriter.add_ppc_topics`) what the
+nodes offer (the interface's), for another topic what its caller says. ``ros2 bag info``,
+``ros2 bag play``, rosbags and the ``mcap`` packages all read it. The log time of every
+message is given in nanoseconds by the caller (simulated time for ``ppc-simulate``, receive
+time for the recorder). The topics of a run are :data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`;
+where a bag may be created is
 :mod:`ppc_sim_pkg.bags.output`.
 
 Typical use::
@@ -34,7 +36,7 @@ from rosbags.rosbag2.storage_mcap import McapWriter
 
 from .errors import BagWriteError
 from .output import check_output, prepare_output
-from .qos import default_qos
+from .qos import default_qos, run_topic_qos
 from .topics import PPC_TOPICS, TORQUE_LABEL
 from .typestore import jazzy_typestore
 
@@ -49,7 +51,8 @@ class BagWriter:
         path: the bag directory to create (as ``ros2 bag record -o path``).
         overwrite: remove an existing bag at ``path`` first (only a bag: see
             :mod:`ppc_sim_pkg.bags.output`).
-        qos_depth: the keep-last depth of the offered QoS written for every topic.
+        qos_depth: the keep-last depth of the offered QoS written for a topic added without
+            one (not a topic of a run).
 
     Raises:
         BagWriteError: ``path`` exists and ``overwrite`` is False, or it is not a bag.
@@ -142,13 +145,15 @@ class BagWriter:
     def add_ppc_topics(self, topics: Sequence[str] | None = None) -> None:
         """Register the topics of a run (all of ``RUN_TOPICS``, or those named).
 
+        Each is written with the QoS its publishers of a live run offer (the interface's).
+
         Raises:
             BagWriteError: a named topic is not a topic of the run, or see :meth:`add_topic`.
         """
         for name in PPC_TOPICS if topics is None else topics:
             if name not in PPC_TOPICS:
                 raise BagWriteError(f"topic {name!r} is not one of {sorted(PPC_TOPICS)}")
-            self.add_topic(name, PPC_TOPICS[name])
+            self.add_topic(name, PPC_TOPICS[name], qos=run_topic_qos(name))
 
     def write_raw(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
         """Write one CDR-serialised message (as rclpy delivers it) with log time ``t_ns`` [ns].

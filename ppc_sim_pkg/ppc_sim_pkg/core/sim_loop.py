@@ -85,23 +85,11 @@ _PUBLISH = SimAnswer(publish=True)
 
 @dataclass(frozen=True)
 class SimStatus:
-    """The values of ``ppc/sim_status`` (the node sends them in its layout's order).
+    """The values of ``ppc/sim_status``: one attribute per field of the interface's layout.
 
-    Attributes:
-        t: Simulated time of the current state [s].
-        steps: Periods integrated since start (a reset keeps every counter) [-].
-        deadline_misses: Realtime periods without a command while commands flowed [-].
-        watchdog_active: Whether the watchdog applies zero torque.
-        rejected_commands: Commands refused (not a Float64MultiArray, wrong length, not
-            finite) [-].
-        saturated: Periods in which a torque exceeded the URDF's effort limit [-].
-        latency_p50: Median publication-to-answer time over the last second [s] (NaN
-            without answers).
-        latency_p99: Its 99th percentile [s].
-        latency_max: Its largest value [s].
-        max_consecutive_misses: The longest run of missed periods [-].
-        skipped_periods: Deadlines a late tick skipped, in all [-].
-        max_skip: The most deadlines skipped at once [-].
+    The fields, their order, units and meanings are
+    :data:`ppc_controller_pkg.core.wire.interface.SIM_STATUS`; the node sends the attribute of
+    each field's name in that order (times in [s], counts in periods or commands).
     """
 
     t: float

@@ -9,38 +9,14 @@ needed to read them). A sample is N values; a message holds k of them (:func:`me
 * ``ppc-simulate``'s bags and older recordings: one sample, ``dim[0]`` = (``"ppc_funnel_v3"``,
   N, N).
 
-A sample holds the fields below in this order, for a task of m components (m = 3 for the
-position task, 6 for the pose task; a length ``m`` below is m entries, in the order of
-``component_funnels.component_labels``: x, y, z, then rx, ry, rz), N = 10 + 7 m (31, 52):
-
-====================  ======  =====================================================
-field                 length  meaning [unit]
-====================  ======  =====================================================
-t                     1       stamp of the joint state this sample answers [s]
-t_goal                1       start of the funnel (arrival of the goal) [s]
-task_dim              1       m, the number of task components [-]
-rho                   m       rho_i(t - t_goal) of each component, eq. (8) [m; rad]
-error                 m       e_X = X - X_d in base_frame [m; rad]
-lower                 m       lower bound of (4)/(5) [m; rad]
-upper                 m       upper bound of (4)/(5) [m; rad]
-epsilon               m       transformed error eps_X (eq. 6) [-]
-margin                1       smallest distance of any e_i to its bound, in that
-                              component's unit [m or rad] (<= 0: violated)
-violation_count       1       entries into violation since start, all axes [-]
-violated              m       1 where e_i/rho_i is at or beyond a bound, else 0
-clamped               1       1 when the bound policy clamped e/rho on some axis
-torque_limited        1       1 when the torque limit acted (funnel guarantee void)
-rate_limited          1       1 when the torque-rate limit acted (funnel guarantee void)
-feasible              1       sampled-data verdict at the state rate: 1, 0, or NaN unknown
-goal                  m       X_d in base_frame [m; rad] (a pose: (p_d, 0, 0, 0), the
-                              chart is centred on the goal orientation)
-mode                  1       who commands: 0 the law, 1 the safe hold after a lost
-                              funnel, 2 nobody (on_violation zero: no torque published)
-====================  ======  =====================================================
-
-Units: the position components in metres, the orientation components (a pose task's rx,
-ry, rz: the rotation vector to the goal orientation) in radians. With one funnel for every
-component (no ``rho_0_per_axis``) the m entries of ``rho`` are equal.
+A sample holds the fields of :data:`FIELDS` in that order, for a task of m components (m = 3
+for the position task, 6 for the pose task; a per-component field is m entries, in the order
+of ``component_funnels.component_labels``: x, y, z, then rx, ry, rz), N = 10 + 7 m (31, 52).
+The unit and meaning of each field are :data:`.interface.FUNNEL_LAYOUT`'s (the table of
+``ppc_msgs_notes/topics.md`` is generated from both): position components in metres,
+orientation components (a pose task's rx, ry, rz: the rotation vector to the goal
+orientation) in radians. With one funnel for every component (no ``rho_0_per_axis``) the m
+entries of ``rho`` are equal.
 
 Older layouts, decoded too (:func:`decode`, :func:`columns`): ``ppc_funnel_v2`` has one
 scalar ``rho`` and no ``task_dim`` (N = 10 + 6 m: 28 for m = 3), ``ppc_funnel_v1`` is v2
