@@ -11,7 +11,10 @@
   <maintainer email="ppc@example.com">PPC founding engineers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Every package imported here, by its rosdep key (pinned for the venv in requirements.lock). -->
+  <!-- Every package imported here, by its rosdep key (every key exists in rosdistro, so rosdep
+       install resolves them all, see ppc_msgs_notes/install.md; the venv pins the same in
+       requirements.lock). The presets' Panda and UR5 URDFs come from example-robot-data, which
+       has no rosdep key: a pip step, ppc_msgs_notes/install.md. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -19,10 +22,14 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <exec_depend>example-robot-data</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- Not imported yet; the controller's lifecycle, diagnostics and markers will use them. -->
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

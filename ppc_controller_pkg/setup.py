@@ -1,4 +1,8 @@
-"""ament_python packaging of ppc_controller_pkg (the pure core, the controller node, the presets)."""
+"""ament_python packaging of ppc_controller_pkg (the pure core, the controller node, the paper's URDF).
+
+Only this package's own files are installed: the URDF and the DDS profiles (package data,
+and the URDF in ``share/ppc_controller_pkg/urdf``). The presets belong to ppc_sim_pkg.
+"""
 
 from glob import glob
 
@@ -14,11 +18,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        # The presets of the repository's config/, found by package name (launch files).
-        ("share/" + package_name + "/config", sorted(glob("../config/*.yaml"))),
         ("share/" + package_name + "/urdf", glob(package_name + "/urdf/*.urdf")),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="PPC founding engineers",
     maintainer_email="ppc@example.com",

@@ -11,8 +11,10 @@
   <maintainer email="ppc@example.com">PPC founding engineers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Every package imported here, by its rosdep key (pinned for the venv in requirements.lock;
-       launch and launch_ros have no wheel there). -->
+  <!-- Every package imported here, by its rosdep key (every key exists in rosdistro, so rosdep
+       install resolves them all, see ppc_msgs_notes/install.md; the venv pins the same in
+       requirements.lock). The mcap reader of bags/reader.py has no rosdep key: a pip step,
+       ppc_msgs_notes/install.md. -->
   <exec_depend>ppc_controller_pkg</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -26,11 +28,14 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
+  <!-- The suite (tests/, run by `colcon test` of this package): pytest, and the independent
+       bag reader its checks compare against (mcap_ros2, pip). -->
   <test_depend>python3-pytest</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,4 +1,10 @@
-"""ament_python packaging of ppc_sim_pkg (sim, offline runner, recorder, analysis, launch, presets)."""
+"""ament_python packaging of ppc_sim_pkg (sim, offline runner, recorder, analysis, launch, presets).
+
+Every installed file is inside this package: the presets of ``config/`` (the repository's
+top-level ``config`` is a link to it) and the launch file go to ``share/ppc_sim_pkg``.
+``colcon test`` runs pytest here (the ``test`` extra), which collects the repository's
+suite through ``test``, a link to ``../tests``.
+"""
 
 from glob import glob
 
@@ -13,11 +19,12 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        # The presets of the repository's config/, found by package name (launch files).
-        ("share/" + package_name + "/config", sorted(glob("../config/*.yaml"))),
+        # The presets (they configure both nodes and the scenario), found by package name.
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="PPC founding engineers",
     maintainer_email="ppc@example.com",

@@ -1,13 +1,17 @@
-"""``colcon build`` of both packages into a temporary tree, then the installed sim node runs.
+"""``colcon build`` of both packages, the installed sim node runs, ``colcon test`` runs the suite.
 
-Both packages install the presets of ``config/`` into ``share/<pkg>/config`` (where the
-launch file finds them by package name) and the sim package its launch file.
+The sim package installs the presets (``ppc_sim_pkg/config``, the repository's ``config``)
+into ``share/ppc_sim_pkg/config``, where the launch file finds them by package name, and its
+launch file; the controller package installs no preset. ``colcon test`` of the sim package
+runs pytest in its folder, where ``test`` links to the repository's suite: a selection of
+the suite runs and passes, and its results land in the test-result base.
 """
 
 from __future__ import annotations
 
 import os
 import subprocess
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
@@ -35,8 +39,10 @@ def test_colcon_build_install_tree_and_run(tmp_path: Path, ros_env: RosEnv) -> N
         assert marker.is_file(), f"missing {marker}"
         script = install / pkg / "lib" / pkg / exe
         assert script.is_file() and os.access(script, os.X_OK), f"missing executable {script}"
-        presets = sorted(p.name for p in (install / pkg / "share" / pkg / "config").glob("*.yaml"))
-        assert presets == sorted(p.name for p in CONFIG.glob("*.yaml")), (pkg, presets)
+    share = install / "ppc_sim_pkg" / "share" / "ppc_sim_pkg"
+    presets = sorted(p.name for p in (share / "config").glob("*.yaml"))
+    assert presets == sorted(p.name for p in CONFIG.glob("*.yaml")), presets
+    assert not (install / "ppc_controller_pkg" / "share" / "ppc_controller_pkg" / "config").exists()
     assert (install / "ppc_sim_pkg" / "share" / "ppc_sim_pkg" / "launch" / "ppc_demo.launch.py").is_file()
 
     site = sorted((install / "ppc_sim_pkg" / "lib").glob("python3*/site-packages"))
@@ -51,3 +57,30 @@ def test_colcon_build_install_tree_and_run(tmp_path: Path, ros_env: RosEnv) -> N
     states.wait_count(1, timeout=60)
     assert list(states.last().name) == ["joint_1", "joint_2", "joint_3"]
     assert "ppc_sim: lockstep" in node.output()
+
+
+def test_colcon_test_runs_the_suite(tmp_path: Path) -> None:
+    env = dict(os.environ)
+    env["PATH"] = f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}"
+    results = tmp_path / "results"
+    common = [str(VENV_BIN / "colcon"), "--log-base", str(tmp_path / "log")]
+    paths = ["--base-paths", str(REPO), "--build-base", str(tmp_path / "build"),
+             "--install-base", str(tmp_path / "install")]
+    build = subprocess.run([*common, "build", *paths, "--packages-select", *PACKAGES],
+                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, f"colcon build failed:\n{build.stdout[-4000:]}\n{build.stderr[-4000:]}"
+    # a quick selection of the core tier: the interface and its generated reference
+    proc = subprocess.run([*common, "test", *paths, "--test-result-base", str(results),
+                           "--packages-select", "ppc_sim_pkg", "--event-handlers", "console_direct+",
+                           "--pytest-args", "-m", "core", "-k", "topics_docs or test_interface"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"colcon test failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    suite = ET.parse(results / "ppc_sim_pkg" / "pytest.xml").getroot()
+    suite = suite if suite.tag == "testsuite" else suite.find("testsuite")
+    assert suite is not None
+    tests = int(suite.get("tests", "0"))
+    failed = int(suite.get("failures", "0")) + int(suite.get("errors", "0"))
+    print(f"colcon test: {tests} tests, {failed} failed")
+    assert tests >= 10 and failed == 0, (tests, failed, proc.stdout[-3000:])
+    report = (results / "ppc_sim_pkg" / "pytest.xml").read_text()
+    assert "test_topics_md_is_generated_from_the_interface" in report

@@ -3,9 +3,12 @@
     ros2 launch ppc_sim_pkg ppc_demo.launch.py [preset:=paper_t1_1khz] [mode:=lockstep] \
         [bag:=ppc_demo_bag] [params_file:=/path/to/own.yaml]
 
-``preset`` names a YAML in ``config/`` installed with the package (``share/ppc_sim_pkg/
-config/<preset>.yaml``: ``paper_t1``, ``paper_t2``, ``paper_t1_1khz``, ``paper_t2_1khz``);
-``params_file`` replaces it with a file of your own. The same file configures both nodes.
+``preset`` names a YAML of the package's ``config/`` (``ppc_sim_pkg/config``, installed into
+``share/ppc_sim_pkg/config/<preset>.yaml``): ``paper_t1``, ``paper_t2``, ``paper_t1_1khz``,
+``paper_t2_1khz`` (the paper's arm, position task), ``panda_pose_1khz``, ``ur5_pose_1khz``
+(the Franka Panda and the UR5, pose task; their URDFs come from ``example-robot-data``, see
+``ppc_msgs_notes/install.md``); ``params_file`` replaces it with a file of your own. The same
+file configures both nodes.
 
 Launch starts the three at once. The sim publishes its first state only when the controller
 and the recorder both subscribe to its joint states (``wait_for_subscribers: 2``), and the
@@ -14,12 +17,18 @@ every other topic it records: the bag holds every topic from t = 0. Until a goal
 controller holds the position it first sees; a goal published then is admitted at the next
 state and the funnel starts there, e.g.::
 
-    ros2 topic pub --once /goal_pose geometry_msgs/msg/PoseStamped \
+    ros2 topic pub --once -w 2 /goal_pose geometry_msgs/msg/PoseStamped \
         "{header: {frame_id: base_link}, pose: {position: {x: 0.2, y: 0.25, z: 0.2}}}"
+
+``-w 2`` waits for both subscribers of ``/goal_pose``, the controller and the recorder
+(``--once`` alone may publish before they matched, and the goal is lost). With a pose preset
+the goal is in that preset's ``base_frame`` (``panda_link0``, ``world``) and carries the
+goal orientation (its ``goal_position`` and ``goal_orientation`` are an example).
 
 Ctrl-C stops the three cleanly and closes the bag; analyse it with ``ppc-analyze BAG --plots
 DIR``. For the paper's scenario from t = 0 use ``scripts/demo.py``: it publishes the goal
-before it starts the sim, and analyses the bag.
+before it starts the sim, and analyses the bag. Topics, QoS and layouts:
+``ppc_msgs_notes/topics.md``.
 """
 
 from launch import LaunchDescription
