@@ -17,12 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
+from ppc_controller_pkg.core.wire import interface as wire
 from rclpy.context import Context
 from ros_processes import RELIABLE
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-TOPICS = {"states": ("/joint_states", JointState), "commands": ("/torque_command", Float64MultiArray)}
+TOPICS = {"states": (wire.JOINT_STATES.absolute, JointState),
+          "commands": (wire.TORQUE_COMMAND.absolute, Float64MultiArray)}
 
 
 @dataclass(frozen=True)

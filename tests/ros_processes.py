@@ -408,7 +408,8 @@ class Probe:
         self.node.create_subscription(msg_type, topic, rec.callback, qos)
         return rec
 
-    def subscribe_funnel(self, topic: str = "/ppc/funnel", qos: QoSProfile = RELIABLE) -> FunnelSamples:
+    def subscribe_funnel(self, topic: str = wire.FUNNEL.absolute,
+                         qos: QoSProfile = RELIABLE) -> FunnelSamples:
         """Subscribe to the controller's funnel diagnostics, collected sample by sample."""
         rec = FunnelSamples(topic)
         self.node.create_subscription(Float64MultiArray, topic, rec.callback, qos)
@@ -584,9 +585,9 @@ class Run:
         self.scenario = load_scenario(self.yaml)
         self.env = env
         self.funnel = env.probe.subscribe_funnel()
-        self.status = env.probe.subscribe(Float64MultiArray, "/ppc/sim_status")
+        self.status = env.probe.subscribe(Float64MultiArray, wire.SIM_STATUS_TOPIC.absolute)
         self.ctrl = env.start("controller_node", params_file=self.yaml)
-        pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
+        pub = env.probe.publisher(PoseStamped, wire.GOAL_POSE.absolute, LATCHED)
         env.probe.wait_for_subscribers(pub, timeout=60)
         pub.publish(goal_msg(self.scenario.goal_position))
         self.ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)

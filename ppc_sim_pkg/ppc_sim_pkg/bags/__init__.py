@@ -3,10 +3,12 @@
 =======================  =====================================================================
 module                   what
 =======================  =====================================================================
-``topics``               the topics of a run: names, types, which come once per state, which
-                         carry the state's stamp
+``topics``               the topics of a run as a bag holds them (from the interface module,
+                         ``ppc_controller_pkg.core.wire.interface``): names, types, which come
+                         once per state, which carry the state's stamp
 ``typestore``            the Jazzy message definitions (built once per process)
-``qos``                  the offered QoS profiles written into a bag
+``qos``                  the offered QoS profiles written into a bag (the interface's for the
+                         nodes' publishers) and the recorder's adapted subscription
 ``output``               where a bag may be created: the overwrite policy
 ``writer``               :class:`BagWriter` (rosbag2 v9, MCAP) and message builders
 ``cdr``                  direct CDR encoders of the run's messages (the offline hot path)
