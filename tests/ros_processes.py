@@ -45,15 +45,16 @@ import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire import interface as wire
+from ppc_controller_pkg.ros_glue.qos import profile, publisher_profile
 from ppc_sim_pkg.core.scenario import load_scenario
-from ppc_sim_pkg.sim_node import SIM_STATUS_FIELDS
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from realtime_excuse import claim, wall_ns_of_monotonic
 from std_msgs.msg import Float64MultiArray
 
@@ -67,15 +68,13 @@ DOMAINS_HELD = 4  # claims a process keeps (the newest); a test uses one or two 
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""Probe subscriptions: reliable, deep enough that a lagging probe loses nothing."""
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Goal publisher QoS: transient-local, which also matches the controller's volatile goal subscription."""
+RELIABLE = profile(wire.reliable(1000))
+"""Probe subscriptions: reliable, volatile, deep enough that a lagging probe loses nothing."""
+LATCHED = publisher_profile(wire.GOAL_POSE, wire.DEMO_NODE)
+"""Goal publisher QoS: the demo's (transient local, keep-last 1), which also matches the
+controller's volatile goal subscription."""
 _FUNNEL_SLICES = diagnostics_layout.field_slices()  # the columns of /ppc/funnel
-_SIM_STATUS = {name: i for i, name in enumerate(SIM_STATUS_FIELDS)}  # of /ppc/sim_status
+_SIM_STATUS = {name: i for i, name in enumerate(wire.SIM_STATUS_FIELDS)}  # of /ppc/sim_status
 
 _counter = itertools.count((os.getpid() * 7) % len(DOMAIN_RANGE))
 _held: collections.deque[tuple[int, int]] = collections.deque()  # (domain id, lock fd)
@@ -410,7 +409,8 @@ class Probe:
         self.node.create_subscription(msg_type, topic, rec.callback, qos)
         return rec
 
-    def subscribe_funnel(self, topic: str = "/ppc/funnel", qos: QoSProfile = RELIABLE) -> FunnelSamples:
+    def subscribe_funnel(self, topic: str = wire.FUNNEL.absolute,
+                         qos: QoSProfile = RELIABLE) -> FunnelSamples:
         """Subscribe to the controller's funnel diagnostics, collected sample by sample."""
         rec = FunnelSamples(topic)
         self.node.create_subscription(Float64MultiArray, topic, rec.callback, qos)
@@ -586,9 +586,9 @@ class Run:
         self.scenario = load_scenario(self.yaml)
         self.env = env
         self.funnel = env.probe.subscribe_funnel()
-        self.status = env.probe.subscribe(Float64MultiArray, "/ppc/sim_status")
+        self.status = env.probe.subscribe(Float64MultiArray, wire.SIM_STATUS_TOPIC.absolute)
         self.ctrl = env.start("controller_node", params_file=self.yaml)
-        pub = env.probe.publisher(PoseStamped, "/goal_pose", LATCHED)
+        pub = env.probe.publisher(PoseStamped, wire.GOAL_POSE.absolute, LATCHED)
         env.probe.wait_for_subscribers(pub, timeout=60)
         pub.publish(goal_msg(self.scenario.goal_position))
         self.ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
