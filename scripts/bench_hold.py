@@ -3,7 +3,7 @@
 
 Offline, the supervisor of the controller node against the paper's plant at 1 kHz: the
 ``--params`` preset converges for 3 s, then k_eps is set ``--factor`` times higher (a set the
-sampled-data check says cannot hold), the funnel is lost, ``on_violation: hold`` engages.
+sampled-data check says cannot hold), the funnel is lost, the safe hold (``inactive_command: hold``) engages.
 For each command delay (``--delay``, whole periods: the command of state k acts from period
 k + d) it prints the end-effector speed at the fault and the largest distance from where the
 fault happened over the next 2 s.

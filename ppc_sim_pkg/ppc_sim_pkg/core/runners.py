@@ -1,7 +1,7 @@
 """The offline closed-loop runners, pure: sampled as the nodes run, or in continuous time.
 
 Both drive the controller node's own supervisor (:mod:`.offline_controller`), so the goal's
-admission, the reaction to a lost funnel (the safe hold of ``on_violation: hold``), the
+admission, the reaction to a lost funnel (the standing command, the safe hold by default), the
 null-space term and the checks are the node's, and an offline run is the live one:
 
 * **sampled** (:func:`run_sampled`): exactly what the sim node and the controller node do in
@@ -10,7 +10,7 @@ null-space term and the checks are the node's, and an offline run is the live on
   (zero-order hold). A lockstep run of the nodes and this run agree sample for sample, also
   after the funnel is lost. With a command delay (``delay`` periods, fractions allowed) the
   answer to state j takes effect at t_j + delay T, as a drive that applies each command when
-  it arrives. A state the supervisor does not answer (``on_violation: zero``, a refusal)
+  it arrives. A state the supervisor does not answer (none while it is active and has a state)
   leaves the last command applied until the realtime sim's watchdog would act
   (``command_timeout`` after the last command's arrival: zero torque); a lockstep sim would
   wait instead.
