@@ -97,7 +97,7 @@ def test_every_loader_takes_unknown_names_with_the_same_warnings(
     assert (scenario.controller, scenario.controller_node, scenario.sim, scenario.goal_position,
             scenario.duration) == (base.controller, base.controller_node, base.sim,
                                    base.goal_position, base.duration)
-    assert load_check_inputs(str(path))[0] == base.controller
+    assert load_check_request(str(path))[2].config == base.controller
     assert _warnings(caplog) == expected
     assert check_main(["--params", str(path)]) == 0
     assert _warnings(caplog) == expected, "ppc-check reads the file once"
