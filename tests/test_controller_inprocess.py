@@ -38,7 +38,6 @@ from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.node_runner import Batching
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from ros_processes import CONFIG, LATCHED, RELIABLE, funnel_rows, goal_msg, next_domain_id
@@ -161,10 +160,6 @@ def _yaml_section() -> dict[str, Any]:
 def test_declared_parameters_equal_yaml(inproc: InProcess) -> None:
     section = _yaml_section()
     for spec in (*PARAMETERS, *NODE_PARAMETERS):
-        if spec.kind.endswith("_array") and not spec.default and spec.name not in section:
-            with pytest.raises(ParameterUninitializedException):  # rclpy: an empty array
-                inproc.node.get_parameter(spec.name)              # is declared typed, unset
-            continue
         param = inproc.node.get_parameter(spec.name)
         assert param.type_ == _TYPES[spec.kind], f"{spec.name} is {param.type_}, not {spec.kind}"
         value = list(param.value) if isinstance(param.value, (list, tuple)) or hasattr(

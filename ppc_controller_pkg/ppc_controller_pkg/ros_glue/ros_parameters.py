@@ -85,6 +85,7 @@ nothing is changed.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -242,11 +243,22 @@ def declare_from_specs(node: Node, specs: Iterable[ParameterSpec], *,
         default = _default_value(spec)
         if spec.kind in ("double_array", "string_array") and len(default) == 0:
             # rclpy types an empty list as a byte array, an override's and a default's alike:
-            # declare with the override's entries, or typed and unset when there are none.
+            # declare with the override's entries, or typed and then set to a typed empty
+            # array (an unset parameter has no value in ~/get_parameters, and `ros2 param
+            # dump` pairs names with values by position); a read-only one gets its read-only
+            # descriptor after that.
             given = plain_value(overrides[spec.name]) if spec.name in overrides else None
-            param = node.declare_parameter(spec.name, given or _TYPES[spec.kind],
-                                           descriptor_for(spec), ignore_override=True)
-            values[spec.name] = plain_value(param) if given else []
+            descriptor = descriptor_for(spec)
+            if given:
+                param = node.declare_parameter(spec.name, given, descriptor, ignore_override=True)
+                values[spec.name] = plain_value(param)
+                continue
+            writable = copy.deepcopy(descriptor)
+            writable.read_only = False
+            node.declare_parameter(spec.name, _TYPES[spec.kind], writable, ignore_override=True)
+            node.set_parameters([Parameter(spec.name, _TYPES[spec.kind], [])])
+            node.set_descriptor(spec.name, descriptor)
+            values[spec.name] = []
             continue
         param = node.declare_parameter(spec.name, default, descriptor_for(spec))
         values[spec.name] = plain_value(param)
