@@ -93,7 +93,15 @@ BAD_PRESETS: tuple[BadPreset, ...] = (
               {"ppc_sim": {"initial_position": [0.3, 0.35]}},
               "ppc_sim: initial_position has 2 entries, must have 3 (one per axis)"),
     BadPreset("sim_command_timeout_negative", "ppc_sim", {"ppc_sim": {"command_timeout": -1.0}},
-              "ppc_sim: command_timeout=-1.0 must be >= 0.001"),
+              "ppc_sim: command_timeout=-1.0 must be >= 0.0"),
+    BadPreset("sim_command_timeout_tiny", "ppc_sim", {"ppc_sim": {"command_timeout": 0.0005}},
+              "ppc_sim: command_timeout=0.0005 must be 0 (no watchdog) or >= 0.001 s"),
+    BadPreset("sim_joint_twice", "ppc_sim",
+              {"ppc_sim": {"joint_names": ["joint_1", "joint_1", "joint_2"]}},
+              "ppc_sim: joint_names=['joint_1', 'joint_1', 'joint_2'] names ['joint_1'] more "
+              "than once"),
+    BadPreset("sim_on_limit", "ppc_sim", {"ppc_sim": {"on_limit": "ignore"}},
+              "ppc_sim: on_limit='ignore' must be one of ['reflex', 'report']"),
     BadPreset("controller_k_eps_huge", "ppc_controller", {"ppc_controller": {"k_eps": 1e12}},
               "ppc_controller: k_eps=1000000000000.0 must be <= 1000000000.0"),
     BadPreset("controller_rho_inf_above_rho_0", "ppc_controller",
@@ -140,13 +148,15 @@ BAD_PRESETS: tuple[BadPreset, ...] = (
               "'shoulder_lift_joint', 'elbow_joint', 'wrist_1_joint', 'wrist_2_joint', "
               "'wrist_3_joint']) is not the controlled one (ppc_controller: ppc_arm.urdf (the "
               f"default), {PAPER_JOINTS}): give ppc_sim the controller's robot_description_file "
-              "and joint_names, so that both nodes load one model"),
+              "and joint_names (in the order of its command_joint_names), so that both nodes "
+              "load one model"),
     BadPreset("sim_joints_not_the_controllers", CROSS_SECTION,
               {"ppc_sim": {"joint_names": ["joint_1", "joint_2"]}},
               "ppc_sim: the simulated robot (ppc_arm.urdf (the default), joints ['joint_1', "
               "'joint_2']) is not the controlled one (ppc_controller: ppc_arm.urdf (the "
               f"default), {PAPER_JOINTS}): give ppc_sim the controller's robot_description_file "
-              "and joint_names, so that both nodes load one model"),
+              "and joint_names (in the order of its command_joint_names), so that both nodes "
+              "load one model"),
     BadPreset("scenario_duration", "ppc_scenario", {"ppc_scenario": {"duration": 0.0}},
               "ppc_scenario: duration=0.0 must be > 0"),
     BadPreset("scenario_goal_length", "ppc_scenario",

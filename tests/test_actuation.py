@@ -95,3 +95,52 @@ def test_event_summary_reports_first_at_once_then_counts() -> None:
     line = s.line(6_000_000_000)
     assert line is not None and line.startswith("2 times") and line.endswith("worst: c")
     assert s.line(20_000_000_000) is None  # nothing new
+
+
+def test_late_periods_take_the_commands_that_arrived_in_each() -> None:
+    """A tick that woke late ends each period it passed, with the commands of that period."""
+    tl = CommandTimeline(3, T, "on_arrival")
+    tl.start_period(0, 0)
+    tl.command(500_000, tau(1.0))  # in [0, 1) ms
+    tl.command(1_250_000, tau(2.0))  # in [1, 2) ms
+    tl.command(2_900_000, tau(3.0))  # in [2, 3) ms
+    tl.command(3_100_000, tau(4.0))  # after the last deadline passed: the next period's
+    first = tl.end_period()
+    assert [o for o, _ in first.segments] == [0, 500_000]
+    tl.next_late_period()
+    second = tl.end_period(count_miss=False)
+    assert [(o, v[0]) for o, v in second.segments] == [(0, 1.0), (250_000, 2.0)]
+    tl.next_late_period()
+    third = tl.end_period(count_miss=False)
+    assert [(o, v[0]) for o, v in third.segments] == [(0, 2.0), (900_000, 3.0)]
+    tl.start_period(3 * T, 3_200_000)  # the state of 3 ms, published late
+    fourth = tl.end_period()
+    assert [(o, v[0]) for o, v in fourth.segments] == [(0, 3.0), (100_000, 4.0)]
+    assert tl.misses == 0
+    assert tl.latency_stats(4 * T)[2] == pytest.approx(500e-6), "one answer: to the state at 0"
+
+
+def test_a_late_period_without_a_command_is_no_miss() -> None:
+    """Its start state was never published: nothing was there to answer."""
+    tl = CommandTimeline(3, T, "on_arrival")
+    tl.start_period(0, 0)
+    tl.command(100_000, tau(1.0))
+    tl.end_period()
+    for _ in range(5):
+        tl.next_late_period()
+        assert not tl.end_period(count_miss=False).missed
+    assert tl.misses == 0 and tl.consecutive_misses == 0
+
+
+def test_a_held_zero_drops_the_periods_commands_and_keeps_the_later_ones() -> None:
+    """The watchdog's zero torque over one period: its commands dropped, later ones kept."""
+    tl = CommandTimeline(3, T, "on_arrival")
+    tl.start_period(0, 0)
+    tl.command(300_000, tau(1.0))
+    tl.command(1_400_000, tau(2.0))
+    out = tl.end_period(count_miss=False, hold=tau(0.0))
+    assert len(out.segments) == 1 and np.array_equal(out.segments[0][1], tau(0.0))
+    assert not out.missed and np.array_equal(tl.held, tau(0.0))
+    tl.next_late_period()
+    nxt = tl.end_period(count_miss=False)
+    assert [(o, v[0]) for o, v in nxt.segments] == [(0, 0.0), (400_000, 2.0)]

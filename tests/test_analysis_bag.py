@@ -63,8 +63,11 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
                   chunk_every: int = 0, chunk_marks: list[int] | None = None,
                   t_goal: float | np.ndarray = 0.0, violation_count: np.ndarray | None = None,
                   repeat_state_at: tuple[int, ...] = (), mode: np.ndarray | None = None,
-                  goal: np.ndarray | None = None, batch: int = 0) -> Path:
+                  goal: np.ndarray | None = None, batch: int = 0,
+                  velocity: np.ndarray | None = None) -> Path:
     """A bag like the system records: /ppc/funnel and /joint_states (effort = tau) at each t.
+
+    ``velocity`` (N x n) is the states' velocity (default zero).
 
     ``m_over`` is M of the lower bound -M rho (one, or one per sample). ``chunk_every`` > 0
     closes the MCAP chunk after that many samples (as the recorder does once a second) and
@@ -123,7 +126,8 @@ def write_run_bag(path: Path, t: np.ndarray, error: np.ndarray, rho: np.ndarray,
             js = JS(header=Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9),
                                   frame_id="base_link"),
                     name=[f"joint_{j + 1}" for j in range(n_j)], position=np.zeros(n_j),
-                    velocity=np.zeros(n_j), effort=np.asarray(eff, dtype=float))
+                    velocity=np.zeros(n_j) if velocity is None else np.asarray(velocity[k], dtype=float),
+                    effort=np.asarray(eff, dtype=float))
             for _ in range(2 if k in repeat_state_at else 1):
                 writer.write(js_c, t_ns, TS.serialize_cdr(js, "sensor_msgs/msg/JointState"))
             if chunk_every and (k + 1) % chunk_every == 0:
@@ -559,3 +563,34 @@ def test_a_goal_stream_of_many_segments_is_listed_in_short(tmp_path: Path) -> No
     doc = json.loads(run_cli(bag, "--json").stdout)["run"]
     assert len(doc["segments"]) == 30 and doc["analysed_segment"] == 30
     assert doc["violated_segments"] == [8]
+
+
+def test_the_joint_limits_are_in_the_table_and_the_json(tmp_path: Path) -> None:
+    """Peak speed against the URDF's limit (100 rad/s, the paper's arm), peak torque rate."""
+    t, e, rho = decaying_run(duration=1.0)
+    velocity = np.zeros((t.size, 3))
+    velocity[400, 2] = -120.0  # joint_3 beyond its 100 rad/s
+    tau = np.zeros((t.size, 3))
+    tau[1:, 1] = 0.8  # joint_2: 0.8 N m in one period, 800 N m/s
+    bag = write_run_bag(tmp_path / "bag", t, e, rho, tau=tau, velocity=velocity)
+    run = load_run(bag)
+    assert run.velocity is not None and run.velocity.names == ("joint_1", "joint_2", "joint_3")
+    np.testing.assert_array_equal(run.velocity.v, velocity)
+    proc = run_cli(bag)
+    assert proc.returncode == 0, proc.stdout + proc.stderr  # the funnel's verdict alone
+    assert ("limits: speed BEYOND the URDF velocity limit on joint_3 (120 > 100 rad/s); torque "
+            "rate within 1000 N m/s") in proc.stdout
+    assert ("warning: joint_3 reached 120 rad/s at t = 0.400 s, beyond its URDF velocity limit "
+            "100 rad/s") in proc.stdout
+    proc = run_cli(bag, "--json", "--torque-rate-limit", "500")
+    doc = json.loads(proc.stdout)["run"]
+    limits = {j["name"]: j for j in doc["limits"]}
+    assert limits["joint_3"]["peak_speed"] == 120.0 and limits["joint_3"]["velocity_limit"] == 100.0
+    assert limits["joint_2"]["peak_torque_rate"] == pytest.approx(800.0, rel=1e-6)
+    assert doc["torque_rate_limit"] == 500.0 and doc["torque_rate_from_zero"] is True
+    table = run_cli(bag, "--torque-rate-limit", "500").stdout
+    assert "torque rate BEYOND 500 N m/s on joint_2 (800 N m/s)" in table
+    assert_one_line_error(run_cli(bag, "--urdf", tmp_path / "missing.urdf"), "missing.urdf",
+                          "not found")
+    assert_one_line_error(run_cli(bag, "--torque-rate-limit", "0"), "torque_rate_limit=0.0 "
+                                                                     "must be > 0")

@@ -18,12 +18,13 @@ from ppc_sim_pkg.analysis.metrics import (
     disturbance_deviation,
     fit_funnel,
     funnel_check,
+    joint_limit_stats,
     overshoot,
     settling_time,
     steady_state_error,
     torque_stats,
 )
-from ppc_sim_pkg.analysis.run_data import TorqueSeries, load_run
+from ppc_sim_pkg.analysis.run_data import TorqueSeries, VelocitySeries, load_run
 from test_analysis_bag import DT, rho_of, write_run_bag
 
 pytestmark = pytest.mark.core
@@ -176,3 +177,34 @@ def test_default_band_without_a_recoverable_rho_inf(tmp_path: Path) -> None:
     assert m.funnel_fit is None and m.band == DEFAULT_BAND_M
     with pytest.raises(ValueError, match="band"):
         analyze_run(load_run(bag), band=0.0)
+
+
+def test_peak_speed_and_torque_rate_of_known_signals() -> None:
+    """The step from zero counts when the record starts at the run's start, not mid-run."""
+    t = np.arange(0.0, 1.0, DT)
+    names = ("joint_1", "joint_2")
+    v = np.stack([np.sin(2 * math.pi * t), -3.0 * t], axis=1)  # joint_2 reaches 2.997 rad/s
+    tau = np.stack([np.full(t.size, 0.7), np.where(t >= 0.5, 2.0, 1.0)], axis=1)
+    stats, from_zero = joint_limit_stats(
+        VelocitySeries(t, v, names), TorqueSeries(t, tau, names, "test"),
+        {"joint_1": 2.0, "joint_2": 2.5}, torque_rate_limit=900.0)
+    j1, j2 = stats
+    assert from_zero
+    assert j1.peak_speed == pytest.approx(1.0, abs=1e-5) and j1.velocity_limit == 2.0
+    assert not j1.speed_exceeded
+    assert j2.peak_speed == pytest.approx(2.997) and j2.speed_exceeded
+    assert j1.peak_torque_rate == pytest.approx(700.0) and j1.peak_torque_rate_t == 0.0
+    assert not j1.torque_rate_exceeded, "0.7 N m from zero in one period: 700 N m/s"
+    assert j2.peak_torque_rate == pytest.approx(1000.0) and j2.torque_rate_exceeded
+    assert j2.peak_torque_rate_t == pytest.approx(0.0), "1 N m from zero, as the step at 0.5 s"
+    late = t + 2.0  # a bag that starts mid-run: no step from zero
+    stats, from_zero = joint_limit_stats(None, TorqueSeries(late, tau, names, "test"), None)
+    assert not from_zero and math.isnan(stats[0].peak_speed)
+    assert stats[0].peak_torque_rate == 0.0 and stats[1].peak_torque_rate == pytest.approx(1000.0)
+    assert stats[1].peak_torque_rate_t == pytest.approx(2.5)
+    assert math.isnan(stats[0].velocity_limit), "no URDF given"
+    unlimited, _ = joint_limit_stats(VelocitySeries(t, v, names), None, {"joint_1": 0.0})
+    assert unlimited[0].velocity_limit == math.inf and not unlimited[0].speed_exceeded
+    assert math.isnan(unlimited[1].velocity_limit)
+    with pytest.raises(ValueError, match="torque_rate_limit=0.0 must be > 0"):
+        joint_limit_stats(None, None, None, torque_rate_limit=0.0)

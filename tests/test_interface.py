@@ -36,7 +36,7 @@ pytestmark = pytest.mark.core
 def test_the_sim_status_is_the_interfaces_fields_in_order() -> None:
     assert tuple(f.name for f in dataclasses.fields(SimStatus)) == wire.SIM_STATUS_FIELDS
     assert wire.SIM_STATUS_FIELDS[:3] == ("t", "steps", "deadline_misses")
-    assert len(wire.SIM_STATUS_FIELDS) == len(set(wire.SIM_STATUS_FIELDS)) == 12
+    assert len(wire.SIM_STATUS_FIELDS) == len(set(wire.SIM_STATUS_FIELDS)) == 20
 
 
 def test_the_funnel_layout_links_the_diagnostics_fields() -> None:

@@ -286,9 +286,11 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
     """Realtime at 1 kHz, 10 s, each ``_1khz`` preset, commands applied on arrival.
 
     The sim's default actuation: funnel held at every sample, end error within 2x the
-    offline run's at delay 1 (T1 settles at rho_inf/2 = 5e-3 m, T2 at 3.3e-4 m), one state
-    published per tick (publication sequence numbers against stamps), every period
-    integrated, the watchdog idle. On arrival a late command acts late, which the presets'
+    offline run's at delay 1 (T1 settles at rho_inf/2 = 5e-3 m, T2 at 3.3e-4 m), at most one
+    state published per tick, each a whole number of periods after the one before
+    (publication sequence numbers against stamps: a late tick integrates the periods it
+    missed and publishes the last deadline's state), every period integrated, the watchdog
+    idle. On arrival a late command acts late, which the presets'
     delay margin absorbs.
 
     The loop rate and the deadline misses are printed, not asserted (they measure the
@@ -344,7 +346,10 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
         f"t={stamps[seen][0] * 1e-9} s")
     published = int(state_src[seen, 1][-1] - state_src[seen, 1][0])
     ticks = round((stamps[seen][-1] - stamps[seen][0]) * 1e-9 / period)
-    assert published == ticks, f"{published} states published in {ticks} ticks (one each)"
+    assert 0 < published <= ticks, f"{published} states published in {ticks} periods"
+    sequence, periods = np.diff(state_src[seen, 1]), np.diff(stamps[seen]) / (period * 1e9)
+    assert np.all(np.abs(periods - np.round(periods)) < 1e-6), "stamps on the period grid"
+    assert np.all(np.round(periods) >= sequence), "one state per tick at most, none skipped"
 
     # timing claims at the source time of the failing sample (the funnel, the end accuracy)
     in_run = rows[:, 0] <= duration
@@ -362,13 +367,14 @@ def test_realtime_1khz_holds_funnel_and_accuracy(ros_env: RosEnv, preset: str) -
           at_wall_ns=int(rows_src[-1, 0]))
 
     t_s, steps, misses = status_now.data[0], status_now.data[1], status_now.data[2]
-    # one period integrated per tick: steps follow simulated time (a late tick skips wall-clock
-    # deadlines, not periods)
-    assert steps >= 0.99 * t_s * 1000, f"{steps:.0f} periods integrated by t={t_s:.3f} s"
+    # every period integrated: steps are simulated time (a late tick integrates the periods
+    # it missed)
+    assert steps == round(t_s / period), f"{steps:.0f} periods integrated by t={t_s:.3f} s"
     claim(status_now.data[3] == 0.0, "watchdog must not be active while the controller runs",
           at_wall_ns=status_at_ns)
     print(f"realtime: loop rate {rate:.2f} Hz over {wall_span:.3f} s, joint-state rate "
-          f"{state_rate:.2f} Hz over {state_span:.3f} s, {misses:.0f} misses / {steps:.0f} "
+          f"{state_rate:.2f} Hz over {state_span:.3f} s, {published} states published in "
+          f"{ticks} periods, {misses:.0f} misses / {steps:.0f} "
           f"ticks, end error {end_error:.3e} m at t={t_s:.3f} s; sim tick {sim_log.group(1)}, "
           f"controller {ctrl_scheduling}; load average {os.getloadavg()[0]:.2f}")
     assert sim.alive() and ctrl.alive()

@@ -290,3 +290,36 @@ def test_bad_segment_lists_are_rejected_without_moving(model: RobotModel, q0: np
     np.testing.assert_array_equal(sampled.q, q)
     np.testing.assert_array_equal(sampled.v, v)
     np.testing.assert_array_equal(sampled.applied, applied)
+
+
+def test_braked_the_arm_holds_still_whatever_the_torque_until_released(
+        model: RobotModel, q0: np.ndarray) -> None:
+    """A reflex's brakes: q held, v zero, no torque applied, the clock on; release at rest."""
+    period_ns = 1_000_000
+    sampled = SampledPlant(Plant(model, disturbance=None), q0, np.zeros(3), period_ns)
+    for _ in range(20):
+        sampled.advance(np.array([0.0, 0.0, 50.0]))
+    moving_q, moving_v = sampled.q.copy(), sampled.v.copy()
+    assert float(np.max(np.abs(moving_v))) > 1.0  # it moves
+    sampled.brake()
+    assert sampled.braked
+    np.testing.assert_array_equal(sampled.v, moving_v)  # the state braked at keeps its speed
+    sampled.advance(np.array([100.0, -100.0, 100.0]))
+    sampled.advance_segments([(0, np.zeros(3)), (500_000, np.full(3, 100.0))])
+    np.testing.assert_array_equal(sampled.q, moving_q)
+    np.testing.assert_array_equal(sampled.v, np.zeros(3))
+    np.testing.assert_array_equal(sampled.applied, np.zeros(3))
+    assert sampled.t_ns == 22 * period_ns
+    with pytest.raises(ValueError, match="NaN"):
+        sampled.advance(np.array([math.nan, 0.0, 0.0]))  # still refused when braked
+    sampled.release()
+    assert not sampled.braked
+    np.testing.assert_array_equal(sampled.v, np.zeros(3))
+    reference = SampledPlant(Plant(model, disturbance=None), moving_q, np.zeros(3), period_ns)
+    sampled.advance(np.zeros(3))
+    reference.advance(np.zeros(3))
+    np.testing.assert_array_equal(sampled.q, reference.q)  # released at rest where it stood
+    assert not np.array_equal(sampled.q, moving_q), "released, gravity moves it again"
+    sampled.brake()
+    sampled.reset()
+    assert not sampled.braked and sampled.t_ns == 0

@@ -1,4 +1,4 @@
-"""``ppc-analyze BAG [--json] [--plots DIR] [--compare BAG2] [--goal N]``: the metrics of a recorded run.
+"""``ppc-analyze BAG [--json] [--plots DIR] [--compare BAG2] [--goal N] [--urdf FILE] ...``: a run's metrics.
 
 Reads a bag of the live system (``ppc-record``) or of the offline runner (``ppc-simulate``)
 with :mod:`ppc_sim_pkg.analysis`, prints a table (or JSON) and writes the paper-style figures.
@@ -20,6 +20,13 @@ violation since the node started (before the recording too, and for every goal),
 printed on its own line and does not change the verdict. A bag that does not hold the
 start of the analysed segment says so right below its title.
 
+Each joint's peak speed is compared with its velocity limit in the URDF (``--urdf``, a path
+or ``package://`` URI, default the paper's arm; joints matched by name) and its peak torque
+rate (the step from zero to the first command included when the bag holds the run's start)
+with ``--torque-rate-limit`` (default 1000 N m/s, libfranka's), over the whole bag: what a
+real robot would have stopped for. A limit exceeded is reported (the table, a line, the
+JSON's ``limits``); it does not change the exit code, which is the funnel's verdict.
+
 A pose run (6 components) is printed with a unit column: the position components x, y, z in
 metres, the orientation components rx, ry, rz (the rotation vector to the goal orientation)
 in degrees, each against its own funnel, and one overall row per unit (``pos``, ``ori``). The
@@ -34,7 +41,15 @@ import math
 import sys
 from collections.abc import Sequence
 
-from .analysis.metrics import DISTURBANCE_WINDOW_S, FunnelFit, RunMetrics, analyze_run
+from ppc_controller_pkg.core.errors import ModelError
+
+from .analysis.metrics import (
+    DEFAULT_TORQUE_RATE_LIMIT,
+    DISTURBANCE_WINDOW_S,
+    FunnelFit,
+    RunMetrics,
+    analyze_run,
+)
 from .analysis.run_data import RunData, load_run
 from .analysis.segments import GoalSegment, default_segment, goal_segments, has_segment
 from .bags.errors import BagError
@@ -198,6 +213,39 @@ def _segment_rows(m: RunMetrics) -> list[str]:
     return lines
 
 
+def _limit_rows(m: RunMetrics) -> list[str]:
+    """The joints' peak speeds and torque rates against the robot's limits (whole bag)."""
+    if not m.limits:
+        return []
+    width = max(10, 2 + max(len(j.name) for j in m.limits))
+    lines = [f"  {'joint':<{width}}{'peak |v| [rad/s]':>18}{'at t [s]':>10}{'limit':>9}"
+             f"{'peak |du/dt| [N m/s]':>22}{'at t [s]':>10}{'limit':>9}   over the whole bag"]
+    for j in m.limits:
+        speed_mark = " !" if j.speed_exceeded else "  "
+        rate_mark = " !" if j.torque_rate_exceeded else "  "
+        lines.append(f"  {j.name:<{width}}{_num(j.peak_speed, '.4g'):>18}"
+                     f"{_num(j.peak_speed_t, '.3f'):>10}{_num(j.velocity_limit, '.4g'):>9}"
+                     f"{speed_mark}{_num(j.peak_torque_rate, '.4g'):>20}"
+                     f"{_num(j.peak_torque_rate_t, '.3f'):>10}{j.torque_rate_limit:>9.4g}"
+                     f"{rate_mark}")
+    fast = [j for j in m.limits if j.speed_exceeded]
+    steep = [j for j in m.limits if j.torque_rate_exceeded]
+    speed = ("speed within every URDF velocity limit" if not fast else
+             "speed BEYOND the URDF velocity limit on " + ", ".join(
+                 f"{j.name} ({j.peak_speed:.4g} > {j.velocity_limit:.4g} rad/s)" for j in fast))
+    if all(math.isnan(j.peak_speed) for j in m.limits):
+        speed = "no joint velocities in the bag"
+    rate = (f"torque rate within {m.torque_rate_limit:.4g} N m/s" if not steep else
+            f"torque rate BEYOND {m.torque_rate_limit:.4g} N m/s on " + ", ".join(
+                f"{j.name} ({j.peak_torque_rate:.4g} N m/s)" for j in steep))
+    first = ("the step from zero to the first command counted" if m.torque_rate_from_zero
+             else "the bag does not hold the run's start: no step from zero counted")
+    verdict = "a robot would have stopped (reflex)" if m.limits_exceeded else "a robot runs it"
+    lines.append(f"  limits: {speed}; {rate} (torque from {m.torque_source}; {first}): "
+                 f"{verdict}")
+    return lines
+
+
 def _margins(m: RunMetrics) -> str:
     """The smallest margin of each unit group, printed."""
     if len(m.groups) < 2:
@@ -226,6 +274,7 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
                      f"   torque from {m.torque_source}")
         for j in m.joints:
             lines.append(f"  {j.name:<{width}}{j.peak:>16.4g}{j.peak_t:>10.3f}{j.rms:>12.4g}")
+    lines += _limit_rows(m)
     several = len(m.segments) > 1
     if m.funnel_held:
         of = f" of goal segment {m.analysed_segment}" if several else ""
@@ -282,7 +331,27 @@ def build_parser() -> argparse.ArgumentParser:
                         "the last one that started under the law, i.e. the user's goal rather "
                         "than the start hold before it); the --compare bag gets the same N when "
                         "it has that segment, else its own default")
+    p.add_argument("--urdf", default="", metavar="FILE",
+                   help="the robot's URDF (a path or package:// URI) whose velocity limits the "
+                        "peak joint speeds are compared with, joints matched by name (default: "
+                        "the paper's arm)")
+    p.add_argument("--torque-rate-limit", type=float, default=DEFAULT_TORQUE_RATE_LIMIT,
+                   metavar="R", help="the torque rate limit [N m/s] the peak torque rates are "
+                                     "compared with (default 1000, libfranka's)")
     return p
+
+
+def velocity_limits(urdf: str) -> dict[str, float]:
+    """Joint name -> velocity limit [rad/s] of every movable joint of ``urdf`` ("": the paper's).
+
+    Raises:
+        ModelError: a URDF that is not found or does not parse.
+    """
+    from ppc_controller_pkg.core.model.robot_model import RobotModel  # pinocchio: only here
+
+    model = RobotModel(urdf, ee_frame=None) if urdf else RobotModel()
+    return {name: float(limit) for name, limit in zip(model.joint_names, model.velocity_limit,
+                                                      strict=True)}
 
 
 def run(argv: Sequence[str] | None = None) -> int:
@@ -290,17 +359,21 @@ def run(argv: Sequence[str] | None = None) -> int:
     opts = build_parser().parse_args(argv)
     window = (float(opts.disturbance_window[0]), float(opts.disturbance_window[1]))
     try:
+        limits = velocity_limits(opts.urdf)
         data = load_run(opts.bag)
         compare: RunData | None = load_run(opts.compare) if opts.compare else None
         angle_band = None if opts.angle_band is None else math.radians(opts.angle_band)
+        rate_limit = float(opts.torque_rate_limit)
         metrics = analyze_run(data, band=opts.band, disturbance_window=window,
-                              angle_band=angle_band, goal=opts.goal)
+                              angle_band=angle_band, goal=opts.goal, velocity_limits=limits,
+                              torque_rate_limit=rate_limit)
         cmetrics = None
         if compare is not None:
             same = opts.goal is not None and has_segment(goal_segments(compare.funnel), opts.goal)
             cmetrics = analyze_run(compare, band=opts.band, disturbance_window=window,
-                                   angle_band=angle_band, goal=opts.goal if same else None)
-    except (BagError, ValueError) as exc:
+                                   angle_band=angle_band, goal=opts.goal if same else None,
+                                   velocity_limits=limits, torque_rate_limit=rate_limit)
+    except (BagError, ValueError, ModelError) as exc:
         print(f"ppc-analyze: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if opts.json:

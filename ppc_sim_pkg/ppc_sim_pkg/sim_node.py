@@ -2,13 +2,15 @@
 
 The arm: the URDF text ``robot_description`` (what robot_state_publisher publishes), else
 the file ``robot_description_file`` (a path or ``package://`` URI), else the paper's 3-DOF
-arm; ``joint_names`` selects its joints (empty: all movable), in the URDF's order. Commands,
-clock, deadlines, watchdog, counters and log lines are :class:`~ppc_sim_pkg.core.sim_loop.SimLoop`;
+arm; ``joint_names`` selects its joints and their order on the topics, in any order, like a
+forward command controller's ``joints`` (empty: all movable, in the URDF's order). Commands,
+clock, deadlines, watchdog, the robot's limits and reflex, counters and log lines are
+:class:`~ppc_sim_pkg.core.sim_loop.SimLoop`;
 the dynamics :class:`~ppc_sim_pkg.core.plant.SampledPlant`, the offline runner's (a lockstep
 run reproduces it bit for bit).
 
 Topics and services (``joint_states``, ``clock``, ``ppc/sim_status`` out; ``torque_command`` in;
-``~/reset``): names, types, QoS, units and layouts are
+``~/reset``, ``~/clear_reflex``): names, types, QoS, units and layouts are
 :mod:`ppc_controller_pkg.core.wire.interface`, documented in ``ppc_msgs_notes/topics.md``.
 
 States, clock and status are published as pre-serialised CDR bytes, commands taken raw
@@ -18,9 +20,12 @@ Modes (``mode``) and threads: ``realtime``: a tick thread sleeps to absolute dea
 (SCHED_FIFO with ``realtime_priority`` > 0), takes the commands itself with DDS's reception
 times (``ros_glue.polled_subscription``: hidden node ``_ppc_sim_commands``, spun by no
 executor), integrates the period that ended with the commands as ``actuation`` says
-(``core.actuation``) and publishes the next state; the clock starts at the first valid
-command, the state at t = 0 is republished every 100 ms until then; without a valid command
-for ``command_timeout`` the watchdog applies zero torque.
+(``core.actuation``), and every period a late wake-up passed (simulated time keeps the wall
+clock, as an arm's does), and publishes the state of the last deadline; the clock starts at
+the first valid command, the state at t = 0 is republished every 100 ms until then; without
+a valid command for ``command_timeout`` the watchdog applies zero torque (0: never).
+A joint faster than its URDF velocity limit, or a torque rate over ``torque_rate_limit``,
+stops the arm (``on_limit: reflex``) or is reported only (``report``).
 ``lockstep``: the executor's subscription callback steps at each command answering the last
 state; the waiting state is republished every 100 ms. The executor thread runs services,
 parameters and timers; ``_lock`` guards the loop both threads use.
@@ -94,6 +99,7 @@ class SimNode(Node):
             self._commands = PolledSubscription(self, Float64MultiArray, "torque_command",
                                                 COMMAND_SUB_QOS, "commands")
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/clear_reflex", self._on_clear_reflex)
         self._status_encoder = Float64ArrayEncoder(SIM_STATUS_LABEL, len(SIM_STATUS_FIELDS))
         self._state_encoder = JointStateEncoder(self.joint_names)
         self._clock_wanted = False  # clock has a subscriber (updated at STATUS_PERIOD_S)
@@ -111,8 +117,10 @@ class SimNode(Node):
                 f"before publishing the first state (wait_for_subscribers)")
         self.log.info(
             f"ppc_sim: {config.mode} at {config.rate_hz:g} Hz, robot {loop.model.source}, "
-            f"joints {self.joint_names}, q0={np.round(loop.plant.q, 6).tolist()} rad, "
-            f"disturbance={config.disturbance}")
+            f"joints {self.joint_names}, q0={np.round(loop.joint_state()[1], 6).tolist()} "
+            f"rad, disturbance={config.disturbance}, command_timeout="
+            f"{config.command_timeout:g} s{' (no watchdog)' if not loop.watchdog.enabled else ''}, "
+            f"on_limit={config.on_limit}")
         self._tick_thread: threading.Thread | None = None
         if not loop.lockstep:  # it waits for the first command, then runs the clock
             sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
@@ -184,9 +192,10 @@ class SimNode(Node):
                 if stop.is_set():
                     return
                 self._take_commands()
+        assert loop.ticker is not None
         self.log.info(
             f"first torque command: realtime clock started (tick thread: {scheduling}; "
-            f"actuation: {loop.config.actuation})")
+            f"actuation: {loop.config.actuation}; t0={loop.ticker.t0_ns} ns of CLOCK_MONOTONIC)")
         while not stop.is_set():
             woke_ns = sleep_until(loop.next_deadline())
             with self._lock:
@@ -202,12 +211,12 @@ class SimNode(Node):
 
     def _publish_state(self) -> None:
         """Publish the current state; the loop waits for its answer (lock held)."""
-        plant = self._loop.plant
-        data = self._state_encoder.encode(plant.t_ns, plant.q, plant.v, plant.applied)
+        t_ns, q, v, effort = self._loop.joint_state()
+        data = self._state_encoder.encode(t_ns, q, v, effort)
         self._loop.published(time.monotonic_ns())
         self._state_pub.publish(data)
         if self._clock_wanted:  # a publication per state saved while nobody listens
-            self._clock_pub.publish(encode_clock(plant.t_ns))
+            self._clock_pub.publish(encode_clock(t_ns))
 
     def _republish(self) -> None:
         """The first state once the subscribers matched; then the waiting state again."""
@@ -243,6 +252,13 @@ class SimNode(Node):
             self._publish_state()
         response.success = True
         self.log.info(response.message)
+        return response
+
+    def _on_clear_reflex(self, request: Trigger.Request,
+                         response: Trigger.Response) -> Trigger.Response:
+        with self._lock:  # the next period's state shows it (no extra publication)
+            response.success, response.message = self._loop.clear_reflex()
+        (self.log.info if response.success else self.log.warning)(response.message)
         return response
 
 

@@ -34,6 +34,12 @@ degrees); each component is judged against its own funnel (per-component rho_i):
 * per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m], from the
   analysed segment's first sample to the next segment's first (the end of the bag for the
   last segment);
+* per joint, against the robot's limits, over the whole bag (a robot stops whichever goal
+  is active): **peak joint speed** ``max |v_j|`` [rad/s] against its URDF velocity limit,
+  and **peak torque rate** ``max |tau_k,j - tau_k-1,j| / (t_k - t_k-1)`` [N m/s] of the
+  recorded torque (``/joint_states`` effort, else ``/torque_command``), counting the step
+  from zero to the first command when the bag holds the run's start, against a given limit
+  (``ppc-analyze --torque-rate-limit``, default 1000 N m/s, libfranka's);
 * **start of the bag**: whether the bag holds the analysed segment from its start. It does
   not when the segment's first funnel sample comes more than 1.5 sample periods after the
   start of its funnel (``t_goal``), or, for the bag's first segment, when the first joint
@@ -55,7 +61,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .run_data import RunData
+from ..core.robot_limits import checked_velocity_limits, torque_rates
+from .run_data import RunData, TorqueSeries, VelocitySeries
 from .segments import GoalSegment, goal_segments, next_start, select_segment
 from .signal_metrics import (  # re-exported: the single-signal metrics and their results
     DISTURBANCE_WINDOW_S,
@@ -84,13 +91,16 @@ __all__ = [
     "FunnelCheck",
     "FunnelFit",
     "GoalSegment",
+    "DEFAULT_TORQUE_RATE_LIMIT",
     "GroupMetrics",
+    "JointLimitMetrics",
     "JointMetrics",
     "RunMetrics",
     "analyze_run",
     "disturbance_deviation",
     "fit_funnel",
     "funnel_check",
+    "joint_limit_stats",
     "overshoot",
     "settling_time",
     "steady_state_error",
@@ -111,6 +121,100 @@ VIOLATED_SEGMENTS_WARNED = 5
 #: A component with |e_i(0)| below this fraction of its funnel's start width starts at its
 #: goal: it has no relative metrics (overshoot in %, 2 % settling time).
 AT_GOAL_FRACTION = 1e-6
+#: The torque rate limit [N m/s] the report compares with by default: libfranka's.
+DEFAULT_TORQUE_RATE_LIMIT = 1000.0
+
+
+@dataclass(frozen=True)
+class JointLimitMetrics:
+    """One joint's peak speed and peak torque rate over the bag, and its limits.
+
+    Attributes:
+        name: the joint (``/joint_states`` name).
+        peak_speed: ``max |v_j|`` [rad/s] (NaN: no velocities in the bag).
+        peak_speed_t: its time [s] (NaN likewise).
+        velocity_limit: the URDF's limit [rad/s]; inf: the URDF sets none (0), NaN: the
+            joint is not in the URDF given.
+        peak_torque_rate: ``max |tau_k - tau_k-1| / dt`` [N m/s] (NaN: no torque).
+        peak_torque_rate_t: the time of the later sample of that step [s].
+        torque_rate_limit: the limit it is compared with [N m/s].
+    """
+
+    name: str
+    peak_speed: float
+    peak_speed_t: float
+    velocity_limit: float
+    peak_torque_rate: float
+    peak_torque_rate_t: float
+    torque_rate_limit: float
+
+    @property
+    def speed_exceeded(self) -> bool:
+        """The joint ran faster than its URDF velocity limit."""
+        return bool(self.peak_speed > self.velocity_limit)
+
+    @property
+    def torque_rate_exceeded(self) -> bool:
+        """The torque changed faster than the limit."""
+        return bool(self.peak_torque_rate > self.torque_rate_limit)
+
+
+def _peak(values: FloatArray, t: FloatArray) -> tuple[float, float]:
+    """(max |values|, its time); NaN, NaN for none."""
+    if values.size == 0:
+        return math.nan, math.nan
+    k = int(np.argmax(np.abs(values)))
+    return float(abs(values[k])), float(t[k])
+
+
+def joint_limit_stats(velocity: VelocitySeries | None, torque: TorqueSeries | None,
+                      velocity_limits: dict[str, float] | None, *,
+                      torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT
+                      ) -> tuple[tuple[JointLimitMetrics, ...], bool]:
+    """Peak speed and torque rate per joint against the limits; whether the first step counts.
+
+    The torque rate of sample k is ``|tau_k - tau_k-1| / (t_k - t_k-1)``; the first sample
+    steps from zero over one median interval when it is within 1.5 intervals of t = 0 (the
+    bag holds the run's start: a robot starts at zero torque), else it has no step.
+
+    Args:
+        velocity: the recorded joint velocities, or None.
+        torque: the recorded torques, or None.
+        velocity_limits: joint name -> URDF velocity limit [rad/s] (None: none known).
+        torque_rate_limit: the torque rate limit [N m/s], > 0.
+
+    Returns:
+        (one entry per joint, in the order of the torque's names else the velocity's;
+        whether the step from zero to the first command was counted).
+
+    Raises:
+        ValueError: a torque_rate_limit that is not > 0.
+    """
+    if not torque_rate_limit > 0.0:
+        raise ValueError(f"torque_rate_limit={torque_rate_limit} must be > 0 [N m/s]")
+    names = torque.names if torque is not None else (velocity.names if velocity else ())
+    rates = np.zeros((0, len(names)))
+    rate_t = np.zeros(0)
+    from_zero = False
+    if torque is not None and torque.t.size:
+        dt = np.diff(torque.t)
+        step = float(np.median(dt)) if dt.size else math.nan
+        from_zero = bool(math.isfinite(step) and torque.t[0] <= 1.5 * step)
+        rates = torque_rates(torque.tau, np.concatenate([[step if from_zero else 1.0], dt]),
+                             from_zero=from_zero)
+        rate_t = torque.t
+    limits = velocity_limits or {}
+    out: list[JointLimitMetrics] = []
+    for j, name in enumerate(names):
+        speed, speed_t = math.nan, math.nan
+        if velocity is not None and name in velocity.names:
+            speed, speed_t = _peak(velocity.v[:, velocity.names.index(name)], velocity.t)
+        limit = limits.get(name)
+        checked = math.nan if limit is None else float(checked_velocity_limits([limit])[0])
+        rate, t_rate = _peak(rates[:, j], rate_t) if rates.shape[1] else (math.nan, math.nan)
+        out.append(JointLimitMetrics(name, speed, speed_t, checked, rate, t_rate,
+                                     float(torque_rate_limit)))
+    return tuple(out), from_zero
 
 
 @dataclass(frozen=True)
@@ -214,6 +318,14 @@ class RunMetrics:
     segments: tuple[GoalSegment, ...] = field(default_factory=tuple)
     analysed_segment: int = 1
     violated_segments: tuple[int, ...] = field(default_factory=tuple)
+    limits: tuple[JointLimitMetrics, ...] = field(default_factory=tuple)
+    torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT
+    torque_rate_from_zero: bool = False
+
+    @property
+    def limits_exceeded(self) -> bool:
+        """A joint beyond its URDF velocity limit or the torque rate limit (a robot stops)."""
+        return any(j.speed_exceeded or j.torque_rate_exceeded for j in self.limits)
 
     @property
     def task_dim(self) -> int:
@@ -302,7 +414,9 @@ def _group(name: str, unit: str, axes: list[AxisMetrics]) -> GroupMetrics:
 def analyze_run(run: RunData, *, band: float | None = None,
                 disturbance_window: tuple[float, float] = DISTURBANCE_WINDOW_S,
                 steady_window: float = STEADY_STATE_WINDOW_S,
-                angle_band: float | None = None, goal: int | None = None) -> RunMetrics:
+                angle_band: float | None = None, goal: int | None = None,
+                velocity_limits: dict[str, float] | None = None,
+                torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT) -> RunMetrics:
     """All metrics of one goal segment of a recorded run, and the list of all its segments.
 
     The analysed samples are one goal segment (:func:`~.segments.select_segment`): by
@@ -321,9 +435,12 @@ def analyze_run(run: RunData, *, band: float | None = None,
             rho_inf, else 1 mrad.
         goal: the goal segment to analyse, 1-based in the order of the bag (-1: the last);
             default: the last one that started under the law.
+        velocity_limits: joint name -> URDF velocity limit [rad/s] for the peak joint
+            speeds (None: the speeds are reported without limits).
+        torque_rate_limit: the torque rate limit of the report [N m/s], > 0.
 
     Raises:
-        ValueError: for a non-positive band or an empty window.
+        ValueError: for a non-positive band, an empty window or a torque rate limit <= 0.
         GoalSegmentError: ``goal`` names no segment of the bag (a ``ValueError`` too).
     """
     for name, value in (("band", band), ("angle_band", angle_band)):
@@ -420,6 +537,19 @@ def analyze_run(run: RunData, *, band: float | None = None,
     else:
         warnings.append("no torque in the bag (/joint_states without effort, no /torque_command)")
 
+    limits, from_zero = joint_limit_stats(run.velocity, run.torque, velocity_limits,
+                                          torque_rate_limit=torque_rate_limit)
+    if velocity_limits is not None:
+        unknown = [j.name for j in limits if math.isnan(j.velocity_limit)]
+        if unknown:
+            warnings.append(f"joints {unknown} are not in the URDF given: their speed is not "
+                            f"compared with a limit")
+    for j in limits:
+        if j.speed_exceeded:
+            warnings.append(f"{j.name} reached {j.peak_speed:.4g} rad/s at t = "
+                            f"{j.peak_speed_t:.3f} s, beyond its URDF velocity limit "
+                            f"{j.velocity_limit:.4g} rad/s: a robot would have stopped (reflex)")
+
     feasible_known = f.feasible[seg][np.isfinite(f.feasible[seg])]
     held = all(a.funnel.held for a in axes)  # the verdict of the samples in the bag
     lifetime, at_start = _counter_ends(f.violation_count)
@@ -456,4 +586,6 @@ def analyze_run(run: RunData, *, band: float | None = None,
         rate_limited_samples=int(np.count_nonzero(f.rate_limited[seg])),
         feasible=None if feasible_known.size == 0 else bool(feasible_known[-1] > 0.5),
         warnings=tuple(warnings), groups=groups, segments=segments,
-        analysed_segment=chosen.index, violated_segments=violated_segments)
+        analysed_segment=chosen.index, violated_segments=violated_segments,
+        limits=limits, torque_rate_limit=float(torque_rate_limit),
+        torque_rate_from_zero=from_zero)

@@ -6,8 +6,9 @@ The same code reads a bag of the live system (``ppc-record``) and of the offline
 
 * ``/ppc/funnel`` (required): t, e_X, bounds, rho, flags of every sample, for a task of m
   components (3: x, y, z [m]; 6: and rx, ry, rz [rad], the pose task's orientation);
-* ``/joint_states``: the applied torque (effort) [N m] at each state's stamp (sim time), the
-  time of the first state in the bag, and states republished with the same stamp;
+* ``/joint_states``: the applied torque (effort) [N m] and the joint velocities [rad/s] at
+  each state's stamp (sim time), the time of the first state in the bag, and states
+  republished with the same stamp;
 * ``/torque_command``: the torque when ``/joint_states`` carries no effort.
 
 Every failure is a :class:`~ppc_sim_pkg.bags.errors.BagReadError` with a one-line message
@@ -120,6 +121,15 @@ class TorqueSeries:
 
 
 @dataclass(frozen=True)
+class VelocitySeries:
+    """Joint velocities [rad/s] over time [s] (sim time), one column per joint."""
+
+    t: FloatArray
+    v: FloatArray
+    names: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class RunData:
     """One run as recorded: funnel samples, torques, and how complete the bag was.
 
@@ -133,6 +143,7 @@ class RunData:
         first_state_t: sim time [s] of the first ``/joint_states`` in the bag (None: none).
         repeated_states: ``/joint_states`` messages with the stamp of another one
             (republications of a waiting state), each sample counted once.
+        velocity: the joint velocities of ``/joint_states``, or None when it has none.
     """
 
     path: Path
@@ -143,6 +154,7 @@ class RunData:
     counts: dict[str, int] = field(default_factory=dict)
     first_state_t: float | None = None
     repeated_states: int = 0
+    velocity: VelocitySeries | None = None
 
 
 def _deserialize(store: Typestore, msg: RawMessage) -> Any:
@@ -218,24 +230,45 @@ def decode_joint_efforts(msgs: list[RawMessage]) -> TorqueSeries | None:
     A state republished with the same stamp (a lockstep sim waiting for its command) is one
     sample, kept once.
     """
-    store = jazzy_typestore()
+    return decode_joint_states(msgs)[0]
+
+
+def _joint_rows(states: list[tuple[float, Any]], field_name: str
+                ) -> tuple[FloatArray, FloatArray, tuple[str, ...]] | None:
+    """(t, rows, names) of one array field of decoded joint states, each stamp once."""
     ts: list[float] = []
     rows: list[FloatArray] = []
     names: tuple[str, ...] = ()
-    for msg in msgs:
-        js = _deserialize(store, msg)
-        effort = np.asarray(js.effort, dtype=float)
-        if effort.size == 0 or (rows and effort.size != rows[0].size):
+    for t, js in states:
+        values = np.asarray(getattr(js, field_name), dtype=float)
+        if values.size == 0 or (rows and values.size != rows[0].size):
             continue
         if not names:
-            names = tuple(js.name) if len(js.name) == effort.size else tuple(
-                f"joint{i + 1}" for i in range(effort.size))
-        ts.append(js.header.stamp.sec + js.header.stamp.nanosec * 1e-9)
-        rows.append(effort)
+            names = tuple(js.name) if len(js.name) == values.size else tuple(
+                f"joint{i + 1}" for i in range(values.size))
+        ts.append(t)
+        rows.append(values)
     if not rows:
         return None
     t_sorted, first = np.unique(np.array(ts), return_index=True)
-    return TorqueSeries(t_sorted, np.vstack(rows)[first], names, f"{JOINT_STATES} effort")
+    return t_sorted, np.vstack(rows)[first], names
+
+
+def decode_joint_states(msgs: list[RawMessage]) -> tuple[TorqueSeries | None,
+                                                         VelocitySeries | None]:
+    """The efforts (applied torques) and the velocities of ``/joint_states``, each read once.
+
+    Time = header stamp; a state republished with the same stamp is one sample, kept once;
+    ``None`` for a field no state carries.
+    """
+    store = jazzy_typestore()
+    states = [(js.header.stamp.sec + js.header.stamp.nanosec * 1e-9, js)
+              for js in (_deserialize(store, msg) for msg in msgs)]
+    efforts = _joint_rows(states, "effort")
+    velocities = _joint_rows(states, "velocity")
+    torque = None if efforts is None else TorqueSeries(*efforts, f"{JOINT_STATES} effort")
+    velocity = None if velocities is None else VelocitySeries(*velocities)
+    return torque, velocity
 
 
 def decode_torque_commands(msgs: list[RawMessage], funnel: FunnelSeries) -> TorqueSeries | None:
@@ -285,7 +318,7 @@ def load_run(path: str | Path) -> RunData:
         raise BagReadError(f"{contents.path}: topic {FUNNEL} missing from the bag (topics: {present})")
     funnel = decode_funnel(funnel_msgs)
     state_msgs = contents.messages.get(JOINT_STATES, [])
-    torque = decode_joint_efforts(state_msgs)
+    torque, velocity = decode_joint_states(state_msgs)
     if torque is None:
         torque = decode_torque_commands(contents.messages.get(TORQUE_COMMAND, []), funnel)
     if not math.isfinite(float(funnel.t[0])):
@@ -293,4 +326,5 @@ def load_run(path: str | Path) -> RunData:
     stamps = state_stamps_ns(state_msgs)
     return RunData(Path(path), funnel, torque, contents.complete, contents.note, contents.counts,
                    first_state_t=float(stamps.min()) * 1e-9 if stamps.size else None,
-                   repeated_states=int(stamps.size - np.unique(stamps).size))
+                   repeated_states=int(stamps.size - np.unique(stamps).size),
+                   velocity=velocity)

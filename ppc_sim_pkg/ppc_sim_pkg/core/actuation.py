@@ -17,8 +17,14 @@ period being integrated is [start_ns, start_ns + period_ns) of nominal wall time
 simulated period [t_k, t_k+1] it stands for. Nothing here reads a clock: every time is an
 argument, so the timeline is tested without DDS or threads.
 
+A tick that woke late ends the open period and then each period whose deadline it passed
+(:meth:`CommandTimeline.next_late_period`, then :meth:`CommandTimeline.end_period` again):
+the commands that arrived meanwhile act from their arrival, each in the period it arrived
+in, as on a drive that kept running while the sim's thread was held up.
+
 A deadline miss is a period in which no command arrived while commands were flowing (the
-held command ran the whole period). Which state a command answers is not carried by
+held command ran the whole period); a period integrated late, whose start state was never
+published, is no miss (nothing was there to answer). Which state a command answers is not carried by
 ``std_msgs/Float64MultiArray``; the latency is measured as the time from the publication of
 a state to the first command that arrives after it (the controller answers each state once,
 in order). A command later than one period shows as a miss of its period and, in the next
@@ -103,15 +109,34 @@ class CommandTimeline:
         if self.model == "on_arrival":
             self._arrivals.append((arrival_ns, tau))
 
-    def end_period(self, *, count_miss: bool = True) -> PeriodTorque:
+    def next_late_period(self) -> None:
+        """Open the period after the one that ended, its start state never published.
+
+        A tick that woke late integrates the periods whose deadlines it passed one by one:
+        the commands kept for later (:meth:`end_period`) fall into the period they arrived
+        in. No answer is expected in such a period (no latency measured, no miss counted).
+        """
+        self._start_ns += self.period_ns
+        self._answered = True
+
+    def end_period(self, *, count_miss: bool = True,
+                   hold: FloatArray | None = None) -> PeriodTorque:
         """The torque over the period that just ended, and the held command for the next.
 
         On arrival, each command arrived before the period's nominal end applies from its
         arrival (offset clipped to [0, period)); a command that arrived after the end (the
         tick woke late) is kept for the next period. ``count_miss`` false (the watchdog is
-        acting) keeps a period without a command out of the miss counts.
+        acting, a period integrated late) keeps a period without a command out of the miss
+        counts. ``hold`` (the watchdog's zero torque) is applied over the whole period
+        instead: the commands that arrived in it are dropped, the later ones kept, and it
+        is the command in effect afterwards.
         """
         end_ns = self._start_ns + self.period_ns
+        if hold is not None:
+            self.held = hold
+            self._arrivals = [(a, tau) for a, tau in self._arrivals
+                              if a >= end_ns and self.model == "on_arrival"]
+            return PeriodTorque(segments=[(0, hold)], missed=False)
         segments: list[tuple[int, FloatArray]] = [(0, self.held)]
         later: list[tuple[int, FloatArray]] = []
         arrived = False

@@ -187,6 +187,12 @@ class SampledPlant:
     :meth:`advance_segments` integrates a period whose torque changes inside it, as when a
     command applies from the moment it arrives (actuation delay): the part of the period
     before its arrival runs on the previous command.
+
+    Braked (:meth:`brake`, a robot's reflex): the brakes hold the arm where it is, whatever
+    the torque. Each period still advances the clock, with the velocity zero, the position
+    held and no torque applied (the drives are off), until :meth:`release` (or
+    :meth:`reset`). The state at the moment of braking keeps the velocity it was measured
+    with; the stop shows from the next period on.
     """
 
     def __init__(self, plant: Plant, q0: FloatArray, v0: FloatArray, period_ns: int):
@@ -204,11 +210,28 @@ class SampledPlant:
         self.reset()
 
     def reset(self) -> None:
-        """Back to the initial state at t = 0."""
+        """Back to the initial state at t = 0, the brakes released."""
         self.k = 0
         self.q = self._q0.copy()
         self.v = self._v0.copy()
         self.applied = np.zeros_like(self.q)
+        self.braked = False
+
+    def brake(self) -> None:
+        """Engage the brakes: from the next period on the arm holds its position, at rest."""
+        self.braked = True
+
+    def release(self) -> None:
+        """Release the brakes at the current position, at rest (the velocity is zero)."""
+        if self.braked:
+            self.v = np.zeros_like(self.v)
+        self.braked = False
+
+    def _hold(self) -> None:
+        """A braked period: the position held, the velocity zero, no torque; the clock on."""
+        self.v = np.zeros_like(self.v)
+        self.applied = np.zeros_like(self.q)
+        self.k += 1
 
     @property
     def t_ns(self) -> int:
@@ -223,11 +246,13 @@ class SampledPlant:
         """
         plant = self.plant
         applied = plant.applied_torque(tau)
+        if self.braked:
+            self._hold()
+            return
         self.q, self.v = plant._integrate(self.q, self.v, ns_to_seconds(self.t_ns), applied,
                                           self.period_ns * 1e-9)
         self.applied = applied
         self.k += 1
-
 
     def advance_segments(self, segments: Sequence[tuple[int, ArrayLike]]) -> None:
         """Integrate one period with a piecewise-constant torque; the state is then at k + 1.
@@ -273,7 +298,7 @@ class SampledPlant:
             except ValueError as error:
                 raise ValueError(f"segments[{i}]: {error}") from None
             offsets.append(offset)
-        if len(segments) == 1:
+        if len(segments) == 1 or self.braked:
             self.advance(segments[0][1])
             return
         ends = offsets[1:] + [period_ns]

@@ -172,7 +172,12 @@ def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
     controller_file = node.robot_description_file
     controller_text = (node.robot_description if node.robot_description
                        else resolve_urdf(controller_file).read_text())
-    if sim_text == controller_text and set(model.joint_names) == set(node.joint_names):
+    # the controller's command order: command_joint_names, else its joints in the URDF's order
+    controller_order = tuple(node.command_joint_names) or tuple(
+        j for j in model.joint_names if j in node.joint_names)
+    sim_joints = sim.joint_order(model)  # the sim's command order
+    if (sim_text == controller_text and set(sim_joints) == set(node.joint_names)
+            and sim_joints == controller_order):
         return
     default = f"{default_urdf_path().name} (the default)"
     if node.robot_description:
@@ -181,7 +186,7 @@ def check_same_robot(sim: SimConfig, node: ControllerNodeConfig) -> None:
         controller_file = default
     raise ParameterError(
         f"ppc_sim: the simulated robot ({sim_label or default}, joints "
-        f"{list(model.joint_names)}) is not the controlled one (ppc_controller: "
+        f"{list(sim_joints)}) is not the controlled one (ppc_controller: "
         f"{controller_file}, joints {list(node.joint_names)}): give ppc_sim the "
-        f"controller's robot_description_file and joint_names, so that both nodes load one "
-        f"model")
+        f"controller's robot_description_file and joint_names (in the order of its "
+        f"command_joint_names), so that both nodes load one model")

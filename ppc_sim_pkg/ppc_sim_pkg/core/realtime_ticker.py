@@ -1,12 +1,15 @@
-"""The realtime sim's clock and watchdog, without ROS or threads: deadlines, skips, timeouts.
+"""The realtime sim's clock and watchdog, without ROS or threads: deadlines, late periods, timeouts.
 
 :class:`DeadlineTicker` holds the absolute deadlines ``t0 + k * period`` of the realtime
-tick (no drift). A tick that wakes after the next deadline has already passed integrates
-one period and skips the deadlines that passed: simulated time then falls behind the wall
-clock by the periods skipped, which are counted (``skipped``, ``max_skip``).
+tick (no drift). A tick that wakes after later deadlines have passed too is told how many
+(``Tick.late_periods``): the sim integrates the period that ended and each of those, as
+the arm kept moving meanwhile, so simulated time keeps the wall clock (it is the last
+deadline passed, within one period of the wall clock). The late periods are counted
+(``late_periods``, ``max_late_periods``).
 
 :class:`CommandWatchdog` says when the drive must apply zero torque: no valid command for
-``timeout_s``. It reports each change (engaged, released) once, for the log.
+``timeout_s`` (0: never, the last command stays applied, as ros2_control's forward command
+controllers keep theirs). It reports each change (engaged, released) once, for the log.
 
 Times are integer nanoseconds of one monotonic wall clock, passed in; nothing here reads a
 clock or sleeps.
@@ -21,9 +24,14 @@ from dataclasses import dataclass
 class Tick:
     """One wake-up of the tick: the nominal start of the new period and how late it woke."""
 
-    start_ns: int  # nominal wall time of the new period's start [ns]
+    start_ns: int  # nominal wall time of the new period's start: the last deadline passed [ns]
     late_ns: int  # wake-up minus its deadline [ns], >= 0
-    skipped: int  # deadlines skipped because they had passed too [-]
+    late_periods: int  # later deadlines that had passed too: periods to integrate late [-]
+
+    @property
+    def periods(self) -> int:
+        """The periods that ended since the last tick: the one due and the late ones [-]."""
+        return 1 + self.late_periods
 
 
 class DeadlineTicker:
@@ -44,24 +52,29 @@ class DeadlineTicker:
             raise ValueError(f"period_ns={period_ns} must be > 0")
         self.t0_ns = int(t0_ns)
         self.period_ns = int(period_ns)
-        self.k = 0
-        self.skipped = 0  # deadlines skipped since start [-]
-        self.max_skip = 0  # the most skipped at once [-]
+        self.k = 0  # deadlines passed since t0: the periods that ended [-]
+        self.late_periods = 0  # periods integrated late since start [-]
+        self.max_late_periods = 0  # the most at once: the sim's longest freeze [periods]
 
     def next_deadline(self) -> int:
         """The deadline to sleep until [ns]."""
         return self.t0_ns + (self.k + 1) * self.period_ns
 
     def woke(self, now_ns: int) -> Tick:
-        """The tick woke at ``now_ns`` (>= :meth:`next_deadline`): the period that starts."""
+        """The tick woke at ``now_ns`` (>= :meth:`next_deadline`): the period that starts.
+
+        The new period starts at the last deadline passed; the deadlines passed after the
+        one due are counted as late periods.
+        """
         deadline = self.next_deadline()
         late = max(now_ns - deadline, 0)
-        skipped = late // self.period_ns
-        self.k += 1 + skipped
-        if skipped:
-            self.skipped += skipped
-            self.max_skip = max(self.max_skip, skipped)
-        return Tick(start_ns=self.t0_ns + self.k * self.period_ns, late_ns=late, skipped=skipped)
+        late_periods = late // self.period_ns
+        self.k += 1 + late_periods
+        if late_periods:
+            self.late_periods += late_periods
+            self.max_late_periods = max(self.max_late_periods, late_periods)
+        return Tick(start_ns=self.t0_ns + self.k * self.period_ns, late_ns=late,
+                    late_periods=late_periods)
 
 
 class CommandWatchdog:
@@ -72,7 +85,8 @@ class CommandWatchdog:
     a sim the host froze for 100 ms published nothing to answer meanwhile.
 
     Args:
-        timeout_s: the longest time without a command [s], > 0.
+        timeout_s: the longest time without a command [s], > 0; 0 disables the watchdog
+            (it never engages: the last command stays applied).
     """
 
     def __init__(self, timeout_s: float):
@@ -80,16 +94,22 @@ class CommandWatchdog:
         self.timeout_s = float(timeout_s)
         self.active = False
 
+    @property
+    def enabled(self) -> bool:
+        """Whether it acts at all (``timeout_s`` > 0)."""
+        return self.timeout_s > 0.0
+
     def update(self, now_ns: int, silent_since_ns: int | None) -> str | None:
         """Update :attr:`active` (zero torque applies) for ``now_ns``.
 
         ``silent_since_ns``: when the silence started [ns] (None: there never was a command).
+        Disabled (``timeout_s`` 0), it is never active: a live change to 0 releases it.
 
         Returns:
             ``"engaged"`` or ``"released"`` when that changed, else None.
         """
-        timed_out = (silent_since_ns is None
-                     or (now_ns - silent_since_ns) * 1e-9 > self.timeout_s)
+        timed_out = self.enabled and (silent_since_ns is None
+                                      or (now_ns - silent_since_ns) * 1e-9 > self.timeout_s)
         if timed_out == self.active:
             return None
         self.active = timed_out

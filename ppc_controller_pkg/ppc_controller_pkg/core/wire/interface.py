@@ -274,7 +274,7 @@ TORQUE_LAYOUT = ArrayLayout(
     module="ppc_controller_pkg.core.wire.cdr")
 
 SIM_STATUS = ArrayLayout(
-    label="ppc_sim_status_v2",
+    label="ppc_sim_status_v3",
     fields=(
         ArrayField("t", "s", "simulated time of the current state"),
         ArrayField("steps", "-", "periods integrated since start (a reset does not clear it, "
@@ -295,15 +295,33 @@ SIM_STATUS = ArrayLayout(
                    "the longest run of missed periods since start: n means some command arrived "
                    "n to n + 1 periods after the start of the period it answers (0: every command "
                    "within its own period)"),
-        ArrayField("skipped_periods", "-", "realtime: deadlines skipped because the tick woke after "
-                                           "the next one (simulated time is that many periods behind "
-                                           "the wall clock)"),
-        ArrayField("max_skip", "-", "the most deadlines skipped at once: the sim's longest freeze, "
-                                    "in periods"),
+        ArrayField("skipped_periods", "-", "realtime: periods integrated late, in all: deadlines a tick "
+                                           "passed after the one due (it woke late), integrated at that "
+                                           "tick with the commands that arrived meanwhile, so simulated "
+                                           "time keeps the wall clock (beyond 1 s at once they are "
+                                           "dropped and `lag` shows them; v2: skipped, time fell behind)"),
+        ArrayField("max_skip", "-", "the most periods one tick integrated late: the sim's longest "
+                                    "freeze, in periods"),
+        ArrayField("lag", "s", "realtime: wall time since the clock started minus the simulated time "
+                               "integrated since, at the status' time: under one period while the sim "
+                               "keeps time (plus the lateness of a tick overdue then, and dropped "
+                               "periods); NaN in lockstep and before the first command"),
+        ArrayField("oversized_commands", "-", "messages on `torque_command` larger than a command for "
+                                              "the arm can be (20 + 8 n + 4096 bytes), dropped undecoded"),
+        ArrayField("limit_violations", "-", "periods in which a joint exceeded its URDF velocity limit "
+                                            "or a command `torque_rate_limit` (either `on_limit`)"),
+        ArrayField("reflex_active", "0/1", "1 while a reflex's brakes hold the arm (`on_limit: reflex`), "
+                                           "until `~/clear_reflex` or `~/reset`"),
+        ArrayField("limit_joint", "-", "index in `joint_states` of the joint of the last limit exceeded; "
+                                       "-1 before any"),
+        ArrayField("limit_kind", "-", "that limit: 1 joint speed, 2 torque rate; 0 before any"),
+        ArrayField("limit_value", "rad/s or N m/s", "its value (the joint's speed, the commanded torque "
+                                                    "rate); NaN before any"),
+        ArrayField("limit_bound", "rad/s or N m/s", "the limit it exceeded; NaN before any"),
     ),
     module="ppc_sim_pkg.sim_node (the values: ppc_sim_pkg.core.sim_loop.SimStatus)")
 """``ppc/sim_status``: one sample of these fields a message, ``layout.dim[0]`` = {label
-``ppc_sim_status_v2``, size 12, stride 12}; the values are the fields of the sim loop's
+``ppc_sim_status_v3``, size 20, stride 20}; the values are the fields of the sim loop's
 ``SimStatus`` of the same names."""
 
 SIM_STATUS_FIELDS: tuple[str, ...] = SIM_STATUS.field_names
@@ -509,7 +527,7 @@ RUN_TOPICS: tuple[Topic, ...] = tuple(t for t in TOPICS if t.recorded)
 RESET = Service("~/reset", "std_srvs/srv/Trigger", SIM_NODE,
                 "back to the initial state at t = 0 (the controller sees the stamp go back and "
                 "re-admits its goal at the new stamp, keeping the integral); the counters of "
-                "`ppc/sim_status` are kept")
+                "`ppc/sim_status` are kept; releases a reflex")
 
 PARAMETER_SERVICE_TYPES: dict[str, str] = {
     "~/describe_parameters": "rcl_interfaces/srv/DescribeParameters",
@@ -528,6 +546,11 @@ _PARAMETER_EFFECT = {
                      "parameters.md",
 }
 
+CLEAR_REFLEX = Service("~/clear_reflex", "std_srvs/srv/Trigger", SIM_NODE,
+                       "releases a reflex's brakes where the arm stands (at rest, zero torque until "
+                       "the next command), as a robot's error recovery; success false when none is "
+                       "engaged")
+
 RECOVER = Service("~/recover", "std_srvs/srv/Trigger", CONTROLLER_NODE,
                   "at the next joint state, a joint-space move to the safe posture "
                   "(`safe_posture`, default the first posture the controller saw) with the "
@@ -544,7 +567,7 @@ LIFECYCLE_SERVICE_TYPES: dict[str, str] = {
 lifecycle node also publishes ``~/transition_event`` (``lifecycle_msgs/msg/TransitionEvent``),
 one message per transition."""
 
-SERVICES: tuple[Service, ...] = (RESET, RECOVER, *(
+SERVICES: tuple[Service, ...] = (RESET, CLEAR_REFLEX, RECOVER, *(
     Service(name, srvtype, CONTROLLER_NODE, "the lifecycle (`ros2 lifecycle set /ppc_controller "
                                             "configure|activate|deactivate|cleanup|shutdown`)")
     for name, srvtype in LIFECYCLE_SERVICE_TYPES.items()), *(
