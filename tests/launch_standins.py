@@ -30,6 +30,7 @@ if TYPE_CHECKING:  # reading the launch file needs no ROS; starting its processe
 
 REPO = Path(__file__).resolve().parent.parent
 LAUNCH_FILE = REPO / "ppc_sim_pkg" / "launch" / "ppc_demo.launch.py"
+CONTROLLER_LAUNCH_FILE = REPO / "ppc_controller_pkg" / "launch" / "controller.launch.py"
 EXEC_IN_GROUP = Path(__file__).with_name("exec_in_process_group.py")
 
 #: ``ros2 launch``: SIGTERM this long after its SIGINT to a process still running, SIGKILL as long after.
@@ -66,6 +67,10 @@ class FindPackageShare(Recorded):
     """Stand-in of ``launch_ros.substitutions.FindPackageShare``."""
 
 
+class ParameterValue(Recorded):
+    """Stand-in of ``launch_ros.parameter_descriptions.ParameterValue``."""
+
+
 @contextmanager
 def _standin_modules() -> Iterator[None]:
     fakes = {
@@ -75,6 +80,7 @@ def _standin_modules() -> Iterator[None]:
         "launch_ros": {},
         "launch_ros.actions": {"Node": Node},
         "launch_ros.substitutions": {"FindPackageShare": FindPackageShare},
+        "launch_ros.parameter_descriptions": {"ParameterValue": ParameterValue},
     }
     saved = {name: sys.modules.get(name) for name in fakes}
     try:
@@ -91,10 +97,10 @@ def _standin_modules() -> Iterator[None]:
                 sys.modules[name] = old
 
 
-def load_launch_description() -> LaunchDescription:
-    """``generate_launch_description()`` of the launch file, built from the stand-ins."""
+def load_launch_description(path: Path = LAUNCH_FILE) -> LaunchDescription:
+    """``generate_launch_description()`` of a launch file (the demo's), built from the stand-ins."""
     with _standin_modules():
-        namespace = runpy.run_path(str(LAUNCH_FILE))
+        namespace = runpy.run_path(str(path))
         description: LaunchDescription = namespace["generate_launch_description"]()
     return description
 
@@ -109,6 +115,8 @@ def resolve(value: Any, arguments: dict[str, str], share: Path) -> str:
         return arguments[value.args[0]]
     if isinstance(value, FindPackageShare):
         return str(share / value.args[0])
+    if isinstance(value, ParameterValue):
+        return resolve(value.args[0], arguments, share)
     raise TypeError(f"unexpected substitution {value!r}")
 
 
@@ -117,6 +125,8 @@ def launch_arguments(description: LaunchDescription, share: Path, **given: str) 
     values: dict[str, str] = {}
     for arg in (e for e in description.args[0] if isinstance(e, DeclareLaunchArgument)):
         name = arg.args[0]  # in order: a default may use an earlier argument
+        if name not in given and "default_value" not in arg.kwargs:
+            raise KeyError(f"launch argument {name!r} is required (it has no default)")
         values[name] = given[name] if name in given else resolve(arg.kwargs["default_value"], values, share)
     return values
 
@@ -145,11 +155,13 @@ class LaunchedProcess:
     arguments: list[str]
     params_file: str | None
     params: dict[str, Any] = field(default_factory=dict)
+    remappings: dict[str, str] = field(default_factory=dict)
 
 
-def launched_processes(share: Path, **given: str) -> list[LaunchedProcess]:
-    """The launch file's processes in its order, with ``name:=value`` launch arguments."""
-    description = load_launch_description()
+def launched_processes(share: Path, *, path: Path = LAUNCH_FILE,
+                       **given: str) -> list[LaunchedProcess]:
+    """The processes of a launch file in its order, with ``name:=value`` launch arguments."""
+    description = load_launch_description(path)
     args = launch_arguments(description, share, **given)
     out = []
     for exe, node in launch_nodes(description).items():
@@ -162,23 +174,29 @@ def launched_processes(share: Path, **given: str) -> list[LaunchedProcess]:
             else:
                 assert params_file is None, "one params file per node here"
                 params_file = resolve(entry, args, share)
+        remaps = {resolve(a, args, share): resolve(b, args, share)
+                  for a, b in node.kwargs.get("remappings", [])}
         out.append(LaunchedProcess(exe, node.kwargs["name"],
                                    [resolve(a, args, share) for a in node.kwargs.get("arguments", [])],
-                                   params_file, params))
+                                   params_file, params, remaps))
     return out
 
 
 def start_in_group(env: RosEnv, executable: str, *, group: int, name: str | None = None,
                    params_file: str | Path | None = None, params: dict[str, Any] | None = None,
-                   arguments: list[str] | None = None, node_name: str | None = None) -> NodeProcess:
+                   arguments: list[str] | None = None, node_name: str | None = None,
+                   remappings: dict[str, str] | None = None) -> NodeProcess:
     """Start a console script in process group ``group`` (0: a new one, led by it).
 
     ``arguments`` are the program's own (given after ``--ros-args ... --``, where rclpy's
-    argument parser hands them back); ``node_name`` is remapped as launch does.
+    argument parser hands them back); ``node_name`` and ``remappings`` are remapped as launch
+    does.
     """
     from ros_processes import VENV_BIN
 
     extra = ["-r", f"__node:={node_name}"] if node_name else []
+    for source, target in (remappings or {}).items():
+        extra += ["-r", f"{source}:={target}"]
     if arguments:
         extra += ["--", *arguments]
     return env.start(str(EXEC_IN_GROUP), name=name or executable, params_file=params_file,
@@ -192,7 +210,8 @@ def start_launched(env: RosEnv, processes: list[LaunchedProcess]) -> tuple[int, 
     group = 0
     for p in processes:
         proc = start_in_group(env, p.executable, group=group, params_file=p.params_file,
-                              params=p.params, arguments=p.arguments, node_name=p.name)
+                              params=p.params, arguments=p.arguments, node_name=p.name,
+                              remappings=p.remappings)
         if not group:
             group = proc.pid
             _wait_for_group(proc.pid)

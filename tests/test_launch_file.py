@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from launch_standins import (
+    CONTROLLER_LAUNCH_FILE,
     launch_arguments,
     launch_nodes,
     launched_processes,
@@ -59,3 +60,24 @@ def test_the_three_processes_make_a_complete_bag(tmp_path: Path) -> None:
     assert processes["sim_node"].params == {"mode": "realtime", "wait_for_subscribers": 2}
     assert processes["recorder"].arguments == recorder
     assert processes["controller_node"].params_file == args["params_file"]
+
+
+def test_the_bring_up_launch_remaps_onto_the_robot_and_reads_the_description_topic() -> None:
+    """``controller.launch.py``: the params file required, the remaps as arguments, autostart."""
+    description = load_launch_description(CONTROLLER_LAUNCH_FILE)
+    share = Path("/opt/ros/jazzy/share")
+    with pytest.raises(KeyError, match="params_file"):
+        launch_arguments(description, share)
+    (default,) = launched_processes(share, path=CONTROLLER_LAUNCH_FILE, params_file="/r.yaml")
+    assert (default.executable, default.name, default.params_file) == (
+        "controller_node", "ppc_controller", "/r.yaml")
+    assert default.params == {"autostart": "true", "robot_description_file": ""}
+    assert default.remappings == {t: t for t in ("joint_states", "torque_command", "goal_pose")}
+    (robot,) = launched_processes(share, path=CONTROLLER_LAUNCH_FILE, params_file="/r.yaml",
+                                  torque_command="/effort_controller/commands",
+                                  joint_states="franka/joint_states", autostart="false")
+    assert robot.remappings["torque_command"] == "/effort_controller/commands"
+    assert robot.remappings["joint_states"] == "franka/joint_states"
+    assert robot.params["autostart"] == "false"
+    setup = (REPO / "ppc_controller_pkg" / "setup.py").read_text()
+    assert '"controller_node = ' in setup and '"/launch", glob("launch/*.py")' in setup

@@ -295,3 +295,38 @@ def test_a_move_the_table_does_not_have_is_refused() -> None:
 
 def test_the_commanding_modes() -> None:
     assert {m for m in Mode if not commands(m)} == {Mode.WAITING}
+
+
+def test_a_goal_from_a_wound_arm_goes_through_a_recovery_and_is_admitted(
+        scenario: Scenario, model: RobotModel) -> None:
+    """Past its limits (the elbow wound by a fall), a goal first moves the arm to the safe posture.
+
+    The state that brings the goal is answered with the move's torque (no law step there); the
+    plant follows the move to the posture of the first state, where the goal is admitted and
+    its funnel starts within the paper's start error.
+    """
+    d = Drive(scenario, model, recovery_speed=2.0)
+    _tracking(d, {})
+    plant = scenario.make_plant(model)
+    wound = d.q0 + np.array([0.3, -0.4, -2 * np.pi])  # joint_3 past -pi: wound
+    plant.q, plant.v = wound.copy(), np.zeros(3)
+    answer = d.sup.on_state(10 * MS, plant.q, plant.v, 10 * MS)
+    assert d.sup.state is Mode.FAULT and answer.torque is not None
+    d.sup.on_goal(np.array(scenario.goal_position), "base_link", 10 * MS)
+    t_ns = 11 * MS
+    plant.k = 11
+    answer = d.sup.on_state(t_ns, plant.q, plant.v, t_ns)
+    assert d.sup.state is Mode.RECOVERING and answer.torque is not None
+    assert answer.diagnostics is None  # no law sample while the move runs
+    for _ in range(20_000):
+        plant.advance(answer.torque)
+        answer = d.sup.on_state(plant.t_ns, plant.q, plant.v, plant.t_ns)
+        if d.sup.state is not Mode.RECOVERING:
+            break
+    assert d.sup.state is Mode.TRACKING, d.moves()[-3:]
+    assert d.moves()[-2:] == [(Mode.RECOVERING, Event.RECOVERED, Mode.WAITING),
+                              (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)]
+    np.testing.assert_allclose(plant.q, d.q0, atol=0.02)  # the safe posture: the first state's
+    assert answer.torque is not None and answer.diagnostics is not None
+    start_error = np.abs(d.sup.law.goal - model.ee_position(plant.q))
+    assert np.max(start_error) < d.sup.config.rho_0  # no widening needed from there

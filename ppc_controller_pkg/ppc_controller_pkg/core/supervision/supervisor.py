@@ -346,6 +346,10 @@ class ControllerSupervisor:
         if self._admit(t, q, kin.x) and self._goals.pose:
             kin = self.task.kinematics(q, v)  # the chart moved to the new goal's orientation
         checks.on_stamp(stamp_ns)
+        if self.state is Mode.RECOVERING:  # the goal needs a joint-space move first: it starts here
+            self._last_stamp_ns, self._last_t = stamp_ns, t
+            assert self._move is not None
+            return Answer(self._move.torque(t, q, v), None)
         dt = 0.0 if (self._first_after_goal or self._last_t is None) else t - self._last_t
         self._first_after_goal = False
         self._last_stamp_ns = stamp_ns
