@@ -87,6 +87,10 @@ class Drive:
         """Joints 0.3 rad from q(0) on every axis: far outside any funnel around it."""
         return self.q0 + 0.3
 
+    def mode(self) -> Mode:
+        """The supervisor's mode now."""
+        return self.sup.state
+
     def moves(self) -> list[tuple[Mode, Event, Mode]]:
         """The supervisor's moves so far."""
         return list(self.sup.transitions)
@@ -311,19 +315,19 @@ def test_a_goal_from_a_wound_arm_goes_through_a_recovery_and_is_admitted(
     wound = d.q0 + np.array([0.3, -0.4, -2 * np.pi])  # joint_3 past -pi: wound
     plant.q, plant.v = wound.copy(), np.zeros(3)
     answer = d.sup.on_state(10 * MS, plant.q, plant.v, 10 * MS)
-    assert d.sup.state is Mode.FAULT and answer.torque is not None
+    assert d.mode() is Mode.FAULT and answer.torque is not None
     d.sup.on_goal(np.array(scenario.goal_position), "base_link", 10 * MS)
     t_ns = 11 * MS
     plant.k = 11
     answer = d.sup.on_state(t_ns, plant.q, plant.v, t_ns)
-    assert d.sup.state is Mode.RECOVERING and answer.torque is not None
+    assert d.mode() is Mode.RECOVERING and answer.torque is not None
     assert answer.diagnostics is None  # no law sample while the move runs
     for _ in range(20_000):
         plant.advance(answer.torque)
         answer = d.sup.on_state(plant.t_ns, plant.q, plant.v, plant.t_ns)
-        if d.sup.state is not Mode.RECOVERING:
+        if d.mode() is not Mode.RECOVERING:
             break
-    assert d.sup.state is Mode.TRACKING, d.moves()[-3:]
+    assert d.mode() is Mode.TRACKING, d.moves()[-3:]
     assert d.moves()[-2:] == [(Mode.RECOVERING, Event.RECOVERED, Mode.WAITING),
                               (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)]
     np.testing.assert_allclose(plant.q, d.q0, atol=0.02)  # the safe posture: the first state's
