@@ -332,5 +332,7 @@ def test_a_goal_from_a_wound_arm_goes_through_a_recovery_and_is_admitted(
                               (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)]
     np.testing.assert_allclose(plant.q, d.q0, atol=0.02)  # the safe posture: the first state's
     assert answer.torque is not None and answer.diagnostics is not None
-    start_error = np.abs(d.sup.law.goal - model.ee_position(plant.q))
+    goal = d.sup.law.goal
+    assert goal is not None
+    start_error = np.abs(goal - model.ee_position(plant.q))
     assert np.max(start_error) < d.sup.config.rho_0  # no widening needed from there
