@@ -168,6 +168,9 @@ def test_a_forward_controller_robot_brought_up_by_lifecycle(ros_env: RosEnv, tmp
     sim.send_signal(signal.SIGSTOP)  # states stop: the controller's last state is fixed
     try:
         last = last_state(states)
+        ctrl.wait_for_output(r"no joint state for [0-9.]+ s \(state_timeout=0\.2 s\): final "
+                             r"command sent once \(gravity compensation g\(q\) at the last "
+                             r"state\)", timeout=10)
         ctrl.send_signal(stop)
         assert ctrl.wait(timeout=30) == 0, ctrl.output()[-2000:]
     finally:

@@ -260,8 +260,12 @@ def test_parameters_change_during_a_hold_and_take_effect_with_the_next_goal(
     h = Harness(scenario, model)
     h.run(3200, events={0: goal_event(scenario.goal_position), 3000: k_eps_event(0.5)})
     assert h.sup.mode == MODE_HOLD
+    h.sup.on_tick(h.plant.t_ns)
+    h.checks.clear()
     k_eps_event(0.04)(h)  # today's law would refuse it: the error is outside any funnel
     assert h.sup.config.k_eps == 0.04 and h.sup.law.config.k_eps == 0.5
+    # the check after the change is of the new set (the next funnel's), not the lost one's
+    assert h.checks and all(request.config.k_eps == 0.04 for request in h.checks)
     h.run(2, events={0: goal_event(scenario.goal_position)})
     assert h.sup.law.config.k_eps == 0.04 and h.sup.mode == MODE_LAW
 
