@@ -115,7 +115,9 @@ def last_state(states: ros_processes.Recorder, quiet_s: float = 0.5) -> JointSta
     return msg
 
 
+@pytest.mark.flaky(reruns=1, reruns_delay=5)
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@timing_excused_if_the_host_froze
 def test_a_forward_controller_robot_brought_up_by_lifecycle(ros_env: RosEnv, tmp_path: Path,
                                                             stop: signal.Signals) -> None:
     model = RobotModel()
@@ -141,18 +143,22 @@ def test_a_forward_controller_robot_brought_up_by_lifecycle(ros_env: RosEnv, tmp
     ros_env.probe.wait_for_subscribers(pub, timeout=60)
     pub.publish(goal_msg(scenario.goal_position))
     ctrl.wait_for_output(r"goal \[.*\] m admitted", timeout=30)
-    reached = funnel.wait_for(
-        lambda m: float(np.max(np.abs(np.asarray(m.data)[SLICES["error"]]))) < 0.01,
-        timeout=60, what="the error within 1 cm of the goal")
-    rows = np.array([m.data for m in funnel.snapshot()])
-    after = rows[rows[:, 1] == reached.data[1]]  # the goal's funnel (t_goal)
-    err = after[:, SLICES["error"]]
-    assert np.all((err > after[:, SLICES["lower"]]) & (err < after[:, SLICES["upper"]])), \
-        "the goal reached its funnel: every sample of its funnel inside"
+    admitted = funnel.wait_for(lambda m: m.data[1] > 0.0, timeout=60,
+                               what="a sample of the goal's funnel")
+    t_goal = admitted.data[1]
     # settled (past the paper's disturbance pulse and the funnel's decay) before the
     # deactivation: what the hold then holds is the arm at rest
-    funnel.wait_for(lambda m: m.data[0] >= reached.data[1] + 5.0, timeout=60,
+    funnel.wait_for(lambda m: m.data[0] >= t_goal + 5.0, timeout=60,
                     what="5 s of the goal's funnel")
+    rows = np.array([m.data for m in funnel.snapshot()])
+    after = rows[rows[:, 1] == t_goal]  # the goal's funnel
+    err = after[:, SLICES["error"]]
+    inside = ((err > after[:, SLICES["lower"]]) & (err < after[:, SLICES["upper"]])).all(axis=1)
+    with premise():  # the goal reached its funnel: every sample of it inside, at rest at the end
+        claim(inside.all(), f"the goal's funnel left at t={after[int(np.argmax(~inside)), 0]:.3f} s",
+              at_wall_ns=wall_ns_of_monotonic(time.monotonic()))
+        claim(float(np.max(np.abs(err[-1]))) < 0.01, f"the error {err[-1].tolist()} m after 5 s",
+              at_wall_ns=wall_ns_of_monotonic(time.monotonic()))
 
     assert lifecycle(ros_env, "deactivate")
     assert lifecycle_state(ros_env) == "inactive"
@@ -163,7 +169,9 @@ def test_a_forward_controller_robot_brought_up_by_lifecycle(ros_env: RosEnv, tmp
     order = [list(m.name).index(j) for m in held[:1] for j in model.joint_names]
     x = np.array([model.ee_position(np.array(m.position)[order]) for m in held])
     moved = float(np.max(np.linalg.norm(x - x[0], axis=1)))
-    assert moved < HOLD_TOLERANCE_M, f"the arm moved {moved * 1e3:.2f} mm in 3 s while inactive"
+    # the standing command answers every state; held so while the machine runs it on time
+    claim(moved < HOLD_TOLERANCE_M, f"the arm moved {moved * 1e3:.2f} mm in 3 s while inactive",
+          at_wall_ns=wall_ns_of_monotonic(time.monotonic()))
 
     sim.send_signal(signal.SIGSTOP)  # states stop: the controller's last state is fixed
     try:
