@@ -338,15 +338,13 @@ class ControllerSupervisor:
         if self._recover_asked:
             self._recover_asked = False
             self._start_recovery(t, q, None, "asked for (~/recover)")
-        if self.state is Mode.RECOVERING and not self._recovery_step(t, q, v):
-            checks.on_stamp(stamp_ns)
-            self._last_stamp_ns, self._last_t = stamp_ns, t
-            assert self._move is not None
-            return Answer(self._move.torque(t, q, v), None)
-        if self._admit(t, q, kin.x) and self._goals.pose:
+        if self.state is Mode.RECOVERING:
+            self._recovery_step(t, q, v)  # ended here: its goal is admitted below
+        if (self.state is not Mode.RECOVERING and self._admit(t, q, kin.x)
+                and self._goals.pose):
             kin = self.task.kinematics(q, v)  # the chart moved to the new goal's orientation
         checks.on_stamp(stamp_ns)
-        if self.state is Mode.RECOVERING:  # the goal needs a joint-space move first: it starts here
+        if self.state is Mode.RECOVERING:  # a move under way, or one a goal has just started
             self._last_stamp_ns, self._last_t = stamp_ns, t
             assert self._move is not None
             return Answer(self._move.torque(t, q, v), None)
@@ -566,21 +564,20 @@ class ControllerSupervisor:
         self._log("warning", f"recovery at t={t:.6f} s: {reason}; {self._move.describe()}, then "
                              f"{what}")
 
-    def _recovery_step(self, t: float, q: FloatArray, v: FloatArray) -> bool:
-        """One state of a recovery: True when it ended here (its goal is admitted now)."""
+    def _recovery_step(self, t: float, q: FloatArray, v: FloatArray) -> None:
+        """One state of a recovery: a newer goal is taken over; at the posture it ends here."""
         move = self._move
         assert move is not None
         if self._pending_goal is not None:  # a newer goal: the move goes on, toward it after
             self._recovery_goal, self._pending_goal = self._pending_goal, None
             self._go(Event.RECOVERY_STARTED)
         if not move.done(t, q, v):
-            return False
+            return
         self._move = None
         self._go(Event.RECOVERED)
         self._pending_goal, self._recovery_goal = self._recovery_goal, None
         self._recovered = True
         self._log("info", f"recovery done at t={t:.6f} s: the arm is at the safe posture")
-        return True
 
     def _started_funnel(self, x: FloatArray, q: FloatArray, floor: Widening,
                         event: Event) -> None:
