@@ -66,6 +66,10 @@ def _assert_from_zero(name: str, stamps_ns: NDArray[np.int64], *, contiguous: bo
                            f"({steps[bad[0]] * 1e-6:.3f} ms)")
 
 
+FINAL_COMMANDS = 2
+"""The controller's final commands a recording may end with: when states stop, at exit."""
+
+
 def assert_from_first_state(record: PerStateRecord, *, lockstep: bool,
                             tail_tolerance: int | None = 0) -> None:
     """Every per-state topic from the first state (t = 0), each stamp once.
@@ -94,6 +98,10 @@ def assert_from_first_state(record: PerStateRecord, *, lockstep: bool,
     n = record.states_ns.size
     assert abs(record.clock_ns.size - n) <= tail_tolerance, record.summary()
     n_funnel = record.funnel_ns.size
-    assert abs(record.torque_count - n_funnel) <= max(tail_tolerance, 1), record.summary()
+    # every answered state a command and a funnel sample; the controller's final command
+    # (once when the states stop, once more when it exits) is a command without a sample
+    extra = record.torque_count - n_funnel
+    assert -max(tail_tolerance, 1) <= extra <= max(tail_tolerance, 1) + FINAL_COMMANDS, \
+        record.summary()
     if lockstep:
         assert abs(n_funnel - n) <= max(tail_tolerance, 1), record.summary()

@@ -19,6 +19,10 @@ ppc_sim:
     disturbance: scaled
     disturbance_scale: 2.0
     command_timeout: 0.05
+    # This set exceeds the arm's URDF velocity limits at the start (joints 4-6 reach 3.0-6.7 rad/s in the first 0.04 s against 2.61 rad/s):
+    # a real robot would stop itself (on_limit: reflex); the sim only reports it here, so the
+    # run goes on and shows the funnel. ppc-check and ppc-analyze name the excess.
+    on_limit: report
 ppc_controller:
   ros__parameters:
     robot_description_file: package://example-robot-data/robots/panda_description/urdf/panda.urdf

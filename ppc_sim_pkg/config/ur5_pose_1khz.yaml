@@ -17,6 +17,10 @@ ppc_sim:
     disturbance: scaled
     disturbance_scale: 2.0
     command_timeout: 0.05
+    # This set exceeds the arm's URDF velocity limits at the start (wrist_1_joint reaches 3.3 rad/s at t = 0.02 s against 3.2 rad/s):
+    # a real robot would stop itself (on_limit: reflex); the sim only reports it here, so the
+    # run goes on and shows the funnel. ppc-check and ppc-analyze name the excess.
+    on_limit: report
 ppc_controller:
   ros__parameters:
     robot_description_file: package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf
