@@ -49,13 +49,13 @@ def test_the_three_processes_make_a_complete_bag(tmp_path: Path) -> None:
     sim_params = nodes["sim_node"].kwargs["parameters"]
     assert resolve(sim_params[0], args, share) == args["params_file"]
     assert sim_params[1]["wait_for_subscribers"] == 2
-    assert resolve(sim_params[1]["mode"], args, share) == "lockstep"
+    assert resolve(sim_params[1]["mode"], args, share) == "realtime"  # what a user runs
     ctrl_params = nodes["controller_node"].kwargs["parameters"]
     assert [resolve(p, args, share) for p in ctrl_params] == [args["params_file"]]
     for exe, node in nodes.items():
         setup = (REPO / node.kwargs["package"] / "setup.py").read_text()
         assert f'"{exe} = ' in setup, f"{exe} is not a console script of {node.kwargs['package']}"
-    processes = {p.executable: p for p in launched_processes(share, bag="runs/b", mode="realtime")}
-    assert processes["sim_node"].params == {"mode": "realtime", "wait_for_subscribers": 2}
+    processes = {p.executable: p for p in launched_processes(share, bag="runs/b", mode="lockstep")}
+    assert processes["sim_node"].params == {"mode": "lockstep", "wait_for_subscribers": 2}
     assert processes["recorder"].arguments == recorder
     assert processes["controller_node"].params_file == args["params_file"]

@@ -1,6 +1,6 @@
 """Sim, controller and recorder of the PPC demo, configured by one preset of the package.
 
-    ros2 launch ppc_sim_pkg ppc_demo.launch.py [preset:=paper_t1_1khz] [mode:=lockstep] \
+    ros2 launch ppc_sim_pkg ppc_demo.launch.py [preset:=paper_t1_1khz] [mode:=realtime] \
         [bag:=ppc_demo_bag] [params_file:=/path/to/own.yaml]
 
 ``preset`` names a YAML of the package's ``config/`` (``ppc_sim_pkg/config``, installed into
@@ -8,7 +8,9 @@
 ``paper_t2_1khz`` (the paper's arm, position task), ``panda_pose_1khz``, ``ur5_pose_1khz``
 (the Franka Panda and the UR5, pose task; their URDFs come from ``example-robot-data``, see
 ``ppc_msgs_notes/install.md``); ``params_file`` replaces it with a file of your own. The same
-file configures both nodes.
+file configures both nodes. ``mode`` is the sim's: ``realtime`` (the default, what a user
+runs: a wall-clock tick at the preset's rate, commands applied on arrival) or ``lockstep``
+(each step waits for its command: deterministic, the same samples as ``ppc-simulate``).
 
 Launch starts the three at once. The sim publishes its first state only when the controller
 and the recorder both subscribe to its joint states (``wait_for_subscribers: 2``), and the
@@ -54,7 +56,8 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("params_file", default_value=preset_file,
                               description="params YAML (ppc_sim and ppc_controller sections); "
                                           "default: the preset's"),
-        DeclareLaunchArgument("mode", default_value="lockstep", description="sim mode: realtime or lockstep"),
+        DeclareLaunchArgument("mode", default_value="realtime",
+                              description="sim mode: realtime (default) or lockstep"),
         DeclareLaunchArgument("bag", default_value="ppc_demo_bag",
                               description="bag directory the recorder creates (must not exist)"),
         Node(package=PACKAGE, executable="recorder", name="ppc_recorder", output="screen",
