@@ -77,14 +77,22 @@ def _status_table() -> list[str]:
 
 def _service_table() -> list[str]:
     rows = ["| service | type | node | effect |", "|---|---|---|---|"]
-    rows.append(f"| `{wire.RESET.absolute}` | `{wire.RESET.srvtype}` | `{wire.RESET.node}` | "
-                f"{_escape(wire.RESET.effect)} |")
-    for node in (wire.SIM_NODE, wire.CONTROLLER_NODE):
-        services = [s for s in wire.SERVICES if s.node == node and s is not wire.RESET]
-        names = ", ".join(f"`{s.absolute.rsplit('/', 1)[1]}`" for s in services)
-        types = ", ".join(sorted({s.srvtype.rsplit("/", 1)[1] for s in services}))
-        effect = _escape(services[0].effect).replace("parameters.md", "[parameters.md](parameters.md)")
-        rows.append(f"| `/{node}/`: {names} | `rcl_interfaces/srv/`: {types} | `{node}` | {effect} |")
+    groups = {"rcl_interfaces/srv/": wire.PARAMETER_SERVICE_TYPES,
+              "lifecycle_msgs/srv/": wire.LIFECYCLE_SERVICE_TYPES}
+    grouped = {name for names in groups.values() for name in names}
+    for s in wire.SERVICES:  # the node's own services, one row each
+        if s.name not in grouped:
+            rows.append(f"| `{s.absolute}` | `{s.srvtype}` | `{s.node}` | {_escape(s.effect)} |")
+    for prefix, names in groups.items():  # the standard ones, one row per node
+        for node in (wire.SIM_NODE, wire.CONTROLLER_NODE):
+            services = [s for s in wire.SERVICES if s.node == node and s.name in names]
+            if not services:
+                continue
+            listed = ", ".join(f"`{s.absolute.rsplit('/', 1)[1]}`" for s in services)
+            types = ", ".join(sorted({s.srvtype.rsplit("/", 1)[1] for s in services}))
+            effect = _escape(services[0].effect).replace("parameters.md",
+                                                         "[parameters.md](parameters.md)")
+            rows.append(f"| `/{node}/`: {listed} | `{prefix}`: {types} | `{node}` | {effect} |")
     return rows
 
 
@@ -233,8 +241,10 @@ def render() -> str:
         f"  `{wire.JOINT_STATES.absolute}` has that many matched subscriptions (2 = the controller "
         "and a recorder),",
         "  so that a recording holds the run from t = 0. Until then nothing is published.",
-        "- The controller answers every state once, from that state (t = its stamp), and stops",
-        f"  commanding, with one log line, when no state arrived for `state_timeout` ({state_timeout}).",
+        "- The controller answers every state once, from that state (t = its stamp); when no state",
+        f"  arrived for `state_timeout` ({state_timeout}) it sends its final command once (g(q) at the",
+        "  last state, or zero: `inactive_command`) with one log line, and it sends it again before it",
+        "  exits. When the law does not command it answers every state with `inactive_command`.",
         "- The controller's sampled-data check runs in a child process and assumes a command delay",
         f"  of `check_delay` periods (default {check_delay:g}) or the controller's "
         "measured answer time (p99 over",

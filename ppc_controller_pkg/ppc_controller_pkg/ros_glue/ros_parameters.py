@@ -1,8 +1,9 @@
 """ROS parameters declared from the core's parameter specs, validated by the core.
 
 Both nodes use this module, so a parameter is declared once, as a field of a core parameter
-set (``core/controller_config.py`` for the controller, ``core/preset.py`` for the sim; see
-``core/parameter_spec.py``), and this adapter only turns each :class:`ParameterSpec` into a
+set (``core/law/controller_config.py`` and ``core/supervision/node_config.py`` for the
+controller, ``ppc_sim_pkg/core/sim_config.py`` for the sim; see
+``core/schema/parameter_spec.py``), and this adapter only turns each :class:`ParameterSpec` into a
 ``ParameterDescriptor``:
 
 * ``description`` is the spec's sentence (what goes wrong when the value is wrong), plus the

@@ -63,7 +63,8 @@ class FunnelSeries:
         rate_limited: (N,) the torque-rate limit acted.
         feasible: (N,) 1, 0 or NaN (unknown).
         goal: (N, m) X_d [m; rad].
-        mode: (N,) who commanded: 0 the law, 1 the safe hold, 2 nobody (v1 bags: 0).
+        mode: (N,) who commanded: 0 the law, 1 the safe hold, 2 zero torque (in older
+            bags: nobody), 3 gravity compensation alone (v1 bags: 0).
         log_time_ns: (N,) receive times [ns].
         rho_axes: (N, m) rho_i(t - t_goal) of each component [m; rad] (v1/v2 bags: rho on
             every component).

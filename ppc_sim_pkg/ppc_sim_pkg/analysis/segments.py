@@ -4,9 +4,9 @@ A **goal segment** is a maximal run of consecutive funnel samples with the same 
 (the start of the funnel, :mod:`ppc_controller_pkg.core.wire.diagnostics_layout`): one funnel,
 from the goal that started it to the next start. A goal that only moves the running funnel
 (a retarget) keeps its ``t_goal`` and so its segment; a lost funnel keeps it too (the safe
-hold, ``mode`` 1, or nobody, ``mode`` 2, reports the law of the lost goal), until a goal is
-admitted. A bag of the README's user flow holds two: the hold of the start pose the
-controller keeps before the first goal, then the user's goal.
+hold, ``mode`` 1, zero torque, ``mode`` 2, or gravity alone, ``mode`` 3, reports the law of
+the lost goal), until a goal is admitted. A bag of the README's user flow holds two: the
+hold of the start pose the controller keeps before the first goal, then the user's goal.
 
 :func:`select_segment` picks the analysed one, for the metrics and the figures alike:
 
@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from ppc_controller_pkg.core.wire.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO
+from ppc_controller_pkg.core.wire.diagnostics_layout import MODE_GRAVITY, MODE_HOLD, MODE_LAW, MODE_ZERO
 
 from ..bags.errors import GoalSegmentError
 from .run_data import FunnelSeries
@@ -39,7 +39,8 @@ from .run_data import FunnelSeries
 FloatArray = NDArray[np.float64]
 
 #: How each ``mode`` is named in a report: who commanded.
-COMMANDED_BY = {MODE_LAW: "law", MODE_HOLD: "hold", MODE_ZERO: "none"}
+COMMANDED_BY = {MODE_LAW: "law", MODE_HOLD: "hold", MODE_ZERO: "zero torque",
+                MODE_GRAVITY: "gravity"}
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class GoalSegment:
         t_first: its first sample's time [s].
         t_last: its last sample's time [s].
         samples: its number of samples.
-        mode: who commanded at its first sample (0 the law, 1 the safe hold, 2 nobody).
+        mode: who commanded at its first sample (0 the law, 1 the safe hold, 2 zero torque, 3 gravity alone).
         mode_end: who commanded at its last sample.
         goal: X_d at its first sample [m; rad] (NaN where the controller had no goal).
         goal_moves: how often X_d changed within it (retargets of a goal stream).
