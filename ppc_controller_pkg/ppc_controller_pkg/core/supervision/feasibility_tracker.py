@@ -146,6 +146,13 @@ class FeasibilityTracker:
             return None
         return min(p99 * self.rate_hz, MAX_CHECK_DELAY)
 
+    def answer_stats(self, now_ns: int) -> tuple[float, float, float, int]:
+        """The answer time's p50, p99 and largest over the second before ``now_ns`` [s], and the count.
+
+        NaN (and 0) without answers in that second (:meth:`LatencyWindow.stats`).
+        """
+        return self._answer_times.stats(now_ns)
+
     def check_delay_periods(self, check_delay: float | None = None) -> float:
         """The delay the check assumes [periods].
 

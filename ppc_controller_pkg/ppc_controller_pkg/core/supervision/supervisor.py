@@ -22,9 +22,10 @@ event (caller calls)       what the supervisor does
 :meth:`on_tick`            100 Hz: stale states, delayed checks, answer-time re-checks
 =========================  ===============================================================
 
-Out: the return values, the check requests (``submit_check``) and log lines (``log``,
-``(level, text)``); times are arguments (``*_ns``, one monotonic clock: the wall clock in the
-node, simulated time offline).
+Out: the return values, the check requests (``submit_check``), log lines (``log``,
+``(level, text)``) and one :class:`~ppc_controller_pkg.core.wire.feedback.GoalEvent` per goal
+received (``goal_events``: what became of it, for ``ppc/goal_status``); times are arguments
+(``*_ns``, one monotonic clock: the wall clock in the node, simulated time offline).
 
 Modes. Who commands is :attr:`state`, a :class:`~.modes.Mode`; every move is an
 :class:`~.modes.Event` looked up in :data:`~.modes.TRANSITIONS` (``ppc_msgs_notes/supervisor.md``
@@ -54,7 +55,10 @@ Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the
 it moves the running funnel's goal where the task space allows (not while holding the
 start), or the funnel restarts, at rho_0 or widened (``goal_admission``). A goal's check
 runs once goals have settled (``feasibility_tracker``); goal lines are logged one by one up
-to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count.
+to ``GOAL_LOG_BURST`` per 5 s, the rest summarised with a count. Every goal received gets
+one goal event, unsummarised: refused at arrival, or admitted or refused by a state, or
+superseded by a newer goal or dropped by a deactivation before that (a re-admission the
+supervisor makes itself is none).
 
 Parameters. A set is validated and taken whole (:meth:`change_parameters`); while the law
 does not command (a fault, a refusal, silence) it is taken with the next funnel, and every
@@ -78,10 +82,12 @@ from ..errors import GoalRejected, ParameterError, StateRejected
 from ..law.component_funnels import component_labels, component_units
 from ..law.control_law import LawOutput, PrescribedPerformanceLaw
 from ..law.controller_config import ControllerConfig
+from ..model.orientation import quaternion_from_rotation
 from ..model.pose_task import make_task
 from ..model.redundancy import null_space_term
 from ..model.robot_model import RobotModel
 from ..wire import diagnostics_layout
+from ..wire.feedback import GoalEvent, GoalOutcome, GoalSink, no_goal_events
 from .clamp_report import ClampReport
 from .event_summary import EventSummary
 from .fault_reaction import lost_funnel_line
@@ -135,11 +141,13 @@ class ControllerSupervisor:
 
     def __init__(self, config: ControllerConfig, settings: ControllerNodeConfig,
                  model: RobotModel, log: LogSink, submit_check: Callable[[CheckRequest], None],
-                 *, active: bool = True):
+                 *, active: bool = True, goal_events: GoalSink = no_goal_events):
         """Start with no goal, no state and no verdict (see the class docstring).
 
         ``active``: start active (``WAITING``: the first state holds the arm or admits the
         pending goal); False: ``INACTIVE`` until :meth:`activate` (the lifecycle node).
+        ``goal_events``: told what became of each goal received, once per goal (the goal
+        events of the section below).
         """
         self.config = config
         self.settings = settings
@@ -186,6 +194,8 @@ class ControllerSupervisor:
         self._recovery_goal: Goal | None = None  # the goal admitted once the move is done
         self._recover_asked = False  # ~/recover: a move at the next state, no goal after it
         self._recovered = False  # the last move ended here: admit its goal without another
+        self._goal_events = goal_events
+        self._awaiting: _Received | None = None  # the goal received that has no event yet
         check_safe_posture(settings, model)
 
     # --- the state machine ------------------------------------------------------------------
@@ -223,6 +233,7 @@ class ControllerSupervisor:
     def deactivate(self) -> None:
         """The node is deactivated: the law stops, the standing command at every state."""
         self._pending_goal = None
+        self._goal_unanswered("dropped", "the controller was deactivated")
         self._go(Event.DEACTIVATE)
         self._log("info", f"inactive: the law stopped; inactive_command="
                           f"{self.settings.inactive_command} at every joint state")
@@ -440,15 +451,17 @@ class ControllerSupervisor:
         self._now_ns = self.checks.now_ns = now_ns
         pose = self._goals.pose
         if self.state is Mode.INACTIVE:
-            self._refuse_goal(goal, orientation, now_ns, "the controller is inactive: activate it "
-                              "first (ros2 lifecycle set /ppc_controller activate)")
+            self._refuse_goal(goal, orientation, frame, now_ns, "the controller is inactive: "
+                              "activate it first (ros2 lifecycle set /ppc_controller activate)")
             return
         try:
             self._pending_goal = read_goal(goal, orientation, frame, base_frame=self.settings.base_frame,
                                            pose=pose, model=self.model)
         except GoalRejected as exc:
-            self._refuse_goal(goal, orientation, now_ns, f"{exc}")
+            self._refuse_goal(goal, orientation, frame, now_ns, f"{exc}")
             return
+        self._goal_unanswered("superseded", "a newer goal arrived")
+        self._awaiting = _Received(self._pending_goal, frame, now_ns)
         self._goals_log.record(now_ns, f"goal {self._pending_goal.describe()} in {frame!r} "
                                        f"accepted")
         line = self._goals_log.line(now_ns)
@@ -457,12 +470,17 @@ class ControllerSupervisor:
         if self.state is Mode.REFUSING:
             self.checks.request("new goal while refusing")
 
-    def _refuse_goal(self, goal: FloatArray, orientation: FloatArray | None, now_ns: int,
-                     reason: str) -> None:
+    def _refuse_goal(self, goal: FloatArray, orientation: FloatArray | None, frame: str,
+                     now_ns: int, reason: str) -> None:
         self.rejected_goals += 1
-        self._rejected_goals_log.record(
-            now_ns, f"goal {as_received(goal, orientation, pose=self._goals.pose)} rejected: "
-                    f"{reason}")
+        received = as_received(goal, orientation, pose=self._goals.pose)
+        self._rejected_goals_log.record(now_ns, f"goal {received} rejected: {reason}")
+        self._goal_events(GoalEvent(
+            "refused", f"goal {received} refused: {reason}; the previous goal stays",
+            tuple(np.asarray(goal, dtype=float).ravel().tolist()), frame, now_ns,
+            orientation=(None if orientation is None or not self._goals.pose
+                         else tuple(np.asarray(orientation, dtype=float).ravel().tolist())),
+            labels=self._labels, units=self._units))
         line = self._rejected_goals_log.line(now_ns)
         if line is not None:
             self._log("warning", f"{line}; the previous goal stays")
@@ -484,6 +502,9 @@ class ControllerSupervisor:
             if (self.state is Mode.TRACKING and self._goals.retarget(self.law, t, q, goal)):
                 self.retargets += 1
                 self.checks.goal_changed()
+                self._goal_answered(goal, "retargeted", f"admitted at t={t:.6f} s: moved the "
+                                    f"running funnel's goal (its start, bounds and integral "
+                                    f"kept)", t, q, x)
                 return self._goals.pose  # a pose retarget moved the chart
             reason = None if recovered else self._recovery_reason(q, x, goal)
             if reason is not None:
@@ -497,9 +518,16 @@ class ControllerSupervisor:
                 keep = self._goals.holding if waiting else "the previous goal stays"
                 self._log("warning", f"goal {goal.describe(unit=False)} rejected at "
                                      f"t={t:.6f} s: {exc}; {keep}")
+                self._goal_answered(goal, "refused", f"refused at t={t:.6f} s: {exc}; {keep}",
+                                    t, q, x)
             else:
                 widened = f", {floor.describe()}" if floor else ""
                 self._started_funnel(x_start, q, floor, Event.GOAL_ADMITTED)
+                after = " at the end of a recovery" if recovered else ""
+                self._goal_answered(goal, "restarted", f"admitted at t={t:.6f} s{after}: "
+                                    f"restarted the funnel from {self._goals.where(x_start)}"
+                                    f"{widened}", t, q, x, widened=floor.describe(),
+                                    recovered=recovered)
                 self._admitted_log.record(self._now_ns, f"goal {goal.describe()} admitted at "
                                                         f"t={t:.6f} s from "
                                                         f"{self._goals.where(x_start)}{widened}")
@@ -513,6 +541,46 @@ class ControllerSupervisor:
             self._log("info", f"holding {self._goals.held(q, x_hold)} from t={t:.6f} s")
             return True
         return False
+
+    # --- goal events (ppc/goal_status) --------------------------------------------------------
+    # One event per goal received: refused at arrival (_refuse_goal); answered when a state
+    # admits or refuses it (_goal_answered, from _admit; a goal admitted through a recovery
+    # is answered when the move ends); or unanswered when a newer goal supersedes it or a
+    # deactivation drops it. A goal the supervisor re-admits itself (a reset, the end of a
+    # refusal) is no goal received: no event. Nothing here runs for a state without a goal.
+    def _goal_answered(self, goal: Goal, outcome: GoalOutcome, what: str, t: float,
+                       q: FloatArray, x: FloatArray, *, widened: str = "",
+                       recovered: bool = False) -> None:
+        """The event of ``goal`` if it is the goal received (not a re-admission)."""
+        received = self._awaiting
+        if received is None or received.goal is not goal:
+            return
+        self._awaiting = None
+        try:
+            e0 = tuple(self._goals.start_error(q, x, goal).tolist())
+        except GoalRejected:
+            e0 = ()  # (a pose start near 180 deg from the goal: no chart to read it in)
+        rho_0: tuple[float, ...] = ()
+        if outcome != "refused":  # the running funnel's, widened or not
+            c = self.law.config
+            rho_0 = (c.rho_0,) if c.component_funnels is None else tuple(c.rho_0_per_axis)
+        self._goal_events(GoalEvent(
+            outcome, f"goal {goal.describe()} in {received.frame!r} {what}", received.goal_position,
+            received.frame, received.received_ns, orientation=received.orientation, t=t,
+            start_error=e0, labels=self._labels, units=self._units, rho_0=rho_0,
+            widened=widened, recovered=recovered))
+
+    def _goal_unanswered(self, outcome: GoalOutcome, why: str) -> None:
+        """The goal received that no state answered yet (if any) will not be: say why."""
+        received, self._awaiting = self._awaiting, None
+        if received is None:
+            return
+        during = " (during a recovery)" if self.state is Mode.RECOVERING else ""
+        self._goal_events(GoalEvent(
+            outcome, f"goal {received.goal.describe()} in {received.frame!r} {outcome}: {why} "
+                     f"before a joint state admitted it{during}", received.goal_position,
+            received.frame, received.received_ns, orientation=received.orientation,
+            labels=self._labels, units=self._units))
 
     # --- recovery ---------------------------------------------------------------------------
     def recover(self) -> str:
@@ -695,6 +763,26 @@ class ControllerSupervisor:
         else:
             return None
         return self._goals.check_target(goal, x_start, q_start)
+
+
+@dataclass(frozen=True)
+class _Received:
+    """A goal the supervisor received and accepted, until its goal event."""
+
+    goal: Goal
+    frame: str
+    received_ns: int
+
+    @property
+    def goal_position(self) -> tuple[float, ...]:
+        """p_d [m]."""
+        return tuple(self.goal.position.tolist())
+
+    @property
+    def orientation(self) -> tuple[float, ...] | None:
+        """The normalised goal quaternion (x, y, z, w) of a pose goal, else None."""
+        rotation = self.goal.rotation
+        return None if rotation is None else tuple(quaternion_from_rotation(rotation).tolist())
 
 
 def check_safe_posture(settings: ControllerNodeConfig, model: RobotModel) -> None:

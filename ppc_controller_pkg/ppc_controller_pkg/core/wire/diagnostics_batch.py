@@ -47,6 +47,11 @@ class DiagnosticsBatch:
         if size < 1:
             raise ValueError(f"diagnostics batch size={size} must be >= 1")
 
+    @property
+    def last(self) -> list[float] | None:
+        """The newest sample added (sent or waiting), None before any: read it, do not change it."""
+        return self._last
+
     def __len__(self) -> int:
         """The number of samples waiting."""
         return len(self._rows)
