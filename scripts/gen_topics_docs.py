@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
 from ppc_controller_pkg.core.wire import diagnostics_layout as dl
+from ppc_controller_pkg.core.wire import feedback
 from ppc_controller_pkg.core.wire import interface as wire
 from ppc_sim_pkg.core.sim_config import SimConfig
 
@@ -72,6 +73,22 @@ def _status_table() -> list[str]:
     rows = ["| index | field | unit | meaning |", "|---|---|---|---|"]
     for i, f in enumerate(wire.SIM_STATUS.fields):
         rows.append(f"| {i} | `{f.name}` | {f.unit} | {_escape(f.meaning)} |")
+    return rows
+
+
+def _level_table() -> list[str]:
+    rows = ["| status | level | when |", "|---|---|---|"]
+    for name, rules in ((feedback.CONTROLLER_STATUS_NAME, feedback.CONTROLLER_RULES),
+                        (feedback.SIM_STATUS_NAME, feedback.SIM_RULES)):
+        for rule in rules:
+            rows.append(f"| `{name}` | {feedback.LEVEL_NAMES[rule.level]} | {_escape(rule.says)} |")
+    return rows
+
+
+def _outcome_table() -> list[str]:
+    rows = ["| outcome | level |", "|---|---|"]
+    rows += [f"| `{outcome}` | {feedback.LEVEL_NAMES[level]} |"
+             for outcome, level in feedback.OUTCOME_LEVELS.items()]
     return rows
 
 
@@ -201,6 +218,22 @@ def render() -> str:
         "it takes the first command after a publication as that state's answer (the controller",
         "answers each state once, in order). A command later than a period shows as a miss of its",
         "period, then as a short latency in the next one; runs of misses show how late it was.",
+        "",
+        "## Feedback: `/ppc/goal_status`, `/diagnostics`, `/ppc/markers`",
+        "",
+        "Built by `ppc_controller_pkg/core/wire/feedback.py` (its docstring has the details).",
+        f"Each goal the controller receives gets one `{wire.GOAL_STATUS.absolute}` status, "
+        "with the level of its outcome:",
+        "",
+        *_outcome_table(),
+        "",
+        f"On `{wire.DIAGNOSTICS.absolute}` each node's status has the highest level of the rules "
+        "that apply (OK",
+        "when none does); its message is the node's state followed by what each of them says.",
+        "A rule about a counter applies to the report in which the counter grew (the counts are",
+        "among the values):",
+        "",
+        *_level_table(),
         "",
         "## Services",
         "",

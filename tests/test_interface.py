@@ -55,7 +55,9 @@ def test_a_diagnostics_field_without_a_meaning_is_refused_at_import(monkeypatch:
 def test_names_are_relative_unique_and_types_are_jazzy_types() -> None:
     names = [t.name for t in wire.TOPICS]
     assert len(names) == len(set(names))
-    assert all(not n.startswith(("/", "~")) for n in names)
+    # relative, except /diagnostics: absolute by the ROS convention (diagnostic_updater's)
+    assert [n for n in names if n.startswith(("/", "~"))] == ["/diagnostics"]
+    assert wire.DIAGNOSTICS.absolute == "/diagnostics" and wire.GOAL_STATUS.absolute == "/ppc/goal_status"
     types = jazzy_typestore().types
     assert {t.msgtype for t in wire.TOPICS} <= set(types)
     assert {s.srvtype for s in wire.SERVICES} <= {"std_srvs/srv/Trigger",
@@ -143,6 +145,8 @@ def test_the_recorder_writes_the_interfaces_depth_for_our_publishers_only() -> N
     assert (stranger.history, stranger.depth) == (QosHistory.UNKNOWN, 0)
     elsewhere = bag_qos.offered_qos(_endpoint("ppc_controller"), "/other/torque_command")
     assert elsewhere.depth == 0
+    absolute = bag_qos.offered_qos(_endpoint("ppc_sim", "/arm"), "/diagnostics")
+    assert absolute.depth == 1  # /diagnostics does not move with the namespace
     reported = bag_qos.offered_qos(_endpoint("ppc_controller", history=1, depth=7), "/torque_command")
     assert reported.depth == 7  # what a middleware reports is kept
     assert bag_qos.recording_qos([_endpoint("a"), _endpoint("b")]) == (False, True)

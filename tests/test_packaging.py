@@ -62,6 +62,8 @@ DEPENDENCIES: dict[str, tuple[str | None, str | None]] = {
     "std_srvs": ("std_srvs", "ros-std-srvs"),
     "geometry_msgs": ("geometry_msgs", "ros-geometry-msgs"),
     "rosgraph_msgs": ("rosgraph_msgs", "ros-rosgraph-msgs"),
+    "diagnostic_msgs": ("diagnostic_msgs", "ros-diagnostic-msgs"),
+    "visualization_msgs": ("visualization_msgs", "ros-visualization-msgs"),
     "builtin_interfaces": ("builtin_interfaces", "ros-builtin-interfaces"),
     "launch": ("launch", None),  # no wheel on PyPI: ros2 launch is not installable here
     "launch_ros": ("launch_ros", None),

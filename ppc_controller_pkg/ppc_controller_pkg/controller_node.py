@@ -3,6 +3,13 @@
 Topics, types, QoS and layouts: ``ppc_msgs_notes/topics.md``. Parameters:
 ``ppc_msgs_notes/parameters.md``. The supervisor's modes: ``ppc_msgs_notes/supervisor.md``.
 
+Feedback (content: ``core.wire.feedback``): ``ppc/goal_status``, one ``DiagnosticStatus`` per
+goal received (the supervisor's goal events, published at the next 100 Hz tick, never from
+the state's callback before its command); ``ppc/markers`` at 10 Hz from the last funnel
+sample; ``/diagnostics`` at 1 Hz. The first two are opened at configure and closed at
+cleanup like the other topics; ``/diagnostics`` lives as long as the node, so an
+unconfigured controller says so, and why its last configure failed.
+
 A lifecycle node (``rclpy.lifecycle``), so ``ros2 lifecycle set /ppc_controller configure``
 (``activate``, ``deactivate``, ``cleanup``, ``shutdown``) works; with ``autostart`` (the
 default) it configures and activates itself at start, so ``ros2 run`` behaves as a plain
@@ -54,6 +61,7 @@ import time
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -64,14 +72,18 @@ from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from .check_worker import CheckWorker
 from .core.check.feasibility_request import CheckRequest
 from .core.check.sampled_feasibility import FeasibilityReport
 from .core.errors import GoalRejected, ModelError, PpcError
 from .core.law.controller_config import PARAMETER_SPECS, ControllerConfig
+from .core.model.orientation import quaternion_from_rotation
+from .core.model.pose_task import PoseTask
 from .core.model.robot_model import RobotModel
 from .core.supervision.joint_order import command_order, max_state_bytes
+from .core.supervision.modes import Mode
 from .core.supervision.node_config import (
     CONTROLLER_SECTION,
     NODE_PARAMETER_SPECS,
@@ -82,9 +94,26 @@ from .core.supervision.supervisor import TICK_PERIOD_NS, ControllerSupervisor
 from .core.wire import diagnostics_layout
 from .core.wire.cdr import CdrError, Float64ArrayEncoder, Float64RowsEncoder, JointStateDecoder
 from .core.wire.diagnostics_batch import DiagnosticsBatch, Rows
+from .core.wire.feedback import (
+    NO_HARDWARE_ID,
+    ControllerReport,
+    GoalEvent,
+    controller_status,
+    goal_status,
+    marker_shapes,
+)
+from .ros_glue.feedback_messages import diagnostic_array, marker_array, status_message
 from .ros_glue.node_log import NodeLog
 from .ros_glue.node_runner import run_node
-from .ros_glue.qos import COMMAND_PUB_QOS, FUNNEL_QOS, GOAL_QOS, STATE_SUB_QOS
+from .ros_glue.qos import (
+    COMMAND_PUB_QOS,
+    CONTROLLER_DIAGNOSTICS_QOS,
+    FUNNEL_QOS,
+    GOAL_QOS,
+    GOAL_STATUS_QOS,
+    MARKERS_QOS,
+    STATE_SUB_QOS,
+)
 from .ros_glue.realtime_scheduling import hold_cpu_latency, raise_thread_priority
 from .ros_glue.ros_parameters import BatchParameterService, ParameterBridge, declare_section
 
@@ -94,6 +123,8 @@ STRICT_CHECK_TIMEOUT_S = 10.0  # strict: a live change waits this long for its v
 FUNNEL_MAX_AGE_NS = 10_000_000  # a funnel sample goes out within this and a tick [ns, wall]
 FINAL_ACK_TIMEOUT_S = 1.0  # the final command waits this long for its readers' acks [s]
 ROBOT_DESCRIPTION_POLL_S = 0.05  # how often configure looks for the robot_description [s]
+DIAGNOSTICS_PERIOD_S = 1.0  # /diagnostics, as diagnostic_updater [s, wall]
+MARKERS_PERIOD_S = 0.1  # ppc/markers [s, wall]
 #: robot_state_publisher's robot_description: reliable, transient local, depth 1.
 ROBOT_DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                    reliability=ReliabilityPolicy.RELIABLE,
@@ -126,6 +157,12 @@ class ControllerNode(LifecycleNode):
         self._worker: CheckWorker | None = None
         self._entities: list[Publisher | Subscription | Timer | Any] = []
         self._final_sent = False
+        self._goal_events: list[GoalEvent] = []  # the supervisor's, until the next tick
+        self._configure_error = ""
+        self._last_report: ControllerReport | None = None
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
+                                                      CONTROLLER_DIAGNOSTICS_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         priority = self._settings.realtime_priority
         # The thread that answers the states (this one: the executor spins here) on
         # SCHED_FIFO when permitted; the DDS threads are never raised (at realtime priority
@@ -154,8 +191,10 @@ class ControllerNode(LifecycleNode):
             self._configure()
         except (PpcError, ValueError) as exc:
             self._close()
-            self.log.error(f"configure failed, unconfigured: {' '.join(str(exc).split())}")
+            self._configure_error = " ".join(str(exc).split())
+            self.log.error(f"configure failed, unconfigured: {self._configure_error}")
             return TransitionCallbackReturn.FAILURE
+        self._configure_error = ""
         return TransitionCallbackReturn.SUCCESS
 
     def _configure(self) -> None:
@@ -171,18 +210,24 @@ class ControllerNode(LifecycleNode):
             self.log.warning("the sampled-data check process did not start: feasibility "
                              "stays unknown until it does")
         self.model, self._worker = model, worker
+        self._goal_events = []
         self.supervisor = ControllerSupervisor(config, settings, model, self._log, worker.submit,
-                                               active=False)
+                                               active=False, goal_events=self._goal_events.append)
         self._state_bytes = max_state_bytes(model.urdf_joint_count)
         self.oversized_states = 0
         self._cmd_pub = self.create_publisher(Float64MultiArray, "torque_command", COMMAND_PUB_QOS)
         self._funnel_pub = self.create_publisher(Float64MultiArray, "ppc/funnel", FUNNEL_QOS)
         self._state_sub = self.create_subscription(JointState, "joint_states", self._on_state,
                                                    STATE_SUB_QOS, raw=True)
+        self._goal_status_pub = self.create_publisher(DiagnosticStatus, "ppc/goal_status",
+                                                      GOAL_STATUS_QOS)
+        self._markers_pub = self.create_publisher(MarkerArray, "ppc/markers", MARKERS_QOS)
         self._entities = [
-            self._cmd_pub, self._funnel_pub, self._state_sub,
+            self._cmd_pub, self._funnel_pub, self._state_sub, self._goal_status_pub,
+            self._markers_pub,
             self.create_subscription(PoseStamped, "goal_pose", self._on_goal, GOAL_QOS),
             self.create_timer(TICK_PERIOD_S, self._on_tick),
+            self.create_timer(MARKERS_PERIOD_S, self._publish_markers),
             self.create_service(Trigger, "~/recover", self._on_recover),
         ]
         self._state_decoder = JointStateDecoder()
@@ -275,6 +320,8 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _close(self) -> None:
+        if self._entities:  # the goals answered since the last tick (a deactivation's)
+            self._publish_goal_events()
         for entity in self._entities:
             if isinstance(entity, Publisher):
                 self.destroy_publisher(entity)
@@ -412,6 +459,64 @@ class ControllerNode(LifecycleNode):
         if final is not None:
             self._publish_command(final)
         self._publish_funnel(self._funnel_batch.due(now_ns))
+        self._publish_goal_events()
+
+    # --- feedback ---------------------------------------------------------------------
+    def _hardware_id(self) -> str:
+        return self.model.source if self.model is not None else NO_HARDWARE_ID
+
+    def _publish_goal_events(self) -> None:
+        """One ``ppc/goal_status`` per goal the supervisor answered since the last call."""
+        events = self._goal_events.copy()
+        self._goal_events.clear()  # (the supervisor's sink appends to this list)
+        hardware_id = self._hardware_id()
+        for event in events:
+            self._goal_status_pub.publish(status_message(goal_status(event,
+                                                                     hardware_id=hardware_id)))
+
+    def report(self) -> ControllerReport:
+        """What ``/diagnostics`` says now (``core.wire.feedback.ControllerReport``)."""
+        sup = self.supervisor
+        lifecycle = self.lifecycle_state
+        if sup is None:
+            return ControllerReport(lifecycle, configure_error=self._configure_error)
+        row = self._funnel_batch.last
+        _, p99, _, answers = sup.checks.answer_stats(time.monotonic_ns())
+        report = sup.checks.last_report
+        return ControllerReport(
+            lifecycle, mode=sup.state.value, lost_funnel=sup.state is Mode.FAULT,
+            refusing=sup.state is Mode.REFUSING,
+            standing_command=sup.settings.inactive_command,
+            sample=None if row is None else diagnostics_layout.decode(row),
+            answer_p99_s=p99, answers=answers, rate_hz=sup.checks.rate_hz, stale=sup.stale,
+            state_timeout_s=sup.settings.state_timeout, feasible=sup.checks.feasible,
+            verdict="" if report is None else report.message(),
+            rejected_states=sup.rejected_states, oversized_states=self.oversized_states,
+            rejected_goals=sup.rejected_goals)
+
+    def _publish_diagnostics(self) -> None:
+        """1 Hz: the controller's status on ``/diagnostics`` (also while unconfigured)."""
+        report = self.report()
+        content = controller_status(report, self._last_report, hardware_id=self._hardware_id())
+        self._last_report = report
+        self._diagnostics_pub.publish(diagnostic_array(self.get_clock().now().to_msg(),
+                                                       (content,)))
+
+    def _publish_markers(self) -> None:
+        """10 Hz: the goal, the end effector and the funnel box of the last funnel sample."""
+        sup = self.supervisor
+        row = None if sup is None else self._funnel_batch.last
+        if sup is None or row is None:
+            return
+        task = sup.task
+        orientation = (quaternion_from_rotation(task.center) if isinstance(task, PoseTask)
+                       else None)
+        try:
+            shapes = marker_shapes(diagnostics_layout.decode(row), goal_orientation=orientation)
+        except ValueError:  # no finite geometry in this sample: nothing to draw
+            return
+        self._markers_pub.publish(marker_array(shapes, frame_id=sup.settings.base_frame,
+                                               stamp=self.get_clock().now().to_msg()))
 
     def _on_recover(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         sup = self.supervisor

@@ -9,9 +9,11 @@ clock, deadlines, watchdog, the robot's limits and reflex, counters and log line
 the dynamics :class:`~ppc_sim_pkg.core.plant.SampledPlant`, the offline runner's (a lockstep
 run reproduces it bit for bit).
 
-Topics and services (``joint_states``, ``clock``, ``ppc/sim_status`` out; ``torque_command`` in;
-``~/reset``, ``~/clear_reflex``): names, types, QoS, units and layouts are
-:mod:`ppc_controller_pkg.core.wire.interface`, documented in ``ppc_msgs_notes/topics.md``.
+Topics and services (``joint_states``, ``clock``, ``ppc/sim_status``, ``/diagnostics`` out;
+``torque_command`` in; ``~/reset``, ``~/clear_reflex``): names, types, QoS, units and layouts
+are :mod:`ppc_controller_pkg.core.wire.interface`, documented in ``ppc_msgs_notes/topics.md``.
+``/diagnostics`` (1 Hz) is the ``ppc/sim_status`` fields as a ``DiagnosticStatus`` with a level
+(``ppc_controller_pkg.core.wire.feedback.sim_status``).
 
 States, clock and status are published as pre-serialised CDR bytes, commands taken raw
 (``ppc_controller_pkg.core.wire.cdr``).
@@ -39,12 +41,21 @@ import time
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_controller_pkg.core.wire.feedback import SimReport, sim_status
 from ppc_controller_pkg.core.wire.interface import SIM_STATUS
+from ppc_controller_pkg.ros_glue.feedback_messages import diagnostic_array
 from ppc_controller_pkg.ros_glue.node_log import NodeLog
 from ppc_controller_pkg.ros_glue.node_runner import run_node
 from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription
-from ppc_controller_pkg.ros_glue.qos import CLOCK_QOS, COMMAND_SUB_QOS, STATE_PUB_QOS, STATUS_QOS
+from ppc_controller_pkg.ros_glue.qos import (
+    CLOCK_QOS,
+    COMMAND_SUB_QOS,
+    SIM_DIAGNOSTICS_QOS,
+    STATE_PUB_QOS,
+    STATUS_QOS,
+)
 from ppc_controller_pkg.ros_glue.realtime_scheduling import (
     hold_cpu_latency,
     name_os_thread,
@@ -68,6 +79,7 @@ SIM_STATUS_FIELDS = SIM_STATUS.field_names
 """The ``ppc/sim_status`` array (the interface's): the fields of
 :class:`~ppc_sim_pkg.core.sim_loop.SimStatus` of these names, in this order."""
 STATUS_PERIOD_S = 0.1  # ppc/sim_status period [s, wall]
+DIAGNOSTICS_PERIOD_S = 1.0  # /diagnostics period, as diagnostic_updater's [s, wall]
 GIL_SWITCH_INTERVAL_S = 0.0005  # realtime: a thread waiting for the GIL gets it this soon [s]
 
 
@@ -91,6 +103,9 @@ class SimNode(Node):
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
         self._clock_pub = self.create_publisher(Clock, "clock", CLOCK_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, "ppc/sim_status", STATUS_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
+                                                      SIM_DIAGNOSTICS_QOS)
+        self._last_report: SimReport | None = None
         self._commands: PolledSubscription | None = None  # realtime: the tick thread takes them
         if loop.lockstep:
             self.create_subscription(Float64MultiArray, "torque_command", self._on_command,
@@ -108,6 +123,7 @@ class SimNode(Node):
         self._stop_ticks = threading.Event()
         self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         self.create_timer(STATUS_PERIOD_S, self._publish_status)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         if loop.started:
             with self._lock:
                 self._publish_state()
@@ -245,6 +261,20 @@ class SimNode(Node):
             status = self._loop.status(time.monotonic_ns())
         data = [float(getattr(status, name)) for name in SIM_STATUS_FIELDS]
         self._status_pub.publish(self._status_encoder.encode(data))
+
+    def _publish_diagnostics(self) -> None:
+        """1 Hz: the sim's status on ``/diagnostics``, with its level."""
+        loop = self._loop
+        with self._lock:
+            status = loop.status(time.monotonic_ns())
+            started, clock_running = loop.started, loop.clock_running
+        report = SimReport({name: float(getattr(status, name)) for name in SIM_STATUS_FIELDS},
+                           loop.config.mode, loop.config.rate_hz, started=started,
+                           clock_running=clock_running, joint_names=tuple(self.joint_names))
+        content = sim_status(report, self._last_report, hardware_id=loop.model.source)
+        self._last_report = report
+        self._diagnostics_pub.publish(diagnostic_array(self.get_clock().now().to_msg(),
+                                                       (content,)))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:

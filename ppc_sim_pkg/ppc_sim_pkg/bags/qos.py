@@ -77,6 +77,8 @@ def run_topic_qos(name: str) -> list[Qos]:
 
 
 def _resolved(namespace: str, name: str) -> str:
+    if name.startswith("/"):  # an absolute name (/diagnostics) ignores the namespace
+        return name
     return namespace.rstrip("/") + "/" + name
 
 

@@ -165,7 +165,7 @@ class Topic:
 
     Attributes:
         name: The name as the nodes create it (relative: it resolves in the node's namespace
-            and remaps the ROS way).
+            and remaps the ROS way; ``/diagnostics`` is absolute, as every ROS driver's).
         msgtype: The ROS type (``sensor_msgs/msg/JointState``).
         publishers: Who publishes, with the QoS each offers.
         subscribers: Who subscribes, with the QoS each requests.
@@ -197,7 +197,7 @@ class Topic:
     @property
     def absolute(self) -> str:
         """The name resolved in the root namespace (``/joint_states``), as bags record it."""
-        return "/" + self.name
+        return self.name if self.name.startswith("/") else "/" + self.name
 
     @property
     def package(self) -> str:
@@ -516,8 +516,68 @@ ROBOT_DESCRIPTION = Topic(
     rate="latched: once, and again when robot_state_publisher's parameter changes",
     during_configure=True)
 
+GOAL_STATUS = Topic(
+    name="ppc/goal_status",
+    msgtype="diagnostic_msgs/msg/DiagnosticStatus",
+    publishers=(Endpoint(CONTROLLER_NODE, reliable(10, "transient_local"),
+                         "transient local, keeps the last 10: a reader that joins after a goal "
+                         "(`ros2 topic echo` started late, a planner) still gets its answer"),),
+    subscribers=(Endpoint(USER, None, "`ros2 topic echo /ppc/goal_status` (it takes the "
+                                      "publisher's transient local), a planner that waits for "
+                                      "its goal's answer: any reliable or best-effort reader"),),
+    frame="`goal [m]` in the goal's `frame` (the controller's `base_frame`)",
+    content="one status per goal received, name `ppc_controller: goal`: level OK (admitted: "
+            "`outcome` `retargeted`, the running funnel's goal moved, or `restarted`, the funnel "
+            "restarted from where the arm is, rho_0 `widened` or not, `after recovery` or not), "
+            "ERROR (`refused`, at arrival or by the state that would admit it: `message` says "
+            "why), WARN (`superseded` by a newer goal, or `dropped` by a deactivation, before a "
+            "joint state admitted it). `values`: `outcome`, `goal [m]`, `orientation (x, y, z, "
+            "w)` (pose task), `frame`, `t [s]` (the stamp of the state that answered it; `-`: "
+            "none), `start error <c> [m or rad]` per component, `rho_0` used; "
+            "`core/wire/feedback.py`",
+    rate="one per goal received, within a tick (10 ms) of its answer")
+
+DIAGNOSTICS = Topic(
+    name="/diagnostics",
+    msgtype="diagnostic_msgs/msg/DiagnosticArray",
+    publishers=(
+        Endpoint(CONTROLLER_NODE, reliable(1), "as `diagnostic_updater` publishes: reliable, "
+                                               "volatile, keep-last 1; as long as the node "
+                                               "lives, also while unconfigured"),
+        Endpoint(SIM_NODE, reliable(1), "as `diagnostic_updater` publishes"),
+    ),
+    subscribers=(Endpoint(USER, None, "`ros2 topic echo /diagnostics`, `diagnostic_aggregator` "
+                                      "(system default QoS, keep-last 1000; rqt_robot_monitor "
+                                      "reads its `/diagnostics_agg`), Foxglove's diagnostics "
+                                      "panels"),),
+    frame="-",
+    content="one `DiagnosticStatus` per node a message, `header.stamp` = the node's clock: "
+            "`ppc_controller: control loop` (lifecycle state, mode, funnel margin, answer time "
+            "p99, state rate, stale states, the check's verdict, rejected and oversized joint "
+            "states, refused goals) and `ppc_sim: simulated arm` (every `ppc/sim_status` field: "
+            "deadline misses, latency p99, watchdog, lag, rejected and oversized commands, "
+            "reflex and limit events); `hardware_id` = the robot. Levels: "
+            "`core/wire/feedback.py` (`CONTROLLER_RULES`, `SIM_RULES`). Absolute: it does not "
+            "follow the node's namespace",
+    rate="1 Hz (wall clock) from each node")
+
+MARKERS = Topic(
+    name="ppc/markers",
+    msgtype="visualization_msgs/msg/MarkerArray",
+    publishers=(Endpoint(CONTROLLER_NODE, reliable(1), "latest wins: a display needs only the "
+                                                       "newest"),),
+    subscribers=(Endpoint(USER, None, "RViz's MarkerArray display, Foxglove's 3D panel: reliable "
+                                      "or best effort"),),
+    frame="the controller's `base_frame` (`header.frame_id`)",
+    content="`goal` (sphere at p_d [m]; a pose task adds `goal_axes`, three arrows along the goal "
+            "orientation's x, y, z), `end_effector` (sphere at p_d + e), `funnel` (a CUBE from "
+            "p_d + lower to p_d + upper of (4)/(5), position components only; red while "
+            "violated), from the last `ppc/funnel` sample; ADD with a lifetime of 1 s, so they "
+            "vanish when the controller stops sending them; nothing before the first sample",
+    rate="10 Hz (wall clock) once a funnel sample exists")
+
 TOPICS: tuple[Topic, ...] = (JOINT_STATES, TORQUE_COMMAND, GOAL_POSE, FUNNEL, SIM_STATUS_TOPIC, CLOCK,
-                             ROBOT_DESCRIPTION)
+                             ROBOT_DESCRIPTION, GOAL_STATUS, DIAGNOSTICS, MARKERS)
 """Every topic of the system."""
 
 RUN_TOPICS: tuple[Topic, ...] = tuple(t for t in TOPICS if t.recorded)
