@@ -22,7 +22,7 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from ppc_controller_pkg.controller_node import ControllerNode
-from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire import diagnostics_layout, feedback_cdr
 from ppc_controller_pkg.core.wire import feedback as fb
 from ppc_controller_pkg.core.wire import interface as wire
 from ppc_controller_pkg.ros_glue.qos import GOAL_STATUS_QOS, profile
@@ -31,6 +31,7 @@ from ppc_sim_pkg.sim_node import SimNode
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from ros_processes import CONFIG, RELIABLE, goal_msg, next_domain_id
 from test_controller_inprocess import InProcess, in_process
 from visualization_msgs.msg import Marker, MarkerArray
@@ -110,7 +111,7 @@ def test_goals_markers_and_diagnostics_of_the_controller() -> None:
                                        s.position, atol=1e-12)
             np.testing.assert_allclose([m.scale.x, m.scale.y, m.scale.z], s.scale, atol=1e-12)
             assert m.color.a == pytest.approx(s.color[3])
-            assert m.lifetime.sec == 1
+            assert m.lifetime.sec == 1 and m.text == ""
 
         spin_until(executor, lambda: any(values(s)["mode"] == "tracking"
                                          for s in controller_statuses(diagnostics)),
@@ -219,3 +220,32 @@ def test_the_sim_reports_on_diagnostics() -> None:
             if n is not None:
                 n.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def test_rclpy_reads_the_bytes_the_nodes_publish() -> None:
+    """The hand-written CDR (``core.wire.feedback_cdr``) decodes to the content in rclpy."""
+    content = fb.StatusContent(fb.WARN, "ppc_controller: goal", "goal refusé", "ab",
+                               (("outcome", "superseded"), ("frame", "w")))
+    status = deserialize_message(feedback_cdr.encode_diagnostic_status(content), DiagnosticStatus)
+    assert (status.level, status.name, status.message, status.hardware_id) == (
+        DiagnosticStatus.WARN, content.name, content.message, "ab")
+    assert [(kv.key, kv.value) for kv in status.values] == list(content.values)
+    array = deserialize_message(feedback_cdr.encode_diagnostic_array(3 * 10**9 + 7, (content,) * 2),
+                                DiagnosticArray)
+    assert (array.header.stamp.sec, array.header.stamp.nanosec, len(array.status)) == (3, 7, 2)
+    sample = diagnostics_layout.FunnelSample(
+        t=0.5, t_goal=0.0, rho=0.1, error=np.full(6, 0.01), lower=np.full(6, -0.1),
+        upper=np.full(6, 0.2), epsilon=np.zeros(6), margin=0.09, violation_count=0,
+        violated=np.zeros(6, dtype=bool), clamped=False, torque_limited=False,
+        rate_limited=False, feasible=True, goal=np.array([0.4, 0.1, 0.3, 0.0, 0.0, 0.0]))
+    shapes = fb.marker_shapes(sample, goal_orientation=(0.0, 0.0, 0.38268343, 0.92387953))
+    markers = deserialize_message(feedback_cdr.encode_marker_array(12 * 10**9, "world", shapes),
+                                  MarkerArray)
+    assert len(markers.markers) == len(shapes) == 6
+    for m, s in zip(markers.markers, shapes, strict=True):
+        assert (m.header.frame_id, m.header.stamp.sec, m.ns, m.id) == ("world", 12, s.ns, s.id)
+        assert m.type == {"sphere": Marker.SPHERE, "cube": Marker.CUBE, "arrow": Marker.ARROW}[s.kind]
+        o = m.pose.orientation
+        assert (o.x, o.y, o.z, o.w) == s.orientation
+        assert (m.color.r, m.color.a) == (pytest.approx(s.color[0]), pytest.approx(s.color[3]))
+        assert (m.lifetime.sec, m.text, m.mesh_resource, len(m.points)) == (1, "", "", 0)

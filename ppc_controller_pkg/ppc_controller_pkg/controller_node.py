@@ -3,10 +3,12 @@
 Topics, types, QoS and layouts: ``ppc_msgs_notes/topics.md``. Parameters:
 ``ppc_msgs_notes/parameters.md``. The supervisor's modes: ``ppc_msgs_notes/supervisor.md``.
 
-Feedback (content: ``core.wire.feedback``): ``ppc/goal_status``, one ``DiagnosticStatus`` per
-goal received (the supervisor's goal events, published at the next 100 Hz tick, never from
-the state's callback before its command); ``ppc/markers`` at 10 Hz from the last funnel
-sample; ``/diagnostics`` at 1 Hz. The first two are opened at configure and closed at
+Feedback (content: ``core.wire.feedback``; published as bytes, ``core.wire.feedback_cdr``,
+so that a message costs the thread that answers the states tens of microseconds):
+``ppc/goal_status``, one ``DiagnosticStatus`` per goal received (the supervisor's goal
+events: one refused at arrival at once, one a state answers after that state's command,
+one a lifecycle transition drops at the next tick); ``ppc/markers`` at 10 Hz from the last
+funnel sample; ``/diagnostics`` at 1 Hz. The first two are opened at configure and closed at
 cleanup like the other topics; ``/diagnostics`` lives as long as the node, so an
 unconfigured controller says so, and why its last configure failed.
 
@@ -102,7 +104,11 @@ from .core.wire.feedback import (
     goal_status,
     marker_shapes,
 )
-from .ros_glue.feedback_messages import diagnostic_array, marker_array, status_message
+from .core.wire.feedback_cdr import (
+    encode_diagnostic_array,
+    encode_diagnostic_status,
+    encode_marker_array,
+)
 from .ros_glue.node_log import NodeLog
 from .ros_glue.node_runner import run_node
 from .ros_glue.qos import (
@@ -157,7 +163,7 @@ class ControllerNode(LifecycleNode):
         self._worker: CheckWorker | None = None
         self._entities: list[Publisher | Subscription | Timer | Any] = []
         self._final_sent = False
-        self._goal_events: list[GoalEvent] = []  # the supervisor's, until the next tick
+        self._goal_events: list[GoalEvent] = []  # the supervisor's, until published
         self._configure_error = ""
         self._last_report: ControllerReport | None = None
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics",
@@ -414,6 +420,7 @@ class ControllerNode(LifecycleNode):
         self.supervisor.on_goal(np.array([p.x, p.y, p.z], dtype=float), msg.header.frame_id,
                                 time.monotonic_ns(),
                                 orientation=np.array([o.x, o.y, o.z, o.w], dtype=float))
+        self._publish_goal_events()
 
     def _on_state(self, data: bytes) -> None:
         arrival_ns = time.monotonic_ns()
@@ -438,6 +445,8 @@ class ControllerNode(LifecycleNode):
             sup.answered(arrival_ns, time.monotonic_ns())
         if answer.diagnostics is not None:
             self._publish_funnel(self._funnel_batch.add(answer.diagnostics, arrival_ns))
+        if self._goal_events:  # this state admitted or refused a goal: said after its command
+            self._publish_goal_events()
 
     def _publish_command(self, torque: np.ndarray) -> None:
         """``torque`` [N m] in model order, published in ``command_joint_names`` order."""
@@ -467,12 +476,14 @@ class ControllerNode(LifecycleNode):
 
     def _publish_goal_events(self) -> None:
         """One ``ppc/goal_status`` per goal the supervisor answered since the last call."""
+        if not self._goal_events:
+            return
         events = self._goal_events.copy()
         self._goal_events.clear()  # (the supervisor's sink appends to this list)
         hardware_id = self._hardware_id()
         for event in events:
-            self._goal_status_pub.publish(status_message(goal_status(event,
-                                                                     hardware_id=hardware_id)))
+            self._goal_status_pub.publish(encode_diagnostic_status(
+                goal_status(event, hardware_id=hardware_id)))
 
     def report(self) -> ControllerReport:
         """What ``/diagnostics`` says now (``core.wire.feedback.ControllerReport``)."""
@@ -499,8 +510,8 @@ class ControllerNode(LifecycleNode):
         report = self.report()
         content = controller_status(report, self._last_report, hardware_id=self._hardware_id())
         self._last_report = report
-        self._diagnostics_pub.publish(diagnostic_array(self.get_clock().now().to_msg(),
-                                                       (content,)))
+        self._diagnostics_pub.publish(encode_diagnostic_array(self.get_clock().now().nanoseconds,
+                                                              (content,)))
 
     def _publish_markers(self) -> None:
         """10 Hz: the goal, the end effector and the funnel box of the last funnel sample."""
@@ -515,8 +526,8 @@ class ControllerNode(LifecycleNode):
             shapes = marker_shapes(diagnostics_layout.decode(row), goal_orientation=orientation)
         except ValueError:  # no finite geometry in this sample: nothing to draw
             return
-        self._markers_pub.publish(marker_array(shapes, frame_id=sup.settings.base_frame,
-                                               stamp=self.get_clock().now().to_msg()))
+        self._markers_pub.publish(encode_marker_array(self.get_clock().now().nanoseconds,
+                                                      sup.settings.base_frame, shapes))
 
     def _on_recover(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         sup = self.supervisor

@@ -44,8 +44,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
 from ppc_controller_pkg.core.wire.feedback import SimReport, sim_status
+from ppc_controller_pkg.core.wire.feedback_cdr import encode_diagnostic_array
 from ppc_controller_pkg.core.wire.interface import SIM_STATUS
-from ppc_controller_pkg.ros_glue.feedback_messages import diagnostic_array
 from ppc_controller_pkg.ros_glue.node_log import NodeLog
 from ppc_controller_pkg.ros_glue.node_runner import run_node
 from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription
@@ -273,8 +273,8 @@ class SimNode(Node):
                            clock_running=clock_running, joint_names=tuple(self.joint_names))
         content = sim_status(report, self._last_report, hardware_id=loop.model.source)
         self._last_report = report
-        self._diagnostics_pub.publish(diagnostic_array(self.get_clock().now().to_msg(),
-                                                       (content,)))
+        self._diagnostics_pub.publish(encode_diagnostic_array(self.get_clock().now().nanoseconds,
+                                                              (content,)))
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:

@@ -9,7 +9,6 @@ module                     what
 ``realtime_scheduling``    SCHED_FIFO for a loop thread, timer slack, CPU latency, sleep_until
 ``dds_transport``          the Fast DDS profile (UDP, no shared memory; ``dds/``)
 ``node_log``               logging through rcutils without rclpy's per-call inspection
-``feedback_messages``      goal status, diagnostics and marker messages from the core's content
 =========================  ==================================================================
 
 The controller node, the sim node and the recorder use it; the core (``core/``) never does.

@@ -1,7 +1,7 @@
 """What the nodes tell a user and a tool: goal answers, diagnostics and markers, as plain data.
 
 Three topics (names, types and QoS: :mod:`.interface`), whose content is built here without
-ROS; the adapter (``ros_glue.feedback_messages``) copies it into the messages:
+ROS; :mod:`.feedback_cdr` writes it as the messages' bytes, which the nodes publish:
 
 ======================  =============================================  =====================
 topic                   content                                        built from

@@ -535,7 +535,8 @@ GOAL_STATUS = Topic(
             "w)` (pose task), `frame`, `t [s]` (the stamp of the state that answered it; `-`: "
             "none), `start error <c> [m or rad]` per component, `rho_0` used; "
             "`core/wire/feedback.py`",
-    rate="one per goal received, within a tick (10 ms) of its answer")
+    rate="one per goal received: at once when refused at arrival, after the command of the state "
+         "that admits or refuses it, within 10 ms when a deactivation drops it")
 
 DIAGNOSTICS = Topic(
     name="/diagnostics",
