@@ -38,6 +38,8 @@ def graph_mismatches(ros_env: RosEnv) -> list[str]:
     node = ros_env.probe.node
     wrong: list[str] = []
     for t in wire.TOPICS:
+        if t.during_configure:  # (its endpoints are gone once the controller is configured)
+            continue
         for role, infos, declared in (
                 ("publisher", node.get_publishers_info_by_topic(t.absolute), t.publishers),
                 ("subscriber", node.get_subscriptions_info_by_topic(t.absolute), t.subscribers)):
