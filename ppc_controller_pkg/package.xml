@@ -25,7 +25,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- Not imported yet; the controller's lifecycle, diagnostics and markers will use them. -->
+  <!-- lifecycle_msgs is not imported (rclpy's lifecycle node serves its services); the feedback topics import the two after it. -->
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
