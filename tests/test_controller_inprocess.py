@@ -116,9 +116,11 @@ def in_process(params_file: str, *, diagnostics_batch: int = EXCHANGE_BATCH) -> 
     :data:`EXCHANGE_BATCH`.
     """
     context = Context()
+    # The states come by hand, sometimes far apart on a loaded machine: a long state_timeout
+    # keeps the controller's final command (sent once when states stop) out of the exchanges.
     rclpy.init(context=context, domain_id=next_domain_id(),
                args=["--ros-args", "--params-file", params_file, "-p",
-                     f"diagnostics_batch:={diagnostics_batch}"])
+                     f"diagnostics_batch:={diagnostics_batch}", "-p", "state_timeout:=60.0"])
     node = driver = executor = None
     try:
         node = ControllerNode(context=context)
@@ -164,8 +166,8 @@ def test_declared_parameters_equal_yaml(inproc: InProcess) -> None:
         assert param.type_ == _TYPES[spec.kind], f"{spec.name} is {param.type_}, not {spec.kind}"
         value = list(param.value) if isinstance(param.value, (list, tuple)) or hasattr(
             param.value, "tolist") else param.value
-        expected = (EXCHANGE_BATCH if spec.name == "diagnostics_batch"  # the fixture's -p
-                    else section.get(spec.name, spec.default))
+        expected = {"diagnostics_batch": EXCHANGE_BATCH, "state_timeout": 60.0}.get(  # its -p
+            spec.name, section.get(spec.name, spec.default))
         if spec.kind == "double":
             assert isinstance(value, float) and value == float(expected), spec.name
         elif spec.kind == "double_array":

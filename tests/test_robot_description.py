@@ -64,8 +64,10 @@ def test_no_description_within_the_timeout_leaves_it_unconfigured(tmp_path: Path
         try:
             assert node.lifecycle_state == "unconfigured"
             assert node.supervisor is None and node.model is None
+            # rclpy's own topics, and /diagnostics, which reports why it is unconfigured
             assert not node.publishers or all(
-                p.topic_name.endswith(("rosout", "parameter_events", "transition_event"))
+                p.topic_name.endswith(("rosout", "parameter_events", "transition_event",
+                                       "diagnostics"))
                 for p in node.publishers)
         finally:
             node.destroy_node()
