@@ -5,22 +5,22 @@ The specs are the fields of the core's parameter sets: ``ControllerConfig``
 (``ppc_controller_pkg/core/supervision/node_config.py``), ``SimConfig``
 (``ppc_sim_pkg/core/sim_config.py``) and ``ScenarioConfig`` (``ppc_sim_pkg/core/preset.py``).
 
-Run ``.venv/bin/python scripts/gen_parameter_docs.py``; tests/test_parameter_docs.py fails when
+Run ``.venv/bin/python scripts/gen_parameter_docs.py``; tests/test_generated_pages.py fails when
 the committed file differs from what this script writes.
 """
 
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+import generated_page  # scripts/, beside this file
 from ppc_controller_pkg.core.law.controller_config import TASK_SPACES, ControllerConfig
 from ppc_controller_pkg.core.schema.parameter_spec import ParameterSpec
 from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
 from ppc_sim_pkg.core.preset import ScenarioConfig
 from ppc_sim_pkg.core.sim_config import SimConfig
 
-OUT = Path(__file__).resolve().parent.parent / "ppc_msgs_notes" / "parameters.md"
+OUT = generated_page.NOTES / "parameters.md"
 
 
 def _per_component() -> str:
@@ -135,12 +135,5 @@ def render() -> str:
     return "\n".join(lines)
 
 
-def main() -> int:
-    """Write the file; 0."""
-    OUT.write_text(render())
-    print(f"wrote {OUT}")
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(generated_page.write(OUT, render))

@@ -4,19 +4,19 @@ The modes, the events and every allowed move are
 ``ppc_controller_pkg/core/supervision/modes.py``; this page draws them (a Mermaid state
 diagram, which GitHub and most Markdown viewers render) and lists them.
 
-Run ``.venv/bin/python scripts/gen_state_diagram.py``; tests/test_state_diagram.py fails when
+Run ``.venv/bin/python scripts/gen_state_diagram.py``; tests/test_generated_pages.py fails when
 the committed file differs from what this script writes.
 """
 
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+import generated_page  # scripts/, beside this file
 from ppc_controller_pkg.core.supervision import modes
 from ppc_controller_pkg.core.supervision.modes import TRANSITIONS, WHY, Event, Mode, commands
 
-OUT = Path(__file__).resolve().parent.parent / "ppc_msgs_notes" / "supervisor.md"
+OUT = generated_page.NOTES / "supervisor.md"
 
 HEADER = """# The controller's supervisor: its modes and every move between them
 
@@ -66,12 +66,5 @@ def render() -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> int:
-    """Write the page."""
-    OUT.write_text(render())
-    print(f"wrote {OUT}")
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(generated_page.write(OUT, render))

@@ -5,22 +5,22 @@ The topics, their endpoints and QoS, the array layouts and the services are
 ``ppc_controller_pkg/core/wire/diagnostics_layout.py``. The prose around the tables is this
 script's template.
 
-Run ``.venv/bin/python scripts/gen_topics_docs.py``; tests/test_topics_docs.py fails when the
+Run ``.venv/bin/python scripts/gen_topics_docs.py``; tests/test_generated_pages.py fails when the
 committed file differs from what this script writes.
 """
 
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
+import generated_page  # scripts/, beside this file
 from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
 from ppc_controller_pkg.core.wire import diagnostics_layout as dl
 from ppc_controller_pkg.core.wire import feedback
 from ppc_controller_pkg.core.wire import interface as wire
 from ppc_sim_pkg.core.sim_config import SimConfig
 
-OUT = Path(__file__).resolve().parent.parent / "ppc_msgs_notes" / "topics.md"
+OUT = generated_page.NOTES / "topics.md"
 COMMAND = ".venv/bin/python scripts/gen_topics_docs.py"
 
 
@@ -288,12 +288,5 @@ def render() -> str:
     return "\n".join(lines)
 
 
-def main() -> int:
-    """Write the file; 0."""
-    OUT.write_text(render())
-    print(f"wrote {OUT}")
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(generated_page.write(OUT, render))

@@ -13,7 +13,7 @@ Who reads it: the nodes (their QoS profiles: ``ros_glue.qos`` builds rclpy profi
 :class:`QosSpec`), the sim's status encoder (:data:`SIM_STATUS`), the recorder and the bag
 writer (``ppc_sim_pkg.bags.topics`` and ``bags.qos``: the recorded topics and the QoS they
 were offered), the analysis, the scripts and the tests. ``ppc_msgs_notes/topics.md`` is
-generated from it by ``scripts/gen_topics_docs.py`` (``tests/test_topics_docs.py`` keeps it
+generated from it by ``scripts/gen_topics_docs.py`` (``tests/test_generated_pages.py`` keeps it
 current). Pure: no rclpy; the QoS values are strings an adapter maps to its own enums.
 """
 
