@@ -244,7 +244,7 @@ def interface_problems(text: str) -> list[str]:
     services = {s.absolute for s in interface.SERVICES}
     problems = []
     for cmd in commands(text) + code_spans(text):
-        if m := re.search(r"ros2 topic (?:pub|echo)(?: --once| -w \d)* (\S+)", cmd):
+        if m := re.search(r"ros2 topic (?:pub|echo)(?: --once| -w \d| --full-length)* (\S+)", cmd):
             if m.group(1) not in topics:
                 problems.append(f"{m.group(1)}: not a topic of the interface")
         if m := re.search(r"ros2 service call (\S+)", cmd):
