@@ -58,7 +58,7 @@ def test_fractional_delay_is_printed_and_bad_delays_exit_2(
     path = str(CONFIG / "paper_t1.yaml")
     assert main(["--params", path, "--delay", "0.5"]) == 1
     out = capsys.readouterr().out
-    assert "delay 0.5 period(s)" in out and "delay 0.5:" in out
+    assert "delays 0, 0.5 period(s)" in out and "delay 0.5:" in out
     assert main(["--params", path, "--delay", "0.5", "--json"]) == 1
     assert json.loads(capsys.readouterr().out)["sampled"]["delay_samples"] == 0.5
     for bad in ("10.5", "-0.5", "nan"):

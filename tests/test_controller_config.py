@@ -201,7 +201,8 @@ def test_structure_parameters_are_read_only_and_names_are_unique() -> None:
     assert len(names) == len(set(names))
     for name in ("base_frame", "ee_frame", "joint_names", "robot_description_file"):
         assert next(s for s in NODE_PARAMETERS if s.name == name).read_only
-    assert not any(s.read_only for s in PARAMETERS)  # the law's gains may change live
+    # The law's gains may change live; gravity_feedforward would step the command by g(q).
+    assert [s.name for s in PARAMETERS if s.read_only] == ["gravity_feedforward"]
     assert {f.name for f in fields(ControllerConfig)} == {s.field for s in PARAMETERS}
     assert {f.name for f in fields(ControllerNodeConfig)} == {s.field for s in NODE_PARAMETERS}
     assert ControllerConfig.field_name("M") == "overshoot_bound"

@@ -19,6 +19,10 @@ at the normalised error ``x = e_i / rho`` (:func:`transformed_stiffness`).
   h = 1e-6 rad); Coriolis terms vanish at zero velocity. The law (11) is linearised at
   the same point: ``dtau = J^T dF + G_J dq`` with ``G_J = d(J^T F0)/dq`` and
   ``J^T F0 = g(q*)``, ``dF = -(K_p + K_eps) dX - K_v dXdot - K_I (dX + dw)``.
+* Gravity feedforward (``gravity_feedforward``): the law adds g(q) of the same model, so
+  at the operating point the task force holds nothing (F0 = 0, G_J = 0) and the law's
+  ``G dq`` cancels the plant's: both gravity terms leave the linearisation (an exact model;
+  a model error is a disturbance, which this local test does not see).
 * Sampling and delay: :mod:`.zoh_map` turns the two into the one-period map, whose
   spectral radius :meth:`LinearisedLoop.radius` returns.
 
@@ -188,7 +192,8 @@ class LinearisedLoop:
             f0 = np.linalg.lstsq(jac.T, g0, rcond=None)[0]
         g_mat = np.zeros((n, n))
         gj_mat = np.zeros((n, n))
-        for j in range(n):
+        compensated = self.config.gravity_feedforward  # g(q) + G dq from the law: both cancel
+        for j in range(0 if compensated else n):
             dq = np.zeros(n)
             dq[j] = _FD_STEP
             g_mat[:, j] = (model.gravity(q + dq) - model.gravity(q - dq)) / (2 * _FD_STEP)

@@ -71,6 +71,8 @@ MIN_RATE_HZ = 1.0
 """The lowest rate accepted by :func:`assess` and searched for the rate fix [Hz]."""
 MAX_DELAY_SAMPLES = 10.0
 """The longest command delay accepted by :func:`assess` [periods]."""
+CERTIFIES = "the linearised loop's local verdict at frozen rho"
+"""What a verdict is, as :meth:`FeasibilityReport.message` says it."""
 
 
 @dataclass(frozen=True)
@@ -134,9 +136,15 @@ class FeasibilityReport:
     def message(self, *, safety: float = 1.25) -> str:
         """One line for a log: the verdict and, when infeasible, the fix to apply.
 
+        The line ends with what the verdict is (:data:`CERTIFIES`): local, of the linearised
+        loop at frozen rho; not the disturbance, the transient or the robot's limits.
+
         Args:
             safety: the factor applied to each boundary in the suggested values (> 1).
         """
+        return f"{self._verdict(safety)} ({CERTIFIES})"
+
+    def _verdict(self, safety: float) -> str:
         head = (f"{self.transformation} rho_inf={self.rho_inf:.3g} m, k_eps={self.k_eps:.3g} at "
                 f"{self.rate_hz:g} Hz, delay {self.delay_samples:g}")
         if self.feasible:

@@ -18,6 +18,13 @@ Redundancy. For n > m the torque solution of J^T F = tau has a homogeneous part
 (the null space of J^T's left inverse); :meth:`PrescribedPerformanceLaw.step` adds a given
 ``homogeneous`` torque (``core.redundancy.NullSpaceDamping``) to J^T F before the limits.
 
+Gravity feedforward (``gravity_feedforward``, default off: the paper's model-free law). The
+law adds a given ``gravity`` torque g(q) [N m] to J^T F, before the limits:
+tau = J^T F + g(q) (+ the homogeneous term). The law has no model: its caller (the
+supervisor, which has one) computes g(q) at the state and passes it, as it passes the
+homogeneous term. With an exact model the integral has no gravity load left to learn; a
+model error is a bounded disturbance, which the funnel bounds as it bounds the paper's D(t).
+
 Names: ``overshoot_bound`` is the paper's M (eq. 4-5; ``m`` in the formulas of
 :mod:`.transformation`), ``decay_rate`` its l (eq. 8). :meth:`PrescribedPerformanceLaw.step`
 is one control cycle (one sampled state answered), not an integration step.
@@ -291,11 +298,13 @@ class PrescribedPerformanceLaw:
 
     def evaluate(self, t: float, x: ArrayLike, xdot: ArrayLike, jacobian: ArrayLike,
                  w: ArrayLike | None = None, *,
-                 homogeneous: ArrayLike | None = None) -> LawOutput:
+                 homogeneous: ArrayLike | None = None,
+                 gravity: ArrayLike | None = None) -> LawOutput:
         """Eq. (11) at time ``t`` with integral state ``w`` (default: the law's own).
 
         Pure: changes no state. Torque limits are not applied here (see :meth:`step`).
-        ``homogeneous`` is a null-space torque [N m] added to J^T F (see :meth:`step`).
+        ``homogeneous`` is a null-space torque [N m] and ``gravity`` g(q) [N m], each added
+        to J^T F (see :meth:`step`).
 
         Raises:
             GoalRejected: no goal yet.
@@ -313,21 +322,23 @@ class PrescribedPerformanceLaw:
         components = self._components
         if components is None:
             terms = law_terms(axes, tr, k_eps, self.funnel.rho(t - goal.t0), xs, vs, ws, jacobian,
-                              homogeneous=homogeneous)
+                              homogeneous=homogeneous, gravity=gravity)
         else:
             rhos = components.rho(t - goal.t0)
-            terms = law_terms(axes, tr, k_eps, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
+            terms = law_terms(axes, tr, k_eps, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous,
+                              gravity)
         return terms.output(t, terms.tau, torque_limited=False, rate_limited=False,
                             violation_count=len(self.violation_events))
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
              jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None,
-             checked: bool = False) -> LawOutput:
+             gravity: ArrayLike | None = None, checked: bool = False) -> LawOutput:
         """One sampled cycle: advance the integral by ``dt`` [s] to ``t``, then eq. (11).
 
         ``homogeneous``, when given, is the homogeneous (null-space) torque [N m] of a
         redundant arm (``core.redundancy.NullSpaceDamping.torque``); it is added to
-        J^T F before the torque and rate limits.
+        J^T F before the torque and rate limits. ``gravity``, when given, is g(q) [N m] of
+        the model at this state (``gravity_feedforward``), added to J^T F likewise.
 
         ``checked``: ``x`` and ``xdot`` are known good, float arrays of one finite entry per
         task component (the task kinematics computed them from a checked state): they are
@@ -364,7 +375,7 @@ class PrescribedPerformanceLaw:
                 ws = [wi + k * (xi - ax.goal) * dt
                       for wi, xi, ax in zip(ws, xs, axes, strict=True)]
             terms = law_terms(axes, self.transformation, self.config.k_eps, rho, xs, vs, ws,
-                              jacobian, homogeneous=homogeneous)
+                              jacobian, homogeneous=homogeneous, gravity=gravity)
         else:
             rhos, rates = components.rho_and_rate(t - goal.t0)
             if dt > 0.0:
@@ -372,7 +383,7 @@ class PrescribedPerformanceLaw:
                 ws = [wi + (-rd / r + beta) * (xi - ax.goal) * dt  # eq. (14) per component
                       for wi, xi, ax, r, rd in zip(ws, xs, axes, rhos, rates, strict=True)]
             terms = law_terms(axes, self.transformation, self.config.k_eps, rhos[0], xs, vs, ws,
-                              jacobian, rhos, homogeneous)
+                              jacobian, rhos, homogeneous, gravity)
         tau = terms.tau
         tau_list: list[float] = tau.tolist()
         rate_limited = False

@@ -23,6 +23,7 @@ from ..errors import ParameterError
 from ..schema.parameter_spec import (
     ParameterSet,
     ParameterSpec,
+    boolean,
     double,
     double_array,
     string,
@@ -127,6 +128,13 @@ class ControllerConfig(ParameterSet):
         (0.0, 0.0, 0.0), "Per-joint |torque| limit [N m], one per joint of joint_names; 0 = "
         "off. When it acts the funnel guarantee no longer holds and the diagnostics say so.",
         minimum=0.0, maximum=1e6, entry="joint")
+    gravity_feedforward: bool = boolean(
+        False, "Add g(q) of the robot model to the task torque: tau = J^T F + g(q) (+ the "
+        "null-space term), so the integral only learns what the model misses. false: the "
+        "paper's model-free law. With gravity_compensated_by_robot the robot's drives add "
+        "g(q) already and nothing is added twice. A model error in g is a bounded disturbance "
+        "the funnel handles as any other; fixed at start-up (a live switch would step the "
+        "command by g(q)).", read_only=True)
     torque_rate_limit: float = double(
         0.0, "Per-joint torque rate limit [N m/s]; 0 = off. When it acts the funnel "
         "guarantee no longer holds and the diagnostics say so.", minimum=0.0, maximum=1e9)

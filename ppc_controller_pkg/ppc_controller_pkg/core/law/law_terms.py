@@ -1,6 +1,7 @@
 """Eq. (11) at one sample with the bound policy, axis by axis in plain floats.
 
     F_i = -(K_p,i e_i + K_v,i Xdot_i + K_I,i I_i + k_eps dT_X,i eps_X,i),  tau = J^T F   (11)
+    tau = J^T F + g(q) + tau_N      (gravity feedforward and a null-space term, when given)
     eps_X,i = T_i(x_i),  dT_X,i = T_i'(x_i) / rho_i,  x_i = e_i / rho_i                  (6), (12)
     I_i = (X_i - X_ref,i) + w_i                                       (the integral of y, 13)
 
@@ -56,15 +57,17 @@ class LawTerms(NamedTuple):
 def law_terms(axes: tuple[AxisConstants, ...], transformation: ErrorTransformation,
               k_eps: float, rho: float, xs: list[float], vs: list[float], ws: list[float],
               jacobian: ArrayLike, rhos: list[float] | None = None,
-              homogeneous: ArrayLike | None = None) -> LawTerms:
+              homogeneous: ArrayLike | None = None,
+              gravity: ArrayLike | None = None) -> LawTerms:
     """Eq. (11) with the bound policy at the state X = ``xs``, Xdot = ``vs``, w = ``ws``.
 
     ``rho``: rho(t) [m] on every axis, or ``rhos``: one rho per component (per-component
-    funnels). ``homogeneous``: a null-space torque [N m] added to J^T F.
+    funnels). ``homogeneous``: a null-space torque [N m] added to J^T F. ``gravity``: g(q)
+    [N m] of the model added to J^T F (``gravity_feedforward``), before the null-space term.
 
     Raises:
-        StateRejected: a jacobian that is not task_dim x n, a homogeneous torque that is not
-            one per joint, or a torque that is not finite.
+        StateRejected: a jacobian that is not task_dim x n, a homogeneous or gravity torque
+            that is not one per joint, or a torque that is not finite.
     """
     pair = transformation.value_and_derivative_scalar
     error, lower, upper, epsilon, force = [], [], [], [], []
@@ -99,6 +102,12 @@ def law_terms(axes: tuple[AxisConstants, ...], transformation: ErrorTransformati
     if jac.ndim != 2 or jac.shape[0] != len(force):
         raise StateRejected(f"jacobian has shape {jac.shape}, must be ({len(force)}, n)")
     tau: FloatArray = jac.T.dot(np.array(force))
+    if gravity is not None:
+        g = np.asarray(gravity, dtype=float)
+        if g.shape != tau.shape:
+            raise StateRejected(f"gravity torque has shape {g.shape}, must be {tau.shape} "
+                                f"(one per joint)")
+        tau = tau + g
     if homogeneous is not None:
         extra = np.asarray(homogeneous, dtype=float)
         if extra.shape != tau.shape:

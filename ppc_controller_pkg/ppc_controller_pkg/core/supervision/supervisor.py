@@ -47,8 +47,9 @@ how a goal starts, retargets or holds a funnel in each (the pose task's chart mo
 every goal) is :mod:`.task_goals`. On a redundant arm (n > m) with null-space gains the
 homogeneous torque of :mod:`~ppc_controller_pkg.core.model.redundancy` is added to the
 law's; its rest posture q_rest is the joints of the first state the supervisor sees (a reset
-of the sim does not change it). Reachability of a goal: the model's inverse kinematics
-(``RobotModel.ik``).
+of the sim does not change it). With ``gravity_feedforward`` g(q) of the model is handed
+to the law at each state (not with ``gravity_compensated_by_robot``: the drives add it).
+Reachability of a goal: the model's inverse kinematics (``RobotModel.ik``).
 
 Goals (:mod:`.goal_admission` has the rules). The newest goal is admitted at the next state:
 it moves the running funnel's goal where the task space allows (not while holding the
@@ -295,7 +296,8 @@ class ControllerSupervisor:
         homogeneous = (None if self._null_space is None
                        else self._homogeneous(q, v, kin.jacobian))
         return self.law.limit_torque(self.law.evaluate(t, kin.x, kin.xdot, kin.jacobian, integral,
-                                                       homogeneous=homogeneous)).tau
+                                                       homogeneous=homogeneous,
+                                                       gravity=self._gravity(q))).tau
 
     def integral_rate(self, t: float, q: FloatArray) -> FloatArray:
         """dw/dt at time ``t`` [s] and joints ``q`` in the current mode (the continuous runner's).
@@ -354,12 +356,14 @@ class ControllerSupervisor:
             return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian, integral)
         homogeneous = (None if self._null_space is None
                        else self._homogeneous(q, v, kin.jacobian))
+        gravity = self._gravity(q)
         if integral is None:
             out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous,
-                                checked=True)  # the task kinematics checked q, v: x, xdot
+                                gravity=gravity, checked=True)  # the kinematics checked q, v
         else:
             out = self.law.limit_torque(self.law.evaluate(t, kin.x, kin.xdot, kin.jacobian,
-                                                          integral, homogeneous=homogeneous))
+                                                          integral, homogeneous=homogeneous,
+                                                          gravity=gravity))
             self.law.record(out)
             out = replace(out, violation_count=len(self.law.violation_events))
         # (violated implies clamped: the clamp bounds lie strictly inside the interval, so
@@ -373,6 +377,16 @@ class ControllerSupervisor:
             if line is not None:
                 self._log("error", line)
         return Answer(out.tau, self._diagnostics(out))
+
+    def _gravity(self, q: FloatArray) -> FloatArray | None:
+        """g(q) [N m] for the law's ``gravity_feedforward``; None when off or the robot adds it.
+
+        With ``gravity_compensated_by_robot`` the drives add g(q) to every command already:
+        the feedforward is theirs, and nothing is added twice.
+        """
+        if not self.config.gravity_feedforward or self.settings.gravity_compensated_by_robot:
+            return None
+        return self.model.gravity(q)
 
     def _readmit_current_goal(self) -> None:
         """The next state re-admits the running goal (unless a newer goal is pending)."""
@@ -613,6 +627,11 @@ class ControllerSupervisor:
                 f"task_space={config.task_space!r}: the controller runs "
                 f"task_space={self.config.task_space!r}, fixed at start-up (start the node "
                 f"with the other preset)")
+        if config.gravity_feedforward != self.config.gravity_feedforward:
+            raise ParameterError(
+                f"gravity_feedforward={config.gravity_feedforward}: the controller runs "
+                f"gravity_feedforward={self.config.gravity_feedforward}, fixed at start-up (a "
+                f"live switch would step the command by g(q))")
         check_safe_posture(settings, self.model)
         law_changed = config != self.config
         affects_verdict = (law_changed or settings.strict_feasibility != self.settings.strict_feasibility
