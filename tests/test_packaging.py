@@ -55,6 +55,9 @@ DEPENDENCIES: dict[str, tuple[str | None, str | None]] = {
     "ament_index_python": ("ament_index_python", "ros-ament-index-python"),
     "rosbags": ("python3-rosbags-pip", "rosbags"),
     "mcap": (None, "mcap"),  # no key: rosdistro has only mcap-ros2-support (pip)
+    "dask": (None, "dask"),  # no key (python3-dask is not in rosdistro): the pip step
+    "distributed": (None, "distributed"),
+    "optuna": (None, "optuna"),
     "rclpy": ("rclpy", "ros-rclpy"),
     "rcl_interfaces": ("rcl_interfaces", "ros-rcl-interfaces"),
     "sensor_msgs": ("sensor_msgs", "ros-sensor-msgs"),
@@ -196,7 +199,7 @@ def test_what_has_no_key_is_the_documented_pip_step_with_the_locked_versions() -
     step, lock = pip_step(), locked()
     without_key = sorted({d for key, d in DEPENDENCIES.values() if key is None and d is not None}
                          | set(PIP_ONLY_DATA))
-    assert without_key == ["example-robot-data", "mcap"]
+    assert without_key == ["dask", "distributed", "example-robot-data", "mcap", "optuna"]
     for dist in without_key:
         pin = f"{dist}=={lock[normalised(dist)]}"
         assert pin in step.split(), f"install.md's pip step {step!r} lacks {pin}"
