@@ -35,6 +35,7 @@ setup(
             "sim_node = ppc_sim_pkg.sim_node:main",
             "ppc-simulate = ppc_sim_pkg.simulate:main",
             "ppc-check = ppc_sim_pkg.check:main",
+            "ppc-tune = ppc_sim_pkg.tune:main",
             "recorder = ppc_sim_pkg.recorder:main",
             "ppc-record = ppc_sim_pkg.recorder:main",
             "ppc-analyze = ppc_sim_pkg.analyze:main",

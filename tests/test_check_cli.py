@@ -43,19 +43,36 @@ def test_json_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert ok["feasible"] is True and ok["onset_time"] == "inf"
 
 
-def test_rate_and_delay_options(capsys: pytest.CaptureFixture[str]) -> None:
-    path = str(CONFIG / "paper_t1_1khz.yaml")
+def short(tmp_path: Path, name: str, duration: float = 3.0) -> str:
+    """A copy of a shipped preset that runs ``duration`` s.
+
+    The linearised verdict is the same; the simulated runs are the first ``duration`` s of
+    the preset's, sample for sample.
+    """
+    text = (CONFIG / f"{name}.yaml").read_text()
+    assert "    duration: 10.0" in text
+    path = tmp_path / f"{name}_short.yaml"
+    path.write_text(text.replace("    duration: 10.0", f"    duration: {duration}"))
+    return str(path)
+
+
+def test_rate_and_delay_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = short(tmp_path, "paper_t1_1khz")
     assert main(["--params", path, "--rate", "100"]) == 1  # 100 Hz cannot hold 1 cm
     assert "100 Hz" in capsys.readouterr().out
-    assert main(["--params", path, "--delay", "2"]) == 0  # two periods late: held (the margin)
-    assert main(["--params", path, "--delay", "4"]) == 1  # four periods late: not
+    assert main(["--params", path, "--delay", "4", "--json"]) == 1  # four periods late: not
+    doc = json.loads(capsys.readouterr().out)
+    # held up to 3 periods late (the margin), linearised and simulated; not at 4
+    assert [r["feasible"] for r in doc["linearised"]] == [True, True, True, True, False]
+    assert [s["held"] for s in doc["simulated"][:4]] == [True] * 4
+    assert "linearised" in doc["failed"]
     assert main(["--params", path, "--rate", "2000", "--delay", "4"]) == 0
     capsys.readouterr()
 
 
 def test_fractional_delay_is_printed_and_bad_delays_exit_2(
-        capsys: pytest.CaptureFixture[str]) -> None:
-    path = str(CONFIG / "paper_t1.yaml")
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = short(tmp_path, "paper_t1")
     assert main(["--params", path, "--delay", "0.5"]) == 1
     out = capsys.readouterr().out
     assert "delays 0, 0.5 period(s)" in out and "delay 0.5:" in out
@@ -139,3 +156,109 @@ def test_console_script_exit_codes() -> None:
     err = subprocess.run([exe, "--params", "/nonexistent/x.yaml"], capture_output=True,
                          text=True, timeout=120)
     assert err.returncode == 2 and err.stderr.count("\n") == 1
+
+
+# --- the honest check: both verdicts, each saying what it certifies -------------------------
+def _beta_3(tmp_path: Path) -> Path:
+    """The issue's example: paper_t2_1khz with beta 3 (the linearised verdict: feasible)."""
+    text = (CONFIG / "paper_t2_1khz.yaml").read_text()
+    assert "    beta: 0.1\n" in text
+    path = tmp_path / "beta3.yaml"
+    path.write_text(text.replace("    beta: 0.1\n", "    beta: 3.0\n"))
+    return path
+
+
+def test_a_set_the_linearised_verdict_passes_but_the_run_loses_fails(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(_beta_3(tmp_path))
+    assert main(["--params", path, "--delay", "2", "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert [r["feasible"] for r in doc["linearised"]] == [True, True, True]
+    assert [s["held"] for s in doc["simulated"]] == [True, True, False]
+    assert doc["ok"] is False and doc["failed"] == ["simulated"]
+    lost = doc["simulated"][2]
+    assert lost["first_violation_t"] == pytest.approx(2.386, abs=1e-9)  # in the pulse
+    assert lost["min_margin_fraction"] < 0.0 and lost["settling_time"] == "inf"
+    assert doc["failures"] == [
+        "simulated funnel LOST at delay 2: lost at t = 2.386 s: e_x = -0.00128 m reached its "
+        "bound -0.001161 m"]
+    assert main(["--params", path, "--delay", "2"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL (simulated):" in out and "simulated funnel LOST at delay 2" in out
+    assert "certifies: local stability at frozen rho" in out
+
+
+def test_the_shipped_t2_preset_passes_at_delay_2_and_says_what_each_verdict_means(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--params", str(CONFIG / "paper_t2_1khz.yaml"), "--delay", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "PASS: the linearised verdict is feasible and the simulated run holds" in out
+    assert out.count("certifies:") == 3  # the gain conditions, each verdict
+    assert "not the disturbance, not the transient, not the limits" in out
+    assert "torque rate not judged (none for the paper's arm" in out
+    assert "(the linearised loop's local verdict at frozen rho)" in out  # the node's line too
+
+
+def test_a_torque_rate_limit_counts_the_step_from_zero(capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    """paper_t1_1khz's first command is 12.58 N m on joint_3: 12.6 kN m/s from zero."""
+    path = str(CONFIG / "paper_t1_1khz.yaml")
+    assert main(["--params", path, "--torque-rate-limit", "1000", "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["failed"] == ["limits"] and doc["limits"]["torque_rate"] == 1000.0
+    sim = doc["simulated"][0]
+    assert sim["held"] is True and sim["exceeded"] == ["torque_rate"]
+    assert sim["first_step_rate"] == pytest.approx(12580.0, rel=1e-3)
+    assert sim["peak_torque_rate_joint"] == "joint_3" and sim["peak_torque_rate_t"] == 0.0
+    assert doc["failures"][0].startswith(
+        "limit exceeded at delay 0: joint_3 commanded torque rate 1.258e+04 N m/s exceeds "
+        "torque_rate_limit 1000 N m/s")
+    assert main(["--params", path, "--torque-rate-limit", "13000"]) == 0  # 12.6 kN m/s is in
+    capsys.readouterr()
+
+
+def test_a_robot_with_drives_is_judged_at_1000_n_m_s_by_default(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The UR5 preset: its funnel holds, its first command and its wrist do not."""
+    assert main(["--params", str(CONFIG / "ur5_pose_1khz.yaml"), "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["gain_conditions"] is None
+    assert doc["limits"]["torque_rate"] == 1000.0
+    assert "libfranka" in doc["limits"]["torque_rate_source"]
+    sim = doc["simulated"][0]
+    assert sim["held"] is True and doc["failed"] == ["limits"]
+    assert set(sim["exceeded"]) == {"effort", "torque_rate", "joint_speed"}
+    assert sim["peak_speed_ratio"] > 2.0 and sim["first_step_rate"] > 8e4
+
+
+SIMULATED_KEYS = {
+    "delay", "held", "first_violation", "first_violation_t", "min_margin",
+    "min_margin_fraction", "min_margin_component", "min_margin_unit", "min_margin_t",
+    "settling_time", "final_error", "final_ratio", "final_error_max", "peak_torque",
+    "peak_torque_ratio", "first_step_rate", "peak_torque_rate", "peak_torque_rate_joint",
+    "peak_torque_rate_t", "peak_speed", "peak_speed_ratio", "limit_events", "exceeded",
+    "wall_time", "ok"}
+
+
+def test_the_json_schema(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--params", short(tmp_path, "paper_t1_1khz"), "--delay", "1.5",
+                 "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"params", "certifies", "gain_conditions", "sampled", "rate_hz",
+                        "delays", "tolerances", "limits", "linearised", "simulated", "ok",
+                        "failed", "failures"}
+    assert set(doc["certifies"]) == {"gain_conditions", "linearised", "simulated"}
+    assert doc["delays"] == [0.0, 1.0, 1.5] and doc["rate_hz"] == 1000.0
+    assert doc["tolerances"] == [0.02, 0.02, 0.02]
+    assert set(doc["limits"]) == {"joint_names", "effort", "velocity", "torque_rate",
+                                  "torque_rate_source"}
+    assert [r["delay_samples"] for r in doc["linearised"]] == doc["delays"]
+    assert doc["sampled"] == doc["linearised"][-1]  # the requested delay, with its fixes
+    assert doc["linearised"][-1]["fixes"]["rho_inf_min"] is not None
+    for sim, delay in zip(doc["simulated"], doc["delays"], strict=True):
+        assert set(sim) == SIMULATED_KEYS and sim["delay"] == delay
+        assert sim["ok"] is True and sim["exceeded"] == [] and sim["first_violation"] is None
+        assert len(sim["final_error"]) == 3 and len(sim["peak_speed"]) == 3
+        assert 0.0 < sim["min_margin_fraction"] < 1.0 and sim["min_margin_unit"] == "m"
+        assert 0.0 < sim["settling_time"] < 3.0
+    assert doc["ok"] is True and doc["failed"] == [] and doc["failures"] == []
