@@ -11,13 +11,17 @@ from ppc_controller_pkg.core.schema.params_file import load_params_file, node_se
 pytestmark = pytest.mark.core
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
-PRESETS = sorted(p.name for p in CONFIG_DIR.glob("paper_*.yaml"))
+TUNED = sorted(p.name for p in CONFIG_DIR.glob("*.yaml")
+               if p.read_text().startswith("# Tuned by ppc-tune"))
+"""The presets ppc-tune wrote (tests/test_tuned_presets.py checks them)."""
+PRESETS = sorted(p.name for p in CONFIG_DIR.glob("paper_*.yaml") if p.name not in TUNED)
 """The paper's four presets (the pose presets of other arms are checked in test_pose_task)."""
 
 
 def test_the_four_presets_are_shipped() -> None:
     assert PRESETS == ["paper_t1.yaml", "paper_t1_1khz.yaml", "paper_t2.yaml", "paper_t2_1khz.yaml"]
-    others = sorted(p.name for p in CONFIG_DIR.glob("*.yaml") if p.name not in PRESETS)
+    others = sorted(p.name for p in CONFIG_DIR.glob("*.yaml")
+                    if p.name not in PRESETS and p.name not in TUNED)
     assert others == ["panda_pose_1khz.yaml", "ur5_pose_1khz.yaml"]
 
 

@@ -3,7 +3,8 @@
     ppc-tune --params FILE --rate HZ --delay D --out TUNED.yaml [--trials N] [--timeout S]
              [--seed S] [--batch B] [--range NAME=LO:HI ...] [--allow-gravity-feedforward]
              [--torque-rate-limit NM_S] [--settle-tol TOL] [--error-weight W]
-             [--max-settle S] [--max-final-error E] [--scheduler ADDRESS] [--workers N]
+             [--max-settle S] [--max-final-error E] [--min-margin FRAC]
+             [--scheduler ADDRESS] [--workers N]
 
 What it searches (:data:`TUNABLE`): K_p, K_v, K_I, k_eps, beta (T2 only), rho_inf, l and rho_0
 (and ``gravity_feedforward`` with ``--allow-gravity-feedforward``), each within a default
@@ -18,7 +19,7 @@ every delay of :func:`~ppc_sim_pkg.core.verdicts.check_delays` (0, 1, ..., D): t
 verdict feasible, and the scenario simulated (disturbance included) holding its funnel with
 every limit respected (effort and velocity from the URDF, the torque rate counted from zero
 against ``--torque-rate-limit``, 1000 N m/s by default on a robot with drives), plus the
-optional ``--max-settle`` and ``--max-final-error``. A trial that fails any of these is
+optional ``--max-settle``, ``--max-final-error`` and ``--min-margin``. A trial that fails any of these is
 infeasible: it is told to the sampler as constraint values (Optuna's constrained TPE) and is
 never selected. The objective of a feasible trial, at its worst delay, is
 
@@ -293,6 +294,7 @@ class Goals:
     max_settle: float | None = None
     max_final_error: float | None = None
     torque_rate_limit: float = 0.0
+    min_margin: float = 0.0
 
     def objective(self, outcome: TrialOutcome) -> float:
         """J of the module docstring at the worst delay [s]; PENALTY_S without every run."""
@@ -308,19 +310,19 @@ class Goals:
     def constraints(self, outcome: TrialOutcome) -> list[float]:
         """Constraint values, each <= 0 when met (Optuna's convention).
 
-        The linearised margin (1 - rho_inf / rho_min_holdable), the funnel (minus the
-        smallest margin over rho; positive once lost), the torque rate, joint speed and
+        The linearised margin (1 - rho_inf / rho_min_holdable), the funnel (``min_margin``
+        minus the smallest margin over rho; positive once lost), the torque rate, joint speed and
         effort (peak over limit, minus 1), the settling time and the final error (against
         their bounds). A check not reached counts :data:`UNKNOWN`; a failed check is > 0.
         """
         if outcome.invalid is not None:
-            return [UNKNOWN] * 7
+            return [UNKNOWN] * len(CONSTRAINTS)
         margins = outcome.margins
         linear = max(1.0 - min(m, 10.0) for m in margins) if margins else UNKNOWN
         sims = outcome.simulated
         if not sims:
-            return [linear] + [UNKNOWN] * 6
-        funnel = max(-s.min_margin_fraction for s in sims)
+            return [linear] + [UNKNOWN] * (len(CONSTRAINTS) - 1)
+        funnel = max(self.min_margin - s.min_margin_fraction for s in sims)
         if not all(s.held for s in sims):
             funnel = max(funnel, 1e-6)
         rate = (max(s.peak_torque_rate for s in sims) / self.torque_rate_limit - 1.0
@@ -341,8 +343,10 @@ class Goals:
         sims = outcome.simulated
         settle = max(s.settling_time for s in sims)
         final = max(s.final_error_max for s in sims)
+        margin = min(s.min_margin_fraction for s in sims)
         return ((self.max_settle is None or settle <= self.max_settle)
-                and (self.max_final_error is None or final <= self.max_final_error))
+                and (self.max_final_error is None or final <= self.max_final_error)
+                and margin >= self.min_margin)
 
     def why_not(self, outcome: TrialOutcome) -> str:
         """Why a trial is infeasible (empty when it is feasible)."""
@@ -357,6 +361,10 @@ class Goals:
             return f"settling time {settle:.3f} s > --max-settle {self.max_settle:g} s"
         if self.max_final_error is not None and final > self.max_final_error:
             return f"final |e| {final:.3g} m > --max-final-error {self.max_final_error:g} m"
+        margin = min(s.min_margin_fraction for s in sims)
+        if margin < self.min_margin:
+            return (f"smallest margin {100.0 * margin:.3g}% rho < --min-margin "
+                    f"{100.0 * self.min_margin:.3g}%")
         return ""
 
 
@@ -461,8 +469,22 @@ def search(base: Scenario, *, rate_hz: float, delay: float, space: Mapping[str, 
 
 
 def least_infeasible(outcomes: Sequence[TrialOutcome], goals: Goals) -> TrialOutcome | None:
-    """The trial whose worst constraint is the smallest (the nearest miss), or None."""
-    return min(outcomes, key=lambda o: (max(goals.constraints(o)), o.number), default=None)
+    """The nearest miss, or None: the trial that got furthest, then the smallest violation.
+
+    Furthest: every delay simulated, then some, then only the linearised verdict, then an
+    invalid set; among those, the smallest sum of the violated constraints.
+    """
+    def key(o: TrialOutcome) -> tuple[int, float, int]:
+        if o.invalid is not None:
+            stage = 3
+        elif not o.simulated:
+            stage = 2
+        else:
+            stage = 0 if len(o.simulated) == len(o.margins) else 1
+        excess = sum(max(c, 0.0) for c in goals.constraints(o))
+        return stage, excess, o.number
+
+    return min(outcomes, key=key, default=None)
 
 
 # --- the tables -----------------------------------------------------------------------------
@@ -614,6 +636,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-final-error", type=float, default=None, metavar="E",
                    help="a feasible set ends within E metres (largest position component) at "
                         "every delay")
+    p.add_argument("--min-margin", type=float, default=0.0, metavar="FRAC",
+                   help="a feasible set keeps every error at least FRAC of rho inside its "
+                        "bound at every sample and delay (default 0: inside)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://HOST:8786); default a local cluster")
     p.add_argument("--workers", type=int, default=None,
@@ -630,6 +655,8 @@ def _check_args(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0.0):
             raise ValueError(f"--{name.replace('_', '-')}={value} must be > 0")
+    if not (math.isfinite(args.min_margin) and 0.0 <= args.min_margin < 1.0):
+        raise ValueError(f"--min-margin={args.min_margin} must be in [0, 1)")
     if not (math.isfinite(args.error_weight) and args.error_weight >= 0.0):
         raise ValueError(f"--error-weight={args.error_weight} must be >= 0")
     if args.workers is not None and args.workers < 0:
@@ -665,11 +692,15 @@ def _header(argv: Sequence[str], source: str, result: SearchResult, args: argpar
         "verdict feasible, the funnel held in the simulated scenario (disturbance included), "
         f"effort and velocity within the URDF's limits, {rate_text}"
         + (f", settled within {args.max_settle:g} s" if args.max_settle else "")
-        + (f", final |e| <= {args.max_final_error:g} m" if args.max_final_error else ""),
+        + (f", final |e| <= {args.max_final_error:g} m" if args.max_final_error else "")
+        + (f", every error at least {100.0 * args.min_margin:g}% of rho inside its bound"
+           if args.min_margin else ""),
         f"  changed from the input: {', '.join(changed) if changed else 'nothing'}",
         f"Achieved (ppc-check --params THIS_FILE --delay {args.delay:g}"
         + (f" --torque-rate-limit {args.torque_rate_limit:g}" if args.torque_rate_limit is not None
-           else "") + f": {'PASS' if check.ok else 'FAIL'}):",
+           else "")
+        + (f" --settle-tol {args.settle_tol:g}" if args.settle_tol is not None else "")
+        + f": {'PASS' if check.ok else 'FAIL'}):",
     ]
     lines += [f"  {line}" for line in check_table(check)]
     lines += ["One file configures both nodes; give the same file to both (--params-file)."]
@@ -692,7 +723,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         model = base.make_model()
         limits = robot_limits(base, model, torque_rate_limit=args.torque_rate_limit)
         goals = Goals(args.error_weight, args.max_settle, args.max_final_error,
-                      limits.torque_rate)
+                      limits.torque_rate, args.min_margin)
         input_check = honest_check(base, rate_hz=rate, delay=args.delay,
                                    torque_rate_limit=args.torque_rate_limit,
                                    tolerances=tolerances, model=model)
@@ -747,7 +778,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     tuned_values = {**start, **best.values}
     changed = [f"{n} {_fmt_value(start[n])} -> {_fmt_value(tuned_values[n])}" for n in names
                if tuned_values[n] != start[n]]
-    header = _header(argv, str(source), result, args, space, tolerances, tuned_check, rate,
+    # The header reports what ppc-check of the written file reports (its own tolerances).
+    file_check = honest_check(tuned, rate_hz=rate, delay=args.delay,
+                              torque_rate_limit=args.torque_rate_limit,
+                              settle_tol=args.settle_tol, model=model)
+    header = _header(argv, str(source), result, args, space, tolerances, file_check, rate,
                      changed)
     write_preset(source, out, config, rate, header)
     written = load_scenario(out)  # what ppc-check and the nodes will read

@@ -1,0 +1,42 @@
+# Tuned by ppc-tune from config/paper_t2_1khz.yaml on 2026-12-24 07:35 UTC, for 1000 Hz and commands up to 2 period(s) late:
+#   ppc-tune --params config/paper_t2_1khz.yaml --delay 2 --out /tmp/s19_runs/paper_t2_1khz_delay2.yaml --trials 80 --allow-gravity-feedforward --max-final-error 1e-5 --seed 0
+# Search: Optuna 5.0.0 TPE (constrained, multivariate), seed 0, 80 trials in batches of 4 (35 feasible), 1034 s on 2 worker(s); selected trial 79.
+#   ranges (first component; the others keep the input's ratios; log scale): Kp 18.75..300, Kv 25..400, KI 0.75..75, k_eps 0.0005..0.05, beta 0.01..1, rho_inf 0.0025..0.04, l 0.5..8, rho_0 0.1..0.4, gravity_feedforward false/true
+#   objective: settling time + 1 s x log10(final |e| / tolerance) at the worst delay; tolerance 0.02, 0.02, 0.02
+#   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate not judged, final |e| <= 1e-05 m
+#   changed from the input: Kp 75 -> 67.74, Kv 100 -> 94.27, KI 7.5 -> 1.96, k_eps 0.005 -> 0.004883, beta 0.1 -> 0.05158, rho_inf 0.01 -> 0.01065, l 2 -> 3.078, rho_0 0.2 -> 0.105, gravity_feedforward false -> true
+# Achieved (ppc-check --params THIS_FILE --delay 2: PASS):
+#   delay 0: linearised feasible x6.01; funnel held, smallest margin 1.66% rho (y); settled 0.661 s; final |e| 1.1e-07 m; peak torque x0.0539 effort, rate 3439 N m/s (first 3439), speed x0.00985 limit
+#   delay 1: linearised feasible x2.94; funnel held, smallest margin 1.63% rho (y); settled 0.661 s; final |e| 1.05e-07 m; peak torque x0.0564 effort, rate 3439 N m/s (first 3439), speed x0.00991 limit
+#   delay 2: linearised feasible x1.66; funnel held, smallest margin 1.6% rho (y); settled 0.661 s; final |e| 1e-07 m; peak torque x0.062 effort, rate 3439 N m/s (first 3439), speed x0.00997 limit
+# One file configures both nodes; give the same file to both (--params-file).
+ppc_sim:
+  ros__parameters:
+    rate_hz: 1000.0
+    mode: realtime              # realtime | lockstep
+    integrator: rk4             # rk4 | euler
+    integrator_step: 0.001      # [s], largest plant step; a period is split evenly
+    initial_position: [0.3, 0.35, 0.3]   # X(0) [m] in base_link, solved on the elbow branch
+    initial_joint_positions: []          # [rad]; overrides initial_position when given
+    elbow: up                   # up | down
+    disturbance: paper          # off | paper | scaled
+    disturbance_scale: 1.0
+    command_timeout: 0.05       # [s], zero torque after this long without a valid command
+ppc_controller:
+  ros__parameters:
+    transformation: T2
+    M: 0.1
+    beta: 0.05158
+    Kp: [67.74, 67.74, 67.74]
+    Kv: [94.27, 94.27, 94.27]
+    KI: [1.96, 1.96, 1.96]
+    k_eps: 0.004883
+    rho_0: 0.105
+    rho_inf: 0.01065
+    l: 3.078
+    base_frame: base_link
+    gravity_feedforward: true
+ppc_scenario:
+  ros__parameters:
+    goal_position: [0.2, 0.25, 0.2]      # X_d [m] in base_link
+    duration: 10.0                       # [s] of simulated time
