@@ -9,6 +9,7 @@ layouts are still read; the position table keeps its columns.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -37,6 +38,9 @@ TS = jazzy_typestore()
 @pytest.fixture(scope="module")
 def ur5_run() -> tuple[Scenario, RunResult]:
     scenario = load_scenario(CONFIG / "ur5_pose_1khz.yaml").with_overrides(duration=5.0)
+    # The funnel's analysis: the robot's limits report only (the reflex would stop the arm).
+    scenario = dataclasses.replace(scenario, sim=dataclasses.replace(scenario.sim,
+                                                                     on_limit="report"))
     return scenario, run_sampled(scenario)
 
 

@@ -28,6 +28,7 @@ from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from ppc_sim_pkg.core.sim_config import SimConfig
 from realtime_excuse import claim, timing_excused_if_the_host_froze
 from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg, wait_until
 from sensor_msgs.msg import JointState
@@ -93,14 +94,16 @@ def start_controller_with_goal(env: RosEnv, yaml: str, goal: tuple[float, ...],
 
 
 def record_lockstep(env: RosEnv, yaml: str, duration: float, *,
-                    controller_params: dict[str, Any] | None = None):
+                    controller_params: dict[str, Any] | None = None,
+                    sim_params: dict[str, Any] | None = None):
     """Run the lockstep loop on ``yaml`` until ``duration`` [s] of simulated time."""
     scenario = load_scenario(yaml)
     states = env.probe.subscribe(JointState, "/joint_states")
     funnel = env.probe.subscribe_funnel()
     ctrl, _ = start_controller_with_goal(env, yaml, scenario.goal_position, params=controller_params,
                                          orientation=scenario.goal_orientation or None)
-    sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep", "wait_for_subscribers": 2})
+    sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep", "wait_for_subscribers": 2,
+                                                          **(sim_params or {})})
     period = scenario.sim.period
     funnel.wait_for(lambda m: m.data[0] >= duration - 0.5 * period, timeout=180,
                     what=f"funnel diagnostics up to t={duration} s")
@@ -164,6 +167,10 @@ LOST_FUNNEL_CASES = {
                     {"rho_inf_per_axis": [1e-4, 1e-4, 1e-4, 0.02, 0.02, 0.02], "l": 5.0}, 2.3,
                     (1.7, 1.9)),
 }
+# The robot's limits report only where the case is the funnel's loss: the shipped Panda
+# preset drives joint 6 past its velocity limit at 6 ms, and the reflex (sim and offline
+# alike) would stop the arm there (tests/test_runner_limits.py compares that stop).
+LOST_FUNNEL_SIM: dict[str, dict[str, Any]] = {"panda_tight": {"on_limit": "report"}}
 
 
 @pytest.mark.parametrize("case", list(LOST_FUNNEL_CASES))
@@ -179,11 +186,16 @@ def test_lockstep_equals_offline_through_a_lost_funnel(ros_env: RosEnv, case: st
     """
     preset, overrides, duration, (t_lo, t_hi) = LOST_FUNNEL_CASES[case]
     yaml = str(CONFIG / preset)
+    sim_overrides = LOST_FUNNEL_SIM.get(case)
     scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration,
-                                                          controller_params=overrides)
+                                                          controller_params=overrides,
+                                                          sim_params=sim_overrides)
     if overrides:
         scenario = dataclasses.replace(scenario, controller=ControllerConfig.from_parameters(
             overrides, base=scenario.controller))
+    if sim_overrides:
+        scenario = dataclasses.replace(scenario, sim=SimConfig.from_parameters(
+            sim_overrides, base=scenario.sim))
     model = scenario.make_model()
     rows, stamps, _ = live_arrays(scenario, states, funnel, duration, model)
     offline = run_sampled(scenario.with_overrides(duration=duration), model=model, checks=False)

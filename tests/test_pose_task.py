@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from ppc_controller_pkg.core.model.urdf_source import ROBOTS, default_urdf_path
 from ppc_sim_pkg.core.plant import Plant, PlantState
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import load_scenario
+from ppc_sim_pkg.core.sim_config import SimConfig
 
 pytestmark = pytest.mark.core
 
@@ -245,6 +247,10 @@ def test_null_space_velocity_decays_with_the_homogeneous_term(panda: RobotModel)
 @pytest.mark.parametrize("name", ["panda_pose_1khz", "ur5_pose_1khz"])
 def test_pose_presets_hold_the_funnel_with_one_period_of_delay(name: str) -> None:
     scenario = load_scenario(CONFIG / f"{name}.yaml").with_overrides(duration=3.0)
+    # The funnel alone: the robot's limits report only (whether a preset keeps them is
+    # ppc-check's and ppc-tune's question; with the reflex the arm would stop at the first).
+    scenario = replace(scenario, sim=SimConfig.from_parameters({"on_limit": "report"},
+                                                               base=scenario.sim))
     result = run_sampled(scenario, delay=1.0)
     assert result.funnel_held(), result.first_violation()
     assert result.all_finite()

@@ -350,8 +350,13 @@ POSE_PRESETS = ["ur5_pose_1khz", "panda_pose_1khz"]
 
 @pytest.fixture(scope="module", params=POSE_PRESETS)
 def pose(request: pytest.FixtureRequest) -> tuple[Scenario, RobotModel]:
-    """A pose preset (the UR5: n = m; the Panda: redundant) and its model."""
+    """A pose preset (the UR5: n = m; the Panda: redundant) and its model.
+
+    The robot's limits report only: the offline runner would brake these presets' arms at
+    their first joint over its velocity limit, which the harness's plant does not model.
+    """
     sc = load_scenario(CONFIG / f"{request.param}.yaml")
+    sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, on_limit="report"))
     return sc, sc.make_model()
 
 

@@ -148,11 +148,33 @@ def summary(result: RunResult, bag: Path | None) -> str:
     applied = float(np.max(np.abs(result.tau_applied)))
     lines.append(f"peak |tau_cmd|: {result.peak_torque():.4g} N m, "
                  f"peak |tau_applied|: {applied:.4g} N m (actuator saturation)")
+    lines.append(limits_line(result))
     rtf = duration / result.wall_time if result.wall_time > 0 else math.inf
     lines.append(f"wall time: {result.wall_time:.2f} s ({rtf:.1f}x real time)")
     if bag is not None:
         lines.append(f"bag: {bag}")
     return "\n".join(lines)
+
+
+def limits_line(result: RunResult) -> str:
+    """The robot's limits in a sampled run: kept, or the first event and what followed."""
+    if result.peak_joint_speed.size == 0:
+        return "robot limits: not watched (continuous run)"
+    ratio = result.peak_joint_speed / result.velocity_limit
+    j = int(np.argmax(ratio))
+    rate = float(np.max(result.peak_torque_rate))
+    bound = (f" (torque_rate_limit {result.torque_rate_limit:g})" if result.torque_rate_limit
+             else " (torque_rate_limit not set)")
+    peaks = (f"peak joint speed {result.peak_joint_speed[j]:.3g} rad/s on "
+             f"{result.joint_names[j]} ({100.0 * float(ratio[j]):.3g} % of its limit), peak "
+             f"torque rate {rate:.4g} N m/s{bound}")
+    if not result.limit_events:
+        return f"robot limits: kept; {peaks}"
+    first = result.limit_events[0]
+    reflex = any(text.startswith("reflex:") for _, text in result.log)
+    then = "the reflex stopped the arm" if reflex else (
+        f"{len(result.limit_events)} period(s) over a limit, the arm ran on (on_limit: report)")
+    return f"robot limits: EXCEEDED, first {first.text()}; {then}; {peaks}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

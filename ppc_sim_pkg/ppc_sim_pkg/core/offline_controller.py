@@ -73,11 +73,13 @@ class OfflineController:
                                 orientation=orientation)
 
     def answer(self, stamp_ns: int, q: FloatArray, v: FloatArray, *,
-               integral: FloatArray | None = None) -> Answer:
+               integral: FloatArray | None = None, answer_delay_ns: int | None = None) -> Answer:
         """The supervisor's answer to the state (q [rad], v [rad/s]) stamped ``stamp_ns``.
 
         The ticks due up to ``stamp_ns`` run first; the checks asked for are answered after.
         ``integral``: the continuous runner's integral state (the law is evaluated there).
+        ``answer_delay_ns``: this command's own delay [ns] (a jittered run); default the
+        run's.
         """
         supervisor = self.supervisor
         while self._next_tick_ns <= stamp_ns:
@@ -86,7 +88,8 @@ class OfflineController:
             self._answer_checks()
         answer = supervisor.on_state(stamp_ns, q, v, stamp_ns, integral=integral)
         if answer.torque is not None:
-            supervisor.answered(stamp_ns, stamp_ns + self._answer_delay_ns)
+            delay_ns = self._answer_delay_ns if answer_delay_ns is None else answer_delay_ns
+            supervisor.answered(stamp_ns, stamp_ns + delay_ns)
         self._answer_checks()
         return answer
 

@@ -1,6 +1,6 @@
 """The plant: the arm's forward dynamics (Pinocchio ABA) with a fixed-step integrator.
 
-    H(q) qdd + C(q, qd) qd + g(q) = sat(u) + D(t)   (eq. 1 with the disturbance of Section IV)
+    H(q) qdd + C(q, qd) qd + g(q) = sat(u) + D(t) - B qd   (eq. 1 with the disturbance of Section IV)
 
 :meth:`Plant.advance` integrates one control period with the torque ``u`` held constant
 (zero-order hold) in ``substeps`` fixed steps of RK4 (default) or semi-implicit Euler.
@@ -9,6 +9,10 @@
 for the paper's arm, about ten times the peak torque of the paper's runs), as a real drive
 or Gazebo does. It never acts in a run that holds its funnel; it keeps the simulation
 finite when a sampled loop has lost its funnel and the law asks for absurd torques.
+
+``B`` is an optional viscous joint friction (``friction``, [N m s/rad] per joint, default 0:
+none), a robustness campaign's perturbation (:mod:`.perturbation`); the controller does not
+know it. With B = 0 the integration is the frictionless one, bit for bit.
 """
 
 from __future__ import annotations
@@ -56,23 +60,37 @@ class Plant:
             steps.
         integrator: ``"rk4"`` (default) or ``"euler"`` (semi-implicit, for comparison).
         disturbance: D(t), or None.
+        friction: the viscous friction B of each joint [N m s/rad], >= 0: one number for
+            every joint or one per joint; the torque -B qd acts at every stage of the
+            integration. 0 (default): none.
     """
 
     model: RobotModel
     integrator_step: float = 1e-3
     integrator: str = "rk4"
     disturbance: Callable[[float], FloatArray] | None = field(default_factory=Disturbance)
+    friction: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
-        """Check the step and the integrator.
+        """Check the step, the integrator and the friction.
 
         Raises:
-            ParameterError: a step that is not finite and > 0, an unknown integrator.
+            ParameterError: a step that is not finite and > 0, an unknown integrator, a
+                friction that is not finite and >= 0 or not one per joint.
         """
         if not (math.isfinite(self.integrator_step) and self.integrator_step > 0.0):
             raise ParameterError(f"integrator_step={self.integrator_step} must be finite and > 0")
         if self.integrator not in INTEGRATORS:
             raise ParameterError(f"integrator={self.integrator!r} must be one of {list(INTEGRATORS)}")
+        friction = np.array(self.friction, dtype=float).reshape(-1)
+        if friction.size == 1:
+            friction = np.full(self.model.nv, friction[0])
+        if friction.size != self.model.nv or not (np.all(np.isfinite(friction))
+                                                  and np.all(friction >= 0.0)):
+            raise ParameterError(f"friction={self.friction!r} must be finite and >= 0 [N m s/rad], "
+                                 f"one number or one per joint ({self.model.nv})")
+        #: B per joint, or None without friction (the frictionless arithmetic, bit for bit).
+        self._friction: FloatArray | None = friction if np.any(friction > 0.0) else None
         self._limit: FloatArray = np.zeros(0)
         self._neg_limit: FloatArray = np.zeros(0)
         self._constants_key: tuple[float, int] = (math.nan, 0)
@@ -117,8 +135,20 @@ class Plant:
         return loaded
 
     def acceleration(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float) -> FloatArray:
-        """The joint accelerations qdd [rad/s^2] under the applied torque plus D(t)."""
-        return self.model.forward_dynamics(q, v, self._loaded(tau, t))
+        """The joint accelerations qdd [rad/s^2] under the applied torque plus D(t) (and -B qd)."""
+        return self._dynamics()(q, v, self._loaded(tau, t))
+
+    def _dynamics(self) -> Callable[[FloatArray, FloatArray, FloatArray], FloatArray]:
+        """qdd(q, qd, tau): the model's ABA, with the friction torque -B qd when B is set."""
+        forward_dynamics = self.model.forward_dynamics
+        friction = self._friction
+        if friction is None:
+            return forward_dynamics
+
+        def with_friction(q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+            return forward_dynamics(q, v, tau - friction * v)
+
+        return with_friction
 
     def advance(self, state: PlantState, tau: ArrayLike, period: float) -> PlantState:
         """The state one ``period`` [s] later with ``tau`` [N m] held; ``state`` is kept.
@@ -140,7 +170,7 @@ class Plant:
         # The step's constants as vectors: an array times an array is cheaper than a Python
         # float times an array, and gives the same products bit for bit.
         c_half, c_h, c_sixth, c_two = self._constants(h, q.size)
-        forward_dynamics = self.model.forward_dynamics
+        forward_dynamics = self._dynamics()
         loaded = self._loaded
         rk4 = self.integrator == "rk4"
         for _ in range(n):

@@ -13,10 +13,15 @@ releases them. :class:`LimitMonitor` is that watch, pure (numbers in, events out
   real robot starts at zero torque; a torque the drive applies without a command (the sim's
   watchdog's zero, the brakes) is where the next step counts from (:meth:`LimitMonitor.hold`).
 
-The sim (:class:`~ppc_sim_pkg.core.sim_loop.SimLoop`) checks each period's commands before
-it integrates them and the joint speeds after; the offline runner checks its per-period
-arrays with :meth:`LimitMonitor.check_run`. Each event names the joint, the value and the
-limit (:class:`LimitEvent`); what follows (the reflex, or a report only) is the caller's.
+One period under the robot's watch is :func:`limited_period`: the commands of the period
+are checked before they act, the plant integrates the period, the joint speeds are checked
+after it; with the reflex the first event brakes the plant (``SampledPlant.brake``: the arm
+holds still from then on, nothing more is checked) and the next torque step counts from
+zero. The sim (:class:`~ppc_sim_pkg.core.sim_loop.SimLoop`) and the offline runner
+(:func:`~ppc_sim_pkg.core.runners.run_sampled`) both integrate every period through it, so
+they stop (or report) at the same sample. :meth:`LimitMonitor.check_run` checks a run's
+per-period arrays after the fact (``ppc-analyze``, the tests). Each event names the joint,
+the value and the limit (:class:`LimitEvent`); the counting and the log are the caller's.
 """
 
 from __future__ import annotations
@@ -24,9 +29,13 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:
+    from .plant import SampledPlant
 
 FloatArray = NDArray[np.float64]
 
@@ -250,3 +259,55 @@ class LimitMonitor:
         """The first event of :meth:`check_run` (where a reflex would stop the run), or None."""
         events = self.check_run(t, v, tau)
         return events[0] if events else None
+
+
+def limited_period(plant: SampledPlant, limits: LimitMonitor,
+                   segments: Sequence[tuple[int, FloatArray]], *, commanded: bool = True,
+                   reflex: bool = True) -> list[LimitEvent]:
+    """Integrate one period of ``plant`` under the robot's limits; the events, in order.
+
+    Unless the plant is braked: the period's torques (``segments``' pieces, in order) are
+    checked against ``torque_rate_limit`` when ``commanded`` (false: the drive's own torque,
+    the watchdog's zero, which the next step counts from); the plant integrates the period
+    (one piece: :meth:`SampledPlant.advance`, else ``advance_segments``); the joint speeds
+    at its end are checked. ``reflex``: an event brakes the plant at once (a torque-rate
+    event before the period is integrated: the period is braked already) and the next
+    torque step counts from zero; otherwise (``on_limit: report``) the arm runs on.
+
+    Args:
+        plant: the sampled plant (its state is at the period's start).
+        limits: the robot's limits (their torque history is updated).
+        segments: (offset [ns], torque [N m]) pieces of the period, the first at 0.
+        commanded: the torques are commands (checked), not the drive's own.
+        reflex: brake on an event (``on_limit: reflex``).
+
+    Returns:
+        The torque-rate event (if any), then the speed event (if any).
+    """
+    events: list[LimitEvent] = []
+    if not plant.braked:
+        if commanded and limits.checks_torque_rate:
+            event = limits.torque([tau for _, tau in segments], plant.t_ns * 1e-9)
+            if event is not None:
+                events.append(event)
+                if reflex:
+                    _brake(plant, limits)
+        else:  # the drive's own torque, or no rate limit: the last piece is in effect
+            limits.hold(segments[-1][1])
+    if len(segments) == 1:
+        plant.advance(segments[0][1])
+    else:
+        plant.advance_segments(segments)
+    if not plant.braked:
+        event = limits.speed(plant.v, plant.t_ns * 1e-9)
+        if event is not None:
+            events.append(event)
+            if reflex:
+                _brake(plant, limits)
+    return events
+
+
+def _brake(plant: SampledPlant, limits: LimitMonitor) -> None:
+    """The reflex: the brakes hold the arm, the next torque step counts from zero."""
+    plant.brake()
+    limits.hold(np.zeros(len(limits.joint_names)))

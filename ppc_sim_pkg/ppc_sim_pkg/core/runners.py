@@ -22,6 +22,14 @@ null-space term and the checks are the node's, and an offline run is the live on
   the paper holds here; a sampled loop can lose it when rho_inf is small for the rate (a
   violation is reported, never hidden).
 
+The sampled run is the sim's in two more ways. The robot's limits watch every period as the
+sim's do (:func:`~.robot_limits.limited_period`: each joint's speed against its URDF velocity
+limit, the commanded torque rate against ``torque_rate_limit``; ``on_limit: reflex`` brakes
+the arm at the first event, ``report`` lets it run on), and the result keeps the events, the
+peak joint speeds and the peak torque rates. And a :class:`~.perturbation.Perturbation`
+(a robustness campaign's draws) changes the plant, the drive and the sensors the supervisor
+reads, never the controller's model.
+
 Both return a :class:`RunResult`; writing it as a bag and the command line are in
 :mod:`ppc_sim_pkg.simulate`. The robot, the task space (position or pose) and the goal come
 from the scenario (:meth:`Scenario.make_model`).
@@ -29,9 +37,10 @@ from the scenario (:meth:`Scenario.make_model`).
 
 from __future__ import annotations
 
+import heapq
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -45,7 +54,11 @@ from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.supervision.supervisor import Answer
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
+from .disturbance import Disturbance
 from .offline_controller import OfflineController
+from .perturbation import Perturbation, friction_of, perturbed_model, step_draws
+from .plant import SampledPlant
+from .robot_limits import LimitEvent, LimitMonitor, checked_velocity_limits, limited_period
 from .scenario import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -81,8 +94,18 @@ class RunResult:
         wall_time: wall-clock time of the run [s] (without writing a bag).
         info: solver statistics (continuous) or sample counts (sampled).
         commanded: per sample, whether a command was published, (N,).
-        log: the supervisor's log lines, (level, text), as the node would log them.
+        log: the supervisor's log lines, (level, text), as the node would log them, and
+            the robot's (a reflex, limits reported).
         verdict: the last sampled-data verdict's message, None when none came.
+        limit_events: the robot's limits exceeded, in time order (sampled runs; with the
+            reflex, the one that stopped the arm).
+        peak_joint_speed: max |qd_j| over the run per joint [rad/s], (n,), the state after
+            the last period included (sampled runs; empty otherwise).
+        peak_torque_rate: the largest step between successive commanded torques, per
+            joint, over the period [N m/s], (n,): the first from zero, a step to the drive's
+            own zero (its watchdog) left out, nothing after a reflex (sampled runs).
+        velocity_limit: the URDF velocity limits as checked [rad/s], (n,), inf where not
+            checked; ``torque_rate_limit`` the limit [N m/s], 0 when not checked.
     """
 
     mode: str
@@ -103,6 +126,11 @@ class RunResult:
     commanded: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     log: list[tuple[str, str]] = field(default_factory=list)
     verdict: str | None = None
+    limit_events: list[LimitEvent] = field(default_factory=list)
+    peak_joint_speed: FloatArray = field(default_factory=lambda: np.zeros(0))
+    peak_torque_rate: FloatArray = field(default_factory=lambda: np.zeros(0))
+    velocity_limit: FloatArray = field(default_factory=lambda: np.zeros(0))
+    torque_rate_limit: float = 0.0
 
     # --- views of the diagnostics ---------------------------------------------------------
     def _column(self, name: str) -> FloatArray:
@@ -160,6 +188,10 @@ class RunResult:
         """max_k,j |tau_cmd| over the commanded samples [N m] (0 without any)."""
         commanded = self.tau_cmd[self.commanded] if self.commanded.size else self.tau_cmd
         return float(np.max(np.abs(commanded))) if commanded.size else 0.0
+
+    def limits_held(self) -> bool:
+        """True when no limit of the robot was exceeded (no :attr:`limit_events`)."""
+        return not self.limit_events
 
     def all_finite(self) -> bool:
         """True when no array of the result holds NaN or inf.
@@ -229,6 +261,7 @@ class _Drive:
         self.timeout_ns = round(timeout_s * 1e9)
         self.zero = np.zeros(joints)
         self.applied = self.zero  # the command acting at the start of the next period
+        self.watchdog_active = False  # the last period started with the watchdog's zero
         self._commands: list[FloatArray | None] = []
         self._last_arrival_ns: int | None = None
 
@@ -240,7 +273,8 @@ class _Drive:
         start_ns = k * self.period_ns
         if arriving is not None and self.offset_ns == 0:
             self._arrived(arriving, start_ns)
-        if self._watchdog(start_ns):
+        self.watchdog_active = self._watchdog(start_ns)
+        if self.watchdog_active:
             self.applied = self.zero
         out = [(0, self.applied)]
         if self.offset_ns > 0:  # (split even when nothing arrives: the same integration)
@@ -259,6 +293,52 @@ class _Drive:
                 and now_ns - last >= self.timeout_ns + self.period_ns)
 
 
+class _JitterDrive(_Drive):
+    """The drive of a run whose commands each have their own delay (a jittered network).
+
+    The command answering state j arrives at j T + round(d_j T) (``delays[j]`` = d_j
+    periods) and acts from then on, in the order the commands arrive (equal times: the
+    older state's first); a command that arrives after a newer one replaces it. The
+    watchdog is :class:`_Drive`'s.
+    """
+
+    def __init__(self, joints: int, period_ns: int, delays: FloatArray, timeout_s: float):
+        super().__init__(joints, period_ns, 0.0, timeout_s)
+        self.delays = delays
+        self.arrival_ns: list[int] = [j * period_ns + round(float(d) * period_ns)
+                                      for j, d in enumerate(delays.tolist())]
+        self._pending: list[tuple[int, int, FloatArray]] = []  # a heap of (arrival, j, tau)
+
+    def pieces(self, k: int, command: FloatArray | None) -> list[tuple[int, FloatArray]]:
+        """The torque pieces of period k, the command of state k given (None: none)."""
+        if command is not None:
+            heapq.heappush(self._pending, (self.arrival_ns[k], k, command))
+        start_ns = k * self.period_ns
+        end_ns = start_ns + self.period_ns
+        arrivals: list[tuple[int, FloatArray]] = []
+        pending = self._pending
+        while pending and pending[0][0] < end_ns:
+            at_ns, _, tau = heapq.heappop(pending)
+            arrivals.append((at_ns - start_ns, tau))
+        later = 0
+        for offset, tau in arrivals:  # at the period's start: in effect from it
+            if offset > 0:
+                break
+            self._arrived(tau, start_ns)
+            later += 1
+        self.watchdog_active = self._watchdog(start_ns)
+        if self.watchdog_active:
+            self.applied = self.zero
+        out = [(0, self.applied)]
+        for offset, tau in arrivals[later:]:
+            self._arrived(tau, start_ns + offset)
+            if offset == out[-1][0]:
+                out[-1] = (offset, tau)  # two at the same time: the later one acts
+            else:
+                out.append((offset, tau))
+        return out
+
+
 def _row(answer: Answer, width: int, t: float) -> FloatArray:
     """The diagnostics row of an answer; NaN (but t and mode) where none was published."""
     if answer.diagnostics is not None:
@@ -269,14 +349,18 @@ def _row(answer: Answer, width: int, t: float) -> FloatArray:
 
 
 def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
-                delay: float = 0.0, checks: bool = True) -> RunResult:
+                delay: float = 0.0, checks: bool = True,
+                perturbation: Perturbation | None = None) -> RunResult:
     """The sampled loop exactly as the sim and controller nodes run it in lockstep.
 
     The scenario's goal reaches the supervisor before the first state (t = 0), which admits
     it there. Then for k = 0..N-1 (N = round(duration * rate_hz)): the supervisor answers the
     state at t_k = k * period_ns (:meth:`OfflineController.answer`: the law's step, or after a
     lost funnel the hold), and the plant integrates [t_k, t_k+1] with the command held (RK4
-    substeps, actuator saturation, D(t)).
+    substeps, actuator saturation, D(t)), under the robot's limits as the sim watches them
+    (:func:`~.robot_limits.limited_period`, the scenario's ``torque_rate_limit`` and
+    ``on_limit``, the URDF's velocity limits): a reflex brakes the arm for the rest of the
+    run, its line in the log.
 
     With a command delay the command u_j computed from state j takes effect at
     t_j + delay T (T the period), as a drive that applies each command when it arrives:
@@ -288,29 +372,53 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     docstring). The supervisor measures each answer ``delay`` periods late, as the node
     would, and its checks are answered at once (``checks``).
 
+    A ``perturbation`` (:mod:`.perturbation`) changes what the controller does not know: the
+    plant's masses and payload and its joint friction, the disturbance's scale, each
+    command's own delay (drawn around ``delay``: the drive applies the commands in the order
+    they arrive) and the noise on the joint state the supervisor is given (q and v of the
+    result stay the plant's). The controller keeps ``model``. ``Perturbation()`` (nothing
+    perturbed) is the run without one, bit for bit.
+
     Args:
         scenario: the loaded scenario (its ``sim.rate_hz`` is the control rate [Hz]).
         model: the robot model; default the scenario's.
         delay: the command delay [periods, fractions allowed], in [0, 10]; 0 (default) is
-            lockstep, bit-identical to the nodes in lockstep.
+            lockstep, bit-identical to the nodes in lockstep. With a jitter: the mean.
         checks: answer the supervisor's sampled-data checks (the verdict in the diagnostics;
             False: unknown, and the run is faster).
+        perturbation: the plant's, the drive's and the sensors' perturbation; None: none.
 
     Returns:
         The :class:`RunResult`; the run always completes all N samples.
 
     Raises:
-        ParameterError: for a delay out of range.
+        ParameterError: for a delay out of range, a perturbation that does not fit the
+            model (a payload without an end effector, per-joint values of another length).
     """
     model = model if model is not None else scenario.make_model()
     n = sample_count(scenario)
-    plant = scenario.make_plant(model)
+    perturbation = perturbation if perturbation is not None else Perturbation()
+    plant_model = perturbed_model(model, perturbation)
+    plant = scenario.make_plant(plant_model)
     period_ns = plant.period_ns
-    drive = _Drive(model.nv, period_ns, delay, scenario.sim.command_timeout)
-    delayed = drive.d > 0 or drive.offset_ns > 0
+    draws = step_draws(perturbation, samples=n, joints=model.nv, delay=float(delay))
+    _perturb_plant(plant, scenario, perturbation)
+    if draws.delays is None:
+        drive = _Drive(model.nv, period_ns, delay, scenario.sim.command_timeout)
+        delayed = drive.d > 0 or drive.offset_ns > 0
+        answer_delays: list[int] | None = None
+    else:
+        delay_segments(delay, period_ns)  # the mean is checked as a fixed delay is
+        drive = _JitterDrive(model.nv, period_ns, draws.delays, scenario.sim.command_timeout)
+        delayed = True
+        answer_delays = [at - j * period_ns for j, at in enumerate(drive.arrival_ns)]
     controller = OfflineController(scenario, model, answer_delay_ns=round(delay * period_ns),
                                    checks=checks)
     supervisor = controller.supervisor
+    limits = LimitMonitor(plant_model.joint_names, plant_model.velocity_limit,
+                          period_s=period_ns * 1e-9,
+                          torque_rate_limit=scenario.sim.torque_rate_limit)
+    reflex = scenario.sim.on_limit == "reflex"
     nj, task_dim = model.nv, supervisor.config.task_dim
     width = diagnostics_layout.size(task_dim)
     t = np.empty(n)
@@ -320,13 +428,20 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     funnel = _empty(n, width)
     slices = diagnostics_layout.field_slices(task_dim)
     error_at, goal_at = slices["error"], slices["goal"]
+    noise_q, noise_qd = draws.noise_q, draws.noise_qd
+    events: list[LimitEvent] = []
+    torques: list[FloatArray] = []  # each period's pieces, while the arm is not braked
+    counted: list[bool] = []  # whether the step to that piece counts (a command's)
 
     wall0 = time.perf_counter()
     controller.send_goal()
     for k in range(n):
         tk_ns = plant.t_ns
         tk = ns_to_seconds(tk_ns)
-        answer = controller.answer(tk_ns, plant.q, plant.v)
+        q_seen = plant.q if noise_q is None else plant.q + noise_q[k]
+        v_seen = plant.v if noise_qd is None else plant.v + noise_qd[k]
+        answer = controller.answer(tk_ns, q_seen, v_seen, answer_delay_ns=(
+            None if answer_delays is None else answer_delays[k]))
         t[k], t_ns[k] = tk, tk_ns
         q[k], v[k] = plant.q, plant.v
         funnel[k] = _row(answer, width, tk)
@@ -335,28 +450,75 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
         else:
             tau_cmd[k] = np.nan
         pieces = drive.pieces(k, answer.torque)
-        if len(pieces) == 1:
-            plant.advance(pieces[0][1])
-        else:
-            plant.advance_segments(pieces)
+        own = drive.watchdog_active
+        if not plant.braked:
+            for _, piece in pieces:
+                torques.append(piece)
+                counted.append(not own)
+        happened = limited_period(plant, limits, pieces, commanded=not own, reflex=reflex)
+        if happened:
+            events.extend(happened)
+            if reflex:
+                controller.log.append(("warning", f"reflex: {happened[0].text()}: the brakes "
+                                                  f"hold the arm at rest for the rest of the "
+                                                  f"run (on_limit: reflex)"))
         tau_applied[k] = plant.applied
         if answer.diagnostics is None:
-            funnel[k, error_at] = supervisor.task.kinematics(q[k], v[k]).x
+            funnel[k, error_at] = supervisor.task.kinematics(q_seen, v_seen).x
             funnel[k, goal_at] = 0.0
     wall = time.perf_counter() - wall0
+    if events and not reflex:
+        controller.log.append(("warning", f"limits exceeded in {len(events)} period(s), the "
+                                          f"arm ran on (on_limit: report); the first: "
+                                          f"{events[0].text()}"))
     x = funnel[:, error_at] + funnel[:, goal_at]
     rate = scenario.sim.rate_hz
     mode = f"sampled@{rate:g}Hz" if not delayed else f"sampled@{rate:g}Hz,delay={delay:g}"
     law = supervisor.law
+    info: dict[str, Any] = {"samples": n, "period_ns": period_ns,
+                            "substeps": plant.plant.substeps(period_ns * 1e-9),
+                            "delay_periods": float(delay), "delay_whole_periods": drive.d,
+                            "delay_offset_ns": drive.offset_ns}
+    if not perturbation.nominal:
+        info["perturbation"] = perturbation.as_dict()
     return RunResult(mode=mode, t=t, t_ns=t_ns, q=q, v=v, tau_cmd=tau_cmd, tau_applied=tau_applied,
                      x=x, funnel=funnel, violation_events=list(law.violation_events),
                      goal=_goal(supervisor.law.goal, task_dim), t_goal=float(law.goal_time or 0.0),
-                     joint_names=model.joint_names, wall_time=wall,
-                     info={"samples": n, "period_ns": period_ns,
-                           "substeps": plant.plant.substeps(period_ns * 1e-9),
-                           "delay_periods": float(delay), "delay_whole_periods": drive.d,
-                           "delay_offset_ns": drive.offset_ns},
-                     commanded=commanded, log=controller.log, verdict=controller.verdict())
+                     joint_names=model.joint_names, wall_time=wall, info=info,
+                     commanded=commanded, log=controller.log, verdict=controller.verdict(),
+                     limit_events=events,
+                     peak_joint_speed=np.max(np.abs(np.vstack([v, plant.v])), axis=0),
+                     peak_torque_rate=_peak_rate(torques, counted, nj, period_ns),
+                     velocity_limit=checked_velocity_limits(plant_model.velocity_limit),
+                     torque_rate_limit=float(scenario.sim.torque_rate_limit))
+
+
+def _perturb_plant(plant: SampledPlant, scenario: Scenario, perturbation: Perturbation) -> None:
+    """The plant's friction and disturbance scale of ``perturbation`` (unchanged at defaults)."""
+    changes: dict[str, Any] = {}
+    friction = friction_of(perturbation, plant.q.size)
+    if np.any(friction > 0.0):
+        changes["friction"] = tuple(friction.tolist())
+    base = plant.plant.disturbance
+    if perturbation.disturbance_scale != 1.0 and isinstance(base, Disturbance):
+        changes["disturbance"] = Disturbance("scaled", base.gain * perturbation.disturbance_scale,
+                                             base.joint_count)
+    if changes:
+        plant.plant = replace(plant.plant, **changes)
+
+
+def _peak_rate(torques: list[FloatArray], counted: list[bool], joints: int,
+               period_ns: int) -> FloatArray:
+    """The largest |tau_i - tau_i-1| / T per joint [N m/s] over the pieces that count."""
+    if not torques:
+        return np.zeros(joints)
+    sequence = np.vstack(torques)
+    steps = np.abs(sequence - np.vstack([np.zeros((1, joints)), sequence[:-1]]))
+    steps = steps[np.asarray(counted, dtype=bool)]
+    if steps.size == 0:
+        return np.zeros(joints)
+    out: FloatArray = np.max(steps, axis=0) / (period_ns * 1e-9)
+    return out
 
 
 def _goal(goal: FloatArray | None, task_dim: int) -> FloatArray:

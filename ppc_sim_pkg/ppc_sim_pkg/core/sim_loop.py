@@ -56,7 +56,7 @@ from .actuation import CommandTimeline
 from .disturbance import Disturbance
 from .plant import SampledPlant
 from .realtime_ticker import CommandWatchdog, DeadlineTicker
-from .robot_limits import LIMIT_KINDS, LimitEvent, LimitMonitor
+from .robot_limits import LIMIT_KINDS, LimitEvent, LimitMonitor, limited_period
 from .scenario import Scenario
 from .sim_config import SimConfig
 
@@ -470,23 +470,9 @@ class SimLoop:
         against the torque rate limit. The commands are checked before they act, the joint
         speeds after the period; braked, the arm holds still and nothing is checked.
         """
-        plant = self.plant
-        limits = self.limits
-        if not plant.braked:
-            if commanded and limits.checks_torque_rate:
-                event = limits.torque([tau for _, tau in segments], plant.t_ns * 1e-9)
-                if event is not None:
-                    self._limit_exceeded(event)
-            else:  # the sim's own torque, or no rate limit: the last piece is in effect
-                limits.hold(segments[-1][1])
-        if len(segments) == 1:
-            plant.advance(segments[0][1])
-        else:
-            plant.advance_segments(segments)
-        if not plant.braked:
-            event = limits.speed(plant.v, plant.t_ns * 1e-9)
-            if event is not None:
-                self._limit_exceeded(event)
+        for event in limited_period(self.plant, self.limits, segments, commanded=commanded,
+                                    reflex=self.config.on_limit == "reflex"):
+            self._limit_exceeded(event)
         limit = self.model.effort_limit
         for _, tau in segments:  # (count_nonzero: a C call, ndarray.any goes through Python)
             if np.count_nonzero(np.abs(tau) > limit):
@@ -495,12 +481,10 @@ class SimLoop:
         self.steps += 1
 
     def _limit_exceeded(self, event: LimitEvent) -> None:
-        """A limit exceeded: count it; reflex: brake and say so; report: summarise it."""
+        """A limit exceeded: count it; reflex (the plant is braked): say so; report: summarise it."""
         self.limit_violations += 1
         self.last_limit = event
         if self.config.on_limit == "reflex":
-            self.plant.brake()
-            self.limits.hold(np.zeros(self.n))
             self._log.append(LogEvent(
                 "warning", f"reflex: {event.text()}: the brakes hold the arm at rest, "
                            f"commands are ignored until ~/clear_reflex (releases it where it "
