@@ -38,6 +38,7 @@ setup(
             "recorder = ppc_sim_pkg.recorder:main",
             "ppc-record = ppc_sim_pkg.recorder:main",
             "ppc-analyze = ppc_sim_pkg.analyze:main",
+            "ppc-campaign = ppc_sim_pkg.campaign:main",
         ],
     },
 )

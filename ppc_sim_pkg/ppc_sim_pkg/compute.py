@@ -23,6 +23,11 @@ the worker it lands on: every random draw comes from a seed in its item, so a ca
 the same results on one core, on a laptop or on a cluster. An exception in a task is raised
 here, with its own type and message.
 
+:class:`LocalDaskProcesses` starts such a cluster on this machine by the same two commands
+(a scheduler and worker processes on 127.0.0.1, each its own process group, stopped on
+exit): what the tests and ``scripts/bench_offline.py`` use to exercise the ``--scheduler``
+path exactly as a user's cluster is reached.
+
 This module imports no ROS and imports Dask only when a :class:`Compute` is opened.
 """
 
@@ -30,7 +35,13 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import socket
+import subprocess
+import sys
+import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from types import TracebackType
 from typing import Any, TypeVar
 
@@ -171,3 +182,115 @@ class Compute:
             client.cancel(futures)
             raise
         return results
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port on ``host`` that nothing listened on a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind((host, 0))
+        port: int = probe.getsockname()[1]
+        return port
+
+
+class LocalDaskProcesses:
+    """``dask scheduler`` and ``dask worker`` processes on 127.0.0.1, as a user starts them.
+
+    ``with LocalDaskProcesses(workers=2) as cluster:`` gives ``cluster.address``
+    (``tcp://127.0.0.1:PORT``, a free port) once every worker has joined; on exit each
+    process group is sent SIGTERM, then SIGKILL after ``stop_timeout_s``. The scheduler
+    also ends itself after ``idle_timeout_s`` without work, and each worker
+    ``death_timeout_s`` after its scheduler is gone, so nothing outlives a crashed caller
+    for long.
+
+    Args:
+        workers: worker processes, >= 1 (``dask worker --nworkers 1 --nthreads 1`` each).
+        start_timeout_s: how long the scheduler and the workers may take to come up [s].
+        idle_timeout_s: the scheduler's ``--idle-timeout`` [s].
+        death_timeout_s: each worker's ``--death-timeout`` [s].
+        stop_timeout_s: how long each process may take to stop after SIGTERM [s].
+
+    Raises:
+        ComputeError: the cluster did not come up in time (its processes are stopped).
+    """
+
+    def __init__(self, workers: int = 2, *, start_timeout_s: float = 60.0,
+                 idle_timeout_s: float = 600.0, death_timeout_s: float = 60.0,
+                 stop_timeout_s: float = 10.0):
+        """Choose the port; nothing is started before ``__enter__``."""
+        if workers < 1:
+            raise ValueError(f"workers={workers} must be >= 1")
+        self.workers = workers
+        self.port = free_port()
+        self.address = f"tcp://127.0.0.1:{self.port}"
+        self.start_timeout_s = start_timeout_s
+        self.idle_timeout_s = idle_timeout_s
+        self.death_timeout_s = death_timeout_s
+        self.stop_timeout_s = stop_timeout_s
+        self.processes: list[subprocess.Popen[bytes]] = []
+
+    @staticmethod
+    def _dask() -> list[str]:
+        """The ``dask`` command of this interpreter's environment."""
+        script = Path(sys.executable).with_name("dask")
+        return [str(script)] if script.is_file() else [sys.executable, "-m", "dask"]
+
+    def _start(self, args: list[str]) -> None:
+        self.processes.append(subprocess.Popen(
+            self._dask() + args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL, start_new_session=True))
+
+    def __enter__(self) -> LocalDaskProcesses:
+        """Start the scheduler, then the workers; return once all workers have joined."""
+        try:
+            self._start(["scheduler", "--host", "127.0.0.1", "--port", str(self.port),
+                         "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                         "--idle-timeout", f"{self.idle_timeout_s:g}s"])
+            for _ in range(self.workers):
+                self._start(["worker", self.address, "--host", "127.0.0.1", "--nworkers", "1",
+                             "--nthreads", "1", "--no-dashboard", "--death-timeout",
+                             f"{self.death_timeout_s:g}s"])
+            self._wait_for_workers()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _wait_for_workers(self) -> None:
+        from dask.distributed import Client
+
+        deadline = time.monotonic() + self.start_timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise ComputeError(f"dask scheduler at {self.address} with {self.workers} "
+                                   f"worker(s) did not come up within {self.start_timeout_s:g} s")
+            try:
+                with Client(self.address, timeout=max(left, 1.0)) as client:  # type: ignore[no-untyped-call]
+                    client.wait_for_workers(self.workers, timeout=max(left, 1.0))
+                    return
+            except (OSError, TimeoutError):
+                time.sleep(0.5)
+
+    def stop(self) -> None:
+        """SIGTERM each process group, SIGKILL whatever did not end in time."""
+        for proc in reversed(self.processes):  # the workers first
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        for proc in self.processes:
+            try:
+                proc.wait(timeout=self.stop_timeout_s)
+            except subprocess.TimeoutExpired:
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait(timeout=self.stop_timeout_s)
+        self.processes.clear()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        """:meth:`stop`."""
+        self.stop()
