@@ -209,7 +209,7 @@ def test_a_torque_rate_limit_counts_the_step_from_zero(capsys: pytest.CaptureFix
     sim = doc["simulated"][0]
     assert sim["held"] is True and sim["exceeded"] == ["torque_rate"]
     assert sim["first_step_rate"] == pytest.approx(12580.0, rel=1e-3)
-    assert sim["peak_torque_rate_joint"] == "joint_3" and sim["peak_torque_rate_t"] == 0.0
+    assert sim["peak_torque_rate_joint"] == "joint_3"
     assert doc["failures"][0].startswith(
         "limit exceeded at delay 0: joint_3 commanded torque rate 1.258e+04 N m/s exceeds "
         "torque_rate_limit 1000 N m/s")
@@ -236,7 +236,7 @@ SIMULATED_KEYS = {
     "min_margin_fraction", "min_margin_component", "min_margin_unit", "min_margin_t",
     "settling_time", "final_error", "final_ratio", "final_error_max", "peak_torque",
     "peak_torque_ratio", "first_step_rate", "peak_torque_rate", "peak_torque_rate_joint",
-    "peak_torque_rate_t", "peak_speed", "peak_speed_ratio", "limit_events", "exceeded",
+    "peak_speed", "peak_speed_ratio", "limit_events", "exceeded",
     "wall_time", "ok"}
 
 

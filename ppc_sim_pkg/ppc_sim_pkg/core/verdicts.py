@@ -51,9 +51,10 @@ from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.model.urdf_source import DEFAULT_URDF_URI
 
 from .offline_controller import OfflineController
-from .robot_limits import JOINT_SPEED, TORQUE_RATE, LimitMonitor, checked_velocity_limits
+from .robot_limits import JOINT_SPEED, TORQUE_RATE, checked_velocity_limits
 from .runners import RunResult, run_sampled
 from .scenario import Scenario
+from .sim_config import SimConfig
 
 FloatArray = NDArray[np.float64]
 T = TypeVar("T")
@@ -151,7 +152,7 @@ def robot_limits(scenario: Scenario, model: RobotModel, *,
     elif is_paper_arm(scenario):
         rate, source = 0.0, "none for the paper's arm, a model without drives; give --torque-rate-limit"
     else:
-        rate, source = DEFAULT_TORQUE_RATE_LIMIT, "default for a robot with drives (libfranka)"
+        rate, source = DEFAULT_TORQUE_RATE_LIMIT, "default for a robot with drives: libfranka's"
     effort = np.array(model.effort_limit, dtype=float)
     effort = np.where(np.isfinite(effort) & (effort > 0.0), effort, math.inf)
     return RobotLimits(joint_names=tuple(model.joint_names), effort=tuple(effort.tolist()),
@@ -201,8 +202,8 @@ class SimulatedVerdict:
         peak_torque: max |tau_cmd| per joint [N m]; ``peak_torque_ratio`` the largest over
             the effort limit.
         first_step_rate: the step from zero to the first command over the period [N m/s].
-        peak_torque_rate: the largest commanded torque rate [N m/s] (first step included),
-            its joint and time.
+        peak_torque_rate: the largest commanded torque rate [N m/s] (first step included)
+            and its joint (``peak_torque_rate_joint``).
         peak_speed: max |qdot| per joint [rad/s]; ``peak_speed_ratio`` the largest over the
             velocity limit.
         limit_events: the first event of each limit exceeded, one line each.
@@ -227,7 +228,6 @@ class SimulatedVerdict:
     first_step_rate: float
     peak_torque_rate: float
     peak_torque_rate_joint: str
-    peak_torque_rate_t: float
     peak_speed: tuple[float, ...]
     peak_speed_ratio: float
     limit_events: tuple[str, ...]
@@ -245,41 +245,26 @@ class SimulatedVerdict:
         return float(max(abs(e) for e in self.final_error[:3]))
 
 
-def commanded_torques(result: RunResult) -> FloatArray:
-    """tau_cmd with each sample that published none holding the command before (0 at first).
-
-    A drive keeps the last command it received, so the next command's step counts from it.
-    """
-    tau = np.array(result.tau_cmd, dtype=float)
-    last = np.zeros(tau.shape[1])
-    for k in range(tau.shape[0]):
-        if result.commanded[k]:
-            last = tau[k]
-        else:
-            tau[k] = last
-    return tau
-
-
 def _limit_peaks(result: RunResult, limits: RobotLimits, period_s: float
-                 ) -> tuple[FloatArray, float, float, int, float, FloatArray, list[str], set[str]]:
-    """Peaks and first events of a run against the limits (one place: the runner may report them).
+                 ) -> tuple[FloatArray, float, FloatArray, FloatArray, list[str], set[str]]:
+    """Peaks and first events of a run against the limits.
+
+    The joint speeds and the torque rates are the runner's (``RunResult.peak_joint_speed``,
+    ``peak_torque_rate`` and ``limit_events``: the run watched them as the sim does, with
+    ``limits.torque_rate``); the effort limit is judged here on the commanded torques.
 
     Returns:
-        (peak |tau| per joint, first step rate, peak rate, its joint, its time, peak |v| per
-        joint, the first event's line of each limit exceeded, the kinds exceeded).
+        (peak |tau_cmd| per joint, the first command's step from zero over the period, the
+        peak torque rate per joint, the peak |qdot| per joint, the first event's line of
+        each limit exceeded, the kinds exceeded).
     """
-    tau = commanded_torques(result)
-    peak_tau = np.max(np.abs(tau), axis=0) if tau.size else np.zeros(len(limits.joint_names))
-    steps = np.abs(np.diff(np.vstack([np.zeros((1, tau.shape[1])), tau]), axis=0)) / period_s
-    k, j = np.unravel_index(int(np.argmax(steps)), steps.shape)
-    first = int(np.argmax(result.commanded)) if result.commanded.any() else 0
-    first_step = float(np.max(steps[first])) if result.commanded.any() else 0.0
-    peak_v = np.max(np.abs(result.v), axis=0)
-    monitor = LimitMonitor(limits.joint_names, limits.velocity, period_s=period_s,
-                           torque_rate_limit=limits.torque_rate)
+    commanded = result.tau_cmd[result.commanded]
+    joints = len(limits.joint_names)
+    peak_tau = np.max(np.abs(commanded), axis=0) if commanded.size else np.zeros(joints)
+    first_step = float(np.max(np.abs(commanded[0]))) / period_s if commanded.size else 0.0
     lines: list[str] = []
     kinds: set[str] = set()
-    for event in monitor.check_run(result.t, result.v, tau):
+    for event in result.limit_events:
         kind = "torque_rate" if event.kind == TORQUE_RATE else "joint_speed"
         assert event.kind in (TORQUE_RATE, JOINT_SPEED)
         if kind not in kinds:
@@ -289,12 +274,13 @@ def _limit_peaks(result: RunResult, limits: RobotLimits, period_s: float
     over = peak_tau > effort
     if over.any():
         i = int(np.argmax(np.where(over, peak_tau / effort, 0.0)))
-        t_over = float(result.t[int(np.argmax(np.abs(tau[:, i]) > effort[i]))])
+        column = result.tau_cmd[:, i]
+        t_over = float(result.t[int(np.argmax(np.abs(np.nan_to_num(column)) > effort[i]))])
         kinds.add("effort")
         lines.append(f"{limits.joint_names[i]} commanded torque {peak_tau[i]:.4g} N m exceeds "
                      f"its URDF effort limit {effort[i]:.4g} N m (first at t = {t_over:.3f} s)")
-    return (peak_tau, first_step, float(steps[k, j]), int(j), float(result.t[k]), peak_v, lines,
-            kinds)
+    return (peak_tau, first_step, np.asarray(result.peak_torque_rate, dtype=float),
+            np.asarray(result.peak_joint_speed, dtype=float), lines, kinds)
 
 
 def simulated_verdict(result: RunResult, limits: RobotLimits, tolerances: Sequence[float], *,
@@ -336,8 +322,8 @@ def simulated_verdict(result: RunResult, limits: RobotLimits, tolerances: Sequen
     elif not held:
         where = "an error on or beyond its bound"
     period_s = float(result.info.get("period_ns", 1e6)) * 1e-9
-    peak_tau, first_step, peak_rate, rate_j, rate_t, peak_v, lines, kinds = _limit_peaks(
-        result, limits, period_s)
+    peak_tau, first_step, rates, peak_v, lines, kinds = _limit_peaks(result, limits, period_s)
+    rate_j = int(np.argmax(rates))
     return SimulatedVerdict(
         delay=float(delay), held=held, first_violation=where,
         first_violation_t=None if event is None else float(event.t),
@@ -348,8 +334,8 @@ def simulated_verdict(result: RunResult, limits: RobotLimits, tolerances: Sequen
         final_ratio=float(np.max(np.abs(final) / tol)) if np.all(np.isfinite(final)) else math.inf,
         peak_torque=tuple(peak_tau.tolist()),
         peak_torque_ratio=float(np.max(peak_tau / np.array(limits.effort))),
-        first_step_rate=first_step, peak_torque_rate=peak_rate,
-        peak_torque_rate_joint=limits.joint_names[rate_j], peak_torque_rate_t=rate_t,
+        first_step_rate=first_step, peak_torque_rate=float(rates[rate_j]),
+        peak_torque_rate_joint=limits.joint_names[rate_j],
         peak_speed=tuple(peak_v.tolist()),
         peak_speed_ratio=float(np.max(peak_v / np.array(limits.velocity))),
         limit_events=tuple(lines),
@@ -367,9 +353,25 @@ class SimulationTask:
     tolerances: tuple[float, ...]
 
 
+def judged_scenario(scenario: Scenario, limits: RobotLimits) -> Scenario:
+    """``scenario`` as a check runs it: the limits watched and reported, not acted on.
+
+    The torque rate is watched against ``limits.torque_rate`` and every limit only reported
+    (``on_limit: report``), so that the funnel and the peaks are of the whole run; a reflex
+    would have stopped the arm at the first event reported.
+    """
+    sim = SimConfig.from_parameters({"on_limit": "report",
+                                     "torque_rate_limit": limits.torque_rate}, base=scenario.sim)
+    return replace(scenario, sim=sim)
+
+
 def run_simulation_task(task: SimulationTask) -> SimulatedVerdict:
-    """Run ``task`` (``run_sampled``, checks off) and judge it; the model is built here."""
-    result = run_sampled(task.scenario, delay=task.delay, checks=False)
+    """Run ``task`` (``run_sampled``, checks off, limits reported) and judge it.
+
+    The model is built here (in the worker that runs it).
+    """
+    result = run_sampled(judged_scenario(task.scenario, task.limits), delay=task.delay,
+                         checks=False)
     return simulated_verdict(result, task.limits, task.tolerances, delay=task.delay,
                              task_space=task.scenario.controller.task_space)
 
