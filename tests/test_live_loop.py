@@ -132,7 +132,10 @@ def live_arrays(scenario: Scenario, states, funnel, duration: float, model: Robo
     return rows, np.array(stamps), x_states
 
 
-@pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
+# paper_t2_1khz_delay2 (ppc-tune's) has gravity_feedforward: the node's supervisor adds g(q)
+# as the offline runner's does.
+@pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml",
+                                    "paper_t2_1khz_delay2.yaml"])
 def test_lockstep_matches_offline_and_holds_funnel(ros_env: RosEnv, preset: str) -> None:
     """Funnel held at every live sample; live = offline runner to 1e-9 m over 3 s."""
     duration = 3.0

@@ -49,6 +49,7 @@ DEPENDENCIES: dict[str, tuple[str | None, str | None]] = {
     "numpy": ("python3-numpy", "numpy"),
     "scipy": ("python3-scipy", "scipy"),
     "yaml": ("python3-yaml", "PyYAML"),
+    "ruamel": ("python3-ruamel.yaml", "ruamel.yaml"),  # ppc-tune writes a preset, comments kept
     "matplotlib": ("python3-matplotlib", "matplotlib"),
     "mpl_toolkits": ("python3-matplotlib", "matplotlib"),
     "pinocchio": ("pinocchio", "pin"),
@@ -81,7 +82,7 @@ PIP_ONLY_DATA = ("example-robot-data",)
 ROSDEP_KEYS = frozenset({
     # rosdep/python.yaml
     "python3-numpy", "python3-scipy", "python3-matplotlib", "python3-yaml", "python3-pytest",
-    "python3-rosbags-pip", "mcap-ros2-support",
+    "python3-rosbags-pip", "mcap-ros2-support", "python3-ruamel.yaml",
     # ROS packages released into jazzy
     "pinocchio", "rclpy", "launch", "launch_ros", "ament_index_python", "rcl_interfaces",
     "builtin_interfaces", "std_msgs", "std_srvs", "sensor_msgs", "geometry_msgs",

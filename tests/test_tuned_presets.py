@@ -25,7 +25,8 @@ ACHIEVED = re.compile(r"^# Achieved \(ppc-check --params THIS_FILE (?P<args>[^:]
 
 
 def test_the_tuned_presets_are_shipped() -> None:
-    assert {p.name for p in TUNED} >= {"paper_t2_1khz_delay2.yaml", "paper_t1_1khz_delay2.yaml"}
+    assert [p.name for p in TUNED] == ["panda_pose_1khz_tuned.yaml", "paper_t1_1khz_delay2.yaml",
+                                       "paper_t2_1khz_delay2.yaml", "ur5_pose_1khz_tuned.yaml"]
 
 
 @pytest.mark.parametrize("path", TUNED, ids=lambda p: p.stem)

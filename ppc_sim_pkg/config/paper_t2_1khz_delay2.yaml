@@ -1,14 +1,14 @@
-# Tuned by ppc-tune from config/paper_t2_1khz.yaml on 2026-12-24 07:35 UTC, for 1000 Hz and commands up to 2 period(s) late:
-#   ppc-tune --params config/paper_t2_1khz.yaml --delay 2 --out /tmp/s19_runs/paper_t2_1khz_delay2.yaml --trials 80 --allow-gravity-feedforward --max-final-error 1e-5 --seed 0
-# Search: Optuna 5.0.0 TPE (constrained, multivariate), seed 0, 80 trials in batches of 4 (35 feasible), 1034 s on 2 worker(s); selected trial 79.
+# Tuned by ppc-tune from config/paper_t2_1khz.yaml on 2026-12-24 08:10 UTC, for 1000 Hz and commands up to 2 period(s) late:
+#   ppc-tune --params config/paper_t2_1khz.yaml --delay 2 --out ppc_sim_pkg/config/paper_t2_1khz_delay2.yaml --trials 80 --seed 0 --allow-gravity-feedforward --max-final-error 1e-5 --min-margin 0.04
+# Search: Optuna 5.0.0 TPE (constrained, multivariate), seed 0, 80 trials in batches of 4 (23 feasible), 363 s on 2 worker(s); selected trial 77.
 #   ranges (first component; the others keep the input's ratios; log scale): Kp 18.75..300, Kv 25..400, KI 0.75..75, k_eps 0.0005..0.05, beta 0.01..1, rho_inf 0.0025..0.04, l 0.5..8, rho_0 0.1..0.4, gravity_feedforward false/true
 #   objective: settling time + 1 s x log10(final |e| / tolerance) at the worst delay; tolerance 0.02, 0.02, 0.02
-#   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate not judged, final |e| <= 1e-05 m
-#   changed from the input: Kp 75 -> 67.74, Kv 100 -> 94.27, KI 7.5 -> 1.96, k_eps 0.005 -> 0.004883, beta 0.1 -> 0.05158, rho_inf 0.01 -> 0.01065, l 2 -> 3.078, rho_0 0.2 -> 0.105, gravity_feedforward false -> true
+#   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate not judged, final |e| <= 1e-05 m, every error at least 4% of rho inside its bound
+#   changed from the input: Kp 75 -> 103.2, Kv 100 -> 89.7, KI 7.5 -> 1.188, k_eps 0.005 -> 0.006772, beta 0.1 -> 0.1017, rho_inf 0.01 -> 0.00853, l 2 -> 1.975, rho_0 0.2 -> 0.1213, gravity_feedforward false -> true
 # Achieved (ppc-check --params THIS_FILE --delay 2: PASS):
-#   delay 0: linearised feasible x6.01; funnel held, smallest margin 1.66% rho (y); settled 0.661 s; final |e| 1.1e-07 m; peak torque x0.0539 effort, rate 3439 N m/s (first 3439), speed x0.00985 limit
-#   delay 1: linearised feasible x2.94; funnel held, smallest margin 1.63% rho (y); settled 0.661 s; final |e| 1.05e-07 m; peak torque x0.0564 effort, rate 3439 N m/s (first 3439), speed x0.00991 limit
-#   delay 2: linearised feasible x1.66; funnel held, smallest margin 1.6% rho (y); settled 0.661 s; final |e| 1e-07 m; peak torque x0.062 effort, rate 3439 N m/s (first 3439), speed x0.00997 limit
+#   delay 0: linearised feasible x3.99; funnel held, smallest margin 6.33% rho (x); settled 0.889 s; final |e| 1.14e-06 m; peak torque x0.0632 effort, rate 6325 N m/s (first 6325), speed x0.00516 limit
+#   delay 1: linearised feasible x1.97; funnel held, smallest margin 6.33% rho (x); settled 0.889 s; final |e| 1.14e-06 m; peak torque x0.0643 effort, rate 6325 N m/s (first 6325), speed x0.00517 limit
+#   delay 2: linearised feasible x1.17; funnel held, smallest margin 6.33% rho (x); settled 0.889 s; final |e| 1.14e-06 m; peak torque x0.0788 effort, rate 6325 N m/s (first 6325), speed x0.00517 limit
 # One file configures both nodes; give the same file to both (--params-file).
 ppc_sim:
   ros__parameters:
@@ -26,14 +26,14 @@ ppc_controller:
   ros__parameters:
     transformation: T2
     M: 0.1
-    beta: 0.05158
-    Kp: [67.74, 67.74, 67.74]
-    Kv: [94.27, 94.27, 94.27]
-    KI: [1.96, 1.96, 1.96]
-    k_eps: 0.004883
-    rho_0: 0.105
-    rho_inf: 0.01065
-    l: 3.078
+    beta: 0.1017
+    Kp: [103.2, 103.2, 103.2]
+    Kv: [89.7, 89.7, 89.7]
+    KI: [1.188, 1.188, 1.188]
+    k_eps: 0.006772
+    rho_0: 0.1213
+    rho_inf: 0.00853
+    l: 1.975
     base_frame: base_link
     gravity_feedforward: true
 ppc_scenario:

@@ -515,7 +515,7 @@ def comparison_table(names: Sequence[str], values: Sequence[Mapping[str, float |
         rows.append((name, *(_fmt_value(v[name]) if name in v else "-" for v in values)))
     delays = next((c.delays for c in checks if c is not None), ())
     for i, d in enumerate(delays):
-        cells = []
+        cells: list[list[tuple[str, str]] | None] = []
         for c in checks:
             if c is None:
                 cells.append(None)
