@@ -49,16 +49,23 @@ def reference_sampled(scenario: Scenario, model: RobotModel) -> tuple[np.ndarray
     """
     from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
 
+    from ppc_controller_pkg.core.supervision.goal_admission import admission_config
+
     plant = scenario.make_plant(model)
-    law = PrescribedPerformanceLaw(scenario.controller)
+    x0, goal = model.kinematics(plant.q, plant.v).x, np.array(scenario.goal_position)
+    # the goal's admission: rho_0 widened to 1.25 |e(0)| where it is below (goal_admission)
+    start, _ = admission_config(scenario.controller, x0 - goal,
+                                scenario.controller_node.goal_admission)
+    law = PrescribedPerformanceLaw(start)
     n = round(scenario.duration * scenario.sim.rate_hz)
-    law.set_goal(ns_to_seconds(plant.t_ns), np.array(scenario.goal_position),
-                 model.kinematics(plant.q, plant.v).x)
+    law.set_goal(ns_to_seconds(plant.t_ns), goal, x0)
     t_ns, xs, t_prev = [], [], 0.0
     for k in range(n):
         tk = ns_to_seconds(plant.t_ns)
         kin = model.kinematics(plant.q, plant.v)
-        out = law.step(tk, 0.0 if k == 0 else tk - t_prev, kin.x, kin.xdot, kin.jacobian)
+        gravity = model.gravity(plant.q) if scenario.controller.gravity_feedforward else None
+        out = law.step(tk, 0.0 if k == 0 else tk - t_prev, kin.x, kin.xdot, kin.jacobian,
+                       gravity=gravity)  # tau = J^T F (+ g(q) with gravity_feedforward)
         t_ns.append(plant.t_ns)
         xs.append(kin.x)
         plant.advance(out.tau)
