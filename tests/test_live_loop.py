@@ -48,7 +48,6 @@ def reference_sampled(scenario: Scenario, model: RobotModel) -> tuple[np.ndarray
     well as against the runner.
     """
     from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
-
     from ppc_controller_pkg.core.supervision.goal_admission import admission_config
 
     plant = scenario.make_plant(model)
