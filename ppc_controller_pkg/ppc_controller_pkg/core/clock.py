@@ -21,5 +21,10 @@ def stamp_to_seconds(sec: int, nanosec: int) -> float:
 
 
 def ns_to_seconds(ns: int) -> float:
-    """Seconds [s] of a time in nanoseconds, exactly as :func:`stamp_to_seconds` gives them."""
-    return stamp_to_seconds(*ns_to_stamp(ns))
+    """Seconds [s] of a time in nanoseconds, exactly as :func:`stamp_to_seconds` gives them.
+
+    The same arithmetic as ``stamp_to_seconds(*ns_to_stamp(ns))``, in one call (it runs a
+    few times per control period).
+    """
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return sec + nanosec * 1e-9

@@ -52,6 +52,15 @@ class Disturbance:
         """The factor on the paper's pulse: 0 (off), 1 (paper) or ``scale`` (scaled)."""
         return self._gain
 
+    def quiet(self, t0: float, t1: float) -> bool:
+        """True when the pulse is exactly 0.0 at every time in [t0, t1] [s] (to the last bit).
+
+        tanh is -1 (or +1) to the last bit below -20 (above 20), so both terms cancel for
+        t <= 1 s and t >= 3.5 s; a margin of 1 us covers the rounding of the integrator's
+        stage times. The plant skips the pulse over such a period (the same arithmetic).
+        """
+        return self._gain == 0.0 or t1 < 1.0 - 1e-6 or t0 > 3.5 + 1e-6
+
     def value(self, t: float) -> float:
         """The scalar pulse times the profile's gain [N m], the same on every joint."""
         gain = self._gain

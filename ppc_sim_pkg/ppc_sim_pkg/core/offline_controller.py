@@ -85,12 +85,14 @@ class OfflineController:
         while self._next_tick_ns <= stamp_ns:
             supervisor.on_tick(self._next_tick_ns)
             self._next_tick_ns += TICK_PERIOD_NS
-            self._answer_checks()
+            if self._requests:
+                self._answer_checks()
         answer = supervisor.on_state(stamp_ns, q, v, stamp_ns, integral=integral)
         if answer.torque is not None:
             delay_ns = self._answer_delay_ns if answer_delay_ns is None else answer_delay_ns
             supervisor.answered(stamp_ns, stamp_ns + delay_ns)
-        self._answer_checks()
+        if self._requests:  # (most states ask for no check)
+            self._answer_checks()
         return answer
 
     def _answer_checks(self) -> None:

@@ -99,6 +99,7 @@ class Plant:
         self._constants_value: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = (
             empty, empty, empty, empty)
 
+
     def applied_torque(self, tau: ArrayLike) -> FloatArray:
         """The torque the actuators deliver [N m]: ``tau`` saturated at the effort limits.
 
@@ -171,23 +172,32 @@ class Plant:
         # float times an array, and gives the same products bit for bit.
         c_half, c_h, c_sixth, c_two = self._constants(h, q.size)
         forward_dynamics = self._dynamics()
+        disturbance = self.disturbance
+        # A period where the paper's pulse is 0.0 to the last bit needs no D(t) at all (the
+        # torque as it is, exactly what adding nothing gives).
+        quiet = disturbance is None or (isinstance(disturbance, Disturbance)
+                                        and disturbance.quiet(t, t + period))
         loaded = self._loaded
         rk4 = self.integrator == "rk4"
         for _ in range(n):
             if rk4:
                 # Classical RK4 on (q, v); D(t) at t + h/2 is computed once for two stages.
-                tau_mid = loaded(tau, t + half)
-                a1 = forward_dynamics(q, v, loaded(tau, t))
+                if quiet:
+                    tau_start = tau_mid = tau_end = tau
+                else:
+                    tau_start, tau_mid, tau_end = (loaded(tau, t), loaded(tau, t + half),
+                                                   loaded(tau, t + h))
+                a1 = forward_dynamics(q, v, tau_start)
                 v2 = v + c_half * a1
                 a2 = forward_dynamics(q + c_half * v, v2, tau_mid)
                 v3 = v + c_half * a2
                 a3 = forward_dynamics(q + c_half * v2, v3, tau_mid)
                 v4 = v + c_h * a3
-                a4 = forward_dynamics(q + c_h * v3, v4, loaded(tau, t + h))
+                a4 = forward_dynamics(q + c_h * v3, v4, tau_end)
                 q = q + c_sixth * (v + c_two * v2 + c_two * v3 + v4)
                 v = v + c_sixth * (a1 + c_two * a2 + c_two * a3 + a4)
             else:
-                v = v + c_h * forward_dynamics(q, v, loaded(tau, t))
+                v = v + c_h * forward_dynamics(q, v, tau if quiet else loaded(tau, t))
                 q = q + c_h * v
             t = t + h
         return q, v

@@ -421,35 +421,39 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     reflex = scenario.sim.on_limit == "reflex"
     nj, task_dim = model.nv, supervisor.config.task_dim
     width = diagnostics_layout.size(task_dim)
-    t = np.empty(n)
-    t_ns = np.empty(n, dtype=np.int64)
-    q, v, tau_cmd, tau_applied = (_empty(n, nj) for _ in range(4))
-    commanded = np.zeros(n, dtype=bool)
-    funnel = _empty(n, width)
     slices = diagnostics_layout.field_slices(task_dim)
     error_at, goal_at = slices["error"], slices["goal"]
     noise_q, noise_qd = draws.noise_q, draws.noise_qd
     events: list[LimitEvent] = []
     torques: list[FloatArray] = []  # each period's pieces, while the arm is not braked
     counted: list[bool] = []  # whether the step to that piece counts (a command's)
+    # Per sample, kept as Python lists and stacked once at the end (the same numbers as
+    # rows written one by one, without a numpy store per array and sample).
+    times: list[float] = []
+    qs: list[FloatArray] = []
+    vs: list[FloatArray] = []
+    rows: list[list[float] | FloatArray] = []
+    sent: list[FloatArray | None] = []
+    applied: list[FloatArray] = []
+    answer_of = controller.answer
+    pieces_of = drive.pieces
 
     wall0 = time.perf_counter()
     controller.send_goal()
     for k in range(n):
         tk_ns = plant.t_ns
         tk = ns_to_seconds(tk_ns)
-        q_seen = plant.q if noise_q is None else plant.q + noise_q[k]
-        v_seen = plant.v if noise_qd is None else plant.v + noise_qd[k]
-        answer = controller.answer(tk_ns, q_seen, v_seen, answer_delay_ns=(
+        q_k, v_k = plant.q, plant.v  # (the plant replaces its arrays, never changes them)
+        q_seen = q_k if noise_q is None else q_k + noise_q[k]
+        v_seen = v_k if noise_qd is None else v_k + noise_qd[k]
+        answer = answer_of(tk_ns, q_seen, v_seen, answer_delay_ns=(
             None if answer_delays is None else answer_delays[k]))
-        t[k], t_ns[k] = tk, tk_ns
-        q[k], v[k] = plant.q, plant.v
-        funnel[k] = _row(answer, width, tk)
-        if answer.torque is not None:
-            tau_cmd[k], commanded[k] = answer.torque, True
-        else:
-            tau_cmd[k] = np.nan
-        pieces = drive.pieces(k, answer.torque)
+        times.append(tk)
+        qs.append(q_k)
+        vs.append(v_k)
+        torque = answer.torque
+        sent.append(torque)
+        pieces = pieces_of(k, torque)
         own = drive.watchdog_active
         if not plant.braked:
             for _, piece in pieces:
@@ -462,11 +466,23 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
                 controller.log.append(("warning", f"reflex: {happened[0].text()}: the brakes "
                                                   f"hold the arm at rest for the rest of the "
                                                   f"run (on_limit: reflex)"))
-        tau_applied[k] = plant.applied
-        if answer.diagnostics is None:
-            funnel[k, error_at] = supervisor.task.kinematics(q_seen, v_seen).x
-            funnel[k, goal_at] = 0.0
+        applied.append(plant.applied)
+        if answer.diagnostics is not None:
+            rows.append(answer.diagnostics)
+        else:
+            row = _row(answer, width, tk)
+            row[error_at] = supervisor.task.kinematics(q_seen, v_seen).x
+            row[goal_at] = 0.0
+            rows.append(row)
     wall = time.perf_counter() - wall0
+    t = np.array(times)
+    t_ns = np.arange(n, dtype=np.int64) * period_ns
+    q, v = np.array(qs), np.array(vs)
+    nan = np.full(nj, np.nan)
+    tau_cmd = np.array([nan if tau is None else tau for tau in sent])
+    commanded = np.array([tau is not None for tau in sent], dtype=bool)
+    tau_applied = np.array(applied)
+    funnel = np.array(rows, dtype=float).reshape(n, width)
     if events and not reflex:
         controller.log.append(("warning", f"limits exceeded in {len(events)} period(s), the "
                                           f"arm ran on (on_limit: report); the first: "

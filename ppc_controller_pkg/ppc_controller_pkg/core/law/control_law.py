@@ -112,6 +112,7 @@ class PrescribedPerformanceLaw:
         self._apply_config(self.config)
         self._goal: LawGoal | None = None
         self._axes: tuple[AxisConstants, ...] = ()
+        self._goal_values: tuple[tuple[AxisConstants, ...], list[float]] = ((), [])
         self._x_ref = np.zeros(0)
         self.w: FloatArray = np.zeros(0)
         self._violated: list[bool] = []
@@ -136,6 +137,22 @@ class PrescribedPerformanceLaw:
     def goal(self) -> FloatArray | None:
         """The goal X_d [m] in use, or None."""
         return None if self._goal is None else self._goal.x_goal.copy()
+
+    @property
+    def goal_values(self) -> list[float] | None:
+        """X_d as plain floats, or None: the values of :attr:`goal` without an array's copy.
+
+        The same list object until the goal changes (the diagnostics read it at every
+        state); do not change it.
+        """
+        if self._goal is None:
+            return None
+        axes, values = self._goal_values
+        if axes is not self._axes:
+            axes = self._axes
+            values = [ax.goal for ax in axes]
+            self._goal_values = (axes, values)
+        return values
 
     @property
     def goal_time(self) -> float | None:

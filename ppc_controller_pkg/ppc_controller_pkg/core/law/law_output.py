@@ -8,7 +8,8 @@ an axis into violation (the law's bound policy, see :mod:`.control_law`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,34 @@ class ViolationEvent:
     axis: int
     error: float  # e_i [m]
     bound: float  # the bound it reached [m]
+
+
+class TermLists(Protocol):
+    """The per-component values of a :class:`LawOutput` as the law computed them, plain floats."""
+
+    @property
+    def error(self) -> list[float]:
+        """e_X [m]."""
+
+    @property
+    def lower(self) -> list[float]:
+        """The lower bounds [m]."""
+
+    @property
+    def upper(self) -> list[float]:
+        """The upper bounds [m]."""
+
+    @property
+    def epsilon(self) -> list[float]:
+        """eps_X."""
+
+    @property
+    def violated(self) -> list[bool]:
+        """Per component: at or beyond a bound."""
+
+    @property
+    def rhos(self) -> list[float] | None:
+        """rho_i per component, or None (one rho)."""
 
 
 @dataclass(slots=True)
@@ -51,3 +80,7 @@ class LawOutput:
     rate_limited: bool  # the torque-rate limit acted on some joint
     violation_count: int  # entries into violation since start, all axes
     rho_axes: FloatArray | None = None  # per-component funnels: rho_i [m or rad], else None
+    # The same error, lower, upper, epsilon, violated and rho_i as plain lists, when the law
+    # built this output from them (the diagnostics encode them without converting the arrays
+    # back); None otherwise. A changed copy of the arrays must not keep them.
+    terms: TermLists | None = field(default=None, repr=False, compare=False)

@@ -120,6 +120,13 @@ class T1(ErrorTransformation):
     def _log_argument(self, a: _F, b: _F, m: _F) -> _F:
         return a / b
 
+    def value_and_derivative_scalar(self, x: float, branch: float, m: float) -> tuple[float, float]:
+        """The base class's, with the log's argument a / b inline (the law's per-axis call)."""
+        u = branch * x
+        a = m + u
+        b = 1.0 - u
+        return branch * math.log(a / b), (1.0 + m) / (a * b)
+
     def _inverse_plus(self, eps: FloatArray, m: FloatArray) -> FloatArray:
         # x = (e^eps - M) / (1 + e^eps), written in e^-|eps| so that it never overflows.
         z = np.exp(-np.abs(eps))
@@ -146,6 +153,13 @@ class T2(ErrorTransformation):
 
     def _log_argument(self, a: _F, b: _F, m: _F) -> _F:
         return a / (m * b)
+
+    def value_and_derivative_scalar(self, x: float, branch: float, m: float) -> tuple[float, float]:
+        """The base class's, with the log's argument a / (M b) inline (the law's per-axis call)."""
+        u = branch * x
+        a = m + u
+        b = 1.0 - u
+        return branch * math.log(a / (m * b)), (1.0 + m) / (a * b)
 
     def _inverse_plus(self, eps: FloatArray, m: FloatArray) -> FloatArray:
         # x = M (e^eps - 1) / (1 + M e^eps), again in e^-|eps|.

@@ -20,9 +20,8 @@ Positions and orientations are in the URDF's root frame (``base_frame``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 import pinocchio as pin
@@ -40,9 +39,12 @@ DEFAULT_EE_FRAME = "ee_link"
 DEFAULT_BASE_FRAME = "base_link"
 
 
-@dataclass(frozen=True)
-class Kinematics:
-    """End-effector position [m], velocity [m/s] and position Jacobian (3 x n) in base_link."""
+class Kinematics(NamedTuple):
+    """End-effector position [m], velocity [m/s] and position Jacobian (3 x n) in base_link.
+
+    Immutable, built once per control cycle (a NamedTuple: cheaper to build than a frozen
+    dataclass).
+    """
 
     x: FloatArray
     xdot: FloatArray

@@ -407,7 +407,7 @@ class ControllerSupervisor:
             self._log("warning", f"joint state rejected, no command sent: {line}")
 
     def _diagnostics(self, out: LawOutput) -> list[float]:
-        goal = self.law.goal
+        goal = self.law.goal_values  # (plain floats, no copy of the goal's array per state)
         return diagnostics_layout.encode(out, t_goal=self.law.goal_time or 0.0,
                                          goal=goal if goal is not None else out.error * np.nan,
                                          feasible=self.checks.feasible, mode=self.mode)

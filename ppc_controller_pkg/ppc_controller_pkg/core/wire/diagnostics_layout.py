@@ -153,27 +153,36 @@ def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | N
     """The ``ppc_funnel_v3`` array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
 
     ``rho`` is ``out.rho_axes`` (per-component funnels), else ``out.rho`` on every component.
+    ``goal``: X_d, an array or a list of floats (taken as it is).
 
     Raises:
         ValueError: when ``goal`` or ``out.rho_axes`` does not have one entry per component.
     """
-    task_dim = out.error.size
-    goal_values = np.asarray(goal, dtype=float).ravel().tolist()
+    terms = out.terms  # the law's own lists, when it kept them (the same values)
+    if terms is not None:
+        error, lower, upper = terms.error, terms.lower, terms.upper
+        epsilon, violated, rhos = terms.epsilon, terms.violated, terms.rhos
+    else:
+        error, lower, upper = out.error.tolist(), out.lower.tolist(), out.upper.tolist()
+        epsilon, violated = out.epsilon.tolist(), out.violated.tolist()
+        rhos = None if out.rho_axes is None else np.asarray(out.rho_axes, dtype=float).ravel().tolist()
+    task_dim = len(error)
+    goal_values = (goal if isinstance(goal, list) else
+                   np.asarray(goal, dtype=float).ravel().tolist())
     if len(goal_values) != task_dim:
         raise ValueError(f"goal has {len(goal_values)} entries, the task has {task_dim} axes")
-    rho: list[float] = ([float(out.rho)] * task_dim if out.rho_axes is None
-                        else np.asarray(out.rho_axes, dtype=float).ravel().tolist())
+    rho: list[float] = [float(out.rho)] * task_dim if rhos is None else rhos
     if len(rho) != task_dim:
         raise ValueError(f"rho_axes has {len(rho)} entries, the task has {task_dim} axes")
     data: list[float] = [float(out.t), float(t_goal), float(task_dim)]
     data += rho
-    data += out.error.tolist()
-    data += out.lower.tolist()
-    data += out.upper.tolist()
-    data += out.epsilon.tolist()
+    data += error
+    data += lower
+    data += upper
+    data += epsilon
     data.append(float(out.margin))
     data.append(float(out.violation_count))
-    data += [1.0 if v else 0.0 for v in out.violated.tolist()]
+    data += [1.0 if v else 0.0 for v in violated]
     data.append(1.0 if out.clamped else 0.0)
     data.append(1.0 if out.torque_limited else 0.0)
     data.append(1.0 if out.rate_limited else 0.0)
