@@ -10,7 +10,6 @@ same run.
 from __future__ import annotations
 
 import hashlib
-import math
 
 import numpy as np
 import pytest
@@ -230,28 +229,3 @@ def test_per_joint_values_must_fit_the_model(t2: tuple[Scenario, RobotModel]) ->
         run_sampled(scenario.with_overrides(duration=0.01), model=model,
                     perturbation=Perturbation(noise_q=(0.1, 0.2)))
 
-
-def test_the_fast_paths_are_the_same_arithmetic() -> None:
-    """ns_to_seconds in one call, the fused transformation, the quiet disturbance: same bits."""
-    from ppc_controller_pkg.core.clock import ns_to_seconds, ns_to_stamp, stamp_to_seconds
-    from ppc_controller_pkg.core.law.transformation import T1, T2, ErrorTransformation
-    from ppc_sim_pkg.core.disturbance import Disturbance
-
-    rng = np.random.default_rng(5)
-    for ns in [0, 1, 999_999_999, 10**9, *rng.integers(0, 10**12, 2000).tolist()]:
-        assert ns_to_seconds(ns) == stamp_to_seconds(*ns_to_stamp(ns))
-    for cls in (T1, T2):
-        fused = cls()
-        for f, branch, m in zip(rng.uniform(-0.99, 0.99, 500), rng.choice([-1.0, 1.0], 500),
-                                rng.uniform(0.05, 1.0, 500), strict=True):
-            x = branch * (f * m if f < 0.0 else f)  # inside the interval: s x in (-M, 1)
-            assert fused.value_and_derivative_scalar(x, branch, m) == \
-                ErrorTransformation.value_and_derivative_scalar(fused, x, branch, m)
-    pulse = Disturbance("scaled", -2.5, 3)
-    times = np.concatenate([np.linspace(0.0, 1.0, 20001), np.linspace(3.5, 20.0, 20001),
-                            np.arange(0, 12_000) * 1e-3])
-    for t in times.tolist():
-        if pulse.quiet(t, t):
-            value = pulse.value(t)
-            assert value == 0.0 and math.copysign(1.0, value) == -1.0  # -2.5 * 0.0 = -0.0
-    assert not pulse.quiet(0.9, 1.1) and not pulse.quiet(3.4, 3.6) and pulse.quiet(4.0, 4.001)

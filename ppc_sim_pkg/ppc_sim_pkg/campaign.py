@@ -191,10 +191,13 @@ def write_figures(document: dict[str, Any], out: Path) -> list[Path]:
     drawn = [name for name, f in factors.items() if f["distribution"] == "uniform"]
     paths = []
     fig, ax = plt.subplots(figsize=(7, 4))
-    for p in presets:
-        margins = [r["min_margin_fraction"] for r in p["runs"] if r["min_margin_fraction"]
-                   is not None]
-        ax.hist(margins, bins=20, alpha=0.6, label=p["name"])
+    margins = {p["name"]: [r["min_margin_fraction"] for r in p["runs"]
+                           if r["min_margin_fraction"] is not None] for p in presets}
+    every = [m for values in margins.values() for m in values]
+    bins: list[float] | int = (np.histogram_bin_edges(every, bins=20).tolist() if every
+                               else 20)  # one set of bins for every preset
+    for name, values in margins.items():
+        ax.hist(values, bins=bins, alpha=0.6, label=name)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xlabel("smallest margin over the run / funnel width [-] (<= 0: lost)")
     ax.set_ylabel("runs")
@@ -212,9 +215,10 @@ def write_figures(document: dict[str, Any], out: Path) -> list[Path]:
         edges = np.linspace(low, high, SUCCESS_BINS + 1)
         centres = 0.5 * (edges[:-1] + edges[1:])
         for p in presets:
-            values = np.array([r["draws"][name] for r in p["runs"]])
+            drawn_values = np.array([r["draws"][name] for r in p["runs"]])
             ok = np.array([r["ok"] for r in p["runs"]], dtype=float)
-            index = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, SUCCESS_BINS - 1)
+            index = np.clip(np.searchsorted(edges, drawn_values, side="right") - 1, 0,
+                            SUCCESS_BINS - 1)
             rate = [float(np.mean(ok[index == b])) if np.any(index == b) else np.nan
                     for b in range(SUCCESS_BINS)]
             ax.plot(centres, rate, "o-", label=p["name"])

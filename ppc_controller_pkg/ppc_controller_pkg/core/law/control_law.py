@@ -56,7 +56,7 @@ from .component_funnels import ComponentFunnels
 from .controller_config import ControllerConfig
 from .funnel import PerformanceFunnel
 from .law_goal import AxisConstants, LawGoal
-from .law_output import LawOutput, ViolationEvent
+from .law_output import LawOutput, TermLists, ViolationEvent
 from .law_terms import law_terms
 from .torque_limits import clip_to_limits, limit_rate, torque_limits
 from .transformation import ErrorTransformation, make_transformation
@@ -113,6 +113,7 @@ class PrescribedPerformanceLaw:
         self._goal: LawGoal | None = None
         self._axes: tuple[AxisConstants, ...] = ()
         self._goal_values: tuple[tuple[AxisConstants, ...], list[float]] = ((), [])
+        self._last_terms: tuple[LawOutput | None, TermLists | None] = (None, None)
         self._x_ref = np.zeros(0)
         self.w: FloatArray = np.zeros(0)
         self._violated: list[bool] = []
@@ -334,8 +335,10 @@ class PrescribedPerformanceLaw:
         else:
             rhos = components.rho(t - goal.t0)
             terms = law_terms(axes, tr, k_eps, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous)
-        return terms.output(t, terms.tau, torque_limited=False, rate_limited=False,
-                            violation_count=len(self.violation_events))
+        out = terms.output(t, terms.tau, torque_limited=False, rate_limited=False,
+                           violation_count=len(self.violation_events))
+        self._last_terms = (out, terms)
+        return out
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
              jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None,
@@ -404,8 +407,19 @@ class PrescribedPerformanceLaw:
             self.w = np.array(ws)
         self._tau_prev = tau_list
         self._bookkeep(t, terms.violated, terms.error, terms.lower, terms.upper)
-        return terms.output(t, tau, torque_limited=torque_limited, rate_limited=rate_limited,
-                            violation_count=len(self.violation_events))
+        out = terms.output(t, tau, torque_limited=torque_limited, rate_limited=rate_limited,
+                           violation_count=len(self.violation_events))
+        self._last_terms = (out, terms)
+        return out
+
+    def terms_of(self, out: LawOutput) -> TermLists | None:
+        """The plain-float lists ``out`` was built from, when it is the law's last output.
+
+        The diagnostics encode these instead of converting ``out``'s arrays back (the same
+        values); None for any other output (a changed copy, an older one).
+        """
+        last, terms = self._last_terms
+        return terms if last is out else None
 
     def limit_torque(self, out: LawOutput) -> LawOutput:
         """``out`` with the ``torque_limit`` applied as :meth:`step` applies it.

@@ -8,7 +8,7 @@ an axis into violation (the law's bound policy, see :mod:`.control_law`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -29,7 +29,11 @@ class ViolationEvent:
 
 
 class TermLists(Protocol):
-    """The per-component values of a :class:`LawOutput` as the law computed them, plain floats."""
+    """The per-component values of a :class:`LawOutput` as the law computed them, plain floats.
+
+    (:meth:`~.control_law.PrescribedPerformanceLaw.terms_of` gives them for the law's last
+    output, so that the diagnostics need not convert its arrays back.)
+    """
 
     @property
     def error(self) -> list[float]:
@@ -80,7 +84,3 @@ class LawOutput:
     rate_limited: bool  # the torque-rate limit acted on some joint
     violation_count: int  # entries into violation since start, all axes
     rho_axes: FloatArray | None = None  # per-component funnels: rho_i [m or rad], else None
-    # The same error, lower, upper, epsilon, violated and rho_i as plain lists, when the law
-    # built this output from them (the diagnostics encode them without converting the arrays
-    # back); None otherwise. A changed copy of the arrays must not keep them.
-    terms: TermLists | None = field(default=None, repr=False, compare=False)

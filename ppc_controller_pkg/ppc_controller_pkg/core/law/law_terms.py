@@ -50,7 +50,7 @@ class LawTerms(NamedTuple):
                          violated=np.array(self.violated, dtype=bool), clamped=self.clamped,
                          torque_limited=torque_limited, rate_limited=rate_limited,
                          violation_count=violation_count,
-                         rho_axes=None if self.rhos is None else np.array(self.rhos), terms=self)
+                         rho_axes=None if self.rhos is None else np.array(self.rhos))
 
 
 def law_terms(axes: tuple[AxisConstants, ...], transformation: ErrorTransformation,

@@ -407,10 +407,12 @@ class ControllerSupervisor:
             self._log("warning", f"joint state rejected, no command sent: {line}")
 
     def _diagnostics(self, out: LawOutput) -> list[float]:
-        goal = self.law.goal_values  # (plain floats, no copy of the goal's array per state)
-        return diagnostics_layout.encode(out, t_goal=self.law.goal_time or 0.0,
+        law = self.law  # (plain floats, no copy of the goal's array or of out's per state)
+        goal = law.goal_values
+        return diagnostics_layout.encode(out, t_goal=law.goal_time or 0.0,
                                          goal=goal if goal is not None else out.error * np.nan,
-                                         feasible=self.checks.feasible, mode=self.mode)
+                                         feasible=self.checks.feasible, mode=self.mode,
+                                         terms=law.terms_of(out))
 
     # --- faults -----------------------------------------------------------------------------
     def _enter_fault(self, out: LawOutput, q: FloatArray) -> None:

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..law.control_law import LawOutput
+from ..law.law_output import TermLists
 
 FloatArray = NDArray[np.float64]
 
@@ -149,17 +150,18 @@ def task_dimension(data: ArrayLike, label: str | None = None) -> tuple[str, int]
 
 
 def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None,
-           mode: int = MODE_LAW) -> list[float]:
+           mode: int = MODE_LAW, terms: TermLists | None = None) -> list[float]:
     """The ``ppc_funnel_v3`` array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
 
     ``rho`` is ``out.rho_axes`` (per-component funnels), else ``out.rho`` on every component.
-    ``goal``: X_d, an array or a list of floats (taken as it is).
+    ``goal``: X_d, an array or a list of floats (taken as it is). ``terms``: ``out``'s
+    per-component values as the law's plain lists (``law.terms_of(out)``), read instead of
+    converting the arrays back.
 
     Raises:
         ValueError: when ``goal`` or ``out.rho_axes`` does not have one entry per component.
     """
-    terms = out.terms  # the law's own lists, when it kept them (the same values)
-    if terms is not None:
+    if terms is not None:  # the law's own lists of the same values
         error, lower, upper = terms.error, terms.lower, terms.upper
         epsilon, violated, rhos = terms.epsilon, terms.violated, terms.rhos
     else:
