@@ -74,3 +74,25 @@ def test_the_diagnostics_from_the_laws_lists_are_the_arrays_encoded(name: str) -
         assert fast == plain and all(type(v) is float for v in fast)
         assert law.terms_of(law.evaluate(k * 1e-3, kin.x, kin.xdot, kin.jacobian)) is not terms
         assert law.terms_of(out) is None  # an older output: the arrays are read
+
+
+@pytest.mark.parametrize("joints", [3, 7])
+def test_the_rk4_step_on_floats_is_the_rk4_step_on_arrays(
+        joints: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ppc_sim_pkg.core import plant as plant_module
+
+    name = "paper_t2_1khz" if joints == 3 else "panda_pose_1khz"
+    scenario = load_scenario(CONFIG / f"{name}.yaml")
+    model = scenario.make_model()
+    plant = plant_module.Plant(model, friction=0.3)
+    q0 = scenario.initial_joint_positions(model)
+    rng = np.random.default_rng(joints)
+    states = [(q0 + rng.normal(0.0, 0.3, joints), rng.normal(0.0, 2.0, joints),
+               rng.normal(0.0, 5.0, joints), float(rng.uniform(0.0, 5.0))) for _ in range(300)]
+    monkeypatch.setattr(plant_module, "FLOAT_RK4_JOINTS", 10)
+    floats = [plant._integrate(q, v, t, tau, 1e-3) for q, v, tau, t in states]
+    monkeypatch.setattr(plant_module, "FLOAT_RK4_JOINTS", 0)
+    arrays = [plant._integrate(q, v, t, tau, 1e-3) for q, v, tau, t in states]
+    for (qa, va), (qb, vb) in zip(floats, arrays, strict=True):
+        np.testing.assert_array_equal(qa, qb)
+        np.testing.assert_array_equal(va, vb)

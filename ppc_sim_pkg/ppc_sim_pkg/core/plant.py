@@ -179,8 +179,16 @@ class Plant:
                                         and disturbance.quiet(t, t + period))
         loaded = self._loaded
         rk4 = self.integrator == "rk4"
+        floats = rk4 and q.size <= FLOAT_RK4_JOINTS
         for _ in range(n):
-            if rk4:
+            if floats:
+                if quiet:
+                    tau_start = tau_mid = tau_end = tau
+                else:
+                    tau_start, tau_mid, tau_end = (loaded(tau, t), loaded(tau, t + half),
+                                                   loaded(tau, t + h))
+                q, v = _rk4_in_floats(forward_dynamics, q, v, tau_start, tau_mid, tau_end, h)
+            elif rk4:
                 # Classical RK4 on (q, v); D(t) at t + h/2 is computed once for two stages.
                 if quiet:
                     tau_start = tau_mid = tau_end = tau
@@ -214,6 +222,41 @@ class Plant:
             self._constants_key = (h, n)
             self._constants_value = (ones * (0.5 * h), ones * h, ones * (h / 6.0), ones * 2.0)
         return self._constants_value
+
+
+FLOAT_RK4_JOINTS = 4
+"""Up to this many joints the RK4 step's vector arithmetic runs on Python floats: for 3
+joints a Python expression per element costs less than a numpy call per vector (13 against
+15 us per step measured), for 7 it costs as much. The same operations in the same order
+either way, so the same bits."""
+
+
+def _rk4_in_floats(forward_dynamics: Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
+                   q: FloatArray, v: FloatArray, tau_start: FloatArray, tau_mid: FloatArray,
+                   tau_end: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+    """One classical RK4 step of (q, v) on plain floats.
+
+    Element by element what :meth:`Plant._integrate` does on arrays (v + h/2 a1, ...,
+    q + h/6 (v + 2 v2 + 2 v3 + v4)), in the same order.
+    """
+    half, sixth = 0.5 * h, h / 6.0
+    array = np.array
+    qf, vf = q.tolist(), v.tolist()
+    a1 = forward_dynamics(q, v, tau_start).tolist()
+    v2 = [vi + half * ai for vi, ai in zip(vf, a1, strict=True)]
+    a2 = forward_dynamics(array([qi + half * vi for qi, vi in zip(qf, vf, strict=True)]),
+                          array(v2), tau_mid).tolist()
+    v3 = [vi + half * ai for vi, ai in zip(vf, a2, strict=True)]
+    a3 = forward_dynamics(array([qi + half * vi for qi, vi in zip(qf, v2, strict=True)]),
+                          array(v3), tau_mid).tolist()
+    v4 = [vi + h * ai for vi, ai in zip(vf, a3, strict=True)]
+    a4 = forward_dynamics(array([qi + h * vi for qi, vi in zip(qf, v3, strict=True)]),
+                          array(v4), tau_end).tolist()
+    q_next = [qi + sixth * (vi + 2.0 * b + 2.0 * c + d)
+              for qi, vi, b, c, d in zip(qf, vf, v2, v3, v4, strict=True)]
+    v_next = [vi + sixth * (a + 2.0 * b + 2.0 * c + d)
+              for vi, a, b, c, d in zip(vf, a1, a2, a3, a4, strict=True)]
+    return array(q_next), array(v_next)
 
 
 class SampledPlant:

@@ -148,6 +148,7 @@ class LimitMonitor:
         self._checks_rate = torque_rate_limit > 0.0
         self._speeds_checked = bool(np.isfinite(self.speed_limit).any())
         self._limit_list: list[float] = self.speed_limit.tolist()
+        self._lowest = float(np.min(self.speed_limit)) if self.speed_limit.size else math.inf
         self.previous: FloatArray = np.zeros(len(self.joint_names))  # the torque in effect
 
     @property
@@ -162,7 +163,7 @@ class LimitMonitor:
         while the torque rate is not checked. ``tau`` is kept, not copied (it is not changed
         here).
         """
-        self.previous = np.asarray(tau, dtype=float)
+        self.previous = tau if type(tau) is np.ndarray else np.asarray(tau, dtype=float)
 
     def torque(self, commands: Iterable[FloatArray], t_s: float) -> LimitEvent | None:
         """The commands of one period [N m], in order: the worst step over the limit, or None.
@@ -197,9 +198,14 @@ class LimitMonitor:
         """
         if not self._speeds_checked:
             return None
-        # A loop over a few floats costs a third of the numpy calls (0.6 against 2 us for 3
-        # joints): this runs every period, the numpy below only on a violation.
-        for value, limit in zip(v.tolist(), self._limit_list, strict=True):
+        # Plain floats cost a third of the numpy calls (0.6 against 2 us for 3 joints): this
+        # runs every period, the numpy below only on a violation. Every joint within the
+        # lowest limit is the common case (two builtins); otherwise joint by joint.
+        values = v.tolist()
+        lowest = self._lowest
+        if max(values) <= lowest and -min(values) <= lowest:
+            return None
+        for value, limit in zip(values, self._limit_list, strict=True):
             if value > limit or -value > limit:
                 break
         else:
@@ -286,7 +292,7 @@ def limited_period(plant: SampledPlant, limits: LimitMonitor,
     """
     events: list[LimitEvent] = []
     if not plant.braked:
-        if commanded and limits.checks_torque_rate:
+        if commanded and limits._checks_rate:
             event = limits.torque([tau for _, tau in segments], plant.t_ns * 1e-9)
             if event is not None:
                 events.append(event)

@@ -272,8 +272,10 @@ class _Drive:
         arriving = self._commands[j] if j >= 0 else None
         start_ns = k * self.period_ns
         if arriving is not None and self.offset_ns == 0:
-            self._arrived(arriving, start_ns)
-        self.watchdog_active = self._watchdog(start_ns)
+            self.applied, self._last_arrival_ns = arriving, start_ns  # (_arrived, inline)
+        last = self._last_arrival_ns  # the watchdog (_watchdog, inline: every period)
+        self.watchdog_active = (self.timeout_ns > 0 and last is not None
+                                and start_ns - last >= self.timeout_ns + self.period_ns)
         if self.watchdog_active:
             self.applied = self.zero
         out = [(0, self.applied)]
@@ -425,8 +427,10 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
     error_at, goal_at = slices["error"], slices["goal"]
     noise_q, noise_qd = draws.noise_q, draws.noise_qd
     events: list[LimitEvent] = []
-    torques: list[FloatArray] = []  # each period's pieces, while the arm is not braked
-    counted: list[bool] = []  # whether the step to that piece counts (a command's)
+    # each period's pieces while the arm is not braked, and whether its steps count (the
+    # drive's own zero does not): the peak torque rate, as the monitor steps
+    periods: list[list[tuple[int, FloatArray]]] = []
+    own_periods: list[bool] = []
     # Per sample, kept as Python lists and stacked once at the end (the same numbers as
     # rows written one by one, without a numpy store per array and sample).
     times: list[float] = []
@@ -456,9 +460,8 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
         pieces = pieces_of(k, torque)
         own = drive.watchdog_active
         if not plant.braked:
-            for _, piece in pieces:
-                torques.append(piece)
-                counted.append(not own)
+            periods.append(pieces)
+            own_periods.append(own)
         happened = limited_period(plant, limits, pieces, commanded=not own, reflex=reflex)
         if happened:
             events.extend(happened)
@@ -504,7 +507,7 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
                      commanded=commanded, log=controller.log, verdict=controller.verdict(),
                      limit_events=events,
                      peak_joint_speed=np.max(np.abs(np.vstack([v, plant.v])), axis=0),
-                     peak_torque_rate=_peak_rate(torques, counted, nj, period_ns),
+                     peak_torque_rate=_peak_rate(periods, own_periods, nj, period_ns),
                      velocity_limit=checked_velocity_limits(plant_model.velocity_limit),
                      torque_rate_limit=float(scenario.sim.torque_rate_limit))
 
@@ -523,9 +526,15 @@ def _perturb_plant(plant: SampledPlant, scenario: Scenario, perturbation: Pertur
         plant.plant = replace(plant.plant, **changes)
 
 
-def _peak_rate(torques: list[FloatArray], counted: list[bool], joints: int,
+def _peak_rate(periods: list[list[tuple[int, FloatArray]]], own: list[bool], joints: int,
                period_ns: int) -> FloatArray:
-    """The largest |tau_i - tau_i-1| / T per joint [N m/s] over the pieces that count."""
+    """The largest |tau_i - tau_i-1| / T per joint [N m/s] over the pieces that count.
+
+    The pieces of every period in order, the first step from zero; a step to a piece of a
+    period the drive's own zero acts in (``own``) does not count.
+    """
+    torques = [tau for pieces in periods for _, tau in pieces]
+    counted = [not mine for pieces, mine in zip(periods, own, strict=True) for _ in pieces]
     if not torques:
         return np.zeros(joints)
     sequence = np.vstack(torques)
