@@ -228,3 +228,4 @@ def test_per_joint_values_must_fit_the_model(t2: tuple[Scenario, RobotModel]) ->
     with pytest.raises(ParameterError, match=r"noise_q=\(0.1, 0.2\) must be one number or 3"):
         run_sampled(scenario.with_overrides(duration=0.01), model=model,
                     perturbation=Perturbation(noise_q=(0.1, 0.2)))
+

@@ -63,7 +63,7 @@ from .component_funnels import ComponentFunnels
 from .controller_config import ControllerConfig
 from .funnel import PerformanceFunnel
 from .law_goal import AxisConstants, LawGoal
-from .law_output import LawOutput, ViolationEvent
+from .law_output import LawOutput, TermLists, ViolationEvent
 from .law_terms import law_terms
 from .torque_limits import clip_to_limits, limit_rate, torque_limits
 from .transformation import ErrorTransformation, make_transformation
@@ -119,6 +119,8 @@ class PrescribedPerformanceLaw:
         self._apply_config(self.config)
         self._goal: LawGoal | None = None
         self._axes: tuple[AxisConstants, ...] = ()
+        self._goal_values: tuple[tuple[AxisConstants, ...], list[float]] = ((), [])
+        self._last_terms: tuple[LawOutput | None, TermLists | None] = (None, None)
         self._x_ref = np.zeros(0)
         self.w: FloatArray = np.zeros(0)
         self._violated: list[bool] = []
@@ -143,6 +145,22 @@ class PrescribedPerformanceLaw:
     def goal(self) -> FloatArray | None:
         """The goal X_d [m] in use, or None."""
         return None if self._goal is None else self._goal.x_goal.copy()
+
+    @property
+    def goal_values(self) -> list[float] | None:
+        """X_d as plain floats, or None: the values of :attr:`goal` without an array's copy.
+
+        The same list object until the goal changes (the diagnostics read it at every
+        state); do not change it.
+        """
+        if self._goal is None:
+            return None
+        axes, values = self._goal_values
+        if axes is not self._axes:
+            axes = self._axes
+            values = [ax.goal for ax in axes]
+            self._goal_values = (axes, values)
+        return values
 
     @property
     def goal_time(self) -> float | None:
@@ -327,8 +345,10 @@ class PrescribedPerformanceLaw:
             rhos = components.rho(t - goal.t0)
             terms = law_terms(axes, tr, k_eps, rhos[0], xs, vs, ws, jacobian, rhos, homogeneous,
                               gravity)
-        return terms.output(t, terms.tau, torque_limited=False, rate_limited=False,
-                            violation_count=len(self.violation_events))
+        out = terms.output(t, terms.tau, torque_limited=False, rate_limited=False,
+                           violation_count=len(self.violation_events))
+        self._last_terms = (out, terms)
+        return out
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
              jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None,
@@ -398,8 +418,19 @@ class PrescribedPerformanceLaw:
             self.w = np.array(ws)
         self._tau_prev = tau_list
         self._bookkeep(t, terms.violated, terms.error, terms.lower, terms.upper)
-        return terms.output(t, tau, torque_limited=torque_limited, rate_limited=rate_limited,
-                            violation_count=len(self.violation_events))
+        out = terms.output(t, tau, torque_limited=torque_limited, rate_limited=rate_limited,
+                           violation_count=len(self.violation_events))
+        self._last_terms = (out, terms)
+        return out
+
+    def terms_of(self, out: LawOutput) -> TermLists | None:
+        """The plain-float lists ``out`` was built from, when it is the law's last output.
+
+        The diagnostics encode these instead of converting ``out``'s arrays back (the same
+        values); None for any other output (a changed copy, an older one).
+        """
+        last, terms = self._last_terms
+        return terms if last is out else None
 
     def limit_torque(self, out: LawOutput) -> LawOutput:
         """``out`` with the ``torque_limit`` applied as :meth:`step` applies it.
