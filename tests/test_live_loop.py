@@ -28,6 +28,7 @@ from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.ros_glue.realtime_scheduling import process_thread_ids
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
+from ppc_sim_pkg.core.sim_config import SimConfig
 from realtime_excuse import claim, timing_excused_if_the_host_froze
 from ros_processes import CONFIG, LATCHED, RosEnv, goal_msg, wait_until
 from sensor_msgs.msg import JointState
@@ -47,17 +48,23 @@ def reference_sampled(scenario: Scenario, model: RobotModel) -> tuple[np.ndarray
     well as against the runner.
     """
     from ppc_controller_pkg.core.law.control_law import PrescribedPerformanceLaw
+    from ppc_controller_pkg.core.supervision.goal_admission import admission_config
 
     plant = scenario.make_plant(model)
-    law = PrescribedPerformanceLaw(scenario.controller)
+    x0, goal = model.kinematics(plant.q, plant.v).x, np.array(scenario.goal_position)
+    # the goal's admission: rho_0 widened to 1.25 |e(0)| where it is below (goal_admission)
+    start, _ = admission_config(scenario.controller, x0 - goal,
+                                scenario.controller_node.goal_admission)
+    law = PrescribedPerformanceLaw(start)
     n = round(scenario.duration * scenario.sim.rate_hz)
-    law.set_goal(ns_to_seconds(plant.t_ns), np.array(scenario.goal_position),
-                 model.kinematics(plant.q, plant.v).x)
+    law.set_goal(ns_to_seconds(plant.t_ns), goal, x0)
     t_ns, xs, t_prev = [], [], 0.0
     for k in range(n):
         tk = ns_to_seconds(plant.t_ns)
         kin = model.kinematics(plant.q, plant.v)
-        out = law.step(tk, 0.0 if k == 0 else tk - t_prev, kin.x, kin.xdot, kin.jacobian)
+        gravity = model.gravity(plant.q) if scenario.controller.gravity_feedforward else None
+        out = law.step(tk, 0.0 if k == 0 else tk - t_prev, kin.x, kin.xdot, kin.jacobian,
+                       gravity=gravity)  # tau = J^T F (+ g(q) with gravity_feedforward)
         t_ns.append(plant.t_ns)
         xs.append(kin.x)
         plant.advance(out.tau)
@@ -93,14 +100,16 @@ def start_controller_with_goal(env: RosEnv, yaml: str, goal: tuple[float, ...],
 
 
 def record_lockstep(env: RosEnv, yaml: str, duration: float, *,
-                    controller_params: dict[str, Any] | None = None):
+                    controller_params: dict[str, Any] | None = None,
+                    sim_params: dict[str, Any] | None = None):
     """Run the lockstep loop on ``yaml`` until ``duration`` [s] of simulated time."""
     scenario = load_scenario(yaml)
     states = env.probe.subscribe(JointState, "/joint_states")
     funnel = env.probe.subscribe_funnel()
     ctrl, _ = start_controller_with_goal(env, yaml, scenario.goal_position, params=controller_params,
                                          orientation=scenario.goal_orientation or None)
-    sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep", "wait_for_subscribers": 2})
+    sim = env.start("sim_node", params_file=yaml, params={"mode": "lockstep", "wait_for_subscribers": 2,
+                                                          **(sim_params or {})})
     period = scenario.sim.period
     funnel.wait_for(lambda m: m.data[0] >= duration - 0.5 * period, timeout=180,
                     what=f"funnel diagnostics up to t={duration} s")
@@ -129,7 +138,10 @@ def live_arrays(scenario: Scenario, states, funnel, duration: float, model: Robo
     return rows, np.array(stamps), x_states
 
 
-@pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml"])
+# paper_t2_1khz_delay2 (ppc-tune's) has gravity_feedforward: the node's supervisor adds g(q)
+# as the offline runner's does.
+@pytest.mark.parametrize("preset", ["paper_t1_1khz.yaml", "paper_t2_1khz.yaml",
+                                    "paper_t2_1khz_delay2.yaml"])
 def test_lockstep_matches_offline_and_holds_funnel(ros_env: RosEnv, preset: str) -> None:
     """Funnel held at every live sample; live = offline runner to 1e-9 m over 3 s."""
     duration = 3.0
@@ -164,6 +176,10 @@ LOST_FUNNEL_CASES = {
                     {"rho_inf_per_axis": [1e-4, 1e-4, 1e-4, 0.02, 0.02, 0.02], "l": 5.0}, 2.3,
                     (1.7, 1.9)),
 }
+# The robot's limits report only where the case is the funnel's loss: the shipped Panda
+# preset drives joint 6 past its velocity limit at 6 ms, and the reflex (sim and offline
+# alike) would stop the arm there (tests/test_runner_limits.py compares that stop).
+LOST_FUNNEL_SIM: dict[str, dict[str, Any]] = {"panda_tight": {"on_limit": "report"}}
 
 
 @pytest.mark.parametrize("case", list(LOST_FUNNEL_CASES))
@@ -179,11 +195,16 @@ def test_lockstep_equals_offline_through_a_lost_funnel(ros_env: RosEnv, case: st
     """
     preset, overrides, duration, (t_lo, t_hi) = LOST_FUNNEL_CASES[case]
     yaml = str(CONFIG / preset)
+    sim_overrides = LOST_FUNNEL_SIM.get(case)
     scenario, ctrl, sim, states, funnel = record_lockstep(ros_env, yaml, duration,
-                                                          controller_params=overrides)
+                                                          controller_params=overrides,
+                                                          sim_params=sim_overrides)
     if overrides:
         scenario = dataclasses.replace(scenario, controller=ControllerConfig.from_parameters(
             overrides, base=scenario.controller))
+    if sim_overrides:
+        scenario = dataclasses.replace(scenario, sim=SimConfig.from_parameters(
+            sim_overrides, base=scenario.sim))
     model = scenario.make_model()
     rows, stamps, _ = live_arrays(scenario, states, funnel, duration, model)
     offline = run_sampled(scenario.with_overrides(duration=duration), model=model, checks=False)

@@ -1,6 +1,6 @@
 """The plant: the arm's forward dynamics (Pinocchio ABA) with a fixed-step integrator.
 
-    H(q) qdd + C(q, qd) qd + g(q) = sat(u) + D(t)   (eq. 1 with the disturbance of Section IV)
+    H(q) qdd + C(q, qd) qd + g(q) = sat(u) + D(t) - B qd   (eq. 1 with the disturbance of Section IV)
 
 :meth:`Plant.advance` integrates one control period with the torque ``u`` held constant
 (zero-order hold) in ``substeps`` fixed steps of RK4 (default) or semi-implicit Euler.
@@ -9,6 +9,10 @@
 for the paper's arm, about ten times the peak torque of the paper's runs), as a real drive
 or Gazebo does. It never acts in a run that holds its funnel; it keeps the simulation
 finite when a sampled loop has lost its funnel and the law asks for absurd torques.
+
+``B`` is an optional viscous joint friction (``friction``, [N m s/rad] per joint, default 0:
+none), a robustness campaign's perturbation (:mod:`.perturbation`); the controller does not
+know it. With B = 0 the integration is the frictionless one, bit for bit.
 """
 
 from __future__ import annotations
@@ -56,23 +60,37 @@ class Plant:
             steps.
         integrator: ``"rk4"`` (default) or ``"euler"`` (semi-implicit, for comparison).
         disturbance: D(t), or None.
+        friction: the viscous friction B of each joint [N m s/rad], >= 0: one number for
+            every joint or one per joint; the torque -B qd acts at every stage of the
+            integration. 0 (default): none.
     """
 
     model: RobotModel
     integrator_step: float = 1e-3
     integrator: str = "rk4"
     disturbance: Callable[[float], FloatArray] | None = field(default_factory=Disturbance)
+    friction: float | tuple[float, ...] = 0.0
 
     def __post_init__(self) -> None:
-        """Check the step and the integrator.
+        """Check the step, the integrator and the friction.
 
         Raises:
-            ParameterError: a step that is not finite and > 0, an unknown integrator.
+            ParameterError: a step that is not finite and > 0, an unknown integrator, a
+                friction that is not finite and >= 0 or not one per joint.
         """
         if not (math.isfinite(self.integrator_step) and self.integrator_step > 0.0):
             raise ParameterError(f"integrator_step={self.integrator_step} must be finite and > 0")
         if self.integrator not in INTEGRATORS:
             raise ParameterError(f"integrator={self.integrator!r} must be one of {list(INTEGRATORS)}")
+        friction = np.array(self.friction, dtype=float).reshape(-1)
+        if friction.size == 1:
+            friction = np.full(self.model.nv, friction[0])
+        if friction.size != self.model.nv or not (np.all(np.isfinite(friction))
+                                                  and np.all(friction >= 0.0)):
+            raise ParameterError(f"friction={self.friction!r} must be finite and >= 0 [N m s/rad], "
+                                 f"one number or one per joint ({self.model.nv})")
+        #: B per joint, or None without friction (the frictionless arithmetic, bit for bit).
+        self._friction: FloatArray | None = friction if np.any(friction > 0.0) else None
         self._limit: FloatArray = np.zeros(0)
         self._neg_limit: FloatArray = np.zeros(0)
         self._constants_key: tuple[float, int] = (math.nan, 0)
@@ -80,6 +98,7 @@ class Plant:
         self._ones = empty
         self._constants_value: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = (
             empty, empty, empty, empty)
+
 
     def applied_torque(self, tau: ArrayLike) -> FloatArray:
         """The torque the actuators deliver [N m]: ``tau`` saturated at the effort limits.
@@ -117,8 +136,20 @@ class Plant:
         return loaded
 
     def acceleration(self, q: FloatArray, v: FloatArray, tau: FloatArray, t: float) -> FloatArray:
-        """The joint accelerations qdd [rad/s^2] under the applied torque plus D(t)."""
-        return self.model.forward_dynamics(q, v, self._loaded(tau, t))
+        """The joint accelerations qdd [rad/s^2] under the applied torque plus D(t) (and -B qd)."""
+        return self._dynamics()(q, v, self._loaded(tau, t))
+
+    def _dynamics(self) -> Callable[[FloatArray, FloatArray, FloatArray], FloatArray]:
+        """qdd(q, qd, tau): the model's ABA, with the friction torque -B qd when B is set."""
+        forward_dynamics = self.model.forward_dynamics
+        friction = self._friction
+        if friction is None:
+            return forward_dynamics
+
+        def with_friction(q: FloatArray, v: FloatArray, tau: FloatArray) -> FloatArray:
+            return forward_dynamics(q, v, tau - friction * v)
+
+        return with_friction
 
     def advance(self, state: PlantState, tau: ArrayLike, period: float) -> PlantState:
         """The state one ``period`` [s] later with ``tau`` [N m] held; ``state`` is kept.
@@ -140,24 +171,41 @@ class Plant:
         # The step's constants as vectors: an array times an array is cheaper than a Python
         # float times an array, and gives the same products bit for bit.
         c_half, c_h, c_sixth, c_two = self._constants(h, q.size)
-        forward_dynamics = self.model.forward_dynamics
+        forward_dynamics = self._dynamics()
+        disturbance = self.disturbance
+        # A period where the paper's pulse is 0.0 to the last bit needs no D(t) at all (the
+        # torque as it is, exactly what adding nothing gives).
+        quiet = disturbance is None or (isinstance(disturbance, Disturbance)
+                                        and disturbance.quiet(t, t + period))
         loaded = self._loaded
         rk4 = self.integrator == "rk4"
+        floats = rk4 and q.size <= FLOAT_RK4_JOINTS
         for _ in range(n):
-            if rk4:
+            if floats:
+                if quiet:
+                    tau_start = tau_mid = tau_end = tau
+                else:
+                    tau_start, tau_mid, tau_end = (loaded(tau, t), loaded(tau, t + half),
+                                                   loaded(tau, t + h))
+                q, v = _rk4_in_floats(forward_dynamics, q, v, tau_start, tau_mid, tau_end, h)
+            elif rk4:
                 # Classical RK4 on (q, v); D(t) at t + h/2 is computed once for two stages.
-                tau_mid = loaded(tau, t + half)
-                a1 = forward_dynamics(q, v, loaded(tau, t))
+                if quiet:
+                    tau_start = tau_mid = tau_end = tau
+                else:
+                    tau_start, tau_mid, tau_end = (loaded(tau, t), loaded(tau, t + half),
+                                                   loaded(tau, t + h))
+                a1 = forward_dynamics(q, v, tau_start)
                 v2 = v + c_half * a1
                 a2 = forward_dynamics(q + c_half * v, v2, tau_mid)
                 v3 = v + c_half * a2
                 a3 = forward_dynamics(q + c_half * v2, v3, tau_mid)
                 v4 = v + c_h * a3
-                a4 = forward_dynamics(q + c_h * v3, v4, loaded(tau, t + h))
+                a4 = forward_dynamics(q + c_h * v3, v4, tau_end)
                 q = q + c_sixth * (v + c_two * v2 + c_two * v3 + v4)
                 v = v + c_sixth * (a1 + c_two * a2 + c_two * a3 + a4)
             else:
-                v = v + c_h * forward_dynamics(q, v, loaded(tau, t))
+                v = v + c_h * forward_dynamics(q, v, tau if quiet else loaded(tau, t))
                 q = q + c_h * v
             t = t + h
         return q, v
@@ -174,6 +222,41 @@ class Plant:
             self._constants_key = (h, n)
             self._constants_value = (ones * (0.5 * h), ones * h, ones * (h / 6.0), ones * 2.0)
         return self._constants_value
+
+
+FLOAT_RK4_JOINTS = 4
+"""Up to this many joints the RK4 step's vector arithmetic runs on Python floats: for 3
+joints a Python expression per element costs less than a numpy call per vector (13 against
+15 us per step measured), for 7 it costs as much. The same operations in the same order
+either way, so the same bits."""
+
+
+def _rk4_in_floats(forward_dynamics: Callable[[FloatArray, FloatArray, FloatArray], FloatArray],
+                   q: FloatArray, v: FloatArray, tau_start: FloatArray, tau_mid: FloatArray,
+                   tau_end: FloatArray, h: float) -> tuple[FloatArray, FloatArray]:
+    """One classical RK4 step of (q, v) on plain floats.
+
+    Element by element what :meth:`Plant._integrate` does on arrays (v + h/2 a1, ...,
+    q + h/6 (v + 2 v2 + 2 v3 + v4)), in the same order.
+    """
+    half, sixth = 0.5 * h, h / 6.0
+    array = np.array
+    qf, vf = q.tolist(), v.tolist()
+    a1 = forward_dynamics(q, v, tau_start).tolist()
+    v2 = [vi + half * ai for vi, ai in zip(vf, a1, strict=True)]
+    a2 = forward_dynamics(array([qi + half * vi for qi, vi in zip(qf, vf, strict=True)]),
+                          array(v2), tau_mid).tolist()
+    v3 = [vi + half * ai for vi, ai in zip(vf, a2, strict=True)]
+    a3 = forward_dynamics(array([qi + half * vi for qi, vi in zip(qf, v2, strict=True)]),
+                          array(v3), tau_mid).tolist()
+    v4 = [vi + h * ai for vi, ai in zip(vf, a3, strict=True)]
+    a4 = forward_dynamics(array([qi + h * vi for qi, vi in zip(qf, v3, strict=True)]),
+                          array(v4), tau_end).tolist()
+    q_next = [qi + sixth * (vi + 2.0 * b + 2.0 * c + d)
+              for qi, vi, b, c, d in zip(qf, vf, v2, v3, v4, strict=True)]
+    v_next = [vi + sixth * (a + 2.0 * b + 2.0 * c + d)
+              for vi, a, b, c, d in zip(vf, a1, a2, a3, a4, strict=True)]
+    return array(q_next), array(v_next)
 
 
 class SampledPlant:

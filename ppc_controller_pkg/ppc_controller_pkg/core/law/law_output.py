@@ -9,6 +9,7 @@ an axis into violation (the law's bound policy, see :mod:`.control_law`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +26,38 @@ class ViolationEvent:
     axis: int
     error: float  # e_i [m]
     bound: float  # the bound it reached [m]
+
+
+class TermLists(Protocol):
+    """The per-component values of a :class:`LawOutput` as the law computed them, plain floats.
+
+    (:meth:`~.control_law.PrescribedPerformanceLaw.terms_of` gives them for the law's last
+    output, so that the diagnostics need not convert its arrays back.)
+    """
+
+    @property
+    def error(self) -> list[float]:
+        """e_X [m]."""
+
+    @property
+    def lower(self) -> list[float]:
+        """The lower bounds [m]."""
+
+    @property
+    def upper(self) -> list[float]:
+        """The upper bounds [m]."""
+
+    @property
+    def epsilon(self) -> list[float]:
+        """eps_X."""
+
+    @property
+    def violated(self) -> list[bool]:
+        """Per component: at or beyond a bound."""
+
+    @property
+    def rhos(self) -> list[float] | None:
+        """rho_i per component, or None (one rho)."""
 
 
 @dataclass(slots=True)

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..law.control_law import LawOutput
+from ..law.law_output import TermLists
 
 FloatArray = NDArray[np.float64]
 
@@ -149,31 +150,41 @@ def task_dimension(data: ArrayLike, label: str | None = None) -> tuple[str, int]
 
 
 def encode(out: LawOutput, *, t_goal: float, goal: ArrayLike, feasible: bool | None,
-           mode: int = MODE_LAW) -> list[float]:
+           mode: int = MODE_LAW, terms: TermLists | None = None) -> list[float]:
     """The ``ppc_funnel_v3`` array of one law evaluation (plain floats, in the order of :data:`FIELDS`).
 
     ``rho`` is ``out.rho_axes`` (per-component funnels), else ``out.rho`` on every component.
+    ``goal``: X_d, an array or a list of floats (taken as it is). ``terms``: ``out``'s
+    per-component values as the law's plain lists (``law.terms_of(out)``), read instead of
+    converting the arrays back.
 
     Raises:
         ValueError: when ``goal`` or ``out.rho_axes`` does not have one entry per component.
     """
-    task_dim = out.error.size
-    goal_values = np.asarray(goal, dtype=float).ravel().tolist()
+    if terms is not None:  # the law's own lists of the same values
+        error, lower, upper = terms.error, terms.lower, terms.upper
+        epsilon, violated, rhos = terms.epsilon, terms.violated, terms.rhos
+    else:
+        error, lower, upper = out.error.tolist(), out.lower.tolist(), out.upper.tolist()
+        epsilon, violated = out.epsilon.tolist(), out.violated.tolist()
+        rhos = None if out.rho_axes is None else np.asarray(out.rho_axes, dtype=float).ravel().tolist()
+    task_dim = len(error)
+    goal_values = (goal if isinstance(goal, list) else
+                   np.asarray(goal, dtype=float).ravel().tolist())
     if len(goal_values) != task_dim:
         raise ValueError(f"goal has {len(goal_values)} entries, the task has {task_dim} axes")
-    rho: list[float] = ([float(out.rho)] * task_dim if out.rho_axes is None
-                        else np.asarray(out.rho_axes, dtype=float).ravel().tolist())
+    rho: list[float] = [float(out.rho)] * task_dim if rhos is None else rhos
     if len(rho) != task_dim:
         raise ValueError(f"rho_axes has {len(rho)} entries, the task has {task_dim} axes")
     data: list[float] = [float(out.t), float(t_goal), float(task_dim)]
     data += rho
-    data += out.error.tolist()
-    data += out.lower.tolist()
-    data += out.upper.tolist()
-    data += out.epsilon.tolist()
+    data += error
+    data += lower
+    data += upper
+    data += epsilon
     data.append(float(out.margin))
     data.append(float(out.violation_count))
-    data += [1.0 if v else 0.0 for v in out.violated.tolist()]
+    data += [1.0 if v else 0.0 for v in violated]
     data.append(1.0 if out.clamped else 0.0)
     data.append(1.0 if out.torque_limited else 0.0)
     data.append(1.0 if out.rate_limited else 0.0)
