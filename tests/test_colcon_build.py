@@ -72,7 +72,7 @@ def test_colcon_test_runs_the_suite(tmp_path: Path) -> None:
     # a quick selection of the core tier: the interface and its generated reference
     proc = subprocess.run([*common, "test", *paths, "--test-result-base", str(results),
                            "--packages-select", "ppc_sim_pkg", "--event-handlers", "console_direct+",
-                           "--pytest-args", "-m", "core", "-k", "topics_docs or test_interface"],
+                           "--pytest-args", "-m", "core", "-k", "generated_pages or test_interface"],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, f"colcon test failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
     suite = ET.parse(results / "ppc_sim_pkg" / "pytest.xml").getroot()
@@ -83,4 +83,4 @@ def test_colcon_test_runs_the_suite(tmp_path: Path) -> None:
     print(f"colcon test: {tests} tests, {failed} failed")
     assert tests >= 10 and failed == 0, (tests, failed, proc.stdout[-3000:])
     report = (results / "ppc_sim_pkg" / "pytest.xml").read_text()
-    assert "test_topics_md_is_generated_from_the_interface" in report
+    assert "test_the_committed_page_is_what_its_script_writes[topics.md]" in report

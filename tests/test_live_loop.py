@@ -406,9 +406,10 @@ def test_killing_either_node_and_recovery(ros_env: RosEnv) -> None:
 
     Controller killed: the sim's watchdog applies zero torque (effort shows it, after the
     last answered state) and says so naming command_timeout, and torque resumes with a new
-    controller. Sim killed: the controller stops commanding after state_timeout, says so,
-    and resumes when a new sim publishes. How soon after command_timeout the torque drops is
-    measured by ``scripts/bench_live.py`` (watchdog), not asserted.
+    controller. Sim killed: after state_timeout the controller sends its final command once,
+    says so, sends nothing more, and resumes when a new sim publishes. How soon after
+    command_timeout the torque drops is measured by ``scripts/bench_live.py`` (watchdog), not
+    asserted.
     """
     yaml = str(CONFIG / "paper_t2_1khz.yaml")
     scenario = load_scenario(yaml)
@@ -444,15 +445,19 @@ def test_killing_either_node_and_recovery(ros_env: RosEnv) -> None:
     states.wait_for(lambda m: any(e != 0.0 for e in m.effort), timeout=60, start=mark)
     sim.wait_for_output(r"watchdog released", timeout=10)
 
+    mark_out = len(ctrl2.output())  # a gap in its first states may have printed this before
     sim.kill()
-    ctrl2.wait_for_output(r"no joint state for .* stopped commanding", timeout=10)
+    ctrl2.wait_for_output(r"no joint state for [0-9.]+ s \(state_timeout=[0-9.]+ s\): final "
+                          r"command sent once", timeout=10, start=mark_out)
     n_cmd = len(cmds)
-    # an observation window, not synchronisation: no command may follow while stale
+    # an observation window, not synchronisation: while stale, nothing but the one final
+    # command (published with the line above, possibly still on its way) may follow
     with pytest.raises(AssertionError):
-        cmds.wait_count(n_cmd + 1, timeout=0.5)
+        cmds.wait_count(n_cmd + 2, timeout=1.0)
     assert ctrl2.alive()
+    n_cmd = len(cmds)
 
     sim2 = ros_env.start("sim_node", params_file=yaml, params={"mode": "realtime"}, name="sim_again")
-    ctrl2.wait_for_output(r"joint states are back: commanding again", timeout=60)
+    ctrl2.wait_for_output(r"joint states are back \(", timeout=60, start=mark_out)
     cmds.wait_count(n_cmd + 100, timeout=60)
     assert sim2.alive() and ctrl2.alive()
