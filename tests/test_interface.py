@@ -89,9 +89,16 @@ def test_the_recorder_subscribes_as_the_recording_rule_says() -> None:
     assert wire.recording_qos([]) == wire.reliable(wire.RECORDER_DEPTH)
 
 
-def test_the_two_command_subscriptions_of_the_sim_share_one_qos() -> None:
+def test_the_loop_reads_best_effort_and_lockstep_reliable() -> None:
+    """A reader in the loop never waits for a repair; lockstep may lose nothing."""
     cmd = wire.TORQUE_COMMAND
-    assert cmd.subscriber(wire.SIM_NODE).qos == cmd.subscriber(wire.SIM_COMMANDS_NODE).qos
+    assert wire.qos_of(wire.JOINT_STATES.subscriber(wire.CONTROLLER_NODE)).reliability == \
+        "best_effort"
+    assert wire.qos_of(cmd.subscriber(wire.SIM_COMMANDS_NODE)).reliability == "best_effort"
+    assert wire.qos_of(cmd.subscriber(wire.SIM_NODE)).reliability == "reliable"
+    for topic in (wire.JOINT_STATES, cmd):  # their publishers stay reliable: a recorder, and
+        for endpoint in topic.publishers:   # ros2_control's reliable readers, match them
+            assert wire.qos_of(endpoint).reliability == "reliable"
 
 
 def test_an_endpoint_that_is_not_there_is_named_with_those_that_are() -> None:

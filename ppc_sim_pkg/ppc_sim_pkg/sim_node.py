@@ -52,6 +52,7 @@ from ppc_controller_pkg.ros_glue.polled_subscription import PolledSubscription
 from ppc_controller_pkg.ros_glue.qos import (
     CLOCK_QOS,
     COMMAND_SUB_QOS,
+    LOCKSTEP_COMMAND_SUB_QOS,
     SIM_DIAGNOSTICS_QOS,
     STATE_PUB_QOS,
     STATUS_QOS,
@@ -109,7 +110,7 @@ class SimNode(Node):
         self._commands: PolledSubscription | None = None  # realtime: the tick thread takes them
         if loop.lockstep:
             self.create_subscription(Float64MultiArray, "torque_command", self._on_command,
-                                     COMMAND_SUB_QOS, raw=True)
+                                     LOCKSTEP_COMMAND_SUB_QOS, raw=True)
         else:
             self._commands = PolledSubscription(self, Float64MultiArray, "torque_command",
                                                 COMMAND_SUB_QOS, "commands")

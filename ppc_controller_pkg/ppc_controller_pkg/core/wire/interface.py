@@ -85,6 +85,18 @@ def reliable(depth: int, durability: Durability = "volatile") -> QosSpec:
     return QosSpec("reliable", durability, depth)
 
 
+def best_effort(depth: int) -> QosSpec:
+    """Best effort, keep-last ``depth``, volatile."""
+    return QosSpec("best_effort", "volatile", depth)
+
+
+_LOOP_READER_NOTE = ("best effort: the loop never waits for an old sample's repair. A reliable "
+                     "reader hands a writer's samples over in order, so one datagram the "
+                     "socket dropped (another participant's burst filled it) held back every "
+                     "later sample until its repair: 8 MB sent to `joint_states` once stalled "
+                     "the controller 100-330 ms. It matches a reliable or best-effort publisher")
+
+
 RECORDER_DEPTH = 1000
 """The recorder's subscription depth [messages]: 1 s at 1 kHz, so a stall of its callback
 thread shorter than a second loses nothing."""
@@ -388,7 +400,7 @@ JOINT_STATES = Topic(
     msgtype="sensor_msgs/msg/JointState",
     publishers=(Endpoint(SIM_NODE, reliable(1000), _STATE_DEPTH_NOTE),),
     subscribers=(
-        Endpoint(CONTROLLER_NODE, reliable(10)),
+        Endpoint(CONTROLLER_NODE, best_effort(10), _LOOP_READER_NOTE),
         Endpoint(RECORDER_NODE, recording_qos((reliable(1000),)), _RECORDER_NOTE),
     ),
     frame="joint space (`header.frame_id` empty)",
@@ -412,10 +424,13 @@ TORQUE_COMMAND = Topic(
     msgtype="std_msgs/msg/Float64MultiArray",
     publishers=(Endpoint(CONTROLLER_NODE, reliable(1000, "transient_local"), _LATE_RECORDER_NOTE),),
     subscribers=(
-        Endpoint(SIM_COMMANDS_NODE, reliable(10), "realtime mode: the sim's hidden helper node, "
-                                                  "whose tick thread takes the commands at each "
-                                                  "deadline with the time DDS received them"),
-        Endpoint(SIM_NODE, reliable(10), "lockstep mode: the sim subscribes itself"),
+        Endpoint(SIM_COMMANDS_NODE, best_effort(10), "realtime mode: the sim's hidden helper "
+                                                     "node, whose tick thread takes the commands "
+                                                     "at each deadline with the time DDS "
+                                                     "received them; " + _LOOP_READER_NOTE),
+        Endpoint(SIM_NODE, reliable(10), "lockstep mode: the sim subscribes itself, reliable: one "
+                                         "message is in flight at a time and none may be lost "
+                                         "(a lost answer would cost 100 ms, the republication)"),
         Endpoint(RECORDER_NODE, recording_qos((reliable(1000, "transient_local"),)), _RECORDER_NOTE),
     ),
     frame="joint space",

@@ -11,6 +11,12 @@
       <transport_descriptor>
         <transport_id>ppc_udp</transport_id>
         <type>UDPv4</type>
+        <!-- 8 MiB asked for (Linux caps it at net.core.rmem_max and doubles it): one
+             participant has one socket for every topic it reads, so a burst that fills it
+             drops the states behind it (an 8 MB message is 123 datagrams at once). At the
+             Linux default of 208 KiB such a burst lost 85-230 datagrams; at 4 MiB
+             (rmem_max here) none. Memory is used only while datagrams wait. -->
+        <receiveBufferSize>8388608</receiveBufferSize>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="ppc_udp" is_default_profile="true">
