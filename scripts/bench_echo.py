@@ -22,6 +22,12 @@ Roles (``bench_echo.py ROLE``):
   [ns, time.time_ns]: ``init`` (before rclpy.init), ``got`` (the message, null after
   ``--timeout``), ``end`` (after shutdown).
 
+* ``gaps``: a bare reader of ``joint_states`` with the controller's QoS and DDS transport
+  (``dds_transport``), raw as the controller takes them; until SIGINT or SIGTERM, then one
+  JSON line: the states read and the largest gaps between two of them [ms]. What any
+  rclpy reader of those states meets in the same window (for example while another
+  process sends 8 MB states), the witness the controller is compared to.
+
 * ``tick``: no ROS at all: one Python thread on 1 kHz deadlines with the sim's
   ``sleep_until`` (timer slack 1 us, ``/dev/cpu_dma_latency`` held), the floor of wake-up
   lateness this machine gives any thread; on SIGINT or SIGTERM it saves one row per tick,
@@ -57,6 +63,7 @@ from ppc_controller_pkg.ros_glue.realtime_scheduling import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -238,6 +245,33 @@ def client(index: int, timeout: float) -> None:
     print(json.dumps(times), flush=True)
 
 
+def gaps() -> None:
+    """The bare reader (see the module): until SIGINT or SIGTERM, then its JSON line."""
+    import signal
+
+    from ppc_controller_pkg.ros_glue.dds_transport import configure_transport
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    configure_transport()  # the nodes' transport: the same socket path as the controller's
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("bench_gaps")
+    arrivals: list[int] = []
+    node.create_subscription(JointState, wire.JOINT_STATES.name,
+                             lambda _raw: arrivals.append(time.monotonic_ns()), STATE_SUB_QOS,
+                             raw=True)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    print("bench_gaps: spinning", flush=True)
+    while not stop.is_set() and rclpy.ok():
+        executor.spin_once(timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    steps = sorted((b - a for a, b in zip(arrivals, arrivals[1:], strict=False)), reverse=True)
+    print(json.dumps({"states": len(arrivals), "largest_gaps_ms": [d * 1e-6 for d in steps[:5]]}),
+          flush=True)
+
+
 def tick(out: str, rate_hz: float) -> None:
     """The bare tick thread (see the module): until SIGINT or SIGTERM, then save the rows."""
     import signal
@@ -262,10 +296,10 @@ def tick(out: str, rate_hz: float) -> None:
 
 
 def main() -> None:
-    """Run one role: the drive, the echo, a short-lived client or the bare tick thread."""
+    """Run one role: the drive, the echo, a short-lived client, the bare reader or tick thread."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("role", choices=("drive", "echo", "client", "tick"))
+    parser.add_argument("role", choices=("drive", "echo", "client", "gaps", "tick"))
     parser.add_argument("--out", default="tick.npy", help="tick: where the rows go")
     parser.add_argument("--rate", type=float, default=1000.0, help="drive: [Hz]")
     parser.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime")
@@ -278,6 +312,8 @@ def main() -> None:
         spin(lambda: Drive(args.rate, args.mode, args.priority, args.wait_for_subscribers))
     elif args.role == "echo":
         spin(Echo)
+    elif args.role == "gaps":
+        gaps()
     elif args.role == "tick":
         tick(args.out, args.rate)
     else:

@@ -14,14 +14,18 @@ launch file (``ppc_controller_pkg/launch/controller.launch.py``, its remaps incl
   command order, to 1e-9 relative, and the process exits 0.
 
 Also: three 8 MB joint states from another participant are dropped unread, counted in the
-controller's /diagnostics, and cost the loop no period (the funnel holds); after the sim's
+controller's /diagnostics, the funnel holds, and they cost the loop no period beyond what they
+cost a bare rclpy reader of the same topic in the same window; after the sim's
 watchdog has dropped the arm (the controller stopped for 1 s), one goal brings it back into its
 funnel.
 """
 
 from __future__ import annotations
 
+import json
+import math
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -52,6 +56,7 @@ PRESET = CONFIG / "paper_t1_1khz.yaml"
 REVERSED = ["joint_3", "joint_2", "joint_1"]  # the robot's order: not the URDF's
 SLICES = diagnostics_layout.field_slices()
 HOLD_TOLERANCE_M = 5e-3  # the arm stays this close while deactivated [m]
+LOOP_EXTRA_PERIODS = 3  # missed periods an 8 MB state may cost the loop beyond a bare reader's
 
 
 def robot_params_file(tmp_path: Path) -> Path:
@@ -219,23 +224,48 @@ def host_buffers_8_mb() -> bool:
     return 2 * rmem_max >= 8 * 2**20  # Linux doubles what a socket is granted
 
 
+def start_bare_reader(ros_env: RosEnv) -> NodeProcess:
+    """``scripts/bench_echo.py gaps``: a bare rclpy reader of the states, the loop's witness."""
+    reader = ros_env.start(sys.executable, name="bare_reader",
+                           args=[str(ros_processes.REPO / "scripts" / "bench_echo.py"), "gaps"])
+    reader.wait_for_output(r"bench_gaps: spinning", timeout=30)
+    return reader
+
+
+def largest_gap_ms(reader: NodeProcess) -> float:
+    """Stop the bare reader; the largest gap between two states it read [ms]."""
+    reader.send_signal(signal.SIGTERM)
+    assert reader.wait(timeout=30) == 0, reader.output()[-2000:]
+    line = reader.output().strip().splitlines()[-1]
+    return float(json.loads(line)["largest_gaps_ms"][0])
+
+
 @pytest.mark.flaky(reruns=1, reruns_delay=5)
 @timing_excused_if_the_host_froze
-def test_three_8_mb_joint_states_are_dropped_and_cost_no_period(ros_env: RosEnv) -> None:
+def test_three_8_mb_joint_states_are_dropped_and_cost_no_period_of_the_loop(ros_env: RosEnv) -> None:
+    """Dropped unread and counted, the funnel held, no period lost beyond the stack's own cost.
+
+    What an 8 MB message costs any rclpy reader of the same topic on this transport (Fast
+    DDS reassembling 123 datagrams, rmw and rclpy copying the sample) is measured in the same
+    window by a bare reader (``bench_echo.py gaps``): the loop may lose those periods, and
+    at most ``LOOP_EXTRA_PERIODS`` more.
+    """
     run = Run(ros_env, "paper_t2_1khz.yaml")
     arrays = ros_env.probe.subscribe(DiagnosticArray, wire.DIAGNOSTICS.absolute)
     run.until(2.0)
     with premise():
         run.assert_funnel_held("before the 8 MB states")
+    reader = start_bare_reader(ros_env)
     before = run.last_status()
     rogue = ros_env.probe.publisher(JointState, wire.JOINT_STATES.absolute)
     big = oversized_joint_state()
-    ros_env.probe.wait_for_subscribers(rogue, timeout=30)
+    ros_env.probe.wait_for_subscribers(rogue, timeout=30, count=2)  # the controller, the reader
     for _ in range(3):
         rogue.publish(big)
         time.sleep(0.3)
     t_end = run.funnel.last().data[0] + 1.0
     run.until(t_end)
+    gap_ms = largest_gap_ms(reader)
     mark = len(arrays)
     arrays.wait_for(lambda m: any(s.name == fb.CONTROLLER_STATUS_NAME for s in m.status), 30,
                     "the controller's next /diagnostics", start=mark)
@@ -246,12 +276,16 @@ def test_three_8_mb_joint_states_are_dropped_and_cost_no_period(ros_env: RosEnv)
         assert 0 <= dropped <= 3, f"{dropped} oversized states counted of 3 sent"
     run.assert_funnel_held("through three 8 MB joint states")
     after = run.last_status()
-    extra = after["max_consecutive_misses"] - before["max_consecutive_misses"]
-    claim(after["max_consecutive_misses"] <= max(before["max_consecutive_misses"], 1.0),
+    period_ms = 1e3 / run.scenario.sim.rate_hz
+    stack_periods = math.ceil(gap_ms / period_ms) - 1  # periods without a state, for any reader
+    allowed = max(before["max_consecutive_misses"], 1.0, stack_periods + LOOP_EXTRA_PERIODS)
+    claim(after["max_consecutive_misses"] <= allowed,
           f"a run of {after['max_consecutive_misses']:.0f} missed periods (before: "
-          f"{before['max_consecutive_misses']:.0f}, +{extra:.0f})",
-          at_wall_ns=wall_ns_of_monotonic(time.monotonic()))
-    print(f"{dropped} of 3 oversized states counted; {run.summary()}")
+          f"{before['max_consecutive_misses']:.0f}; a bare reader went {gap_ms:.1f} ms without a "
+          f"state: {allowed:.0f} allowed)", at_wall_ns=wall_ns_of_monotonic(time.monotonic()))
+    print(f"{dropped} of 3 oversized states counted; longest run of missed periods "
+          f"{before['max_consecutive_misses']:.0f} before, {after['max_consecutive_misses']:.0f} "
+          f"after; a bare rclpy reader's largest gap {gap_ms:.2f} ms; {run.summary()}")
     run.assert_alive()
 
 

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- The nodes' DDS participant over UDPv4 on every interface (the usual discovery), without
-     the shared-memory transport (ppc_controller_pkg.dds_transport selects it unless
+     the shared-memory transport (ppc_controller_pkg.ros_glue.dds_transport selects it unless
      ROS_AUTOMATIC_DISCOVERY_RANGE is LOCALHOST). Why: opening a joining process's
      shared-memory port runs Fast DDS's port health check, which can sleep 333 ms while
      holding the participant's send path: the loop froze for a third of a second whenever a

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- The nodes' DDS participant on this host only, over UDPv4 loopback, without the
-     shared-memory transport (ppc_controller_pkg.dds_transport selects it for
+     shared-memory transport (ppc_controller_pkg.ros_glue.dds_transport selects it for
      ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, under which rmw_fastrtps would add SHM itself).
      Why: opening a joining process's shared-memory port runs Fast DDS's port health check,
      which can sleep 333 ms while holding the participant's send path: the loop froze for
