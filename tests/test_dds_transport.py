@@ -3,15 +3,11 @@
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from pathlib import Path
 
 import pytest
 from ppc_controller_pkg.ros_glue.dds_transport import (
     PROFILE_DIR,
-    RECEIVE_BUFFER_BYTES,
     configure_transport,
-    receive_buffer_note,
-    uses_shipped_profile,
 )
 
 pytestmark = pytest.mark.core
@@ -70,33 +66,10 @@ def test_writers_wake_the_event_thread_at_most_every_10_ms(name: str) -> None:
 
 
 
+
 @pytest.mark.parametrize("name", ["udp.xml", "udp_loopback.xml"])
-def test_profiles_ask_for_the_receive_buffer_the_note_reports(name: str) -> None:
+def test_profiles_leave_the_receive_buffer_at_the_os_default(name: str) -> None:
+    # an 8 MiB buffer let 8 MB states from another process arrive whole: 15-21 missed periods
     ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
     root = ET.parse(PROFILE_DIR / name).getroot()
-    assert root.findtext(".//d:transport_descriptor/d:receiveBufferSize", None, ns) == str(
-        RECEIVE_BUFFER_BYTES)
-
-
-@pytest.mark.parametrize(("cap", "enough"), [(212992, False), (4194304, True), (2**27, True)])
-def test_the_note_says_what_the_kernel_grants(tmp_path: Path, cap: int, enough: bool) -> None:
-    rmem_max = tmp_path / "rmem_max"
-    rmem_max.write_text(f"{cap}\n")
-    note = receive_buffer_note(rmem_max)
-    assert note is not None
-    assert note[0] is enough
-    assert f"net.core.rmem_max = {cap}" in note[1]
-    if not enough:
-        assert "0.41 MiB" in note[1] and "sysctl -w net.core.rmem_max=4194304" in note[1]
-
-
-def test_no_note_where_the_cap_cannot_be_read(tmp_path: Path) -> None:
-    assert receive_buffer_note(tmp_path / "absent") is None
-
-
-def test_the_note_is_for_the_shipped_profiles_only() -> None:
-    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    configure_transport(env)
-    assert uses_shipped_profile(env)
-    assert not uses_shipped_profile({"FASTRTPS_DEFAULT_PROFILES_FILE": "/my/profile.xml"})
-    assert not uses_shipped_profile({})
+    assert root.find(".//d:receiveBufferSize", ns) is None

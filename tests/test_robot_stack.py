@@ -56,7 +56,10 @@ PRESET = CONFIG / "paper_t1_1khz.yaml"
 REVERSED = ["joint_3", "joint_2", "joint_1"]  # the robot's order: not the URDF's
 SLICES = diagnostics_layout.field_slices()
 HOLD_TOLERANCE_M = 5e-3  # the arm stays this close while deactivated [m]
-LOOP_EXTRA_PERIODS = 3  # missed periods an 8 MB state may cost the loop beyond a bare reader's
+# Missed periods an 8 MB state may cost the loop beyond a bare reader's gap: the kernel drops
+# a burst's datagrams per socket, so the two differ by up to 8 periods here; the regression
+# this guards against (a reliable state reader waiting for repairs) cost 100-330 periods.
+LOOP_EXTRA_PERIODS = 10
 
 
 def robot_params_file(tmp_path: Path) -> Path:
@@ -199,11 +202,11 @@ def test_a_forward_controller_robot_brought_up_by_lifecycle(ros_env: RosEnv, tmp
     assert f"{stop.name}: final command" in ctrl.output()
 
 
-def oversized_joint_state() -> JointState:
-    """A JointState of 10^6 positions (about 8 MB), with the sim's joint names first."""
+def oversized_joint_state(positions: int = 1_000_000) -> JointState:
+    """A JointState of ``positions`` positions (10^6: about 8 MB), the sim's joint names first."""
     msg = JointState()
     msg.name = ["joint_1", "joint_2", "joint_3"]
-    msg.position = [0.0] * 1_000_000
+    msg.position = [0.0] * positions
     msg.velocity = [0.0] * 3
     return msg
 
@@ -218,10 +221,11 @@ def oversized_count(arrays: ros_processes.Recorder, start: int) -> int:
     return -1
 
 
-def host_buffers_8_mb() -> bool:
-    """Whether this host lets a socket buffer an 8 MB burst (the profiles ask for 8 MiB)."""
-    rmem_max = int(Path("/proc/sys/net/core/rmem_max").read_text())
-    return 2 * rmem_max >= 8 * 2**20  # Linux doubles what a socket is granted
+def udp_receive_buffer_errors() -> int:
+    """The host's count of datagrams its sockets dropped for a full buffer (``RcvbufErrors``)."""
+    rows = [line.split() for line in Path("/proc/net/snmp").read_text().splitlines()
+            if line.startswith("Udp:")]
+    return int(rows[1][rows[0].index("RcvbufErrors")])
 
 
 def start_bare_reader(ros_env: RosEnv) -> NodeProcess:
@@ -243,7 +247,10 @@ def largest_gap_ms(reader: NodeProcess) -> float:
 @pytest.mark.flaky(reruns=1, reruns_delay=5)
 @timing_excused_if_the_host_froze
 def test_three_8_mb_joint_states_are_dropped_and_cost_no_period_of_the_loop(ros_env: RosEnv) -> None:
-    """Dropped unread and counted, the funnel held, no period lost beyond the stack's own cost.
+    """Dropped and counted, the funnel held, no period lost beyond the stack's own cost.
+
+    A 48 KB state reaches the controller and is counted; an 8 MB one arrives whole or loses
+    datagrams to the kernel (the sockets keep the OS-default buffer) and never completes.
 
     What an 8 MB message costs any rclpy reader of the same topic on this transport (Fast
     DDS reassembling 123 datagrams, rmw and rclpy copying the sample) is measured in the same
@@ -255,25 +262,29 @@ def test_three_8_mb_joint_states_are_dropped_and_cost_no_period_of_the_loop(ros_
     run.until(2.0)
     with premise():
         run.assert_funnel_held("before the 8 MB states")
-    reader = start_bare_reader(ros_env)
-    before = run.last_status()
     rogue = ros_env.probe.publisher(JointState, wire.JOINT_STATES.absolute)
-    big = oversized_joint_state()
+    reader = start_bare_reader(ros_env)
     ros_env.probe.wait_for_subscribers(rogue, timeout=30, count=2)  # the controller, the reader
+    # one datagram of 48 KB, above the bound: it reaches the controller, dropped and counted
+    rogue.publish(oversized_joint_state(6_000))
+    wait_until(lambda: oversized_count(arrays, 0) == 1, 10, "one oversized state counted")
+    before = run.last_status()
+    big = oversized_joint_state()
+    kernel_drops = udp_receive_buffer_errors()
     for _ in range(3):
         rogue.publish(big)
         time.sleep(0.3)
+    kernel_drops = udp_receive_buffer_errors() - kernel_drops
     t_end = run.funnel.last().data[0] + 1.0
     run.until(t_end)
     gap_ms = largest_gap_ms(reader)
     mark = len(arrays)
     arrays.wait_for(lambda m: any(s.name == fb.CONTROLLER_STATUS_NAME for s in m.status), 30,
                     "the controller's next /diagnostics", start=mark)
-    dropped = oversized_count(arrays, mark)
-    if host_buffers_8_mb():  # else the kernel may drop a burst's datagrams before DDS sees it
-        assert dropped == 3, f"{dropped} of 3 oversized states counted"
-    else:
-        assert 0 <= dropped <= 3, f"{dropped} oversized states counted of 3 sent"
+    # each 8 MB state either arrived whole (dropped unread and counted) or lost datagrams in
+    # the kernel (OS-default socket buffers, ppc_msgs_notes/install.md) and never completed
+    dropped = oversized_count(arrays, mark) - 1
+    assert 0 <= dropped <= 3, f"{dropped} oversized states counted of 3 sent"
     run.assert_funnel_held("through three 8 MB joint states")
     after = run.last_status()
     period_ms = 1e3 / run.scenario.sim.rate_hz
@@ -283,7 +294,8 @@ def test_three_8_mb_joint_states_are_dropped_and_cost_no_period_of_the_loop(ros_
           f"a run of {after['max_consecutive_misses']:.0f} missed periods (before: "
           f"{before['max_consecutive_misses']:.0f}; a bare reader went {gap_ms:.1f} ms without a "
           f"state: {allowed:.0f} allowed)", at_wall_ns=wall_ns_of_monotonic(time.monotonic()))
-    print(f"{dropped} of 3 oversized states counted; longest run of missed periods "
+    print(f"{dropped} of three 8 MB states arrived whole (dropped unread, counted), the host's "
+          f"sockets dropped {kernel_drops} datagrams; longest run of missed periods "
           f"{before['max_consecutive_misses']:.0f} before, {after['max_consecutive_misses']:.0f} "
           f"after; a bare rclpy reader's largest gap {gap_ms:.2f} ms; {run.summary()}")
     run.assert_alive()

@@ -50,7 +50,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.errors import PpcError
-from .dds_transport import configure_transport, receive_buffer_note, uses_shipped_profile
+from .dds_transport import configure_transport
 
 #: Longest wait [s] of one executor turn: how late a stop request is noticed.
 SPIN_TIMEOUT_S = 0.1
@@ -165,10 +165,6 @@ def run_node(make_node: Callable[[], Node], name: str, args: list[str] | None = 
     try:
         node = make_node()
         node.get_logger().info(transport)
-        buffer = receive_buffer_note() if uses_shipped_profile() else None
-        if buffer is not None:
-            enough, line = buffer
-            (node.get_logger().info if enough else node.get_logger().warning)(line)
         executor = EventsExecutor()
         executor.add_node(node)
         # Everything built so far lives as long as the process: keep it out of the collector's

@@ -11,12 +11,12 @@
       <transport_descriptor>
         <transport_id>ppc_udp</transport_id>
         <type>UDPv4</type>
-        <!-- 8 MiB asked for (Linux caps it at net.core.rmem_max and doubles it): one
-             participant has one socket for every topic it reads, so a burst that fills it
-             drops the states behind it (an 8 MB message is 123 datagrams at once). At the
-             Linux default of 208 KiB such a burst lost 85-230 datagrams; at 4 MiB
-             (rmem_max here) none. Memory is used only while datagrams wait. -->
-        <receiveBufferSize>8388608</receiveBufferSize>
+        <!-- No receiveBufferSize: the socket keeps the OS default (net.core.rmem_default,
+             208 KiB on Linux). Measured with 8 MB joint states from another process, the
+             loop's readers best effort: at the default the kernel drops most of such a
+             burst's 123 datagrams, the sample never completes and costs the loop 0-1
+             periods; with 8 MiB asked for it arrives whole, and its reassembly and copies
+             cost any reader 15-26 ms (15-21 missed periods). ppc_msgs_notes/install.md. -->
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="ppc_udp" is_default_profile="true">
