@@ -16,9 +16,10 @@
         <!-- No receiveBufferSize: the socket keeps the OS default (net.core.rmem_default,
              208 KiB on Linux). Measured with 8 MB joint states from another process, the
              loop's readers best effort: at the default the kernel drops most of such a
-             burst's 123 datagrams, the sample never completes and costs the loop 0-1
-             periods; with 8 MiB asked for it arrives whole, and its reassembly and copies
-             cost any reader 15-26 ms (15-21 missed periods). ppc_msgs_notes/install.md. -->
+             burst's 123 datagrams (states among them), the sample never completes: the
+             longest run of missed periods went from 3-8 to 5-15; with 8 MiB asked for it
+             arrives whole, and its reassembly and copies cost any reader 15-26 ms (15-21
+             missed periods). ppc_msgs_notes/install.md, section 4. -->
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="ppc_udp_loopback" is_default_profile="true">
