@@ -580,8 +580,11 @@ def goal_msg(goal: Iterable[float], frame: str = "base_link",
 class Run:
     """A realtime run of one preset: controller with the goal pending, then the sim."""
 
-    def __init__(self, env: RosEnv, preset: str):
-        """Start ``preset``'s controller, publish its goal, then start the sim in realtime."""
+    def __init__(self, env: RosEnv, preset: str, sim_params: dict[str, Any] | None = None):
+        """Start ``preset``'s controller, publish its goal, then start the sim in realtime.
+
+        ``sim_params`` are the sim's parameters over the preset's (``-p name:=value``).
+        """
         self.yaml = str(CONFIG / preset)
         self.scenario = load_scenario(self.yaml)
         self.env = env
@@ -593,7 +596,8 @@ class Run:
         pub.publish(goal_msg(self.scenario.goal_position))
         self.ctrl.wait_for_output(r"goal \[.*\] m in 'base_link' accepted", timeout=30)
         self.sim = env.start("sim_node", params_file=self.yaml,
-                             params={"mode": "realtime", "wait_for_subscribers": 1})
+                             params={"mode": "realtime", "wait_for_subscribers": 1,
+                                     **(sim_params or {})})
         self.sim.wait_for_output(r"realtime clock started", timeout=60)
 
     def until(self, t: float, timeout: float = 120.0) -> None:

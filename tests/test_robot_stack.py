@@ -306,7 +306,11 @@ def test_three_8_mb_joint_states_are_dropped_and_cost_no_period_of_the_loop(ros_
 def test_one_goal_brings_the_arm_back_after_the_watchdog_dropped_it(ros_env: RosEnv) -> None:
     model = RobotModel()
     states = ros_env.probe.subscribe(JointState, wire.JOINT_STATES.absolute)
-    run = Run(ros_env, "paper_t1_1khz.yaml")
+    # The fall spins joint_3 up to about its URDF limit of 100 rad/s (103 rad/s in one run):
+    # with on_limit: reflex the sim's brakes would then hold the arm until ~/clear_reflex, as
+    # a real arm's would until its user clears them. This test is about the controller's way
+    # back, so the sim only reports (the reflex is tested in test_sim_loop and test_sim_node).
+    run = Run(ros_env, "paper_t1_1khz.yaml", sim_params={"on_limit": "report"})
     run.until(3.0)
     with premise():
         run.assert_funnel_held("before the controller stops")
