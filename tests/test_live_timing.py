@@ -44,9 +44,11 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ros_env = ros_processes.ros_env
 PERIOD_NS = 1_000_000  # the 1 kHz presets' period [ns]
 # A state waiting longer than this many periods for its answer, while the machine ran plain
-# threads on time, is a stall of the loop's own (the shared-memory freezes were 333 ms, a
-# held GIL milliseconds); CPU contention with a starting client gave 2-3.3 ms here.
-STALL_PERIODS = 5
+# threads on time, is a stall of the loop's own (the shared-memory freezes were 333 ms).
+# CPU contention with a starting client (its Python importing rclpy beside the sim, the
+# controller and the probe on 2 cores) is no freeze the watch sees, and gave 2-3.3 ms on
+# host A and up to 9.4 ms on host B (2026-12-24), where 5 periods failed 4 of 12 attempts.
+STALL_PERIODS = 20
 WATCHDOG_LINE = "no valid torque command"  # the sim's warning when its watchdog acts
 # What `ros2 topic echo --once /joint_states` does, as a separate process.
 ECHO_ONCE = """
