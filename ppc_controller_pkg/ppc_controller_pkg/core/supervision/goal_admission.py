@@ -12,9 +12,13 @@ goal arrived:
 * Restart. Otherwise the funnel restarts at this state from where the arm is. Its rho_0 is the
   parameter's, or, with ``goal_admission: widen`` (the default), at least
   ``WIDEN_FACTOR * max_i |e_i(0)|``, so that every goal the arm can reach is admitted with its
-  start error at most 1 / WIDEN_FACTOR (80 %) of the funnel (one ``ros2 topic pub`` always
-  recovers, also after a lost funnel). With per-component funnels (``rho_0_per_axis``: a
-  pose mixes metres and radians) each component is widened on its own, to
+  start error at most 1 / WIDEN_FACTOR (80 %) of the funnel (one ``ros2 topic pub`` is
+  always admitted, also after a lost funnel). Whether the arm can follow that funnel is not
+  checked: from rest, with the error at 80 % of rho_0, the bound closes in at
+  l (rho_0 - rho_inf) at once (a fallen arm lying 16 mm above the base, rho_0 widened from
+  0.2 to 0.23 m, lost its funnel 0.12 s later; the hold caught it). Past the recovery's
+  limits (:mod:`.recovery`) the arm first moves in joint space. With per-component funnels
+  (``rho_0_per_axis``: a pose mixes metres and radians) each component is widened on its own, to
   ``WIDEN_FACTOR * |e_i(0)|`` where that exceeds its rho_0,i; the others keep theirs. The
   widened values stay with that goal (:class:`Widening`: a later parameter change keeps the
   larger of the two). A widening that breaks a rule of the set (the orientation funnel must

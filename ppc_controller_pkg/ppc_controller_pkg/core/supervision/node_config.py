@@ -102,8 +102,9 @@ class ControllerNodeConfig(ParameterSet):
         choices=("stop", "continue"))
     goal_admission: str = string(
         "widen", "A goal whose start error is not inside the funnel: widen (restart the funnel "
-        "at rho_0 = max(rho_0, 1.25 max|e_i(0)|), or per component with rho_0_per_axis, so one "
-        "goal always recovers) or strict (refuse it: the paper's |e_i(0)| < rho_0).",
+        "at rho_0 = max(rho_0, 1.25 max|e_i(0)|), or per component with rho_0_per_axis, so every "
+        "goal is admitted; whether the arm can follow that funnel from rest is not checked) or "
+        "strict (refuse it: the paper's |e_i(0)| < rho_0).",
         choices=("widen", "strict"))
     hold_stiffness: float = double(
         1600.0, "The hold's joint stiffness k [1/s^2] (scaled by the inertia: every joint gets "
