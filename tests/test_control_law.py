@@ -467,13 +467,13 @@ def test_reconfigure_refuses_a_set_that_puts_the_error_outside_and_keeps_the_old
     narrow = replace(T1_CFG, rho_0=0.05, rho_inf=0.001)  # |e| = 0.1 > 0.05
     # Before any step the start error is the current one.
     law.set_goal(0.0, GOAL, X0)
-    with pytest.raises(ParameterError, match=r"current error e_x=0\.1 m is outside the funnel"):
+    with pytest.raises(ParameterError, match=r"current error e_x=0\.1 m is not inside the funnel"):
         law.reconfigure(narrow)
     twin.set_goal(0.0, GOAL, X0)
     for each in (law, twin):
         each.step(0.0, 0.0, X0, np.zeros(3), np.eye(3))
         each.step(1e-3, 1e-3, X0 - 0.001, np.zeros(3), np.eye(3))
-    with pytest.raises(ParameterError, match="outside the funnel"):
+    with pytest.raises(ParameterError, match="not inside the funnel"):
         law.reconfigure(narrow)
     assert law.config == T1_CFG
     a = law.step(2e-3, 1e-3, X0 - 0.002, np.ones(3), np.eye(3))
@@ -482,6 +482,23 @@ def test_reconfigure_refuses_a_set_that_puts_the_error_outside_and_keeps_the_old
     # A switch to T2 would need M > 0 and beta > 0; with them it is accepted (same funnel).
     law.reconfigure(replace(T1_CFG, transformation="T2", overshoot_bound=0.1, beta=0.1))
     np.testing.assert_array_equal(law.overshoot_bounds, [0.1, 0.1, 0.1])
+
+
+@pytest.mark.parametrize(("fraction", "taken"), [(0.95, False), (0.85, True), (0.5, True)])
+def test_reconfigure_keeps_a_tenth_of_the_new_funnel_clear(fraction: float, taken: bool) -> None:
+    # the start error 0.1 m at `fraction` of the new rho_0: within 10 % of the interval
+    # width (T1, M = 0: width rho) of a bound, the new funnel would be lost at once
+    law = PrescribedPerformanceLaw(T1_CFG)
+    law.set_goal(0.0, GOAL, X0)
+    e = float(np.max(np.abs(X0 - GOAL)))
+    new = replace(T1_CFG, rho_0=e / fraction)
+    if taken:
+        law.reconfigure(new)
+        assert law.config == new
+    else:
+        with pytest.raises(ParameterError, match=r"with 10% of its width to spare"):
+            law.reconfigure(new)
+        assert law.config == T1_CFG
 
 
 def test_reconfigure_without_a_goal_just_applies() -> None:

@@ -60,9 +60,9 @@ its sources and tried by hand):
   /ppc_controller: ignored`` for each key of the ``ppc_sim`` and ``ppc_scenario`` sections.
 * A refused file prints on stderr, for each of the node's keys, ``Set parameter Kp failed:
   refused with the whole request, nothing changed: <why>``, e.g. ``rho_inf=0.3 must be <
-  rho_0=0.2 (eq. 8)``, ``with these parameters the current error e_x=-0.00014 m is outside
-  the funnel (-0, 0.01) m ...`` or ``base_frame is read-only (set at start-up): 'world' is
-  not its value 'base_link'``.
+  rho_0=0.2 (eq. 8)``, ``with these parameters the current error e_x=-0.00014 m is not
+  inside the funnel (-0, 0.01) m at t=... s with 10% of its width to spare ...`` or
+  ``base_frame is read-only (set at start-up): 'world' is not its value 'base_link'``.
 * ``ros2 param dump /ppc_controller`` lists every declared parameter (``use_sim_time`` and
   the read-only ones included); ``ros2 param load`` of that dump, its keys in any order, is
   taken whole (every line ``successful``, with ``: unchanged`` where it is) or refused

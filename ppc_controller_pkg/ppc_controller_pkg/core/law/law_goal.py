@@ -31,6 +31,10 @@ from .transformation import branch_from_initial_error, interval
 
 FloatArray = NDArray[np.float64]
 
+CHANGE_MARGIN = 0.1
+"""A live parameter change keeps the current error this fraction of each axis's interval
+width clear of the new funnel's bounds (as a retargeted goal does), or it is refused."""
+
 
 class AxisConstants(NamedTuple):
     """The constants of one task axis for the current goal and parameter set (plain floats)."""
@@ -245,18 +249,23 @@ class LawGoal:
         """(M, lower_n, upper_n) per axis of this goal under the parameter set ``config``.
 
         Raises:
-            ParameterError: the error ``last_e`` [m] of the sample at ``last_t`` [s] lies on
-                or outside the funnel of ``config`` at that time.
+            ParameterError: the error ``last_e`` [m] of the sample at ``last_t`` [s] is not
+                inside the funnel of ``config`` at that time with :data:`CHANGE_MARGIN` of
+                each axis's interval width to spare (a set taken at the edge of its funnel
+                was lost 25 ms later: T1's steady error sits at T2's -M rho).
         """
         tf = last_t - self.t0
         e = np.array(last_e)
         bounds = overshoot_bounds(self.e0, config)
         lower_n, upper_n = interval(self.branch, bounds)
-        outside = first_outside(e, rho_now(tf, config), lower_n, upper_n, 0.0)
+        outside = first_outside(e, rho_now(tf, config), lower_n, upper_n, CHANGE_MARGIN)
         if outside is not None:
             axis, lo, hi = outside
+            unit = component_units(e.size)[axis]
             raise ParameterError(
                 f"with these parameters the current error e_{axis_label(axis, e.size)}="
-                f"{e[axis]:.6g} m is outside the funnel ({lo:.6g}, {hi:.6g}) m at "
-                f"t={last_t:.6g} s; refused")
+                f"{e[axis]:.6g} {unit} is not inside the funnel ({lo:.6g}, {hi:.6g}) {unit} at "
+                f"t={last_t:.6g} s with {CHANGE_MARGIN:.0%} of its width to spare: the funnel "
+                f"would be lost at once; refused (a new goal restarts the funnel from where the "
+                f"arm is; change the set after it)")
         return bounds, lower_n, upper_n
