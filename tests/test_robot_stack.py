@@ -153,16 +153,21 @@ def test_a_forward_controller_robot_brought_up_by_lifecycle(ros_env: RosEnv, tmp
     pub = ros_env.probe.publisher(PoseStamped, wire.GOAL_POSE.absolute, LATCHED)
     ros_env.probe.wait_for_subscribers(pub, timeout=60)
     pub.publish(goal_msg(scenario.goal_position))
-    ctrl.wait_for_output(r"goal \[.*\] m admitted", timeout=30)
-    admitted = funnel.wait_for(lambda m: m.data[1] > 0.0, timeout=60,
-                               what="a sample of the goal's funnel")
-    t_goal = admitted.data[1]
+    # admitted at t = 0 when the sim's clock has not started yet (it waits at t = 0 for the
+    # first command): the goal's samples are told from the start's hold by their goal
+    admitted = ctrl.wait_for_output(r"goal \[.*\] m admitted at t=([0-9.]+) s", timeout=30)
+    t_goal = float(admitted.group(1))
+    goal = np.array(scenario.goal_position)
+
+    def of_goal(data: np.ndarray) -> bool:
+        return abs(data[1] - t_goal) < 1e-6 and np.allclose(data[SLICES["goal"]], goal)
+
     # settled (past the paper's disturbance pulse and the funnel's decay) before the
     # deactivation: what the hold then holds is the arm at rest
-    funnel.wait_for(lambda m: m.data[0] >= t_goal + 5.0, timeout=60,
-                    what="5 s of the goal's funnel")
+    funnel.wait_for(lambda m: of_goal(np.array(m.data)) and m.data[0] >= t_goal + 5.0,
+                    timeout=60, what="5 s of the goal's funnel")
     rows = np.array([m.data for m in funnel.snapshot()])
-    after = rows[rows[:, 1] == t_goal]  # the goal's funnel
+    after = rows[[of_goal(r) for r in rows]]  # the goal's funnel
     err = after[:, SLICES["error"]]
     inside = ((err > after[:, SLICES["lower"]]) & (err < after[:, SLICES["upper"]])).all(axis=1)
     with premise():  # the goal reached its funnel: every sample of it inside, at rest at the end
