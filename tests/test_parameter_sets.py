@@ -174,7 +174,8 @@ def test_a_preset_switches_t1_to_t2_and_the_first_dump_is_whole_or_nothing(
     """The observed case: the T1 dump loaded back after a switch to T2 was applied in part.
 
     Under T2 (M = 0.1) an error e_x < 0 is inside the funnel, under T1 (M = 0) it is not:
-    the T1 dump is refused whole while e_x < 0 and taken whole once e_x > 0.
+    the T1 dump is refused whole while e_x < 0 and taken whole once the error is well
+    inside T1's funnel (e_x > 0 with 10 % of the funnel's width to spare).
     """
     env, cli, run = cli_t1
     t1 = cli.dump(tmp_path / "t1_dump.yaml")
@@ -196,11 +197,12 @@ def test_a_preset_switches_t1_to_t2_and_the_first_dump_is_whole_or_nothing(
     results = cli.load(tmp_path / "t1_dump.yaml", order)
     assert not _assert_whole(t2, t1, cli.values(), results)
     assert printed("Kp", results["Kp"]).startswith(f"Set parameter Kp failed: {WHOLE}")
-    assert "e_x" in results["Kp"].reason and "outside the funnel" in results["Kp"].reason
+    assert "e_x" in results["Kp"].reason and "not inside the funnel" in results["Kp"].reason
     assert env.node.supervisor.config.transformation == "T2"
     run.states(3)  # still answering, with T2's set
 
-    error = run.move_to(run.goal + np.array([0.004, 0.01, 0.01]))
+    # inside T1's funnel with 10 % of its width to spare on every axis (CHANGE_MARGIN)
+    error = run.move_to(run.goal + np.array([0.04, 0.05, 0.05]))
     assert (error > 0).all()
     results = cli.load(tmp_path / "t1_dump.yaml", order)
     assert _assert_whole(t2, t1, cli.values(), results)
