@@ -15,7 +15,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pytest
@@ -35,6 +35,8 @@ from rclpy.serialization import deserialize_message
 from ros_processes import CONFIG, RELIABLE, goal_msg, next_domain_id
 from test_controller_inprocess import InProcess, in_process
 from visualization_msgs.msg import Marker, MarkerArray
+
+N = TypeVar("N", bound=Node)
 
 pytestmark = pytest.mark.node
 
@@ -143,13 +145,15 @@ def inproc_t1() -> Iterator[InProcess]:
 
 
 @contextmanager
-def controller(*args: str) -> Iterator[tuple[ControllerNode, Node, SingleThreadedExecutor]]:
+def in_context(make_node: Callable[..., N],
+               *args: str) -> Iterator[tuple[N, Node, SingleThreadedExecutor]]:
+    """``make_node`` on its own context and domain with YAML and ``args``, a driver, an executor."""
     context = Context()
     rclpy.init(context=context, domain_id=next_domain_id(),
                args=["--ros-args", "--params-file", YAML, *args])
     node = driver = executor = None
     try:
-        node = ControllerNode(context=context)
+        node = make_node(context=context)
         driver = rclpy.create_node("ppc_feedback_probe", context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -169,7 +173,7 @@ def published(node: Node) -> set[str]:
 
 
 def test_an_unconfigured_controller_reports_alone_and_cleanup_closes_the_rest() -> None:
-    with controller("-p", "autostart:=false") as (node, driver, executor):
+    with in_context(ControllerNode, "-p", "autostart:=false") as (node, driver, executor):
         assert published(node) == {wire.DIAGNOSTICS.absolute}
         diagnostics = collect(driver, DiagnosticArray, wire.DIAGNOSTICS.name)
         spin_until(executor, lambda: bool(controller_statuses(diagnostics)), "/diagnostics")
@@ -184,7 +188,8 @@ def test_an_unconfigured_controller_reports_alone_and_cleanup_closes_the_rest() 
 
 
 def test_a_failed_configure_says_why_on_diagnostics() -> None:
-    with controller("-p", "robot_description_file:=/nonexistent/arm.urdf") as (node, driver, executor):
+    with in_context(ControllerNode, "-p", "robot_description_file:=/nonexistent/arm.urdf") as (
+            node, driver, executor):
         assert node.lifecycle_state == "unconfigured"
         diagnostics = collect(driver, DiagnosticArray, wire.DIAGNOSTICS.name)
         spin_until(executor, lambda: bool(controller_statuses(diagnostics)), "/diagnostics")
@@ -193,16 +198,7 @@ def test_a_failed_configure_says_why_on_diagnostics() -> None:
 
 
 def test_the_sim_reports_on_diagnostics() -> None:
-    context = Context()
-    rclpy.init(context=context, domain_id=next_domain_id(),
-               args=["--ros-args", "--params-file", YAML, "-p", "mode:=lockstep"])
-    node = driver = executor = None
-    try:
-        node = SimNode(context=context)
-        driver = rclpy.create_node("ppc_feedback_probe", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        executor.add_node(driver)
+    with in_context(SimNode, "-p", "mode:=lockstep") as (_node, driver, executor):
         arrays = collect(driver, DiagnosticArray, wire.DIAGNOSTICS.name)
         spin_until(executor, lambda: bool(arrays), "/diagnostics of the sim")
         (status,) = arrays[0].status
@@ -213,13 +209,6 @@ def test_the_sim_reports_on_diagnostics() -> None:
         assert kv["mode"] == "lockstep" and kv["deadline_misses"] == "0"
         assert arrays[0].header.stamp.sec > 0
         assert profile(wire.qos_of(wire.DIAGNOSTICS.publisher(wire.SIM_NODE))).depth == 1
-    finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        for n in (driver, node):
-            if n is not None:
-                n.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def test_rclpy_reads_the_bytes_the_nodes_publish() -> None:
