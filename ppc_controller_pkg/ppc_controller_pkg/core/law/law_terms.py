@@ -102,18 +102,13 @@ def law_terms(axes: tuple[AxisConstants, ...], transformation: ErrorTransformati
     if jac.ndim != 2 or jac.shape[0] != len(force):
         raise StateRejected(f"jacobian has shape {jac.shape}, must be ({len(force)}, n)")
     tau: FloatArray = jac.T.dot(np.array(force))
-    if gravity is not None:
-        g = np.asarray(gravity, dtype=float)
-        if g.shape != tau.shape:
-            raise StateRejected(f"gravity torque has shape {g.shape}, must be {tau.shape} "
-                                f"(one per joint)")
-        tau = tau + g
-    if homogeneous is not None:
-        extra = np.asarray(homogeneous, dtype=float)
-        if extra.shape != tau.shape:
-            raise StateRejected(f"homogeneous torque has shape {extra.shape}, must be "
-                                f"{tau.shape} (one per joint)")
-        tau = tau + extra
+    for what, term in (("gravity", gravity), ("homogeneous", homogeneous)):
+        if term is not None:
+            extra = np.asarray(term, dtype=float)
+            if extra.shape != tau.shape:
+                raise StateRejected(f"{what} torque has shape {extra.shape}, must be "
+                                    f"{tau.shape} (one per joint)")
+            tau = tau + extra
     if not all(map(math.isfinite, tau.tolist())):
         raise StateRejected(f"torque {tau.tolist()} is not finite: X, Xdot and the jacobian "
                             f"{jac.tolist()} must be finite and small enough not to overflow")
