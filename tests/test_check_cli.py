@@ -10,10 +10,9 @@ from pathlib import Path
 
 import pytest
 from ppc_sim_pkg.check import main
+from presets import CONFIG, edited_preset
 
 pytestmark = pytest.mark.core
-
-CONFIG = Path(__file__).resolve().parent.parent / "config"
 
 
 @pytest.mark.parametrize("name,code", [("paper_t1", 1), ("paper_t2", 1), ("paper_t1_1khz", 0),
@@ -49,11 +48,8 @@ def short(tmp_path: Path, name: str, duration: float = 3.0) -> str:
     The linearised verdict is the same; the simulated runs are the first ``duration`` s of
     the preset's, sample for sample.
     """
-    text = (CONFIG / f"{name}.yaml").read_text()
-    assert "    duration: 10.0" in text
-    path = tmp_path / f"{name}_short.yaml"
-    path.write_text(text.replace("    duration: 10.0", f"    duration: {duration}"))
-    return str(path)
+    return str(edited_preset(name, "    duration: 10.0", f"    duration: {duration}",
+                             tmp_path / f"{name}_short.yaml"))
 
 
 def test_rate_and_delay_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -161,11 +157,8 @@ def test_console_script_exit_codes() -> None:
 # --- the honest check: both verdicts, each saying what it certifies -------------------------
 def _beta_3(tmp_path: Path) -> Path:
     """The issue's example: paper_t2_1khz with beta 3 (the linearised verdict: feasible)."""
-    text = (CONFIG / "paper_t2_1khz.yaml").read_text()
-    assert "    beta: 0.1\n" in text
-    path = tmp_path / "beta3.yaml"
-    path.write_text(text.replace("    beta: 0.1\n", "    beta: 3.0\n"))
-    return path
+    return edited_preset("paper_t2_1khz", "    beta: 0.1\n", "    beta: 3.0\n",
+                         tmp_path / "beta3.yaml")
 
 
 def test_a_set_the_linearised_verdict_passes_but_the_run_loses_fails(

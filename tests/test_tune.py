@@ -25,7 +25,7 @@ from ppc_sim_pkg.tune import (
     search,
     search_space,
 )
-from presets import CONFIG
+from presets import CONFIG, edited_preset
 
 pytestmark = pytest.mark.core
 
@@ -35,11 +35,8 @@ NARROW = ["--range", "Kp=150:190", "--range", "Kv=50:70", "--range", "KI=10",
 
 
 def short_t1(tmp_path: Path) -> Path:
-    text = (CONFIG / "paper_t1_1khz.yaml").read_text()
-    assert "    duration: 10.0" in text
-    path = tmp_path / "t1_short.yaml"
-    path.write_text(text.replace("    duration: 10.0", "    duration: 3.0"))
-    return path
+    return edited_preset("paper_t1_1khz", "    duration: 10.0", "    duration: 3.0",
+                         tmp_path / "t1_short.yaml")
 
 
 def test_a_small_search_writes_a_preset_the_tools_accept(
