@@ -623,3 +623,43 @@ def test_a_pose_check_request_is_answered_by_the_check_process_function(
     assert report.feasible, report.message()
     h.sup.checks.on_verdict(request, report, "")
     assert h.sup.checks.feasible is True
+
+
+def rate_event(value: float) -> Event:
+    def change(h: Harness) -> None:
+        h.sup.change_parameters(dataclasses.replace(h.sup.config, torque_rate_limit=value),
+                                h.sup.settings, lambda request: None)
+    return change
+
+
+@pytest.mark.parametrize("case", ["new goal", "goal after a lost funnel's hold"])
+def test_the_torque_rate_limit_bounds_the_first_step_of_a_goal_from_the_last_command_sent(
+        scenario: Scenario, model: RobotModel, case: str) -> None:
+    """torque_rate_limit bounds every law command's step from the command sent before it.
+
+    Whoever computed that one: the law on the previous goal (the first step of a new funnel,
+    whose integral and funnel start anew), or the hold after a lost funnel (k_eps 10x at
+    t = 1 s, as in the test of the hold above: lost at 2.36 s). Without the limit the same steps are larger
+    than the bound, so the limit is what keeps them in.
+    """
+    rate = 1000.0  # [N m/s]: 1 N m per 1 ms period
+    far = np.array(scenario.goal_position) + [0.05, 0.0, -0.05]
+    first = 1500 if case == "new goal" else 3000
+    events = {0: goal_event(scenario.goal_position), first: goal_event(far)}
+    if case != "new goal":
+        events[1000] = k_eps_event(0.5)
+        events[first - 1] = k_eps_event(scenario.controller.k_eps)
+    steps = {}
+    for limit in (0.0, rate):
+        h = Harness(scenario, model)
+        rate_event(limit)(h)
+        run = h.run(first + 5, events=events)
+        tau = [np.asarray(t) for t in run["torque"]]
+        steps[limit] = np.max(np.abs(tau[first] - tau[first - 1]))
+        assert run["mode"][first] == MODE_LAW and run["mode"][first - 1] == (
+            MODE_LAW if case == "new goal" else MODE_HOLD)
+        assert h.sup.law.goal_time == pytest.approx(first * 1e-3)
+        if limit:
+            assert all(np.max(np.abs(tau[k] - tau[k - 1])) <= rate * 1e-3 + 1e-9
+                       for k in range(first, first + 5))
+    assert steps[0.0] > 2.0 * rate * 1e-3, f"the unlimited step {steps[0.0]} N m must exceed it"

@@ -336,3 +336,32 @@ def test_a_goal_from_a_wound_arm_goes_through_a_recovery_and_is_admitted(
     assert goal is not None
     start_error = np.abs(goal - model.ee_position(plant.q))
     assert np.max(start_error) < d.sup.config.rho_0  # no widening needed from there
+
+
+def test_a_sim_reset_during_a_recovery_drops_the_move_and_admits_its_goal(
+        scenario: Scenario, model: RobotModel) -> None:
+    """The stamp going back mid-move (the sim reset to q(0)): the move's goal, not the older one.
+
+    The recovery runs toward the safe posture for a newer goal than the funnel that was lost;
+    the reset puts the arm back at q(0), where that goal's funnel can start: it is admitted
+    at the reset's stamp, and the move (planned from where the arm was) is not resumed.
+    """
+    d = Drive(scenario, model, recovery_speed=2.0)
+    _tracking(d, {})
+    old_goal = np.array(scenario.goal_position, dtype=float)
+    newer = old_goal + np.array([0.02, 0.0, 0.0])
+    wound = d.q0 + np.array([0.3, -0.4, -2 * np.pi])
+    d.state(wound, stamp_ns=10 * MS)
+    assert d.mode() is Mode.FAULT
+    d.sup.on_goal(newer, "base_link", 10 * MS)
+    for k in range(11, 15):
+        d.state(wound, stamp_ns=k * MS)
+    assert d.mode() is Mode.RECOVERING
+    d.state(stamp_ns=0)  # the sim's reset: q(0) at rest, the clock back at 0
+    assert d.moves()[-2:] == [(Mode.RECOVERING, Event.SIM_RESET, Mode.WAITING),
+                              (Mode.WAITING, Event.GOAL_ADMITTED, Mode.TRACKING)]
+    goal = d.sup.law.goal
+    assert goal is not None
+    np.testing.assert_array_equal(goal, newer)
+    assert d.sup.law.goal_time == 0.0
+    assert d.last_answer is not None and d.last_answer.diagnostics is not None  # the law's

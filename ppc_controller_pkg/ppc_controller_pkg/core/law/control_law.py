@@ -352,7 +352,8 @@ class PrescribedPerformanceLaw:
 
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
              jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None,
-             gravity: ArrayLike | None = None, checked: bool = False) -> LawOutput:
+             gravity: ArrayLike | None = None, checked: bool = False,
+             sent: tuple[list[float], float] | None = None) -> LawOutput:
         """One sampled cycle: advance the integral by ``dt`` [s] to ``t``, then eq. (11).
 
         ``homogeneous``, when given, is the homogeneous (null-space) torque [N m] of a
@@ -369,6 +370,13 @@ class PrescribedPerformanceLaw:
         integral is advanced with the rectangle rule on the current sample,
         ``w += k(t) e(t) dt``. Then the torque and rate limits, if set, are applied, and
         violations are bookkept.
+
+        ``sent``: (the last command sent to the robot [N m], the time since the state it
+        answered [s]), whoever computed it (the supervisor's hold, a recovery move, the law
+        before a new goal): the rate limit bounds the step from it, so that the first step
+        of a goal and the step out of a hold are limited too. Without it the step from the
+        law's own previous step is bounded, and only when ``dt`` > 0. An interval <= 0 (no
+        earlier state) limits nothing.
 
         Raises:
             GoalRejected: no goal yet.
@@ -409,9 +417,13 @@ class PrescribedPerformanceLaw:
         rate_limited = False
         torque_limited = clip_to_limits(tau_list, self._limits)
         rate = self.config.torque_rate_limit
-        prev = self._tau_prev
-        if rate > 0.0 and prev is not None and dt > 0.0 and len(prev) == len(tau_list):
-            rate_limited = limit_rate(tau_list, prev, rate * dt)
+        prev: list[float] | None
+        if sent is not None:
+            prev, interval = sent
+        else:
+            prev, interval = self._tau_prev, dt
+        if rate > 0.0 and prev is not None and interval > 0.0 and len(prev) == len(tau_list):
+            rate_limited = limit_rate(tau_list, prev, rate * interval)
         if torque_limited or rate_limited:
             tau = np.array(tau_list)
         if dt > 0.0:  # the state changes only once every check has passed

@@ -6,6 +6,9 @@ term), in plain floats (the law's per-cycle path):
     |tau_j| <= torque_limit_j                                   (0: no limit on joint j)
     |tau_j(t_k) - tau_j(t_k-1)| <= torque_rate_limit * dt         (sampled steps only)
 
+where tau(t_k-1) is the command sent at the state before (the supervisor's: whatever mode
+computed it) and dt the time between the two states.
+
 A limit that acts is reported in :class:`~.law_output.LawOutput` (``torque_limited``,
 ``rate_limited``); it never changes the funnel's bookkeeping.
 """

@@ -197,6 +197,9 @@ class ControllerSupervisor:
         self._recovered = False  # the last move ended here: admit its goal without another
         self._goal_events = goal_events
         self._awaiting: _Received | None = None  # the goal received that has no event yet
+        #: The last command answered (any mode) and the stamp of the state it answered [ns]:
+        #: the law's torque_rate_limit bounds the step from it.
+        self._sent: tuple[list[float], int] | None = None
         check_safe_posture(settings, model)
 
     # --- the state machine ------------------------------------------------------------------
@@ -284,10 +287,13 @@ class ControllerSupervisor:
         of stepped, and its violations are bookkept as a step does.
         """
         try:
-            return self._answer_state(stamp_ns, q, v, now_ns, integral)
+            answer = self._answer_state(stamp_ns, q, v, now_ns, integral)
         except StateRejected as exc:
             self.reject_state(f"{exc}", now_ns)
             return NOTHING
+        if answer.torque is not None:  # what the robot applies from now on, whoever computed it
+            self._sent = (answer.torque.tolist(), stamp_ns)
+        return answer
 
     def continuous_torque(self, t: float, q: FloatArray, v: FloatArray,
                           integral: FloatArray) -> FloatArray | None:
@@ -341,11 +347,19 @@ class ControllerSupervisor:
         kin = self.task.kinematics(q, v)
         self._last_q, self._last_x = q, kin.x
         if self._last_stamp_ns is not None and stamp_ns < self._last_stamp_ns:
+            recovering = self.state is Mode.RECOVERING
+            what = ("the recovery move is dropped (the arm is elsewhere now): admitting its goal"
+                    if recovering else "re-admitting the current goal")
             self._log("warning", f"joint-state stamp went back from {self._last_t:.6f} s to "
-                                 f"{t:.6f} s (sim restarted or reset): re-admitting the current "
-                                 f"goal at t={t:.6f} s")
+                                 f"{t:.6f} s (sim restarted or reset): {what} at t={t:.6f} s")
             self._go(Event.SIM_RESET)
-            self._readmit_current_goal()
+            if recovering:  # the move's goal is the newest; none after ~/recover: a hold
+                self._move = None
+                if self._pending_goal is None:
+                    self._pending_goal = self._recovery_goal
+                self._recovery_goal = None
+            else:
+                self._readmit_current_goal()
         elif self.state is Mode.WAITING and self._last_t is not None and not self._recovered:
             self._log("info", f"re-admitting the current goal at t={t:.6f} s")
         if self._recover_asked:
@@ -371,8 +385,11 @@ class ControllerSupervisor:
                        else self._homogeneous(q, v, kin.jacobian))
         gravity = self._gravity(q)
         if integral is None:
+            sent = self._sent
             out = self.law.step(t, dt, kin.x, kin.xdot, kin.jacobian, homogeneous=homogeneous,
-                                gravity=gravity, checked=True)  # the kinematics checked q, v
+                                gravity=gravity, checked=True,  # the kinematics checked q, v
+                                sent=None if sent is None else (
+                                    sent[0], (stamp_ns - sent[1]) * 1e-9))
         else:
             out = self.law.limit_torque(self.law.evaluate(t, kin.x, kin.xdot, kin.jacobian,
                                                           integral, homogeneous=homogeneous,
