@@ -35,6 +35,7 @@ from ppc_controller_pkg.core.schema.params_file import load_params_file
 from ppc_controller_pkg.core.supervision.node_config import NODE_PARAMETERS, split_parameters
 from ppc_controller_pkg.core.supervision.stamp_rate import RATE_WINDOW, StampRateEstimator
 from ppc_controller_pkg.core.wire import diagnostics_layout
+from ppc_controller_pkg.core.wire.feedback import MARKER_SAMPLE_MAX_AGE_NS
 from ppc_controller_pkg.ros_glue.node_runner import Batching
 from ppc_sim_pkg.core.scenario import load_scenario
 from rclpy.context import Context
@@ -469,3 +470,27 @@ def test_funnel_samples_go_out_in_batches_none_lost_none_held_back() -> None:
         assert [round(r[0] * 1e9) for r in env.funnel] == stamps, "every sample once, in order"
         assert not node.set_parameters([Parameter("diagnostics_batch", value=0)])[0].successful
         assert node.get_parameter("diagnostics_batch").value == 100
+
+
+def test_markers_are_sent_only_while_funnel_samples_come(inproc: InProcess,
+                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """The node's 10 Hz markers: from a fresh sample only (``feedback.markers_due``).
+
+    Before any sample nothing; after a state's answer the goal, end effector and funnel box;
+    once that sample is older than ``MARKER_SAMPLE_MAX_AGE_NS`` (no state since) nothing
+    again, so that the markers shown vanish at their lifetime.
+    """
+    sent: list[object] = []
+    monkeypatch.setattr(inproc.node._markers_pub, "publish", sent.append)
+    inproc.node._publish_markers()
+    assert sent == []  # no sample yet
+    model, q0, goal = _scenario()
+    _send_goal(inproc, goal)
+    inproc.exchange(0, q0, np.zeros(3))
+    inproc.node._publish_markers()
+    assert len(sent) == 1
+    later = time.monotonic_ns() + MARKER_SAMPLE_MAX_AGE_NS + 1
+    monkeypatch.setattr(time, "monotonic_ns", lambda: later)  # the node's clock, 0.5 s on
+    inproc.node._publish_markers()
+    monkeypatch.undo()  # the clock and the publisher back before anything else spins
+    assert len(sent) == 1, "a stale sample is not drawn again"

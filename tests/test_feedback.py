@@ -533,3 +533,10 @@ def test_markers_refuse_a_sample_they_cannot_draw(fields: dict[str, object],
                                                   match: str) -> None:
     with pytest.raises(ValueError, match=match):
         fb.marker_shapes(_sample(**fields), goal_orientation=orientation)
+
+
+def test_markers_are_due_only_from_a_fresh_sample() -> None:
+    age = fb.MARKER_SAMPLE_MAX_AGE_NS
+    assert not fb.markers_due(None, 10**9)  # no sample yet
+    assert fb.markers_due(10**9, 10**9) and fb.markers_due(10**9, 10**9 + age)
+    assert not fb.markers_due(10**9, 10**9 + age + 1)

@@ -37,8 +37,11 @@ p_d + e with lower_i < e_i < upper_i of (4)/(5) for the three position component
 from p_d + lower to p_d + upper (the bounds are asymmetric under T1: M rho on one side,
 rho on the other, so its centre is not the goal). A pose task's orientation funnel (rx, ry,
 rz in radians) is not drawn: the box is the position funnel only. Everything is read from
-the last funnel sample (``ppc/funnel``'s): while no sample is published (inactive, waiting,
-recovering, refusing) the markers show the last one.
+the last funnel sample (``ppc/funnel``'s), and only while it is fresh
+(:func:`markers_due`: at most :data:`MARKER_SAMPLE_MAX_AGE_NS` old). While no sample comes
+(joint states stopped, the node inactive, refusing or waiting, a recovery move under way) no
+markers are sent, and those shown vanish at their lifetime (1 s): a display never shows an
+end effector where the arm no longer is.
 
 Pure: no rclpy, no message types; levels are the ``DiagnosticStatus`` byte values as ints.
 """
@@ -55,6 +58,10 @@ from numpy.typing import ArrayLike
 
 from .diagnostics_layout import FunnelSample
 from .interface import CONTROLLER_NODE, FUNNEL_LAYOUT, SIM_NODE, SIM_STATUS
+
+MARKER_SAMPLE_MAX_AGE_NS = 500_000_000
+"""The oldest funnel sample the markers are drawn from [ns, the node's monotonic clock]: half
+their 1 s lifetime, five of their 10 Hz periods."""
 
 OK, WARN, ERROR = 0, 1, 2
 """``diagnostic_msgs/msg/DiagnosticStatus`` levels (``STALE`` = 3 is the aggregator's)."""
@@ -460,6 +467,15 @@ _HALF = math.sqrt(0.5)
 #: The rotations that take an arrow's x axis to the y and the z axis.
 _TO_Y = (0.0, 0.0, _HALF, _HALF)  # +90 deg about z
 _TO_Z = (0.0, -_HALF, 0.0, _HALF)  # -90 deg about y
+
+
+def markers_due(sample_ns: int | None, now_ns: int) -> bool:
+    """Whether the markers are sent at ``now_ns`` [ns].
+
+    Only when the last funnel sample arrived at ``sample_ns`` (None: none yet) at most
+    :data:`MARKER_SAMPLE_MAX_AGE_NS` before.
+    """
+    return sample_ns is not None and now_ns - sample_ns <= MARKER_SAMPLE_MAX_AGE_NS
 
 
 def marker_shapes(sample: FunnelSample, *,

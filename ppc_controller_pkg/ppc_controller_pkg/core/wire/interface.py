@@ -588,9 +588,10 @@ MARKERS = Topic(
     content="`goal` (sphere at p_d [m]; a pose task adds `goal_axes`, three arrows along the goal "
             "orientation's x, y, z), `end_effector` (sphere at p_d + e), `funnel` (a CUBE from "
             "p_d + lower to p_d + upper of (4)/(5), position components only; red while "
-            "violated), from the last `ppc/funnel` sample; ADD with a lifetime of 1 s, so they "
-            "vanish when the controller stops sending them; nothing before the first sample",
-    rate="10 Hz (wall clock) once a funnel sample exists")
+            "violated), from the last `ppc/funnel` sample while it is at most 0.5 s old; ADD "
+            "with a lifetime of 1 s, so they vanish when no sample comes (states stopped, "
+            "inactive, a recovery move) instead of showing the arm where it was",
+    rate="10 Hz (wall clock) while funnel samples come")
 
 TOPICS: tuple[Topic, ...] = (JOINT_STATES, TORQUE_COMMAND, GOAL_POSE, FUNNEL, SIM_STATUS_TOPIC, CLOCK,
                              ROBOT_DESCRIPTION, GOAL_STATUS, DIAGNOSTICS, MARKERS)
