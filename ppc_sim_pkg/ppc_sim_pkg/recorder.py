@@ -80,6 +80,9 @@ FLUSH_PERIOD_S = 1.0
 #: Period [s] of graph discovery (new publishers, their offered QoS, ``--all`` topics).
 DISCOVERY_PERIOD_S = 0.5
 
+#: The node name rmw reports for a publisher whose participant's node list has not arrived.
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"
+
 #: Period [s] of looking whether the topics a ``--subscribe-last`` topic waits for matched.
 GATE_PERIOD_S = 0.02
 
@@ -275,8 +278,12 @@ class RecorderNode(Node):
             if topic not in self.matched and self.subscriptions_by_topic[topic].get_publisher_count() > 0:
                 self.matched.add(topic)  # said once, so that a launcher can wait for it
                 print(f"ppc-record: matched {topic}", flush=True)
-            if topic not in self.bag.counts and self.get_publishers_info_by_topic(topic):
-                # In the bag from discovery on, with the offered QoS, as ros2 bag record does.
+            infos = self.get_publishers_info_by_topic(topic)
+            if topic not in self.bag.counts and infos and all(
+                    i.node_name != UNKNOWN_NODE_NAME for i in infos):
+                # In the bag from discovery on, with the offered QoS, as ros2 bag record does;
+                # once DDS names the publishers' nodes (their depth is the interface's), else
+                # at the next discovery or the first message.
                 self.add_connection(topic, msgtype)
 
     def add_connection(self, topic: str, msgtype: str) -> None:
