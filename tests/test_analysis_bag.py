@@ -12,23 +12,31 @@ segments, and exits 1 when any of them violated its funnel.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.supervisor import ControllerSupervisor
 from ppc_controller_pkg.core.wire import diagnostics_layout as layout
 from ppc_sim_pkg.analysis import BagError, load_run
 from ppc_sim_pkg.bags.typestore import jazzy_typestore
+from ppc_sim_pkg.core.runners import run_sampled
+from ppc_sim_pkg.core.scenario import load_scenario
+from ppc_sim_pkg.simulate import write_bag
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 pytestmark = pytest.mark.core
 
 REPO = Path(__file__).resolve().parent.parent
 ANALYZE = REPO / ".venv" / "bin" / "ppc-analyze"
+CONFIG = REPO / "config"
 TS = jazzy_typestore()
 DT = 1e-3  # [s] sample period of the synthetic runs
+MS = 1_000_000
 
 
 def funnel_array(t: float, e: np.ndarray, rho: float, *, m_over: float = 0.0,
@@ -594,3 +602,42 @@ def test_the_joint_limits_are_in_the_table_and_the_json(tmp_path: Path) -> None:
                           "not found")
     assert_one_line_error(run_cli(bag, "--torque-rate-limit", "0"), "torque_rate_limit=0.0 "
                                                                      "must be > 0")
+
+
+def test_the_goal_answers_in_the_bag_are_listed(tmp_path: Path) -> None:
+    """/ppc/goal_status in the bag: each goal's answer, refused ones included, listed.
+
+    In the table and the JSON; a bag without the topic (an older recording) lists none.
+
+    The answers are a real supervisor's (the node's): the run's own goal (admitted at
+    t = 0), then a goal 25 cm below (rho_0 widened at 0.01 s) and one out of reach (refused).
+    """
+    scenario = load_scenario(CONFIG / "paper_t1_1khz.yaml").with_overrides(duration=0.05)
+    model = RobotModel()
+    result = run_sampled(scenario, model=model, checks=False)
+    events = list(result.goal_events)
+    sup = ControllerSupervisor(scenario.controller, scenario.controller_node, model,
+                               lambda level, text: None, lambda request: None,
+                               goal_events=events.append)
+    q0, zero = scenario.initial_joint_positions(model), np.zeros(3)
+    sup.on_state(0, q0, zero, 0)
+    sup.on_goal(np.array(scenario.goal_position) - [0.0, 0.0, 0.15], "base_link", 9 * MS)
+    sup.on_state(10 * MS, q0, zero, 10 * MS)
+    sup.on_goal(np.array([5.0, 0.0, 0.0]), "base_link", 20 * MS)
+    sup.on_state(20 * MS, q0, zero, 20 * MS)
+    assert [e.outcome for e in events] == ["restarted", "restarted", "refused"]
+    bag = write_bag(dataclasses.replace(result, goal_events=events), scenario, tmp_path / "bag")
+    assert [g.outcome for g in load_run(bag).goals] == ["restarted", "restarted", "refused"]
+    table = run_cli(bag).stdout
+    assert "  goals answered (/ppc/goal_status): 3" in table
+    assert "     1  restarted  [0.2, 0.25, 0.2] m, t = 0.000 s\n" in table
+    assert "     2  restarted  [0.2, 0.25, 0.05] m, t = 0.010 s; rho_0 widened (" in table
+    refused = next(line for line in table.splitlines() if line.startswith("     3  refused"))
+    assert "[5, 0, 0] m" in refused and "reach" in refused, refused
+    goals = json.loads(run_cli(bag, "--json").stdout)["run"]["goals"]
+    assert [(g["outcome"], g["t"]) for g in goals] == [("restarted", 0.0), ("restarted", 0.01),
+                                                       ("refused", None)]
+    assert goals[1]["values"]["widened"] != "no" and goals[2]["level"] == 2
+    t, e, rho = decaying_run(duration=0.1)
+    old = run_cli(write_run_bag(tmp_path / "old", t, e, rho)).stdout
+    assert "goals answered" not in old

@@ -91,12 +91,14 @@ def test_demo_t1_three_seconds(tmp_path: Path) -> None:
         for _schema, channel, _message, msg in reader.iter_decoded_messages(log_time_order=False):
             assert msg is not None
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    assert set(counts) == {"/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock"}
+    assert set(counts) == {"/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock",
+                           "/ppc/goal_status"}
     closed = re.search(r"closed .*: (\d+) messages \((.*)\)", text)
     assert closed is not None, text
     reported = {k: int(v) for k, v in (item.split("=") for item in closed.group(2).split(", "))}
     assert counts == reported
     assert counts["/joint_states"] >= 2900 and counts["/goal_pose"] == 1
+    assert counts["/ppc/goal_status"] == 1  # the demo's goal, admitted by the first state
     assert_closed(out / "bag")
     assert_from_first_state(per_state_record(out / "bag"), lockstep=True)
 

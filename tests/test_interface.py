@@ -115,7 +115,8 @@ def test_an_endpoint_that_is_not_there_is_named_with_those_that_are() -> None:
 
 def test_the_bag_topics_are_the_interfaces_run_topics() -> None:
     assert [t.name for t in bag_topics.RUN_TOPICS] == [
-        "/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock"]
+        "/joint_states", "/torque_command", "/goal_pose", "/ppc/funnel", "/clock",
+        "/ppc/goal_status"]
     assert bag_topics.PPC_TOPICS == {t.absolute: t.msgtype for t in wire.RUN_TOPICS}
     assert bag_topics.TORQUE_LABEL == "joints" == wire.TORQUE_LAYOUT.label
     assert bag_topics.SIM_STATUS not in bag_topics.PPC_TOPICS  # not recorded by default

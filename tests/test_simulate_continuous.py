@@ -120,7 +120,7 @@ def test_continuous_bag_reads_back(model: RobotModel, tmp_path: Path) -> None:
     with Reader(path) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts == {"/joint_states": 100, "/torque_command": 100, "/goal_pose": 1,
-                      "/ppc/funnel": 100, "/clock": 100}
+                      "/ppc/funnel": 100, "/clock": 100, "/ppc/goal_status": 1}
 
 
 def test_cli_continuous(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

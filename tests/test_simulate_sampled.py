@@ -174,8 +174,15 @@ def test_run_bag_reads_back(runs: dict[str, RunResult], tmp_path: Path, name: st
     msgs = _read_bag(path)
     n = result.t.size
     assert {topic: len(items) for topic, items in msgs.items()} == {
-        "/joint_states": n, "/torque_command": n, "/goal_pose": 1, "/ppc/funnel": n, "/clock": n}
+        "/joint_states": n, "/torque_command": n, "/goal_pose": 1, "/ppc/funnel": n, "/clock": n,
+        "/ppc/goal_status": 1}
     assert set(msgs) == set(PPC_TOPICS)
+    # The goal's answer, as the node publishes it: admitted by the first state (t = 0).
+    (t_status, status), = msgs["/ppc/goal_status"]
+    values = {kv.key: kv.value for kv in status.values}
+    assert (t_status, status.level, status.name) == (0, 0, "ppc_controller: goal")
+    assert (values["outcome"], values["t [s]"]) == ("restarted", "0.000000")
+    assert status.hardware_id == result.robot != ""
     k = 4321
     t_ns, js = msgs["/joint_states"][k]
     assert t_ns == result.t_ns[k] == js.header.stamp.sec * 10**9 + js.header.stamp.nanosec
@@ -198,7 +205,7 @@ def test_run_bag_reads_back(runs: dict[str, RunResult], tmp_path: Path, name: st
             if channel.topic == "/torque_command" and message.log_time == result.t_ns[k]:
                 np.testing.assert_array_equal(ros_msg.data, result.tau_cmd[k])
     assert counts == {"/joint_states": n, "/torque_command": n, "/goal_pose": 1,
-                      "/ppc/funnel": n, "/clock": n}
+                      "/ppc/funnel": n, "/clock": n, "/ppc/goal_status": 1}
 
 
 # --- the command line -------------------------------------------------------------------

@@ -10,6 +10,8 @@ start pose before it), ``--goal N`` another (1-based, -1 the last). With more th
 segment the table lists them all, one line each, and marks the analysed one; the JSON has
 ``segments`` and ``analysed_segment``. ``--compare`` analyses the same-numbered segment of
 the second bag when ``--goal`` is given and that bag has it, else its default segment.
+What the controller said of each goal (``/ppc/goal_status``, refused goals included) is
+listed below the segments, and in the JSON's ``goals``.
 
 The verdict is the samples': exit code 0 when every funnel sample in the bag, in every goal
 segment, is strictly inside its bounds, 1 when one is not (the table says where and when; a
@@ -254,6 +256,25 @@ def _margins(m: RunMetrics) -> str:
                      f"({g.name})" for g in m.groups)
 
 
+def _goal_rows(m: RunMetrics) -> list[str]:
+    """What the controller said of each goal (``/ppc/goal_status``), one line each."""
+    if not m.goals:
+        return []
+    lines = [f"  goals answered (/ppc/goal_status): {len(m.goals)}"]
+    for i, g in enumerate(m.goals[:SEGMENTS_LISTED], 1):
+        when = "at arrival" if g.t is None else f"t = {g.t:.3f} s"
+        widened = g.values.get("widened", "no")
+        extra = [] if widened == "no" else [f"rho_0 widened ({widened})"]
+        if g.values.get("after recovery") == "yes":
+            extra.append("after a recovery move")
+        why = f": {g.message}" if g.outcome == "refused" else ""
+        lines.append(f"  {i:>4}  {g.outcome:<10} {g.goal} m, {when}"
+                     f"{''.join('; ' + e for e in extra)}{why}")
+    if len(m.goals) > SEGMENTS_LISTED:
+        lines.append(f"  {'':6}... {len(m.goals) - SEGMENTS_LISTED} more (--json lists all)")
+    return lines
+
+
 def format_table(m: RunMetrics, *, title: str = "run") -> str:
     """The human-readable report of one run's metrics (title, start of the bag, table, verdict).
 
@@ -266,6 +287,7 @@ def format_table(m: RunMetrics, *, title: str = "run") -> str:
     for note in m.start_notes:
         lines.append(f"  STARTS MID-RUN: {note}")
     lines += _segment_rows(m)
+    lines += _goal_rows(m)
     pose = any(a.unit != "m" for a in m.axes)
     lines += _pose_rows(m) if pose else _position_rows(m)
     if m.joints:

@@ -41,9 +41,19 @@ from ppc_controller_pkg.core.errors import ParameterError, PpcError
 from ppc_controller_pkg.core.law.component_funnels import component_labels, component_units
 from ppc_controller_pkg.core.wire import diagnostics_layout
 from ppc_controller_pkg.core.wire.cdr import Float64ArrayEncoder, JointStateEncoder, encode_clock
+from ppc_controller_pkg.core.wire.feedback import GoalEvent, goal_status
+from ppc_controller_pkg.core.wire.feedback_cdr import encode_diagnostic_status
 
 from ppc_sim_pkg.bags.output import check_output
-from ppc_sim_pkg.bags.topics import CLOCK, FUNNEL, GOAL_POSE, JOINT_STATES, TORQUE_COMMAND, TORQUE_LABEL
+from ppc_sim_pkg.bags.topics import (
+    CLOCK,
+    FUNNEL,
+    GOAL_POSE,
+    GOAL_STATUS,
+    JOINT_STATES,
+    TORQUE_COMMAND,
+    TORQUE_LABEL,
+)
 from ppc_sim_pkg.bags.writer import BagWriter, pose_stamped_msg
 from ppc_sim_pkg.cli_options import add_delay_option, add_params_option
 from ppc_sim_pkg.core.runners import RunResult, run_continuous, run_sampled
@@ -64,7 +74,9 @@ def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
     k = 0, which is what ``SampledPlant.applied`` holds when the sim node publishes state k);
     /torque_command (the torque answering sample k); /ppc/funnel (its diagnostics, layout
     ``ppc_funnel_v3``: 31 entries for a position task, 52 for a pose). Once, at t = 0:
-    /goal_pose (the goal position in ``base_frame`` and, for a pose, its orientation).
+    /goal_pose (the goal position in ``base_frame`` and, for a pose, its orientation). Per
+    goal event of the run (:attr:`RunResult.goal_events`): /ppc/goal_status, after the
+    sample that answered it (at its arrival when none did), as the node publishes it.
     ``scenario`` gives the frame, the goal orientation and the metadata.
 
     Raises:
@@ -84,15 +96,32 @@ def write_bag(result: RunResult, scenario: Scenario, out_dir: str | Path, *,
             t_goal_ns, result.goal[:3], scenario.controller_node.base_frame,
             orientation=scenario.goal_orientation or None))
         write = bag.write_raw
+        goals = sorted((_event_ns(e), i, encode_diagnostic_status(
+            goal_status(e, hardware_id=result.robot))) for i, e in enumerate(result.goal_events))
+        g = 0
         for k in range(result.t.size):
             tk = int(result.t_ns[k])
             write(CLOCK, tk, encode_clock(tk))
             write(JOINT_STATES, tk, joint_state.encode(tk, result.q[k], result.v[k], effort[k]))
             write(TORQUE_COMMAND, tk, torque.encode(result.tau_cmd[k]))
             write(FUNNEL, tk, funnel.encode(result.funnel[k]))
+            while g < len(goals) and goals[g][0] <= tk:
+                write(GOAL_STATUS, goals[g][0], goals[g][2])
+                g += 1
+        for t_ns, _, data in goals[g:]:
+            write(GOAL_STATUS, t_ns, data)
         bag.set_custom_data("ppc.mode", result.mode)
         bag.set_custom_data("ppc.params", scenario.source)
     return path
+
+
+def _event_ns(event: GoalEvent) -> int:
+    """When a goal event is published [ns, sim time].
+
+    At the state that answered it, else when the goal arrived (refused at arrival,
+    superseded, dropped).
+    """
+    return event.received_ns if event.t is None else int(round(event.t * 1e9))
 
 
 # --- command line -----------------------------------------------------------------------

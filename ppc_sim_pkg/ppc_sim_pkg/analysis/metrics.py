@@ -62,7 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.robot_limits import checked_velocity_limits, torque_rates
-from .run_data import RunData, TorqueSeries, VelocitySeries
+from .run_data import GoalAnswer, RunData, TorqueSeries, VelocitySeries
 from .segments import GoalSegment, goal_segments, next_start, select_segment
 from .signal_metrics import (  # re-exported: the single-signal metrics and their results
     DISTURBANCE_WINDOW_S,
@@ -277,7 +277,8 @@ class RunMetrics:
     ``lifetime_violation_count`` and ``violation_count_at_start`` are the controller's
     counter at the last and the first recorded sample (all goals since the node started),
     reported apart from the verdict. ``starts_mid_run`` says the bag lacks the start of the
-    analysed segment, ``start_notes`` how.
+    analysed segment, ``start_notes`` how. ``goals``: what the controller said of each goal
+    (``/ppc/goal_status``, every goal of the bag, refused ones included).
     """
 
     bag: str
@@ -321,6 +322,7 @@ class RunMetrics:
     limits: tuple[JointLimitMetrics, ...] = field(default_factory=tuple)
     torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT
     torque_rate_from_zero: bool = False
+    goals: tuple[GoalAnswer, ...] = ()
 
     @property
     def limits_exceeded(self) -> bool:
@@ -588,4 +590,4 @@ def analyze_run(run: RunData, *, band: float | None = None,
         warnings=tuple(warnings), groups=groups, segments=segments,
         analysed_segment=chosen.index, violated_segments=violated_segments,
         limits=limits, torque_rate_limit=float(torque_rate_limit),
-        torque_rate_from_zero=from_zero)
+        torque_rate_from_zero=from_zero, goals=run.goals)

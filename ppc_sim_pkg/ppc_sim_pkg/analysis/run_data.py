@@ -9,7 +9,9 @@ The same code reads a bag of the live system (``ppc-record``) and of the offline
 * ``/joint_states``: the applied torque (effort) [N m] and the joint velocities [rad/s] at
   each state's stamp (sim time), the time of the first state in the bag, and states
   republished with the same stamp;
-* ``/torque_command``: the torque when ``/joint_states`` carries no effort.
+* ``/torque_command``: the torque when ``/joint_states`` carries no effort;
+* ``/ppc/goal_status`` (optional: older bags have none): what became of each goal, in the
+  node's words (:class:`GoalAnswer`).
 
 Every failure is a :class:`~ppc_sim_pkg.bags.errors.BagReadError` with a one-line message
 naming what is missing.
@@ -31,7 +33,7 @@ from rosbags.typesys.store import Typestore
 from ..bags.cdr import stamp_ns_of
 from ..bags.errors import BagReadError
 from ..bags.reader import RawMessage, read_bag
-from ..bags.topics import FUNNEL, JOINT_STATES, TORQUE_COMMAND
+from ..bags.topics import FUNNEL, GOAL_STATUS, JOINT_STATES, TORQUE_COMMAND
 from ..bags.typestore import jazzy_typestore
 
 FloatArray = NDArray[np.float64]
@@ -131,6 +133,50 @@ class VelocitySeries:
 
 
 @dataclass(frozen=True)
+class GoalAnswer:
+    """One ``/ppc/goal_status`` message: what became of one goal the controller received.
+
+    Attributes:
+        outcome: ``retargeted``, ``restarted`` (admitted), ``refused``, ``superseded`` or
+            ``dropped``.
+        level: the status level (0 OK, 1 WARN, 2 ERROR).
+        message: the controller's sentence about it.
+        t: the stamp of the joint state that answered it [s, sim time]; None when none did
+            (refused at arrival, superseded, dropped).
+        goal: the goal position as the status prints it (``[x, y, z]`` [m]).
+        values: every key/value pair of the status (start errors, rho_0, widened, ...).
+    """
+
+    outcome: str
+    level: int
+    message: str
+    t: float | None
+    goal: str
+    values: dict[str, str]
+
+
+def decode_goal_status(msgs: list[RawMessage]) -> tuple[GoalAnswer, ...]:
+    """The goal answers of the ``/ppc/goal_status`` messages, in bag order.
+
+    Raises:
+        BagReadError: a message that does not decode, or has no ``outcome``.
+    """
+    store = jazzy_typestore()
+    answers = []
+    for raw in msgs:
+        status = _deserialize(store, raw)
+        values = {kv.key: kv.value for kv in status.values}
+        if "outcome" not in values:
+            raise BagReadError(f"a {raw.topic} message at log time {raw.log_time_ns} ns has no "
+                               f"'outcome' (keys: {sorted(values)})")
+        t = values.get("t [s]", "-")
+        answers.append(GoalAnswer(values["outcome"], int(status.level), str(status.message),
+                                  None if t == "-" else float(t), values.get("goal [m]", ""),
+                                  values))
+    return tuple(answers)
+
+
+@dataclass(frozen=True)
 class RunData:
     """One run as recorded: funnel samples, torques, and how complete the bag was.
 
@@ -145,6 +191,7 @@ class RunData:
         repeated_states: ``/joint_states`` messages with the stamp of another one
             (republications of a waiting state), each sample counted once.
         velocity: the joint velocities of ``/joint_states``, or None when it has none.
+        goals: the ``/ppc/goal_status`` answers in the bag, in order (empty: none).
     """
 
     path: Path
@@ -156,6 +203,7 @@ class RunData:
     first_state_t: float | None = None
     repeated_states: int = 0
     velocity: VelocitySeries | None = None
+    goals: tuple[GoalAnswer, ...] = ()
 
 
 def _deserialize(store: Typestore, msg: RawMessage) -> Any:
@@ -308,7 +356,7 @@ def load_run(path: str | Path) -> RunData:
         BagReadError: see :func:`~ppc_sim_pkg.bags.reader.read_bag`, or a bag without
             ``/ppc/funnel``.
     """
-    contents = read_bag(path, (FUNNEL, JOINT_STATES, TORQUE_COMMAND))
+    contents = read_bag(path, (FUNNEL, JOINT_STATES, TORQUE_COMMAND, GOAL_STATUS))
     funnel_msgs = contents.messages.get(FUNNEL, [])
     if not funnel_msgs:
         if FUNNEL in contents.topics:
@@ -328,4 +376,5 @@ def load_run(path: str | Path) -> RunData:
     return RunData(Path(path), funnel, torque, contents.complete, contents.note, contents.counts,
                    first_state_t=float(stamps.min()) * 1e-9 if stamps.size else None,
                    repeated_states=int(stamps.size - np.unique(stamps).size),
-                   velocity=velocity)
+                   velocity=velocity,
+                   goals=decode_goal_status(contents.messages.get(GOAL_STATUS, [])))

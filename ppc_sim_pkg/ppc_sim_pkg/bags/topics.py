@@ -29,6 +29,7 @@ GOAL_POSE = interface.GOAL_POSE.absolute
 FUNNEL = interface.FUNNEL.absolute
 CLOCK = interface.CLOCK.absolute
 SIM_STATUS = interface.SIM_STATUS_TOPIC.absolute
+GOAL_STATUS = interface.GOAL_STATUS.absolute
 
 #: Layout label of the torque arrays on /torque_command.
 TORQUE_LABEL = interface.TORQUE_LAYOUT.label

@@ -16,7 +16,8 @@ included:
   :func:`~ppc_controller_pkg.core.check.feasibility_request.run_check` on the run's model
   (``checks=False`` leaves them unanswered: the verdict stays unknown, and a run is faster).
 
-The supervisor's log lines are kept (:attr:`OfflineController.log`).
+The supervisor's log lines are kept (:attr:`OfflineController.log`), and what became of each
+goal (:attr:`OfflineController.goal_events`, what the node publishes on ``ppc/goal_status``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from ppc_controller_pkg.core.supervision.supervisor import (
     Answer,
     ControllerSupervisor,
 )
+from ppc_controller_pkg.core.wire.feedback import GoalEvent
 
 from .scenario import Scenario
 
@@ -53,9 +55,11 @@ class OfflineController:
         self.scenario = scenario
         self.model = model
         self.log: list[tuple[str, str]] = []
+        self.goal_events: list[GoalEvent] = []
         self._requests: list[CheckRequest] = []
         self.supervisor = ControllerSupervisor(scenario.controller, scenario.controller_node, model,
-                                               self._log, self._requests.append)
+                                               self._log, self._requests.append,
+                                               goal_events=self.goal_events.append)
         self._answer_delay_ns = int(answer_delay_ns)
         self._checks = checks
         self._next_tick_ns = 0

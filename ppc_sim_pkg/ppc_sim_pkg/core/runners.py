@@ -52,6 +52,7 @@ from ppc_controller_pkg.core.errors import ParameterError
 from ppc_controller_pkg.core.law.control_law import ViolationEvent
 from ppc_controller_pkg.core.model.robot_model import RobotModel
 from ppc_controller_pkg.core.supervision.supervisor import Answer
+from ppc_controller_pkg.core.wire.feedback import NO_HARDWARE_ID, GoalEvent
 from scipy.integrate import solve_ivp  # type: ignore[import-untyped]
 
 from .disturbance import Disturbance
@@ -106,6 +107,9 @@ class RunResult:
             own zero (its watchdog) left out, nothing after a reflex (sampled runs).
         velocity_limit: the URDF velocity limits as checked [rad/s], (n,), inf where not
             checked; ``torque_rate_limit`` the limit [N m/s], 0 when not checked.
+        goal_events: what became of each goal the supervisor received, in order (what the
+            node publishes on ``ppc/goal_status``).
+        robot: the robot model's source (its URDF), the status messages' ``hardware_id``.
     """
 
     mode: str
@@ -131,6 +135,8 @@ class RunResult:
     peak_torque_rate: FloatArray = field(default_factory=lambda: np.zeros(0))
     velocity_limit: FloatArray = field(default_factory=lambda: np.zeros(0))
     torque_rate_limit: float = 0.0
+    goal_events: list[GoalEvent] = field(default_factory=list)
+    robot: str = NO_HARDWARE_ID
 
     # --- views of the diagnostics ---------------------------------------------------------
     def _column(self, name: str) -> FloatArray:
@@ -509,7 +515,8 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
                      peak_joint_speed=np.max(np.abs(np.vstack([v, plant.v])), axis=0),
                      peak_torque_rate=_peak_rate(periods, own_periods, nj, period_ns),
                      velocity_limit=checked_velocity_limits(plant_model.velocity_limit),
-                     torque_rate_limit=float(scenario.sim.torque_rate_limit))
+                     torque_rate_limit=float(scenario.sim.torque_rate_limit),
+                     goal_events=controller.goal_events, robot=model.source)
 
 
 def _perturb_plant(plant: SampledPlant, scenario: Scenario, perturbation: Perturbation) -> None:
@@ -684,4 +691,5 @@ def run_continuous(scenario: Scenario, *, model: RobotModel | None = None,
                            "max_step": max_step, "nfev": counter["nfev"],
                            "njev": counter["njev"], "nlu": counter["nlu"],
                            "rhs_calls": counter["rhs"], "segments": counter["segments"]},
-                     commanded=commanded, log=controller.log, verdict=None)
+                     commanded=commanded, log=controller.log, verdict=None,
+                     goal_events=controller.goal_events, robot=model.source)

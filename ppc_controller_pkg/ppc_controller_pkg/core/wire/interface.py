@@ -539,7 +539,9 @@ GOAL_STATUS = Topic(
                          "(`ros2 topic echo` started late, a planner) still gets its answer"),),
     subscribers=(Endpoint(USER, None, "`ros2 topic echo /ppc/goal_status` (it takes the "
                                       "publisher's transient local), a planner that waits for "
-                                      "its goal's answer: any reliable or best-effort reader"),),
+                                      "its goal's answer: any reliable or best-effort reader"),
+                 Endpoint(RECORDER_NODE, recording_qos((reliable(10, "transient_local"),)),
+                          _RECORDER_NOTE)),
     frame="`goal [m]` in the goal's `frame` (the controller's `base_frame`)",
     content="one status per goal received, name `ppc_controller: goal`: level OK (admitted: "
             "`outcome` `retargeted`, the running funnel's goal moved, or `restarted`, the funnel "
@@ -551,7 +553,8 @@ GOAL_STATUS = Topic(
             "none), `start error <c> [m or rad]` per component, `rho_0` used; "
             "`core/wire/feedback.py`",
     rate="one per goal received: at once when refused at arrival, after the command of the state "
-         "that admits or refuses it, within 10 ms when a deactivation drops it")
+         "that admits or refuses it, within 10 ms when a deactivation drops it",
+    recorded=True)
 
 DIAGNOSTICS = Topic(
     name="/diagnostics",
