@@ -501,6 +501,35 @@ def test_reconfigure_keeps_a_tenth_of_the_new_funnel_clear(fraction: float, take
         assert law.config == T1_CFG
 
 
+@pytest.mark.parametrize(("change", "taken"), [
+    ({"kp": (150.0,) * 3}, True),  # gains alone: the funnel is where it was
+    ({"torque_rate_limit": 900.0}, True),  # a limit alone
+    ({"rho_inf": 0.02}, True),  # a wider funnel: both bounds move away from the error
+    ({"overshoot_bound": 0.05}, False),  # -M rho drawn nearer: 5 % of the width away
+])
+def test_a_change_at_t2s_equilibrium_is_refused_only_when_it_draws_a_bound_near(
+        change: dict[str, object], taken: bool) -> None:
+    """T2 settled at e = 0, which is M / (1 + M) = 9 % of the width from -M rho (M = 0.1).
+
+    A change that leaves the bounds where they are, or moves them away, is taken there; one
+    that draws the lower bound to 5 % of the width is refused. (With the margin kept from both
+    bounds whatever the set, no change at all was taken at T2's equilibrium.)
+    """
+    law = PrescribedPerformanceLaw(T2_CFG)
+    law.set_goal(0.0, GOAL, X0)
+    t = 30.0  # rho = rho_inf to the last bit
+    law.step(t, 0.0, GOAL, np.zeros(3), np.eye(3))  # the error 0 on every axis
+    new = replace(T2_CFG, **change)  # type: ignore[arg-type]
+    if taken:
+        law.reconfigure(new)
+        assert law.config == new
+    else:
+        with pytest.raises(ParameterError, match=r"e_x=0 m .* 10% of its width to spare from "
+                                                 r"the bound the set draws nearer"):
+            law.reconfigure(new)
+        assert law.config == T2_CFG
+
+
 def test_reconfigure_without_a_goal_just_applies() -> None:
     law = PrescribedPerformanceLaw(T1_CFG)
     law.reconfigure(T2_CFG)

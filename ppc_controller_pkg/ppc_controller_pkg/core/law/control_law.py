@@ -275,13 +275,15 @@ class PrescribedPerformanceLaw:
         Raises:
             ParameterError: when, with a goal active, the error of the last sample (or the
                 start error, before the first step) would lie on or outside the new funnel
-                at that time (that set would start in violation). Nothing changes then.
+                at that time (that set would start in violation), or within
+                :data:`~.law_goal.CHANGE_MARGIN` of a bound the set draws nearer. Nothing
+                changes then.
         """
         goal = self._goal
         if goal is None:
             self._apply_config(config)
             return
-        bounds, lower_n, upper_n = goal.bounds_under(config, last_e=self._last_e,
+        bounds, lower_n, upper_n = goal.bounds_under(config, self.config, last_e=self._last_e,
                                                      last_t=self._last_t)
         self._apply_config(config)
         goal.overshoot_bounds, goal.lower_n, goal.upper_n = bounds, lower_n, upper_n

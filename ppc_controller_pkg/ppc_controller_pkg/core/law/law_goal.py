@@ -33,7 +33,10 @@ FloatArray = NDArray[np.float64]
 
 CHANGE_MARGIN = 0.1
 """A live parameter change keeps the current error this fraction of each axis's interval
-width clear of the new funnel's bounds (as a retargeted goal does), or it is refused."""
+width clear of each bound the new set draws nearer (as a retargeted goal keeps it clear of
+both), or it is refused. A bound the set leaves where it is, or moves away, only has to be
+on the right side: a change of gains or limits alone is taken wherever the error is in the
+funnel (T2's equilibrium e = 0 lies M / (1 + M) of the width from -M rho: 9 % at M = 0.1)."""
 
 
 class AxisConstants(NamedTuple):
@@ -62,6 +65,24 @@ def axis_label(axis: int, size: int) -> str:
 def _at(rho: float | FloatArray, axis: int) -> float:
     """Rho of ``axis``: the one value, or that component's."""
     return rho if isinstance(rho, float) else float(rho[axis])
+
+
+def first_outside_after_change(e: FloatArray, new: tuple[FloatArray, FloatArray],
+                               current: tuple[FloatArray, FloatArray],
+                               margin: float) -> int | None:
+    """The first axis whose error ``e`` a new funnel does not take; None when it takes all.
+
+    ``new`` and ``current`` are the (lower, upper) bounds [m] of each axis now under the new
+    and the current set. ``margin`` of the new interval's width is kept clear of each bound
+    the new set draws nearer to the error; a bound it leaves or moves away only has to be
+    passed strictly.
+    """
+    lower, upper = new
+    width = upper - lower
+    need_lo = np.where(lower > current[0], margin * width, 0.0)
+    need_hi = np.where(upper < current[1], margin * width, 0.0)
+    inside = (e > lower + need_lo) & (e < upper - need_hi)
+    return None if np.all(inside) else int(np.argmin(inside))
 
 
 def rho_now(tf: float, config: ControllerConfig) -> float | FloatArray:
@@ -244,28 +265,36 @@ class LawGoal:
                 f"is not inside the current funnel ({lo:.6g}, {hi:.6g}) {unit} with "
                 f"{margin:.0%} to spare")
 
-    def bounds_under(self, config: ControllerConfig, *, last_e: list[float], last_t: float
+    def bounds_under(self, config: ControllerConfig, current: ControllerConfig, *,
+                     last_e: list[float], last_t: float
                      ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(M, lower_n, upper_n) per axis of this goal under the parameter set ``config``.
 
+        ``current`` is the set in use (whose bounds are this goal's ``lower_n``/``upper_n``).
+
         Raises:
             ParameterError: the error ``last_e`` [m] of the sample at ``last_t`` [s] is not
-                inside the funnel of ``config`` at that time with :data:`CHANGE_MARGIN` of
-                each axis's interval width to spare (a set taken at the edge of its funnel
-                was lost 25 ms later: T1's steady error sits at T2's -M rho).
+                inside the funnel of ``config`` at that time, or within
+                :data:`CHANGE_MARGIN` of the width of a bound ``config`` draws nearer than
+                ``current`` has it (a set taken at the edge of its funnel was lost 25 ms
+                later: T1's steady error sat at T2's -M rho).
         """
         tf = last_t - self.t0
         e = np.array(last_e)
         bounds = overshoot_bounds(self.e0, config)
         lower_n, upper_n = interval(self.branch, bounds)
-        outside = first_outside(e, rho_now(tf, config), lower_n, upper_n, CHANGE_MARGIN)
+        rho_new, rho_cur = rho_now(tf, config), rho_now(tf, current)
+        new = (lower_n * rho_new, upper_n * rho_new)
+        outside = first_outside_after_change(
+            e, new, (self.lower_n * rho_cur, self.upper_n * rho_cur), CHANGE_MARGIN)
         if outside is not None:
-            axis, lo, hi = outside
+            axis = outside
+            lo, hi = float(new[0][axis]), float(new[1][axis])
             unit = component_units(e.size)[axis]
             raise ParameterError(
                 f"with these parameters the current error e_{axis_label(axis, e.size)}="
                 f"{e[axis]:.6g} {unit} is not inside the funnel ({lo:.6g}, {hi:.6g}) {unit} at "
-                f"t={last_t:.6g} s with {CHANGE_MARGIN:.0%} of its width to spare: the funnel "
-                f"would be lost at once; refused (a new goal restarts the funnel from where the "
-                f"arm is; change the set after it)")
+                f"t={last_t:.6g} s with {CHANGE_MARGIN:.0%} of its width to spare from the "
+                f"bound the set draws nearer: the funnel would be lost at once; refused (a new "
+                f"goal restarts the funnel from where the arm is; change the set after it)")
         return bounds, lower_n, upper_n
