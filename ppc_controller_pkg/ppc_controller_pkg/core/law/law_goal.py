@@ -67,24 +67,6 @@ def _at(rho: float | FloatArray, axis: int) -> float:
     return rho if isinstance(rho, float) else float(rho[axis])
 
 
-def first_outside_after_change(e: FloatArray, new: tuple[FloatArray, FloatArray],
-                               current: tuple[FloatArray, FloatArray],
-                               margin: float) -> int | None:
-    """The first axis whose error ``e`` a new funnel does not take; None when it takes all.
-
-    ``new`` and ``current`` are the (lower, upper) bounds [m] of each axis now under the new
-    and the current set. ``margin`` of the new interval's width is kept clear of each bound
-    the new set draws nearer to the error; a bound it leaves or moves away only has to be
-    passed strictly.
-    """
-    lower, upper = new
-    width = upper - lower
-    need_lo = np.where(lower > current[0], margin * width, 0.0)
-    need_hi = np.where(upper < current[1], margin * width, 0.0)
-    inside = (e > lower + need_lo) & (e < upper - need_hi)
-    return None if np.all(inside) else int(np.argmin(inside))
-
-
 def rho_now(tf: float, config: ControllerConfig) -> float | FloatArray:
     """Rho (eq. 8) at ``tf`` [s] since the funnel's start: one float, or one per component."""
     components = config.component_funnels
@@ -104,15 +86,23 @@ def overshoot_bounds(e0: FloatArray, config: ControllerConfig) -> FloatArray:
 
 
 def first_outside(e: FloatArray, rho: float | FloatArray, lower_n: FloatArray,
-                  upper_n: FloatArray, margin: float) -> tuple[int, float, float] | None:
+                  upper_n: FloatArray, margin: float, *,
+                  sides: tuple[NDArray[np.bool_], NDArray[np.bool_]] | None = None
+                  ) -> tuple[int, float, float] | None:
     """The first axis whose error ``e`` is not strictly inside its funnel at ``rho``.
 
-    ``margin`` of each axis's interval width is kept clear of both bounds. Returns (axis, lower
-    bound [m], upper bound [m]) of that axis, or None when every axis is inside.
+    ``margin`` of each axis's interval width is kept clear of both bounds, or with ``sides``
+    (lower, upper: one flag per axis) of the flagged bounds only; the others only have to be
+    passed strictly. Returns (axis, lower bound [m], upper bound [m]) of that axis, or None
+    when every axis is inside.
     """
     width = upper_n - lower_n
     xn = e / rho
-    inside = (xn > lower_n + margin * width) & (xn < upper_n - margin * width)
+    if sides is None:
+        inside = (xn > lower_n + margin * width) & (xn < upper_n - margin * width)
+    else:
+        inside = ((xn > lower_n + np.where(sides[0], margin, 0.0) * width)
+                  & (xn < upper_n - np.where(sides[1], margin, 0.0) * width))
     if np.all(inside):
         return None
     axis = int(np.argmin(inside))
@@ -284,12 +274,11 @@ class LawGoal:
         bounds = overshoot_bounds(self.e0, config)
         lower_n, upper_n = interval(self.branch, bounds)
         rho_new, rho_cur = rho_now(tf, config), rho_now(tf, current)
-        new = (lower_n * rho_new, upper_n * rho_new)
-        outside = first_outside_after_change(
-            e, new, (self.lower_n * rho_cur, self.upper_n * rho_cur), CHANGE_MARGIN)
+        nearer = (lower_n * rho_new > self.lower_n * rho_cur,
+                  upper_n * rho_new < self.upper_n * rho_cur)  # the bounds the set draws in
+        outside = first_outside(e, rho_new, lower_n, upper_n, CHANGE_MARGIN, sides=nearer)
         if outside is not None:
-            axis = outside
-            lo, hi = float(new[0][axis]), float(new[1][axis])
+            axis, lo, hi = outside
             unit = component_units(e.size)[axis]
             raise ParameterError(
                 f"with these parameters the current error e_{axis_label(axis, e.size)}="
