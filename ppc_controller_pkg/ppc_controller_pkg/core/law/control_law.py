@@ -355,7 +355,7 @@ class PrescribedPerformanceLaw:
     def step(self, t: float, dt: float, x: ArrayLike, xdot: ArrayLike,
              jacobian: ArrayLike, *, homogeneous: ArrayLike | None = None,
              gravity: ArrayLike | None = None, checked: bool = False,
-             sent: tuple[list[float], float] | None = None) -> LawOutput:
+             sent: tuple[FloatArray, float] | None = None) -> LawOutput:
         """One sampled cycle: advance the integral by ``dt`` [s] to ``t``, then eq. (11).
 
         ``homogeneous``, when given, is the homogeneous (null-space) torque [N m] of a
@@ -419,13 +419,11 @@ class PrescribedPerformanceLaw:
         rate_limited = False
         torque_limited = clip_to_limits(tau_list, self._limits)
         rate = self.config.torque_rate_limit
-        prev: list[float] | None
-        if sent is not None:
-            prev, interval = sent
-        else:
-            prev, interval = self._tau_prev, dt
-        if rate > 0.0 and prev is not None and interval > 0.0 and len(prev) == len(tau_list):
-            rate_limited = limit_rate(tau_list, prev, rate * interval)
+        if rate > 0.0:  # (off by default: the last command is read only when it is on)
+            prev, interval = ((sent[0].tolist(), sent[1]) if sent is not None
+                              else (self._tau_prev, dt))
+            if prev is not None and interval > 0.0 and len(prev) == len(tau_list):
+                rate_limited = limit_rate(tau_list, prev, rate * interval)
         if torque_limited or rate_limited:
             tau = np.array(tau_list)
         if dt > 0.0:  # the state changes only once every check has passed

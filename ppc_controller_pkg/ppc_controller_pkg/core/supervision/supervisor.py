@@ -199,7 +199,7 @@ class ControllerSupervisor:
         self._awaiting: _Received | None = None  # the goal received that has no event yet
         #: The last command answered (any mode) and the stamp of the state it answered [ns]:
         #: the law's torque_rate_limit bounds the step from it.
-        self._sent: tuple[list[float], int] | None = None
+        self._sent: tuple[FloatArray, int] | None = None
         check_safe_posture(settings, model)
 
     # --- the state machine ------------------------------------------------------------------
@@ -292,7 +292,7 @@ class ControllerSupervisor:
             self.reject_state(f"{exc}", now_ns)
             return NOTHING
         if answer.torque is not None:  # what the robot applies from now on, whoever computed it
-            self._sent = (answer.torque.tolist(), stamp_ns)
+            self._sent = (answer.torque, stamp_ns)  # (answers' arrays are never changed)
         return answer
 
     def continuous_torque(self, t: float, q: FloatArray, v: FloatArray,
