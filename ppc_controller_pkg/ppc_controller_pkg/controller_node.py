@@ -245,7 +245,6 @@ class ControllerNode(LifecycleNode):
                                                   diagnostics_layout.size(task_dim))
         self._funnel_batch = DiagnosticsBatch(settings.diagnostics_batch, FUNNEL_MAX_AGE_NS,
                                               task_dim)
-        self._last_sample_ns: int | None = None  # the last funnel sample's arrival [ns]
         self._final_sent = False
         funnel = (f"rho_0={config.rho_0} m, rho_inf={config.rho_inf} m"
                   if config.component_funnels is None else
@@ -446,7 +445,6 @@ class ControllerNode(LifecycleNode):
             self._publish_command(answer.torque)
             sup.answered(arrival_ns, time.monotonic_ns())
         if answer.diagnostics is not None:
-            self._last_sample_ns = arrival_ns
             self._publish_funnel(self._funnel_batch.add(answer.diagnostics, arrival_ns))
         if self._goal_events:  # this state admitted or refused a goal: said after its command
             self._publish_goal_events()
@@ -519,9 +517,9 @@ class ControllerNode(LifecycleNode):
     def _publish_markers(self) -> None:
         """10 Hz: the goal, the end effector and the funnel box of the last funnel sample."""
         sup = self.supervisor
-        row = None if sup is None else self._funnel_batch.last
-        if sup is None or row is None or not markers_due(self._last_sample_ns,
-                                                         time.monotonic_ns()):
+        batch = self._funnel_batch
+        row = None if sup is None else batch.last
+        if sup is None or row is None or not markers_due(batch.last_ns, time.monotonic_ns()):
             return  # no fresh sample: the markers shown vanish at their lifetime
         task = sup.task
         orientation = (quaternion_from_rotation(task.center) if isinstance(task, PoseTask)

@@ -41,6 +41,7 @@ class DiagnosticsBatch:
         self._rows: Rows = []
         self._oldest_ns = 0
         self._last: list[float] | None = None
+        self._last_ns: int | None = None
 
     @staticmethod
     def _check_size(size: int) -> None:
@@ -52,6 +53,11 @@ class DiagnosticsBatch:
         """The newest sample added (sent or waiting), None before any: read it, do not change it."""
         return self._last
 
+    @property
+    def last_ns(self) -> int | None:
+        """When the newest sample was added [ns, the ``now_ns`` it came with], None before any."""
+        return self._last_ns
+
     def __len__(self) -> int:
         """The number of samples waiting."""
         return len(self._rows)
@@ -62,7 +68,7 @@ class DiagnosticsBatch:
         if not rows:
             self._oldest_ns = now_ns
         rows.append(row)
-        last, self._last = self._last, row
+        last, self._last, self._last_ns = self._last, row, now_ns
         t_goal, mode, count = self._watched
         if (len(rows) >= self.size or last is None or row[t_goal] != last[t_goal]
                 or row[mode] != last[mode] or row[count] != last[count]):
