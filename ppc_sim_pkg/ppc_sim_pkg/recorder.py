@@ -278,9 +278,10 @@ class RecorderNode(Node):
             if topic not in self.matched and self.subscriptions_by_topic[topic].get_publisher_count() > 0:
                 self.matched.add(topic)  # said once, so that a launcher can wait for it
                 print(f"ppc-record: matched {topic}", flush=True)
+            if topic in self.bag.counts:
+                continue
             infos = self.get_publishers_info_by_topic(topic)
-            if topic not in self.bag.counts and infos and all(
-                    i.node_name != UNKNOWN_NODE_NAME for i in infos):
+            if infos and all(i.node_name != UNKNOWN_NODE_NAME for i in infos):
                 # In the bag from discovery on, with the offered QoS, as ros2 bag record does;
                 # once DDS names the publishers' nodes (their depth is the interface's), else
                 # at the next discovery or the first message.
