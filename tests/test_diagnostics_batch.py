@@ -81,3 +81,12 @@ def test_a_size_below_1_is_refused_and_changes_nothing(size: int) -> None:
     with pytest.raises(ValueError, match="must be >= 1"):
         batch.resize(size)
     assert batch.size == 4 and len(batch) == 1
+
+
+def test_the_newest_sample_and_when_it_came_are_kept_sent_or_waiting() -> None:
+    batch = DiagnosticsBatch(10, 10 * MS, 3)
+    assert batch.last is None and batch.last_ns is None
+    feed(batch, [sample(k) for k in range(3)], start_ns=5 * MS)
+    assert batch.last == sample(2) and batch.last_ns == 7 * MS
+    batch.take()  # sent: still the newest
+    assert batch.last == sample(2) and batch.last_ns == 7 * MS
