@@ -10,7 +10,11 @@ Prints, with the load average of the machine before and after (the numbers depen
    sampled-data checks (what a campaign runs), median and best of ``--repeats`` runs, in
    wall and in CPU time: ``paper_t2_1khz`` (target >= 50x) and ``panda_pose_1khz``
    (target >= 20x; with ``on_limit: report``, so that the arm's dynamics run all along
-   instead of the reflex braking it in the 6th millisecond);
+   instead of the reflex braking it in the 6th millisecond); beside it the floor of any
+   loop in Python over Pinocchio's bindings: the same plant (RK4, saturation, D(t)) and the
+   controller's kinematics call, a period each, with no controller at all (gravity at the
+   start held as the torque), and the Pinocchio calls alone (the kinematics and the four
+   ABA calls of an RK4 step, nothing between them);
 2. a campaign of ``--campaign-runs`` such runs of ``paper_t2_1khz`` on the default local
    cluster (one worker process per core), wall time from before the cluster starts to the
    last row (target <= 30 s for 200 runs on 2 cores); with the campaign's default factors
@@ -34,9 +38,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pinocchio as pin
 from ppc_sim_pkg.compute import Compute, LocalDaskProcesses, local_cores
 from ppc_sim_pkg.core.robustness import CampaignSpec, RunTask, run_task, tasks
-from ppc_sim_pkg.core.runners import run_sampled
+from ppc_sim_pkg.core.runners import run_sampled, sample_count
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ppc_sim_pkg.core.sim_config import SimConfig
 
@@ -66,6 +71,41 @@ def real_time_factor(scenario: Scenario, repeats: int) -> dict[str, float]:
     return {"wall_median": d / statistics.median(walls), "wall_best": d / min(walls),
             "cpu_median": d / statistics.median(cpus), "cpu_best": d / min(cpus),
             "held": float(result.funnel_held())}
+
+
+def floor_factors(scenario: Scenario, repeats: int) -> tuple[float, float]:
+    """Best real-time factors of the loop's floor: (plant + kinematics, Pinocchio calls alone).
+
+    Each of 10 s of periods: ``model.kinematics`` of the state and one
+    :meth:`SampledPlant.advance` with the gravity torque at the start held; then the same
+    count of periods calling only ``computeFrameJacobian``, ``updateFramePlacement`` and
+    ``aba`` four times (no arithmetic between them). A controller can only add to these.
+    """
+    model = scenario.make_model()
+    n = sample_count(scenario)
+    plain, bare = [], []
+    for _ in range(repeats):
+        plant = scenario.make_plant(model)
+        tau = model.gravity(plant.q)
+        kinematics, advance = model.kinematics, plant.advance
+        w0 = time.perf_counter()
+        for _ in range(n):
+            kinematics(plant.q, plant.v)
+            advance(tau)
+        plain.append(time.perf_counter() - w0)
+        pm, data = model.model, model.data
+        frame = pm.getFrameId(model.ee_frame)
+        q, v = plant.q, plant.v
+        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        w0 = time.perf_counter()
+        for _ in range(n):
+            pin.computeFrameJacobian(pm, data, q, frame, world)
+            pin.updateFramePlacement(pm, data, frame)
+            for _ in range(4):
+                pin.aba(pm, data, q, v, tau)
+        bare.append(time.perf_counter() - w0)
+    d = n / scenario.sim.rate_hz
+    return d / min(plain), d / min(bare)
 
 
 def timed_campaign(work: list[RunTask], scheduler: str | None = None,
@@ -101,6 +141,9 @@ def main() -> None:
         print(f"   {name:16s} wall {r['wall_median']:6.1f}x / {r['wall_best']:6.1f}x   cpu "
               f"{r['cpu_median']:6.1f}x / {r['cpu_best']:6.1f}x   target >= {target:g}x "
               f"(wall median): {verdict}")
+        plain, bare = floor_factors(scenario, args.repeats)
+        print(f"   {'':16s} floor, no controller (best): plant + kinematics {plain:6.1f}x, "
+              f"Pinocchio calls alone {bare:6.1f}x")
     print(f"   after 1.: {load()}")
     if args.no_campaign:
         return
