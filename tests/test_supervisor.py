@@ -79,28 +79,33 @@ class Harness:
         """The log lines of ``level`` that contain ``text``."""
         return [t for lv, t in self.logs if lv == level and text in t]
 
-    def run(self, periods: int, *, delay: int = 1,
-            events: dict[int, Event] | None = None) -> dict[str, Any]:
+    def run(self, periods: int, *, delay: int = 1, events: dict[int, Event] | None = None,
+            lost: frozenset[int] = frozenset()) -> dict[str, Any]:
         """Close the loop for ``periods`` at 1 kHz.
 
         The command of state k acts from period k + delay (zero torque before the first, and
         while none is published, like the sim's watchdog); delay 0 is lockstep. ``events``
-        maps a period index to a callable run before its state.
+        maps a period index to a callable run before its state. The states of the periods in
+        ``lost`` never reach the supervisor (the drive keeps its last command).
         """
         zero = np.zeros(self.model.nv)
         fifo: deque[np.ndarray] = deque([zero] * delay)
         xs, modes, torques = [], [], []
+        newest = zero
         for k in range(periods):
             if events and k in events:
                 events[k](self)
             t_ns = self.plant.t_ns
-            answer = self.sup.on_state(t_ns, self.plant.q.copy(), self.plant.v.copy(), t_ns)
+            answer = (NOTHING if k in lost else
+                      self.sup.on_state(t_ns, self.plant.q.copy(), self.plant.v.copy(), t_ns))
             if k % 10 == 0:
                 self.sup.on_tick(t_ns)
             xs.append(self.model.ee_position(self.plant.q))
             modes.append(decode(answer.diagnostics).mode if answer.diagnostics else -1)
             torques.append(answer.torque)
-            fifo.append(answer.torque if answer.torque is not None else zero)
+            if k not in lost:  # (a lost state: the drive keeps the newest command it has)
+                newest = answer.torque if answer.torque is not None else zero
+            fifo.append(newest)
             self.plant.advance(fifo.popleft())
         return {"x": np.array(xs), "mode": np.array(modes), "torque": torques}
 
@@ -663,3 +668,29 @@ def test_the_torque_rate_limit_bounds_the_first_step_of_a_goal_from_the_last_com
             assert all(np.max(np.abs(tau[k] - tau[k - 1])) <= rate * 1e-3 + 1e-9
                        for k in range(first, first + 5))
     assert steps[0.0] > 2.0 * rate * 1e-3, f"the unlimited step {steps[0.0]} N m must exceed it"
+
+
+def test_the_torque_rate_limit_bounds_a_step_after_lost_states_by_one_cycle(
+        scenario: Scenario, model: RobotModel) -> None:
+    """After states that never arrived, the step is still the rate times one control cycle.
+
+    The drives take each command at their next cycle (1 ms here, the smallest stamp
+    difference seen), and a robot checks the rate per cycle: a step the three missing
+    milliseconds would allow (3 N m at 1000 N m/s) is a 3000 N m/s step on the robot. A goal
+    7 cm away asks for steps larger than that, so the bound is what keeps them in.
+    """
+    rate = 1000.0  # [N m/s]: 1 N m per 1 ms cycle
+    first = 1500
+    far = np.array(scenario.goal_position) + [0.05, 0.0, -0.05]
+    events = {0: goal_event(scenario.goal_position), first: goal_event(far)}
+    h = Harness(scenario, model)
+    rate_event(rate)(h)
+    run = h.run(first + 8, events=events, lost=frozenset({first + 2, first + 3}))
+    tau = run["torque"]
+    answered = [k for k in range(first - 1, first + 8) if tau[k] is not None]
+    assert first + 2 not in answered and first + 4 in answered
+    steps = [float(np.max(np.abs(np.asarray(tau[b]) - np.asarray(tau[a]))))
+             for a, b in zip(answered, answered[1:], strict=False)]
+    assert max(steps) <= rate * 1e-3 + 1e-9, steps
+    assert steps[answered.index(first + 4) - 1] == pytest.approx(rate * 1e-3), \
+        "the step over the lost states is the limit, one cycle's worth"

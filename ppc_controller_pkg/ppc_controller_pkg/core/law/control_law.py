@@ -373,8 +373,9 @@ class PrescribedPerformanceLaw:
         ``w += k(t) e(t) dt``. Then the torque and rate limits, if set, are applied, and
         violations are bookkept.
 
-        ``sent``: (the last command sent to the robot [N m], the time since the state it
-        answered [s]), whoever computed it (the supervisor's hold, a recovery move, the law
+        ``sent``: (the last command sent to the robot [N m], the time its step is allowed
+        for [s]: the supervisor's is the time since the state it answered, at most one
+        control cycle), whoever computed it (the supervisor's hold, a recovery move, the law
         before a new goal): the rate limit bounds the step from it, so that the first step
         of a goal and the step out of a hold are limited too. Without it the step from the
         law's own previous step is bounded, and only when ``dt`` > 0. An interval <= 0 (no

@@ -138,8 +138,10 @@ class ControllerConfig(ParameterSet):
     torque_rate_limit: float = double(
         0.0, "Per-joint torque rate limit [N m/s]; 0 = off. Bounds each law command's step "
         "from the command sent before it, whoever sent it (the previous goal's law, the hold "
-        "after a lost funnel, a recovery move), over the time between their joint states; "
-        "the first command of all (no earlier state) is not limited. When it acts the funnel "
+        "after a lost funnel, a recovery move), over the time between their joint states "
+        "but at most one control cycle (the smallest interval between two joint-state stamps: "
+        "after a skipped state the step still reaches the drives within one cycle); the first "
+        "command of all (no earlier state) is not limited. When it acts the funnel "
         "guarantee no longer holds and the diagnostics say so.", minimum=0.0, maximum=1e9)
 
     def __post_init__(self) -> None:
