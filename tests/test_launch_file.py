@@ -72,12 +72,15 @@ def test_the_bring_up_launch_remaps_onto_the_robot_and_reads_the_description_top
     assert (default.executable, default.name, default.params_file) == (
         "controller_node", "ppc_controller", "/r.yaml")
     assert default.params == {"autostart": "true", "robot_description_file": ""}
-    assert default.remappings == {t: t for t in ("joint_states", "torque_command", "goal_pose")}
+    assert default.remappings == {t: t for t in ("joint_states", "torque_command", "goal_pose",
+                                                 "robot_description")}
     (robot,) = launched_processes(share, path=CONTROLLER_LAUNCH_FILE, params_file="/r.yaml",
-                                  torque_command="/effort_controller/commands",
-                                  joint_states="franka/joint_states", autostart="false")
-    assert robot.remappings["torque_command"] == "/effort_controller/commands"
-    assert robot.remappings["joint_states"] == "franka/joint_states"
+                                  torque_command="/fr/effort_controller/commands",
+                                  joint_states="/fr/franka/joint_states",
+                                  robot_description="/fr/robot_description", autostart="false")
+    assert robot.remappings["torque_command"] == "/fr/effort_controller/commands"
+    assert robot.remappings["joint_states"] == "/fr/franka/joint_states"
+    assert robot.remappings["robot_description"] == "/fr/robot_description"  # a namespaced arm
     assert robot.params["autostart"] == "false"
     setup = (REPO / "ppc_controller_pkg" / "setup.py").read_text()
     assert '"controller_node = ' in setup and '"/launch", glob("launch/*.py")' in setup

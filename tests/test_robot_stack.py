@@ -102,7 +102,8 @@ def start_robot(env: RosEnv, tmp_path: Path) -> tuple[NodeProcess, NodeProcess]:
                                     torque_command=wire.TORQUE_COMMAND.absolute)
     assert process.executable == "controller_node" and process.name == "ppc_controller"
     assert process.remappings == {"joint_states": "joint_states",
-                                  "torque_command": "/torque_command", "goal_pose": "goal_pose"}
+                                  "torque_command": "/torque_command", "goal_pose": "goal_pose",
+                                  "robot_description": "robot_description"}
     # launch_ros hands the launch file's parameter dict over as a params file after this one;
     # its empty robot_description_file is in our file already ("" on a command line is not
     # a string)

@@ -2,15 +2,17 @@
 
     ros2 launch ppc_controller_pkg controller.launch.py params_file:=/path/my_robot.yaml \
         [torque_command:=/effort_controller/commands] [joint_states:=/joint_states] \
-        [goal_pose:=/goal_pose] [autostart:=true] [robot_description_file:=]
+        [goal_pose:=/goal_pose] [robot_description:=/robot_description] \
+        [autostart:=true] [robot_description_file:=]
 
 ``params_file`` holds the ``ppc_controller`` section for the robot (joints, frames, the
 standing command, the gains and funnel: see ``ppc_msgs_notes/real_robot.md``). The topics are
 remapped to the robot's: ``joint_states`` to what joint_state_broadcaster publishes (a
 Franka: ``franka/joint_states``), ``torque_command`` to the effort forward controller's
-``/<name>/commands``, ``goal_pose`` to where goals come from. ``robot_description_file``
-empty (the default here) reads the URDF from the ``/robot_description`` topic, as the robot's
-robot_state_publisher publishes it; give a path or ``package://`` URI to read a file instead.
+``/<name>/commands``, ``goal_pose`` to where goals come from, ``robot_description`` to the
+topic the robot's robot_state_publisher publishes its URDF on (a namespaced robot:
+``/<ns>/robot_description``). ``robot_description_file`` empty (the default here) reads the
+URDF from that topic; give a path or ``package://`` URI to read a file instead.
 ``autostart:=false`` leaves the controller unconfigured: bring it up with
 ``ros2 lifecycle set /ppc_controller configure`` and then ``activate``.
 """
@@ -21,7 +23,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-TOPICS = ("joint_states", "torque_command", "goal_pose")
+TOPICS = ("joint_states", "torque_command", "goal_pose", "robot_description")
 """The controller's topics (relative names), each remappable by a launch argument."""
 
 
@@ -34,7 +36,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="configure and activate at start (false: use "
                                           "ros2 lifecycle set)"),
         DeclareLaunchArgument("robot_description_file", default_value="",
-                              description="the URDF file; empty: the /robot_description topic"),
+                              description="the URDF file; empty: the robot_description topic"),
         *(DeclareLaunchArgument(topic, default_value=topic,
                                 description=f"the topic the controller's {topic} is remapped to")
           for topic in TOPICS),
