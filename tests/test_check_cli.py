@@ -102,6 +102,9 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         "simrange.yaml": "ppc_sim:\n  ros__parameters:\n    rate_hz: 50000\n",
         "goal.yaml": ("ppc_controller:\n  ros__parameters:\n    k_eps: 0.8\n"
                       "ppc_scenario:\n  ros__parameters:\n    goal_position: [0.2, 0.3]\n"),
+        # a goal the supervisor refuses: the run would hold the start, another scenario
+        "unreachable.yaml": (CONFIG / "paper_t1_1khz.yaml").read_text().replace(
+            "goal_position: [0.2, 0.25, 0.2]", "goal_position: [5.0, 5.0, 5.0]"),
     }
     for name, text in cases.items():
         p = tmp_path / name
@@ -110,6 +113,8 @@ def test_bad_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         assert main(["--params", str(p)]) == 2, name
         err = capsys.readouterr().err.strip()
         assert err.startswith("ppc-check: error:") and "\n" not in err, (name, err)
+        if name == "unreachable.yaml":
+            assert "the preset's goal was not admitted" in err and "outside the reachable" in err
     assert main(["--params", str(CONFIG / "paper_t1.yaml"), "--rate", "0"]) == 2
     assert "rate_hz=0.0" in capsys.readouterr().err
 

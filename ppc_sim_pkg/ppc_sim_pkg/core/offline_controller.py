@@ -125,11 +125,19 @@ class OfflineController:
         self.answer(0, q0, np.zeros_like(q0))
         supervisor = self.supervisor
         target = supervisor.check_target()
-        if target is None or supervisor.law.goal is None:
-            raise GoalRejected(f"goal {list(self.scenario.goal_position)} was not admitted "
-                               f"from q(0) = {q0.tolist()}: {self.rejection()}")
+        refused = self.goal_refusal()
+        if refused is not None or target is None or supervisor.law.goal is None:
+            # (a refused goal leaves the supervisor holding the start: a check of that hold
+            # would certify another scenario than the preset's)
+            raise GoalRejected(f"the preset's goal was not admitted from q(0) = {q0.tolist()}: "
+                               f"{refused or self.rejection()}")
         return CheckRequest.of(target, supervisor.effective_config, rate_hz=rate_hz, delay=delay,
                                reason="ppc-check")
+
+    def goal_refusal(self) -> str | None:
+        """Why the scenario's goal (the first goal sent) was refused; None when it was not."""
+        first = self.goal_events[0] if self.goal_events else None
+        return first.what if first is not None and first.outcome == "refused" else None
 
     def rejection(self) -> str:
         """The supervisor's last line about a rejected goal, or empty."""
