@@ -38,8 +38,9 @@ T2 = str(CONFIG / "paper_t2_1khz.yaml")
 ROW_KEYS = ["run", "preset", "seed", "draws", "held", "first_violation", "min_margin",
             "min_margin_fraction", "final_error", "final_error_max", "peak_torque",
             "peak_torque_rate", "peak_joint_speed", "peak_speed_ratio", "limits_held",
-            "limit_events", "first_limit", "ok"]
-SUMMARY_KEYS = ["runs", "held", "held_rate", "limits_held", "limits_held_rate", "ok", "ok_rate",
+            "limit_events", "first_limit", "effort_held", "first_effort", "ok"]
+SUMMARY_KEYS = ["runs", "held", "held_rate", "limits_held", "limits_held_rate", "effort_held",
+                "effort_held_rate", "ok", "ok_rate",
                 "min_margin_fraction", "final_error_max", "peak_torque", "peak_torque_rate_max",
                 "peak_speed_ratio_max", "first_violation_t"]
 
@@ -95,7 +96,8 @@ def test_a_row_is_its_run() -> None:
     rows = [run_task(task) for task in tasks(spec, [("t2", scenario)])]
     for row in rows:
         assert list(row) == ROW_KEYS and list(row["draws"]) == list(FACTOR_NAMES)
-        assert row["ok"] == (row["held"] and row["limits_held"])
+        assert row["ok"] == (row["held"] and row["limits_held"] and row["effort_held"])
+        assert row["effort_held"] == (row["peak_torque"] <= 100.0)  # the arm's URDF effort
         assert (row["first_violation"] is None) == row["held"]
         assert (row["min_margin"] > 0.0) == row["held"]
         assert row["peak_speed_ratio"] == pytest.approx(row["peak_joint_speed"] / 100.0)
@@ -166,6 +168,19 @@ def test_bad_input_exits_2_before_anything_runs(
     assert err.startswith("ppc-campaign: error: ")
     assert re.search(pattern, err), err
     assert not (tmp_path / "c").exists()
+
+
+def test_an_out_that_cannot_be_written_exits_2_before_anything_runs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    args = ["--params", T2, "--runs", "1", "--seed", "1", "--workers", "1", "--out"]
+    assert campaign.main([*args, str(blocker / "c")]) == 2
+    assert f"--out {blocker / 'c'} cannot be created: {blocker} is not a directory" in \
+        capsys.readouterr().err
+    assert campaign.main([*args, str(blocker)]) == 2
+    assert f"--out {blocker} exists and is not a directory" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # nothing was created
 
 
 def test_a_scheduler_that_does_not_answer_exits_2(

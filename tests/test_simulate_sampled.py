@@ -222,13 +222,33 @@ def test_cli_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert len(msgs["/joint_states"]) == 200 and len(msgs["/goal_pose"]) == 1
 
 
-def test_cli_reports_a_violation_with_exit_0(tmp_path: Path,
-                                             capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_reports_a_violation_with_exit_1_and_writes_the_bag(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A lost funnel is a result (printed, in the bag) and the exit status says it, as ppc-analyze.
+
+    The paper's T2 set at 1 kHz commands 3449 N m against the arm's 100 N m: the effort line
+    says so, as ppc-check does (the actuator saturates the command).
+    """
     code = main(["--params", str(CONFIG / "paper_t2.yaml"), "--duration", "2.5",
                  "--out", str(tmp_path / "run")])
     text = capsys.readouterr().out
-    assert code == 0
+    assert code == 1
     assert "funnel: LOST at t=1." in text and " on axis " in text
+    assert (tmp_path / "run" / "metadata.yaml").is_file()
+    assert "effort limits: EXCEEDED, joint_" in text and "exceeds its URDF effort limit 100 N m" in text
+
+
+def test_cli_says_a_refused_goal_and_exits_1(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """A preset whose goal the supervisor refuses runs the start's hold: never a quiet "held"."""
+    text = (CONFIG / "paper_t1_1khz.yaml").read_text()
+    params = tmp_path / "unreachable.yaml"
+    params.write_text(text.replace("goal_position: [0.2, 0.25, 0.2]", "goal_position: [5.0, 5.0, 5.0]"))
+    code = main(["--params", str(params), "--duration", "0.2", "--out", str(tmp_path / "run")])
+    printed = capsys.readouterr().out
+    assert code == 1
+    assert "goal [5.0, 5.0, 5.0] m: REFUSED: " in printed and "outside the reachable" in printed
+    assert "effort limits: every command within its joint's URDF effort limit" in printed
 
 
 def test_cli_rate_and_no_disturbance(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

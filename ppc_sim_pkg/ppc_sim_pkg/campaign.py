@@ -49,6 +49,7 @@ from .core.robustness import (
     tasks,
 )
 from .core.scenario import Scenario, load_scenario
+from .output_paths import check_writable
 
 JSON_NAME = "campaign.json"
 HISTOGRAM_NAME = "margin_histogram.png"
@@ -157,9 +158,11 @@ def summary_table(document: dict[str, Any]) -> str:
 
     add("runs", lambda s: str(s["runs"]))
     add("funnel held", lambda s: f"{s['held']}/{s['runs']} ({100 * s['held_rate']:.0f} %)")
-    add("limits kept", lambda s: f"{s['limits_held']}/{s['runs']} "
-                                 f"({100 * s['limits_held_rate']:.0f} %)")
-    add("both (ok)", lambda s: f"{s['ok']}/{s['runs']} ({100 * s['ok_rate']:.0f} %)")
+    add("speed, rate kept", lambda s: f"{s['limits_held']}/{s['runs']} "
+                                      f"({100 * s['limits_held_rate']:.0f} %)")
+    add("effort kept", lambda s: f"{s['effort_held']}/{s['runs']} "
+                                 f"({100 * s['effort_held_rate']:.0f} %)")
+    add("all (ok)", lambda s: f"{s['ok']}/{s['runs']} ({100 * s['ok_rate']:.0f} %)")
     add("first loss [s]", lambda s: _cell(s["first_violation_t"], 4))
     add("margin/width min", lambda s: _cell(s["min_margin_fraction"]["min"]))
     add("margin/width p5", lambda s: _cell(s["min_margin_fraction"]["p5"]))
@@ -248,9 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         spec = _spec(args)
         presets = _presets(paths)
         work = tasks(spec, presets)
-        out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise ParameterError(f"--out {out} exists and is not a directory")
+        out = check_writable(args.out, option="--out", directory=True)  # before the runs
         wall0 = time.perf_counter()
         with Compute(args.scheduler, workers=args.workers) as compute:
             started = time.perf_counter() - wall0
@@ -260,13 +261,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (PpcError, ValueError, ComputeError) as exc:
         print(f"ppc-campaign: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # (it was writable before the runs) the rows are not lost
+        print(f"ppc-campaign: error: --out {out}: {exc}; the rows:\n{json.dumps(rows)}",
+              file=sys.stderr)
+        return 2
     document = campaign_document(spec, presets, paths, rows)
     (out / JSON_NAME).write_text(json.dumps(document, indent=1) + "\n")
     figures = write_figures(document, out)
     print(summary_table(document))
     print(f"drawn: {', '.join(spec.drawn()) or 'nothing (every factor fixed)'}; success (ok) = "
-          f"the funnel held at every sample and no robot limit was exceeded")
+          f"the funnel held at every sample, no joint speed or torque rate went beyond "
+          f"the limit the sim watches, and no command beyond a joint's URDF effort limit "
+          f"(the actuator saturates it; ppc-check fails it)")
     print(f"{len(work)} runs on {threads} worker thread(s) at {address}: {wall:.1f} s wall "
           f"({started:.1f} s to start or reach the cluster), {len(work) / wall:.2f} runs/s")
     print(f"wrote {out / JSON_NAME}, " + ", ".join(str(p) for p in figures))

@@ -151,8 +151,8 @@ def _vector(values: Sequence[float], digits: int = 3) -> str:
 
 
 def _sim_row(sim: SimulatedVerdict, rate_judged: bool) -> str:
-    margin = (f"{sim.min_margin:.3g} {sim.min_margin_unit} ({sim.min_margin_component}, "
-              f"{100.0 * sim.min_margin_fraction:.3g}% rho, t={sim.min_margin_t:.3f} s)")
+    margin = (f"{100.0 * sim.min_margin_fraction:.3g}% rho ({sim.min_margin_component}, "
+              f"t={sim.min_margin_t:.3f} s: {sim.min_margin:.3g} {sim.min_margin_unit})")
     settle = "never" if math.isinf(sim.settling_time) else f"{sim.settling_time:.3f} s"
     rate = f"{sim.peak_torque_rate:.4g} ({sim.first_step_rate:.4g})"
     if not rate_judged:
@@ -175,7 +175,7 @@ def _simulated_lines(check: HonestCheck, scenario: Scenario) -> list[str]:
              f"{_vector(limits.velocity)} rad/s (URDF); torque rate {rate_text} "
              f"({limits.torque_rate_source})",
              f"  settling: every |e_i| below {_vector(check.tolerances)} for good",
-             f"  {'delay':>5}  {'funnel':<5}  {'smallest margin':<38}  {'settled':>8}  "
+             f"  {'delay':>5}  {'funnel':<5}  {'smallest margin (of rho)':<38}  {'settled':>8}  "
              f"{'final |e|':>12}  {'tau/eff':<7}  {'rate N m/s (first)':>20}  "
              f"{'v/limit':<7}"]
     for sim in check.simulated:

@@ -24,8 +24,10 @@ run (:data:`~ppc_sim_pkg.bags.topics.RUN_TOPICS`) with log time = sim time: per 
 ``/clock``; ``/goal_pose`` once, at the start of the funnel (in the preset's ``base_frame``,
 with the goal orientation of a pose task).
 
-Exit status: 0 after a run (a funnel violation is a result, printed), 2 for bad input (a
-params file that does not load, an existing bag without ``--overwrite``).
+Exit status (the bag is written either way): 0 when the funnel held at every sample and the
+preset's goal was admitted; 1 when the funnel was lost or the goal refused (the summary says
+where and why, as ``ppc-analyze`` of the bag does); 2 for bad input (a params file that does
+not load, an existing bag without ``--overwrite``).
 """
 
 from __future__ import annotations
@@ -129,7 +131,9 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="ppc-simulate",
         description="Run a PPC scenario offline (sampled as the nodes do, or continuous) and "
-                    "write a rosbag2 (MCAP) bag.")
+                    "write a rosbag2 (MCAP) bag. Exit 0 when the funnel held and the goal was "
+                    "admitted, 1 when the funnel was lost or the goal refused (the bag is "
+                    "written either way), 2 bad input.")
     add_params_option(p)
     p.add_argument("--duration", type=float, default=None, help="simulated time [s]")
     rate = p.add_mutually_exclusive_group()
@@ -157,8 +161,9 @@ def summary(result: RunResult, bag: Path | None) -> str:
         lines.append(f"command delay: {delay:g} period(s), the answer to state k applies from "
                      f"t_k + {delay:g} T (zero torque before the first)")
     if result.verdict is not None:
-        lines.append(f"sampled-data check (the controller's, at the measured delay): "
-                     f"{result.verdict}")
+        lines.append(f"sampled-data check (the controller node's, at the delay it assumes: the "
+                     f"answer delay measured, at least its check_delay): {result.verdict}")
+    lines += goal_lines(result)
     first = result.first_violation()
     if first is None and result.funnel_held():
         lines.append("funnel: held at every sample")
@@ -175,9 +180,10 @@ def summary(result: RunResult, bag: Path | None) -> str:
     lines.append(f"final |e| [m; {'deg' if err.size == 6 else 'rad'}]: " + ", ".join(
         f"{a}={e:.3e}" for a, e in zip(_labels(result), err, strict=True)))
     applied = float(np.max(np.abs(result.tau_applied)))
-    lines.append(f"peak |tau_cmd|: {result.peak_torque():.4g} N m, "
-                 f"peak |tau_applied|: {applied:.4g} N m (actuator saturation)")
+    lines.append(f"peak |tau_cmd|: {result.peak_torque():.4g} N m, peak |tau_applied|: "
+                 f"{applied:.4g} N m (over every joint)")
     lines.append(limits_line(result))
+    lines.append(effort_line(result))
     rtf = duration / result.wall_time if result.wall_time > 0 else math.inf
     lines.append(f"wall time: {result.wall_time:.2f} s ({rtf:.1f}x real time)")
     if bag is not None:
@@ -185,8 +191,31 @@ def summary(result: RunResult, bag: Path | None) -> str:
     return "\n".join(lines)
 
 
+def goal_lines(result: RunResult) -> list[str]:
+    """What became of each goal (as ``/ppc/goal_status`` says it), one line each."""
+    return [f"goal {list(e.position)} m: {e.outcome.upper() if e.outcome == 'refused' else e.outcome}"
+            + ("" if e.t is None else f" at t={e.t:.3f} s") + f": {e.what}"
+            for e in result.goal_events]
+
+
+def goal_refused(result: RunResult) -> bool:
+    """The scenario's goal (the first sent) was refused: the run held the start instead."""
+    return bool(result.goal_events) and result.goal_events[0].outcome == "refused"
+
+
+def effort_line(result: RunResult) -> str:
+    """The commands against the URDF effort limits (the actuators saturate beyond them)."""
+    if result.effort_limit.size == 0:
+        return "effort limits: not judged (continuous run)"
+    excess = result.effort_excess()
+    if excess is None:
+        return "effort limits: every command within its joint's URDF effort limit"
+    return (f"effort limits: EXCEEDED, {excess.text()}; the actuator saturated it "
+            f"(ppc-check fails such a set)")
+
+
 def limits_line(result: RunResult) -> str:
-    """The robot's limits in a sampled run: kept, or the first event and what followed."""
+    """The limits the sim watches (joint speed, torque rate): kept, or the first event."""
     if result.peak_joint_speed.size == 0:
         return "robot limits: not watched (continuous run)"
     ratio = result.peak_joint_speed / result.velocity_limit
@@ -198,16 +227,16 @@ def limits_line(result: RunResult) -> str:
              f"{result.joint_names[j]} ({100.0 * float(ratio[j]):.3g} % of its limit), peak "
              f"torque rate {rate:.4g} N m/s{bound}")
     if not result.limit_events:
-        return f"robot limits: kept; {peaks}"
+        return f"joint speed and torque rate limits: kept; {peaks}"
     first = result.limit_events[0]
     reflex = any(text.startswith("reflex:") for _, text in result.log)
     then = "the reflex stopped the arm" if reflex else (
         f"{len(result.limit_events)} period(s) over a limit, the arm ran on (on_limit: report)")
-    return f"robot limits: EXCEEDED, first {first.text()}; {then}; {peaks}"
+    return f"joint speed and torque rate limits: EXCEEDED, first {first.text()}; {then}; {peaks}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``ppc-simulate``; returns the exit status (0 run, 2 bad input)."""
+    """Entry point of ``ppc-simulate``; returns the exit status (0 held, 1 lost, 2 bad input)."""
     args = _parser().parse_args(argv)
     try:
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -232,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ppc-simulate: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(summary(result, bag))
-    return 0
+    return 1 if goal_refused(result) or not result.funnel_held() else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -255,8 +255,12 @@ def run_task(task: RunTask) -> dict[str, Any]:
     funnel's middle, <= 0 outside), ``final_error`` (e_X at the end, per component),
     ``final_error_max`` (its largest |component|), ``peak_torque`` [N m], ``peak_torque_rate``
     [N m/s], ``peak_joint_speed`` [rad/s] and ``peak_speed_ratio`` (the largest |qd_j| over
-    its limit), ``limits_held``, ``limit_events`` (count), ``first_limit`` ({kind, joint, t,
-    value, limit} or None), ``ok`` (funnel and limits held). Timing is not in the row.
+    its limit), ``limits_held`` (no joint speed or torque rate beyond the limit the sim
+    watches), ``limit_events`` (count), ``first_limit`` ({kind, joint, t, value, limit} or
+    None), ``effort_held`` (no command beyond a joint's URDF effort limit, which the
+    actuator saturates: ppc-check fails such a run too), ``first_effort`` ({joint, t, peak,
+    limit} or None), ``ok`` (the funnel, the watched limits and the effort held). Timing is
+    not in the row.
     """
     scenario = task.scenario
     model = _model(scenario)
@@ -280,6 +284,7 @@ def result_row(task: RunTask, result: RunResult) -> dict[str, Any]:
     final = result.final_error()
     ratio = result.peak_joint_speed / result.velocity_limit
     limit = result.limit_events[0] if result.limit_events else None
+    effort = result.effort_excess()
     held = result.funnel_held()
     return {
         "run": task.draw.run,
@@ -301,7 +306,10 @@ def result_row(task: RunTask, result: RunResult) -> dict[str, Any]:
         "first_limit": None if limit is None else {
             "kind": limit.kind, "joint": limit.joint, "t": limit.t, "value": limit.value,
             "limit": limit.limit},
-        "ok": held and result.limits_held(),
+        "effort_held": effort is None,
+        "first_effort": None if effort is None else {
+            "joint": effort.joint, "t": effort.t, "peak": effort.peak, "limit": effort.limit},
+        "ok": held and result.limits_held() and effort is None,
     }
 
 
@@ -324,7 +332,7 @@ def _quantile(values: Sequence[float], q: float) -> float:
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """One preset's rows in a few numbers (fixed key order).
 
-    ``held``, ``limits_held``, ``ok``: counts; ``*_rate``: the fraction of the runs;
+    ``held``, ``limits_held``, ``effort_held``, ``ok``: counts; ``*_rate``: the fraction of the runs;
     ``min_margin_fraction``: its smallest, 5 % and median values; ``final_error_max``:
     median and largest; ``peak_*``: the largest over the runs (median too for the torque);
     ``first_violation_t``: the earliest loss [s] (None when every run held).
@@ -334,6 +342,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         raise ParameterError("no runs to summarise")
     held = sum(bool(r["held"]) for r in rows)
     kept = sum(bool(r["limits_held"]) for r in rows)
+    effort = sum(bool(r["effort_held"]) for r in rows)
     ok = sum(bool(r["ok"]) for r in rows)
     margins = [float(r["min_margin_fraction"]) for r in rows]
     errors = [float(r["final_error_max"]) for r in rows]
@@ -342,6 +351,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "runs": n,
         "held": held, "held_rate": held / n,
         "limits_held": kept, "limits_held_rate": kept / n,
+        "effort_held": effort, "effort_held_rate": effort / n,
         "ok": ok, "ok_rate": ok / n,
         "min_margin_fraction": {"min": _quantile(margins, 0.0), "p5": _quantile(margins, 0.05),
                                 "median": _quantile(margins, 0.5)},

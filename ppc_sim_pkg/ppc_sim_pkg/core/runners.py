@@ -41,11 +41,11 @@ import heapq
 import math
 import time
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import ppc_controller_pkg.core.wire.diagnostics_layout as diagnostics_layout
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from ppc_controller_pkg.core.check.sampled_feasibility import MAX_DELAY_SAMPLES
 from ppc_controller_pkg.core.clock import ns_to_seconds
 from ppc_controller_pkg.core.errors import ParameterError
@@ -69,6 +69,27 @@ CONTINUOUS_METHOD = "Radau"
 CONTINUOUS_RTOL = 1e-6
 CONTINUOUS_ATOL = 1e-9
 CONTINUOUS_MAX_STEP = 5e-3  # [s], well under the 50 ms edges of the disturbance pulse
+
+
+class EffortExcess(NamedTuple):
+    """A joint commanded beyond its effort limit (:meth:`RunResult.effort_excess`)."""
+
+    joint: str
+    peak: float  # the largest |tau_cmd| [N m]
+    limit: float  # its URDF effort limit [N m]
+    t: float  # the first sample beyond it [s]
+
+    def text(self) -> str:
+        """One line: which joint, how far, since when."""
+        return (f"{self.joint} commanded torque {self.peak:.4g} N m exceeds its URDF effort "
+                f"limit {self.limit:.4g} N m (first at t = {self.t:.3f} s)")
+
+
+def judged_effort_limits(effort: ArrayLike) -> FloatArray:
+    """The URDF effort limits [N m] as judged: inf where 0 or not finite (none given)."""
+    limits = np.array(effort, dtype=float)
+    judged: FloatArray = np.where(np.isfinite(limits) & (limits > 0.0), limits, math.inf)
+    return judged
 
 
 @dataclass
@@ -107,6 +128,9 @@ class RunResult:
             own zero (its watchdog) left out, nothing after a reflex (sampled runs).
         velocity_limit: the URDF velocity limits as checked [rad/s], (n,), inf where not
             checked; ``torque_rate_limit`` the limit [N m/s], 0 when not checked.
+        effort_limit: the URDF effort limits [N m], (n,), inf where 0 or not finite (not
+            judged); the actuators saturate there, a command beyond it is judged by
+            :meth:`effort_excess` (sampled runs; empty otherwise).
         goal_events: what became of each goal the supervisor received, in order (what the
             node publishes on ``ppc/goal_status``).
         robot: the robot model's source (its URDF), the status messages' ``hardware_id``.
@@ -135,6 +159,7 @@ class RunResult:
     peak_torque_rate: FloatArray = field(default_factory=lambda: np.zeros(0))
     velocity_limit: FloatArray = field(default_factory=lambda: np.zeros(0))
     torque_rate_limit: float = 0.0
+    effort_limit: FloatArray = field(default_factory=lambda: np.zeros(0))
     goal_events: list[GoalEvent] = field(default_factory=list)
     robot: str = NO_HARDWARE_ID
 
@@ -196,8 +221,32 @@ class RunResult:
         return float(np.max(np.abs(commanded))) if commanded.size else 0.0
 
     def limits_held(self) -> bool:
-        """True when no limit of the robot was exceeded (no :attr:`limit_events`)."""
+        """True when no limit the robot watches was exceeded (no :attr:`limit_events`).
+
+        Joint speed and torque rate, as the sim watches them (a reflex). A command beyond
+        the effort limit is not among them (the actuator saturates it): :meth:`effort_excess`.
+        """
         return not self.limit_events
+
+    def effort_excess(self, effort: FloatArray | None = None) -> EffortExcess | None:
+        """The joint commanded furthest beyond its effort limit, or None within every one.
+
+        ``effort``: the limits judged [N m] per joint, inf: not judged; default
+        :attr:`effort_limit`. Only the commanded samples count; the joint is the one with
+        the largest peak |tau_cmd| over its limit, ``t`` its first sample beyond it.
+        """
+        limit = self.effort_limit if effort is None else np.asarray(effort, dtype=float)
+        commanded = self.tau_cmd[self.commanded] if self.commanded.size else self.tau_cmd
+        if limit.size == 0 or commanded.size == 0:
+            return None
+        peak = np.max(np.abs(commanded), axis=0)
+        over = peak > limit
+        if not over.any():
+            return None
+        j = int(np.argmax(np.where(over, peak / limit, 0.0)))
+        column = np.abs(np.nan_to_num(self.tau_cmd[:, j]))
+        return EffortExcess(joint=self.joint_names[j], peak=float(peak[j]),
+                            limit=float(limit[j]), t=float(self.t[int(np.argmax(column > limit[j]))]))
 
     def all_finite(self) -> bool:
         """True when no array of the result holds NaN or inf.
@@ -516,6 +565,7 @@ def run_sampled(scenario: Scenario, *, model: RobotModel | None = None,
                      peak_torque_rate=_peak_rate(periods, own_periods, nj, period_ns),
                      velocity_limit=checked_velocity_limits(plant_model.velocity_limit),
                      torque_rate_limit=float(scenario.sim.torque_rate_limit),
+                     effort_limit=judged_effort_limits(plant_model.effort_limit),
                      goal_events=controller.goal_events, robot=model.source)
 
 

@@ -52,7 +52,7 @@ from ppc_controller_pkg.core.model.urdf_source import DEFAULT_URDF_URI
 
 from .offline_controller import OfflineController
 from .robot_limits import JOINT_SPEED, TORQUE_RATE, checked_velocity_limits
-from .runners import RunResult, run_sampled
+from .runners import RunResult, judged_effort_limits, run_sampled
 from .scenario import Scenario
 from .sim_config import SimConfig
 
@@ -153,8 +153,7 @@ def robot_limits(scenario: Scenario, model: RobotModel, *,
         rate, source = 0.0, "none for the paper's arm, a model without drives; give --torque-rate-limit"
     else:
         rate, source = DEFAULT_TORQUE_RATE_LIMIT, "default for a robot with drives: libfranka's"
-    effort = np.array(model.effort_limit, dtype=float)
-    effort = np.where(np.isfinite(effort) & (effort > 0.0), effort, math.inf)
+    effort = judged_effort_limits(model.effort_limit)
     return RobotLimits(joint_names=tuple(model.joint_names), effort=tuple(effort.tolist()),
                        velocity=tuple(checked_velocity_limits(model.velocity_limit).tolist()),
                        torque_rate=rate, torque_rate_source=source)
@@ -190,9 +189,12 @@ class SimulatedVerdict:
         held: every sample strictly inside the funnel (no violation event).
         first_violation: where the funnel was lost (time, component, error, bound), or None.
         first_violation_t: its time [s], or None.
-        min_margin: the smallest distance of an error to its bound [unit of its component].
-        min_margin_fraction: that distance over the component's rho at that sample [-]
-            (negative: outside).
+        min_margin_fraction: the smallest distance of an error to its bound over the
+            component's rho at that sample [-] (negative: outside): how near the run came
+            to losing its funnel, whatever rho was then.
+        min_margin: that distance [unit of its component], at that sample and component
+            (not the smallest distance in metres of the run: rho shrinks, and so does
+            every distance with it; ``ppc-analyze`` reports that one).
         min_margin_component: the component (x, y, z, rx, ry, rz) and ``min_margin_unit``.
         min_margin_t: when [s].
         settling_time: the first time after which every |e_i| stays below its tolerance [s];
@@ -270,15 +272,10 @@ def _limit_peaks(result: RunResult, limits: RobotLimits, period_s: float
         if kind not in kinds:
             kinds.add(kind)
             lines.append(event.text())
-    effort = np.array(limits.effort)
-    over = peak_tau > effort
-    if over.any():
-        i = int(np.argmax(np.where(over, peak_tau / effort, 0.0)))
-        column = result.tau_cmd[:, i]
-        t_over = float(result.t[int(np.argmax(np.abs(np.nan_to_num(column)) > effort[i]))])
+    excess = result.effort_excess(np.array(limits.effort))
+    if excess is not None:
         kinds.add("effort")
-        lines.append(f"{limits.joint_names[i]} commanded torque {peak_tau[i]:.4g} N m exceeds "
-                     f"its URDF effort limit {effort[i]:.4g} N m (first at t = {t_over:.3f} s)")
+        lines.append(excess.text())
     return (peak_tau, first_step, np.asarray(result.peak_torque_rate, dtype=float),
             np.asarray(result.peak_joint_speed, dtype=float), lines, kinds)
 
