@@ -19,7 +19,8 @@ ppc_sim:
     disturbance: scaled
     disturbance_scale: 2.0
     command_timeout: 0.05
-    # This set exceeds the arm's URDF velocity limits at the start (joints 4-6 reach 3.0-6.7 rad/s in the first 0.04 s against 2.61 rad/s):
+    # This set exceeds the arm's URDF velocity limits at the start (ppc-simulate --delay 1, peaks: panda_joint4
+    # 3.03 rad/s against 2.175 (139 %), joint5 5.09 and joint6 6.90 against 2.61 (195 %, 265 %); over from t = 0.006 s):
     # a real robot would stop itself (on_limit: reflex); the sim only reports it here, so the
     # run goes on and shows the funnel. ppc-check and ppc-analyze name the excess.
     on_limit: report

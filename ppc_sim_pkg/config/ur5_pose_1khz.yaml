@@ -17,7 +17,8 @@ ppc_sim:
     disturbance: scaled
     disturbance_scale: 2.0
     command_timeout: 0.05
-    # This set exceeds the arm's URDF velocity limits at the start (wrist_1_joint reaches 3.3 rad/s at t = 0.02 s against 3.2 rad/s):
+    # This set exceeds the arm's URDF velocity limits at the start (ppc-simulate --delay 1: wrist_1_joint
+    # crosses its 3.2 rad/s at t = 0.023 s and peaks at 6.78 rad/s, 212 %; wrist_2_joint 5.29 rad/s, 165 %):
     # a real robot would stop itself (on_limit: reflex); the sim only reports it here, so the
     # run goes on and shows the funnel. ppc-check and ppc-analyze name the excess.
     on_limit: report
