@@ -11,6 +11,7 @@ from ppc_controller_pkg.core.errors import GoalRejected, ParameterError, StateRe
 from ppc_controller_pkg.core.law.control_law import LawOutput, PrescribedPerformanceLaw
 from ppc_controller_pkg.core.law.controller_config import ControllerConfig
 from ppc_controller_pkg.core.model.robot_model import RobotModel
+from ppc_controller_pkg.core.supervision.goal_admission import RETARGET_MARGIN
 from ppc_sim_pkg.core.plant import Plant, SampledPlant
 
 pytestmark = pytest.mark.core
@@ -553,3 +554,32 @@ def test_closed_loop_stays_strictly_inside_the_funnel(config: ControllerConfig) 
         plant.advance(out.tau)
     assert out is not None and law.violation_events == []
     assert float(np.max(np.abs(out.error))) < rho_by_hand(config, 2.0)
+
+
+@pytest.mark.parametrize(("shift", "taken"), [
+    (0.0, True),  # the goal itself again (a goal stream that stopped moving)
+    (-2e-4, True),  # the error moves up, away from -M rho
+    (2e-4, False),  # the error moves down to -M rho: within 10 % of the width
+])
+def test_a_retarget_at_t2s_equilibrium_keeps_the_margin_only_toward_the_bound_it_nears(
+        shift: float, taken: bool) -> None:
+    """T2 settled at e = 0, 9 % of the width from -M rho: the same goal again is a retarget.
+
+    A margin from both bounds, whatever the move, refused every retarget there (each goal of
+    a stream restarted the funnel from rho_0). Moving the error toward -M rho still needs
+    10 % of the width to spare; x is moved here, y and z stay.
+    """
+    law = PrescribedPerformanceLaw(T2_CFG)
+    law.set_goal(0.0, GOAL, X0)
+    t = 30.0  # rho = rho_inf to the last bit
+    law.step(t, 0.0, GOAL, np.zeros(3), np.eye(3))  # the error 0 on every axis
+    start = law.goal_time
+    new = GOAL + np.array([shift, 0.0, 0.0])
+    if taken:
+        law.retarget(new, margin=RETARGET_MARGIN)
+        assert np.array_equal(law.goal, new) and law.goal_time == start  # not restarted
+    else:
+        with pytest.raises(GoalRejected, match=r"e_x=-0.0002 m toward the new goal .* 10% to "
+                                               r"spare from the bound it moves toward"):
+            law.retarget(new, margin=RETARGET_MARGIN)
+        assert np.array_equal(law.goal, GOAL)

@@ -216,7 +216,8 @@ class PrescribedPerformanceLaw:
         The funnel's start time, branches and bounds are kept; the integral keeps its value
         (I = (X - X_ref) + w does not depend on the goal). Allowed only while the error of the
         last sample toward the new goal lies inside the current funnel with ``margin`` of
-        each axis's interval width to spare (a goal stream: each new goal close to the last).
+        each axis's interval width to spare from each bound the move draws it nearer to (a
+        goal stream: each new goal close to the last; the same goal again always).
 
         Raises:
             GoalRejected: no goal yet, a non-finite or wrongly sized goal, or a new error
@@ -240,7 +241,8 @@ class PrescribedPerformanceLaw:
         ``integral`` the integral carried into it (``PoseTask.retarget_funnel``). The
         funnel's start time, branches and bounds are kept, as in :meth:`retarget`. Allowed
         only while the error ``x_now - x_goal`` lies inside the funnel at ``t`` with
-        ``margin`` of each axis's interval width to spare.
+        ``margin`` of each axis's interval width to spare from each bound it is nearer to
+        than the last sample's error was.
 
         Raises:
             GoalRejected: no goal yet, non-finite or wrongly sized values, or an error
@@ -250,7 +252,7 @@ class PrescribedPerformanceLaw:
         if goal is None:
             raise GoalRejected("no goal to retarget: call set_goal() first")
         new, e_new = goal.chart_retarget_error(x_goal, x_now, t=t, margin=margin,
-                                               config=self.config)
+                                               config=self.config, last_e=self._last_e)
         carried = _integral_value(integral, new.size)
         goal.x_goal = new
         self._x_ref = np.array(x_now, dtype=float)

@@ -33,10 +33,11 @@ FloatArray = NDArray[np.float64]
 
 CHANGE_MARGIN = 0.1
 """A live parameter change keeps the current error this fraction of each axis's interval
-width clear of each bound the new set draws nearer (as a retargeted goal keeps it clear of
-both), or it is refused. A bound the set leaves where it is, or moves away, only has to be
-on the right side: a change of gains or limits alone is taken wherever the error is in the
-funnel (T2's equilibrium e = 0 lies M / (1 + M) of the width from -M rho: 9 % at M = 0.1)."""
+width clear of each bound the new set draws nearer (as a retargeted goal keeps the error
+clear of each bound the move draws it nearer to), or it is refused. A bound the set leaves
+where it is, or moves away, only has to be on the right side: a change of gains or limits
+alone is taken wherever the error is in the funnel (T2's equilibrium e = 0 lies M / (1 + M)
+of the width from -M rho: 9 % at M = 0.1)."""
 
 
 class AxisConstants(NamedTuple):
@@ -203,26 +204,32 @@ class LawGoal:
         """(the new goal, the last error toward it) [m], if this funnel admits that error.
 
         The error ``last_e`` of the sample at ``last_t`` [s], moved to the new goal, must lie
-        inside the funnel at that time with ``margin`` of each axis's interval width to spare.
+        inside the funnel at that time, with ``margin`` of each axis's interval width to
+        spare from each bound the move draws it nearer to (the goal itself again, or a move
+        away from a bound, only has to stay inside: T2 settles at e = 0, 9 % of the width
+        from -M rho at M = 0.1, where a margin from both bounds restarted every goal).
 
         Raises:
             GoalRejected: a non-finite or wrongly sized goal, or a new error outside that
                 margin.
         """
         new = self._new_goal(x_goal)
-        e_new = np.array(last_e) + (self.x_goal - new)
-        self._admit_error(e_new, last_t, margin, config)
+        before = np.array(last_e)
+        e_new = before + (self.x_goal - new)
+        self._admit_error(e_new, last_t, margin, config, before)
         return new, e_new
 
     def chart_retarget_error(self, x_goal: ArrayLike, x_now: ArrayLike, *, t: float,
-                             margin: float, config: ControllerConfig
+                             margin: float, config: ControllerConfig,
+                             last_e: list[float] | None = None
                              ) -> tuple[FloatArray, FloatArray]:
         """(the new goal, the error x_now - x_goal), if this funnel admits that error at ``t``.
 
         For a goal whose coordinates are not those of the running one (a pose goal moves the
         orientation chart): ``x_now`` is the state's X read in the new goal's chart, and the
         error toward it must lie inside the funnel at ``t`` [s] with ``margin`` of each
-        axis's interval width to spare.
+        axis's interval width to spare from each bound it is nearer to than ``last_e`` (the
+        last error toward the running goal; None: from both bounds).
 
         Raises:
             GoalRejected: a non-finite or wrongly sized goal or state, or an error outside
@@ -233,7 +240,7 @@ class LawGoal:
         if x.shape != new.shape or not np.all(np.isfinite(x)):
             raise GoalRejected(f"X {x.tolist()} must be {new.size} finite numbers")
         e_new = x - new
-        self._admit_error(e_new, t, margin, config)
+        self._admit_error(e_new, t, margin, config, None if last_e is None else np.array(last_e))
         return new, e_new
 
     def _new_goal(self, x_goal: ArrayLike) -> FloatArray:
@@ -243,17 +250,22 @@ class LawGoal:
         return new
 
     def _admit_error(self, e_new: FloatArray, t: float, margin: float,
-                     config: ControllerConfig) -> None:
-        """Raise GoalRejected unless ``e_new`` is inside the funnel at ``t`` with ``margin``."""
+                     config: ControllerConfig, before: FloatArray | None) -> None:
+        """Raise GoalRejected unless ``e_new`` is inside the funnel at ``t``.
+
+        With ``margin`` of the width to spare from each bound ``e_new`` lies nearer to than
+        the error ``before`` (None: from both bounds).
+        """
+        sides = None if before is None else (e_new < before, e_new > before)
         outside = first_outside(e_new, rho_now(t - self.t0, config), self.lower_n, self.upper_n,
-                                margin)
+                                margin, sides=sides)
         if outside is not None:
             axis, lo, hi = outside
             unit = component_units(e_new.size)[axis]
             raise GoalRejected(
                 f"e_{axis_label(axis, e_new.size)}={e_new[axis]:.6g} {unit} toward the new goal "
                 f"is not inside the current funnel ({lo:.6g}, {hi:.6g}) {unit} with "
-                f"{margin:.0%} to spare")
+                f"{margin:.0%} to spare from the bound it moves toward")
 
     def bounds_under(self, config: ControllerConfig, current: ControllerConfig, *,
                      last_e: list[float], last_t: float

@@ -5,7 +5,8 @@ goal arrived:
 
 * Retarget. When a goal is running (not the hold of the start position) and the error
   toward the new goal, at the last sample, lies inside the running funnel with
-  ``RETARGET_MARGIN`` of each axis's interval width to spare, the funnel keeps its start
+  ``RETARGET_MARGIN`` of each axis's interval width to spare from each bound the move draws
+  it nearer to (the same goal again only has to be inside), the funnel keeps its start
   time, bounds and integral and only its goal moves
   (``PrescribedPerformanceLaw.retarget``). A planner or a teleop streaming goals at
   100 Hz-1 kHz, each close to the last, moves the goal smoothly and never restarts the funnel.
@@ -41,7 +42,7 @@ from ..errors import GoalRejected, ParameterError
 from ..law.component_funnels import component_units
 from ..law.controller_config import ControllerConfig
 
-RETARGET_MARGIN = 0.1  # a retargeted error keeps this fraction of the interval to each bound
+RETARGET_MARGIN = 0.1  # a retargeted error keeps this fraction of the interval to each bound it nears
 WIDEN_FACTOR = 1.25  # a widened funnel starts at this multiple of the largest start error
 
 

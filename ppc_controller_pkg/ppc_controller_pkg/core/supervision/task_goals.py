@@ -8,7 +8,8 @@ the task-space part of the log lines. Two implementations:
 * :class:`PositionGoals` (``task_space: position``): X = p [m], the position task of
   :meth:`RobotModel.kinematics` itself, so the paper's 3-DOF case is computed exactly as it
   always was. A goal close to the running one (the error toward it inside the current
-  funnel, with ``RETARGET_MARGIN`` to spare) only moves the funnel's goal
+  funnel, with ``RETARGET_MARGIN`` to spare from each bound the move nears) only moves the
+  funnel's goal
   (:meth:`~TaskGoals.retarget`): a goal stream neither restarts the funnel nor floods the
   log. Before the first goal the funnel holds the position the arm is at:
   ``set_goal(t, x, x)``.
