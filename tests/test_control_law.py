@@ -577,9 +577,10 @@ def test_a_retarget_at_t2s_equilibrium_keeps_the_margin_only_toward_the_bound_it
     new = GOAL + np.array([shift, 0.0, 0.0])
     if taken:
         law.retarget(new, margin=RETARGET_MARGIN)
-        assert np.array_equal(law.goal, new) and law.goal_time == start  # not restarted
+        assert law.goal is not None and np.array_equal(law.goal, new)
+        assert law.goal_time == start  # not restarted
     else:
         with pytest.raises(GoalRejected, match=r"e_x=-0.0002 m toward the new goal .* 10% to "
                                                r"spare from the bound it moves toward"):
             law.retarget(new, margin=RETARGET_MARGIN)
-        assert np.array_equal(law.goal, GOAL)
+        assert law.goal is not None and np.array_equal(law.goal, GOAL)
