@@ -365,3 +365,36 @@ def test_a_sim_reset_during_a_recovery_drops_the_move_and_admits_its_goal(
     np.testing.assert_array_equal(goal, newer)
     assert d.sup.law.goal_time == 0.0
     assert d.last_answer is not None and d.last_answer.diagnostics is not None  # the law's
+
+
+def test_a_goal_still_too_far_from_the_safe_posture_is_refused_at_the_end_of_the_recovery(
+        scenario: Scenario, model: RobotModel) -> None:
+    """The recovery exists to avoid a funnel wider than recovery_widening: never start one after it.
+
+    A goal that needs rho_0 widened 4.06 times from where the arm rests, which is also the
+    safe posture (the first state's), sends the arm there and is then refused with the
+    reason; the arm holds the safe posture. (It was admitted with rho_0 widened to 0.81 m,
+    and that funnel was lost 0.18 s later, by hand with the real ros2 CLI.)
+    """
+    controller = OfflineController(scenario, model, checks=False)
+    plant = scenario.make_plant(model)
+    controller.send_goal()
+    for _ in range(200):
+        plant.advance(controller.answer(plant.t_ns, plant.q, plant.v).torque)
+    far = np.array([-0.3, -0.3, 0.2])  # max |e| 0.65 m from X(0): 1.25 * 0.65 / 0.2 = 4.06
+    controller.supervisor.on_goal(far, "base_link", plant.t_ns)
+    modes = []
+    for _ in range(20_000):
+        plant.advance(controller.answer(plant.t_ns, plant.q, plant.v).torque)
+        modes.append(controller.supervisor.state)
+        if Mode.RECOVERING in modes and controller.supervisor.state is not Mode.RECOVERING:
+            break
+    assert Mode.RECOVERING in modes
+    answer = controller.goal_events[-1]
+    assert answer.outcome == "refused" and answer.position == tuple(far.tolist())
+    assert "at the end of a recovery, from the safe posture, its start error needs rho_0 " \
+           "widened 4.06 times, more than recovery_widening=2" in answer.what
+    for _ in range(500):  # the hold of the safe posture: never a funnel lost
+        plant.advance(controller.answer(plant.t_ns, plant.q, plant.v).torque)
+    assert controller.supervisor.state is Mode.HOLDING_START  # the hold of where the arm is
+    assert not controller.supervisor.law.violation_events

@@ -125,7 +125,8 @@ class ControllerNodeConfig(ParameterSet):
     recovery_widening: float = double(
         2.0, "A goal whose start error needs rho_0 widened beyond this multiple of rho_0 is "
         "reached through a recovery (a joint-space move to safe_posture first) instead of a "
-        "funnel that wide.", minimum=1.0, maximum=100.0)
+        "funnel that wide; one that still needs it from safe_posture is refused there, the "
+        "arm held.", minimum=1.0, maximum=100.0)
     realtime_priority: int = integer(
         0, "0 keeps the node on the default scheduler (what an ordinary Linux machine gives "
         "a user); 1-98 asks SCHED_FIFO at that priority for the thread that answers the "

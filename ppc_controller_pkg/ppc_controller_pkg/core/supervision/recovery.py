@@ -5,7 +5,8 @@ start: a joint wound past its limits, so far from the goal that rho_0 would have
 widened several times (a 0.53 m funnel from a fallen arm was lost 0.3 s after it started),
 or near a singularity of the task Jacobian. :func:`why_recover` says whether one of these
 holds, and which; the supervisor then moves the arm in joint space to a safe posture first
-(``safe_posture``, default the first posture it saw) and admits the goal from there
+(``safe_posture``, default the first posture it saw) and admits the goal from there (a goal
+that still needs rho_0 widened beyond ``recovery_widening`` there is refused, the arm held)
 (``RECOVERING``, :mod:`.modes`).
 
 The move (:class:`JointMove`) is a quintic (minimum-jerk) path from the joints where it

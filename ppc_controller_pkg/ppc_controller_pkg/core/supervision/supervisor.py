@@ -564,11 +564,15 @@ class ControllerSupervisor:
                                     f"running funnel's goal (its start, bounds and integral "
                                     f"kept)", t, q, x)
                 return self._goals.pose  # a pose retarget moved the chart
-            reason = None if recovered else self._recovery_reason(q, x, goal)
-            if reason is not None:
+            reason = self._recovery_reason(q, x, goal)
+            if reason is not None and not recovered:
                 self._start_recovery(t, q, goal, reason)
                 return False
             try:
+                if reason is not None:  # the move did not help: no funnel that wide either
+                    raise GoalRejected(f"at the end of a recovery, from the safe posture, "
+                                       f"{reason}: a funnel from here would be that wide (send "
+                                       f"a goal nearer, or raise rho_0 or recovery_widening)")
                 x_start, floor = self._goals.start(self.law, t, q, x, goal, self.config,
                                                    admission=self.settings.goal_admission)
             except GoalRejected as exc:
