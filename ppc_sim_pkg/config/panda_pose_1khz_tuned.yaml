@@ -5,10 +5,11 @@
 #   objective: settling time + 1 s x log10(final |e| / tolerance) at the worst delay; tolerance 0.01, 0.01, 0.01, 0.04, 0.04, 0.04
 #   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate <= 1000 N m/s from zero (default for a robot with drives: libfranka's), settled within 1.6 s
 #   changed from the input: Kp 3000 -> 31.42, Kv 150 -> 103.9, KI 3000 -> 4952, k_eps 0.002 -> 0.01878, beta 1 -> 1.054, rho_inf 0.005 -> 0.02489, l 2 -> 0.5019, rho_0 0.1 -> 0.1349
-# Achieved (ppc-check --params THIS_FILE --delay 2: PASS):
-#   delay 0: linearised feasible x23.2; funnel held, smallest margin 54.2% rho (rx); settled 0.421 s; final |e| 6.16e-07 m; peak torque x0.362 effort, rate 921.8 N m/s (first 921.8), speed x0.69 limit
-#   delay 1: linearised feasible x11.8; funnel held, smallest margin 54.2% rho (rx); settled 0.421 s; final |e| 6.16e-07 m; peak torque x0.367 effort, rate 921.8 N m/s (first 921.8), speed x0.696 limit
-#   delay 2: linearised feasible x7.82; funnel held, smallest margin 54.2% rho (rx); settled 0.421 s; final |e| 6.19e-07 m; peak torque x0.372 effort, rate 921.8 N m/s (first 921.8), speed x0.703 limit
+# Achieved (ppc-check --params THIS_FILE --delay 2 --settle-tol 0.01: PASS), settled: every |e_i| below 0.01, 0.01, 0.01, 0.04, 0.04, 0.04 for good (the objective's tolerance):
+#   delay 0: linearised feasible x23.2; funnel held, smallest margin 54.2% rho (rx); settled 1.537 s; final |e| 6.16e-07 m; peak torque x0.362 effort, rate 921.8 N m/s (first 921.8), speed x0.69 limit
+#   delay 1: linearised feasible x11.8; funnel held, smallest margin 54.2% rho (rx); settled 1.543 s; final |e| 6.16e-07 m; peak torque x0.367 effort, rate 921.8 N m/s (first 921.8), speed x0.696 limit
+#   delay 2: linearised feasible x7.82; funnel held, smallest margin 54.2% rho (rx); settled 1.548 s; final |e| 6.19e-07 m; peak torque x0.372 effort, rate 921.8 N m/s (first 921.8), speed x0.703 limit
+# Against the input at the same tolerance (ppc-check --params config/panda_pose_1khz.yaml --delay 2 --settle-tol 0.01: FAIL (limits)), worst delay: settled 1.067 s -> 1.548 s, the tuned set settles SLOWER than the input, by 0.481 s; final |e| 7.1e-05 m -> 6.19e-07 m; objective J -0.8181 s -> -2.452 s.
 # One file configures both nodes; give the same file to both (--params-file).
 ppc_sim:
   ros__parameters:

@@ -5,10 +5,11 @@
 #   objective: settling time + 10 s x log10(final |e| / tolerance) at the worst delay; tolerance 0.02, 0.02, 0.02
 #   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate not judged
 #   changed from the input: Kp 170 -> 431.1, Kv 60 -> 58.13, KI 10 -> 18.89, k_eps 0.05 -> 0.005703, rho_inf 0.01 -> 0.002433, l 2 -> 4.929, rho_0 0.2 -> 0.2832
-# Achieved (ppc-check --params THIS_FILE --delay 2: PASS):
-#   delay 0: linearised feasible x2.74; funnel held, smallest margin 8.9% rho (z); settled 0.461 s; final |e| 0.00114 m; peak torque x0.319 effort, rate 3.187e+04 N m/s (first 3.187e+04), speed x0.0249 limit
-#   delay 1: linearised feasible x1.45; funnel held, smallest margin 8.9% rho (z); settled 0.462 s; final |e| 0.00114 m; peak torque x0.319 effort, rate 3.187e+04 N m/s (first 3.187e+04), speed x0.025 limit
-#   delay 2: linearised feasible x1.01; funnel held, smallest margin 8.89% rho (z); settled 0.463 s; final |e| 0.00114 m; peak torque x0.319 effort, rate 3.187e+04 N m/s (first 3.187e+04), speed x0.0257 limit
+# Achieved (ppc-check --params THIS_FILE --delay 2 --settle-tol 0.02: PASS), settled: every |e_i| below 0.02, 0.02, 0.02 for good (the objective's tolerance):
+#   delay 0: linearised feasible x2.74; funnel held, smallest margin 8.9% rho (z); settled 0.206 s; final |e| 0.00114 m; peak torque x0.319 effort, rate 3.187e+04 N m/s (first 3.187e+04), speed x0.0249 limit
+#   delay 1: linearised feasible x1.45; funnel held, smallest margin 8.9% rho (z); settled 0.206 s; final |e| 0.00114 m; peak torque x0.319 effort, rate 3.187e+04 N m/s (first 3.187e+04), speed x0.025 limit
+#   delay 2: linearised feasible x1.01; funnel held, smallest margin 8.89% rho (z); settled 0.205 s; final |e| 0.00114 m; peak torque x0.319 effort, rate 3.187e+04 N m/s (first 3.187e+04), speed x0.0257 limit
+# Against the input at the same tolerance (ppc-check --params config/paper_t1_1khz.yaml --delay 2 --settle-tol 0.02: PASS), worst delay: settled 0.667 s -> 0.206 s, the tuned set settles faster than the input, by 0.461 s; final |e| 0.00478 m -> 0.00114 m; objective J -5.551 s -> -12.24 s.
 # One file configures both nodes; give the same file to both (--params-file).
 ppc_sim:
   ros__parameters:

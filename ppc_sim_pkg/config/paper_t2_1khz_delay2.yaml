@@ -5,10 +5,11 @@
 #   objective: settling time + 1 s x log10(final |e| / tolerance) at the worst delay; tolerance 0.02, 0.02, 0.02
 #   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate not judged, final |e| <= 1e-05 m, every error at least 4% of rho inside its bound
 #   changed from the input: Kp 75 -> 103.2, Kv 100 -> 89.7, KI 7.5 -> 1.188, k_eps 0.005 -> 0.006772, beta 0.1 -> 0.1017, rho_inf 0.01 -> 0.00853, l 2 -> 1.975, rho_0 0.2 -> 0.1213, gravity_feedforward false -> true
-# Achieved (ppc-check --params THIS_FILE --delay 2: PASS):
-#   delay 0: linearised feasible x3.99; funnel held, smallest margin 6.33% rho (x); settled 0.889 s; final |e| 1.14e-06 m; peak torque x0.0632 effort, rate 6325 N m/s (first 6325), speed x0.00516 limit
-#   delay 1: linearised feasible x1.97; funnel held, smallest margin 6.33% rho (x); settled 0.889 s; final |e| 1.14e-06 m; peak torque x0.0643 effort, rate 6325 N m/s (first 6325), speed x0.00517 limit
-#   delay 2: linearised feasible x1.17; funnel held, smallest margin 6.33% rho (x); settled 0.889 s; final |e| 1.14e-06 m; peak torque x0.0788 effort, rate 6325 N m/s (first 6325), speed x0.00517 limit
+# Achieved (ppc-check --params THIS_FILE --delay 2 --settle-tol 0.02: PASS), settled: every |e_i| below 0.02, 0.02, 0.02 for good (the objective's tolerance):
+#   delay 0: linearised feasible x3.99; funnel held, smallest margin 6.33% rho (x); settled 0.831 s; final |e| 1.14e-06 m; peak torque x0.0632 effort, rate 6325 N m/s (first 6325), speed x0.00516 limit
+#   delay 1: linearised feasible x1.97; funnel held, smallest margin 6.33% rho (x); settled 0.831 s; final |e| 1.14e-06 m; peak torque x0.0643 effort, rate 6325 N m/s (first 6325), speed x0.00517 limit
+#   delay 2: linearised feasible x1.17; funnel held, smallest margin 6.33% rho (x); settled 0.831 s; final |e| 1.14e-06 m; peak torque x0.0788 effort, rate 6325 N m/s (first 6325), speed x0.00517 limit
+# Against the input at the same tolerance (ppc-check --params config/paper_t2_1khz.yaml --delay 2 --settle-tol 0.02: PASS), worst delay: settled 1.141 s -> 0.831 s, the tuned set settles faster than the input, by 0.310 s; final |e| 0.000329 m -> 1.14e-06 m; objective J -0.6428 s -> -3.413 s.
 # One file configures both nodes; give the same file to both (--params-file).
 ppc_sim:
   ros__parameters:

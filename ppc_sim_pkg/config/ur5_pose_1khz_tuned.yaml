@@ -5,10 +5,11 @@
 #   objective: settling time + 1 s x log10(final |e| / tolerance) at the worst delay; tolerance 0.01, 0.01, 0.01, 0.04, 0.04, 0.04
 #   constraints at delays 0, 1, 2: the linearised verdict feasible, the funnel held in the simulated scenario (disturbance included), effort and velocity within the URDF's limits, torque rate <= 1000 N m/s from zero (default for a robot with drives: libfranka's)
 #   changed from the input: Kp 3000 -> 31.16, Kv 150 -> 156.5, KI 3000 -> 3931, k_eps 0.002 -> 0.004503, beta 1 -> 2.791, rho_inf 0.005 -> 0.01124, l 2 -> 0.7048, rho_0 0.1 -> 0.2137
-# Achieved (ppc-check --params THIS_FILE --delay 2: PASS):
-#   delay 0: linearised feasible x37.1; funnel held, smallest margin 70.9% rho (ry); settled 0.390 s; final |e| 5.65e-14 m; peak torque x0.296 effort, rate 914 N m/s (first 914), speed x0.76 limit
-#   delay 1: linearised feasible x18.6; funnel held, smallest margin 70.8% rho (ry); settled 0.390 s; final |e| 5.61e-14 m; peak torque x0.297 effort, rate 914 N m/s (first 914), speed x0.768 limit
-#   delay 2: linearised feasible x11.9; funnel held, smallest margin 70.8% rho (ry); settled 0.389 s; final |e| 5.58e-14 m; peak torque x0.299 effort, rate 932.7 N m/s (first 914), speed x0.777 limit
+# Achieved (ppc-check --params THIS_FILE --delay 2 --settle-tol 0.01: PASS), settled: every |e_i| below 0.01, 0.01, 0.01, 0.04, 0.04, 0.04 for good (the objective's tolerance):
+#   delay 0: linearised feasible x37.1; funnel held, smallest margin 70.9% rho (ry); settled 0.604 s; final |e| 5.65e-14 m; peak torque x0.296 effort, rate 914 N m/s (first 914), speed x0.76 limit
+#   delay 1: linearised feasible x18.6; funnel held, smallest margin 70.8% rho (ry); settled 0.604 s; final |e| 5.61e-14 m; peak torque x0.297 effort, rate 914 N m/s (first 914), speed x0.768 limit
+#   delay 2: linearised feasible x11.9; funnel held, smallest margin 70.8% rho (ry); settled 0.604 s; final |e| 5.58e-14 m; peak torque x0.299 effort, rate 932.7 N m/s (first 914), speed x0.777 limit
+# Against the input at the same tolerance (ppc-check --params config/ur5_pose_1khz.yaml --delay 2 --settle-tol 0.01: FAIL (limits)), worst delay: settled 1.040 s -> 0.604 s, the tuned set settles faster than the input, by 0.436 s; final |e| 5.74e-05 m -> 5.65e-14 m; objective J -1.201 s -> -10.16 s.
 # One file configures both nodes; give the same file to both (--params-file).
 ppc_sim:
   ros__parameters:

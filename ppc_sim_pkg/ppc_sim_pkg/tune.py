@@ -9,9 +9,10 @@
 What it searches (:data:`TUNABLE`): K_p, K_v, K_I, k_eps, beta (T2 only), rho_inf, l and rho_0
 (and ``gravity_feedforward`` with ``--allow-gravity-feedforward``), each within a default
 range around the input set (log scale) that ``--range NAME=LO:HI`` narrows (``NAME=V`` fixes
-it). A per-component parameter is searched as its first component's value [its unit]; the
-other components keep their ratio to it in the input set (a pose task's orientation gains
-move with its position gains). Values are rounded to 4 significant digits before a trial
+it); a ``--range`` for a parameter the search does not use is refused (beta with T1, where
+it is 0 by eq. 14). A per-component parameter is searched as its first component's value
+[its unit]; the other components keep their ratio to it in the input set (a pose task's
+orientation gains move with its position gains). Values are rounded to 4 significant digits before a trial
 runs, so the set written is the set verified.
 
 Each trial is judged by the checks of ``ppc-check`` (:mod:`ppc_sim_pkg.core.verdicts`) at
@@ -38,10 +39,21 @@ change the count). The input set is evaluated first, in full, and enqueued as th
 trial when it lies inside the ranges.
 
 Output: ``--out`` is a full preset (the input file with the tuned values replaced, its
-``ppc_sim.rate_hz`` the rate tuned for) whose header says how it was found and what the
-check of the written file reports; a side-by-side table of the input and the tuned set is
-printed. Exit 0 with a feasible set, 1 when no trial was feasible (the table then shows the
-least infeasible trial and why; nothing is written), 2 for a bad input.
+``ppc_sim.rate_hz`` the rate tuned for) whose header says how it was found, what the check
+of the written file reports at the objective's tolerance (the ``ppc-check`` command quoted,
+``--settle-tol`` included, reproduces it) and how that compares with the input at the same
+tolerance; a side-by-side table of the input and the tuned set, checked alike, is printed.
+``--out`` is checked before the search (its directory exists and takes a new file, it is
+not a directory) and written whole or not at all (a temporary file renamed over it).
+
+Exit status:
+    0: a feasible set, written to ``--out``.
+    1: no trial was feasible; the table shows the least infeasible trial and the
+       constraint it missed; nothing is written.
+    2: a bad input (an option, the preset, an ``--out`` that cannot be written); nothing
+       is searched.
+    3: a feasible set was found but ``--out`` could not be written (or did not read back as
+       the set): the preset is printed to stdout instead, the error to stderr.
 """
 
 from __future__ import annotations
@@ -50,8 +62,10 @@ import argparse
 import datetime
 import io
 import math
+import os
 import shlex
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import nullcontext
@@ -87,6 +101,8 @@ UNKNOWN = 1.0
 CONSTRAINTS = ("linearised", "funnel", "torque_rate", "joint_speed", "effort", "settle",
                "final_error")
 """The constraints told to the sampler, in the order of :meth:`Goals.constraints`."""
+EXIT_FOUND, EXIT_NONE_FEASIBLE, EXIT_BAD_INPUT, EXIT_NOT_WRITTEN = 0, 1, 2, 3
+"""The exit statuses of the module docstring."""
 
 
 @dataclass(frozen=True)
@@ -201,8 +217,18 @@ def search_space(config: ControllerConfig, ranges: Mapping[str, tuple[float, flo
     """{name: (low, high)} of each searched parameter (equal ends: fixed at that value).
 
     The default range is :data:`TUNABLE`'s factors of the input's value, narrowed by
-    ``ranges``; beta is fixed at 0 with T1 (eq. 14).
+    ``ranges``; beta is not searched with T1 (it is 0 there, eq. 14).
+
+    Raises:
+        ValueError: a range for a parameter the search does not use (beta with T1): it
+            would have no effect.
     """
+    if "beta" in ranges and config.transformation == "T1":
+        low, high = ranges["beta"]
+        spec = f"{low:g}" if low == high else f"{low:g}:{high:g}"
+        raise ValueError(f"--range beta={spec}: beta is not searched with transformation T1 "
+                         "(the law requires beta = 0 with T1, eq. 14), so the range would have "
+                         "no effect; drop it, or tune a T2 preset")
     start = first_values(config)
     space: dict[str, tuple[float, float]] = {}
     for t in TUNABLE:
@@ -278,12 +304,34 @@ def evaluate_trial(task: TrialTask) -> TrialOutcome:
         sim = run_simulation_task(SimulationTask(scenario, d, limits, task.tolerances))
         sims.append(sim)
         if not sim.ok:
-            reason = (f"funnel lost at delay {d:g}" if not sim.held else
-                      f"{', '.join(sim.exceeded)} limit exceeded at delay {d:g}")
+            reason = _failed_run(sim)
             break
     sims.sort(key=lambda s: s.delay)
     return TrialOutcome(task.number, task.values, None, margins, tuple(sims), reason,
                         time.perf_counter() - wall0, feasible)
+
+
+def _failed_run(sim: SimulatedVerdict) -> str:
+    """Why a simulated run failed (a trial's ``reason``)."""
+    return (f"funnel lost at delay {sim.delay:g}" if not sim.held else
+            f"{', '.join(sim.exceeded)} limit exceeded at delay {sim.delay:g}")
+
+
+def check_outcome(check: HonestCheck, values: Mapping[str, float | bool],
+                  number: int = -1) -> TrialOutcome:
+    """A full check as a trial's outcome, so that :class:`Goals` judges it as the search does.
+
+    The reason is the first failure in the search's order: a linearised verdict (smallest
+    delay first), then a run (largest delay first).
+    """
+    bad = next((r for r in check.linearised if not r.feasible), None)
+    runs = sorted(check.simulated, key=lambda s: s.delay, reverse=True)
+    failed = next((s for s in runs if not s.ok), None)
+    reason = (f"linearised verdict INFEASIBLE at delay {bad.delay_samples:g}" if bad is not None
+              else "" if failed is None else _failed_run(failed))
+    return TrialOutcome(number, dict(values), None, tuple(r.margin for r in check.linearised),
+                        check.simulated, reason, 0.0,
+                        tuple(r.feasible for r in check.linearised))
 
 
 @dataclass(frozen=True)
@@ -506,13 +554,31 @@ def _sim_cells(sim: SimulatedVerdict) -> list[tuple[str, str]]:
             ("peak speed/limit", f"x{sim.peak_speed_ratio:.3g}")]
 
 
+def _tolerance_text(tolerances: Sequence[float]) -> str:
+    """A settling tolerance per component, as the tables and the header print it [m; rad]."""
+    return ", ".join(f"{t:.3g}" for t in tolerances)
+
+
+def tuner_verdict(why_not: str) -> str:
+    """``feasible``, or ``INFEASIBLE (why)``: what the tuner judged (:meth:`Goals.why_not`)."""
+    return "feasible" if not why_not else f"INFEASIBLE ({why_not})"
+
+
 def comparison_table(names: Sequence[str], values: Sequence[Mapping[str, float | bool]],
                      checks: Sequence[HonestCheck | None],
-                     headers: Sequence[str] = ("input", "tuned")) -> str:
-    """Input and tuned side by side: the values, then each delay's verdicts and peaks."""
+                     headers: Sequence[str] = ("input", "tuned"),
+                     judged: Sequence[str] | None = None) -> str:
+    """Input and tuned side by side: the values, then each delay's verdicts and peaks.
+
+    The settling tolerance of each check is a row (the settling times are against it); the
+    last rows are ``ppc-check``'s verdict and, with ``judged`` (one :func:`tuner_verdict`
+    per column), the tuner's, which adds the optional bounds (``--max-settle``, ...).
+    """
     rows: list[tuple[str, ...]] = [("", *headers)]
     for name in names:
         rows.append((name, *(_fmt_value(v[name]) if name in v else "-" for v in values)))
+    rows.append(("settle tolerance", *("-" if c is None else _tolerance_text(c.tolerances)
+                                       for c in checks)))
     delays = next((c.delays for c in checks if c is not None), ())
     for i, d in enumerate(delays):
         cells: list[list[tuple[str, str]] | None] = []
@@ -527,9 +593,12 @@ def comparison_table(names: Sequence[str], values: Sequence[Mapping[str, float |
         for j, (label, _) in enumerate(labels):
             rows.append((f"delay {d:g}: {label}" if j == 0 else f"  {label}",
                          *("-" if cell is None else cell[j][1] for cell in cells)))
-    rows.append(("verdict", *("-" if c is None else
-                              ("PASS" if c.ok else f"FAIL ({', '.join(c.failed_verdicts())})")
-                              for c in checks)))
+    rows.append(("ppc-check verdict", *("-" if c is None else
+                                        ("PASS" if c.ok else
+                                         f"FAIL ({', '.join(c.failed_verdicts())})")
+                                        for c in checks)))
+    if judged is not None:
+        rows.append(("ppc-tune verdict", *judged))
     widths = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
     return "\n".join("  ".join(cell.ljust(widths[k]) for k, cell in enumerate(r)).rstrip()
                      for r in rows)
@@ -559,19 +628,16 @@ def _flow(values: Sequence[float]) -> Any:
     return seq
 
 
-def write_preset(source: Path, out: Path, config: ControllerConfig, rate_hz: float,
-                 header: Sequence[str]) -> None:
-    """The input file with the tuned set's values and rate, under a new header comment.
-
-    Every searched parameter of ``config`` is written (in the input's place when the input
-    has it, appended otherwise); the input's other keys and comments are kept.
-    """
+def _yaml() -> Any:
     from ruamel.yaml import YAML
 
     yaml = YAML()
     yaml.width = 4096
-    with source.open(encoding="utf-8") as f:
-        doc = yaml.load(f)
+    return yaml
+
+
+def _set_tuned(doc: Any, config: ControllerConfig, rate_hz: float) -> None:
+    """Write the tuned set's values and rate into a preset document (a ruamel mapping)."""
     sim = doc.setdefault("ppc_sim", {}).setdefault("ros__parameters", {})
     sim["rate_hz"] = float(rate_hz)
     law = doc.setdefault("ppc_controller", {}).setdefault("ros__parameters", {})
@@ -585,11 +651,92 @@ def write_preset(source: Path, out: Path, config: ControllerConfig, rate_hz: flo
         law["rho_0"], law["rho_inf"] = config.rho_0, config.rho_inf
     if config.gravity_feedforward or "gravity_feedforward" in law:
         law["gravity_feedforward"] = config.gravity_feedforward
+
+
+def render_preset(source: Path, config: ControllerConfig, rate_hz: float,
+                  header: Sequence[str]) -> str:
+    """The input file with the tuned set's values and rate, under a new header comment.
+
+    Every searched parameter of ``config`` is written (in the input's place when the input
+    has it, appended otherwise); the input's other keys and comments are kept.
+
+    Raises:
+        OSError: ``source`` cannot be read.
+    """
+    yaml = _yaml()
+    with source.open(encoding="utf-8") as f:
+        doc = yaml.load(f)
+    _set_tuned(doc, config, rate_hz)
     doc.ca.comment = None
     doc.yaml_set_start_comment("\n".join(header))
     buffer = io.StringIO()
     yaml.dump(doc, buffer)
-    out.write_text(buffer.getvalue(), encoding="utf-8")
+    return buffer.getvalue()
+
+
+def tuned_parameters(config: ControllerConfig, rate_hz: float) -> str:
+    """The tuned set's searched values and rate alone, as preset YAML (when the input is gone)."""
+    from ruamel.yaml.comments import CommentedMap
+
+    doc = CommentedMap()
+    _set_tuned(doc, config, rate_hz)
+    buffer = io.StringIO()
+    _yaml().dump(doc, buffer)
+    return buffer.getvalue()
+
+
+def write_preset(source: Path, out: Path, config: ControllerConfig, rate_hz: float,
+                 header: Sequence[str]) -> None:
+    """:func:`render_preset` written to ``out`` whole or not at all (see :func:`write_whole`).
+
+    Raises:
+        OSError: ``source`` cannot be read or ``out`` written.
+    """
+    write_whole(out, render_preset(source, config, rate_hz, header))
+
+
+def write_whole(out: Path, text: str) -> None:
+    """``text`` written to a temporary file beside ``out``, then renamed over it.
+
+    A failed write (disk full, the directory gone) leaves ``out`` as it was.
+
+    Raises:
+        OSError: it could not be written.
+    """
+    temporary = out.with_name(f".{out.name}.ppc-tune.tmp")
+    try:
+        temporary.write_text(text, encoding="utf-8")
+        os.replace(temporary, out)
+    except OSError:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+def check_out_path(out: Path) -> None:
+    """Refuse, before any search, an ``--out`` that could not be written.
+
+    Its directory must exist and take a new file (a probe file is created there and
+    removed), and ``out`` must not be a directory (nor an existing file this process
+    cannot write).
+
+    Raises:
+        ValueError: naming the path and why.
+    """
+    parent = out.parent
+    if out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a directory; give a file path (TUNED.yaml)")
+    if not parent.is_dir():
+        raise ValueError(f"--out {str(out)!r}: its directory {str(parent)!r} does not exist")
+    if out.exists() and not os.access(out, os.W_OK):
+        raise ValueError(f"--out {str(out)!r} exists and is not writable")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".ppc-tune-probe",
+                                         dir=parent)
+        os.close(handle)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"--out {str(out)!r}: cannot create a file in {str(parent)!r} "
+                         f"({exc.strerror or exc})") from None
 
 
 # --- the command line -----------------------------------------------------------------------
@@ -600,7 +747,8 @@ def _parser() -> argparse.ArgumentParser:
                     "settles fastest and ends closest to the goal, subject to both verdicts of "
                     "ppc-check at every delay from 0 to --delay (disturbance included) and the "
                     "robot's limits; write it as a full preset. Exit 0 found, 1 none feasible, "
-                    "2 bad input.")
+                    "2 bad input (--out checked before the search), 3 found but --out not "
+                    "written (the preset printed to stdout).")
     add_params_option(p)
     p.add_argument("--rate", type=float, default=None,
                    help="control rate [Hz] tuned for (default: the preset's ppc_sim.rate_hz)")
@@ -615,7 +763,8 @@ def _parser() -> argparse.ArgumentParser:
                         "the seed, the batch and the trials, not on the cluster)")
     p.add_argument("--range", action="append", default=[], metavar="NAME=LO:HI",
                    help="narrow one parameter's range (first component, its unit; NAME=V fixes "
-                        f"it); NAME one of {', '.join(TUNABLE_NAMES)}. Default: "
+                        f"it); NAME one of {', '.join(TUNABLE_NAMES)} (beta with T2 only: T1 has "
+                        "beta = 0, a beta range is refused). Default: "
                         + ", ".join(f"{t.name} x{t.low:g}..x{t.high:g}" for t in TUNABLE)
                         + " of the input's value")
     p.add_argument("--allow-gravity-feedforward", action="store_true",
@@ -628,7 +777,8 @@ def _parser() -> argparse.ArgumentParser:
                         "robot with drives, none for the paper's arm")
     p.add_argument("--settle-tol", type=float, default=None, metavar="TOL",
                    help="settling tolerance of the first component [m] (others scaled by "
-                        "rho_inf); default 2 rho_inf of the input per component")
+                        "rho_inf); default 2 rho_inf of the input per component. The same "
+                        "for every trial and every report (the header quotes it to ppc-check)")
     p.add_argument("--error-weight", type=float, default=1.0, metavar="W",
                    help="seconds of settling one decade of final error is worth (default 1)")
     p.add_argument("--max-settle", type=float, default=None, metavar="S",
@@ -663,9 +813,101 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ValueError(f"--workers={args.workers} must be >= 0 (0: no cluster)")
 
 
+def _number(value: float) -> str:
+    """``value`` as short as it reads back exactly (``%g`` when that does)."""
+    short = f"{value:g}"
+    return short if float(short) == value else repr(float(value))
+
+
+def check_command(params: str, *, delay: float, settle_tol: float,
+                  torque_rate_limit: float | None = None, rate_hz: float | None = None) -> str:
+    """The ``ppc-check`` command line that reproduces one of this tool's checks.
+
+    Args:
+        params: the preset's path as quoted (``THIS_FILE`` in a header).
+        delay: the largest delay [periods].
+        settle_tol: the settling tolerance of the first component [m] (``--settle-tol``,
+            always given: the tuner's tolerance is the input's, not the checked file's).
+        torque_rate_limit: ``--torque-rate-limit`` [N m/s] when the user gave one.
+        rate_hz: ``--rate`` [Hz] when it is not the preset's own.
+    """
+    parts = ["ppc-check", "--params", params]
+    if rate_hz is not None:
+        parts += ["--rate", _number(rate_hz)]
+    parts += ["--delay", _number(delay)]
+    if torque_rate_limit is not None:
+        parts += ["--torque-rate-limit", _number(torque_rate_limit)]
+    parts += ["--settle-tol", _number(settle_tol)]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def _verdict_text(check: HonestCheck) -> str:
+    return "PASS" if check.ok else f"FAIL ({', '.join(check.failed_verdicts())})"
+
+
+def _settle_text(seconds: float) -> str:
+    return "never" if math.isinf(seconds) else f"{seconds:.3f} s"
+
+
+def settle_comparison(before: float, after: float) -> str:
+    """How the tuned set's worst settling time [s] compares with the input's, in words."""
+    if math.isinf(after):
+        return "the tuned set never settles"
+    if math.isinf(before):
+        return "the input never settles"
+    if round(after, 3) > round(before, 3):
+        return f"the tuned set settles SLOWER than the input, by {after - before:.3f} s"
+    if round(after, 3) < round(before, 3):
+        return f"the tuned set settles faster than the input, by {before - after:.3f} s"
+    return "the tuned set settles as fast as the input"
+
+
+def achieved_lines(check: HonestCheck, input_check: HonestCheck, *, goals: Goals, source: str,
+                   torque_rate_limit: float | None, input_rate_hz: float) -> list[str]:
+    """The header's report of the written set and of the input, at one settling tolerance.
+
+    The first line quotes the ``ppc-check`` of the written file that gives every number of
+    the per-delay lines that follow (``--settle-tol``: the objective's tolerance, the
+    input's, not the written file's 2 rho_inf) and the tolerances it settles against; the
+    last compares with the input (``source``) checked alike at the worst delay: settling
+    time [s], final |e| [m] and the objective J [s], saying plainly when the tuned set
+    settles slower.
+
+    Args:
+        check: the written set's check (its ``tolerances`` from ``--settle-tol``).
+        input_check: the input's, at the same delay, rate and tolerance.
+        goals: the objective (J).
+        source: the input preset's path as quoted.
+        torque_rate_limit: ``--torque-rate-limit`` [N m/s] when the user gave one.
+        input_rate_hz: the input preset's own rate [Hz] (``--rate`` quoted when it differs).
+    """
+    settle_tol = check.tolerances[0]
+    command = check_command("THIS_FILE", delay=check.delay, settle_tol=settle_tol,
+                            torque_rate_limit=torque_rate_limit)
+    input_command = check_command(
+        source, delay=check.delay, settle_tol=settle_tol, torque_rate_limit=torque_rate_limit,
+        rate_hz=None if check.rate_hz == input_rate_hz else check.rate_hz)
+    lines = [f"Achieved ({command}: {_verdict_text(check)}), settled: every |e_i| below "
+             f"{_tolerance_text(check.tolerances)} for good (the objective's tolerance):"]
+    lines += [f"  {line}" for line in check_table(check)]
+    before = max(s.settling_time for s in input_check.simulated)
+    after = max(s.settling_time for s in check.simulated)
+    j_before = goals.objective(check_outcome(input_check, {}))
+    j_after = goals.objective(check_outcome(check, {}))
+    lines.append(
+        f"Against the input at the same tolerance ({input_command}: "
+        f"{_verdict_text(input_check)}), worst delay: settled {_settle_text(before)} -> "
+        f"{_settle_text(after)}, {settle_comparison(before, after)}; final |e| "
+        f"{max(s.final_error_max for s in input_check.simulated):.3g} m -> "
+        f"{max(s.final_error_max for s in check.simulated):.3g} m; objective J "
+        f"{j_before:.4g} s -> {j_after:.4g} s.")
+    return lines
+
+
 def _header(argv: Sequence[str], source: str, result: SearchResult, args: argparse.Namespace,
-            space: Mapping[str, tuple[float, float]], tolerances: Sequence[float],
-            check: HonestCheck, rate_hz: float, changed: Sequence[str]) -> list[str]:
+            space: Mapping[str, tuple[float, float]], goals: Goals, check: HonestCheck,
+            input_check: HonestCheck, input_rate_hz: float, changed: Sequence[str]
+            ) -> list[str]:
     import optuna
 
     now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -677,8 +919,8 @@ def _header(argv: Sequence[str], source: str, result: SearchResult, args: argpar
     best = result.best
     assert best is not None
     lines = [
-        f"Tuned by ppc-tune from {source} on {now}, for {rate_hz:g} Hz and commands up to "
-        f"{args.delay:g} period(s) late:",
+        f"Tuned by ppc-tune from {source} on {now}, for {check.rate_hz:g} Hz and commands up "
+        f"to {args.delay:g} period(s) late:",
         "  ppc-tune " + " ".join(shlex.quote(a) for a in argv),
         f"Search: Optuna {optuna.__version__} TPE (constrained, multivariate), seed {args.seed}, "
         f"{len(result.outcomes)} trials in batches of {args.batch} ({result.feasible_count} "
@@ -687,7 +929,7 @@ def _header(argv: Sequence[str], source: str, result: SearchResult, args: argpar
         f"  ranges (first component; the others keep the input's ratios; log scale): {ranges}"
         + (", gravity_feedforward false/true" if args.allow_gravity_feedforward else ""),
         f"  objective: settling time + {args.error_weight:g} s x log10(final |e| / tolerance) at "
-        f"the worst delay; tolerance {', '.join(f'{t:.3g}' for t in tolerances)}",
+        f"the worst delay; tolerance {_tolerance_text(input_check.tolerances)}",
         f"  constraints at delays {', '.join(f'{d:g}' for d in check.delays)}: the linearised "
         "verdict feasible, the funnel held in the simulated scenario (disturbance included), "
         f"effort and velocity within the URDF's limits, {rate_text}"
@@ -696,30 +938,37 @@ def _header(argv: Sequence[str], source: str, result: SearchResult, args: argpar
         + (f", every error at least {100.0 * args.min_margin:g}% of rho inside its bound"
            if args.min_margin else ""),
         f"  changed from the input: {', '.join(changed) if changed else 'nothing'}",
-        f"Achieved (ppc-check --params THIS_FILE --delay {args.delay:g}"
-        + (f" --torque-rate-limit {args.torque_rate_limit:g}" if args.torque_rate_limit is not None
-           else "")
-        + (f" --settle-tol {args.settle_tol:g}" if args.settle_tol is not None else "")
-        + f": {'PASS' if check.ok else 'FAIL'}):",
     ]
-    lines += [f"  {line}" for line in check_table(check)]
+    lines += achieved_lines(check, input_check, goals=goals, source=source,
+                            torque_rate_limit=args.torque_rate_limit,
+                            input_rate_hz=input_rate_hz)
     lines += ["One file configures both nodes; give the same file to both (--params-file)."]
     return lines
 
 
+def _error(message: object) -> None:
+    """The one-line ``ppc-tune: error: ...`` on stderr."""
+    print(f"ppc-tune: error: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``ppc-tune``; returns the exit status (0, 1 or 2)."""
+    """Entry point of ``ppc-tune``; returns the exit status (module docstring: 0 to 3)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     try:
         _check_args(args)
+        out = Path(args.out)
+        check_out_path(out)  # before the search, not after it
         source = Path(args.params)
         scenario = load_scenario(source)
         rate = scenario.sim.rate_hz if args.rate is None else float(args.rate)
         base = scenario if rate == scenario.sim.rate_hz else scenario.with_overrides(rate_hz=rate)
         check_delays(args.delay)
         space = search_space(base.controller, parse_ranges(args.range))
-        tolerances = settle_tolerances(base, args.settle_tol)
+        # One tolerance for every trial and every report: the input's, given to ppc-check as
+        # --settle-tol (its first component; the others scale with rho_inf as here).
+        settle_tol = settle_tolerances(base, args.settle_tol)[0]
+        tolerances = settle_tolerances(base, settle_tol)
         model = base.make_model()
         limits = robot_limits(base, model, torque_rate_limit=args.torque_rate_limit)
         goals = Goals(args.error_weight, args.max_settle, args.max_final_error,
@@ -728,8 +977,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    torque_rate_limit=args.torque_rate_limit,
                                    tolerances=tolerances, model=model)
     except (PpcError, ValueError, OSError) as exc:
-        print(f"ppc-tune: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+        _error(exc)
+        return EXIT_BAD_INPUT
     from ppc_sim_pkg.compute import Compute
 
     def say(line: str) -> None:
@@ -750,11 +999,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                             mapper=None if compute is None else compute.map, workers=workers,
                             progress=say)
     except (PpcError, ValueError, OSError, RuntimeError) as exc:
-        print(f"ppc-tune: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+        _error(exc)
+        return EXIT_BAD_INPUT
     names = [*space, *([GRAVITY] if args.allow_gravity_feedforward else [])]
     start: dict[str, float | bool] = {**first_values(base.controller),
                                       GRAVITY: base.controller.gravity_feedforward}
+    input_verdict = tuner_verdict(goals.why_not(check_outcome(input_check, start)))
     if result.best is None:
         miss = least_infeasible(result.outcomes, goals)
         print(f"ppc-tune: no feasible set in {len(result.outcomes)} trials "
@@ -766,33 +1016,46 @@ def main(argv: Sequence[str] | None = None) -> int:
                 torque_rate_limit=args.torque_rate_limit, tolerances=tolerances, model=model)
             print(f"The nearest miss, trial {miss.number}: {goals.why_not(miss)}")
             print(comparison_table(names, [start, {**start, **miss.values}],
-                                   [input_check, miss_check], ("input", f"trial {miss.number}")))
-        return 1
+                                   [input_check, miss_check], ("input", f"trial {miss.number}"),
+                                   judged=[input_verdict, tuner_verdict(goals.why_not(miss))]))
+        return EXIT_NONE_FEASIBLE
     best = result.best
     config = apply_values(base.controller, best.values)
-    out = Path(args.out)
     tuned = replace(base, controller=config)
+    # The check of the written file as `ppc-check --settle-tol` reproduces it: the table and
+    # the header report this one check, at the objective's tolerance.
     tuned_check = honest_check(tuned, rate_hz=rate, delay=args.delay,
-                               torque_rate_limit=args.torque_rate_limit, tolerances=tolerances,
+                               torque_rate_limit=args.torque_rate_limit, settle_tol=settle_tol,
                                model=model)
     tuned_values = {**start, **best.values}
     changed = [f"{n} {_fmt_value(start[n])} -> {_fmt_value(tuned_values[n])}" for n in names
                if tuned_values[n] != start[n]]
-    # The header reports what ppc-check of the written file reports (its own tolerances).
-    file_check = honest_check(tuned, rate_hz=rate, delay=args.delay,
-                              torque_rate_limit=args.torque_rate_limit,
-                              settle_tol=args.settle_tol, model=model)
-    header = _header(argv, str(source), result, args, space, tolerances, file_check, rate,
-                     changed)
-    write_preset(source, out, config, rate, header)
-    written = load_scenario(out)  # what ppc-check and the nodes will read
-    if written.controller != config:
-        print(f"ppc-tune: error: {out} does not read back as the tuned set", file=sys.stderr)
-        return 2
-    print(f"ppc-tune: wrote {out} (trial {best.number} of {len(result.outcomes)}, "
-          f"{result.feasible_count} feasible, {result.wall_time:.0f} s)")
-    print(comparison_table(names, [start, tuned_values], [input_check, tuned_check]))
-    return 0 if tuned_check.ok else 1
+    header = _header(argv, str(source), result, args, space, goals, tuned_check, input_check,
+                     scenario.sim.rate_hz, changed)
+    found = f"trial {best.number} of {len(result.outcomes)}"
+    try:
+        text = render_preset(source, config, rate, header)
+    except OSError as exc:  # the input went away during the search: the values alone
+        print(tuned_parameters(config, rate), end="")
+        _error(f"cannot read {source} again to write {out} ({exc}); the set found ({found}) "
+               "is printed to stdout instead, without the input's other keys")
+        return EXIT_NOT_WRITTEN
+    try:
+        write_whole(out, text)
+        if load_scenario(out).controller != config:  # what ppc-check and the nodes will read
+            raise ValueError("it does not read back as the tuned set")
+    except (PpcError, ValueError, OSError) as exc:
+        print(text, end="")
+        _error(f"could not write {out}: {exc}; the preset found ({found}) is printed to "
+               "stdout instead")
+        return EXIT_NOT_WRITTEN
+    print(f"ppc-tune: wrote {out} ({found}, {result.feasible_count} feasible, "
+          f"{result.wall_time:.0f} s)")
+    print(comparison_table(names, [start, tuned_values], [input_check, tuned_check],
+                           judged=[input_verdict,
+                                   tuner_verdict(goals.why_not(check_outcome(tuned_check,
+                                                                             tuned_values)))]))
+    return EXIT_FOUND if tuned_check.ok else EXIT_NONE_FEASIBLE
 
 
 if __name__ == "__main__":  # pragma: no cover
