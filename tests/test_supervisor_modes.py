@@ -378,14 +378,20 @@ def test_a_goal_still_too_far_from_the_safe_posture_is_refused_at_the_end_of_the
     """
     controller = OfflineController(scenario, model, checks=False)
     plant = scenario.make_plant(model)
+
+    def step() -> None:  # one period: every state is answered here (the law, the move, the hold)
+        torque = controller.answer(plant.t_ns, plant.q, plant.v).torque
+        assert torque is not None
+        plant.advance(torque)
+
     controller.send_goal()
     for _ in range(200):
-        plant.advance(controller.answer(plant.t_ns, plant.q, plant.v).torque)
+        step()
     far = np.array([-0.3, -0.3, 0.2])  # max |e| 0.65 m from X(0): 1.25 * 0.65 / 0.2 = 4.06
     controller.supervisor.on_goal(far, "base_link", plant.t_ns)
     modes = []
     for _ in range(20_000):
-        plant.advance(controller.answer(plant.t_ns, plant.q, plant.v).torque)
+        step()
         modes.append(controller.supervisor.state)
         if Mode.RECOVERING in modes and controller.supervisor.state is not Mode.RECOVERING:
             break
@@ -395,6 +401,6 @@ def test_a_goal_still_too_far_from_the_safe_posture_is_refused_at_the_end_of_the
     assert "at the end of a recovery, from the safe posture, its start error needs rho_0 " \
            "widened 4.06 times, more than recovery_widening=2" in answer.what
     for _ in range(500):  # the hold of the safe posture: never a funnel lost
-        plant.advance(controller.answer(plant.t_ns, plant.q, plant.v).torque)
+        step()
     assert controller.supervisor.state is Mode.HOLDING_START  # the hold of where the arm is
     assert not controller.supervisor.law.violation_events
