@@ -7,7 +7,10 @@ starts mid-run says so in its first lines, republished states count once; bad in
 with exit code 2; a bag whose recorder died (no metadata.yaml, no footer) is read up to its
 last complete chunk. A bag of several goal segments (the start hold, then the user's goal)
 is analysed and drawn at its last goal started by the law, or at --goal N, lists its
-segments, and exits 1 when any of them violated its funnel.
+segments, and exits 1 when any of them violated its funnel. A ``--plots`` path that is not a
+directory, or where the figures cannot be written, is bad input too (exit 2, one line), not
+a violated funnel (exit 1). The torque rate is judged by the limit ppc-check judges the robot
+by (none for the paper's arm, libfranka's for a robot with drives; 0: reported, not judged).
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import load_scenario
 from ppc_sim_pkg.simulate import write_bag
 from rosbags.rosbag2 import StoragePlugin, Writer
+
+from ppc_sim_pkg import analyze
 
 pytestmark = pytest.mark.core
 
@@ -164,6 +169,13 @@ def run_cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
                           timeout=120, cwd=REPO)
 
 
+def run_here(capsys: pytest.CaptureFixture[str], *args: str | Path) -> subprocess.CompletedProcess[str]:
+    """``ppc-analyze`` in this process (no interpreter start: fast), returned as :func:`run_cli`'s."""
+    code = analyze.run([str(a) for a in args])
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(["ppc-analyze", *map(str, args)], code, out.out, out.err)
+
+
 def assert_one_line_error(proc: subprocess.CompletedProcess[str], *needles: str) -> None:
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
@@ -215,6 +227,35 @@ def test_cli_table_json_and_figures(tmp_path: Path) -> None:
         png = plots / name
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
         assert png.stat().st_size > 10_000, name
+
+
+@pytest.mark.parametrize("where", ["a file", "under a file", "/proc"])
+def test_a_plots_path_that_cannot_be_a_directory_is_a_one_line_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], where: str) -> None:
+    """Bad input (exit 2, one line, before the table), not a violated funnel (exit 1)."""
+    if where == "/proc" and not Path("/proc/self").is_dir():
+        pytest.skip("no procfs here: /proc/nope could be made")
+    t, e, rho = decaying_run(duration=0.5)
+    bag = write_run_bag(tmp_path / "bag", t, e, rho)
+    a_file = tmp_path / "a_file"
+    a_file.write_text("keep")
+    plots = {"a file": a_file, "under a file": a_file / "plots", "/proc": Path("/proc/nope")}[where]
+    proc = run_here(capsys, bag, "--plots", plots)
+    assert_one_line_error(proc, f"--plots {plots}")
+    assert proc.stdout == "", "nothing printed before the error"
+    assert a_file.read_text() == "keep"
+
+
+def test_figures_that_cannot_be_written_are_a_one_line_error(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The table is printed, then the write fails: exit 2 with one line naming the file."""
+    t, e, rho = decaying_run(duration=0.5)
+    bag = write_run_bag(tmp_path / "bag", t, e, rho)
+    plots = tmp_path / "plots"
+    (plots / "errors.png").mkdir(parents=True)  # the first figure's path is a directory
+    proc = run_here(capsys, bag, "--plots", plots)
+    assert_one_line_error(proc, f"--plots {plots}: cannot write the figures", "errors.png")
+    assert "FUNNEL HELD" in proc.stdout
 
 
 def test_violation_gives_exit_code_1_and_is_printed(tmp_path: Path) -> None:
@@ -573,8 +614,13 @@ def test_a_goal_stream_of_many_segments_is_listed_in_short(tmp_path: Path) -> No
     assert doc["violated_segments"] == [8]
 
 
-def test_the_joint_limits_are_in_the_table_and_the_json(tmp_path: Path) -> None:
-    """Peak speed against the URDF's limit (100 rad/s, the paper's arm), peak torque rate."""
+def test_the_joint_limits_are_in_the_table_and_the_json(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """Peak speed against the URDF's limit (100 rad/s, the paper's arm), peak torque rate.
+
+    The torque rate is judged as ppc-check judges it: the paper's arm has no drives (not
+    judged by default), ``--torque-rate-limit`` gives a limit (0: reported, not judged).
+    """
     t, e, rho = decaying_run(duration=1.0)
     velocity = np.zeros((t.size, 3))
     velocity[400, 2] = -120.0  # joint_3 beyond its 100 rad/s
@@ -584,24 +630,50 @@ def test_the_joint_limits_are_in_the_table_and_the_json(tmp_path: Path) -> None:
     run = load_run(bag)
     assert run.velocity is not None and run.velocity.names == ("joint_1", "joint_2", "joint_3")
     np.testing.assert_array_equal(run.velocity.v, velocity)
-    proc = run_cli(bag)
+    proc = run_here(capsys, bag)
     assert proc.returncode == 0, proc.stdout + proc.stderr  # the funnel's verdict alone
     assert ("limits: speed BEYOND the URDF velocity limit on joint_3 (120 > 100 rad/s); torque "
-            "rate within 1000 N m/s") in proc.stdout
+            "rate not judged (none for the paper's arm, a model without drives") in proc.stdout
     assert ("warning: joint_3 reached 120 rad/s at t = 0.400 s, beyond its URDF velocity limit "
             "100 rad/s") in proc.stdout
-    proc = run_cli(bag, "--json", "--torque-rate-limit", "500")
+    proc = run_here(capsys, bag, "--json", "--torque-rate-limit", "500")
     doc = json.loads(proc.stdout)["run"]
     limits = {j["name"]: j for j in doc["limits"]}
     assert limits["joint_3"]["peak_speed"] == 120.0 and limits["joint_3"]["velocity_limit"] == 100.0
     assert limits["joint_2"]["peak_torque_rate"] == pytest.approx(800.0, rel=1e-6)
     assert doc["torque_rate_limit"] == 500.0 and doc["torque_rate_from_zero"] is True
-    table = run_cli(bag, "--torque-rate-limit", "500").stdout
-    assert "torque rate BEYOND 500 N m/s on joint_2 (800 N m/s)" in table
+    assert doc["torque_rate_source"] == "--torque-rate-limit"
+    table = run_here(capsys, bag, "--torque-rate-limit", "500").stdout
+    assert "torque rate BEYOND 500 N m/s (--torque-rate-limit) on joint_2 (800 N m/s)" in table
+    assert "a robot would have stopped (reflex)" in table
+    unjudged = run_here(capsys, bag, "--torque-rate-limit", "0", "--json")
+    assert unjudged.returncode == 0, unjudged.stderr
+    doc = json.loads(unjudged.stdout)["run"]
+    joint_2 = next(j for j in doc["limits"] if j["name"] == "joint_2")
+    assert doc["torque_rate_limit"] == 0.0 and joint_2["torque_rate_limit"] == 0.0
+    assert joint_2["peak_torque_rate"] == pytest.approx(800.0, rel=1e-6), "still reported"
+    table = run_here(capsys, bag, "--torque-rate-limit", "0").stdout
+    assert "torque rate not judged (--torque-rate-limit)" in table
     assert_one_line_error(run_cli(bag, "--urdf", tmp_path / "missing.urdf"), "missing.urdf",
                           "not found")
-    assert_one_line_error(run_cli(bag, "--torque-rate-limit", "0"), "torque_rate_limit=0.0 "
-                                                                     "must be > 0")
+    for bad in ("-1", "nan", "inf"):
+        assert_one_line_error(run_here(capsys, bag, "--torque-rate-limit", bad),
+                              "torque_rate_limit=", "must be finite and >= 0")
+
+
+def test_a_robot_with_drives_is_judged_by_libfrankas_torque_rate_limit(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A URDF other than the paper's arm: 1000 N m/s (libfranka's), the default of ppc-check."""
+    t, e, rho = decaying_run(duration=0.2)
+    tau = np.zeros((t.size, 3))
+    tau[1:, 1] = 1.2  # joint_2: 1.2 N m from zero in one period, 1200 N m/s
+    bag = write_run_bag(tmp_path / "bag", t, e, rho, tau=tau)
+    panda = "package://example-robot-data/robots/panda_description/urdf/panda.urdf"
+    proc = run_here(capsys, bag, "--urdf", panda)
+    assert proc.returncode == 0, proc.stdout + proc.stderr  # the funnel's verdict alone
+    assert ("torque rate BEYOND 1000 N m/s (default for a robot with drives: libfranka's) on "
+            "joint_2 (1200 N m/s)") in proc.stdout
+    assert "a robot would have stopped (reflex)" in proc.stdout
 
 
 def test_the_goal_answers_in_the_bag_are_listed(tmp_path: Path) -> None:

@@ -1,8 +1,10 @@
 """The metrics of known signals, and the same numbers through a bag written with rosbags.
 
 Funnel violation time (to one sample), 2 % settling time of a first-order decay (tau ln 50,
-to one sample), overshoot, steady-state error, disturbance deviation, peak/RMS torque, and
-the eq. (8) fit that gives the default band.
+to one sample), overshoot, steady-state error, the two deviations over the disturbance window
+(how far e moves, which counts an error that shrinks with rho; how far from e kept at its
+place in the funnel, which does not), peak/RMS torque, the torque rate (0: reported, not
+judged), and the eq. (8) fit that gives the default band.
 """
 
 from __future__ import annotations
@@ -117,6 +119,49 @@ def test_disturbance_deviation_relative_to_the_value_at_the_window_start() -> No
     assert disturbance_deviation(t[t < 1.5], e[t < 1.5]) == (None, None)
 
 
+def test_the_scaled_window_deviation_leaves_out_a_convergence_that_follows_rho() -> None:
+    """An error at rho/2 (as T1's) moves with rho alone: the scaled deviation leaves that out.
+
+    The window deviation is that shrinkage, the scaled one zero; a pulse on top of the
+    shrinking error is what the scaled one measures.
+    """
+    t = np.arange(0.0, 5.0, DT)
+    rho = rho_of(t)
+    quiet = 0.5 * rho
+    raw, _ = disturbance_deviation(t, quiet, (2.0, 3.0))
+    shrink = 0.5 * float(rho_of(np.array([2.0]))[0] - rho_of(np.array([3.0]))[0])
+    assert raw == pytest.approx(shrink, rel=1e-3), "no disturbance, and yet 1.5 mm"
+    assert shrink > 1e-3
+    scaled, _ = disturbance_deviation(t, quiet, (2.0, 3.0), rho=rho)
+    assert scaled == pytest.approx(0.0, abs=1e-15)
+    pulse = 1e-3 * np.exp(-(((t - 2.3) / 0.05) ** 2))
+    dev, dev_t = disturbance_deviation(t, quiet + pulse, (2.0, 3.0), rho=rho)
+    assert dev == pytest.approx(1e-3, rel=1e-6) and dev_t == pytest.approx(2.3, abs=DT)
+    raw, _ = disturbance_deviation(t, quiet + pulse, (2.0, 3.0))
+    assert raw is not None and raw > 1.2e-3, "the window deviation adds the shrinkage to it"
+    assert disturbance_deviation(t, quiet, (2.0, 3.0), rho=np.zeros(t.size)) == (None, None)
+    assert disturbance_deviation(t[t < 1.5], quiet[t < 1.5], rho=rho[t < 1.5]) == (None, None)
+
+
+def test_analyze_run_reports_both_window_deviations(tmp_path: Path) -> None:
+    """Per axis, per unit group and overall (the largest): the run's error sits at rho/2."""
+    t = np.arange(0.0, 3.5, DT)
+    rho = rho_of(t)
+    e = np.stack([0.5 * rho * s for s in (1.0, 0.9, 0.8)], axis=1)
+    e[:, 1] += 1e-3 * np.exp(-(((t - 2.3) / 0.05) ** 2))  # a pulse on y
+    m = analyze_run(load_run(write_run_bag(tmp_path / "bag", t, e, rho)))
+    x, y, _ = m.axes
+    shrink = float(rho_of(np.array([2.0]))[0] - rho_of(np.array([3.0]))[0])
+    assert x.disturbance_deviation == pytest.approx(0.5 * shrink, rel=1e-3)
+    assert x.disturbance_deviation_scaled == pytest.approx(0.0, abs=1e-12)
+    assert y.disturbance_deviation_scaled == pytest.approx(1e-3, rel=1e-6)
+    assert y.disturbance_deviation_scaled_t == pytest.approx(2.3, abs=DT)
+    assert m.disturbance_deviation_scaled == y.disturbance_deviation_scaled
+    assert m.groups[0].disturbance_deviation_scaled == y.disturbance_deviation_scaled
+    assert m.disturbance_deviation == max(a.disturbance_deviation or 0.0 for a in m.axes)
+    assert m.to_dict()["axes"][1]["disturbance_deviation_scaled"] == pytest.approx(1e-3, rel=1e-6)
+
+
 def test_peak_and_rms_torque_of_known_signals() -> None:
     t = np.arange(0.0, 2.0, DT)  # whole periods of 1 Hz and 5 Hz
     tau = np.stack([3.0 * np.sin(2 * math.pi * t), -4.0 * np.ones(t.size),
@@ -206,5 +251,12 @@ def test_peak_speed_and_torque_rate_of_known_signals() -> None:
     unlimited, _ = joint_limit_stats(VelocitySeries(t, v, names), None, {"joint_1": 0.0})
     assert unlimited[0].velocity_limit == math.inf and not unlimited[0].speed_exceeded
     assert math.isnan(unlimited[1].velocity_limit)
-    with pytest.raises(ValueError, match="torque_rate_limit=0.0 must be > 0"):
-        joint_limit_stats(None, None, None, torque_rate_limit=0.0)
+    unjudged, _ = joint_limit_stats(None, TorqueSeries(t, tau, names, "test"), None,
+                                    torque_rate_limit=0.0)
+    assert unjudged[1].peak_torque_rate == pytest.approx(1000.0), "reported"
+    assert not any(j.torque_rate_exceeded for j in unjudged), "0: not judged"
+    by_default, _ = joint_limit_stats(None, TorqueSeries(t, 1e3 * tau, names, "test"), None)
+    assert not any(j.torque_rate_exceeded for j in by_default), "the library knows no robot"
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match=r"torque_rate_limit=.* must be finite and >= 0"):
+            joint_limit_stats(None, None, None, torque_rate_limit=bad)

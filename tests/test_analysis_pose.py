@@ -4,7 +4,8 @@ A ``ppc-simulate`` bag of the UR5 pose preset is read back (``ppc_funnel_v3``, 5
 rho per component, the goal orientation in ``/goal_pose``), analysed component by component
 (x, y, z in metres, rx, ry, rz in radians, each fitted to its own eq. (8)), and printed by
 ``ppc-analyze`` in metres and degrees with figures of six components; bags of the older
-layouts are still read; the position table keeps its columns.
+layouts are still read; the position table keeps its columns (and says what the disturbance
+window's two numbers measure); an ``--angle-band`` out of range is named in degrees, as given.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from ppc_sim_pkg.core.runners import RunResult, run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 from ppc_sim_pkg.simulate import write_bag
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from test_analysis_bag import decaying_run, run_cli, write_run_bag
+from test_analysis_bag import assert_one_line_error, decaying_run, run_cli, run_here, write_run_bag
 
 pytestmark = pytest.mark.core
 
@@ -171,8 +172,27 @@ def test_the_position_table_keeps_its_columns(tmp_path: Path) -> None:
     text = format_table(analyze_run(load_run(write_run_bag(tmp_path / "bag", t, e, rho))))
     lines = text.splitlines()
     assert lines[4] == ("  axis    e(0) [m]   funnel  1st viol [s]  min margin [m]  overshoot [m]"
-                        "     (%)     t_2% [s]   t_band [s]    e_ss [m]  dist. dev [m]")
+                        "     (%)     t_2% [s]   t_band [s]    e_ss [m]  win. dev [m]  vs rho [m]")
     assert [line.split()[0] for line in lines[5:9]] == ["x", "y", "z", "all"]
+    # what the window's two numbers measure: neither is the disturbance's effect alone
+    assert ("(win. dev: max |e_i(t) - e_i(2 s)| over [2, 3] s, the disturbance's effect plus "
+            "the error's own convergence; vs rho: max |e_i(t) - e_i(2 s) rho_i(t)/rho_i(2 s)|,"
+            ) in text
+    assert "only the same run without the disturbance isolates it" in text
     assert "unit" not in text and "deg" not in text
     assert lines[2].startswith("  funnel (eq. 8 fit of the recorded rho): rho_0 = 0.2 m, "
                                "rho_inf = 0.01 m, l = 2 1/s")
+
+
+@pytest.mark.parametrize(("given", "shown"), [("-3", "-3"), ("0", "0"), ("nan", "nan"),
+                                              ("-0.5", "-0.5")])
+def test_an_angle_band_out_of_range_is_named_in_degrees_as_given(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], given: str, shown: str) -> None:
+    """The user types degrees: the error says the value in degrees, not its radians."""
+    t, e, rho = decaying_run(duration=0.2)
+    bag = write_run_bag(tmp_path / "bag", t, e, rho)
+    proc = run_here(capsys, bag, "--angle-band", given)
+    assert_one_line_error(proc, f"--angle-band={shown} must be finite and > 0 [deg]")
+    assert "rad" not in proc.stderr
+    assert_one_line_error(run_here(capsys, bag, "--band", "-0.01"),
+                          "--band=-0.01 must be finite and > 0 [m]")

@@ -17,17 +17,29 @@ The verdict is the samples': exit code 0 when every funnel sample in the bag, in
 segment, is strictly inside its bounds, 1 when one is not (the table says where and when; a
 violation in a segment that is not analysed is a warning naming it), 2 for bad input
 (missing path, bag without ``/ppc/funnel``, truncated bag, a ``--goal`` the bag does not
-have: a one-line error on stderr). The controller's own counter, which counts every
-violation since the node started (before the recording too, and for every goal), is
-printed on its own line and does not change the verdict. A bag that does not hold the
-start of the analysed segment says so right below its title.
+have, an option out of its range, a ``--plots`` path that is not a directory or cannot be
+made one: a one-line error on stderr naming the value as given, before anything is
+printed; figures that cannot be written: the same, after the table). The controller's own
+counter, which counts every violation since the node started (before the recording too,
+and for every goal), is printed on its own line and does not change the verdict. A bag
+that does not hold the start of the analysed segment says so right below its title.
 
 Each joint's peak speed is compared with its velocity limit in the URDF (``--urdf``, a path
 or ``package://`` URI, default the paper's arm; joints matched by name) and its peak torque
 rate (the step from zero to the first command included when the bag holds the run's start)
-with ``--torque-rate-limit`` (default 1000 N m/s, libfranka's), over the whole bag: what a
-real robot would have stopped for. A limit exceeded is reported (the table, a line, the
-JSON's ``limits``); it does not change the exit code, which is the funnel's verdict.
+with the torque rate limit ``ppc-check`` judges that robot by
+(:func:`~ppc_sim_pkg.core.verdicts.robot_limits`, :func:`robot_limits_of`):
+``--torque-rate-limit`` when given (0: reported, not judged), else libfranka's for a robot
+with drives, none for the paper's arm (a model without drives: reported, not judged), over
+the whole bag: what a real robot would have stopped for. A limit exceeded is reported (the
+table, a line, the JSON's ``limits``); it does not change the exit code, which is the
+funnel's verdict.
+
+The disturbance window's two numbers (``win. dev``, ``vs rho``; the JSON's
+``disturbance_deviation`` and ``disturbance_deviation_scaled``) are how far e moved in the
+window and how far from e kept at its place in the shrinking funnel
+(:mod:`ppc_sim_pkg.analysis.metrics`): the disturbance's effect and the error's own
+convergence together; the same run without the disturbance (``--compare``) tells them apart.
 
 A pose run (6 components) is printed with a unit column: the position components x, y, z in
 metres, the orientation components rx, ry, rz (the rotation vector to the goal orientation)
@@ -42,11 +54,12 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ppc_controller_pkg.core.errors import ModelError
 
 from .analysis.metrics import (
-    DEFAULT_TORQUE_RATE_LIMIT,
     DISTURBANCE_WINDOW_S,
     FunnelFit,
     RunMetrics,
@@ -55,6 +68,9 @@ from .analysis.metrics import (
 from .analysis.run_data import RunData, load_run
 from .analysis.segments import GoalSegment, default_segment, goal_segments, has_segment
 from .bags.errors import BagError
+
+if TYPE_CHECKING:
+    from .core.verdicts import RobotLimits
 
 EXIT_HELD = 0
 EXIT_VIOLATED = 1
@@ -108,7 +124,7 @@ def _pose_rows(m: RunMetrics) -> list[str]:
                  f"[{m.disturbance_window[0]:g}, {m.disturbance_window[1]:g}] s")
     lines.append(f"  {'axis':<5}{'unit':<5}{'e(0)':>11}{'funnel':>9}{'1st viol [s]':>14}"
                  f"{'min margin':>16}{'overshoot':>15}{'(%)':>8}{'t_2% [s]':>13}{'t_band [s]':>13}"
-                 f"{'e_ss':>12}{'e(end)':>12}{'dist. dev':>15}")
+                 f"{'e_ss':>12}{'e(end)':>12}{'win. dev':>12}{'vs rho':>12}")
     for a in m.axes:
         u, k = DISPLAY_UNITS[a.unit]
         lines.append(
@@ -118,7 +134,8 @@ def _pose_rows(m: RunMetrics) -> list[str]:
             f"{_time(a.settling_2pct, applies=not a.starts_at_goal):>13}"
             f"{_time(a.settling_band):>13}"
             f"{a.steady_state_error * k:>12.4g}{a.final_error * k:>12.4g}"
-            f"{_num(_shown(a.disturbance_deviation, a.unit), '.4g'):>15}")
+            f"{_num(_shown(a.disturbance_deviation, a.unit), '.4g'):>12}"
+            f"{_num(_shown(a.disturbance_deviation_scaled, a.unit), '.4g'):>12}")
     for g in m.groups:
         u, k = DISPLAY_UNITS[g.unit]
         lines.append(
@@ -126,10 +143,13 @@ def _pose_rows(m: RunMetrics) -> list[str]:
             f"{'':>14}{g.min_margin * k:>16.4g}{g.max_overshoot * k:>15.4g}{'':>8}"
             f"{_time(g.settling_2pct):>13}{_time(g.settling_band):>13}"
             f"{g.steady_state_error_norm * k:>12.4g}{g.final_error_norm * k:>12.4g}"
-            f"{_num(_shown(g.disturbance_deviation, g.unit), '.4g'):>15}")
+            f"{_num(_shown(g.disturbance_deviation, g.unit), '.4g'):>12}"
+            f"{_num(_shown(g.disturbance_deviation_scaled, g.unit), '.4g'):>12}")
     lines.append("  (e_ss: mean of the last second; e(end): the last sample; pos/ori rows: their "
-                 "norms over x, y, z and rx, ry, rz (the rotation vector to the goal); times "
-                 "from t_goal; n/a: the component starts at its goal)")
+                 "norms over x, y, z and rx, ry, rz (the rotation vector to the goal), their "
+                 "largest for win. dev and vs rho; times from t_goal; n/a: the component starts "
+                 "at its goal)")
+    lines += _window_note(m)
     return lines
 
 
@@ -149,7 +169,7 @@ def _position_rows(m: RunMetrics) -> list[str]:
                  f"[{m.disturbance_window[0]:g}, {m.disturbance_window[1]:g}] s")
     hdr = (f"  {'axis':<5}{'e(0) [m]':>11}{'funnel':>9}{'1st viol [s]':>14}{'min margin [m]':>16}"
            f"{'overshoot [m]':>15}{'(%)':>8}{'t_2% [s]':>13}{'t_band [s]':>13}{'e_ss [m]':>12}"
-           f"{'dist. dev [m]':>15}")
+           f"{'win. dev [m]':>14}{'vs rho [m]':>12}")
     lines.append(hdr)
     for a in m.axes:
         lines.append(
@@ -158,14 +178,28 @@ def _position_rows(m: RunMetrics) -> list[str]:
             f"{a.overshoot:>15.4g}{_num(a.overshoot_pct, '.2f'):>8}"
             f"{_time(a.settling_2pct, applies=not a.starts_at_goal):>13}"
             f"{_time(a.settling_band):>13}{a.steady_state_error:>12.4g}"
-            f"{_num(a.disturbance_deviation, '.4g'):>15}")
+            f"{_num(a.disturbance_deviation, '.4g'):>14}"
+            f"{_num(a.disturbance_deviation_scaled, '.4g'):>12}")
     lines.append(
         f"  {'all':<5}{'':>11}{'held' if m.funnel_held else 'VIOLATED':>9}"
         f"{_num(m.first_violation_t, '.4f'):>14}{m.min_margin:>16.4g}{m.max_overshoot:>15.4g}"
         f"{'':>8}{_time(m.settling_2pct):>13}{_time(m.settling_band):>13}"
-        f"{m.steady_state_error_norm:>12.4g}{_num(m.disturbance_deviation, '.4g'):>15}")
-    lines.append("  (e_ss: mean of the last second; 'all' row: its norm; times from t_goal)")
+        f"{m.steady_state_error_norm:>12.4g}{_num(m.disturbance_deviation, '.4g'):>14}"
+        f"{_num(m.disturbance_deviation_scaled, '.4g'):>12}")
+    lines.append("  (e_ss: mean of the last second; 'all' row: its norm, the largest for win. dev "
+                 "and vs rho; times from t_goal)")
+    lines += _window_note(m)
     return lines
+
+
+def _window_note(m: RunMetrics) -> list[str]:
+    """What the two numbers of the disturbance window measure (neither is the disturbance alone)."""
+    t_a, t_b = m.disturbance_window
+    return [f"  (win. dev: max |e_i(t) - e_i({t_a:g} s)| over [{t_a:g}, {t_b:g}] s, the "
+            "disturbance's effect plus the error's own convergence; vs rho: max |e_i(t) - "
+            f"e_i({t_a:g} s) rho_i(t)/rho_i({t_a:g} s)|,",
+            "   the deviation from e_i kept at its place in the shrinking funnel; only the same "
+            "run without the disturbance isolates it: ppc-simulate --no-disturbance, --compare)"]
 
 
 #: Up to this many goal segments the table lists every one; beyond, the first and last few,
@@ -228,7 +262,8 @@ def _limit_rows(m: RunMetrics) -> list[str]:
         lines.append(f"  {j.name:<{width}}{_num(j.peak_speed, '.4g'):>18}"
                      f"{_num(j.peak_speed_t, '.3f'):>10}{_num(j.velocity_limit, '.4g'):>9}"
                      f"{speed_mark}{_num(j.peak_torque_rate, '.4g'):>20}"
-                     f"{_num(j.peak_torque_rate_t, '.3f'):>10}{j.torque_rate_limit:>9.4g}"
+                     f"{_num(j.peak_torque_rate_t, '.3f'):>10}"
+                     f"{_num(j.torque_rate_limit if m.torque_rate_judged else None, '.4g'):>9}"
                      f"{rate_mark}")
     fast = [j for j in m.limits if j.speed_exceeded]
     steep = [j for j in m.limits if j.torque_rate_exceeded]
@@ -237,13 +272,16 @@ def _limit_rows(m: RunMetrics) -> list[str]:
                  f"{j.name} ({j.peak_speed:.4g} > {j.velocity_limit:.4g} rad/s)" for j in fast))
     if all(math.isnan(j.peak_speed) for j in m.limits):
         speed = "no joint velocities in the bag"
-    rate = (f"torque rate within {m.torque_rate_limit:.4g} N m/s" if not steep else
-            f"torque rate BEYOND {m.torque_rate_limit:.4g} N m/s on " + ", ".join(
+    source = f" ({m.torque_rate_source})" if m.torque_rate_source else ""
+    rate = (f"torque rate not judged{source}" if not m.torque_rate_judged else
+            f"torque rate within {m.torque_rate_limit:.4g} N m/s{source}" if not steep else
+            f"torque rate BEYOND {m.torque_rate_limit:.4g} N m/s{source} on " + ", ".join(
                 f"{j.name} ({j.peak_torque_rate:.4g} N m/s)" for j in steep))
     first = ("the step from zero to the first command counted" if m.torque_rate_from_zero
              else "the bag does not hold the run's start: no step from zero counted")
-    verdict = "a robot would have stopped (reflex)" if m.limits_exceeded else "a robot runs it"
-    lines.append(f"  limits: {speed}; {rate} (torque from {m.torque_source}; {first}): "
+    verdict = ("a robot would have stopped (reflex)" if m.limits_exceeded
+               else "a robot runs it" if m.torque_rate_judged else "within the limits judged")
+    lines.append(f"  limits: {speed}; {rate}; torque from {m.torque_source}, {first}: "
                  f"{verdict}")
     return lines
 
@@ -336,7 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "segment; 2: bad input.")
     p.add_argument("bag", help="bag directory (or .mcap file) with /ppc/funnel")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    p.add_argument("--plots", metavar="DIR", help="write errors.png, path.png, torques.png here")
+    p.add_argument("--plots", metavar="DIR",
+                   help="write errors.png, path.png, torques.png here (made, with its parents, "
+                        "when missing; not a directory: exit 2)")
     p.add_argument("--compare", metavar="BAG2",
                    help="a second run drawn dashed (e.g. the same run without disturbance)")
     p.add_argument("--band", type=float, default=None,
@@ -346,7 +386,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "component, else 1 mrad)")
     p.add_argument("--disturbance-window", type=float, nargs=2, metavar=("T_A", "T_B"),
                    default=list(DISTURBANCE_WINDOW_S),
-                   help="window [s] of the disturbance deviation (default 2 3)")
+                   help="window [s] of the two window deviations: how far e moves in it, and "
+                        "how far from e kept at its place in the shrinking funnel (default 2 3)")
     p.add_argument("--goal", type=int, default=None, metavar="N",
                    help="the goal segment to analyse and draw (a run of samples of one funnel "
                         "start t_goal), 1-based as the table lists them, -1 the last (default: "
@@ -357,23 +398,73 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the robot's URDF (a path or package:// URI) whose velocity limits the "
                         "peak joint speeds are compared with, joints matched by name (default: "
                         "the paper's arm)")
-    p.add_argument("--torque-rate-limit", type=float, default=DEFAULT_TORQUE_RATE_LIMIT,
-                   metavar="R", help="the torque rate limit [N m/s] the peak torque rates are "
-                                     "compared with (default 1000, libfranka's)")
+    p.add_argument("--torque-rate-limit", type=float, default=None, metavar="NM_S",
+                   help="the torque rate limit [N m/s] the peak torque rates are judged by, the "
+                        "step from zero to the first command included; 0: reported, not judged. "
+                        "Default as ppc-check's: libfranka's for a robot with drives (a --urdf "
+                        "other than the paper's arm), none for the paper's arm (a model without "
+                        "drives)")
     return p
 
 
-def velocity_limits(urdf: str) -> dict[str, float]:
-    """Joint name -> velocity limit [rad/s] of every movable joint of ``urdf`` ("": the paper's).
+def robot_limits_of(urdf: str, torque_rate_limit: float | None = None) -> RobotLimits:
+    """The limits ``ppc-check`` judges the robot of ``urdf`` by ("": the paper's arm).
+
+    :func:`~ppc_sim_pkg.core.verdicts.robot_limits` of a scenario of that robot with the
+    built-in defaults otherwise (a bag names no preset, so no ``ppc_sim.torque_rate_limit``):
+    the URDF's velocity limits [rad/s] and the torque rate limit [N m/s] ``torque_rate_limit``
+    when given (0: reported, not judged), else none for the paper's arm, libfranka's for any
+    other robot.
 
     Raises:
         ModelError: a URDF that is not found or does not parse.
+        ParameterError: a negative or non-finite ``torque_rate_limit`` (a ``ValueError``).
     """
     from ppc_controller_pkg.core.model.robot_model import RobotModel  # pinocchio: only here
+    from ppc_controller_pkg.core.model.urdf_source import DEFAULT_URDF_URI
+    from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
+
+    from .core.scenario import Scenario
+    from .core.verdicts import robot_limits
 
     model = RobotModel(urdf, ee_frame=None) if urdf else RobotModel()
-    return {name: float(limit) for name, limit in zip(model.joint_names, model.velocity_limit,
-                                                      strict=True)}
+    robot = ControllerNodeConfig(robot_description_file=urdf or DEFAULT_URDF_URI)
+    return robot_limits(Scenario(controller_node=robot), model,
+                        torque_rate_limit=torque_rate_limit)
+
+
+def _positive(option: str, value: float | None, unit: str) -> float | None:
+    """An option's value, checked finite and > 0 in the unit it is given in.
+
+    Raises:
+        ValueError: naming the option and the value as given.
+    """
+    if value is not None and not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{option}={value:g} must be finite and > 0 [{unit}]")
+    return value
+
+
+def plots_dir(path: str) -> Path:
+    """The directory ``--plots`` names, made with its parents when missing.
+
+    Raises:
+        ValueError: a path that is not a directory or cannot be made one (naming it and why).
+    """
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise ValueError(f"--plots {path} is not a directory")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--plots {path}: cannot make the directory "
+                         f"({exc.strerror or exc})") from None
+    return d
+
+
+def _error(text: str) -> int:
+    """Print the one-line error of bad input; its exit code."""
+    print(f"ppc-analyze: error: {' '.join(text.split())}", file=sys.stderr)
+    return EXIT_BAD_INPUT
 
 
 def run(argv: Sequence[str] | None = None) -> int:
@@ -381,23 +472,27 @@ def run(argv: Sequence[str] | None = None) -> int:
     opts = build_parser().parse_args(argv)
     window = (float(opts.disturbance_window[0]), float(opts.disturbance_window[1]))
     try:
-        limits = velocity_limits(opts.urdf)
+        band = _positive("--band", opts.band, "m")
+        angle_deg = _positive("--angle-band", opts.angle_band, "deg")
+        angle_band = None if angle_deg is None else math.radians(angle_deg)
+        robot = robot_limits_of(opts.urdf, opts.torque_rate_limit)
+        limits = dict(zip(robot.joint_names, robot.velocity, strict=True))
         data = load_run(opts.bag)
         compare: RunData | None = load_run(opts.compare) if opts.compare else None
-        angle_band = None if opts.angle_band is None else math.radians(opts.angle_band)
-        rate_limit = float(opts.torque_rate_limit)
-        metrics = analyze_run(data, band=opts.band, disturbance_window=window,
+        metrics = analyze_run(data, band=band, disturbance_window=window,
                               angle_band=angle_band, goal=opts.goal, velocity_limits=limits,
-                              torque_rate_limit=rate_limit)
+                              torque_rate_limit=robot.torque_rate,
+                              torque_rate_source=robot.torque_rate_source)
         cmetrics = None
         if compare is not None:
             same = opts.goal is not None and has_segment(goal_segments(compare.funnel), opts.goal)
-            cmetrics = analyze_run(compare, band=opts.band, disturbance_window=window,
+            cmetrics = analyze_run(compare, band=band, disturbance_window=window,
                                    angle_band=angle_band, goal=opts.goal if same else None,
-                                   velocity_limits=limits, torque_rate_limit=rate_limit)
+                                   velocity_limits=limits, torque_rate_limit=robot.torque_rate,
+                                   torque_rate_source=robot.torque_rate_source)
+        plots = plots_dir(opts.plots) if opts.plots else None
     except (BagError, ValueError, ModelError) as exc:
-        print(f"ppc-analyze: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error(str(exc))
     if opts.json:
         doc = {"run": metrics.to_dict()}
         if cmetrics is not None:
@@ -407,12 +502,16 @@ def run(argv: Sequence[str] | None = None) -> int:
         print(format_table(metrics))
         if cmetrics is not None:
             print(format_table(cmetrics, title="compare"))
-    if opts.plots:
+    if plots is not None:
         from .analysis.plots import write_plots
 
-        paths = write_plots(data, opts.plots, compare=compare, window=window,
-                            goal=metrics.analysed_segment,
-                            compare_goal=None if cmetrics is None else cmetrics.analysed_segment)
+        try:
+            paths = write_plots(data, plots, compare=compare, window=window,
+                                goal=metrics.analysed_segment,
+                                compare_goal=None if cmetrics is None else cmetrics.analysed_segment)
+        except OSError as exc:
+            return _error(f"--plots {opts.plots}: cannot write the figures "
+                          f"({exc.strerror or exc}{f': {exc.filename}' if exc.filename else ''})")
         print("figures: " + ", ".join(str(p) for p in paths), file=sys.stderr if opts.json else sys.stdout)
     return EXIT_HELD if metrics.all_segments_held else EXIT_VIOLATED
 

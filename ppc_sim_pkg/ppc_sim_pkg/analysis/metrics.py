@@ -28,9 +28,16 @@ degrees); each component is judged against its own funnel (per-component rho_i):
   tolerance;
 * **steady-state error** [m; rad]: the mean of e_i over the last second of the run; the
   **final error** e_i at the last sample;
-* **disturbance deviation** [m; rad]: ``max |e_i(t) - e_i(t_a)|`` for ``t_a <= t <= t_b``, the
-  paper's pulse window (D(t) acts in 2 <= t <= 2.5 s; the window [2, 3] s includes the
-  recovery); ``None`` when the run ends before t_a;
+* **window deviation** (``disturbance_deviation``) [m; rad]: ``max |e_i(t) - e_i(t_a)|`` for
+  ``t_a <= t <= t_b``, the paper's pulse window (D(t) acts in 2 <= t <= 2.5 s; the window
+  [2, 3] s includes the recovery): how far e moved in the window, the disturbance's effect
+  plus the error's own convergence there (an error that follows a shrinking rho, as T1's
+  rho/2, moves without any disturbance); and ``disturbance_deviation_scaled``, ``max |e_i(t) -
+  e_i(t_a) rho_i(t) / rho_i(t_a)|``, the deviation from e_i kept at its place in the shrinking
+  funnel (e_i/rho_i of t_a), which leaves out a convergence that follows rho
+  (:func:`~.signal_metrics.disturbance_deviation`). Neither isolates the disturbance: the
+  same run without it does (``ppc-simulate --no-disturbance``). ``None`` when the run ends
+  before t_a;
 * per joint: **peak** ``max |tau_j|`` and **RMS** ``sqrt(mean tau_j^2)`` [N m], from the
   analysed segment's first sample to the next segment's first (the end of the bag for the
   last segment);
@@ -39,7 +46,8 @@ degrees); each component is judged against its own funnel (per-component rho_i):
   and **peak torque rate** ``max |tau_k,j - tau_k-1,j| / (t_k - t_k-1)`` [N m/s] of the
   recorded torque (``/joint_states`` effort, else ``/torque_command``), counting the step
   from zero to the first command when the bag holds the run's start, against a given limit
-  (``ppc-analyze --torque-rate-limit``, default 1000 N m/s, libfranka's);
+  (``torque_rate_limit``; 0, the default: reported, not judged; ``ppc-analyze`` takes the
+  limit of :func:`ppc_sim_pkg.core.verdicts.robot_limits`, as ``ppc-check``);
 * **start of the bag**: whether the bag holds the analysed segment from its start. It does
   not when the segment's first funnel sample comes more than 1.5 sample periods after the
   start of its funnel (``t_goal``), or, for the bag's first segment, when the first joint
@@ -55,6 +63,7 @@ component, as for the paper's 3-D task; :attr:`RunMetrics.groups` gives them per
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -91,7 +100,6 @@ __all__ = [
     "FunnelCheck",
     "FunnelFit",
     "GoalSegment",
-    "DEFAULT_TORQUE_RATE_LIMIT",
     "GroupMetrics",
     "JointLimitMetrics",
     "JointMetrics",
@@ -121,8 +129,6 @@ VIOLATED_SEGMENTS_WARNED = 5
 #: A component with |e_i(0)| below this fraction of its funnel's start width starts at its
 #: goal: it has no relative metrics (overshoot in %, 2 % settling time).
 AT_GOAL_FRACTION = 1e-6
-#: The torque rate limit [N m/s] the report compares with by default: libfranka's.
-DEFAULT_TORQUE_RATE_LIMIT = 1000.0
 
 
 @dataclass(frozen=True)
@@ -137,7 +143,7 @@ class JointLimitMetrics:
             joint is not in the URDF given.
         peak_torque_rate: ``max |tau_k - tau_k-1| / dt`` [N m/s] (NaN: no torque).
         peak_torque_rate_t: the time of the later sample of that step [s].
-        torque_rate_limit: the limit it is compared with [N m/s].
+        torque_rate_limit: the limit it is compared with [N m/s]; 0: reported, not judged.
     """
 
     name: str
@@ -155,8 +161,8 @@ class JointLimitMetrics:
 
     @property
     def torque_rate_exceeded(self) -> bool:
-        """The torque changed faster than the limit."""
-        return bool(self.peak_torque_rate > self.torque_rate_limit)
+        """The torque changed faster than the limit (never when the limit is 0: not judged)."""
+        return bool(self.torque_rate_limit > 0.0 and self.peak_torque_rate > self.torque_rate_limit)
 
 
 def _peak(values: FloatArray, t: FloatArray) -> tuple[float, float]:
@@ -169,7 +175,7 @@ def _peak(values: FloatArray, t: FloatArray) -> tuple[float, float]:
 
 def joint_limit_stats(velocity: VelocitySeries | None, torque: TorqueSeries | None,
                       velocity_limits: dict[str, float] | None, *,
-                      torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT
+                      torque_rate_limit: float = 0.0
                       ) -> tuple[tuple[JointLimitMetrics, ...], bool]:
     """Peak speed and torque rate per joint against the limits; whether the first step counts.
 
@@ -181,17 +187,18 @@ def joint_limit_stats(velocity: VelocitySeries | None, torque: TorqueSeries | No
         velocity: the recorded joint velocities, or None.
         torque: the recorded torques, or None.
         velocity_limits: joint name -> URDF velocity limit [rad/s] (None: none known).
-        torque_rate_limit: the torque rate limit [N m/s], > 0.
+        torque_rate_limit: the torque rate limit [N m/s], >= 0; 0: reported, not judged.
 
     Returns:
         (one entry per joint, in the order of the torque's names else the velocity's;
         whether the step from zero to the first command was counted).
 
     Raises:
-        ValueError: a torque_rate_limit that is not > 0.
+        ValueError: a torque_rate_limit that is negative or not finite.
     """
-    if not torque_rate_limit > 0.0:
-        raise ValueError(f"torque_rate_limit={torque_rate_limit} must be > 0 [N m/s]")
+    if not (math.isfinite(torque_rate_limit) and torque_rate_limit >= 0.0):
+        raise ValueError(f"torque_rate_limit={torque_rate_limit} must be finite and >= 0 "
+                         "[N m/s] (0: reported, not judged)")
     names = torque.names if torque is not None else (velocity.names if velocity else ())
     rates = np.zeros((0, len(names)))
     rate_t = np.zeros(0)
@@ -222,10 +229,12 @@ class AxisMetrics:
     """The metrics of one task-space error component (units ``unit``: [m] or [rad]; times [s]).
 
     ``funnel_fit`` is the eq. (8) fit of this component's rho_i(t), ``band`` its settling
-    band, ``final_error`` e_i at the last sample. ``starts_at_goal``: |e_i(0)| is below
-    ``AT_GOAL_FRACTION`` of the funnel's start width (a pose's third angle, say), so the
-    metrics relative to e_i(0) (``overshoot_pct``, ``settling_2pct``) are None and left out
-    of the overall settling time.
+    band, ``final_error`` e_i at the last sample. ``disturbance_deviation`` is how far e_i
+    moved in the disturbance window, ``disturbance_deviation_scaled`` how far from e_i kept at
+    its place in the shrinking funnel (see the module docstring: neither is the disturbance's
+    effect alone). ``starts_at_goal``: |e_i(0)| is below ``AT_GOAL_FRACTION`` of the funnel's
+    start width (a pose's third angle, say), so the metrics relative to e_i(0)
+    (``overshoot_pct``, ``settling_2pct``) are None and left out of the overall settling time.
     """
 
     axis: str
@@ -243,6 +252,8 @@ class AxisMetrics:
     band: float = math.nan
     funnel_fit: FunnelFit | None = None
     starts_at_goal: bool = False
+    disturbance_deviation_scaled: float | None = None
+    disturbance_deviation_scaled_t: float | None = None
 
 
 @dataclass(frozen=True)
@@ -264,6 +275,7 @@ class GroupMetrics:
     steady_state_error_norm: float
     final_error_norm: float
     disturbance_deviation: float | None
+    disturbance_deviation_scaled: float | None = None
 
 
 @dataclass(frozen=True)
@@ -279,6 +291,8 @@ class RunMetrics:
     reported apart from the verdict. ``starts_mid_run`` says the bag lacks the start of the
     analysed segment, ``start_notes`` how. ``goals``: what the controller said of each goal
     (``/ppc/goal_status``, every goal of the bag, refused ones included).
+    ``torque_rate_limit`` [N m/s] is the limit the peak torque rates were judged by (0:
+    reported, not judged), ``torque_rate_source`` where it comes from (for the report).
     """
 
     bag: str
@@ -320,9 +334,16 @@ class RunMetrics:
     analysed_segment: int = 1
     violated_segments: tuple[int, ...] = field(default_factory=tuple)
     limits: tuple[JointLimitMetrics, ...] = field(default_factory=tuple)
-    torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT
+    torque_rate_limit: float = 0.0
     torque_rate_from_zero: bool = False
     goals: tuple[GoalAnswer, ...] = ()
+    disturbance_deviation_scaled: float | None = None
+    torque_rate_source: str = ""
+
+    @property
+    def torque_rate_judged(self) -> bool:
+        """The peak torque rates were judged by a limit (0: reported, not judged)."""
+        return self.torque_rate_limit > 0.0
 
     @property
     def limits_exceeded(self) -> bool:
@@ -399,7 +420,6 @@ def _group(name: str, unit: str, axes: list[AxisMetrics]) -> GroupMetrics:
     """The overall numbers of ``axes`` (components of one unit)."""
     s2 = [a.settling_2pct for a in axes if not a.starts_at_goal]
     sb = [a.settling_band for a in axes]
-    devs = [a.disturbance_deviation for a in axes if a.disturbance_deviation is not None]
     return GroupMetrics(
         name=name, unit=unit, axes=tuple(a.axis for a in axes),
         funnel_held=all(a.funnel.held for a in axes),
@@ -410,7 +430,14 @@ def _group(name: str, unit: str, axes: list[AxisMetrics]) -> GroupMetrics:
         settling_band=None if any(v is None for v in sb) else max(v for v in sb if v is not None),
         steady_state_error_norm=float(np.linalg.norm([a.steady_state_error for a in axes])),
         final_error_norm=float(np.linalg.norm([a.final_error for a in axes])),
-        disturbance_deviation=max(devs) if devs else None)
+        disturbance_deviation=_largest(a.disturbance_deviation for a in axes),
+        disturbance_deviation_scaled=_largest(a.disturbance_deviation_scaled for a in axes))
+
+
+def _largest(values: Iterable[float | None]) -> float | None:
+    """The largest of the values that are not None (None when all are)."""
+    known = [v for v in values if v is not None]
+    return max(known) if known else None
 
 
 def analyze_run(run: RunData, *, band: float | None = None,
@@ -418,7 +445,7 @@ def analyze_run(run: RunData, *, band: float | None = None,
                 steady_window: float = STEADY_STATE_WINDOW_S,
                 angle_band: float | None = None, goal: int | None = None,
                 velocity_limits: dict[str, float] | None = None,
-                torque_rate_limit: float = DEFAULT_TORQUE_RATE_LIMIT) -> RunMetrics:
+                torque_rate_limit: float = 0.0, torque_rate_source: str = "") -> RunMetrics:
     """All metrics of one goal segment of a recorded run, and the list of all its segments.
 
     The analysed samples are one goal segment (:func:`~.segments.select_segment`): by
@@ -439,15 +466,18 @@ def analyze_run(run: RunData, *, band: float | None = None,
             default: the last one that started under the law.
         velocity_limits: joint name -> URDF velocity limit [rad/s] for the peak joint
             speeds (None: the speeds are reported without limits).
-        torque_rate_limit: the torque rate limit of the report [N m/s], > 0.
+        torque_rate_limit: the torque rate limit of the report [N m/s], >= 0; 0 (the
+            default: the library does not know the robot): reported, not judged.
+        torque_rate_source: where ``torque_rate_limit`` comes from, for the report.
 
     Raises:
-        ValueError: for a non-positive band, an empty window or a torque rate limit <= 0.
+        ValueError: for a band that is not finite and > 0, an empty window or a negative
+            or non-finite torque rate limit.
         GoalSegmentError: ``goal`` names no segment of the bag (a ``ValueError`` too).
     """
-    for name, value in (("band", band), ("angle_band", angle_band)):
-        if value is not None and not value > 0.0:
-            raise ValueError(f"{name}={value} must be > 0")
+    for name, value, unit in (("band", band, "m"), ("angle_band", angle_band, "rad")):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name}={value} must be finite and > 0 [{unit}]")
     if not disturbance_window[1] > disturbance_window[0]:
         raise ValueError(f"disturbance window {disturbance_window} must have t_b > t_a")
     f = run.funnel
@@ -508,6 +538,7 @@ def analyze_run(run: RunData, *, band: float | None = None,
         check = funnel_check(t, e, f.lower[seg, i], f.upper[seg, i], flagged=f.violated[seg, i])
         os_m = overshoot(e, e0)
         dev, dev_t = disturbance_deviation(t, e, disturbance_window)
+        scaled, scaled_t = disturbance_deviation(t, e, disturbance_window, rho=rho_axes[seg, i])
         axes.append(AxisMetrics(
             axis=label, e0=e0, funnel=check, overshoot=os_m,
             overshoot_pct=None if at_goal else 100.0 * os_m / abs(e0),
@@ -517,7 +548,8 @@ def analyze_run(run: RunData, *, band: float | None = None,
             steady_state_error=steady_state_error(t, e, steady_window),
             disturbance_deviation=dev, disturbance_deviation_t=dev_t, unit=unit,
             final_error=float(e[-1]), band=bands[i][0], funnel_fit=fits[i],
-            starts_at_goal=at_goal))
+            starts_at_goal=at_goal, disturbance_deviation_scaled=scaled,
+            disturbance_deviation_scaled_t=scaled_t))
     groups = tuple(_group(name, unit, [a for a in axes if a.unit == unit])
                    for name, unit in (("position", "m"), ("orientation", "rad"))
                    if any(a.unit == unit for a in axes))
@@ -562,7 +594,6 @@ def analyze_run(run: RunData, *, band: float | None = None,
     firsts = [a.funnel.first_violation_t for a in axes if a.funnel.first_violation_t is not None]
     s2 = [a.settling_2pct for a in axes if not a.starts_at_goal]
     sb = [a.settling_band for a in axes]
-    devs = [a.disturbance_deviation for a in axes if a.disturbance_deviation is not None]
     ss = np.array([a.steady_state_error for a in axes])
     return RunMetrics(
         bag=str(run.path), complete=run.complete, note=run.note, samples=int(seg.size),
@@ -579,7 +610,8 @@ def analyze_run(run: RunData, *, band: float | None = None,
             v for v in s2 if v is not None),
         settling_band=None if any(v is None for v in sb) else max(v for v in sb if v is not None),
         steady_state_error_norm=float(np.linalg.norm(ss)),
-        disturbance_deviation=max(devs) if devs else None,
+        disturbance_deviation=_largest(a.disturbance_deviation for a in axes),
+        disturbance_deviation_scaled=_largest(a.disturbance_deviation_scaled for a in axes),
         lifetime_violation_count=lifetime, violation_count_at_start=at_start,
         starts_mid_run=bool(start_notes), start_notes=start_notes,
         repeated_states=run.repeated_states,
@@ -590,4 +622,4 @@ def analyze_run(run: RunData, *, band: float | None = None,
         warnings=tuple(warnings), groups=groups, segments=segments,
         analysed_segment=chosen.index, violated_segments=violated_segments,
         limits=limits, torque_rate_limit=float(torque_rate_limit),
-        torque_rate_from_zero=from_zero, goals=run.goals)
+        torque_rate_from_zero=from_zero, goals=run.goals, torque_rate_source=torque_rate_source)

@@ -108,18 +108,34 @@ def steady_state_error(t: FloatArray, e: FloatArray,
 
 
 def disturbance_deviation(t: FloatArray, e: FloatArray,
-                          window: tuple[float, float] = DISTURBANCE_WINDOW_S
-                          ) -> tuple[float | None, float | None]:
-    """``max |e(t) - e(t_a)|`` [m] over ``t_a <= t <= t_b`` and the time of the peak.
+                          window: tuple[float, float] = DISTURBANCE_WINDOW_S, *,
+                          rho: FloatArray | None = None) -> tuple[float | None, float | None]:
+    """How far ``e`` [m] moves over ``t_a <= t <= t_b``, and the time of the peak.
+
+    Without ``rho``: ``max |e(t) - e(t_a)|``, the change of e over the window. It is the
+    disturbance's effect *plus* whatever e does on its own in the window: the error of a T1
+    run, which tracks rho/2, keeps shrinking with rho, and then most of the value is the
+    funnel's own convergence, not the disturbance (``ppc_msgs_notes/bags.md`` has numbers).
+
+    With ``rho`` (the component's rho_i at the same samples): ``max |e(t) - e(t_a) rho(t) /
+    rho(t_a)|``, the deviation from e kept at its place in the shrinking funnel (e/rho, and
+    so the transformed error, held at its value at t_a). It leaves out a convergence that
+    follows rho, not one that does not; only the same run without the disturbance isolates
+    the disturbance.
 
     ``e(t_a)`` is the first sample at or after ``t_a``. ``(None, None)`` when the run ends
-    before ``t_a``.
+    before ``t_a`` (or, with ``rho``, when rho(t_a) is not > 0).
     """
     t_a, t_b = window
     sel = np.flatnonzero((t >= t_a) & (t <= t_b))
     if sel.size == 0:
         return None, None
-    dev = np.abs(e[sel] - e[sel[0]])
+    ref = np.full(sel.size, e[sel[0]])
+    if rho is not None:
+        if not rho[sel[0]] > 0.0:
+            return None, None
+        ref = ref * rho[sel] / rho[sel[0]]
+    dev = np.abs(e[sel] - ref)
     k = int(np.argmax(dev))
     return float(dev[k]), float(t[sel[k]])
 
