@@ -191,13 +191,15 @@ def test_a_goal_replaced_before_any_state_is_superseded(scenario: Scenario, mode
 
 def test_a_goal_reached_through_a_recovery_is_answered_when_the_move_ends(
         scenario: Scenario, model: RobotModel) -> None:
-    d = Drive(scenario, model, recovery_widening=1.0)  # the far goal's 1.56 needs a recovery
+    # the far goal's 1.56 needs a recovery; from the safe posture, at that goal, none
+    safe = model.inverse_kinematics(np.array(far_goal(scenario), dtype=float))
+    d = Drive(scenario, model, recovery_widening=1.0, safe_posture=tuple(safe.tolist()))
     d.state()
     d.goal(far_goal(scenario))
     d.state()
     assert d.sup.state is Mode.RECOVERING and d.events == []
-    for _ in range(2000):
-        d.state()
+    for _ in range(20_000):
+        d.state(safe)  # (the arm as the move brings it, there at once)
         if d.sup.state is not Mode.RECOVERING:
             break
     (event,) = d.events
