@@ -39,6 +39,7 @@ from ppc_controller_pkg.core.supervision.node_config import ControllerNodeConfig
 from ppc_controller_pkg.core.supervision.safe_hold import HoldGains, SafeHold
 from ppc_controller_pkg.core.supervision.supervisor import NOTHING, ControllerSupervisor
 from ppc_controller_pkg.core.wire.diagnostics_layout import MODE_HOLD, MODE_LAW, MODE_ZERO, decode
+from ppc_sim_pkg.core.offline_controller import OfflineController
 from ppc_sim_pkg.core.runners import run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
@@ -694,3 +695,30 @@ def test_the_torque_rate_limit_bounds_a_step_after_lost_states_by_one_cycle(
     assert max(steps) <= rate * 1e-3 + 1e-9, steps
     assert steps[answered.index(first + 4) - 1] == pytest.approx(rate * 1e-3), \
         "the step over the lost states is the limit, one cycle's worth"
+
+
+def test_the_verdict_follows_the_answer_time_down_after_a_load_spike(model: RobotModel) -> None:
+    """Answers 6 periods late for 2 s re-check at that delay; back to normal, re-check again.
+
+    The verdict followed the delay up only: after a load spike the diagnostics showed p99 1 ms
+    beside "delay 6.33: INFEASIBLE" until the next goal or change (a strict controller kept
+    refusing). Here the supervisor is told each answer's time, the checks answered by the
+    real check.
+    """
+    scenario = load_scenario(CONFIG / "paper_t2_1khz.yaml")
+    controller = OfflineController(scenario, model, checks=True)
+    plant = scenario.make_plant(model)
+    controller.send_goal()
+    delays: list[float] = []
+    for k in range(15_000):
+        late = 6 if 1_000 <= k < 3_000 else 1  # periods, as answered
+        answer = controller.answer(plant.t_ns, plant.q, plant.v, answer_delay_ns=late * MS)
+        assert answer.torque is not None
+        plant.advance(answer.torque)
+        report = controller.supervisor.checks.last_report
+        if report is not None and (not delays or report.delay_samples != delays[-1]):
+            delays.append(report.delay_samples)
+    assert delays[0] == 1.0 and max(delays) > 5.0, delays  # up with the spike ...
+    assert delays[-1] == 1.0, delays  # ... and down again once it is over
+    lines = [text for _, text in controller.log]
+    assert any("is back to 1.00 periods" in line for line in lines), lines

@@ -8,7 +8,9 @@ check process (``check_worker``, through ``submit``) whenever they or the set ch
   ``RATE_TOLERANCE`` re-checks;
 * delay: the larger of ``check_delay`` and the controller's answer time measured here (p99
   over the last second); answers that grow slower than the verdict assumed by
-  ``DELAY_RECHECK_PERIODS`` re-check, at most every ``DELAY_RECHECK_MIN_NS``;
+  ``DELAY_RECHECK_PERIODS``, or faster again by as much (a load spike over), re-check, at
+  most every ``DELAY_RECHECK_MIN_NS`` (so the verdict, and a strict refusal, follow the
+  delay down as well as up);
 * when: start-up (the first rate), each accepted change, each goal once goals have settled
   for ``GOAL_CHECK_SETTLE_NS`` (a goal stream is checked once, not per goal), a rate or delay
   change; a verdict for a request that has since been superseded is dropped;
@@ -44,6 +46,7 @@ REFUSAL_LOG_NS = 5_000_000_000  # strict refusal: repeat the error this often [n
 ANSWER_MIN_SAMPLES = 500  # the measured answer time counts once a second holds this many
 DELAY_RECHECK_PERIODS = 0.25  # re-check when the measured delay outgrows the checked one
 DELAY_RECHECK_MIN_NS = 5_000_000_000  # ... at most this often [ns]
+DELAY_COMPARE_NS = 100_000_000  # the measured delay is compared with the checked one this often
 GOAL_CHECK_SETTLE_NS = 100_000_000  # a goal's check waits until goals settled this long
 MAX_CHECK_DELAY = float(ControllerNodeConfig.spec("check_delay").maximum or 10.0)  # [periods]
 
@@ -90,7 +93,8 @@ class FeasibilityTracker:
         self.now_ns = 0
         self._refusal_log_ns: int | None = None
         self._checked_delay: float | None = None
-        self._delay_check_ns: int | None = None
+        self._delay_check_ns: int | None = None  # the last re-check the delay asked for
+        self._delay_compare_ns: int | None = None  # the last comparison of the delays
         self._goal_check_due_ns: int | None = None
         self._strict_wait = False
         self._deferred: str | None = None
@@ -121,7 +125,7 @@ class FeasibilityTracker:
         self.feasible = None
 
     def on_tick(self, now_ns: int, *, running: bool) -> None:
-        """The 100 Hz tick: a goal's check, and a re-check when the answers got slower.
+        """The 100 Hz tick: a goal's check, and a re-check when the answer time moved.
 
         A goal's check runs once goals have settled and ``running`` (the law commands).
         """
@@ -130,7 +134,7 @@ class FeasibilityTracker:
         if due is not None and now_ns >= due and running:
             self._goal_check_due_ns = None
             self.request("goal admitted")
-        self._recheck_if_slower(now_ns)
+        self._recheck_if_delay_moved(now_ns)
 
     # --- the delay --------------------------------------------------------------------------
     def measured_delay(self) -> float | None:
@@ -176,18 +180,33 @@ class FeasibilityTracker:
                                  f"sampled-data check")
         self.request("start-up" if previous is None else "state rate changed")
 
-    def _recheck_if_slower(self, now_ns: int) -> None:
+    def _recheck_if_delay_moved(self, now_ns: int) -> None:
+        """Compare the measured delay with the checked one every DELAY_COMPARE_NS.
+
+        A re-check at most every DELAY_RECHECK_MIN_NS: a load spike shorter than that is
+        still seen (it was compared only every 5 s, so a 2 s spike could pass unchecked).
+        """
         checked = self._checked_delay
-        if checked is None or (self._delay_check_ns is not None
-                               and now_ns - self._delay_check_ns < DELAY_RECHECK_MIN_NS):
+        if checked is None or (self._delay_compare_ns is not None
+                               and now_ns - self._delay_compare_ns < DELAY_COMPARE_NS):
+            return
+        self._delay_compare_ns = now_ns
+        delay = self.check_delay_periods()
+        if abs(delay - checked) <= DELAY_RECHECK_PERIODS or (
+                self._delay_check_ns is not None
+                and now_ns - self._delay_check_ns < DELAY_RECHECK_MIN_NS):
             return
         self._delay_check_ns = now_ns
-        delay = self.check_delay_periods()
-        if delay > checked + DELAY_RECHECK_PERIODS:
+        if delay > checked:
             self._log("warning", f"the controller's answer time (p99 over 1 s) is {delay:.2f} "
                                  f"periods, more than the {checked:g} the verdict assumed: "
                                  f"re-running the sampled-data check")
             self.request("answer time grew")
+        else:
+            self._log("info", f"the controller's answer time (p99 over 1 s) is back to "
+                              f"{delay:.2f} periods, less than the {checked:g} the verdict "
+                              f"assumed: re-running the sampled-data check")
+            self.request("answer time fell")
 
     # --- requests and verdicts --------------------------------------------------------------
     def _make_request(self, config: ControllerConfig, reason: str, *,
