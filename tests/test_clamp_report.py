@@ -37,15 +37,17 @@ def out() -> LawOutput:
     return law.evaluate(0.0, kin.x, kin.xdot, kin.jacobian)
 
 
-def _clamped(out: LawOutput, worst: float, count: int) -> LawOutput:
+def _clamped(out: LawOutput, worst: float, count: int, *, beyond: bool = True) -> LawOutput:
+    violated = np.array([False] * 5 + [beyond])
     return dataclasses.replace(out, error=np.array([0.01, 0.0, 0.0, 0.0, 0.0, worst]),
-                               violation_count=count)
+                               violation_count=count, violated=violated)
 
 
 def test_the_first_clamped_sample_is_said_at_once_with_the_episodes_first_exit(out: LawOutput) -> None:
     report = ClampReport(component_labels("pose", 6), component_units(6))
     exit_rz = ViolationEvent(t=2.25, axis=5, error=0.031, bound=0.0299)
-    line = report.record(0, "sample A", _clamped(out, 0.031, 1), [exit_rz])
+    line = report.record(0, "sample A", _clamped(out, 0.031, 1), [exit_rz],
+                         policy="continue")
     assert line == ("FUNNEL VIOLATION (clamped samples): sample A; first exit of this episode on "
                     "axis rz at t=2.250000 s (e=3.100e-02 rad, bound 2.990e-02 rad); 1 "
                     "violation(s) so far; the normalised error is clamped, the torque stays "
@@ -55,11 +57,11 @@ def test_the_first_clamped_sample_is_said_at_once_with_the_episodes_first_exit(o
 def test_later_samples_are_summarised_with_the_worst_after_5_s(out: LawOutput) -> None:
     report = ClampReport(component_labels("pose", 6), component_units(6))
     events = [ViolationEvent(t=1.0, axis=0, error=0.2, bound=0.1)]
-    assert report.record(0, "first", _clamped(out, 0.05, 1), events) is not None
-    assert report.record(S // 1000, "small", _clamped(out, 0.05, 1), events) is None
-    assert report.record(2 * S, "worst", _clamped(out, 0.9, 1), events) is None
-    assert report.record(3 * S, "smaller", _clamped(out, 0.1, 2), events) is None
-    line = report.record(5 * S, "last", _clamped(out, 0.1, 2), events)
+    assert report.record(0, "first", _clamped(out, 0.05, 1), events, policy="continue") is not None
+    assert report.record(S // 1000, "small", _clamped(out, 0.05, 1), events, policy="continue") is None
+    assert report.record(2 * S, "worst", _clamped(out, 0.9, 1), events, policy="continue") is None
+    assert report.record(3 * S, "smaller", _clamped(out, 0.1, 2), events, policy="continue") is None
+    line = report.record(5 * S, "last", _clamped(out, 0.1, 2), events, policy="continue")
     assert line is not None and line.startswith(
         "FUNNEL VIOLATION (clamped samples): 4 times in the last 5.0 s, worst: worst; first "
         "exit of this episode on axis x at t=1.000000 s (e=2.000e-01 m, bound 1.000e-01 m); 2 "
@@ -68,5 +70,19 @@ def test_later_samples_are_summarised_with_the_worst_after_5_s(out: LawOutput) -
 
 def test_without_a_violation_event_the_line_names_no_exit(out: LawOutput) -> None:
     report = ClampReport(component_labels("position", 3), component_units(3))
-    line = report.record(0, "sample", _clamped(out, 0.05, 0), [])
+    line = report.record(0, "sample", _clamped(out, 0.05, 0), [], policy="continue")
     assert line is not None and "first exit" not in line and "0 violation(s) so far" in line
+
+
+def test_a_clamped_sample_inside_the_funnel_is_a_near_miss_under_the_policy_in_force(
+        out: LawOutput) -> None:
+    """Clamping starts clamp_margin inside the bound: under stop that is no violation at all.
+
+    The line said "FUNNEL VIOLATION ... (on_violation=continue)" while the node ran stop, 2 ms
+    before the funnel was actually lost.
+    """
+    report = ClampReport(component_labels("position", 3), component_units(3))
+    line = report.record(0, "sample", _clamped(out, 0.05, 0, beyond=False), [], policy="stop")
+    assert line is not None and line.startswith("NEAR A BOUND (clamped samples, inside the "
+                                                 "funnel): sample;")
+    assert line.endswith("(on_violation=stop)") and "VIOLATION" not in line

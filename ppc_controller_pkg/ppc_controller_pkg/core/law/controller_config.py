@@ -121,8 +121,9 @@ class ControllerConfig(ParameterSet):
         "symmetric funnel (M = 1 on that axis): a zero start error sits on a bound of (4)/(5) "
         "otherwise.", minimum=0.0, maximum=0.5)
     clamp_margin: float = double(
-        1e-3, "If e/rho reaches a bound, it is clamped this fraction of the interval inside "
-        "it, so the torque stays finite; the violation is counted and reported.",
+        1e-3, "e/rho is clamped this fraction of the interval inside each bound, so the "
+        "torque stays finite: a sample between there and the bound is a near miss (a warning), "
+        "one on or beyond the bound a violation, counted and reported.",
         minimum=1e-9, maximum=0.25)
     torque_limit: tuple[float, ...] = double_array(
         (0.0, 0.0, 0.0), "Per-joint |torque| limit [N m], one per joint of joint_names; 0 = "

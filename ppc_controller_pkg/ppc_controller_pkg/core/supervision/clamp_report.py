@@ -1,8 +1,12 @@
-"""What the controller says about clamped samples (``on_violation: continue``), without ROS.
+"""What the controller says about clamped samples, without ROS.
 
-With ``continue`` the law keeps commanding through a lost funnel, its normalised error
-clamped so that the torque stays finite (research; :mod:`.fault_reaction` has the reactions
-that stop the law). A 1 kHz loop outside its funnel clamps every sample, so
+The law clamps the normalised error ``clamp_margin`` of the width inside its bound, so that
+the torque stays finite: from there to the bound a sample is clamped inside the funnel (a
+near miss, under any ``on_violation``), and beyond the bound with ``on_violation: continue``,
+where the law keeps commanding through a lost funnel (research; :mod:`.fault_reaction` has
+the reactions that stop the law). The line says which: ``FUNNEL VIOLATION`` for a sample
+beyond its bound, ``NEAR A BOUND`` for one inside, and the policy in force. A 1 kHz loop
+near or outside its funnel clamps every sample, so
 :class:`ClampReport` counts them and yields one error line at most every 5 s
 (:class:`~.event_summary.EventSummary`): the worst sample since the last line (largest
 max_i |e_i|), the first exit of the episode (axis, time, error and bound with their unit)
@@ -34,7 +38,7 @@ class ClampReport:
         self._summary = EventSummary()
 
     def record(self, now_ns: int, sample: str, out: LawOutput,
-               events: Sequence[ViolationEvent]) -> str | None:
+               events: Sequence[ViolationEvent], *, policy: str) -> str | None:
         """One clamped sample at ``now_ns`` [ns]: ``out``, described by ``sample``.
 
         Args:
@@ -42,9 +46,12 @@ class ClampReport:
             sample: the sample for the line (:meth:`~.task_goals.TaskGoals.sample`).
             out: the law's output of the sample (clamped).
             events: the law's violation events so far (the last one opened this episode).
+            policy: ``on_violation`` in force, named in the line.
 
         Returns:
-            The error line due now (``FUNNEL VIOLATION (clamped samples): ...``), or None.
+            The line due now (``FUNNEL VIOLATION (clamped samples): ...`` when ``out`` is
+            beyond a bound, ``NEAR A BOUND (clamped samples, inside the funnel): ...``
+            otherwise), or None.
         """
         self._summary.record(now_ns, sample, float(np.max(np.abs(out.error))))
         line = self._summary.line(now_ns)
@@ -57,6 +64,8 @@ class ClampReport:
             detail = (f"; first exit of this episode on axis {self._labels[last.axis]} at "
                       f"t={last.t:.6f} s (e={last.error:.3e} {unit}, bound {last.bound:.3e} "
                       f"{unit})")
-        return (f"FUNNEL VIOLATION (clamped samples): {line}{detail}; {out.violation_count} "
-                f"violation(s) so far; the normalised error is clamped, the torque stays "
-                f"finite (on_violation=continue)")
+        beyond = bool(out.violated.any())
+        where = ("FUNNEL VIOLATION (clamped samples)" if beyond
+                 else "NEAR A BOUND (clamped samples, inside the funnel)")
+        return (f"{where}: {line}{detail}; {out.violation_count} violation(s) so far; the "
+                f"normalised error is clamped, the torque stays finite (on_violation={policy})")

@@ -408,11 +408,12 @@ class ControllerSupervisor:
         if out.clamped and out.violated.any() and self.settings.on_violation != "continue":
             self._enter_fault(out, q)
             return self._fault_answer(t, q, v, kin.x, kin.xdot, kin.jacobian, integral)
-        if out.clamped:  # on_violation continue
+        if out.clamped:  # near a bound (any policy), or beyond it with on_violation continue
             line = self._clamps.record(self._now_ns, self._goals.sample(t, out), out,
-                                       self.law.violation_events)
+                                       self.law.violation_events,
+                                       policy=self.settings.on_violation)
             if line is not None:
-                self._log("error", line)
+                self._log("error" if out.violated.any() else "warning", line)
         return Answer(out.tau, self._diagnostics(out))
 
     def _step_bound_base(self, stamp_ns: int) -> tuple[FloatArray, float] | None:
