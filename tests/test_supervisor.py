@@ -613,6 +613,12 @@ def test_the_task_space_is_fixed_at_start_up(ur5: tuple[Scenario, RobotModel]) -
     with pytest.raises(ParameterError, match="fixed at start-up"):
         h.sup.change_parameters(position, h.sup.settings, lambda request: None)
     assert h.sup.config == sc.controller
+    # the raw request of a ros2 param set / load: the task space is named first, before the
+    # three-entry gains it would also need (the user met two array refusals before this one)
+    with pytest.raises(ParameterError, match=r"^task_space='position': the controller runs "
+                                             r"task_space='pose', fixed at start-up"):
+        h.sup.refuse_fixed({"task_space": "position", "Kp": [1.0, 2.0, 3.0]})
+    h.sup.refuse_fixed({"task_space": "pose", "gravity_feedforward": False})  # unchanged: taken
 
 
 def test_a_pose_check_request_is_answered_by_the_check_process_function(

@@ -383,6 +383,8 @@ class ControllerNode(LifecycleNode):
     # --- parameters -------------------------------------------------------------------
     def _apply_parameters(self, changes: dict[str, Any]) -> None:
         """Validate the whole set of changes through the core, then take it (or raise)."""
+        if self.supervisor is not None:  # a fixed parameter's change: said first, not the arrays'
+            self.supervisor.refuse_fixed(changes)
         joints = self.model.nv if self.model is not None else len(self._settings.joint_names)
         config = ControllerConfig.from_parameters(
             {k: v for k, v in changes.items() if k in PARAMETER_SPECS}, base=self._law,

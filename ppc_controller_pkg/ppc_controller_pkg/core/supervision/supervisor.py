@@ -70,7 +70,7 @@ is fixed when the supervisor is built: a set with another ``task_space`` is refu
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -724,6 +724,28 @@ class ControllerSupervisor:
         self.checks.goal_changed()
 
     # --- parameters -------------------------------------------------------------------------
+    def refuse_fixed(self, changes: Mapping[str, object]) -> None:
+        """Refuse a change of a parameter fixed at start-up, before anything else is read.
+
+        ``changes``: raw values by name (a ``ros2 param set`` or ``load``); names other than
+        ``task_space`` and ``gravity_feedforward`` are ignored here. A value equal to the
+        running one is no change (a dump loaded back).
+
+        Raises:
+            ParameterError: naming the parameter and why it is fixed (a ``task_space``
+                change refused first, not after the arrays' lengths it would also change).
+        """
+        why = {"task_space": "start the node with the other preset",
+               "gravity_feedforward": "a live switch would step the command by g(q)"}
+        for name, reason in why.items():
+            if name not in changes:
+                continue
+            value = ControllerConfig.spec(name).parse(changes[name])
+            running = getattr(self.config, name)
+            if value != running:
+                raise ParameterError(f"{name}={_shown(value)}: the controller runs "
+                                     f"{name}={_shown(running)}, fixed at start-up ({reason})")
+
     def change_parameters(self, config: ControllerConfig, settings: ControllerNodeConfig,
                           verdict_of: VerdictOf) -> None:
         """Take a validated parameter set as a whole (between two states), or raise.
@@ -738,16 +760,8 @@ class ControllerSupervisor:
                 would lie outside the new funnel, or strict feasibility refuses the set.
                 Nothing changes then.
         """
-        if config.task_space != self.config.task_space:
-            raise ParameterError(
-                f"task_space={config.task_space!r}: the controller runs "
-                f"task_space={self.config.task_space!r}, fixed at start-up (start the node "
-                f"with the other preset)")
-        if config.gravity_feedforward != self.config.gravity_feedforward:
-            raise ParameterError(
-                f"gravity_feedforward={config.gravity_feedforward}: the controller runs "
-                f"gravity_feedforward={self.config.gravity_feedforward}, fixed at start-up (a "
-                f"live switch would step the command by g(q))")
+        self.refuse_fixed({"task_space": config.task_space,
+                           "gravity_feedforward": config.gravity_feedforward})
         check_safe_posture(settings, self.model)
         law_changed = config != self.config
         affects_verdict = (law_changed or settings.strict_feasibility != self.settings.strict_feasibility
@@ -862,3 +876,8 @@ def check_safe_posture(settings: ControllerNodeConfig, model: RobotModel) -> Non
     if posture and len(posture) != model.nv:
         raise ParameterError(f"safe_posture has {len(posture)} entries, must have {model.nv} "
                              f"(one per joint {list(model.joint_names)}) or 0 (the start posture)")
+
+
+def _shown(value: object) -> str:
+    """A parameter's value as a message shows it: a string quoted (``'pose'``), else as is."""
+    return repr(value) if isinstance(value, str) else str(value)
