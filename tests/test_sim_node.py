@@ -395,3 +395,35 @@ def test_simulated_time_keeps_the_wall_clock_for_60_s_while_clients_join(
     for client in clients:
         assert client.wait(timeout=30) == 0, client.output()[-2000:]
         assert re.search(r"client \d: [1-9]\d* states", client.output()), client.output()
+
+
+def test_the_sims_own_dump_loads_back_whole_and_a_changed_read_only_refuses_the_request(
+        lockstep_sim) -> None:
+    """``ros2 param dump /ppc_sim`` then ``ros2 param load``: one request, taken as one set.
+
+    Read-only values equal to the running ones are no change (14 of them each failed with
+    "Trying to set a read-only parameter", the live ones applied one by one); a request that
+    changes a read-only one is refused whole, its live change not applied.
+    """
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+
+    env, sim, *_ = lockstep_sim
+    names = list(env.probe.call(ListParameters, "/ppc_sim/list_parameters",
+                                ListParameters.Request(), 20).result.names)
+    request = GetParameters.Request()
+    request.names = names
+    values = env.probe.call(GetParameters, "/ppc_sim/get_parameters", request, 20).values
+    load = SetParameters.Request()
+    load.parameters = [ParameterMsg(name=n, value=v) for n, v in zip(names, values, strict=True)]
+    results = env.probe.call(SetParameters, "/ppc_sim/set_parameters", load, 20).results
+    assert len(results) == len(names) and all(r.successful for r in results), \
+        [(n, r.reason) for n, r in zip(names, results, strict=True) if not r.successful]
+    assert {r.reason for r in results} == {"unchanged"}
+    results = env.probe.set_parameters("ppc_sim", {"command_timeout": 0.2, "rate_hz": 500.0})
+    assert not any(r.successful for r in results)
+    assert all(r.reason.startswith("refused with the whole request, nothing changed: rate_hz "
+                                   "is read-only") for r in results), [r.reason for r in results]
+    got = env.probe.get_parameters("ppc_sim", ["command_timeout", "rate_hz"])
+    assert got == {"command_timeout": ("double", 0.05), "rate_hz": ("double", 1000.0)}
+    assert sim.alive()

@@ -64,7 +64,11 @@ from ppc_controller_pkg.ros_glue.realtime_scheduling import (
     set_timer_slack,
     sleep_until,
 )
-from ppc_controller_pkg.ros_glue.ros_parameters import ParameterBridge, declare_section
+from ppc_controller_pkg.ros_glue.ros_parameters import (
+    BatchParameterService,
+    ParameterBridge,
+    declare_section,
+)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -93,13 +97,15 @@ class SimNode(Node):
         Raises:
             PpcError: a parameter, URDF or initial state the core refuses.
         """
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, start_parameter_services=False, **kwargs)
         self.log = NodeLog(self)
         config = SimConfig.from_parameters(declare_section(self, SIM_SECTION))
         self._loop = loop = SimLoop(config, config.make_model())
         self.joint_names = loop.joint_names
         self._lock = threading.Lock()
         self._bridge = ParameterBridge(self, PARAMETER_SPECS, self._apply_parameters)
+        # each request one set, whole or not at all, as the controller's (a dump loads back)
+        self._parameter_service = BatchParameterService(self)
 
         self._state_pub = self.create_publisher(JointState, "joint_states", STATE_PUB_QOS)
         self._clock_pub = self.create_publisher(Clock, "clock", CLOCK_QOS)
