@@ -235,7 +235,7 @@ SIMULATED_KEYS = {
     "settling_time", "final_error", "final_ratio", "final_error_max", "peak_torque",
     "peak_torque_ratio", "first_step_rate", "peak_torque_rate", "peak_torque_rate_joint",
     "peak_speed", "peak_speed_ratio", "limit_events", "exceeded",
-    "wall_time", "ok"}
+    "wall_time", "widened", "ok"}
 
 
 def test_the_json_schema(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -260,3 +260,14 @@ def test_the_json_schema(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         assert 0.0 < sim["min_margin_fraction"] < 1.0 and sim["min_margin_unit"] == "m"
         assert 0.0 < sim["settling_time"] < 3.0
     assert doc["ok"] is True and doc["failed"] == [] and doc["failures"] == []
+
+
+def test_a_run_that_widened_rho_0_says_so_before_its_numbers(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """paper_t2_1khz_delay2's rho_0 0.1213 m is widened to 0.125 m by its own start error."""
+    main(["--params", str(CONFIG / "paper_t2_1khz_delay2.yaml")])
+    out = capsys.readouterr().out
+    assert ("the goal's start error widened the funnel: rho_0 widened to 0.125 m "
+            "(goal_admission: widen; the file's rho_0 is 0.1213)") in out
+    main(["--params", str(CONFIG / "paper_t2_1khz.yaml")])
+    assert "widened the funnel" not in capsys.readouterr().out

@@ -178,6 +178,11 @@ def _simulated_lines(check: HonestCheck, scenario: Scenario) -> list[str]:
              f"  {'delay':>5}  {'funnel':<5}  {'smallest margin (of rho)':<38}  {'settled':>8}  "
              f"{'final |e|':>12}  {'tau/eff':<7}  {'rate N m/s (first)':>20}  "
              f"{'v/limit':<7}"]
+    widened = {sim.widened for sim in check.simulated if sim.widened}
+    if widened:  # the run's funnel is not the file's: say so before its numbers
+        lines.append(f"  the goal's start error widened the funnel: {', '.join(sorted(widened))} "
+                     f"(goal_admission: widen; the file's rho_0 is "
+                     f"{scenario.controller.rho_0:g})")
     for sim in check.simulated:
         lines.append(_sim_row(sim, limits.torque_rate > 0.0))
         if sim.first_violation:

@@ -210,6 +210,8 @@ class SimulatedVerdict:
             velocity limit.
         limit_events: the first event of each limit exceeded, one line each.
         exceeded: the limits exceeded: ``effort``, ``torque_rate``, ``joint_speed``.
+        widened: how the supervisor widened rho_0 for the run's goal (``goal_admission:
+            widen``, its goal event's ``widened``); empty: the file's rho_0 was the run's.
         wall_time: the run's wall time [s].
     """
 
@@ -235,6 +237,7 @@ class SimulatedVerdict:
     limit_events: tuple[str, ...]
     exceeded: tuple[str, ...]
     wall_time: float
+    widened: str = ""
 
     @property
     def ok(self) -> bool:
@@ -337,7 +340,8 @@ def simulated_verdict(result: RunResult, limits: RobotLimits, tolerances: Sequen
         peak_speed_ratio=float(np.max(peak_v / np.array(limits.velocity))),
         limit_events=tuple(lines),
         exceeded=tuple(kind for kind in ("effort", "torque_rate", "joint_speed") if kind in kinds),
-        wall_time=float(result.wall_time))
+        wall_time=float(result.wall_time),
+        widened=result.goal_events[0].widened if result.goal_events else "")
 
 
 @dataclass(frozen=True)
