@@ -183,6 +183,21 @@ def test_an_out_that_cannot_be_written_exits_2_before_anything_runs(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # nothing was created
 
 
+def test_an_out_on_a_read_only_file_system_exits_2_before_the_runs(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """/proc answers os.access yes to root, and no file can be made there: found before the runs."""
+    if not Path("/proc/self").is_dir():
+        pytest.skip("no procfs here")
+
+    def no_runs(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("the campaign ran with an --out that cannot be created")
+
+    monkeypatch.setattr(campaign, "run_campaign", no_runs)
+    assert campaign.main(["--params", T2, "--runs", "1", "--seed", "1", "--workers", "1",
+                          "--out", "/proc/nope/c"]) == 2
+    assert "--out /proc/nope/c cannot be created: /proc is not writable" in capsys.readouterr().err
+
+
 def test_a_scheduler_that_does_not_answer_exits_2(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(compute, "CONNECT_TIMEOUT_S", 2.0)

@@ -68,6 +68,7 @@ from .analysis.metrics import (
 from .analysis.run_data import RunData, load_run
 from .analysis.segments import GoalSegment, default_segment, goal_segments, has_segment
 from .bags.errors import BagError
+from .output_paths import check_writable
 
 if TYPE_CHECKING:
     from .core.verdicts import RobotLimits
@@ -450,9 +451,7 @@ def plots_dir(path: str) -> Path:
     Raises:
         ValueError: a path that is not a directory or cannot be made one (naming it and why).
     """
-    d = Path(path)
-    if d.exists() and not d.is_dir():
-        raise ValueError(f"--plots {path} is not a directory")
+    d = check_writable(path, option="--plots", directory=True)
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

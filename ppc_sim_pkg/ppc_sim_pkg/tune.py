@@ -65,7 +65,6 @@ import math
 import os
 import shlex
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import nullcontext
@@ -91,6 +90,7 @@ from ppc_sim_pkg.core.verdicts import (
     run_simulation_task,
     settle_tolerances,
 )
+from ppc_sim_pkg.output_paths import check_writable
 
 SIGNIFICANT = 4
 """Significant digits of every tuned value."""
@@ -712,33 +712,6 @@ def write_whole(out: Path, text: str) -> None:
         raise
 
 
-def check_out_path(out: Path) -> None:
-    """Refuse, before any search, an ``--out`` that could not be written.
-
-    Its directory must exist and take a new file (a probe file is created there and
-    removed), and ``out`` must not be a directory (nor an existing file this process
-    cannot write).
-
-    Raises:
-        ValueError: naming the path and why.
-    """
-    parent = out.parent
-    if out.is_dir():
-        raise ValueError(f"--out {str(out)!r} is a directory; give a file path (TUNED.yaml)")
-    if not parent.is_dir():
-        raise ValueError(f"--out {str(out)!r}: its directory {str(parent)!r} does not exist")
-    if out.exists() and not os.access(out, os.W_OK):
-        raise ValueError(f"--out {str(out)!r} exists and is not writable")
-    try:
-        handle, probe = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".ppc-tune-probe",
-                                         dir=parent)
-        os.close(handle)
-        os.unlink(probe)
-    except OSError as exc:
-        raise ValueError(f"--out {str(out)!r}: cannot create a file in {str(parent)!r} "
-                         f"({exc.strerror or exc})") from None
-
-
 # --- the command line -----------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -958,7 +931,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         _check_args(args)
         out = Path(args.out)
-        check_out_path(out)  # before the search, not after it
+        check_writable(out, option="--out", directory=False)  # before the search
         source = Path(args.params)
         scenario = load_scenario(source)
         rate = scenario.sim.rate_hz if args.rate is None else float(args.rate)
