@@ -293,6 +293,9 @@ def test_stamp_rate_estimator_is_robust() -> None:
     del stamps[15]
     rates = [r for r in (est.add(s) for s in stamps + [21_000_000, 22_000_000]) if r is not None]
     assert rates == [1000.0]
+    assert est.smallest_ns == 1_000_000  # the cycle: the dropped states' 2 ms never counts
+    fresh = StampRateEstimator()
+    assert fresh.add(5_000_000) is None and fresh.smallest_ns is None  # one stamp: no cycle yet
 
 
 def test_rate_is_estimated_and_change_rechecked(inproc: InProcess) -> None:

@@ -136,6 +136,11 @@ class FeasibilityTracker:
             self.request("goal admitted")
         self._recheck_if_delay_moved(now_ns)
 
+    @property
+    def cycle_ns(self) -> int | None:
+        """The state source's cycle: the smallest stamp difference seen [ns]; None before two."""
+        return self._rate_estimator.smallest_ns
+
     # --- the delay --------------------------------------------------------------------------
     def measured_delay(self) -> float | None:
         """The p99 of the answer time over the last second [periods].

@@ -17,7 +17,9 @@ class StampRateEstimator:
 
     Equal stamps (republications) are skipped; a stamp that goes back (sim reset) restarts the
     differencing without dropping the window. :meth:`add` returns the estimate of each
-    completed window of ``window`` differences, else None.
+    completed window of ``window`` differences, else None. :attr:`smallest_ns` is the
+    smallest difference of all, from the second stamp on: the source's cycle, which the rate
+    limit's time step is (:meth:`ControllerSupervisor._step_bound_base`).
     """
 
     def __init__(self, window: int = RATE_WINDOW):
@@ -25,13 +27,17 @@ class StampRateEstimator:
         self.window = window
         self._diffs: list[int] = []
         self._last_ns: int | None = None
+        self.smallest_ns: int | None = None  # the smallest difference seen [ns]
 
     def add(self, stamp_ns: int) -> float | None:
         """Take the stamp [ns] of a new state; the rate [Hz] when a window completes."""
         last, self._last_ns = self._last_ns, stamp_ns
         if last is None or stamp_ns <= last:
             return None
-        self._diffs.append(stamp_ns - last)
+        diff = stamp_ns - last
+        self._diffs.append(diff)
+        if self.smallest_ns is None or diff < self.smallest_ns:
+            self.smallest_ns = diff
         if len(self._diffs) < self.window:
             return None
         period_ns = min(self._diffs)

@@ -200,11 +200,6 @@ class ControllerSupervisor:
         #: The last command answered (any mode) and the stamp of the state it answered [ns]:
         #: the law's torque_rate_limit bounds the step from it.
         self._sent: tuple[FloatArray, int] | None = None
-        #: The robot's control cycle as the states show it: the smallest difference between
-        #: two consecutive stamps seen [ns] (a state skipped or lost doubles one difference,
-        #: never shortens one); None before two states. The rate limit's time step.
-        self._cycle_ns: int | None = None
-        self._previous_stamp_ns: int | None = None
         check_safe_posture(settings, model)
 
     # --- the state machine ------------------------------------------------------------------
@@ -291,10 +286,6 @@ class ControllerSupervisor:
         the law is evaluated at this state with it (eq. 11, the torque limit applied) instead
         of stepped, and its violations are bookkept as a step does.
         """
-        previous, self._previous_stamp_ns = self._previous_stamp_ns, stamp_ns
-        if previous is not None and stamp_ns > previous and (
-                self._cycle_ns is None or stamp_ns - previous < self._cycle_ns):
-            self._cycle_ns = stamp_ns - previous
         try:
             answer = self._answer_state(stamp_ns, q, v, now_ns, integral)
         except StateRejected as exc:
@@ -420,16 +411,19 @@ class ControllerSupervisor:
         """(the last command sent, the time [s] the rate limit allows its step for); None first.
 
         The time since the state it answered, but at most one control cycle (the smallest
-        stamp difference seen): the drives take each command at their next cycle, so after
-        a skipped, lost or unanswered state the step still lands within one cycle, and a
-        robot checks its torque rate per cycle (a Franka: 1000 N m/s over 1 ms).
+        stamp difference seen, :attr:`FeasibilityTracker.cycle_ns`: a state skipped or lost
+        doubles one difference, never shortens one): the drives take each command at their
+        next cycle, so after a skipped, lost or unanswered state the step still lands within
+        one cycle, and a robot checks its torque rate per cycle (a Franka: 1000 N m/s over
+        1 ms).
         """
         sent = self._sent
         if sent is None:
             return None
         interval_ns = stamp_ns - sent[1]
-        if self._cycle_ns is not None:
-            interval_ns = min(interval_ns, self._cycle_ns)
+        cycle_ns = self.checks.cycle_ns
+        if cycle_ns is not None:
+            interval_ns = min(interval_ns, cycle_ns)
         return sent[0], interval_ns * 1e-9
 
     def _gravity(self, q: FloatArray) -> FloatArray | None:
