@@ -58,6 +58,7 @@ from ppc_sim_pkg.bags.topics import (
 )
 from ppc_sim_pkg.bags.writer import BagWriter, pose_stamped_msg
 from ppc_sim_pkg.cli_options import add_delay_option, add_params_option
+from ppc_sim_pkg.core.offline_controller import scenario_goal_refusal
 from ppc_sim_pkg.core.runners import RunResult, run_continuous, run_sampled
 from ppc_sim_pkg.core.scenario import Scenario, load_scenario
 
@@ -198,11 +199,6 @@ def goal_lines(result: RunResult) -> list[str]:
             for e in result.goal_events]
 
 
-def goal_refused(result: RunResult) -> bool:
-    """The scenario's goal (the first sent) was refused: the run held the start instead."""
-    return bool(result.goal_events) and result.goal_events[0].outcome == "refused"
-
-
 def effort_line(result: RunResult) -> str:
     """The commands against the URDF effort limits (the actuators saturate beyond them)."""
     if result.effort_limit.size == 0:
@@ -261,7 +257,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ppc-simulate: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(summary(result, bag))
-    return 1 if goal_refused(result) or not result.funnel_held() else 0
+    refused = scenario_goal_refusal(result.goal_events) is not None
+    return 1 if refused or not result.funnel_held() else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,6 +22,8 @@ goal (:attr:`OfflineController.goal_events`, what the node publishes on ``ppc/go
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 from ppc_controller_pkg.core.check.feasibility_request import CheckRequest, run_check
@@ -136,8 +138,7 @@ class OfflineController:
 
     def goal_refusal(self) -> str | None:
         """Why the scenario's goal (the first goal sent) was refused; None when it was not."""
-        first = self.goal_events[0] if self.goal_events else None
-        return first.what if first is not None and first.outcome == "refused" else None
+        return scenario_goal_refusal(self.goal_events)
 
     def rejection(self) -> str:
         """The supervisor's last line about a rejected goal, or empty."""
@@ -148,3 +149,13 @@ class OfflineController:
         """The last sampled-data verdict's message, or None when none came."""
         report = self.supervisor.checks.last_report
         return None if report is None else report.message()
+
+
+def scenario_goal_refusal(events: Sequence[GoalEvent]) -> str | None:
+    """Why the scenario's goal, the first of a run's goal ``events``, was refused; None if not.
+
+    A refused scenario goal leaves the supervisor holding the start: the run is then of
+    another scenario than the preset's (``ppc-check`` refuses it, ``ppc-simulate`` exits 1).
+    """
+    first = events[0] if events else None
+    return first.what if first is not None and first.outcome == "refused" else None
