@@ -284,8 +284,10 @@ def render() -> str:
         "- The controller's sampled-data check runs in a child process and assumes a command delay",
         f"  of `check_delay` periods (default {check_delay:g}) or the controller's "
         "measured answer time (p99 over",
-        "  the last second), whichever is larger. A parameter change takes effect between two",
-        "  states; one `set_parameters` request (`ros2 param load`) is validated and taken as one set.",
+        "  the last second), whichever is larger, and runs again when that answer time moves by",
+        "  more than a quarter period, up or down (at most every 5 s). A parameter change takes",
+        "  effect between two states; one `set_parameters` request (`ros2 param load`) is",
+        "  validated and taken as one set, by the controller and by the sim.",
         "",
     ]
     return "\n".join(lines)
